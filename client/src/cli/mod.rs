@@ -1,0 +1,4 @@
+//! The subcommands of the `polycbf` binary.
+
+pub mod sdf;
+pub mod sim;

@@ -1,0 +1,117 @@
+//! Signed distance with full pose gradient, `Exact` and `Clarabel`, beside parry's
+//! `contact` query (distance and normal, no gradient) on the same posed pairs.
+
+use std::f64::consts::TAU;
+use std::hint::black_box;
+
+use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
+use parry2d_f64::math::Isometry;
+use parry2d_f64::na::{Point2 as PPoint2, Vector2 as PVector2};
+use polycbf_core::{signed_distance, ConvexPolygon, Pose, SdMethod, SdOptions};
+
+/// splitmix64: a seeded stream of uniforms in [0, 1).
+struct Rng(u64);
+
+impl Rng {
+    fn next(&mut self) -> f64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+    }
+}
+
+/// `n` vertices on a random ellipse at jittered, evenly spread angles: exactly `n` corners.
+fn polygon(rng: &mut Rng, n: usize) -> Vec<[f64; 2]> {
+    let (rx, ry, rot) = (0.5 + rng.next(), 0.5 + rng.next(), TAU * rng.next());
+    let (s, c) = rot.sin_cos();
+    (0..n)
+        .map(|k| {
+            let t = TAU * (k as f64 + 0.4 * rng.next()) / n as f64;
+            let (x, y) = (rx * t.cos(), ry * t.sin());
+            [c * x - s * y, s * x + c * y]
+        })
+        .collect()
+}
+
+struct Case {
+    robot: ConvexPolygon,
+    obstacle: ConvexPolygon,
+    pose: Pose,
+    parry_robot: parry2d_f64::shape::ConvexPolygon,
+    parry_obstacle: parry2d_f64::shape::ConvexPolygon,
+}
+
+fn cases(n: usize, count: usize) -> Vec<Case> {
+    let mut rng = Rng(0x5eed ^ n as u64);
+    let to_parry = |v: &[[f64; 2]]| {
+        let pts = v.iter().map(|p| PPoint2::new(p[0], p[1])).collect();
+        parry2d_f64::shape::ConvexPolygon::from_convex_polyline(pts).expect("convex")
+    };
+    (0..count)
+        .map(|_| {
+            let r = polygon(&mut rng, n);
+            let o = polygon(&mut rng, n);
+            // Centres 0.5 to 4 apart: about a third of the pairs overlap.
+            let (d, phi, theta) = (0.5 + 3.5 * rng.next(), TAU * rng.next(), TAU * rng.next());
+            Case {
+                robot: ConvexPolygon::new(&r).unwrap(),
+                obstacle: ConvexPolygon::new(&o).unwrap(),
+                pose: Pose::new(d * phi.cos(), d * phi.sin(), theta),
+                parry_robot: to_parry(&r),
+                parry_obstacle: to_parry(&o),
+            }
+        })
+        .collect()
+}
+
+fn bench(c: &mut Criterion) {
+    let mut group = c.benchmark_group("sdf");
+    for n in [4usize, 8, 16, 32] {
+        let cases = cases(n, 64);
+        for c in &cases {
+            assert_eq!(c.robot.len(), n);
+        }
+        let label = format!("{n}x{n}");
+        for (name, method) in [("exact", SdMethod::Exact), ("clarabel", SdMethod::Clarabel)] {
+            let options = SdOptions {
+                method,
+                ..SdOptions::default()
+            };
+            let mut i = 0;
+            group.bench_function(BenchmarkId::new(name, &label), |b| {
+                b.iter(|| {
+                    let c = &cases[i % cases.len()];
+                    i += 1;
+                    black_box(signed_distance(
+                        black_box(&c.robot),
+                        black_box(c.pose),
+                        black_box(&c.obstacle),
+                        &options,
+                    ))
+                })
+            });
+        }
+        let identity = Isometry::identity();
+        let mut i = 0;
+        group.bench_function(BenchmarkId::new("parry_contact", &label), |b| {
+            b.iter(|| {
+                let c = &cases[i % cases.len()];
+                i += 1;
+                let pos = Isometry::new(PVector2::new(c.pose.x, c.pose.y), c.pose.theta);
+                black_box(parry2d_f64::query::contact(
+                    black_box(&pos),
+                    black_box(&c.parry_robot),
+                    &identity,
+                    black_box(&c.parry_obstacle),
+                    1e9,
+                ))
+            })
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

@@ -1,0 +1,324 @@
+//! Control barrier functions `h_i(x) = sd(R(x), O_i) − d_safe` (paper eq. 14) and their
+//! constraints `L_f h + L_g h u + γ h >= ε` (eq. 3, 18), one per (robot part, obstacle
+//! part) pair (Remarks 1–2).
+
+use nalgebra::{DVector, Vector2, Vector3};
+
+use crate::distance::{signed_distance_placed, SdError, SdOptions};
+use crate::model::{Model, ModelError};
+use crate::polygon::ConvexPolygon;
+use crate::pose::{perp, PlacedRobot};
+
+/// Which safety constraint is imposed for each barrier.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub enum CbfOrder {
+    /// The paper's constraint `L_f h + L_g h u + γ h >= ε`.
+    #[default]
+    FirstOrder,
+    /// A high-order CBF (Xiao & Belta): `ψ1 = L_f h + α1 h`, imposed as
+    /// `L_f ψ1 + L_g ψ1 u + α2 ψ1 >= ε`. For the paper's unicycle `ψ1` depends on the
+    /// speed `v`, so the acceleration `a` enters the constraint and the robot can brake.
+    /// `∂ψ1/∂x` is taken by central differences of the analytic `∂h/∂x`.
+    HighOrder {
+        /// Gain of the first class-K function.
+        alpha1: f64,
+        /// Gain of the second class-K function.
+        alpha2: f64,
+    },
+}
+
+/// The shapes the barriers are computed on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Geometry {
+    /// The exact polygons (the paper's method).
+    #[default]
+    Polygons,
+    /// Each polygon replaced by its bounding circle about its centroid: the usual,
+    /// conservative CBF, kept for comparison.
+    Circles,
+}
+
+/// Parameters of the barriers and their constraints. Every field has a default.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CbfParams {
+    /// Gain `γ` of the linear class-K function, `α(h) = γ h`. Default 1.
+    pub gamma: f64,
+    /// Safety margin `d_safe >= 0`, metres. Default 0.
+    pub d_safe: f64,
+    /// Right-hand side `ε >= 0` of the CBF constraint. Default 0.
+    pub epsilon: f64,
+    /// Lower input bounds; `None` takes the model's defaults.
+    pub u_min: Option<Vec<f64>>,
+    /// Upper input bounds; `None` takes the model's defaults.
+    pub u_max: Option<Vec<f64>>,
+    /// First- or high-order constraint. Default first order.
+    pub order: CbfOrder,
+    /// Exact polygons or bounding circles. Default polygons.
+    pub geometry: Geometry,
+    /// Skip pairs that provably cannot constrain this tick (see [`barriers`]). Default true.
+    pub skip_far: bool,
+}
+
+impl Default for CbfParams {
+    fn default() -> Self {
+        Self {
+            gamma: 1.0,
+            d_safe: 0.0,
+            epsilon: 0.0,
+            u_min: None,
+            u_max: None,
+            order: CbfOrder::FirstOrder,
+            geometry: Geometry::Polygons,
+            skip_far: true,
+        }
+    }
+}
+
+/// A parameter out of its range.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ParamError {
+    /// A scalar parameter outside its range.
+    #[error("{field} = {value} is out of range: {rule}")]
+    OutOfRange {
+        /// The parameter's name.
+        field: &'static str,
+        /// Its value.
+        value: f64,
+        /// What it must satisfy.
+        rule: &'static str,
+    },
+    /// A bound vector of the wrong size or with a NaN.
+    #[error(transparent)]
+    Model(#[from] ModelError),
+    /// `u_min[k] > u_max[k]`.
+    #[error("u_min[{index}] = {lo} is above u_max[{index}] = {hi}")]
+    EmptyBounds {
+        /// The input.
+        index: usize,
+        /// Its lower bound.
+        lo: f64,
+        /// Its upper bound.
+        hi: f64,
+    },
+}
+
+impl CbfParams {
+    /// Checks every field, naming the first bad one.
+    pub fn validate(&self, model: Model) -> Result<(), ParamError> {
+        let check = |field, value: f64, ok: bool, rule| {
+            if ok && value.is_finite() {
+                Ok(())
+            } else {
+                Err(ParamError::OutOfRange { field, value, rule })
+            }
+        };
+        check("gamma", self.gamma, self.gamma > 0.0, "must be > 0")?;
+        check("d_safe", self.d_safe, self.d_safe >= 0.0, "must be >= 0")?;
+        check("epsilon", self.epsilon, self.epsilon >= 0.0, "must be >= 0")?;
+        if let CbfOrder::HighOrder { alpha1, alpha2 } = self.order {
+            check("alpha1", alpha1, alpha1 > 0.0, "must be > 0")?;
+            check("alpha2", alpha2, alpha2 > 0.0, "must be > 0")?;
+        }
+        let (lo, hi) = self.bounds(model);
+        model.check("u_min", &lo, model.input_dim())?;
+        model.check("u_max", &hi, model.input_dim())?;
+        for (index, (&lo, &hi)) in lo.iter().zip(&hi).enumerate() {
+            if lo > hi {
+                return Err(ParamError::EmptyBounds { index, lo, hi });
+            }
+        }
+        Ok(())
+    }
+
+    /// The input bounds in force: the given ones, or the model's defaults.
+    pub fn bounds(&self, model: Model) -> (Vec<f64>, Vec<f64>) {
+        let (lo, hi) = model.default_bounds();
+        (
+            self.u_min.clone().unwrap_or(lo),
+            self.u_max.clone().unwrap_or(hi),
+        )
+    }
+}
+
+/// One barrier `h = sd − d_safe` and its safety constraint `lhs · u >= rhs`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Barrier {
+    /// Index of the obstacle part.
+    pub obstacle: usize,
+    /// Index of the robot part.
+    pub robot_part: usize,
+    /// Signed distance of the pair.
+    pub sd: f64,
+    /// `h = sd − d_safe`.
+    pub h: f64,
+    /// `∂h/∂x`, one entry per state.
+    pub grad: DVector<f64>,
+    /// `L_f h = ∂h/∂x · f(x)`.
+    pub lf_h: f64,
+    /// `L_g h = ∂h/∂x · g(x)`, one entry per input.
+    pub lg_h: DVector<f64>,
+    /// Critical point `z*` in M_D-space.
+    pub z_star: Vector2<f64>,
+    /// Coefficients of `u` in the constraint.
+    pub lhs: DVector<f64>,
+    /// Right-hand side of the constraint.
+    pub rhs: f64,
+}
+
+impl Barrier {
+    /// How much `u` violates this barrier's constraint (0 when satisfied).
+    pub fn violation(&self, u: &[f64]) -> f64 {
+        (self.rhs - self.lhs.dot(&DVector::from_column_slice(u))).max(0.0)
+    }
+}
+
+/// The value and `∂/∂q` of `sd` for one pair.
+fn pair_sd(
+    robot: &PlacedRobot<'_>,
+    obstacle: &ConvexPolygon,
+    geometry: Geometry,
+) -> Result<(f64, Vector3<f64>, Vector2<f64>), SdError> {
+    match geometry {
+        Geometry::Polygons => {
+            let s = signed_distance_placed(robot, obstacle, &SdOptions::default())?;
+            Ok((s.sd, s.grad, s.z_star))
+        }
+        Geometry::Circles => {
+            let (cb, rr) = bounding_circle(robot.shape);
+            let (co, ro) = bounding_circle(obstacle);
+            let (s, c) = robot.pose.theta.sin_cos();
+            let arm = Vector2::new(c * cb.x - s * cb.y, s * cb.x + c * cb.y);
+            let d = robot.pose.position() + arm - co;
+            let dist = d.norm();
+            let u = if dist > 0.0 { d / dist } else { Vector2::x() };
+            let sd = dist - rr - ro;
+            Ok((sd, Vector3::new(u.x, u.y, u.dot(&perp(&arm))), -u * sd))
+        }
+    }
+}
+
+/// Centroid and radius of the circle about the centroid through the farthest vertex.
+pub fn bounding_circle(p: &ConvexPolygon) -> (Vector2<f64>, f64) {
+    let c = p.centroid().coords;
+    let r = p
+        .vertices()
+        .iter()
+        .map(|v| (v.coords - c).norm())
+        .fold(0.0, f64::max);
+    (c, r)
+}
+
+/// Why barriers could not be computed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum BarrierError {
+    /// The state does not fit the model.
+    #[error(transparent)]
+    Model(#[from] ModelError),
+    /// A parameter is out of range.
+    #[error(transparent)]
+    Param(#[from] ParamError),
+    /// The signed distance failed.
+    #[error(transparent)]
+    Sd(#[from] SdError),
+}
+
+/// `h`, `∂h/∂x` and `(L_f h, L_g h)` of one pair at state `x`.
+struct Evaluation {
+    sd: f64,
+    grad: DVector<f64>,
+    z_star: Vector2<f64>,
+}
+
+fn evaluate(
+    model: Model,
+    parts: &[ConvexPolygon],
+    part: usize,
+    obstacle: &ConvexPolygon,
+    x: &[f64],
+    geometry: Geometry,
+) -> Result<Evaluation, SdError> {
+    let placed = PlacedRobot::new(&parts[part], model.pose(x));
+    let (sd, grad_q, z_star) = pair_sd(&placed, obstacle, geometry)?;
+    let grad = model.pose_jacobian().transpose() * grad_q;
+    Ok(Evaluation { sd, grad, z_star })
+}
+
+/// The barriers of every (robot part, obstacle) pair at state `x`, with constraints.
+///
+/// `robot` is the robot's shape as a union of convex parts in its body frame;
+/// `obstacles` are convex parts in the world. With `params.skip_far`, a pair is skipped
+/// when its bounding circles are so far apart that the constraint holds for *every* input
+/// in the bounds: the first-order constraint is implied once
+/// `γ (sd_lb − d_safe) > |p'|max + r |θ'|max + ε`, where `sd_lb` is the bounding-circle
+/// distance (a lower bound of sd), `r` the robot part's radius about its body origin
+/// (which bounds `|∂sd/∂θ|`; `|∂sd/∂p| = 1`), and the rates come from
+/// [`Model::pose_rate_bound`]. Skipping therefore never changes the filtered input. The
+/// high-order constraint is never skipped.
+pub fn barriers(
+    model: Model,
+    robot: &[ConvexPolygon],
+    obstacles: &[ConvexPolygon],
+    x: &[f64],
+    params: &CbfParams,
+) -> Result<Vec<Barrier>, BarrierError> {
+    model.check_state(x)?;
+    params.validate(model)?;
+    let (u_min, u_max) = params.bounds(model);
+    let (p_rate, theta_rate) = model.pose_rate_bound(x, &u_min, &u_max);
+    let f = model.f(x);
+    let g = model.g(x);
+    let mut out = Vec::new();
+    for (part, shape) in robot.iter().enumerate() {
+        let placed = PlacedRobot::new(shape, model.pose(x));
+        let horizon = (p_rate + shape.radius() * theta_rate + params.epsilon) / params.gamma;
+        for (index, obstacle) in obstacles.iter().enumerate() {
+            if params.skip_far && params.order == CbfOrder::FirstOrder {
+                let (lb, _, _) = pair_sd(&placed, obstacle, Geometry::Circles)?;
+                if lb - params.d_safe > horizon {
+                    continue;
+                }
+            }
+            let e = evaluate(model, robot, part, obstacle, x, params.geometry)?;
+            let h = e.sd - params.d_safe;
+            let lf_h = e.grad.dot(&f);
+            let lg_h = g.transpose() * &e.grad;
+            let (lhs, rhs) = match params.order {
+                CbfOrder::FirstOrder => (lg_h.clone(), params.epsilon - lf_h - params.gamma * h),
+                CbfOrder::HighOrder { alpha1, alpha2 } => {
+                    let psi1 = |x: &[f64]| -> Result<f64, SdError> {
+                        let e = evaluate(model, robot, part, obstacle, x, params.geometry)?;
+                        Ok(e.grad.dot(&model.f(x)) + alpha1 * (e.sd - params.d_safe))
+                    };
+                    let psi = lf_h + alpha1 * h;
+                    let step = 1e-6;
+                    let mut dpsi = DVector::zeros(x.len());
+                    let mut xp = x.to_vec();
+                    for k in 0..x.len() {
+                        xp[k] = x[k] + step;
+                        let plus = psi1(&xp)?;
+                        xp[k] = x[k] - step;
+                        let minus = psi1(&xp)?;
+                        xp[k] = x[k];
+                        dpsi[k] = (plus - minus) / (2.0 * step);
+                    }
+                    let lf_psi = dpsi.dot(&f);
+                    let lg_psi = g.transpose() * &dpsi;
+                    (lg_psi, params.epsilon - lf_psi - alpha2 * psi)
+                }
+            };
+            out.push(Barrier {
+                obstacle: index,
+                robot_part: part,
+                sd: e.sd,
+                h,
+                grad: e.grad,
+                lf_h,
+                lg_h,
+                z_star: e.z_star,
+                lhs,
+                rhs,
+            });
+        }
+    }
+    Ok(out)
+}

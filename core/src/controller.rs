@@ -1,0 +1,285 @@
+//! The two CBF controllers: a minimum-deviation safety filter and the paper's
+//! CLF-CBF-QP (eq. 18). Both are QPs in the input, solved with Clarabel.
+//!
+//! How a solve ends is a [`FilterStatus`], never an error: `Optimal` when every CBF
+//! constraint and the input bounds can be met; otherwise the fallback minimises the total
+//! CBF violation `Σ max(0, rhs_i − lhs_i · u)` subject to the input bounds (the CLF is
+//! dropped) and reports `Relaxed` with that violation; `Infeasible` only if the fallback
+//! itself fails, with `u` the nominal input clamped to the bounds. A NaN state or a wrong
+//! dimension is a [`BarrierError`].
+
+use std::time::Instant;
+
+use nalgebra::{DMatrix, DVector};
+
+use crate::cbf::{barriers, Barrier, BarrierError, CbfParams};
+use crate::model::Model;
+use crate::polygon::ConvexPolygon;
+use crate::qp::{DenseQp, QpStatus};
+
+/// How a control step ended.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum FilterStatus {
+    /// Every constraint met.
+    Optimal,
+    /// The CBF constraints conflict with the bounds (or each other); `u` minimises their
+    /// total violation.
+    Relaxed {
+        /// `Σ max(0, rhs_i − lhs_i · u)` at the returned `u`.
+        violation: f64,
+    },
+    /// No answer from the solver; `u` is the nominal input clamped to the bounds.
+    Infeasible,
+}
+
+impl FilterStatus {
+    /// `optimal`, `relaxed`, or `infeasible`.
+    pub fn name(&self) -> &'static str {
+        match self {
+            FilterStatus::Optimal => "optimal",
+            FilterStatus::Relaxed { .. } => "relaxed",
+            FilterStatus::Infeasible => "infeasible",
+        }
+    }
+}
+
+/// The outcome of one control step.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ControlStep {
+    /// The input to apply, within the bounds.
+    pub u: Vec<f64>,
+    /// How the QP ended.
+    pub status: FilterStatus,
+    /// Every barrier that was evaluated (see [`barriers`] for which are skipped).
+    pub barriers: Vec<Barrier>,
+    /// Time spent in Clarabel, microseconds.
+    pub qp_us: f64,
+    /// Time of the whole step (CO, sd, gradients, QP), microseconds.
+    pub total_us: f64,
+}
+
+/// A control Lyapunov function's value and Lie derivatives at a state.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Clf {
+    /// `V(x)`.
+    pub v: f64,
+    /// `L_f V`.
+    pub lf_v: f64,
+    /// `L_g V`.
+    pub lg_v: DVector<f64>,
+}
+
+/// Parameters of the CLF-CBF-QP (18).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ClfParams {
+    /// Goal position `x_d`.
+    pub goal: [f64; 2],
+    /// Desired speed `v_d` (unicycle models).
+    pub v_d: f64,
+    /// Slack penalty `p`.
+    pub p: f64,
+    /// CLF rate `c`.
+    pub c: f64,
+}
+
+/// The CLFs the paper uses: Case I `V = |x − x_d|^2`; Case II `V1 = (θ − atan2(y_d − y,
+/// x_d − x))^2` (wrapped to (−π, π]) and `V2 = (v − v_d)^2`. The kinematic unicycle takes
+/// `V1` and `V2 = |p − x_d|^2`.
+pub fn goal_clfs(model: Model, x: &[f64], params: &ClfParams) -> Vec<Clf> {
+    let (dx, dy) = (params.goal[0] - x[0], params.goal[1] - x[1]);
+    let r2 = (dx * dx + dy * dy).max(1e-12);
+    let heading = |theta: f64| {
+        let e = wrap_angle(theta - dy.atan2(dx));
+        // d atan2(dy, dx)/dx = dy / r^2, d/dy = -dx / r^2.
+        (e, [-2.0 * e * dy / r2, 2.0 * e * dx / r2, 2.0 * e])
+    };
+    match model {
+        Model::SingleIntegrator => vec![Clf {
+            v: dx * dx + dy * dy,
+            lf_v: 0.0,
+            lg_v: DVector::from_vec(vec![-2.0 * dx, -2.0 * dy]),
+        }],
+        Model::Unicycle => {
+            let (theta, v) = (x[2], x[3]);
+            let (e, g) = heading(theta);
+            let (s, c) = theta.sin_cos();
+            vec![
+                Clf {
+                    v: e * e,
+                    lf_v: g[0] * v * c + g[1] * v * s,
+                    lg_v: DVector::from_vec(vec![g[2], 0.0]),
+                },
+                Clf {
+                    v: (v - params.v_d).powi(2),
+                    lf_v: 0.0,
+                    lg_v: DVector::from_vec(vec![0.0, 2.0 * (v - params.v_d)]),
+                },
+            ]
+        }
+        Model::KinematicUnicycle => {
+            let theta = x[2];
+            let (e, g) = heading(theta);
+            let (s, c) = theta.sin_cos();
+            vec![
+                Clf {
+                    v: e * e,
+                    lf_v: 0.0,
+                    lg_v: DVector::from_vec(vec![g[0] * c + g[1] * s, g[2]]),
+                },
+                Clf {
+                    v: dx * dx + dy * dy,
+                    lf_v: 0.0,
+                    lg_v: DVector::from_vec(vec![-2.0 * (dx * c + dy * s), 0.0]),
+                },
+            ]
+        }
+    }
+}
+
+/// An angle wrapped to (−π, π].
+pub fn wrap_angle(a: f64) -> f64 {
+    let t = a.rem_euclid(std::f64::consts::TAU);
+    if t > std::f64::consts::PI {
+        t - std::f64::consts::TAU
+    } else {
+        t
+    }
+}
+
+/// The minimum-deviation safety filter:
+/// `min (u − u_nom)ᵀ W (u − u_nom)` s.t. every CBF constraint and `u_min <= u <= u_max`.
+/// `weights` is the diagonal of `W` (all ones when `None`).
+pub fn safety_filter(
+    model: Model,
+    robot: &[ConvexPolygon],
+    obstacles: &[ConvexPolygon],
+    x: &[f64],
+    u_nom: &[f64],
+    weights: Option<&[f64]>,
+    params: &CbfParams,
+) -> Result<ControlStep, BarrierError> {
+    let start = Instant::now();
+    model.check("u_nom", u_nom, model.input_dim())?;
+    let m = model.input_dim();
+    let w: Vec<f64> = weights.map_or_else(|| vec![1.0; m], <[f64]>::to_vec);
+    model.check("weights", &w, m)?;
+    let barriers = barriers(model, robot, obstacles, x, params)?;
+    let mut qp = DenseQp::new(m);
+    for k in 0..m {
+        qp.p[(k, k)] = 2.0 * w[k].max(1e-9);
+        qp.q[k] = -2.0 * w[k].max(1e-9) * u_nom[k];
+    }
+    Ok(finish(model, qp, barriers, u_nom, params, start))
+}
+
+/// The CLF-CBF-QP (18): `min uᵀu + p Σ δ_j^2` s.t. every CBF constraint,
+/// `L_f V_j + L_g V_j u + c V_j <= δ_j` for each CLF, and `u_min <= u <= u_max`.
+pub fn clf_cbf_qp(
+    model: Model,
+    robot: &[ConvexPolygon],
+    obstacles: &[ConvexPolygon],
+    x: &[f64],
+    clf: &ClfParams,
+    params: &CbfParams,
+) -> Result<ControlStep, BarrierError> {
+    let start = Instant::now();
+    let barriers = barriers(model, robot, obstacles, x, params)?;
+    let clfs = goal_clfs(model, x, clf);
+    let m = model.input_dim();
+    let n = m + clfs.len();
+    let mut qp = DenseQp::new(n);
+    for k in 0..m {
+        qp.p[(k, k)] = 2.0;
+    }
+    for (j, v) in clfs.iter().enumerate() {
+        qp.p[(m + j, m + j)] = 2.0 * clf.p;
+        let mut row = DVector::zeros(n);
+        row.rows_mut(0, m).copy_from(&v.lg_v);
+        row[m + j] = -1.0;
+        qp.rows.push((row, -v.lf_v - clf.c * v.v));
+    }
+    Ok(finish(model, qp, barriers, &vec![0.0; m], params, start))
+}
+
+/// Adds the CBF rows and bounds to `qp` (whose first `m` variables are `u`), solves,
+/// and falls back to the least-violation problem when it is infeasible.
+fn finish(
+    model: Model,
+    mut qp: DenseQp,
+    barriers: Vec<Barrier>,
+    u_ref: &[f64],
+    params: &CbfParams,
+    start: Instant,
+) -> ControlStep {
+    let m = model.input_dim();
+    let n = qp.dim();
+    let (u_min, u_max) = params.bounds(model);
+    for b in &barriers {
+        let mut row = DVector::zeros(n);
+        row.rows_mut(0, m).copy_from(&(-&b.lhs));
+        qp.rows.push((row, -b.rhs));
+    }
+    qp.lo[..m].copy_from_slice(&u_min);
+    qp.hi[..m].copy_from_slice(&u_max);
+    let clamp = |u: &[f64]| -> Vec<f64> {
+        u.iter()
+            .zip(u_min.iter().zip(&u_max))
+            .map(|(&v, (&lo, &hi))| v.clamp(lo, hi))
+            .collect()
+    };
+
+    let first = qp.solve();
+    let mut qp_us = first.solve_us;
+    let (u, status) = match first.status {
+        QpStatus::Solved => (clamp(&first.x.as_slice()[..m]), FilterStatus::Optimal),
+        _ => {
+            let fallback = least_violation(m, &barriers, &u_min, &u_max, u_ref);
+            let sol = fallback.solve();
+            qp_us += sol.solve_us;
+            if sol.status == QpStatus::Solved {
+                let u = clamp(&sol.x.as_slice()[..m]);
+                let violation = barriers.iter().map(|b| b.violation(&u)).sum();
+                (u, FilterStatus::Relaxed { violation })
+            } else {
+                (clamp(u_ref), FilterStatus::Infeasible)
+            }
+        }
+    };
+    ControlStep {
+        u,
+        status,
+        barriers,
+        qp_us,
+        total_us: start.elapsed().as_secs_f64() * 1e6,
+    }
+}
+
+/// `min M Σ σ_i + ½ 1e-3 |u − u_ref|^2` s.t. `lhs_i · u + σ_i >= rhs_i`, `σ >= 0`, bounds.
+/// The small quadratic term picks one minimiser of the (otherwise linear) violation.
+fn least_violation(
+    m: usize,
+    barriers: &[Barrier],
+    u_min: &[f64],
+    u_max: &[f64],
+    u_ref: &[f64],
+) -> DenseQp {
+    let k = barriers.len();
+    let n = m + k;
+    let mut qp = DenseQp::new(n);
+    qp.p = DMatrix::zeros(n, n);
+    for (j, r) in u_ref.iter().enumerate() {
+        qp.p[(j, j)] = 1e-3;
+        qp.q[j] = -1e-3 * r;
+    }
+    for (i, b) in barriers.iter().enumerate() {
+        qp.q[m + i] = 1e3;
+        qp.lo[m + i] = 0.0;
+        let mut row = DVector::zeros(n);
+        row.rows_mut(0, m).copy_from(&(-&b.lhs));
+        row[m + i] = -1.0;
+        qp.rows.push((row, -b.rhs));
+    }
+    qp.lo[..m].copy_from_slice(u_min);
+    qp.hi[..m].copy_from_slice(u_max);
+    qp
+}

@@ -1,0 +1,124 @@
+//! The paper's optimisation route: QP (10) and LP (12) solved by Clarabel, the active set
+//! read from the duals (Sec. IV-A).
+
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{
+    DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT,
+    SolverStatus,
+};
+use nalgebra::Vector2;
+
+use super::{ActiveSet, Critical, SdError};
+use crate::configuration_obstacle::ConfigurationObstacle;
+
+/// A dual above this fraction of the largest dual marks its constraint active.
+const ACTIVE_DUAL_REL: f64 = 1e-6;
+
+fn settings() -> DefaultSettings<f64> {
+    DefaultSettingsBuilder::default()
+        .verbose(false)
+        .max_iter(100)
+        .tol_gap_abs(1e-12)
+        .tol_gap_rel(1e-12)
+        .tol_feas(1e-12)
+        .tol_ktratio(1e-10)
+        .build()
+        .expect("fixed settings are valid")
+}
+
+fn solved(status: SolverStatus) -> bool {
+    matches!(status, SolverStatus::Solved | SolverStatus::AlmostSolved)
+}
+
+pub(crate) fn critical_point(co: &ConfigurationObstacle<'_>) -> Result<Critical, SdError> {
+    let facets = co.facets();
+    let n = facets.len();
+    let scale = 1.0 + facets.iter().map(|f| f.b.abs()).fold(0.0, f64::max);
+
+    // QP (10): min |z|^2 s.t. A^c z <= b^c, i.e. A z + s = b, s >= 0.
+    let p = CscMatrix::from(&[[2.0, 0.0], [0.0, 2.0]]);
+    let rows: Vec<[f64; 2]> = facets.iter().map(|f| [f.a.x, f.a.y]).collect();
+    let a = CscMatrix::from(&rows);
+    let b: Vec<f64> = facets.iter().map(|f| f.b).collect();
+    let cones = [NonnegativeConeT(n)];
+    let mut qp = DefaultSolver::new(&p, &[0.0, 0.0], &a, &b, &cones, settings()).map_err(|e| {
+        SdError::Solver {
+            problem: "QP (10)",
+            status: e.to_string(),
+        }
+    })?;
+    qp.solve();
+    if !solved(qp.solution.status) {
+        return Err(SdError::Solver {
+            problem: "QP (10)",
+            status: format!("{:?}", qp.solution.status),
+        });
+    }
+    let z = Vector2::new(qp.solution.x[0], qp.solution.x[1]);
+    let outside = Critical {
+        sd: z.norm(),
+        z_star: z,
+        active: active_from_duals(&qp.solution.z, n),
+        inside: false,
+    };
+    if z.norm() > 1e-8 * scale {
+        return Ok(outside);
+    }
+
+    // LP (12): max s s.t. s >= 0, s |a_k| <= b_k; here |a_k| = 1.
+    let p = CscMatrix::zeros((1, 1));
+    let mut col = vec![[-1.0]];
+    col.extend(facets.iter().map(|f| [f.a.norm()]));
+    let a = CscMatrix::from(&col);
+    let mut rhs = vec![0.0];
+    rhs.extend_from_slice(&b);
+    let cones = [NonnegativeConeT(n + 1)];
+    let mut lp = DefaultSolver::new(&p, &[-1.0], &a, &rhs, &cones, settings()).map_err(|e| {
+        SdError::Solver {
+            problem: "LP (12)",
+            status: e.to_string(),
+        }
+    })?;
+    lp.solve();
+    match lp.solution.status {
+        // Some b_k < 0 by a hair: the origin is just outside, and QP (10) said so.
+        SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => Ok(outside),
+        s if solved(s) => {
+            let depth = lp.solution.x[0];
+            let duals = &lp.solution.z[1..];
+            let k = (0..n)
+                .max_by(|&i, &j| duals[i].total_cmp(&duals[j]))
+                .unwrap_or(0);
+            let f = &facets[k];
+            // Eq. (13): project the origin on the active hyperplane.
+            let z_star = f.a * (f.b / f.a.norm_squared());
+            Ok(Critical {
+                sd: if depth <= 0.0 { 0.0 } else { -depth },
+                z_star,
+                active: ActiveSet::Facet(k),
+                inside: true,
+            })
+        }
+        s => Err(SdError::Solver {
+            problem: "LP (12)",
+            status: format!("{s:?}"),
+        }),
+    }
+}
+
+/// The active set of QP (10) from its duals: one facet, or two adjacent ones (a vertex).
+fn active_from_duals(duals: &[f64], n: usize) -> ActiveSet {
+    let mut order: Vec<usize> = (0..n).collect();
+    order.sort_by(|&i, &j| duals[j].total_cmp(&duals[i]));
+    let (first, second) = (order[0], order[1]);
+    if duals[second] <= ACTIVE_DUAL_REL * duals[first] {
+        return ActiveSet::Facet(first);
+    }
+    if (first + 1) % n == second {
+        ActiveSet::Vertex(first, second)
+    } else if (second + 1) % n == first {
+        ActiveSet::Vertex(second, first)
+    } else {
+        ActiveSet::Facet(first)
+    }
+}

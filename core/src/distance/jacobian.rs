@@ -1,0 +1,130 @@
+//! `∂z*/∂q` by implicit differentiation of the KKT conditions (eq. 15–17, Remark 4).
+//!
+//! In both cases `z*` is the projection of the origin on the affine set of the active
+//! constraints, `min |z|^2 s.t. A_act z = b_act`: outside, that is QP (10) restricted to
+//! its active set; inside, it is eq. (13) for the facet that is active in LP (12). Its KKT
+//! conditions `G(z, λ) = [2z + A_actᵀλ; A_act z − b_act] = 0` are differentiated with
+//! respect to `q`:
+//!
+//! ```text
+//! [ 2I     A_actᵀ ] [∂z]     [ (∂A_act)ᵀ λ          ]
+//! [ A_act  0      ] [∂λ] = − [ (∂A_act) z − ∂b_act  ]
+//! ```
+//!
+//! which is eq. (16)–(17) with the rows of inactive constraints removed (they have
+//! `λ_k = 0`) and the active rows divided by `λ_k`.
+
+use nalgebra::{Matrix2, Matrix2x3, Matrix3, Matrix4, Vector2, Vector3, Vector4};
+
+use super::{ActiveSet, Critical};
+use crate::configuration_obstacle::{plane, ConfigurationObstacle, Facet};
+use crate::pose::{PlacedRobot, Pose};
+
+/// How the facet derivatives `∂A^c/∂q`, `∂b^c/∂q` that enter eq. (16) are obtained.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub enum JacobianMethod {
+    /// From the facets' features (see [`crate::configuration_obstacle`]): exact.
+    #[default]
+    Analytic,
+    /// Central differences of each active facet's plane, as the paper does under rotation.
+    /// `step` is the perturbation of each pose coordinate (metres, radians).
+    CentralDifference {
+        /// Perturbation of each coordinate of `q`.
+        step: f64,
+    },
+}
+
+type FacetDerivative = (Matrix2x3<f64>, Vector3<f64>);
+
+pub(crate) fn critical_point_jacobian(
+    co: &ConfigurationObstacle<'_>,
+    c: &Critical,
+    method: JacobianMethod,
+) -> Matrix2x3<f64> {
+    let derivative = |k: usize| match method {
+        JacobianMethod::Analytic => co.facet_derivative(k),
+        JacobianMethod::CentralDifference { step } => {
+            numeric_facet_derivative(co, &co.facets()[k], step)
+        }
+    };
+    let facets = co.facets();
+    let z = c.z_star;
+    match c.active {
+        ActiveSet::Facet(k) => single(&facets[k], derivative(k), &z),
+        ActiveSet::Vertex(k, l) => pair(&facets[k], &facets[l], derivative(k), derivative(l), &z)
+            .unwrap_or_else(|| single(&facets[l], derivative(l), &z)),
+    }
+}
+
+/// One active constraint: a 3×3 KKT system per pose coordinate.
+fn single(f: &Facet, (da, db): FacetDerivative, z: &Vector2<f64>) -> Matrix2x3<f64> {
+    let a = f.a;
+    let lambda = -2.0 * a.dot(z) / a.norm_squared();
+    let kkt = Matrix3::new(2.0, 0.0, a.x, 0.0, 2.0, a.y, a.x, a.y, 0.0);
+    // |a| = 1, so det = -2 |a|^2 != 0.
+    let inv = kkt.try_inverse().unwrap_or_else(Matrix3::zeros);
+    let mut dz = Matrix2x3::zeros();
+    for c in 0..3 {
+        let dac = da.column(c);
+        let rhs = -Vector3::new(lambda * dac[0], lambda * dac[1], dac.dot(z) - db[c]);
+        let sol = inv * rhs;
+        dz.set_column(c, &Vector2::new(sol[0], sol[1]));
+    }
+    dz
+}
+
+/// Two active constraints (a CO vertex): a 4×4 KKT system per pose coordinate.
+/// `None` when the two normals are (numerically) parallel.
+fn pair(
+    f: &Facet,
+    g: &Facet,
+    (da_f, db_f): FacetDerivative,
+    (da_g, db_g): FacetDerivative,
+    z: &Vector2<f64>,
+) -> Option<Matrix2x3<f64>> {
+    let a = Matrix2::new(f.a.x, f.a.y, g.a.x, g.a.y);
+    // Stationarity 2z + Aᵀλ = 0.
+    let lambda = -(a.transpose().try_inverse()? * z * 2.0);
+    #[rustfmt::skip]
+    let kkt = Matrix4::new(
+        2.0, 0.0, f.a.x, g.a.x,
+        0.0, 2.0, f.a.y, g.a.y,
+        f.a.x, f.a.y, 0.0, 0.0,
+        g.a.x, g.a.y, 0.0, 0.0,
+    );
+    let inv = kkt.try_inverse()?;
+    let mut dz = Matrix2x3::zeros();
+    for c in 0..3 {
+        let (dfc, dgc) = (da_f.column(c), da_g.column(c));
+        let stat = dfc * lambda[0] + dgc * lambda[1];
+        let rhs = -Vector4::new(stat[0], stat[1], dfc.dot(z) - db_f[c], dgc.dot(z) - db_g[c]);
+        let sol = inv * rhs;
+        dz.set_column(c, &Vector2::new(sol[0], sol[1]));
+    }
+    Some(dz)
+}
+
+/// `(∂a/∂q, ∂b/∂q)` of one facet by central differences of its plane, the features held.
+fn numeric_facet_derivative(
+    co: &ConfigurationObstacle<'_>,
+    facet: &Facet,
+    step: f64,
+) -> FacetDerivative {
+    let robot = co.robot();
+    let q = robot.pose.to_vector();
+    let mut da = Matrix2x3::zeros();
+    let mut db = Vector3::zeros();
+    for c in 0..3 {
+        let mut plus = q;
+        let mut minus = q;
+        plus[c] += step;
+        minus[c] -= step;
+        let rp = PlacedRobot::new(robot.shape, Pose::from_vector(&plus));
+        let rm = PlacedRobot::new(robot.shape, Pose::from_vector(&minus));
+        let (ap, bp) = plane(&rp, co.obstacle(), facet.feature);
+        let (am, bm) = plane(&rm, co.obstacle(), facet.feature);
+        da.set_column(c, &((ap - am) / (2.0 * step)));
+        db[c] = (bp - bm) / (2.0 * step);
+    }
+    (da, db)
+}

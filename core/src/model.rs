@@ -1,0 +1,230 @@
+//! Control-affine robot models `x' = f(x) + g(x) u` (paper eq. 1).
+
+use nalgebra::{DMatrix, DVector, Matrix3xX};
+
+use crate::pose::Pose;
+
+/// The robot models the filter supports.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Model {
+    /// `x = [x, y]`, `u = [vx, vy]`, `x' = u`: pure translation at a fixed heading of 0
+    /// (paper Case I).
+    SingleIntegrator,
+    /// `x = [x, y, θ, v]`, `u = [ω, a]`: `x' = v cos θ`, `y' = v sin θ`, `θ' = ω`, `v' = a`
+    /// (paper Case II).
+    Unicycle,
+    /// `x = [x, y, θ]`, `u = [v, ω]`: the `cmd_vel` of a differential-drive robot.
+    KinematicUnicycle,
+}
+
+/// Why a state or input does not fit a model.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ModelError {
+    /// Wrong number of entries.
+    #[error("{what} has {got} entries, the {model} model takes {want}")]
+    Dimension {
+        /// "state", "u_nom", "u_min", ...
+        what: &'static str,
+        /// The model's name.
+        model: &'static str,
+        /// Entries given.
+        got: usize,
+        /// Entries expected.
+        want: usize,
+    },
+    /// A NaN or infinite entry.
+    #[error("{what}[{index}] is not finite")]
+    NonFinite {
+        /// Which vector.
+        what: &'static str,
+        /// Which entry.
+        index: usize,
+    },
+}
+
+impl Model {
+    /// Every model, for tests and listings.
+    pub const ALL: [Model; 3] = [
+        Model::SingleIntegrator,
+        Model::Unicycle,
+        Model::KinematicUnicycle,
+    ];
+
+    /// The wire and file name: `single_integrator`, `unicycle`, `kinematic_unicycle`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Model::SingleIntegrator => "single_integrator",
+            Model::Unicycle => "unicycle",
+            Model::KinematicUnicycle => "kinematic_unicycle",
+        }
+    }
+
+    /// The model called `name`, if any.
+    pub fn from_name(name: &str) -> Option<Model> {
+        Self::ALL.into_iter().find(|m| m.name() == name)
+    }
+
+    /// Dimension `n` of the state.
+    pub fn state_dim(self) -> usize {
+        match self {
+            Model::SingleIntegrator => 2,
+            Model::Unicycle => 4,
+            Model::KinematicUnicycle => 3,
+        }
+    }
+
+    /// Dimension `q` of the input.
+    pub fn input_dim(self) -> usize {
+        2
+    }
+
+    /// Default input bounds `(u_min, u_max)`: Case I's `|u| <= 5 m/s`, Case II's
+    /// `|ω| <= 5 rad/s`, `|a| <= 8 m/s^2`, and `|v| <= 1 m/s`, `|ω| <= 2 rad/s` for `cmd_vel`.
+    pub fn default_bounds(self) -> (Vec<f64>, Vec<f64>) {
+        let max = match self {
+            Model::SingleIntegrator => vec![5.0, 5.0],
+            Model::Unicycle => vec![5.0, 8.0],
+            Model::KinematicUnicycle => vec![1.0, 2.0],
+        };
+        (max.iter().map(|m| -m).collect(), max)
+    }
+
+    /// Checks that `v` has `want` finite entries.
+    pub fn check(self, what: &'static str, v: &[f64], want: usize) -> Result<(), ModelError> {
+        if v.len() != want {
+            return Err(ModelError::Dimension {
+                what,
+                model: self.name(),
+                got: v.len(),
+                want,
+            });
+        }
+        match v.iter().position(|x| !x.is_finite()) {
+            Some(index) => Err(ModelError::NonFinite { what, index }),
+            None => Ok(()),
+        }
+    }
+
+    /// Checks a state vector.
+    pub fn check_state(self, x: &[f64]) -> Result<(), ModelError> {
+        self.check("state", x, self.state_dim())
+    }
+
+    /// The pose of the robot's body frame at state `x`.
+    pub fn pose(self, x: &[f64]) -> Pose {
+        match self {
+            Model::SingleIntegrator => Pose::new(x[0], x[1], 0.0),
+            Model::Unicycle | Model::KinematicUnicycle => Pose::new(x[0], x[1], x[2]),
+        }
+    }
+
+    /// `∂q/∂x`: 3 × n, how the pose moves with the state.
+    pub fn pose_jacobian(self) -> Matrix3xX<f64> {
+        let n = self.state_dim();
+        let mut j = Matrix3xX::zeros(n);
+        j[(0, 0)] = 1.0;
+        j[(1, 1)] = 1.0;
+        if self != Model::SingleIntegrator {
+            j[(2, 2)] = 1.0;
+        }
+        j
+    }
+
+    /// The drift `f(x)`.
+    pub fn f(self, x: &[f64]) -> DVector<f64> {
+        match self {
+            Model::SingleIntegrator => DVector::zeros(2),
+            Model::Unicycle => {
+                let (s, c) = x[2].sin_cos();
+                DVector::from_vec(vec![x[3] * c, x[3] * s, 0.0, 0.0])
+            }
+            Model::KinematicUnicycle => DVector::zeros(3),
+        }
+    }
+
+    /// The input matrix `g(x)`, n × q.
+    pub fn g(self, x: &[f64]) -> DMatrix<f64> {
+        match self {
+            Model::SingleIntegrator => DMatrix::identity(2, 2),
+            Model::Unicycle => {
+                let mut g = DMatrix::zeros(4, 2);
+                g[(2, 0)] = 1.0;
+                g[(3, 1)] = 1.0;
+                g
+            }
+            Model::KinematicUnicycle => {
+                let (s, c) = x[2].sin_cos();
+                DMatrix::from_row_slice(3, 2, &[c, 0.0, s, 0.0, 0.0, 1.0])
+            }
+        }
+    }
+
+    /// `x' = f(x) + g(x) u`.
+    pub fn dynamics(self, x: &[f64], u: &[f64]) -> DVector<f64> {
+        self.f(x) + self.g(x) * DVector::from_column_slice(u)
+    }
+
+    /// An upper bound on how fast the pose can move: `(|p'|, |θ'|)` over every input in
+    /// the bounds, at state `x`. Used to skip obstacles that cannot matter this tick.
+    pub fn pose_rate_bound(self, x: &[f64], u_min: &[f64], u_max: &[f64]) -> (f64, f64) {
+        let m = |k: usize| u_min[k].abs().max(u_max[k].abs());
+        match self {
+            Model::SingleIntegrator => (m(0).hypot(m(1)), 0.0),
+            Model::Unicycle => (x[3].abs(), m(0)),
+            Model::KinematicUnicycle => (m(0), m(1)),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_round_trip() {
+        for m in Model::ALL {
+            assert_eq!(Model::from_name(m.name()), Some(m));
+        }
+        assert_eq!(Model::from_name("bicycle"), None);
+    }
+
+    #[test]
+    fn dimensions_agree() {
+        for m in Model::ALL {
+            let x = vec![0.3; m.state_dim()];
+            assert_eq!(m.f(&x).len(), m.state_dim());
+            assert_eq!(m.g(&x).shape(), (m.state_dim(), m.input_dim()));
+            assert_eq!(m.pose_jacobian().ncols(), m.state_dim());
+            let (lo, hi) = m.default_bounds();
+            assert_eq!((lo.len(), hi.len()), (m.input_dim(), m.input_dim()));
+        }
+    }
+
+    #[test]
+    fn bad_states_are_errors() {
+        let m = Model::Unicycle;
+        assert!(matches!(
+            m.check_state(&[0.0; 3]),
+            Err(ModelError::Dimension {
+                got: 3,
+                want: 4,
+                ..
+            })
+        ));
+        assert_eq!(
+            m.check_state(&[0.0, f64::NAN, 0.0, 0.0]),
+            Err(ModelError::NonFinite {
+                what: "state",
+                index: 1
+            })
+        );
+    }
+
+    #[test]
+    fn unicycle_moves_along_its_heading() {
+        let dx =
+            Model::Unicycle.dynamics(&[0.0, 0.0, std::f64::consts::FRAC_PI_2, 2.0], &[0.5, 1.0]);
+        assert!((dx[0]).abs() < 1e-15 && (dx[1] - 2.0).abs() < 1e-15);
+        assert_eq!((dx[2], dx[3]), (0.5, 1.0));
+    }
+}

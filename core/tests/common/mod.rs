@@ -1,0 +1,148 @@
+//! Shared generators and the brute-force oracle for the geometry property tests.
+#![allow(dead_code)]
+
+use std::f64::consts::{FRAC_PI_2, TAU};
+
+use nalgebra::{Point2, Vector2};
+use polycbf_core::{signed_distance, ConvexPolygon, Pose, SdOptions};
+use proptest::prelude::*;
+
+/// Brute-force signed distance of the origin to `hull(o_i − w_j)`: the CO built without
+/// the merge, from all `n·m` vertex differences.
+pub fn oracle_sd(robot: &ConvexPolygon, pose: Pose, obstacle: &ConvexPolygon) -> f64 {
+    let (s, c) = pose.theta.sin_cos();
+    let world: Vec<Point2<f64>> = robot
+        .vertices()
+        .iter()
+        .map(|v| Point2::new(pose.x + c * v.x - s * v.y, pose.y + s * v.x + c * v.y))
+        .collect();
+    let mut diffs = Vec::new();
+    for o in obstacle.vertices() {
+        for w in &world {
+            diffs.push(Point2::from(o - w));
+        }
+    }
+    let hull = convex_hull(diffs);
+    origin_sd(&hull)
+}
+
+/// Andrew's monotone chain, CCW, collinear points dropped.
+pub fn convex_hull(mut pts: Vec<Point2<f64>>) -> Vec<Point2<f64>> {
+    pts.sort_by(|a, b| a.x.total_cmp(&b.x).then(a.y.total_cmp(&b.y)));
+    let cross = |o: &Point2<f64>, a: &Point2<f64>, b: &Point2<f64>| {
+        (a.x - o.x) * (b.y - o.y) - (a.y - o.y) * (b.x - o.x)
+    };
+    let mut lower: Vec<Point2<f64>> = Vec::new();
+    for p in &pts {
+        while lower.len() >= 2 && cross(&lower[lower.len() - 2], &lower[lower.len() - 1], p) <= 0.0
+        {
+            lower.pop();
+        }
+        lower.push(*p);
+    }
+    let mut upper: Vec<Point2<f64>> = Vec::new();
+    for p in pts.iter().rev() {
+        while upper.len() >= 2 && cross(&upper[upper.len() - 2], &upper[upper.len() - 1], p) <= 0.0
+        {
+            upper.pop();
+        }
+        upper.push(*p);
+    }
+    lower.pop();
+    upper.pop();
+    lower.extend(upper);
+    lower
+}
+
+/// Signed distance of the origin to a CCW convex polygon: + outside, − inside.
+pub fn origin_sd(hull: &[Point2<f64>]) -> f64 {
+    let n = hull.len();
+    let mut inside = true;
+    let mut min_seg = f64::INFINITY;
+    let mut min_line = f64::INFINITY;
+    for k in 0..n {
+        let p = hull[k].coords;
+        let q = hull[(k + 1) % n].coords;
+        let d = q - p;
+        // Outward normal of a CCW edge.
+        let a = Vector2::new(d.y, -d.x).normalize();
+        let b = a.dot(&p);
+        if b < 0.0 {
+            inside = false;
+        }
+        min_line = min_line.min(b);
+        let t = (-p.dot(&d) / d.norm_squared()).clamp(0.0, 1.0);
+        min_seg = min_seg.min((p + d * t).norm());
+    }
+    if inside {
+        -min_line
+    } else {
+        min_seg
+    }
+}
+
+/// A scale for tolerances: the size of the pair plus how far apart they are.
+pub fn scale(robot: &ConvexPolygon, pose: Pose, obstacle: &ConvexPolygon) -> f64 {
+    let c = obstacle.centroid();
+    robot.radius() + obstacle.radius() + (pose.position() - c.coords).norm().max(1.0)
+}
+
+/// A convex polygon: points on an ellipse at sorted random angles, rotated and moved.
+pub fn convex_polygon(max_vertices: usize) -> impl Strategy<Value = ConvexPolygon> {
+    (
+        prop::collection::vec(0.0..TAU, 3..=max_vertices),
+        0.05..3.0f64,
+        0.05..3.0f64,
+        0.0..TAU,
+        -2.0..2.0f64,
+        -2.0..2.0f64,
+    )
+        .prop_filter_map("degenerate", |(mut angles, rx, ry, rot, cx, cy)| {
+            angles.sort_by(f64::total_cmp);
+            angles.dedup_by(|a, b| (*a - *b).abs() < 1e-2);
+            let (s, c) = rot.sin_cos();
+            let pts: Vec<[f64; 2]> = angles
+                .iter()
+                .map(|t| {
+                    let (x, y) = (rx * t.cos(), ry * t.sin());
+                    [cx + c * x - s * y, cy + s * x + c * y]
+                })
+                .collect();
+            ConvexPolygon::new(&pts).ok()
+        })
+}
+
+/// An axis-aligned box or regular polygon: shapes whose edges line up at special headings.
+pub fn aligned_polygon() -> impl Strategy<Value = ConvexPolygon> {
+    prop_oneof![
+        (0.1..3.0f64, 0.1..3.0f64).prop_map(|(w, h)| ConvexPolygon::rectangle(w, h).unwrap()),
+        (3usize..9, 0.1..2.0f64).prop_map(|(n, r)| ConvexPolygon::regular(n, r).unwrap()),
+    ]
+}
+
+/// A pose near the obstacle so that both signs of sd occur often.
+pub fn pose_near() -> impl Strategy<Value = Pose> {
+    (-5.0..5.0f64, -5.0..5.0f64, -TAU..TAU).prop_map(|(x, y, t)| Pose::new(x, y, t))
+}
+
+/// A heading that lines edges up: a multiple of pi/2, or of pi/n for regular shapes.
+pub fn aligned_heading() -> impl Strategy<Value = f64> {
+    (0i32..8, prop_oneof![Just(1.0), Just(2.0), Just(3.0)])
+        .prop_map(|(k, d)| k as f64 * FRAC_PI_2 / d)
+}
+
+/// Moves `pose` along the sd normal so that sd becomes (about) `target`.
+pub fn near_contact(
+    robot: &ConvexPolygon,
+    pose: Pose,
+    obstacle: &ConvexPolygon,
+    target: f64,
+) -> Pose {
+    let mut p = pose;
+    for _ in 0..3 {
+        let s = signed_distance(robot, p, obstacle, &SdOptions::default()).unwrap();
+        let step = (target - s.sd) * s.normal;
+        p = Pose::new(p.x + step.x, p.y + step.y, p.theta);
+    }
+    p
+}
