@@ -1,0 +1,136 @@
+//! Every scenario file runs to the outcome its `expect` block states: the paper's three
+//! cases, the narrow passage (exact polygons pass, bounding circles do not), and the
+//! unicycle at a wall (first order collides, high order brakes).
+
+use std::path::{Path, PathBuf};
+
+use polycbf_client::cli::sim::run_file;
+
+/// After the first safe tick, h may dip below 0 only by the zero-order hold's O(dt^2)
+/// error: 1e-6 m.
+const H_TOL: f64 = 1e-6;
+
+fn scenario_files() -> Vec<PathBuf> {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios");
+    let mut files = Vec::new();
+    let mut dirs = vec![root];
+    while let Some(dir) = dirs.pop() {
+        for entry in std::fs::read_dir(&dir).unwrap() {
+            let path = entry.unwrap().path();
+            if path.is_dir() {
+                dirs.push(path);
+            } else if path.extension().is_some_and(|e| e == "json")
+                && path.to_string_lossy().contains("scenarios")
+            {
+                files.push(path);
+            }
+        }
+    }
+    files.sort();
+    files
+}
+
+fn check(path: &Path) {
+    let run = run_file(path).unwrap_or_else(|e| panic!("{}: {e:#}", path.display()));
+    let s = &run.result.summary;
+    let expect = &run.scenario.expect;
+    let name = path.display();
+    if let Some(reached) = expect.reached_goal {
+        assert_eq!(s.reached_goal, reached, "{name}: reached_goal");
+    }
+    let first_safe = s.first_safe_time.unwrap_or(f64::INFINITY);
+    if expect.starts_unsafe {
+        assert!(first_safe > 0.0, "{name}: expected to start with h < 0");
+    } else {
+        assert_eq!(
+            s.first_safe_time,
+            Some(0.0),
+            "{name}: expected to start safe"
+        );
+    }
+    let min_h_after_safe = run
+        .result
+        .trace
+        .iter()
+        .filter(|r| r.t >= first_safe)
+        .flat_map(|r| r.h.iter().copied())
+        .fold(f64::INFINITY, f64::min);
+    match expect.collision_free {
+        Some(true) => {
+            assert!(first_safe.is_finite(), "{name}: never became safe");
+            assert_eq!(s.collisions, 0, "{name}: collisions");
+            assert!(
+                min_h_after_safe >= -H_TOL,
+                "{name}: min h after first safe time {min_h_after_safe}"
+            );
+        }
+        Some(false) => assert!(s.collisions > 0, "{name}: expected a collision"),
+        None => {}
+    }
+}
+
+macro_rules! scenario_test {
+    ($name:ident, $file:literal) => {
+        #[test]
+        fn $name() {
+            check(
+                &Path::new(env!("CARGO_MANIFEST_DIR"))
+                    .join("../scenarios")
+                    .join($file),
+            );
+        }
+    };
+}
+
+scenario_test!(paper_case_1_single_integrator, "paper/case1.json");
+scenario_test!(
+    paper_case_2_1_starts_in_collision_and_recovers,
+    "paper/case2_1_start_in_collision.json"
+);
+scenario_test!(
+    paper_case_2_2_four_obstacles,
+    "paper/case2_2_four_obstacles.json"
+);
+scenario_test!(
+    narrow_passage_exact_polygons_pass,
+    "paper/narrow_passage.json"
+);
+scenario_test!(
+    narrow_passage_bounding_circles_stall,
+    "paper/narrow_passage_circles.json"
+);
+scenario_test!(
+    first_order_cbf_cannot_brake_a_unicycle,
+    "unicycle_brake.json"
+);
+scenario_test!(
+    high_order_cbf_brakes_the_unicycle,
+    "unicycle_brake_hocbf.json"
+);
+
+/// No scenario file is left out of the tests above.
+#[test]
+fn every_scenario_file_has_a_test() {
+    let this = include_str!("scenarios.rs");
+    for f in scenario_files() {
+        let rel = f
+            .to_string_lossy()
+            .split("scenarios/")
+            .last()
+            .unwrap()
+            .to_string();
+        assert!(this.contains(&format!("\"{rel}\"")), "{rel} has no test");
+    }
+}
+
+/// The paper's Case II.1 claim: the collision is resolved early (the paper: by 2.15 s).
+#[test]
+fn case_2_1_is_resolved_within_three_seconds() {
+    let run = run_file(
+        &Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../scenarios/paper/case2_1_start_in_collision.json"),
+    )
+    .unwrap();
+    let t = run.result.summary.first_safe_time.unwrap();
+    assert!(t > 0.0 && t < 3.0, "first safe at {t}");
+}
