@@ -254,7 +254,7 @@ fn finish(
     }
 }
 
-/// `min M Σ σ_i + ½ 1e-3 |u − u_ref|^2` s.t. `lhs_i · u + σ_i >= rhs_i`, `σ >= 0`, bounds.
+/// `min M Σ σ_i + ½ (1e-6 |σ|^2 + 1e-3 |u − u_ref|^2)` s.t. `lhs_i · u + σ_i >= rhs_i`, `σ >= 0`, bounds.
 /// The small quadratic term picks one minimiser of the (otherwise linear) violation.
 fn least_violation(
     m: usize,
@@ -272,6 +272,8 @@ fn least_violation(
         qp.q[j] = -1e-3 * r;
     }
     for (i, b) in barriers.iter().enumerate() {
+        // A tiny quadratic on σ keeps the problem strictly convex for the dual method.
+        qp.p[(m + i, m + i)] = 1e-6;
         qp.q[m + i] = 1e3;
         qp.lo[m + i] = 0.0;
         let mut row = DVector::zeros(n);

@@ -63,8 +63,135 @@ impl DenseQp {
         self.q.len()
     }
 
-    /// Solves with Clarabel (a fresh solver per call; these problems are tiny).
+    /// Solves by the dual active-set method of Goldfarb and Idnani when `P` is positive
+    /// definite, else with Clarabel.
+    ///
+    /// The control QPs have 2–4 variables and a few dozen rows: the dual method starts at
+    /// the unconstrained minimum and adds violated rows one at a time, so it is exact (no
+    /// tolerance of its own) and takes a few microseconds, where an interior-point solve
+    /// takes tens (see `cargo bench -p polycbf-core --bench control`).
     pub fn solve(&self) -> QpSolution {
+        let start = Instant::now();
+        match self.solve_dual_active_set() {
+            Some((x, status)) => QpSolution {
+                x,
+                status,
+                solve_us: start.elapsed().as_secs_f64() * 1e6,
+            },
+            None => self.solve_clarabel(),
+        }
+    }
+
+    /// Goldfarb–Idnani. `None` when `P` is not positive definite or the method stalls.
+    pub fn solve_dual_active_set(&self) -> Option<(DVector<f64>, QpStatus)> {
+        let n = self.dim();
+        let g_inv = self.p.clone().cholesky()?.inverse();
+        // Every constraint as c · x >= d.
+        let mut c: Vec<DVector<f64>> = Vec::with_capacity(self.rows.len() + 2 * n);
+        let mut d: Vec<f64> = Vec::with_capacity(c.capacity());
+        for (a, b) in &self.rows {
+            c.push(-a);
+            d.push(-b);
+        }
+        for j in 0..n {
+            let mut e = DVector::zeros(n);
+            if self.lo[j].is_finite() {
+                e[j] = 1.0;
+                c.push(e.clone());
+                d.push(self.lo[j]);
+            }
+            if self.hi[j].is_finite() {
+                e[j] = -1.0;
+                c.push(e);
+                d.push(-self.hi[j]);
+            }
+        }
+        let scale = 1.0 + d.iter().map(|v| v.abs()).fold(0.0, f64::max);
+        let feas_tol = 1e-12 * scale;
+        let mut x = -(&g_inv * &self.q);
+        let mut active: Vec<usize> = Vec::new();
+        let mut u: Vec<f64> = Vec::new();
+        let max_steps = 10 * (c.len() + n) + 10;
+        let mut steps = 0;
+        loop {
+            // Most violated constraint.
+            let Some((p, s_p)) = (0..c.len())
+                .filter(|k| !active.contains(k))
+                .map(|k| (k, c[k].dot(&x) - d[k]))
+                .filter(|&(_, s)| s < -feas_tol)
+                .min_by(|a, b| a.1.total_cmp(&b.1))
+            else {
+                // Every row holds, the active ones included (rounding aside).
+                let worst = (0..c.len())
+                    .map(|k| d[k] - c[k].dot(&x))
+                    .fold(0.0, f64::max);
+                return (worst <= 1e-9 * scale).then_some((x, QpStatus::Solved));
+            };
+            let mut s_p = s_p;
+            let mut u_p = 0.0;
+            loop {
+                steps += 1;
+                if steps > max_steps {
+                    return None;
+                }
+                // z = H n+, r = N* n+ with N the active normals.
+                let (z, r) = directions(&g_inv, &c, &active, &c[p])?;
+                let t1 = active
+                    .iter()
+                    .enumerate()
+                    .filter(|&(i, _)| r[i] > 0.0)
+                    .map(|(i, _)| (u[i] / r[i], i))
+                    .min_by(|a, b| a.0.total_cmp(&b.0));
+                // z = 0 when c_p lies in the span of the active normals; measured relative
+                // to the full step c_pᵀ G⁻¹ c_p so that rounding never counts as a direction.
+                let zn = z.dot(&c[p]);
+                let full = c[p].dot(&(&g_inv * &c[p]));
+                let t2 = if zn > 1e-10 * full {
+                    Some(-s_p / zn)
+                } else {
+                    None
+                };
+                match (t1, t2) {
+                    (None, None) => return Some((x, QpStatus::Infeasible)),
+                    (Some((t, k)), None) => {
+                        // Dual step only, then drop constraint k.
+                        for (i, ui) in u.iter_mut().enumerate() {
+                            *ui -= t * r[i];
+                        }
+                        u_p += t;
+                        active.remove(k);
+                        u.remove(k);
+                    }
+                    (t1, Some(t2)) => {
+                        let (t, drop) = match t1 {
+                            Some((t1, k)) if t1 < t2 => (t1, Some(k)),
+                            _ => (t2, None),
+                        };
+                        x += &z * t;
+                        for (i, ui) in u.iter_mut().enumerate() {
+                            *ui -= t * r[i];
+                        }
+                        u_p += t;
+                        s_p = c[p].dot(&x) - d[p];
+                        match drop {
+                            Some(k) => {
+                                active.remove(k);
+                                u.remove(k);
+                            }
+                            None => {
+                                active.push(p);
+                                u.push(u_p);
+                                break;
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// Solves with Clarabel (a fresh solver per call).
+    pub fn solve_clarabel(&self) -> QpSolution {
         let start = Instant::now();
         let n = self.dim();
         let (mut pi, mut pj, mut pv) = (Vec::new(), Vec::new(), Vec::new());
@@ -138,6 +265,32 @@ impl DenseQp {
     }
 }
 
+/// The Goldfarb–Idnani step directions for adding `np` to the active set:
+/// primal `z = H np` and dual `r = N* np`, with `N` the active normals,
+/// `N* = (Nᵀ G⁻¹ N)⁻¹ Nᵀ G⁻¹` and `H = G⁻¹ (I − N N*)`.
+fn directions(
+    g_inv: &DMatrix<f64>,
+    c: &[DVector<f64>],
+    active: &[usize],
+    np: &DVector<f64>,
+) -> Option<(DVector<f64>, DVector<f64>)> {
+    let gn = g_inv * np;
+    if active.is_empty() {
+        return Some((gn, DVector::zeros(0)));
+    }
+    let n = g_inv.nrows();
+    let mut big_n = DMatrix::zeros(n, active.len());
+    for (i, &k) in active.iter().enumerate() {
+        big_n.set_column(i, &c[k]);
+    }
+    let gin = g_inv * &big_n;
+    let m = big_n.transpose() * &gin;
+    let m_inv = m.try_inverse()?;
+    let r = &m_inv * (gin.transpose() * np);
+    let z = gn - gin * &r;
+    Some((z, r))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -167,5 +320,6 @@ mod tests {
         qp.rows.push((DVector::from_vec(vec![1.0]), -1.0)); // x <= -1
         qp.rows.push((DVector::from_vec(vec![-1.0]), -1.0)); // x >= 1
         assert_eq!(qp.solve().status, QpStatus::Infeasible);
+        assert_eq!(qp.solve_clarabel().status, QpStatus::Infeasible);
     }
 }

@@ -1,0 +1,292 @@
+//! Barriers, Lie derivatives and the two controllers.
+
+use polycbf_core::cbf::{barriers, CbfOrder, CbfParams};
+use polycbf_core::controller::{clf_cbf_qp, goal_clfs, safety_filter, ClfParams, FilterStatus};
+use polycbf_core::model::Model;
+use polycbf_core::sim::pair_sd;
+use polycbf_core::ConvexPolygon;
+use proptest::prelude::*;
+
+fn triangle() -> Vec<ConvexPolygon> {
+    vec![ConvexPolygon::new(&[[0.6, 0.0], [-0.4, 0.45], [-0.4, -0.45]]).unwrap()]
+}
+
+fn obstacles() -> Vec<ConvexPolygon> {
+    vec![
+        ConvexPolygon::regular(5, 1.0).unwrap(),
+        ConvexPolygon::rectangle(1.0, 3.0)
+            .unwrap()
+            .translated([4.0, 1.0].into()),
+    ]
+}
+
+fn state(model: Model) -> impl Strategy<Value = Vec<f64>> {
+    let n = model.state_dim();
+    prop::collection::vec(-4.0..4.0f64, n).prop_map(move |mut x| {
+        if model == Model::Unicycle {
+            x[3] = x[3].abs() / 2.0;
+        }
+        x
+    })
+}
+
+/// `∂h/∂x` and `L_f h`, `L_g h` against central differences of h along the dynamics:
+/// `h(x + τ(f + g u)) − h(x − τ(f + g u))` over `2τ` equals `L_f h + L_g h u`.
+fn lie_derivatives_match(model: Model, x: Vec<f64>, u: [f64; 2]) -> Result<(), TestCaseError> {
+    let robot = triangle();
+    let obs = obstacles();
+    let params = CbfParams {
+        skip_far: false,
+        ..CbfParams::default()
+    };
+    let bs = barriers(model, &robot, &obs, &x, &params).unwrap();
+    let dx = model.dynamics(&x, &u);
+    let tau = 1e-6;
+    for b in &bs {
+        let h = |x: &[f64]| pair_sd(model, &robot, &obs[b.obstacle], x);
+        let xp: Vec<f64> = x.iter().zip(dx.iter()).map(|(a, d)| a + tau * d).collect();
+        let xm: Vec<f64> = x.iter().zip(dx.iter()).map(|(a, d)| a - tau * d).collect();
+        let fd = (h(&xp) - h(&xm)) / (2.0 * tau);
+        let analytic = b.lf_h + b.lg_h[0] * u[0] + b.lg_h[1] * u[1];
+        // Skip the measure-zero kinks: where sd is smooth, the one-step difference
+        // agrees to O(tau^2 |h'''|) + O(1e-16 / tau).
+        let fd_half = (h(&xp) - h(&x)) / tau;
+        prop_assume!((fd - fd_half).abs() < 1e-4);
+        prop_assert!(
+            (fd - analytic).abs() < 1e-5,
+            "{model:?} h' fd {fd} analytic {analytic}"
+        );
+    }
+    Ok(())
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 300, ..ProptestConfig::default() })]
+
+    #[test]
+    fn lie_derivatives_single_integrator(x in state(Model::SingleIntegrator), u0 in -5.0..5.0f64, u1 in -5.0..5.0f64) {
+        lie_derivatives_match(Model::SingleIntegrator, x, [u0, u1])?;
+    }
+
+    #[test]
+    fn lie_derivatives_unicycle(x in state(Model::Unicycle), u0 in -5.0..5.0f64, u1 in -8.0..8.0f64) {
+        lie_derivatives_match(Model::Unicycle, x, [u0, u1])?;
+    }
+
+    #[test]
+    fn lie_derivatives_kinematic_unicycle(x in state(Model::KinematicUnicycle), u0 in -1.0..1.0f64, u1 in -2.0..2.0f64) {
+        lie_derivatives_match(Model::KinematicUnicycle, x, [u0, u1])?;
+    }
+
+    /// The filter never leaves the input bounds, whatever it is asked.
+    #[test]
+    fn filter_output_is_within_bounds(x in state(Model::Unicycle), u0 in -50.0..50.0f64, u1 in -50.0..50.0f64) {
+        let params = CbfParams { gamma: 0.8, d_safe: 0.02, ..CbfParams::default() };
+        let step = safety_filter(Model::Unicycle, &triangle(), &obstacles(), &x, &[u0, u1], None, &params).unwrap();
+        let (lo, hi) = params.bounds(Model::Unicycle);
+        for k in 0..2 {
+            prop_assert!(step.u[k] >= lo[k] && step.u[k] <= hi[k], "{:?}", step.u);
+        }
+    }
+
+    /// Skipping far obstacles changes nothing: the same input with and without skipping.
+    #[test]
+    fn skipping_far_obstacles_changes_nothing(x in state(Model::SingleIntegrator), u0 in -5.0..5.0f64, u1 in -5.0..5.0f64) {
+        let mut obs = obstacles();
+        for k in 0..6 {
+            obs.push(ConvexPolygon::regular(4, 0.5).unwrap().translated([30.0 + 5.0 * k as f64, -20.0].into()));
+        }
+        let skip = CbfParams { gamma: 3.0, ..CbfParams::default() };
+        let all = CbfParams { skip_far: false, ..skip.clone() };
+        let a = safety_filter(Model::SingleIntegrator, &triangle(), &obs, &x, &[u0, u1], None, &skip).unwrap();
+        let b = safety_filter(Model::SingleIntegrator, &triangle(), &obs, &x, &[u0, u1], None, &all).unwrap();
+        prop_assert!(a.barriers.len() < b.barriers.len());
+        prop_assert_eq!(a.status, b.status);
+        // Same QP up to constraints that are inactive everywhere in the box: the
+        // interior-point solutions agree to solver tolerance.
+        for k in 0..2 {
+            prop_assert!((a.u[k] - b.u[k]).abs() < 1e-6, "{:?} vs {:?}", a.u, b.u);
+        }
+    }
+}
+
+/// The CLF Lie derivatives match finite differences of V along the dynamics.
+#[test]
+fn clf_lie_derivatives() {
+    let clf = ClfParams {
+        goal: [5.0, 8.0],
+        v_d: 2.0,
+        p: 10.0,
+        c: 1.0,
+    };
+    for (model, x) in [
+        (Model::SingleIntegrator, vec![-1.0, 0.5]),
+        (Model::Unicycle, vec![0.3, -0.2, 0.4, 1.1]),
+        (Model::KinematicUnicycle, vec![0.3, -0.2, 0.4]),
+    ] {
+        let u = [0.7, -0.4];
+        let dx = model.dynamics(&x, &u);
+        let v = |x: &[f64]| {
+            goal_clfs(model, x, &clf)
+                .iter()
+                .map(|c| c.v)
+                .collect::<Vec<_>>()
+        };
+        let tau = 1e-6;
+        let xp: Vec<f64> = x.iter().zip(dx.iter()).map(|(a, d)| a + tau * d).collect();
+        let xm: Vec<f64> = x.iter().zip(dx.iter()).map(|(a, d)| a - tau * d).collect();
+        for (k, c) in goal_clfs(model, &x, &clf).iter().enumerate() {
+            let fd = (v(&xp)[k] - v(&xm)[k]) / (2.0 * tau);
+            let analytic = c.lf_v + c.lg_v[0] * u[0] + c.lg_v[1] * u[1];
+            assert!(
+                (fd - analytic).abs() < 1e-6,
+                "{model:?} V{k}: fd {fd} analytic {analytic}"
+            );
+        }
+    }
+}
+
+/// A robot pinned between two walls, told to move at full speed into one of them with
+/// bounds too tight to obey both CBFs: the outcome is `relaxed`, with the violation.
+#[test]
+fn conflicting_constraints_are_relaxed_not_a_panic() {
+    let robot = vec![ConvexPolygon::rectangle(1.0, 1.0).unwrap()];
+    // Each wall overlaps the robot by 0.45; epsilon demands both h grow at once, which
+    // needs moving away from both walls at once.
+    let walls = vec![
+        ConvexPolygon::rectangle(1.0, 4.0)
+            .unwrap()
+            .translated([-0.55, 0.0].into()),
+        ConvexPolygon::rectangle(1.0, 4.0)
+            .unwrap()
+            .translated([0.55, 0.0].into()),
+    ];
+    let params = CbfParams {
+        gamma: 1.0,
+        epsilon: 0.5,
+        ..CbfParams::default()
+    };
+    let step = safety_filter(
+        Model::SingleIntegrator,
+        &robot,
+        &walls,
+        &[0.0, 0.0],
+        &[5.0, 0.0],
+        None,
+        &params,
+    )
+    .unwrap();
+    match step.status {
+        FilterStatus::Relaxed { violation } => assert!(violation > 0.0),
+        other => panic!("expected relaxed, got {other:?}"),
+    }
+    assert!(step.u.iter().all(|u| u.abs() <= 5.0));
+}
+
+/// A NaN state and a wrong dimension are errors, not statuses.
+#[test]
+fn bad_states_are_errors() {
+    let params = CbfParams::default();
+    assert!(safety_filter(
+        Model::Unicycle,
+        &triangle(),
+        &obstacles(),
+        &[0.0, f64::NAN, 0.0, 0.0],
+        &[0.0, 0.0],
+        None,
+        &params
+    )
+    .is_err());
+    assert!(safety_filter(
+        Model::Unicycle,
+        &triangle(),
+        &obstacles(),
+        &[0.0, 0.0, 0.0],
+        &[0.0, 0.0],
+        None,
+        &params
+    )
+    .is_err());
+    assert!(safety_filter(
+        Model::Unicycle,
+        &triangle(),
+        &obstacles(),
+        &[3.0, 3.0, 0.0, 0.0],
+        &[0.0],
+        None,
+        &params
+    )
+    .is_err());
+    let bad = CbfParams {
+        gamma: -1.0,
+        ..CbfParams::default()
+    };
+    let err = safety_filter(
+        Model::Unicycle,
+        &triangle(),
+        &obstacles(),
+        &[3.0, 3.0, 0.0, 0.0],
+        &[0.0, 0.0],
+        None,
+        &bad,
+    )
+    .unwrap_err();
+    assert!(err.to_string().contains("gamma"), "{err}");
+}
+
+/// The high-order constraint involves the unicycle's acceleration; the first-order one
+/// does not (relative degree 2 in a).
+#[test]
+fn high_order_constraint_reaches_the_acceleration() {
+    let x = [2.0, 0.3, 3.0, 1.5];
+    let first = barriers(
+        Model::Unicycle,
+        &triangle(),
+        &obstacles(),
+        &x,
+        &CbfParams {
+            skip_far: false,
+            ..CbfParams::default()
+        },
+    )
+    .unwrap();
+    assert!(first.iter().all(|b| b.lhs[1] == 0.0));
+    let high = CbfParams {
+        order: CbfOrder::HighOrder {
+            alpha1: 1.0,
+            alpha2: 1.0,
+        },
+        ..CbfParams::default()
+    };
+    let hocbf = barriers(Model::Unicycle, &triangle(), &obstacles(), &x, &high).unwrap();
+    assert!(hocbf.iter().any(|b| b.lhs[1].abs() > 1e-3));
+}
+
+/// Case I's CLF-CBF-QP far from the goal and any obstacle saturates towards the goal:
+/// V is large, so both components sit at their bounds (5, 5), exactly.
+#[test]
+fn clf_cbf_qp_heads_for_the_goal() {
+    let clf = ClfParams {
+        goal: [5.0, 8.0],
+        v_d: 0.0,
+        p: 10.0,
+        c: 1.0,
+    };
+    let params = CbfParams {
+        gamma: 3.0,
+        u_min: Some(vec![-5.0; 2]),
+        u_max: Some(vec![5.0; 2]),
+        ..CbfParams::default()
+    };
+    let step = clf_cbf_qp(
+        Model::SingleIntegrator,
+        &triangle(),
+        &[],
+        &[-5.0, -5.0],
+        &clf,
+        &params,
+    )
+    .unwrap();
+    assert_eq!(step.status, FilterStatus::Optimal);
+    assert_eq!(step.u, vec![5.0, 5.0]);
+}
