@@ -169,6 +169,7 @@ pub fn safety_filter(
         qp.p[(k, k)] = 2.0 * w[k].max(1e-9);
         qp.q[k] = -2.0 * w[k].max(1e-9) * u_nom[k];
     }
+    add_cbf_rows(model, &mut qp, &barriers, params);
     Ok(finish(model, qp, barriers, u_nom, params, start))
 }
 
@@ -183,6 +184,20 @@ pub fn clf_cbf_qp(
     params: &CbfParams,
 ) -> Result<ControlStep, BarrierError> {
     let start = Instant::now();
+    let (qp, barriers) = clf_cbf_problem(model, robot, obstacles, x, clf, params)?;
+    let m = model.input_dim();
+    Ok(finish(model, qp, barriers, &vec![0.0; m], params, start))
+}
+
+/// The QP (18) that [`clf_cbf_qp`] solves, variables `[u; δ]`, with its barriers.
+pub fn clf_cbf_problem(
+    model: Model,
+    robot: &[ConvexPolygon],
+    obstacles: &[ConvexPolygon],
+    x: &[f64],
+    clf: &ClfParams,
+    params: &CbfParams,
+) -> Result<(DenseQp, Vec<Barrier>), BarrierError> {
     let barriers = barriers(model, robot, obstacles, x, params)?;
     let clfs = goal_clfs(model, x, clf);
     let m = model.input_dim();
@@ -198,29 +213,36 @@ pub fn clf_cbf_qp(
         row[m + j] = -1.0;
         qp.rows.push((row, -v.lf_v - clf.c * v.v));
     }
-    Ok(finish(model, qp, barriers, &vec![0.0; m], params, start))
+    add_cbf_rows(model, &mut qp, &barriers, params);
+    Ok((qp, barriers))
 }
 
-/// Adds the CBF rows and bounds to `qp` (whose first `m` variables are `u`), solves,
-/// and falls back to the least-violation problem when it is infeasible.
-fn finish(
-    model: Model,
-    mut qp: DenseQp,
-    barriers: Vec<Barrier>,
-    u_ref: &[f64],
-    params: &CbfParams,
-    start: Instant,
-) -> ControlStep {
+/// Adds one row per barrier and the input bounds to `qp`, whose first variables are `u`.
+fn add_cbf_rows(model: Model, qp: &mut DenseQp, barriers: &[Barrier], params: &CbfParams) {
     let m = model.input_dim();
     let n = qp.dim();
     let (u_min, u_max) = params.bounds(model);
-    for b in &barriers {
+    for b in barriers {
         let mut row = DVector::zeros(n);
         row.rows_mut(0, m).copy_from(&(-&b.lhs));
         qp.rows.push((row, -b.rhs));
     }
     qp.lo[..m].copy_from_slice(&u_min);
     qp.hi[..m].copy_from_slice(&u_max);
+}
+
+/// Solves `qp` (CBF rows and bounds included) and falls back to the least-violation
+/// problem when it is infeasible.
+fn finish(
+    model: Model,
+    qp: DenseQp,
+    barriers: Vec<Barrier>,
+    u_ref: &[f64],
+    params: &CbfParams,
+    start: Instant,
+) -> ControlStep {
+    let m = model.input_dim();
+    let (u_min, u_max) = params.bounds(model);
     let clamp = |u: &[f64]| -> Vec<f64> {
         u.iter()
             .zip(u_min.iter().zip(&u_max))
