@@ -186,51 +186,18 @@ fn conflicting_constraints_are_relaxed_not_a_panic() {
 /// A NaN state and a wrong dimension are errors, not statuses.
 #[test]
 fn bad_states_are_errors() {
+    let filter = |x: &[f64], u: &[f64], p: &CbfParams| {
+        safety_filter(Model::Unicycle, &triangle(), &obstacles(), x, u, None, p)
+    };
     let params = CbfParams::default();
-    assert!(safety_filter(
-        Model::Unicycle,
-        &triangle(),
-        &obstacles(),
-        &[0.0, f64::NAN, 0.0, 0.0],
-        &[0.0, 0.0],
-        None,
-        &params
-    )
-    .is_err());
-    assert!(safety_filter(
-        Model::Unicycle,
-        &triangle(),
-        &obstacles(),
-        &[0.0, 0.0, 0.0],
-        &[0.0, 0.0],
-        None,
-        &params
-    )
-    .is_err());
-    assert!(safety_filter(
-        Model::Unicycle,
-        &triangle(),
-        &obstacles(),
-        &[3.0, 3.0, 0.0, 0.0],
-        &[0.0],
-        None,
-        &params
-    )
-    .is_err());
+    assert!(filter(&[0.0, f64::NAN, 0.0, 0.0], &[0.0, 0.0], &params).is_err());
+    assert!(filter(&[0.0, 0.0, 0.0], &[0.0, 0.0], &params).is_err());
+    assert!(filter(&[3.0, 3.0, 0.0, 0.0], &[0.0], &params).is_err());
     let bad = CbfParams {
         gamma: -1.0,
         ..CbfParams::default()
     };
-    let err = safety_filter(
-        Model::Unicycle,
-        &triangle(),
-        &obstacles(),
-        &[3.0, 3.0, 0.0, 0.0],
-        &[0.0, 0.0],
-        None,
-        &bad,
-    )
-    .unwrap_err();
+    let err = filter(&[3.0, 3.0, 0.0, 0.0], &[0.0, 0.0], &bad).unwrap_err();
     assert!(err.to_string().contains("gamma"), "{err}");
 }
 
