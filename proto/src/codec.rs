@@ -1,0 +1,209 @@
+//! The two encodings and the protocol version.
+
+use serde::de::DeserializeOwned;
+use serde::Serialize;
+
+use crate::error::{ErrorBody, ErrorCode};
+use crate::limits::MAX_PAYLOAD_BYTES;
+use crate::messages::Limits;
+
+/// The protocol version. It travels as the attachment `polycbf/1` on every request and
+/// reply; a request without an attachment is taken to speak this version.
+pub const PROTOCOL_VERSION: u16 = 1;
+
+/// The attachment that carries [`PROTOCOL_VERSION`].
+pub fn version_attachment() -> Vec<u8> {
+    format!("polycbf/{PROTOCOL_VERSION}").into_bytes()
+}
+
+/// Checks a request's attachment.
+pub fn check_version(attachment: Option<&[u8]>) -> Result<(), ErrorBody> {
+    let Some(bytes) = attachment else {
+        return Ok(());
+    };
+    if bytes == version_attachment().as_slice() {
+        return Ok(());
+    }
+    Err(ErrorBody::new(
+        ErrorCode::VersionMismatch,
+        format!(
+            "the request speaks {:?}, this server speaks polycbf/{PROTOCOL_VERSION}",
+            String::from_utf8_lossy(bytes)
+        ),
+    ))
+}
+
+/// A wire encoding.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Format {
+    /// `application/json`.
+    Json,
+    /// `application/postcard`: compact, the default for Rust clients.
+    Postcard,
+}
+
+impl Format {
+    /// The Zenoh encoding string.
+    pub fn encoding(self) -> &'static str {
+        match self {
+            Format::Json => "application/json",
+            Format::Postcard => "application/postcard",
+        }
+    }
+
+    /// The format of a request from its encoding: JSON for `application/json` (any
+    /// schema), postcard for `application/postcard`; an unlabelled payload (`zenoh/bytes`,
+    /// `text/plain`, ...) is JSON if it starts with `{`, postcard otherwise.
+    pub fn of(encoding: &str, payload: &[u8]) -> Format {
+        if encoding.starts_with("application/json") {
+            Format::Json
+        } else if encoding.starts_with("application/postcard") {
+            Format::Postcard
+        } else if payload.iter().find(|b| !b.is_ascii_whitespace()) == Some(&b'{') {
+            Format::Json
+        } else {
+            Format::Postcard
+        }
+    }
+
+    /// Encodes a message.
+    pub fn encode<T: Serialize>(self, message: &T) -> Vec<u8> {
+        match self {
+            Format::Json => serde_json::to_vec(message).expect("messages serialize"),
+            Format::Postcard => postcard::to_stdvec(message).expect("messages serialize"),
+        }
+    }
+
+    /// Decodes a message and checks its limits; the error names what is wrong.
+    pub fn decode<T: DeserializeOwned + Limits>(self, payload: &[u8]) -> Result<T, ErrorBody> {
+        if payload.len() > MAX_PAYLOAD_BYTES {
+            return Err(ErrorBody::new(
+                ErrorCode::LimitExceeded,
+                format!(
+                    "payload: {} bytes is over the limit of {MAX_PAYLOAD_BYTES}",
+                    payload.len()
+                ),
+            ));
+        }
+        let message: T = match self {
+            Format::Json => serde_json::from_slice(payload)
+                .map_err(|e| ErrorBody::new(ErrorCode::BadRequest, format!("invalid JSON: {e}")))?,
+            Format::Postcard => postcard::from_bytes(payload).map_err(|e| {
+                ErrorBody::new(ErrorCode::BadRequest, format!("invalid postcard: {e}"))
+            })?,
+        };
+        message.check_limits()?;
+        Ok(message)
+    }
+
+    /// Decodes a reply (no limits: replies come from a server).
+    pub fn decode_reply<T: DeserializeOwned>(self, payload: &[u8]) -> Result<T, ErrorBody> {
+        match self {
+            Format::Json => serde_json::from_slice(payload).map_err(|e| {
+                ErrorBody::new(ErrorCode::BadRequest, format!("invalid JSON reply: {e}"))
+            }),
+            Format::Postcard => postcard::from_bytes(payload).map_err(|e| {
+                ErrorBody::new(
+                    ErrorCode::BadRequest,
+                    format!("invalid postcard reply: {e}"),
+                )
+            }),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::messages::*;
+
+    fn request() -> FilterRequest {
+        FilterRequest {
+            shape: ShapeRef::Vertices(vec![[0.5, 0.0], [-0.3, 0.3], [-0.3, -0.3]]),
+            model: "unicycle".into(),
+            state: vec![0.0, 1.0, 0.5, 0.2],
+            u_nom: vec![0.1, 0.0],
+            params: Some(ParamsPatch {
+                gamma: Some(0.8),
+                ..ParamsPatch::default()
+            }),
+        }
+    }
+
+    #[test]
+    fn both_formats_round_trip() {
+        let named = FilterRequest {
+            shape: ShapeRef::Named("amr".into()),
+            params: None,
+            ..request()
+        };
+        for r in [request(), named] {
+            for f in [Format::Json, Format::Postcard] {
+                let back: FilterRequest = f.decode(&f.encode(&r)).unwrap();
+                assert_eq!(back, r, "{f:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn json_shape_is_a_list_or_a_name() {
+        let r: FilterRequest = Format::Json
+            .decode(br#"{"shape": "amr", "model": "unicycle", "state": [0,0,0,0], "u_nom": [0,0]}"#)
+            .unwrap();
+        assert_eq!(r.shape, ShapeRef::Named("amr".into()));
+        let json = String::from_utf8(Format::Json.encode(&request())).unwrap();
+        assert!(json.starts_with(r#"{"shape":[[0.5,0.0],"#), "{json}");
+    }
+
+    #[test]
+    fn the_replace_all_update_reads_as_documented() {
+        let u: MapUpdate = Format::Json
+            .decode(br#"{"obstacles": [{"id": "shelf-1", "vertices": [[0,0],[1,0],[1,1]]}]}"#)
+            .unwrap();
+        assert_eq!(u.obstacles.unwrap()[0].id, "shelf-1");
+        assert!(!u.delete);
+    }
+
+    #[test]
+    fn format_follows_the_encoding_then_the_payload() {
+        assert_eq!(Format::of("application/json", b"\x01"), Format::Json);
+        assert_eq!(Format::of("application/postcard", b"{"), Format::Postcard);
+        assert_eq!(Format::of("zenoh/bytes", b"  {\"a\":1}"), Format::Json);
+        assert_eq!(Format::of("zenoh/bytes", b"\x00\x03"), Format::Postcard);
+    }
+
+    #[test]
+    fn bad_payloads_name_the_problem() {
+        let e = Format::Json
+            .decode::<FilterRequest>(b"{not json")
+            .unwrap_err();
+        assert_eq!(e.code, ErrorCode::BadRequest);
+        let e = Format::Json
+            .decode::<FilterRequest>(br#"{"shape": "a", "model": "unicycle", "state": [0,0,0,0], "u_nom": [0,0], "colour": 1}"#)
+            .unwrap_err();
+        assert!(e.message.contains("colour"), "{e}");
+        let big = vec![b' '; MAX_PAYLOAD_BYTES + 1];
+        assert_eq!(
+            Format::Json.decode::<FilterRequest>(&big).unwrap_err().code,
+            ErrorCode::LimitExceeded
+        );
+        let many = FilterRequest {
+            state: vec![0.0; 100],
+            ..request()
+        };
+        let e = Format::Postcard
+            .decode::<FilterRequest>(&Format::Postcard.encode(&many))
+            .unwrap_err();
+        assert_eq!(e.code, ErrorCode::LimitExceeded);
+        assert!(e.message.contains("state"));
+    }
+
+    #[test]
+    fn version_is_checked() {
+        assert!(check_version(None).is_ok());
+        assert!(check_version(Some(&version_attachment())).is_ok());
+        let e = check_version(Some(b"polycbf/0")).unwrap_err();
+        assert_eq!(e.code, ErrorCode::VersionMismatch);
+        assert!(e.message.contains("polycbf/0"));
+    }
+}

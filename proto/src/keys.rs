@@ -1,0 +1,248 @@
+//! Key expressions of the service, built and parsed in one place.
+//!
+//! | key | what |
+//! |---|---|
+//! | `{prefix}/maps/{map}` | get a map; with a payload, update it |
+//! | `{prefix}/filter/{map}/{robot}` | one robot's filter request |
+//! | `{prefix}/batch/{map}` | many robots in one request |
+//! | `{prefix}/status` | server health |
+
+use crate::limits::MAX_NAME_LEN;
+
+/// The default prefix.
+pub const DEFAULT_PREFIX: &str = "polycbf";
+
+/// A key the service answers, parsed.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Route {
+    /// `maps/{map}`.
+    Map {
+        /// Map name.
+        map: String,
+    },
+    /// `filter/{map}/{robot}`.
+    Filter {
+        /// Map name.
+        map: String,
+        /// Robot name.
+        robot: String,
+    },
+    /// `batch/{map}`.
+    Batch {
+        /// Map name.
+        map: String,
+    },
+    /// `status`.
+    Status,
+}
+
+/// Why a name or key is not acceptable.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum KeyError {
+    /// A map or robot name that cannot be one chunk of a key expression.
+    #[error("{what} name {name:?} must be 1 to {MAX_NAME_LEN} characters from [A-Za-z0-9_.-]")]
+    BadName {
+        /// "map" or "robot".
+        what: &'static str,
+        /// The name.
+        name: String,
+    },
+    /// A key that is not one of the service's.
+    #[error("key {0:?} is not a polycbf key")]
+    Unknown(String),
+}
+
+/// Checks a map or robot name: one key chunk of safe characters.
+pub fn check_name(what: &'static str, name: &str) -> Result<(), KeyError> {
+    let ok = !name.is_empty()
+        && name.len() <= MAX_NAME_LEN
+        && name
+            .bytes()
+            .all(|b| b.is_ascii_alphanumeric() || matches!(b, b'_' | b'-' | b'.'));
+    if ok {
+        Ok(())
+    } else {
+        Err(KeyError::BadName {
+            what,
+            name: name.to_string(),
+        })
+    }
+}
+
+/// Builds and parses the service's keys under one prefix.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Keys {
+    prefix: String,
+}
+
+impl Default for Keys {
+    fn default() -> Self {
+        Self::new(DEFAULT_PREFIX)
+    }
+}
+
+impl Keys {
+    /// Keys under `prefix` (one or more chunks, no wildcards; trailing `/` ignored).
+    pub fn new(prefix: &str) -> Self {
+        Self {
+            prefix: prefix.trim_end_matches('/').to_string(),
+        }
+    }
+
+    /// The prefix.
+    pub fn prefix(&self) -> &str {
+        &self.prefix
+    }
+
+    /// `{prefix}/maps/{map}`.
+    pub fn map(&self, map: &str) -> String {
+        format!("{}/maps/{map}", self.prefix)
+    }
+
+    /// `{prefix}/filter/{map}/{robot}`.
+    pub fn filter(&self, map: &str, robot: &str) -> String {
+        format!("{}/filter/{map}/{robot}", self.prefix)
+    }
+
+    /// `{prefix}/batch/{map}`.
+    pub fn batch(&self, map: &str) -> String {
+        format!("{}/batch/{map}", self.prefix)
+    }
+
+    /// `{prefix}/status`.
+    pub fn status(&self) -> String {
+        format!("{}/status", self.prefix)
+    }
+
+    /// The key expressions a server declares queryables on.
+    pub fn queryables(&self) -> [String; 4] {
+        [
+            format!("{}/maps/*", self.prefix),
+            format!("{}/filter/*/*", self.prefix),
+            format!("{}/batch/*", self.prefix),
+            self.status(),
+        ]
+    }
+
+    /// Parses a concrete key.
+    pub fn parse(&self, key: &str) -> Result<Route, KeyError> {
+        let unknown = || KeyError::Unknown(key.to_string());
+        let rest = key
+            .strip_prefix(self.prefix.as_str())
+            .and_then(|r| r.strip_prefix('/'))
+            .ok_or_else(unknown)?;
+        let parts: Vec<&str> = rest.split('/').collect();
+        match parts.as_slice() {
+            ["status"] => Ok(Route::Status),
+            ["maps", map] => {
+                check_name("map", map)?;
+                Ok(Route::Map {
+                    map: map.to_string(),
+                })
+            }
+            ["batch", map] => {
+                check_name("map", map)?;
+                Ok(Route::Batch {
+                    map: map.to_string(),
+                })
+            }
+            ["filter", map, robot] => {
+                check_name("map", map)?;
+                check_name("robot", robot)?;
+                Ok(Route::Filter {
+                    map: map.to_string(),
+                    robot: robot.to_string(),
+                })
+            }
+            _ => Err(unknown()),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn build_and_parse_round_trip() {
+        let table = [
+            (
+                Keys::default(),
+                "polycbf/maps/warehouse",
+                Route::Map {
+                    map: "warehouse".into(),
+                },
+            ),
+            (
+                Keys::default(),
+                "polycbf/filter/warehouse/r-17",
+                Route::Filter {
+                    map: "warehouse".into(),
+                    robot: "r-17".into(),
+                },
+            ),
+            (
+                Keys::default(),
+                "polycbf/batch/w.2",
+                Route::Batch { map: "w.2".into() },
+            ),
+            (Keys::default(), "polycbf/status", Route::Status),
+            (
+                Keys::new("site/a/"),
+                "site/a/maps/m",
+                Route::Map { map: "m".into() },
+            ),
+        ];
+        for (keys, key, route) in table {
+            assert_eq!(keys.parse(key), Ok(route.clone()), "{key}");
+            let built = match &route {
+                Route::Map { map } => keys.map(map),
+                Route::Filter { map, robot } => keys.filter(map, robot),
+                Route::Batch { map } => keys.batch(map),
+                Route::Status => keys.status(),
+            };
+            assert_eq!(built, key);
+        }
+    }
+
+    #[test]
+    fn foreign_and_malformed_keys_are_rejected() {
+        let keys = Keys::default();
+        for key in [
+            "other/maps/m",
+            "polycbf",
+            "polycbf/maps",
+            "polycbf/maps/a/b",
+            "polycbf/filter/m",
+            "polycbf/statusx",
+            "polycbfx/status",
+        ] {
+            assert!(keys.parse(key).is_err(), "{key}");
+        }
+        assert!(matches!(
+            keys.parse("polycbf/maps/a b"),
+            Err(KeyError::BadName { .. })
+        ));
+        assert!(matches!(
+            keys.parse("polycbf/filter/m/r*"),
+            Err(KeyError::BadName { what: "robot", .. })
+        ));
+        let long = "x".repeat(MAX_NAME_LEN + 1);
+        assert!(check_name("map", &long).is_err());
+    }
+
+    #[test]
+    fn queryables_cover_every_route() {
+        let keys = Keys::default();
+        assert_eq!(
+            keys.queryables(),
+            [
+                "polycbf/maps/*",
+                "polycbf/filter/*/*",
+                "polycbf/batch/*",
+                "polycbf/status"
+            ]
+            .map(String::from)
+        );
+    }
+}

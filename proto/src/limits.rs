@@ -1,0 +1,19 @@
+//! Limits, enforced on decode: a request over any of them is refused with
+//! [`crate::ErrorCode::LimitExceeded`] before any work is done.
+
+/// Largest request or update payload, bytes (4 MiB).
+pub const MAX_PAYLOAD_BYTES: usize = 4 << 20;
+/// Vertices per polygon on the wire.
+pub const MAX_VERTICES: usize = 64;
+/// Obstacles (convex parts) per map.
+pub const MAX_OBSTACLES: usize = 4096;
+/// Named robot shapes per map.
+pub const MAX_SHAPES: usize = 64;
+/// Convex parts per robot shape.
+pub const MAX_SHAPE_PARTS: usize = 8;
+/// Robots per batch request.
+pub const MAX_BATCH: usize = 4096;
+/// Characters in a map, robot, obstacle or shape name.
+pub const MAX_NAME_LEN: usize = 128;
+/// Entries in a state or input vector.
+pub const MAX_VECTOR: usize = 16;

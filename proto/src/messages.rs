@@ -1,0 +1,384 @@
+//! Every message of the protocol. JSON field names are the serde names below; postcard
+//! carries the same fields in the same order.
+
+use std::collections::BTreeMap;
+
+use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+use crate::error::{ErrorBody, ErrorCode};
+use crate::limits::*;
+
+/// An obstacle: one convex polygon, world frame, either winding. A non-convex obstacle is
+/// several entries with the same `id`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ObstacleSpec {
+    /// Name, reported with each barrier.
+    pub id: String,
+    /// Vertices `[x, y]`.
+    pub vertices: Vec<[f64; 2]>,
+}
+
+/// Barrier parameters; every field is optional and falls back to the map's defaults, then
+/// to the server's (gamma 1, d_safe 0, epsilon 0, the model's input bounds).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ParamsPatch {
+    /// Class-K gain `γ > 0`.
+    pub gamma: Option<f64>,
+    /// Safety margin `d_safe >= 0`, metres.
+    pub d_safe: Option<f64>,
+    /// CBF right-hand side `ε >= 0`.
+    pub epsilon: Option<f64>,
+    /// Lower input bounds.
+    pub u_min: Option<Vec<f64>>,
+    /// Upper input bounds.
+    pub u_max: Option<Vec<f64>>,
+}
+
+impl ParamsPatch {
+    /// `self` with the fields it leaves unset taken from `base`.
+    pub fn or(&self, base: &ParamsPatch) -> ParamsPatch {
+        ParamsPatch {
+            gamma: self.gamma.or(base.gamma),
+            d_safe: self.d_safe.or(base.d_safe),
+            epsilon: self.epsilon.or(base.epsilon),
+            u_min: self.u_min.clone().or_else(|| base.u_min.clone()),
+            u_max: self.u_max.clone().or_else(|| base.u_max.clone()),
+        }
+    }
+}
+
+/// A write to `maps/{map}`. Exactly one kind per message:
+/// - replace all: `obstacles` (optionally with `defaults` and `shapes`);
+/// - edit: `upsert` (obstacles replacing every part with the same id) and/or `remove` (ids);
+/// - `delete: true` removes the map.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct MapUpdate {
+    /// Replace every obstacle.
+    pub obstacles: Option<Vec<ObstacleSpec>>,
+    /// Replace the default parameters.
+    pub defaults: Option<ParamsPatch>,
+    /// Replace the named robot shapes (one convex polygon each, body frame).
+    pub shapes: Option<BTreeMap<String, Vec<[f64; 2]>>>,
+    /// Insert or replace obstacles by id.
+    pub upsert: Option<Vec<ObstacleSpec>>,
+    /// Remove obstacles by id.
+    pub remove: Option<Vec<String>>,
+    /// Delete the map.
+    pub delete: bool,
+}
+
+/// A map as stored, returned by a get on `maps/{map}` without payload.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct MapState {
+    /// Map name.
+    pub map: String,
+    /// Bumped by every acknowledged write, starting at 1.
+    pub version: u64,
+    /// Obstacles.
+    pub obstacles: Vec<ObstacleSpec>,
+    /// Default parameters.
+    pub defaults: ParamsPatch,
+    /// Named robot shapes.
+    pub shapes: BTreeMap<String, Vec<[f64; 2]>>,
+}
+
+/// The reply to a map write: the write is on disk.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MapAck {
+    /// Map name.
+    pub map: String,
+    /// Its version after the write (0 once deleted).
+    pub version: u64,
+    /// Obstacles it now holds.
+    pub obstacles: usize,
+}
+
+/// The robot's shape: vertices in its body frame, or the name of a shape in the map.
+/// JSON: `[[x, y], ...]` or `"name"`.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ShapeRef {
+    /// Vertices `[x, y]`, body frame.
+    Vertices(Vec<[f64; 2]>),
+    /// A shape stored in the map.
+    Named(String),
+}
+
+#[derive(Serialize, Deserialize)]
+enum ShapeTagged {
+    Vertices(Vec<[f64; 2]>),
+    Named(String),
+}
+
+#[derive(Deserialize)]
+#[serde(untagged)]
+enum ShapeUntagged {
+    Vertices(Vec<[f64; 2]>),
+    Named(String),
+}
+
+impl Serialize for ShapeRef {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        match (self, s.is_human_readable()) {
+            (ShapeRef::Vertices(v), true) => v.serialize(s),
+            (ShapeRef::Named(n), true) => n.serialize(s),
+            (ShapeRef::Vertices(v), false) => ShapeTagged::Vertices(v.clone()).serialize(s),
+            (ShapeRef::Named(n), false) => ShapeTagged::Named(n.clone()).serialize(s),
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for ShapeRef {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        if d.is_human_readable() {
+            Ok(match ShapeUntagged::deserialize(d)? {
+                ShapeUntagged::Vertices(v) => ShapeRef::Vertices(v),
+                ShapeUntagged::Named(n) => ShapeRef::Named(n),
+            })
+        } else {
+            Ok(match ShapeTagged::deserialize(d)? {
+                ShapeTagged::Vertices(v) => ShapeRef::Vertices(v),
+                ShapeTagged::Named(n) => ShapeRef::Named(n),
+            })
+        }
+    }
+}
+
+/// One robot's request on `filter/{map}/{robot}`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FilterRequest {
+    /// The robot's shape.
+    pub shape: ShapeRef,
+    /// `single_integrator`, `unicycle` or `kinematic_unicycle`.
+    pub model: String,
+    /// State, as the model defines it.
+    pub state: Vec<f64>,
+    /// Nominal input.
+    pub u_nom: Vec<f64>,
+    /// Parameters overriding the map's defaults.
+    #[serde(default)]
+    pub params: Option<ParamsPatch>,
+}
+
+/// One barrier in a reply.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BarrierReply {
+    /// Obstacle id.
+    pub obstacle: String,
+    /// `h = sd − d_safe`.
+    pub h: f64,
+    /// Signed distance.
+    pub sd: f64,
+    /// `∂h/∂x`, one entry per state.
+    pub grad: Vec<f64>,
+    /// `L_f h`.
+    pub lf_h: f64,
+    /// `L_g h`, one entry per input.
+    pub lg_h: Vec<f64>,
+    /// Critical point `z*`.
+    pub z: [f64; 2],
+}
+
+/// The filtered control.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FilterReply {
+    /// Input to apply, within the bounds.
+    pub u: Vec<f64>,
+    /// `optimal`, `relaxed` or `infeasible`.
+    pub status: String,
+    /// Total CBF violation when `relaxed`, else 0.
+    pub violation: f64,
+    /// Version of the map used.
+    pub map_version: u64,
+    /// The barriers that were evaluated (far obstacles that cannot matter are skipped).
+    pub barriers: Vec<BarrierReply>,
+    /// Server compute time, microseconds.
+    pub compute_us: f64,
+}
+
+/// One robot of a batch.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BatchItem {
+    /// Robot name.
+    pub robot: String,
+    /// Its request.
+    pub request: FilterRequest,
+}
+
+/// Many robots against one map: `batch/{map}`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BatchRequest {
+    /// The robots, answered in this order.
+    pub robots: Vec<BatchItem>,
+}
+
+/// One robot's outcome in a batch: `ok` or `error`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BatchResult {
+    /// Robot name.
+    pub robot: String,
+    /// The reply, when it succeeded.
+    pub ok: Option<FilterReply>,
+    /// The error, when it failed.
+    pub error: Option<ErrorBody>,
+}
+
+/// The reply to a batch: one result per robot, in request order.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BatchReply {
+    /// Version of the map used.
+    pub map_version: u64,
+    /// Results.
+    pub results: Vec<BatchResult>,
+}
+
+/// One map in the status.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MapSummary {
+    /// Name.
+    pub map: String,
+    /// Version.
+    pub version: u64,
+    /// Obstacle count.
+    pub obstacles: usize,
+}
+
+/// Latency of served requests, microseconds, since start.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct LatencySummary {
+    /// Requests measured.
+    pub count: u64,
+    /// Median.
+    pub p50: f64,
+    /// 90th percentile.
+    pub p90: f64,
+    /// 99th percentile.
+    pub p99: f64,
+    /// Largest.
+    pub max: f64,
+}
+
+/// `status`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StatusReply {
+    /// Protocol version the server speaks.
+    pub protocol: u16,
+    /// Seconds since start.
+    pub uptime_s: f64,
+    /// Maps held.
+    pub maps: Vec<MapSummary>,
+    /// Requests answered (successes and errors).
+    pub requests: u64,
+    /// Requests answered with an error.
+    pub errors: u64,
+    /// Requests refused because the queue was full or their deadline passed.
+    pub refused: u64,
+    /// Latency from arrival to reply.
+    pub latency_us: LatencySummary,
+}
+
+fn limit(what: &str, got: usize, max: usize) -> Result<(), ErrorBody> {
+    if got > max {
+        Err(ErrorBody::new(
+            ErrorCode::LimitExceeded,
+            format!("{what}: {got} is over the limit of {max}"),
+        ))
+    } else {
+        Ok(())
+    }
+}
+
+fn name_limit(what: &str, name: &str) -> Result<(), ErrorBody> {
+    if name.is_empty() || name.len() > MAX_NAME_LEN {
+        Err(ErrorBody::new(
+            ErrorCode::BadRequest,
+            format!("{what}: a name must have 1 to {MAX_NAME_LEN} characters"),
+        ))
+    } else {
+        Ok(())
+    }
+}
+
+fn obstacles_limit(what: &str, obstacles: &[ObstacleSpec]) -> Result<(), ErrorBody> {
+    limit(what, obstacles.len(), MAX_OBSTACLES)?;
+    for (k, o) in obstacles.iter().enumerate() {
+        name_limit(&format!("{what}[{k}].id"), &o.id)?;
+        limit(
+            &format!("{what}[{k}].vertices"),
+            o.vertices.len(),
+            MAX_VERTICES,
+        )?;
+    }
+    Ok(())
+}
+
+/// Counts checked right after decoding, before any work.
+pub trait Limits {
+    /// `Err` naming the field over its limit.
+    fn check_limits(&self) -> Result<(), ErrorBody>;
+}
+
+impl Limits for MapUpdate {
+    fn check_limits(&self) -> Result<(), ErrorBody> {
+        if let Some(o) = &self.obstacles {
+            obstacles_limit("obstacles", o)?;
+        }
+        if let Some(o) = &self.upsert {
+            obstacles_limit("upsert", o)?;
+        }
+        if let Some(r) = &self.remove {
+            limit("remove", r.len(), MAX_OBSTACLES)?;
+        }
+        if let Some(shapes) = &self.shapes {
+            limit("shapes", shapes.len(), MAX_SHAPES)?;
+            for (name, v) in shapes {
+                name_limit("shapes", name)?;
+                limit(&format!("shapes.{name}"), v.len(), MAX_VERTICES)?;
+            }
+        }
+        if let Some(d) = &self.defaults {
+            d.check_limits()?;
+        }
+        Ok(())
+    }
+}
+
+impl Limits for ParamsPatch {
+    fn check_limits(&self) -> Result<(), ErrorBody> {
+        for (what, v) in [("params.u_min", &self.u_min), ("params.u_max", &self.u_max)] {
+            if let Some(v) = v {
+                limit(what, v.len(), MAX_VECTOR)?;
+            }
+        }
+        Ok(())
+    }
+}
+
+impl Limits for FilterRequest {
+    fn check_limits(&self) -> Result<(), ErrorBody> {
+        match &self.shape {
+            ShapeRef::Vertices(v) => limit("shape", v.len(), MAX_VERTICES)?,
+            ShapeRef::Named(n) => name_limit("shape", n)?,
+        }
+        limit("state", self.state.len(), MAX_VECTOR)?;
+        limit("u_nom", self.u_nom.len(), MAX_VECTOR)?;
+        if let Some(p) = &self.params {
+            p.check_limits()?;
+        }
+        Ok(())
+    }
+}
+
+impl Limits for BatchRequest {
+    fn check_limits(&self) -> Result<(), ErrorBody> {
+        limit("robots", self.robots.len(), MAX_BATCH)?;
+        for (k, item) in self.robots.iter().enumerate() {
+            name_limit(&format!("robots[{k}].robot"), &item.robot)?;
+        }
+        Ok(())
+    }
+}
