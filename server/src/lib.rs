@@ -1,0 +1,386 @@
+//! The polycbf safety service over Zenoh.
+//!
+//! A server holds obstacle maps and answers, per robot, the safety-filtered control,
+//! the barrier values and their gradients. Queryables (see [`polycbf_proto::keys`]):
+//! `{prefix}/maps/*`, `{prefix}/filter/*/*`, `{prefix}/batch/*`, `{prefix}/status`.
+//!
+//! Zenoh's callbacks only parse the key and enqueue the query; a pool of worker threads,
+//! one per core, decodes, computes and replies. The queue is bounded
+//! ([`ServerConfig::queue_capacity`]): a query that finds it full is refused at once with
+//! `overloaded`, and one that waited longer than [`ServerConfig::deadline`] is refused with
+//! `deadline_exceeded` instead of being computed late.
+#![warn(missing_docs)]
+
+pub mod net;
+pub mod service;
+pub mod store;
+
+use std::future::Future;
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::mpsc::{sync_channel, Receiver, SyncSender, TrySendError};
+use std::sync::{Arc, Mutex};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use hdrhistogram::Histogram;
+use polycbf_proto::{
+    check_version, version_attachment, ErrorBody, ErrorCode, ErrorReply, Format, Keys,
+    LatencySummary, MapUpdate, Route, StatusReply, PROTOCOL_VERSION,
+};
+use zenoh::bytes::Encoding;
+use zenoh::query::{Query, Queryable};
+use zenoh::Wait;
+
+use crate::store::MapStore;
+
+/// The demo map, seeded into an empty data directory.
+pub const DEMO_MAP: &str = include_str!("../../scenarios/maps/warehouse.json");
+/// Its name.
+pub const DEMO_MAP_NAME: &str = "warehouse";
+
+/// How a server runs.
+#[derive(Debug)]
+pub struct ServerConfig {
+    /// The Zenoh session's config (see [`net::ConnectArgs`]).
+    pub zenoh: zenoh::Config,
+    /// Where maps are stored.
+    pub data_dir: PathBuf,
+    /// Key prefix.
+    pub prefix: String,
+    /// Store the demo map when the data directory holds none.
+    pub seed_demo: bool,
+    /// Worker threads (default: one per core).
+    pub workers: usize,
+    /// Queries waiting for a worker before new ones are refused (default 4096).
+    pub queue_capacity: usize,
+    /// Longest a query may wait in the queue (default 1 s).
+    pub deadline: Duration,
+}
+
+impl ServerConfig {
+    /// Defaults around a Zenoh config.
+    pub fn new(zenoh: zenoh::Config, data_dir: PathBuf) -> Self {
+        Self {
+            zenoh,
+            data_dir,
+            prefix: polycbf_proto::DEFAULT_PREFIX.to_string(),
+            seed_demo: true,
+            workers: std::thread::available_parallelism().map_or(2, |n| n.get()),
+            queue_capacity: 4096,
+            deadline: Duration::from_secs(1),
+        }
+    }
+}
+
+#[derive(Debug)]
+struct Stats {
+    started: Instant,
+    requests: AtomicU64,
+    errors: AtomicU64,
+    refused: AtomicU64,
+    latency_us: Mutex<Histogram<u64>>,
+}
+
+impl Stats {
+    fn new() -> Self {
+        Self {
+            started: Instant::now(),
+            requests: AtomicU64::new(0),
+            errors: AtomicU64::new(0),
+            refused: AtomicU64::new(0),
+            latency_us: Mutex::new(
+                Histogram::new_with_bounds(1, 60_000_000, 3).expect("valid bounds"),
+            ),
+        }
+    }
+
+    fn record(&self, received: Instant, ok: bool) {
+        self.requests.fetch_add(1, Ordering::Relaxed);
+        if !ok {
+            self.errors.fetch_add(1, Ordering::Relaxed);
+        }
+        let us = received.elapsed().as_micros().clamp(1, 60_000_000) as u64;
+        let _ = self.latency_us.lock().expect("stats lock").record(us);
+    }
+
+    fn summary(&self) -> LatencySummary {
+        let h = self.latency_us.lock().expect("stats lock");
+        LatencySummary {
+            count: h.len(),
+            p50: h.value_at_quantile(0.5) as f64,
+            p90: h.value_at_quantile(0.9) as f64,
+            p99: h.value_at_quantile(0.99) as f64,
+            max: h.max() as f64,
+        }
+    }
+}
+
+struct Job {
+    query: Query,
+    route: Route,
+    received: Instant,
+}
+
+struct Shared {
+    store: MapStore,
+    stats: Stats,
+    deadline: Duration,
+}
+
+/// A running server; [`RunningServer::stop`] shuts it down gracefully.
+pub struct RunningServer {
+    session: zenoh::Session,
+    queryables: Vec<Queryable<()>>,
+    sender: Option<SyncSender<Job>>,
+    workers: Vec<JoinHandle<()>>,
+    shared: Arc<Shared>,
+}
+
+impl std::fmt::Debug for RunningServer {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("RunningServer")
+            .field("workers", &self.workers.len())
+            .finish()
+    }
+}
+
+impl RunningServer {
+    /// The Zenoh session (for its locators, or to talk from the same process).
+    pub fn session(&self) -> &zenoh::Session {
+        &self.session
+    }
+
+    /// Stops accepting, lets the workers finish every queued query, closes the session.
+    pub async fn stop(mut self) -> anyhow::Result<()> {
+        for q in self.queryables.drain(..) {
+            q.undeclare().await.map_err(|e| anyhow::anyhow!("{e}"))?;
+        }
+        drop(self.sender.take());
+        let workers = std::mem::take(&mut self.workers);
+        tokio::task::spawn_blocking(move || {
+            for w in workers {
+                let _ = w.join();
+            }
+        })
+        .await?;
+        let s = &self.shared.stats;
+        tracing::info!(
+            requests = s.requests.load(Ordering::Relaxed),
+            errors = s.errors.load(Ordering::Relaxed),
+            refused = s.refused.load(Ordering::Relaxed),
+            "server stopped"
+        );
+        self.session
+            .close()
+            .await
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        Ok(())
+    }
+}
+
+/// Opens the session, loads the maps and declares the queryables.
+pub async fn start(config: ServerConfig) -> anyhow::Result<RunningServer> {
+    let store = MapStore::open(&config.data_dir)
+        .with_context(|| format!("opening data directory {}", config.data_dir.display()))?;
+    if config.seed_demo && store.is_empty() {
+        let update: MapUpdate = serde_json::from_str(DEMO_MAP).context("the demo map")?;
+        store
+            .apply(DEMO_MAP_NAME, update)
+            .map_err(|e| anyhow::anyhow!("seeding the demo map: {e}"))?;
+    }
+    let session = zenoh::open(config.zenoh)
+        .await
+        .map_err(|e| anyhow::anyhow!("opening Zenoh: {e}"))?;
+    let shared = Arc::new(Shared {
+        store,
+        stats: Stats::new(),
+        deadline: config.deadline,
+    });
+    let keys = Keys::new(&config.prefix);
+    let (sender, receiver) = sync_channel::<Job>(config.queue_capacity.max(1));
+    let receiver = Arc::new(Mutex::new(receiver));
+    let workers = (0..config.workers.max(1))
+        .map(|k| {
+            let receiver = Arc::clone(&receiver);
+            let shared = Arc::clone(&shared);
+            let keys = keys.clone();
+            std::thread::Builder::new()
+                .name(format!("polycbf-worker-{k}"))
+                .spawn(move || worker(&receiver, &shared, &keys))
+                .expect("spawning a worker")
+        })
+        .collect();
+    let mut queryables = Vec::new();
+    for key in keys.queryables() {
+        let sender = sender.clone();
+        let shared = Arc::clone(&shared);
+        let keys = keys.clone();
+        let q = session
+            .declare_queryable(key.as_str())
+            .complete(true)
+            .callback(move |query| enqueue(query, &sender, &shared, &keys))
+            .await
+            .map_err(|e| anyhow::anyhow!("declaring {key}: {e}"))?;
+        queryables.push(q);
+    }
+    tracing::info!(
+        prefix = keys.prefix(),
+        maps = shared.store.summaries().len(),
+        "serving"
+    );
+    Ok(RunningServer {
+        session,
+        queryables,
+        sender: Some(sender),
+        workers,
+        shared,
+    })
+}
+
+/// Runs until `shutdown` resolves, then stops gracefully.
+pub async fn run(config: ServerConfig, shutdown: impl Future<Output = ()>) -> anyhow::Result<()> {
+    let server = start(config).await?;
+    shutdown.await;
+    tracing::info!("shutting down");
+    server.stop().await
+}
+
+fn format_of(query: &Query) -> Format {
+    let encoding = query.encoding().map(|e| e.to_string()).unwrap_or_default();
+    let payload = query
+        .payload()
+        .map(|p| p.to_bytes().into_owned())
+        .unwrap_or_default();
+    Format::of(&encoding, &payload)
+}
+
+fn reply_error(query: &Query, format: Format, error: ErrorBody) {
+    let bytes = format.encode(&ErrorReply { error });
+    if let Err(e) = query
+        .reply_err(bytes)
+        .encoding(Encoding::from(format.encoding()))
+        .wait()
+    {
+        tracing::debug!("error reply not sent: {e}");
+    }
+}
+
+/// Runs on Zenoh's thread: no work beyond parsing the key and a non-blocking send.
+fn enqueue(query: Query, sender: &SyncSender<Job>, shared: &Shared, keys: &Keys) {
+    let received = Instant::now();
+    let route = match keys.parse(query.key_expr().as_str()) {
+        Ok(r) => r,
+        Err(e) => {
+            shared.stats.record(received, false);
+            reply_error(
+                &query,
+                format_of(&query),
+                ErrorBody::new(ErrorCode::BadKey, e.to_string()),
+            );
+            return;
+        }
+    };
+    let job = Job {
+        query,
+        route,
+        received,
+    };
+    match sender.try_send(job) {
+        Ok(()) => {}
+        Err(TrySendError::Full(job)) | Err(TrySendError::Disconnected(job)) => {
+            shared.stats.refused.fetch_add(1, Ordering::Relaxed);
+            shared.stats.record(received, false);
+            reply_error(
+                &job.query,
+                format_of(&job.query),
+                ErrorBody::new(
+                    ErrorCode::Overloaded,
+                    "the server's queue is full; retry later",
+                ),
+            );
+        }
+    }
+}
+
+fn worker(receiver: &Mutex<Receiver<Job>>, shared: &Shared, keys: &Keys) {
+    loop {
+        let job = match receiver.lock().expect("queue lock").recv() {
+            Ok(job) => job,
+            Err(_) => return,
+        };
+        serve(job, shared, keys);
+    }
+}
+
+fn serve(job: Job, shared: &Shared, keys: &Keys) {
+    let Job {
+        query,
+        route,
+        received,
+    } = job;
+    // An empty payload is no payload: a get on a map without one reads it.
+    let payload = query
+        .payload()
+        .map(|p| p.to_bytes().into_owned())
+        .filter(|p| !p.is_empty());
+    let encoding = query.encoding().map(|e| e.to_string()).unwrap_or_default();
+    let format = Format::of(&encoding, payload.as_deref().unwrap_or_default());
+    let attachment = query.attachment().map(|a| a.to_bytes().into_owned());
+    let result = if received.elapsed() > shared.deadline {
+        shared.stats.refused.fetch_add(1, Ordering::Relaxed);
+        Err(ErrorBody::new(
+            ErrorCode::DeadlineExceeded,
+            format!(
+                "waited {:?} in the queue, over the {:?} deadline",
+                received.elapsed(),
+                shared.deadline
+            ),
+        ))
+    } else {
+        check_version(attachment.as_deref()).and_then(|()| {
+            let body = payload.as_deref().unwrap_or_default();
+            match &route {
+                Route::Map { map } => {
+                    service::handle_map(&shared.store, map, format, payload.as_deref())
+                }
+                Route::Filter { map, .. } => {
+                    service::handle_filter(&shared.store, map, format, body)
+                }
+                Route::Batch { map } => service::handle_batch(&shared.store, map, format, body),
+                Route::Status => Ok(format.encode(&status(shared))),
+            }
+        })
+    };
+    shared.stats.record(received, result.is_ok());
+    match result {
+        Ok(bytes) => {
+            let sent = query
+                .reply(query.key_expr().clone(), bytes)
+                .encoding(Encoding::from(format.encoding()))
+                .attachment(version_attachment())
+                .wait();
+            if let Err(e) = sent {
+                tracing::debug!("reply not sent: {e}");
+            }
+        }
+        Err(e) => {
+            tracing::debug!(key = %keys.prefix(), code = e.code.as_str(), "request refused: {}", e.message);
+            reply_error(&query, format, e);
+        }
+    }
+}
+
+fn status(shared: &Shared) -> StatusReply {
+    let s = &shared.stats;
+    StatusReply {
+        protocol: PROTOCOL_VERSION,
+        uptime_s: s.started.elapsed().as_secs_f64(),
+        maps: shared.store.summaries(),
+        requests: s.requests.load(Ordering::Relaxed),
+        errors: s.errors.load(Ordering::Relaxed),
+        refused: s.refused.load(Ordering::Relaxed),
+        latency_us: s.summary(),
+    }
+}

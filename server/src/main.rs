@@ -1,0 +1,76 @@
+use std::path::PathBuf;
+use std::time::Duration;
+
+use clap::Parser;
+use polycbf_server::net::{ConnectArgs, DEFAULT_LISTEN};
+use polycbf_server::{run, ServerConfig};
+
+/// The polycbf safety service: obstacle maps in, safety-filtered controls out, over Zenoh.
+#[derive(Debug, Parser)]
+#[command(name = "polycbf-server", version)]
+struct Args {
+    #[command(flatten)]
+    net: ConnectArgs,
+    /// Directory of the durable maps (created if missing).
+    #[arg(long, default_value = "polycbf-data")]
+    data: PathBuf,
+    /// Key expression prefix.
+    #[arg(long, default_value = polycbf_proto::DEFAULT_PREFIX)]
+    prefix: String,
+    /// Do not store the demo map into an empty data directory.
+    #[arg(long)]
+    no_demo: bool,
+    /// Worker threads (default: one per core).
+    #[arg(long)]
+    workers: Option<usize>,
+    /// Queries that may wait for a worker before new ones are refused.
+    #[arg(long, default_value_t = 4096)]
+    queue: usize,
+    /// Longest a query may wait in the queue, milliseconds.
+    #[arg(long, default_value_t = 1000)]
+    deadline_ms: u64,
+}
+
+#[tokio::main(flavor = "multi_thread")]
+async fn main() -> anyhow::Result<()> {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| "info,zenoh=warn".into()),
+        )
+        .init();
+    let mut args = Args::parse();
+    if args.net.listen.is_empty() && args.net.config.is_none() {
+        args.net.listen.push(DEFAULT_LISTEN.to_string());
+    }
+    let mut config = ServerConfig::new(args.net.to_config()?, args.data);
+    config.prefix = args.prefix;
+    config.seed_demo = !args.no_demo;
+    config.queue_capacity = args.queue;
+    config.deadline = Duration::from_millis(args.deadline_ms);
+    if let Some(w) = args.workers {
+        config.workers = w;
+    }
+    run(config, shutdown_signal()).await
+}
+
+async fn shutdown_signal() {
+    let ctrl_c = async {
+        let _ = tokio::signal::ctrl_c().await;
+    };
+    #[cfg(unix)]
+    let term = async {
+        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+            Ok(mut s) => {
+                s.recv().await;
+            }
+            Err(_) => std::future::pending::<()>().await,
+        }
+    };
+    #[cfg(not(unix))]
+    let term = std::future::pending::<()>();
+    tokio::select! {
+        () = ctrl_c => {},
+        () = term => {},
+    }
+}

@@ -1,0 +1,188 @@
+//! What the service answers, independent of Zenoh: a route and a payload in, bytes out.
+
+use polycbf_core::cbf::{BarrierError, CbfParams, ParamError};
+use polycbf_core::controller::{safety_filter, FilterStatus};
+use polycbf_core::model::{Model, ModelError};
+use polycbf_core::ConvexPolygon;
+use polycbf_proto::{
+    BarrierReply, BatchReply, BatchRequest, BatchResult, ErrorBody, ErrorCode, FilterReply,
+    FilterRequest, Format, MapUpdate, ParamsPatch, ShapeRef,
+};
+
+use crate::store::{check_params, Map, MapStore};
+
+/// Server defaults for parameters neither the request nor the map sets.
+pub const DEFAULT_GAMMA: f64 = 1.0;
+
+fn model_error(e: &ModelError) -> ErrorBody {
+    let code = match e {
+        ModelError::Dimension { .. } => ErrorCode::BadDimension,
+        ModelError::NonFinite { .. } => ErrorCode::NonFinite,
+    };
+    ErrorBody::new(code, e.to_string())
+}
+
+fn barrier_error(e: &BarrierError) -> ErrorBody {
+    match e {
+        BarrierError::Model(m) => model_error(m),
+        BarrierError::Param(ParamError::Model(m)) => model_error(m),
+        BarrierError::Param(p) => ErrorBody::new(ErrorCode::BadParams, format!("params: {p}")),
+        BarrierError::Sd(s) => ErrorBody::new(ErrorCode::NonFinite, s.to_string()),
+    }
+}
+
+/// The CBF parameters of a request: its own, else the map's, else the server's.
+pub fn resolve_params(
+    request: Option<&ParamsPatch>,
+    map: &ParamsPatch,
+) -> Result<CbfParams, ErrorBody> {
+    let p = request.cloned().unwrap_or_default().or(map);
+    check_params("params", &p)?;
+    Ok(CbfParams {
+        gamma: p.gamma.unwrap_or(DEFAULT_GAMMA),
+        d_safe: p.d_safe.unwrap_or(0.0),
+        epsilon: p.epsilon.unwrap_or(0.0),
+        u_min: p.u_min,
+        u_max: p.u_max,
+        ..CbfParams::default()
+    })
+}
+
+/// One robot's filtered control against `map`.
+pub fn filter(map: &Map, request: &FilterRequest) -> Result<FilterReply, ErrorBody> {
+    let model = Model::from_name(&request.model).ok_or_else(|| {
+        ErrorBody::new(
+            ErrorCode::UnknownModel,
+            format!(
+                "model {:?} is not one of single_integrator, unicycle, kinematic_unicycle",
+                request.model
+            ),
+        )
+    })?;
+    let own;
+    let shape: &ConvexPolygon = match &request.shape {
+        ShapeRef::Vertices(v) => {
+            own = ConvexPolygon::new(v).map_err(|e| {
+                let code = match e {
+                    polycbf_core::PolygonError::NonFinite { .. } => ErrorCode::NonFinite,
+                    _ => ErrorCode::BadPolygon,
+                };
+                ErrorBody::new(code, format!("shape: {e}"))
+            })?;
+            &own
+        }
+        ShapeRef::Named(name) => map.shapes.get(name).ok_or_else(|| {
+            ErrorBody::new(
+                ErrorCode::UnknownShape,
+                format!("shape: map {:?} has no shape {name:?}", map.state.map),
+            )
+        })?,
+    };
+    model
+        .check_state(&request.state)
+        .map_err(|e| model_error(&e))?;
+    model
+        .check("u_nom", &request.u_nom, model.input_dim())
+        .map_err(|e| model_error(&e))?;
+    let params = resolve_params(request.params.as_ref(), &map.state.defaults)?;
+    let step = safety_filter(
+        model,
+        std::slice::from_ref(shape),
+        &map.obstacles,
+        &request.state,
+        &request.u_nom,
+        None,
+        &params,
+    )
+    .map_err(|e| barrier_error(&e))?;
+    let violation = match step.status {
+        FilterStatus::Relaxed { violation } => violation,
+        _ => 0.0,
+    };
+    Ok(FilterReply {
+        u: step.u,
+        status: step.status.name().to_string(),
+        violation,
+        map_version: map.state.version,
+        barriers: step
+            .barriers
+            .iter()
+            .map(|b| BarrierReply {
+                obstacle: map.state.obstacles[b.obstacle].id.clone(),
+                h: b.h,
+                sd: b.sd,
+                grad: b.grad.iter().copied().collect(),
+                lf_h: b.lf_h,
+                lg_h: b.lg_h.iter().copied().collect(),
+                z: [b.z_star.x, b.z_star.y],
+            })
+            .collect(),
+        compute_us: step.total_us,
+    })
+}
+
+fn unknown_map(name: &str) -> ErrorBody {
+    ErrorBody::new(ErrorCode::UnknownMap, format!("no map {name:?}"))
+}
+
+/// `filter/{map}/{robot}`.
+pub fn handle_filter(
+    store: &MapStore,
+    map: &str,
+    format: Format,
+    payload: &[u8],
+) -> Result<Vec<u8>, ErrorBody> {
+    let request: FilterRequest = format.decode(payload)?;
+    let map = store.get(map).ok_or_else(|| unknown_map(map))?;
+    Ok(format.encode(&filter(&map, &request)?))
+}
+
+/// `batch/{map}`: one result per robot, in order; a bad robot fails alone.
+pub fn handle_batch(
+    store: &MapStore,
+    map: &str,
+    format: Format,
+    payload: &[u8],
+) -> Result<Vec<u8>, ErrorBody> {
+    let request: BatchRequest = format.decode(payload)?;
+    let map = store.get(map).ok_or_else(|| unknown_map(map))?;
+    let results = request
+        .robots
+        .iter()
+        .map(|item| match filter(&map, &item.request) {
+            Ok(r) => BatchResult {
+                robot: item.robot.clone(),
+                ok: Some(r),
+                error: None,
+            },
+            Err(e) => BatchResult {
+                robot: item.robot.clone(),
+                ok: None,
+                error: Some(e),
+            },
+        })
+        .collect();
+    Ok(format.encode(&BatchReply {
+        map_version: map.state.version,
+        results,
+    }))
+}
+
+/// `maps/{map}`: without payload, the map; with one, an update.
+pub fn handle_map(
+    store: &MapStore,
+    map: &str,
+    format: Format,
+    payload: Option<&[u8]>,
+) -> Result<Vec<u8>, ErrorBody> {
+    match payload {
+        None => {
+            let m = store.get(map).ok_or_else(|| unknown_map(map))?;
+            Ok(format.encode(&m.state))
+        }
+        Some(bytes) => {
+            let update: MapUpdate = format.decode(bytes)?;
+            Ok(format.encode(&store.apply(map, update)?))
+        }
+    }
+}

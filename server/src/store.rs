@@ -1,0 +1,288 @@
+//! Obstacle maps: validated, held in memory for the filter, and durable on disk.
+//!
+//! Every acknowledged write is on disk first: the new map is written to a temporary
+//! file, fsynced, renamed over the old one, and the directory fsynced. Writes to all
+//! maps are serialised; reads take a snapshot (`Arc<Map>`) and never wait for a write.
+
+use std::collections::BTreeMap;
+use std::fs::{self, File};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex, RwLock};
+
+use polycbf_core::ConvexPolygon;
+use polycbf_proto::{
+    check_name, ErrorBody, ErrorCode, MapAck, MapState, MapSummary, MapUpdate, ObstacleSpec,
+    ParamsPatch,
+};
+
+/// A map ready for the filter.
+#[derive(Debug)]
+pub struct Map {
+    /// The map as stored and served.
+    pub state: MapState,
+    /// Obstacle polygons, in `state.obstacles` order.
+    pub obstacles: Vec<ConvexPolygon>,
+    /// Named robot shapes.
+    pub shapes: BTreeMap<String, ConvexPolygon>,
+}
+
+fn polygon(what: &str, vertices: &[[f64; 2]]) -> Result<ConvexPolygon, ErrorBody> {
+    ConvexPolygon::new(vertices).map_err(|e| {
+        let code = match e {
+            polycbf_core::PolygonError::NonFinite { .. } => ErrorCode::NonFinite,
+            polycbf_core::PolygonError::TooManyVertices { .. } => ErrorCode::LimitExceeded,
+            _ => ErrorCode::BadPolygon,
+        };
+        ErrorBody::new(code, format!("{what}: {e}"))
+    })
+}
+
+/// Checks the fields a patch sets (ranges only; lengths depend on the robot's model).
+pub fn check_params(what: &str, p: &ParamsPatch) -> Result<(), ErrorBody> {
+    let scalar = |field: &str, v: Option<f64>, ok: fn(f64) -> bool, rule: &str| match v {
+        Some(x) if !x.is_finite() => Err(ErrorBody::new(
+            ErrorCode::NonFinite,
+            format!("{what}.{field} is not finite"),
+        )),
+        Some(x) if !ok(x) => Err(ErrorBody::new(
+            ErrorCode::BadParams,
+            format!("{what}.{field} = {x} {rule}"),
+        )),
+        _ => Ok(()),
+    };
+    scalar("gamma", p.gamma, |x| x > 0.0, "must be > 0")?;
+    scalar("d_safe", p.d_safe, |x| x >= 0.0, "must be >= 0")?;
+    scalar("epsilon", p.epsilon, |x| x >= 0.0, "must be >= 0")?;
+    for (field, v) in [("u_min", &p.u_min), ("u_max", &p.u_max)] {
+        if let Some(v) = v {
+            if v.iter().any(|x| !x.is_finite()) {
+                return Err(ErrorBody::new(
+                    ErrorCode::NonFinite,
+                    format!("{what}.{field} is not finite"),
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
+impl Map {
+    /// Validates every polygon and parameter of `state`.
+    pub fn build(state: MapState) -> Result<Self, ErrorBody> {
+        let obstacles = state
+            .obstacles
+            .iter()
+            .enumerate()
+            .map(|(k, o)| polygon(&format!("obstacles[{k}] ({})", o.id), &o.vertices))
+            .collect::<Result<Vec<_>, _>>()?;
+        let shapes = state
+            .shapes
+            .iter()
+            .map(|(name, v)| Ok((name.clone(), polygon(&format!("shapes.{name}"), v)?)))
+            .collect::<Result<BTreeMap<_, _>, ErrorBody>>()?;
+        check_params("defaults", &state.defaults)?;
+        Ok(Self {
+            state,
+            obstacles,
+            shapes,
+        })
+    }
+
+    /// The summary for the status.
+    pub fn summary(&self) -> MapSummary {
+        MapSummary {
+            map: self.state.map.clone(),
+            version: self.state.version,
+            obstacles: self.state.obstacles.len(),
+        }
+    }
+}
+
+/// All maps, in memory and under `dir`.
+#[derive(Debug)]
+pub struct MapStore {
+    dir: PathBuf,
+    maps: RwLock<BTreeMap<String, Arc<Map>>>,
+    writes: Mutex<()>,
+}
+
+impl MapStore {
+    /// Opens `dir` (created if missing) and loads every `*.json` map in it. A file that
+    /// does not load is reported and left alone; it does not stop the server.
+    pub fn open(dir: &Path) -> anyhow::Result<Self> {
+        fs::create_dir_all(dir)?;
+        let mut maps = BTreeMap::new();
+        for entry in fs::read_dir(dir)? {
+            let path = entry?.path();
+            if path.extension().is_none_or(|e| e != "json") {
+                continue;
+            }
+            let loaded = fs::read(&path)
+                .map_err(|e| e.to_string())
+                .and_then(|b| serde_json::from_slice::<MapState>(&b).map_err(|e| e.to_string()))
+                .and_then(|s| Map::build(s).map_err(|e| e.to_string()));
+            match loaded {
+                Ok(map) => {
+                    tracing::info!(map = %map.state.map, version = map.state.version, "loaded map");
+                    maps.insert(map.state.map.clone(), Arc::new(map));
+                }
+                Err(e) => tracing::warn!(file = %path.display(), "skipping unreadable map: {e}"),
+            }
+        }
+        Ok(Self {
+            dir: dir.to_path_buf(),
+            maps: RwLock::new(maps),
+            writes: Mutex::new(()),
+        })
+    }
+
+    /// A snapshot of one map.
+    pub fn get(&self, name: &str) -> Option<Arc<Map>> {
+        self.maps.read().expect("map lock").get(name).cloned()
+    }
+
+    /// Summaries of every map.
+    pub fn summaries(&self) -> Vec<MapSummary> {
+        self.maps
+            .read()
+            .expect("map lock")
+            .values()
+            .map(|m| m.summary())
+            .collect()
+    }
+
+    /// True when no map is held.
+    pub fn is_empty(&self) -> bool {
+        self.maps.read().expect("map lock").is_empty()
+    }
+
+    /// Applies an update: validates it whole, writes it to disk, then publishes it.
+    /// Nothing changes if any part is invalid or the write fails.
+    pub fn apply(&self, name: &str, update: MapUpdate) -> Result<MapAck, ErrorBody> {
+        check_name("map", name).map_err(|e| ErrorBody::new(ErrorCode::BadKey, e.to_string()))?;
+        let replace =
+            update.obstacles.is_some() || update.defaults.is_some() || update.shapes.is_some();
+        let edit = update.upsert.is_some() || update.remove.is_some();
+        if [replace, edit, update.delete]
+            .iter()
+            .filter(|&&k| k)
+            .count()
+            != 1
+        {
+            return Err(ErrorBody::new(
+                ErrorCode::BadRequest,
+                "an update is one of: {\"obstacles\": [...]} (with optional defaults and shapes), \
+                 {\"upsert\": [...]} and/or {\"remove\": [...]}, or {\"delete\": true}",
+            ));
+        }
+        let _write = self.writes.lock().expect("write lock");
+        let current = self.get(name);
+        if update.delete {
+            if current.is_none() {
+                return Err(ErrorBody::new(
+                    ErrorCode::UnknownMap,
+                    format!("no map {name:?}"),
+                ));
+            }
+            let path = self.path(name);
+            fs::remove_file(&path)
+                .and_then(|()| sync_dir(&self.dir))
+                .map_err(|e| {
+                    ErrorBody::new(
+                        ErrorCode::Storage,
+                        format!("deleting {}: {e}", path.display()),
+                    )
+                })?;
+            self.maps.write().expect("map lock").remove(name);
+            tracing::info!(map = name, "deleted map");
+            return Ok(MapAck {
+                map: name.to_string(),
+                version: 0,
+                obstacles: 0,
+            });
+        }
+        let mut state = current
+            .as_ref()
+            .map(|m| m.state.clone())
+            .unwrap_or_else(|| MapState {
+                map: name.to_string(),
+                ..MapState::default()
+            });
+        if replace {
+            if current.is_some() && update.obstacles.is_none() {
+                // Defaults or shapes alone leave the obstacles as they are.
+            } else {
+                state.obstacles = update.obstacles.unwrap_or_default();
+            }
+            if let Some(d) = update.defaults {
+                state.defaults = d;
+            }
+            if let Some(s) = update.shapes {
+                state.shapes = s;
+            }
+        } else {
+            if current.is_none() {
+                return Err(ErrorBody::new(
+                    ErrorCode::UnknownMap,
+                    format!("no map {name:?} to edit; create it with {{\"obstacles\": [...]}}"),
+                ));
+            }
+            let remove: Vec<String> = update.remove.unwrap_or_default();
+            let upsert: Vec<ObstacleSpec> = update.upsert.unwrap_or_default();
+            state
+                .obstacles
+                .retain(|o| !remove.contains(&o.id) && !upsert.iter().any(|u| u.id == o.id));
+            state.obstacles.extend(upsert);
+        }
+        if state.obstacles.len() > polycbf_proto::limits::MAX_OBSTACLES {
+            return Err(ErrorBody::new(
+                ErrorCode::LimitExceeded,
+                format!(
+                    "obstacles: the map would hold {}, over the limit",
+                    state.obstacles.len()
+                ),
+            ));
+        }
+        state.version += 1;
+        let map = Map::build(state)?;
+        self.persist(&map.state).map_err(|e| {
+            ErrorBody::new(ErrorCode::Storage, format!("writing map {name:?}: {e}"))
+        })?;
+        let ack = MapAck {
+            map: name.to_string(),
+            version: map.state.version,
+            obstacles: map.state.obstacles.len(),
+        };
+        self.maps
+            .write()
+            .expect("map lock")
+            .insert(name.to_string(), Arc::new(map));
+        tracing::info!(
+            map = name,
+            version = ack.version,
+            obstacles = ack.obstacles,
+            "stored map"
+        );
+        Ok(ack)
+    }
+
+    fn path(&self, name: &str) -> PathBuf {
+        self.dir.join(format!("{name}.json"))
+    }
+
+    fn persist(&self, state: &MapState) -> std::io::Result<()> {
+        let path = self.path(&state.map);
+        let tmp = self.dir.join(format!(".{}.json.tmp", state.map));
+        let mut f = File::create(&tmp)?;
+        f.write_all(&serde_json::to_vec_pretty(state).expect("maps serialize"))?;
+        f.sync_all()?;
+        drop(f);
+        fs::rename(&tmp, &path)?;
+        sync_dir(&self.dir)
+    }
+}
+
+fn sync_dir(dir: &Path) -> std::io::Result<()> {
+    File::open(dir)?.sync_all()
+}

@@ -1,0 +1,437 @@
+//! The service end to end: a real server on a free loopback port, real Zenoh sessions.
+
+use polycbf_core::cbf::CbfParams;
+use polycbf_core::controller::safety_filter;
+use polycbf_core::model::Model;
+use polycbf_core::ConvexPolygon;
+use polycbf_proto::*;
+use polycbf_tests::*;
+
+fn square(id: &str, cx: f64, cy: f64, r: f64) -> ObstacleSpec {
+    ObstacleSpec {
+        id: id.into(),
+        vertices: vec![
+            [cx - r, cy - r],
+            [cx + r, cy - r],
+            [cx + r, cy + r],
+            [cx - r, cy + r],
+        ],
+    }
+}
+
+fn replace_all() -> MapUpdate {
+    MapUpdate {
+        obstacles: Some(vec![
+            square("box-a", 2.0, 0.0, 0.5),
+            square("box-b", -1.0, 3.0, 0.7),
+        ]),
+        defaults: Some(ParamsPatch {
+            gamma: Some(2.0),
+            d_safe: Some(0.05),
+            ..ParamsPatch::default()
+        }),
+        shapes: Some(
+            [(
+                "tri".to_string(),
+                vec![[0.45, 0.0], [-0.3, 0.3], [-0.3, -0.3]],
+            )]
+            .into(),
+        ),
+        ..MapUpdate::default()
+    }
+}
+
+fn request() -> FilterRequest {
+    FilterRequest {
+        shape: ShapeRef::Named("tri".into()),
+        model: "unicycle".into(),
+        state: vec![0.5, 0.2, 0.1, 0.8],
+        u_nom: vec![0.3, 1.0],
+        params: None,
+    }
+}
+
+async fn put(
+    session: &zenoh::Session,
+    map: &str,
+    update: &MapUpdate,
+) -> Result<MapAck, ErrorReply> {
+    get(
+        session,
+        &Keys::default().map(map),
+        Some(update),
+        Format::Json,
+    )
+    .await
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn maps_put_get_and_versioning() {
+    let dir = tempfile::tempdir().unwrap();
+    let port = free_port();
+    let server = start_server(dir.path(), port).await;
+    let s = client(port).await;
+    let keys = Keys::default();
+
+    let ack = put(&s, "hall", &replace_all()).await.unwrap();
+    assert_eq!((ack.version, ack.obstacles), (1, 2));
+    let state: MapState = get::<(), _>(&s, &keys.map("hall"), None, Format::Json)
+        .await
+        .unwrap();
+    assert_eq!(state.version, 1);
+    assert_eq!(state.obstacles, replace_all().obstacles.unwrap());
+    assert_eq!(state.defaults.gamma, Some(2.0));
+
+    let upsert = MapUpdate {
+        upsert: Some(vec![
+            square("box-a", 2.5, 0.0, 0.5),
+            square("box-c", 0.0, -3.0, 0.4),
+        ]),
+        ..MapUpdate::default()
+    };
+    let ack = put(&s, "hall", &upsert).await.unwrap();
+    assert_eq!((ack.version, ack.obstacles), (2, 3));
+    let remove = MapUpdate {
+        remove: Some(vec!["box-b".into()]),
+        ..MapUpdate::default()
+    };
+    assert_eq!(put(&s, "hall", &remove).await.unwrap().version, 3);
+    let state: MapState = get::<(), _>(&s, &keys.map("hall"), None, Format::Postcard)
+        .await
+        .unwrap();
+    let ids: Vec<&str> = state.obstacles.iter().map(|o| o.id.as_str()).collect();
+    assert_eq!(ids, ["box-a", "box-c"]);
+    assert_eq!(state.obstacles[0].vertices[0], [2.0, -0.5]);
+
+    // A bad write is refused whole and changes nothing.
+    let bad = MapUpdate {
+        upsert: Some(vec![ObstacleSpec {
+            id: "dart".into(),
+            vertices: vec![[0.0, 0.0], [2.0, 0.0], [1.0, 0.5], [2.0, 2.0], [0.0, 2.0]],
+        }]),
+        ..MapUpdate::default()
+    };
+    let err = put(&s, "hall", &bad).await.unwrap_err();
+    assert_eq!(err.error.code, ErrorCode::BadPolygon);
+    assert!(
+        err.error.message.contains("dart") && err.error.message.contains("vertex 2"),
+        "{}",
+        err.error.message
+    );
+    let state: MapState = get::<(), _>(&s, &keys.map("hall"), None, Format::Json)
+        .await
+        .unwrap();
+    assert_eq!(state.version, 3);
+
+    let delete = MapUpdate {
+        delete: true,
+        ..MapUpdate::default()
+    };
+    assert_eq!(put(&s, "hall", &delete).await.unwrap().version, 0);
+    let err = get::<(), MapState>(&s, &keys.map("hall"), None, Format::Json)
+        .await
+        .unwrap_err();
+    assert_eq!(err.error.code, ErrorCode::UnknownMap);
+    server.stop().await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn filter_equals_the_core_and_both_encodings_agree() {
+    let dir = tempfile::tempdir().unwrap();
+    let port = free_port();
+    let server = start_server(dir.path(), port).await;
+    let s = client(port).await;
+    put(&s, "hall", &replace_all()).await.unwrap();
+    let key = Keys::default().filter("hall", "r1");
+    let json: FilterReply = get(&s, &key, Some(&request()), Format::Json).await.unwrap();
+    let post: FilterReply = get(&s, &key, Some(&request()), Format::Postcard)
+        .await
+        .unwrap();
+
+    // The core, by hand, with the map's defaults.
+    let shape = ConvexPolygon::new(&[[0.45, 0.0], [-0.3, 0.3], [-0.3, -0.3]]).unwrap();
+    let obstacles: Vec<ConvexPolygon> = replace_all()
+        .obstacles
+        .unwrap()
+        .iter()
+        .map(|o| ConvexPolygon::new(&o.vertices).unwrap())
+        .collect();
+    let params = CbfParams {
+        gamma: 2.0,
+        d_safe: 0.05,
+        ..CbfParams::default()
+    };
+    let r = request();
+    let want = safety_filter(
+        Model::Unicycle,
+        &[shape],
+        &obstacles,
+        &r.state,
+        &r.u_nom,
+        None,
+        &params,
+    )
+    .unwrap();
+
+    for got in [&json, &post] {
+        assert_eq!(got.status, "optimal");
+        assert_eq!(got.map_version, 1);
+        // Same computation on the same inputs; 1e-9 allows for JSON's shortest round trip.
+        for k in 0..2 {
+            assert!(
+                (got.u[k] - want.u[k]).abs() < 1e-9,
+                "{:?} vs {:?}",
+                got.u,
+                want.u
+            );
+        }
+        assert_eq!(got.barriers.len(), want.barriers.len());
+        for (g, w) in got.barriers.iter().zip(&want.barriers) {
+            assert!((g.h - w.h).abs() < 1e-9);
+            for (a, b) in g.grad.iter().zip(w.grad.iter()) {
+                assert!((a - b).abs() < 1e-9);
+            }
+        }
+    }
+    assert_eq!(json.u, post.u);
+    assert_eq!(json.barriers, post.barriers);
+    server.stop().await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_bad_robot_fails_alone_in_a_batch() {
+    let dir = tempfile::tempdir().unwrap();
+    let port = free_port();
+    let server = start_server(dir.path(), port).await;
+    let s = client(port).await;
+    put(&s, "hall", &replace_all()).await.unwrap();
+    let bad = FilterRequest {
+        model: "hovercraft".into(),
+        ..request()
+    };
+    let batch = BatchRequest {
+        robots: vec![
+            BatchItem {
+                robot: "r1".into(),
+                request: request(),
+            },
+            BatchItem {
+                robot: "r2".into(),
+                request: bad,
+            },
+            BatchItem {
+                robot: "r3".into(),
+                request: request(),
+            },
+        ],
+    };
+    for format in [Format::Json, Format::Postcard] {
+        let reply: BatchReply = get(&s, &Keys::default().batch("hall"), Some(&batch), format)
+            .await
+            .unwrap();
+        let robots: Vec<&str> = reply.results.iter().map(|r| r.robot.as_str()).collect();
+        assert_eq!(robots, ["r1", "r2", "r3"]);
+        assert!(reply.results[0].ok.is_some() && reply.results[2].ok.is_some());
+        assert_eq!(
+            reply.results[1].error.as_ref().unwrap().code,
+            ErrorCode::UnknownModel
+        );
+        let (a, b) = (
+            reply.results[0].ok.as_ref().unwrap(),
+            reply.results[2].ok.as_ref().unwrap(),
+        );
+        assert_eq!((&a.u, &a.barriers), (&b.u, &b.barriers));
+    }
+    server.stop().await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn every_bad_input_gets_its_code_and_the_server_keeps_serving() {
+    let dir = tempfile::tempdir().unwrap();
+    let port = free_port();
+    let server = start_server(dir.path(), port).await;
+    let s = client(port).await;
+    put(&s, "hall", &replace_all()).await.unwrap();
+    let keys = Keys::default();
+    let key = keys.filter("hall", "r1");
+    let code_of = |o: Option<Outcome>, f: Format| -> ErrorCode {
+        let bytes = o.expect("a reply").expect_err("an error reply");
+        f.decode_reply::<ErrorReply>(&bytes).unwrap().error.code
+    };
+    let att = Some(version_attachment());
+
+    let cases: Vec<(&str, Vec<u8>, ErrorCode)> = vec![
+        ("bad JSON", b"{\"shape\": ".to_vec(), ErrorCode::BadRequest),
+        (
+            "unknown field",
+            br#"{"shape": "tri", "model": "unicycle", "state": [0,0,0,0], "u_nom": [0,0], "speed": 1}"#.to_vec(),
+            ErrorCode::BadRequest,
+        ),
+        (
+            "unknown model",
+            br#"{"shape": "tri", "model": "boat", "state": [0,0,0,0], "u_nom": [0,0]}"#.to_vec(),
+            ErrorCode::UnknownModel,
+        ),
+        (
+            "unknown shape",
+            br#"{"shape": "truck", "model": "unicycle", "state": [0,0,0,0], "u_nom": [0,0]}"#.to_vec(),
+            ErrorCode::UnknownShape,
+        ),
+        (
+            "short state",
+            br#"{"shape": "tri", "model": "unicycle", "state": [0,0,0], "u_nom": [0,0]}"#.to_vec(),
+            ErrorCode::BadDimension,
+        ),
+        (
+            "long input",
+            br#"{"shape": "tri", "model": "unicycle", "state": [0,0,0,0], "u_nom": [0,0,0]}"#.to_vec(),
+            ErrorCode::BadDimension,
+        ),
+        (
+            "non-convex shape",
+            br#"{"shape": [[0,0],[2,0],[1,0.5],[2,2],[0,2]], "model": "unicycle", "state": [0,0,0,0], "u_nom": [0,0]}"#.to_vec(),
+            ErrorCode::BadPolygon,
+        ),
+        (
+            "degenerate shape",
+            br#"{"shape": [[0,0],[1,1],[2,2]], "model": "unicycle", "state": [0,0,0,0], "u_nom": [0,0]}"#.to_vec(),
+            ErrorCode::BadPolygon,
+        ),
+        (
+            "bad gamma",
+            br#"{"shape": "tri", "model": "unicycle", "state": [0,0,0,0], "u_nom": [0,0], "params": {"gamma": -1}}"#.to_vec(),
+            ErrorCode::BadParams,
+        ),
+    ];
+    for (what, payload, code) in cases {
+        let o = raw_get(&s, &key, Some(payload), Format::Json, att.clone()).await;
+        assert_eq!(code_of(o, Format::Json), code, "{what}");
+    }
+    // Over a limit: 100 vertices.
+    let mut big = request();
+    big.shape = ShapeRef::Vertices(
+        (0..100)
+            .map(|k| {
+                let t = k as f64 * std::f64::consts::TAU / 100.0;
+                [t.cos(), t.sin()]
+            })
+            .collect(),
+    );
+    let o = raw_get(
+        &s,
+        &key,
+        Some(Format::Json.encode(&big)),
+        Format::Json,
+        att.clone(),
+    )
+    .await;
+    assert_eq!(code_of(o, Format::Json), ErrorCode::LimitExceeded);
+    // NaN cannot be written in JSON; postcard carries it.
+    let nan = FilterRequest {
+        state: vec![0.0, f64::NAN, 0.0, 0.0],
+        ..request()
+    };
+    let o = raw_get(
+        &s,
+        &key,
+        Some(Format::Postcard.encode(&nan)),
+        Format::Postcard,
+        att.clone(),
+    )
+    .await;
+    assert_eq!(code_of(o, Format::Postcard), ErrorCode::NonFinite);
+    // Unknown map, wrong protocol version, garbage postcard.
+    let o = raw_get(
+        &s,
+        &keys.filter("nowhere", "r1"),
+        Some(Format::Json.encode(&request())),
+        Format::Json,
+        att.clone(),
+    )
+    .await;
+    assert_eq!(code_of(o, Format::Json), ErrorCode::UnknownMap);
+    let o = raw_get(
+        &s,
+        &key,
+        Some(Format::Json.encode(&request())),
+        Format::Json,
+        Some(b"polycbf/0".to_vec()),
+    )
+    .await;
+    assert_eq!(code_of(o, Format::Json), ErrorCode::VersionMismatch);
+    let o = raw_get(
+        &s,
+        &key,
+        Some(vec![0xff, 0xff, 0xff]),
+        Format::Postcard,
+        att.clone(),
+    )
+    .await;
+    assert_eq!(code_of(o, Format::Postcard), ErrorCode::BadRequest);
+
+    // Still serving, the map intact, the errors counted.
+    let ok: FilterReply = get(&s, &key, Some(&request()), Format::Json).await.unwrap();
+    assert_eq!(ok.status, "optimal");
+    let status: StatusReply = get::<(), _>(&s, &keys.status(), None, Format::Json)
+        .await
+        .unwrap();
+    assert_eq!(
+        status.maps,
+        vec![MapSummary {
+            map: "hall".into(),
+            version: 1,
+            obstacles: 2
+        }]
+    );
+    assert!(status.errors >= 13, "{status:?}");
+    server.stop().await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_restart_keeps_every_map_and_version() {
+    let dir = tempfile::tempdir().unwrap();
+    let port = free_port();
+    let server = start_server(dir.path(), port).await;
+    let s = client(port).await;
+    put(&s, "hall", &replace_all()).await.unwrap();
+    put(&s, "yard", &replace_all()).await.unwrap();
+    let upsert = MapUpdate {
+        upsert: Some(vec![square("box-z", 9.0, 9.0, 1.0)]),
+        ..MapUpdate::default()
+    };
+    assert_eq!(put(&s, "yard", &upsert).await.unwrap().version, 2);
+    s.close().await.unwrap();
+    server.stop().await.unwrap();
+
+    let port = free_port();
+    let server = start_server(dir.path(), port).await;
+    let s = client(port).await;
+    let status: StatusReply = get::<(), _>(&s, &Keys::default().status(), None, Format::Json)
+        .await
+        .unwrap();
+    let versions: Vec<(String, u64, usize)> = status
+        .maps
+        .iter()
+        .map(|m| (m.map.clone(), m.version, m.obstacles))
+        .collect();
+    assert_eq!(
+        versions,
+        [("hall".to_string(), 1, 2), ("yard".to_string(), 2, 3)]
+    );
+    let state: MapState = get::<(), _>(&s, &Keys::default().map("yard"), None, Format::Json)
+        .await
+        .unwrap();
+    assert_eq!(state.obstacles.last().unwrap().id, "box-z");
+    server.stop().await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_get_on_a_key_nobody_serves_gets_no_reply() {
+    let dir = tempfile::tempdir().unwrap();
+    let port = free_port();
+    let server = start_server(dir.path(), port).await;
+    let s = client(port).await;
+    let none = raw_get(&s, "elsewhere/status", None, Format::Json, None).await;
+    assert!(none.is_none());
+    server.stop().await.unwrap();
+}
