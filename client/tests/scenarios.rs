@@ -18,7 +18,10 @@ fn scenario_files() -> Vec<PathBuf> {
         for entry in std::fs::read_dir(&dir).unwrap() {
             let path = entry.unwrap().path();
             if path.is_dir() {
-                dirs.push(path);
+                // scenarios/maps/ holds obstacle maps for the service, not simulations.
+                if path.file_name().is_some_and(|n| n != "maps") {
+                    dirs.push(path);
+                }
             } else if path.extension().is_some_and(|e| e == "json")
                 && path.to_string_lossy().contains("scenarios")
             {

@@ -237,8 +237,21 @@ fn evaluate(
     x: &[f64],
     geometry: Geometry,
 ) -> Result<Evaluation, SdError> {
-    let placed = PlacedRobot::new(&parts[part], model.pose(x));
-    let (sd, grad_q, z_star) = pair_sd(&placed, obstacle, geometry)?;
+    evaluate_placed(
+        model,
+        &PlacedRobot::new(&parts[part], model.pose(x)),
+        obstacle,
+        geometry,
+    )
+}
+
+fn evaluate_placed(
+    model: Model,
+    placed: &PlacedRobot<'_>,
+    obstacle: &ConvexPolygon,
+    geometry: Geometry,
+) -> Result<Evaluation, SdError> {
+    let (sd, grad_q, z_star) = pair_sd(placed, obstacle, geometry)?;
     let grad = model.pose_jacobian().transpose() * grad_q;
     Ok(Evaluation { sd, grad, z_star })
 }
@@ -278,7 +291,7 @@ pub fn barriers(
                     continue;
                 }
             }
-            let e = evaluate(model, robot, part, obstacle, x, params.geometry)?;
+            let e = evaluate_placed(model, &placed, obstacle, params.geometry)?;
             let h = e.sd - params.d_safe;
             let lf_h = e.grad.dot(&f);
             let lg_h = g.transpose() * &e.grad;

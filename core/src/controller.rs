@@ -2,15 +2,16 @@
 //! CLF-CBF-QP (eq. 18). Both are QPs in the input, solved with Clarabel.
 //!
 //! How a solve ends is a [`FilterStatus`], never an error: `Optimal` when every CBF
-//! constraint and the input bounds can be met; otherwise the fallback minimises the total
-//! CBF violation `Σ max(0, rhs_i − lhs_i · u)` subject to the input bounds (the CLF is
-//! dropped) and reports `Relaxed` with that violation; `Infeasible` only if the fallback
+//! constraint and the input bounds can be met; otherwise the fallback minimises the CBF
+//! violations (their sum of squares, weighted far above the distance to the nominal input)
+//! subject to the input bounds (the CLF is dropped) and reports `Relaxed` with the total
+//! violation `Σ max(0, rhs_i − lhs_i · u)`; `Infeasible` only if the fallback
 //! itself fails, with `u` the nominal input clamped to the bounds. A NaN state or a wrong
 //! dimension is a [`BarrierError`].
 
 use std::time::Instant;
 
-use nalgebra::{DMatrix, DVector};
+use nalgebra::DVector;
 
 use crate::cbf::{barriers, Barrier, BarrierError, CbfParams};
 use crate::model::Model;
@@ -276,8 +277,10 @@ fn finish(
     }
 }
 
-/// `min M Σ σ_i + ½ (1e-6 |σ|^2 + 1e-3 |u − u_ref|^2)` s.t. `lhs_i · u + σ_i >= rhs_i`, `σ >= 0`, bounds.
-/// The small quadratic term picks one minimiser of the (otherwise linear) violation.
+/// `min M Σ σ_i² + |u − u_ref|²` s.t. `lhs_i · u + σ_i >= rhs_i`, `σ >= 0`, bounds, with
+/// `M = 1e4`: the violations are driven as low as the bounds allow (in the least-squares
+/// sense), and among those inputs the one nearest `u_ref` is taken. Strictly convex and
+/// well scaled, so the dual active-set method solves it exactly.
 fn least_violation(
     m: usize,
     barriers: &[Barrier],
@@ -285,18 +288,16 @@ fn least_violation(
     u_max: &[f64],
     u_ref: &[f64],
 ) -> DenseQp {
+    const M: f64 = 1e4;
     let k = barriers.len();
     let n = m + k;
     let mut qp = DenseQp::new(n);
-    qp.p = DMatrix::zeros(n, n);
     for (j, r) in u_ref.iter().enumerate() {
-        qp.p[(j, j)] = 1e-3;
-        qp.q[j] = -1e-3 * r;
+        qp.p[(j, j)] = 2.0;
+        qp.q[j] = -2.0 * r;
     }
     for (i, b) in barriers.iter().enumerate() {
-        // A tiny quadratic on σ keeps the problem strictly convex for the dual method.
-        qp.p[(m + i, m + i)] = 1e-6;
-        qp.q[m + i] = 1e3;
+        qp.p[(m + i, m + i)] = 2.0 * M;
         qp.lo[m + i] = 0.0;
         let mut row = DVector::zeros(n);
         row.rows_mut(0, m).copy_from(&(-&b.lhs));

@@ -75,6 +75,8 @@ pub struct ConvexPolygon {
     /// Index of the edge whose normal angle is least: where the CO merge starts.
     first_edge: usize,
     radius: f64,
+    /// Centroid and the distance from it to the farthest vertex.
+    circle: (Point2<f64>, f64),
 }
 
 impl ConvexPolygon {
@@ -185,6 +187,11 @@ impl ConvexPolygon {
         let normal_angles: Vec<f64> = normals.iter().map(normal_angle).collect();
         let first_edge = first_edge(&normal_angles);
         let radius = vertices.iter().map(|v| v.coords.norm()).fold(0.0, f64::max);
+        let c = area_centroid(&vertices);
+        let circle = (
+            c,
+            vertices.iter().map(|v| (v - c).norm()).fold(0.0, f64::max),
+        );
         Self {
             vertices,
             normals,
@@ -192,6 +199,7 @@ impl ConvexPolygon {
             normal_angles,
             first_edge,
             radius,
+            circle,
         }
     }
 
@@ -254,17 +262,12 @@ impl ConvexPolygon {
 
     /// The centroid of the polygon's area.
     pub fn centroid(&self) -> Point2<f64> {
-        let n = self.len();
-        let (mut cx, mut cy, mut a2) = (0.0, 0.0, 0.0);
-        let o = self.vertices[0];
-        for k in 1..n - 1 {
-            let (p, q) = (self.vertices[k] - o, self.vertices[k + 1] - o);
-            let w = cross(&p, &q);
-            cx += w * (p.x + q.x);
-            cy += w * (p.y + q.y);
-            a2 += w;
-        }
-        Point2::new(o.x + cx / (3.0 * a2), o.y + cy / (3.0 * a2))
+        self.circle.0
+    }
+
+    /// The circle about the centroid through the farthest vertex: `(centre, radius)`.
+    pub fn bounding_circle(&self) -> (Point2<f64>, f64) {
+        self.circle
     }
 
     /// The area.
@@ -292,6 +295,20 @@ impl ConvexPolygon {
     pub fn to_array(&self) -> Vec<[f64; 2]> {
         self.vertices.iter().map(|v| [v.x, v.y]).collect()
     }
+}
+
+fn area_centroid(vertices: &[Point2<f64>]) -> Point2<f64> {
+    let n = vertices.len();
+    let (mut cx, mut cy, mut a2) = (0.0, 0.0, 0.0);
+    let o = vertices[0];
+    for k in 1..n - 1 {
+        let (p, q) = (vertices[k] - o, vertices[k + 1] - o);
+        let w = cross(&p, &q);
+        cx += w * (p.x + q.x);
+        cy += w * (p.y + q.y);
+        a2 += w;
+    }
+    Point2::new(o.x + cx / (3.0 * a2), o.y + cy / (3.0 * a2))
 }
 
 /// z-component of the 2-D cross product.

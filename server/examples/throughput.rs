@@ -1,0 +1,216 @@
+//! Queries per second and latency of the filter service against a bare echo queryable
+//! with the same request and reply sizes, in the same run, over tcp loopback.
+//!
+//! `cargo run --release -p polycbf-server --example throughput -- [IN_FLIGHT] [SECONDS]`
+//! (defaults 256 and 5). The server (two workers) and the echo share one Zenoh session
+//! in this process; the load comes from a second session connected over loopback.
+
+/// Many small allocations per request on every worker: mimalloc keeps them cheap.
+#[global_allocator]
+static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use hdrhistogram::Histogram;
+use polycbf_proto::{version_attachment, FilterRequest, Format, Keys, ShapeRef};
+use polycbf_server::net::ConnectArgs;
+use polycbf_server::{start, ServerConfig};
+use zenoh::bytes::Encoding;
+use zenoh::Wait;
+
+struct Outcome {
+    ok: u64,
+    failed: u64,
+    latency: Histogram<u64>,
+    seconds: f64,
+}
+
+async fn load(
+    session: &zenoh::Session,
+    key: &str,
+    payloads: Arc<Vec<Vec<u8>>>,
+    in_flight: usize,
+    seconds: f64,
+) -> Outcome {
+    let stop = Instant::now() + Duration::from_secs_f64(seconds);
+    let failed = Arc::new(AtomicU64::new(0));
+    let start = Instant::now();
+    let mut tasks = Vec::new();
+    for t in 0..in_flight {
+        let session = session.clone();
+        let key = key.to_string();
+        let payloads = Arc::clone(&payloads);
+        let failed = Arc::clone(&failed);
+        tasks.push(tokio::spawn(async move {
+            let mut h = Histogram::<u64>::new_with_bounds(1, 60_000_000, 3).unwrap();
+            let mut ok = 0u64;
+            let mut i = t;
+            while Instant::now() < stop {
+                let sent = Instant::now();
+                let replies = session
+                    .get(&key)
+                    .payload(payloads[i % payloads.len()].clone())
+                    .encoding(Encoding::from(Format::Postcard.encoding()))
+                    .attachment(version_attachment())
+                    .timeout(Duration::from_secs(5))
+                    .await
+                    .unwrap();
+                match replies.recv_async().await {
+                    Ok(r) if r.result().is_ok() => {
+                        ok += 1;
+                        let _ = h.record(sent.elapsed().as_micros().max(1) as u64);
+                    }
+                    _ => {
+                        failed.fetch_add(1, Ordering::Relaxed);
+                    }
+                }
+                i += in_flight;
+            }
+            (ok, h)
+        }));
+    }
+    let mut latency = Histogram::<u64>::new_with_bounds(1, 60_000_000, 3).unwrap();
+    let mut ok = 0;
+    for t in tasks {
+        let (n, h) = t.await.unwrap();
+        ok += n;
+        latency.add(h).unwrap();
+    }
+    Outcome {
+        ok,
+        failed: failed.load(Ordering::Relaxed),
+        latency,
+        seconds: start.elapsed().as_secs_f64(),
+    }
+}
+
+fn row(name: &str, o: &Outcome) -> String {
+    let ms = |q: f64| o.latency.value_at_quantile(q) as f64 / 1000.0;
+    format!(
+        "| {name} | {:.0} | {:.2} | {:.2} | {:.2} | {:.1} | {} |",
+        o.ok as f64 / o.seconds,
+        ms(0.5),
+        ms(0.9),
+        ms(0.99),
+        o.latency.max() as f64 / 1000.0,
+        o.failed
+    )
+}
+
+#[tokio::main(flavor = "multi_thread")]
+async fn main() -> anyhow::Result<()> {
+    let mut args = std::env::args().skip(1);
+    let in_flight: usize = args.next().map_or(Ok(256), |a| a.parse())?;
+    let seconds: f64 = args.next().map_or(Ok(5.0), |a| a.parse())?;
+    let dir = std::env::temp_dir().join(format!("polycbf-throughput-{}", std::process::id()));
+    let port = std::net::TcpListener::bind("127.0.0.1:0")?
+        .local_addr()?
+        .port();
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let server = start(ServerConfig::new(
+        ConnectArgs::listen_on(&endpoint).to_config()?,
+        dir.clone(),
+    ))
+    .await?;
+
+    // Requests: a triangle robot at spread-out poses in the demo warehouse.
+    let payloads: Vec<Vec<u8>> = (0..512)
+        .map(|k| {
+            let t = k as f64 * 0.37;
+            let request = FilterRequest {
+                shape: ShapeRef::Named("tri".into()),
+                model: "unicycle".into(),
+                state: vec![
+                    1.0 + (t * 7.1) % 22.0,
+                    1.0 + (t * 3.3) % 14.0,
+                    t % 6.28,
+                    0.8,
+                ],
+                u_nom: vec![0.2, 0.5],
+                params: None,
+            };
+            Format::Postcard.encode(&request)
+        })
+        .collect();
+    let payloads = Arc::new(payloads);
+
+    let client = zenoh::open(ConnectArgs::connect_to(&endpoint).to_config()?)
+        .await
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    let keys = Keys::default();
+    let filter_key = keys.filter("warehouse", "bench");
+
+    // The echo answers with a payload as large as a typical filter reply.
+    let sample = client
+        .get(&filter_key)
+        .payload(payloads[0].clone())
+        .encoding(Encoding::from(Format::Postcard.encoding()))
+        .attachment(version_attachment())
+        .await
+        .map_err(|e| anyhow::anyhow!("{e}"))?
+        .recv_async()
+        .await
+        .map_err(|e| anyhow::anyhow!("no reply from the filter: {e}"))?;
+    let reply_size = sample
+        .result()
+        .map_err(|_| anyhow::anyhow!("filter failed"))?
+        .payload()
+        .len();
+    let echo_key = format!("{}/echo", keys.prefix());
+    let echo_reply = vec![0u8; reply_size];
+    let _echo = server
+        .session()
+        .declare_queryable(&echo_key)
+        .callback(move |q| {
+            let _ = q.reply(q.key_expr().clone(), echo_reply.clone()).wait();
+        })
+        .await
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+
+    println!(
+        "{in_flight} requests in flight, {seconds} s each, request {} B, reply {reply_size} B",
+        payloads[0].len()
+    );
+    let filter = load(
+        &client,
+        &filter_key,
+        Arc::clone(&payloads),
+        in_flight,
+        seconds,
+    )
+    .await;
+    let echo = load(
+        &client,
+        &echo_key,
+        Arc::clone(&payloads),
+        in_flight,
+        seconds,
+    )
+    .await;
+    if std::env::var_os("POLYCBF_STATUS").is_some() {
+        let st = load(
+            &client,
+            &keys.status(),
+            Arc::new(vec![Vec::new()]),
+            in_flight,
+            seconds,
+        )
+        .await;
+        println!("{}", row("status", &st));
+    }
+    println!("| target | queries/s | p50 ms | p90 ms | p99 ms | max ms | failed |");
+    println!("|---|---|---|---|---|---|---|");
+    println!("{}", row("filter", &filter));
+    println!("{}", row("echo", &echo));
+    println!(
+        "filter / echo = {:.2}",
+        (filter.ok as f64 / filter.seconds) / (echo.ok as f64 / echo.seconds)
+    );
+    client.close().await.map_err(|e| anyhow::anyhow!("{e}"))?;
+    server.stop().await?;
+    let _ = std::fs::remove_dir_all(dir);
+    Ok(())
+}
