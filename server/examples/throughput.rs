@@ -125,7 +125,7 @@ async fn main() -> anyhow::Result<()> {
                 state: vec![
                     1.0 + (t * 7.1) % 22.0,
                     1.0 + (t * 3.3) % 14.0,
-                    t % 6.28,
+                    t % std::f64::consts::TAU,
                     0.8,
                 ],
                 u_nom: vec![0.2, 0.5],
