@@ -38,12 +38,10 @@ async fn binary_serves_the_demo_map_and_stops_cleanly_on_sigterm() {
             .timeout(Duration::from_secs(2))
             .await
             .unwrap();
-        if let Ok(reply) = tokio::time::timeout(Duration::from_secs(3), replies.recv_async()).await
-        {
-            if let Ok(reply) = reply {
-                let bytes = reply.result().unwrap().payload().to_bytes().into_owned();
-                break Format::Json.decode_reply(&bytes).unwrap();
-            }
+        let reply = tokio::time::timeout(Duration::from_secs(3), replies.recv_async()).await;
+        if let Ok(Ok(reply)) = reply {
+            let bytes = reply.result().unwrap().payload().to_bytes().into_owned();
+            break Format::Json.decode_reply(&bytes).unwrap();
         }
         assert!(Instant::now() < deadline, "the server never answered");
         tokio::time::sleep(Duration::from_millis(100)).await;
