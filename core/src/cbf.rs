@@ -284,9 +284,16 @@ pub fn barriers(
     for (part, shape) in robot.iter().enumerate() {
         let placed = PlacedRobot::new(shape, model.pose(x));
         let horizon = (p_rate + shape.radius() * theta_rate + params.epsilon) / params.gamma;
+        // The robot part's bounding circle in the world, once for all obstacles.
+        let (cb, rr) = bounding_circle(shape);
+        let (s, c) = placed.pose.theta.sin_cos();
+        let centre =
+            placed.pose.position() + Vector2::new(c * cb.x - s * cb.y, s * cb.x + c * cb.y);
         for (index, obstacle) in obstacles.iter().enumerate() {
             if params.skip_far && params.order == CbfOrder::FirstOrder {
-                let (lb, _, _) = pair_sd(&placed, obstacle, Geometry::Circles)?;
+                // Bounding-circle distance: a lower bound of sd.
+                let (co, ro) = bounding_circle(obstacle);
+                let lb = (centre - co).norm() - rr - ro;
                 if lb - params.d_safe > horizon {
                     continue;
                 }
