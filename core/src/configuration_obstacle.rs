@@ -86,7 +86,8 @@ pub struct CoVertex {
 pub struct ConfigurationObstacle<'a> {
     robot: &'a PlacedRobot<'a>,
     obstacle: &'a ConvexPolygon,
-    vertices: Vec<CoVertex>,
+    /// Facet `k` starts at CO vertex `o_i − w_j` with `(i, j) = (feature.obstacle,
+    /// feature.robot)`, for every kind of feature, so the vertices need no storage.
     facets: Vec<Facet>,
 }
 
@@ -97,7 +98,6 @@ impl<'a> ConfigurationObstacle<'a> {
         let w = robot.vertices();
         let (n, m) = (o.len(), w.len());
         let (ko, kr) = (obstacle.normal_angles(), &robot.mirror_angles);
-        let mut vertices = Vec::with_capacity(n + m);
         let mut facets = Vec::with_capacity(n + m);
         // Both edge sequences start at their least normal angle and are merged by angle.
         // i, j count the edges taken; oi, rj are the current edge (= start vertex) indices.
@@ -111,11 +111,6 @@ impl<'a> ConfigurationObstacle<'a> {
             );
             let tol = PARALLEL_EPS * (1.0 + ao.min(ar));
             let (take_o, take_r) = (ao <= ar + tol, ar <= ao + tol);
-            vertices.push(CoVertex {
-                point: Point2::from(o[oi] - w[rj]),
-                obstacle_vertex: oi,
-                robot_vertex: rj,
-            });
             // Each facet passes through its start vertex c = o_i − w_j, so b = a · c.
             let a = if take_o {
                 obstacle.normals()[oi]
@@ -139,18 +134,29 @@ impl<'a> ConfigurationObstacle<'a> {
             oi = if take_o { next(oi, n) } else { oi };
             rj = if take_r { next(rj, m) } else { rj };
         }
-        merge_wrap_around(robot, obstacle, &mut vertices, &mut facets);
+        merge_wrap_around(robot, obstacle, &mut facets);
         Self {
             robot,
             obstacle,
-            vertices,
             facets,
         }
     }
 
+    /// Vertex `k` (where facet `k` starts).
+    pub fn vertex(&self, k: usize) -> CoVertex {
+        vertex_of(self.robot, self.obstacle, &self.facets[k])
+    }
+
+    /// Position of vertex `k` in M_D-space.
+    #[inline]
+    pub fn vertex_point(&self, k: usize) -> Point2<f64> {
+        let f = &self.facets[k].feature;
+        Point2::from(self.obstacle.vertices()[f.obstacle] - self.robot.vertices[f.robot])
+    }
+
     /// The vertices, counter-clockwise.
-    pub fn vertices(&self) -> &[CoVertex] {
-        &self.vertices
+    pub fn vertices(&self) -> Vec<CoVertex> {
+        (0..self.len()).map(|k| self.vertex(k)).collect()
     }
 
     /// The facets; facet `k` runs from vertex `k` to `k + 1`.
@@ -187,8 +193,8 @@ impl<'a> ConfigurationObstacle<'a> {
     /// World witness points `(on robot, on obstacle)` for a point `z` on facet `k`:
     /// the pair whose difference `obstacle − robot` is `z`.
     pub fn witnesses_on_facet(&self, k: usize, z: &Vector2<f64>) -> (Point2<f64>, Point2<f64>) {
-        let start = &self.vertices[k];
-        let end = &self.vertices[(k + 1) % self.len()];
+        let start = self.vertex(k);
+        let end = self.vertex((k + 1) % self.len());
         let d = end.point - start.point;
         let t = ((z - start.point.coords).dot(&d) / d.norm_squared()).clamp(0.0, 1.0);
         let o = self.obstacle.vertices();
@@ -201,7 +207,7 @@ impl<'a> ConfigurationObstacle<'a> {
 
     /// World witness points `(on robot, on obstacle)` of CO vertex `k`.
     pub fn witnesses_at_vertex(&self, k: usize) -> (Point2<f64>, Point2<f64>) {
-        let v = &self.vertices[k];
+        let v = self.vertex(k);
         (
             self.robot.vertices()[v.robot_vertex],
             self.obstacle.vertices()[v.obstacle_vertex],
@@ -213,12 +219,7 @@ impl<'a> ConfigurationObstacle<'a> {
 /// within rounding of angle 0, it may sort last in one polygon while its parallel partner
 /// sorts first in the other; the two then sit at the two ends of the facet list as
 /// collinear facets. Merge them into one, as the merge does everywhere else.
-fn merge_wrap_around(
-    robot: &PlacedRobot<'_>,
-    obstacle: &ConvexPolygon,
-    vertices: &mut Vec<CoVertex>,
-    facets: &mut Vec<Facet>,
-) {
+fn merge_wrap_around(robot: &PlacedRobot<'_>, obstacle: &ConvexPolygon, facets: &mut Vec<Facet>) {
     let (first, last) = (facets[0].feature, facets[facets.len() - 1].feature);
     let (o_edge, r_edge) = match (first.kind, last.kind) {
         (FeatureKind::ObstacleEdge, FeatureKind::RobotEdge) => (first.obstacle, last.robot),
@@ -230,18 +231,27 @@ fn merge_wrap_around(
         obstacle: o_edge,
         robot: r_edge,
     };
-    let n = vertices.len();
-    let d_last = vertices[0].point - vertices[n - 1].point;
-    let d_first = vertices[1].point - vertices[0].point;
+    let n = facets.len();
+    let point = |k: usize| vertex_of(robot, obstacle, &facets[k]).point;
+    let d_last = point(0) - point(n - 1);
+    let d_first = point(1) - point(0);
     let c = cross(&d_last, &d_first);
     if c.abs() > PARALLEL_EPS * d_last.norm() * d_first.norm() || d_last.dot(&d_first) <= 0.0 {
         return;
     }
-    let start = vertices.pop().expect("a CO has vertices");
+    // The merged facet starts where the last one did: (o_edge, r_edge) is that vertex.
     facets.pop();
-    vertices[0] = start;
     let (a, b) = plane(robot, obstacle, feature);
     facets[0] = Facet { a, b, feature };
+}
+
+fn vertex_of(robot: &PlacedRobot<'_>, obstacle: &ConvexPolygon, facet: &Facet) -> CoVertex {
+    let (i, j) = (facet.feature.obstacle, facet.feature.robot);
+    CoVertex {
+        point: Point2::from(obstacle.vertices()[i] - robot.vertices[j]),
+        obstacle_vertex: i,
+        robot_vertex: j,
+    }
 }
 
 /// The plane `(a, b)` of the facet that `feature` makes, at the robot's current pose.

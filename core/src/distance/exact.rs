@@ -14,7 +14,6 @@ use crate::configuration_obstacle::ConfigurationObstacle;
 /// that facet (one active constraint) or a CO vertex (two).
 pub(crate) fn critical_point(co: &ConfigurationObstacle<'_>) -> Critical {
     let facets = co.facets();
-    let vertices = co.vertices();
     let n = facets.len();
 
     let (deepest, least) =
@@ -45,8 +44,8 @@ pub(crate) fn critical_point(co: &ConfigurationObstacle<'_>) -> Critical {
             continue;
         }
         let k1 = if k + 1 == n { 0 } else { k + 1 };
-        let start = vertices[k].point.coords;
-        let end = vertices[k1].point.coords;
+        let start = co.vertex_point(k).coords;
+        let end = co.vertex_point(k1).coords;
         let d = end - start;
         let t = -start.dot(&d) / d.norm_squared();
         let (z, active) = if t <= 0.0 {
