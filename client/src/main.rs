@@ -58,8 +58,17 @@ impl From<Method> for SdMethod {
     }
 }
 
-fn main() -> anyhow::Result<ExitCode> {
-    let args = Args::parse();
+fn main() -> ExitCode {
+    match run(Args::parse()) {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("polycbf: {e:#}");
+            ExitCode::from(2)
+        }
+    }
+}
+
+fn run(args: Args) -> anyhow::Result<ExitCode> {
     match args.command {
         Command::Sdf { input, method } => {
             let stdout = io::stdout().lock();
