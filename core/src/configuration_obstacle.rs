@@ -97,7 +97,7 @@ impl<'a> ConfigurationObstacle<'a> {
         let o = obstacle.vertices();
         let w = robot.vertices();
         let (n, m) = (o.len(), w.len());
-        let (ko, kr) = (obstacle.normal_angles(), &robot.mirror_angles);
+        let ko = obstacle.normal_angles();
         let mut facets = Vec::with_capacity(n + m);
         // Both edge sequences start at their least normal angle and are merged by angle.
         // i, j count the edges taken; oi, rj are the current edge (= start vertex) indices.
@@ -107,7 +107,11 @@ impl<'a> ConfigurationObstacle<'a> {
         while i < n || j < m {
             let (ao, ar) = (
                 if i < n { ko[oi] } else { f64::INFINITY },
-                if j < m { kr[rj] } else { f64::INFINITY },
+                if j < m {
+                    robot.mirror_angle(rj)
+                } else {
+                    f64::INFINITY
+                },
             );
             let tol = PARALLEL_EPS * (1.0 + ao.min(ar));
             let (take_o, take_r) = (ao <= ar + tol, ar <= ao + tol);
@@ -115,7 +119,7 @@ impl<'a> ConfigurationObstacle<'a> {
             let a = if take_o {
                 obstacle.normals()[oi]
             } else {
-                -robot.normals[rj]
+                -robot.normal(rj)
             };
             let b = a.dot(&(o[oi] - w[rj]));
             let kind = match (take_o, take_r) {
@@ -267,7 +271,7 @@ pub(crate) fn plane(
             (n, obstacle.offsets()[i] - n.dot(&robot.vertices[j].coords))
         }
         FeatureKind::RobotEdge => {
-            let m = robot.normals[j];
+            let m = robot.normal(j);
             (-m, m.dot(&(robot.vertices[j] - obstacle.vertices()[i])))
         }
     }
@@ -287,7 +291,7 @@ pub(crate) fn facet_derivative(
             (Matrix2x3::zeros(), Vector3::new(-n.x, -n.y, db_dtheta))
         }
         FeatureKind::RobotEdge => {
-            let m = robot.normals[j];
+            let m = robot.normal(j);
             let a = -m;
             let mut da = Matrix2x3::zeros();
             da.set_column(2, &perp(&a));

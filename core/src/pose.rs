@@ -2,7 +2,7 @@
 
 use nalgebra::{Point2, Vector2, Vector3};
 
-use crate::polygon::{first_edge, ConvexPolygon};
+use crate::polygon::ConvexPolygon;
 
 /// A planar pose `q = (x, y, theta)`: a body-frame point `v` lands at
 /// `p + Rot(theta) v` in the world, with `p = (x, y)` and `theta` in radians, CCW.
@@ -61,11 +61,11 @@ pub struct PlacedRobot<'a> {
     pub(crate) arms: Vec<Vector2<f64>>,
     /// World vertices `w_j = p + Rot(theta) v_j`.
     pub(crate) vertices: Vec<Point2<f64>>,
-    /// World unit outward normals `m_j = Rot(theta) m_j^body`.
-    pub(crate) normals: Vec<Vector2<f64>>,
-    /// Angle in [0, 2π) of each outward normal of `−R`, `−m_j`: the merge keys.
-    pub(crate) mirror_angles: Vec<f64>,
-    /// The edge of `−R` whose normal angle is least.
+    /// `(cos θ, sin θ)`.
+    pub(crate) cos_sin: (f64, f64),
+    /// `θ + π` wrapped to [0, 2π): angle(−m_j) = angle(m_j^body) + turn (mod 2π).
+    pub(crate) turn: f64,
+    /// The edge of `−R` whose normal angle is least: where the CO merge starts.
     pub(crate) first_edge: usize,
 }
 
@@ -77,40 +77,48 @@ impl<'a> PlacedRobot<'a> {
         let p = pose.position();
         let arms: Vec<Vector2<f64>> = shape.vertices().iter().map(|v| rot(&v.coords)).collect();
         let vertices: Vec<Point2<f64>> = arms.iter().map(|a| Point2::from(p + a)).collect();
-        let normals = shape.normals().iter().map(rot).collect();
-        // angle(−m_j) = angle(m_j^body) + θ + π, wrapped: no trigonometry per edge.
         let turn = (pose.theta + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU);
-        let mirror_angles: Vec<f64> = shape
-            .normal_angles()
-            .iter()
-            .map(|b| {
-                let t = b + turn;
-                if t >= std::f64::consts::TAU {
-                    t - std::f64::consts::TAU
-                } else {
-                    t
-                }
-            })
-            .collect();
-        let first_edge = first_edge(&mirror_angles);
+        // The body's normal angles increase from its first edge; adding `turn`, the world
+        // sequence starts where the sum first passes 2π (or at the body's first edge).
+        let m = shape.len();
+        let b0 = shape.first_edge();
+        let angles = shape.normal_angles();
+        let first_edge = (0..m)
+            .map(|t| (b0 + t) % m)
+            .find(|&j| angles[j] + turn >= std::f64::consts::TAU)
+            .unwrap_or(b0);
         Self {
             shape,
             pose,
             arms,
             vertices,
-            normals,
-            mirror_angles,
+            cos_sin: (c, s),
+            turn,
             first_edge,
         }
+    }
+
+    /// Merge key of edge `j` of `−R`: the angle of `−m_j` in [0, 2π).
+    #[inline]
+    pub(crate) fn mirror_angle(&self, j: usize) -> f64 {
+        let t = self.shape.normal_angles()[j] + self.turn;
+        if t >= std::f64::consts::TAU {
+            t - std::f64::consts::TAU
+        } else {
+            t
+        }
+    }
+
+    /// World unit outward normal `m_j = Rot(θ) m_j^body` of edge `j`.
+    #[inline]
+    pub fn normal(&self, j: usize) -> Vector2<f64> {
+        let (c, s) = self.cos_sin;
+        let v = self.shape.normals()[j];
+        Vector2::new(c * v.x - s * v.y, s * v.x + c * v.y)
     }
 
     /// World vertices, counter-clockwise.
     pub fn vertices(&self) -> &[Point2<f64>] {
         &self.vertices
-    }
-
-    /// World unit outward normals; edge `j` runs from vertex `j` to `j + 1`.
-    pub fn normals(&self) -> &[Vector2<f64>] {
-        &self.normals
     }
 }
