@@ -2,5 +2,9 @@
 #![warn(missing_docs)]
 
 pub mod cli;
+pub mod client;
+pub mod loadgen;
 pub mod plot;
 pub mod scenario;
+
+pub use client::{Client, ClientError};

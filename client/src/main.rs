@@ -1,3 +1,7 @@
+/// The embedded server allocates per request on every worker: mimalloc keeps it cheap.
+#[global_allocator]
+static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 use std::fs::File;
 use std::io::{self, BufReader};
 use std::path::PathBuf;
@@ -6,7 +10,9 @@ use std::process::ExitCode;
 use anyhow::Context;
 use clap::{Parser, Subcommand, ValueEnum};
 use polycbf_client::cli;
+use polycbf_client::cli::loadgen::{LoadgenArgs, Outcome};
 use polycbf_core::SdMethod;
+use polycbf_server::net::ConnectArgs;
 
 /// Safe navigation for polygonal robots: exact signed-distance control barrier functions.
 #[derive(Debug, Parser)]
@@ -37,6 +43,32 @@ enum Command {
         file: PathBuf,
         /// Where to write the outputs.
         #[arg(long, default_value = "out")]
+        out: PathBuf,
+    },
+    /// Simulate a fleet of robots against a safety server and report what it measured.
+    ///
+    /// Every robot runs its own closed loop at --rate: go-to-goal u_nom, the server's
+    /// filtered u, its dynamics integrated here. A reply that misses the tick deadline
+    /// makes the robot brake (a deadline miss). Every pose is checked against the map by
+    /// an independent collision check. Exit status 1 if it found a collision.
+    Loadgen(Box<LoadgenArgs>),
+    /// The one-command demo: an embedded server with the warehouse map, a few hundred
+    /// robots for 15 s, the report, and an SVG of every trajectory.
+    Demo {
+        /// Robots.
+        #[arg(long, default_value_t = 300)]
+        robots: usize,
+        /// Duration, s.
+        #[arg(long, default_value_t = 15.0)]
+        seconds: f64,
+        /// Control loop rate, Hz.
+        #[arg(long, default_value_t = 50.0)]
+        rate: f64,
+        /// One query per robot and tick instead of one batch per tick.
+        #[arg(long)]
+        per_robot: bool,
+        /// Where to write trajectories.svg and report.json.
+        #[arg(long, default_value = "out/demo")]
         out: PathBuf,
     },
 }
@@ -90,5 +122,76 @@ fn run(args: Args) -> anyhow::Result<ExitCode> {
             cli::sim::run(&file, &out)?;
             Ok(ExitCode::SUCCESS)
         }
+        Command::Loadgen(args) => {
+            let outcome = runtime()?.block_on(cli::loadgen::execute(&args))?;
+            print!("{}", outcome.report.table());
+            Ok(verdict(&outcome))
+        }
+        Command::Demo {
+            robots,
+            seconds,
+            rate,
+            per_robot,
+            out,
+        } => {
+            let args = LoadgenArgs {
+                map: polycbf_server::DEMO_MAP_NAME.to_string(),
+                robots,
+                rate,
+                seconds,
+                model: cli::loadgen::ModelArg::KinematicUnicycle,
+                shape: None,
+                batch: !per_robot,
+                seed: 1,
+                deadline_ms: None,
+                epsilon: None,
+                format: cli::loadgen::FormatArg::Postcard,
+                baseline: None,
+                json: Some(out.join("report.json")),
+                svg: Some(out.join("trajectories.svg")),
+                embedded: true,
+                workers: None,
+                prefix: polycbf_proto::DEFAULT_PREFIX.to_string(),
+                quiet: false,
+                net: ConnectArgs::default(),
+            };
+            println!(
+                "polycbf demo: an embedded safety server with the warehouse map; {robots} \
+                 robots drive to random goals for {seconds} s, each asking the server {rate} \
+                 times a second for a control that keeps it off the shelves."
+            );
+            let outcome = runtime()?.block_on(cli::loadgen::execute(&args))?;
+            print!("{}", outcome.report.table());
+            println!(
+                "wrote {} and {}",
+                out.join("trajectories.svg").display(),
+                out.join("report.json").display()
+            );
+            Ok(verdict(&outcome))
+        }
+    }
+}
+
+fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
+    tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()
+        .context("starting the async runtime")
+}
+
+/// Failure when the independent check found a collision or nothing was answered.
+fn verdict(outcome: &Outcome) -> ExitCode {
+    let r = &outcome.report.service;
+    if r.collided() {
+        eprintln!(
+            "polycbf: the independent check found {} collision ticks",
+            r.collisions
+        );
+        ExitCode::FAILURE
+    } else if r.queries.ok == 0 {
+        eprintln!("polycbf: no query was answered");
+        ExitCode::FAILURE
+    } else {
+        ExitCode::SUCCESS
     }
 }

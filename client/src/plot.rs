@@ -458,3 +458,94 @@ fn inputs(config: &SimConfig, title: &str, result: &SimResult, root: &Area) -> a
         .map_err(err)?;
     root.present().map_err(err)
 }
+
+/// One robot's path for [`fleet`]: `[t, x, y, theta]` samples.
+#[derive(Debug, Clone, Copy)]
+pub struct Track<'a> {
+    /// The samples.
+    pub samples: &'a [[f64; 4]],
+    /// Whether the robot ever collided (drawn in red).
+    pub collided: bool,
+}
+
+/// Writes an SVG of every robot's trajectory over the map's obstacles, with the robots'
+/// outlines at the end.
+pub fn fleet(
+    path: &Path,
+    title: &str,
+    obstacles: &[(String, Vec<[f64; 2]>)],
+    shape: &ConvexPolygon,
+    tracks: &[Track<'_>],
+) -> anyhow::Result<()> {
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|e| anyhow!("creating {}: {e}", dir.display()))?;
+    }
+    let size = (1200, 860);
+    let root = SVGBackend::new(path, size).into_drawing_area();
+    root.fill(&WHITE).map_err(err)?;
+    let pts = obstacles
+        .iter()
+        .flat_map(|(_, v)| v.iter().map(|p| (p[0], p[1])))
+        .chain(
+            tracks
+                .iter()
+                .flat_map(|t| t.samples.iter().map(|s| (s[1], s[2]))),
+        );
+    let ((x0, x1), (y0, y1)) = bounds(pts, 0.5);
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 20))
+        .margin(15)
+        .x_label_area_size(40)
+        .y_label_area_size(50)
+        .build_cartesian_2d(x0..x1, y0..y1)
+        .map_err(err)?;
+    chart
+        .configure_mesh()
+        .x_desc("x [m]")
+        .y_desc("y [m]")
+        .disable_mesh()
+        .draw()
+        .map_err(err)?;
+    for (_, v) in obstacles {
+        let v: Vec<(f64, f64)> = v.iter().map(|p| (p[0], p[1])).collect();
+        chart
+            .draw_series(std::iter::once(Polygon::new(v.clone(), BLACK.mix(0.25))))
+            .map_err(err)?;
+        chart
+            .draw_series(std::iter::once(PathElement::new(
+                closed(&v),
+                BLACK.mix(0.6),
+            )))
+            .map_err(err)?;
+    }
+    let n = tracks.len().max(1);
+    for (k, track) in tracks.iter().enumerate() {
+        let color = if track.collided {
+            RED.to_rgba()
+        } else {
+            HSLColor(k as f64 / n as f64 * 0.8, 0.7, 0.45).to_rgba()
+        };
+        chart
+            .draw_series(std::iter::once(PathElement::new(
+                track
+                    .samples
+                    .iter()
+                    .map(|s| (s[1], s[2]))
+                    .collect::<Vec<_>>(),
+                color.mix(0.55).stroke_width(1),
+            )))
+            .map_err(err)?;
+        if let Some(last) = track.samples.last() {
+            let outline: Vec<(f64, f64)> =
+                PlacedRobot::new(shape, polycbf_core::Pose::new(last[1], last[2], last[3]))
+                    .vertices()
+                    .iter()
+                    .map(|v| (v.x, v.y))
+                    .collect();
+            chart
+                .draw_series(std::iter::once(Polygon::new(outline, color.mix(0.9))))
+                .map_err(err)?;
+        }
+    }
+    root.present().map_err(err)
+}

@@ -9,6 +9,8 @@ use polycbf_proto::{
     FilterRequest, Format, MapUpdate, ParamsPatch, ShapeRef,
 };
 
+use rayon::prelude::*;
+
 use crate::store::{check_params, Map, MapStore};
 
 /// Server defaults for parameters neither the request nor the map sets.
@@ -137,6 +139,9 @@ pub fn handle_filter(
     Ok(format.encode(&filter(&map, &request)?))
 }
 
+/// Robots a batch hands to one core at a time.
+const BATCH_CHUNK: usize = 16;
+
 /// `batch/{map}`: one result per robot, in order; a bad robot fails alone.
 pub fn handle_batch(
     store: &MapStore,
@@ -146,9 +151,11 @@ pub fn handle_batch(
 ) -> Result<Vec<u8>, ErrorBody> {
     let request: BatchRequest = format.decode(payload)?;
     let map = store.get(map).ok_or_else(|| unknown_map(map))?;
+    // A fleet's tick is spread over every core; results keep the request's order.
     let results = request
         .robots
-        .iter()
+        .par_iter()
+        .with_min_len(BATCH_CHUNK)
         .map(|item| match filter(&map, &item.request) {
             Ok(r) => BatchResult {
                 robot: item.robot.clone(),

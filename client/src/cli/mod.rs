@@ -1,4 +1,5 @@
 //! The subcommands of the `polycbf` binary.
 
+pub mod loadgen;
 pub mod sdf;
 pub mod sim;

@@ -1,0 +1,431 @@
+//! `polycbf loadgen` and `polycbf demo`: a fleet of simulated robots against a server.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Duration;
+
+use anyhow::Context;
+use clap::{Args, ValueEnum};
+use indicatif::{ProgressBar, ProgressStyle};
+use polycbf_core::model::Model;
+use polycbf_proto::Format;
+use polycbf_server::net::{ConnectArgs, DEFAULT_LISTEN};
+use polycbf_server::{start, RunningServer, ServerConfig};
+
+use crate::client::{Client, ClientError};
+use crate::loadgen::echo::{self, Echo};
+use crate::loadgen::report::LoadReport;
+use crate::loadgen::{self, Live, LoadConfig, Robot, Target};
+use crate::plot;
+
+/// How long the load generator waits for a server to answer before giving up.
+pub const CONNECT_TIMEOUT: Duration = Duration::from_secs(5);
+
+/// The robots' model on the command line.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum ModelArg {
+    /// State (x, y), input velocity (vx, vy).
+    SingleIntegrator,
+    /// State (x, y, theta, v), input (omega, a).
+    Unicycle,
+    /// State (x, y, theta), input (v, omega): a `cmd_vel` robot.
+    KinematicUnicycle,
+}
+
+impl From<ModelArg> for Model {
+    fn from(m: ModelArg) -> Self {
+        match m {
+            ModelArg::SingleIntegrator => Model::SingleIntegrator,
+            ModelArg::Unicycle => Model::Unicycle,
+            ModelArg::KinematicUnicycle => Model::KinematicUnicycle,
+        }
+    }
+}
+
+/// The encoding on the command line.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum FormatArg {
+    /// Compact binary.
+    Postcard,
+    /// Text.
+    Json,
+}
+
+/// What to compare against.
+#[derive(Debug, Clone, Copy, ValueEnum, PartialEq, Eq)]
+pub enum Baseline {
+    /// A bare echo queryable answering with the service's reply size.
+    Echo,
+}
+
+/// Options of `polycbf loadgen`.
+#[derive(Debug, Args)]
+pub struct LoadgenArgs {
+    /// The map to drive in.
+    #[arg(long, default_value = polycbf_server::DEMO_MAP_NAME)]
+    pub map: String,
+    /// Robots simulated at once.
+    #[arg(long, default_value_t = 100)]
+    pub robots: usize,
+    /// Control loop rate of every robot, Hz (0: each loop back to back).
+    #[arg(long, default_value_t = 100.0)]
+    pub rate: f64,
+    /// Duration of the run, s.
+    #[arg(long, default_value_t = 10.0)]
+    pub seconds: f64,
+    /// The robots' model.
+    #[arg(long, value_enum, default_value_t = ModelArg::KinematicUnicycle)]
+    pub model: ModelArg,
+    /// A robot shape named in the map (default: the map's first).
+    #[arg(long)]
+    pub shape: Option<String>,
+    /// One batch request per tick for all robots instead of one query per robot.
+    #[arg(long)]
+    pub batch: bool,
+    /// Seed of the start poses and goals.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Reply deadline, ms (default: one tick).
+    #[arg(long)]
+    pub deadline_ms: Option<f64>,
+    /// CBF margin ε sent with every request (default: the sampling margin, γ times the
+    /// most h can fall in one tick).
+    #[arg(long)]
+    pub epsilon: Option<f64>,
+    /// Encoding of the requests.
+    #[arg(long, value_enum, default_value_t = FormatArg::Postcard)]
+    pub format: FormatArg,
+    /// Also run the same load against a bare echo and report the ratio.
+    #[arg(long, value_enum)]
+    pub baseline: Option<Baseline>,
+    /// Write the report as JSON here.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+    /// Write an SVG of every trajectory over the map here.
+    #[arg(long)]
+    pub svg: Option<PathBuf>,
+    /// Start an in-process server with the demo map (nothing else needs to run).
+    #[arg(long)]
+    pub embedded: bool,
+    /// Worker threads of the embedded server (default: one per core).
+    #[arg(long)]
+    pub workers: Option<usize>,
+    /// Key prefix of the service.
+    #[arg(long, default_value = polycbf_proto::DEFAULT_PREFIX)]
+    pub prefix: String,
+    /// No progress display.
+    #[arg(long)]
+    pub quiet: bool,
+    /// How to reach the server (ignored with --embedded).
+    #[command(flatten)]
+    pub net: ConnectArgs,
+}
+
+impl LoadgenArgs {
+    /// The run's configuration.
+    pub fn config(&self) -> LoadConfig {
+        LoadConfig {
+            map: self.map.clone(),
+            robots: self.robots,
+            rate_hz: self.rate,
+            seconds: self.seconds,
+            model: self.model.into(),
+            shape: self.shape.clone(),
+            batch: self.batch,
+            seed: self.seed,
+            deadline: self
+                .deadline_ms
+                .map(|ms| Duration::from_secs_f64(ms.max(0.0) / 1000.0)),
+            trace_hz: if self.svg.is_some() { 10.0 } else { 0.0 },
+            epsilon: self.epsilon,
+        }
+    }
+
+    fn format(&self) -> Format {
+        match self.format {
+            FormatArg::Postcard => Format::Postcard,
+            FormatArg::Json => Format::Json,
+        }
+    }
+}
+
+/// An in-process server on a free loopback port, with the demo map in a temporary
+/// directory.
+#[derive(Debug)]
+pub struct Embedded {
+    /// The server.
+    pub server: RunningServer,
+    /// Where it listens.
+    pub endpoint: String,
+    _data: tempfile::TempDir,
+}
+
+impl Embedded {
+    /// Starts it.
+    pub async fn start(workers: Option<usize>, prefix: &str) -> anyhow::Result<Self> {
+        let data = tempfile::tempdir().context("a temporary data directory")?;
+        let endpoint = format!("tcp/127.0.0.1:{}", free_port()?);
+        let mut config = ServerConfig::new(
+            ConnectArgs::listen_on(&endpoint).to_config()?,
+            data.path().to_path_buf(),
+        );
+        config.prefix = prefix.to_string();
+        if let Some(w) = workers {
+            config.workers = w;
+        }
+        let server = start(config).await?;
+        Ok(Self {
+            server,
+            endpoint,
+            _data: data,
+        })
+    }
+}
+
+fn free_port() -> anyhow::Result<u16> {
+    Ok(std::net::TcpListener::bind("127.0.0.1:0")
+        .context("finding a free port")?
+        .local_addr()?
+        .port())
+}
+
+/// A client connected as `net` says, once the server answers `status`.
+pub async fn connect(net: &ConnectArgs, prefix: &str) -> anyhow::Result<Client> {
+    let mut net = net.clone();
+    if net.connect.is_empty() && net.listen.is_empty() && net.config.is_none() {
+        net.connect.push(DEFAULT_LISTEN.to_string());
+    }
+    let client = Client::connect(&net).await?.with_prefix(prefix);
+    match client.wait_ready(CONNECT_TIMEOUT).await {
+        Ok(_) => Ok(client),
+        Err(ClientError::NoReply { .. }) => anyhow::bail!(
+            "no polycbf server answered {}/status within {CONNECT_TIMEOUT:?} (connect: {}); start one with `polycbf-server`, or pass --embedded",
+            prefix,
+            if net.connect.is_empty() { "from the Zenoh config".to_string() } else { net.connect.join(", ") }
+        ),
+        Err(e) => Err(e.into()),
+    }
+}
+
+/// Shows the live counters until `done` is set.
+fn progress(live: Arc<Live>, seconds: f64, label: &'static str, quiet: bool) -> ProgressBar {
+    let bar = if quiet {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::new((seconds * 1000.0) as u64)
+    };
+    bar.set_style(
+        ProgressStyle::with_template("{prefix:>7} {elapsed:>3} [{bar:24}] {msg}")
+            .expect("a valid template")
+            .progress_chars("=> "),
+    );
+    bar.set_prefix(label);
+    let shown = bar.clone();
+    tokio::spawn(async move {
+        let mut last = (0.0, 0u64);
+        while !shown.is_finished() {
+            let t = live.elapsed();
+            let sent = live.sent.load(std::sync::atomic::Ordering::Relaxed);
+            let rate = (sent - last.1) as f64 / (t - last.0).max(1e-3);
+            last = (t, sent);
+            let min_h = live.min_h();
+            shown.set_position((t * 1000.0) as u64);
+            shown.set_message(format!(
+                "{rate:>7.0} q/s  p99 {:>6.2} ms  misses {}  min h {}  collisions {}",
+                live.latency_ms(0.99),
+                live.deadline_misses
+                    .load(std::sync::atomic::Ordering::Relaxed),
+                if min_h.is_finite() {
+                    format!("{min_h:.3}")
+                } else {
+                    "-".into()
+                },
+                live.collisions.load(std::sync::atomic::Ordering::Relaxed),
+            ));
+            tokio::time::sleep(Duration::from_millis(250)).await;
+        }
+    });
+    bar
+}
+
+/// One run with its progress display.
+async fn run_once(
+    client: &Client,
+    target: Target,
+    config: &LoadConfig,
+    quiet: bool,
+) -> anyhow::Result<(loadgen::Report, Vec<Robot>)> {
+    let live = loadgen::live();
+    let label = match target {
+        Target::Service => "service",
+        Target::Echo => "echo",
+    };
+    let bar = progress(live.clone(), config.seconds, label, quiet);
+    let result = loadgen::run(client, target, config, live).await;
+    bar.finish_and_clear();
+    result
+}
+
+/// The echo baseline: an echo on its own session listening on a free loopback port, and
+/// a client session connected to it, as the service's are.
+async fn echo_run(
+    args: &LoadgenArgs,
+    config: &LoadConfig,
+    reply_bytes: usize,
+    service_client: &Client,
+) -> anyhow::Result<loadgen::Report> {
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port()?);
+    let host = zenoh::open(ConnectArgs::listen_on(&endpoint).to_config()?)
+        .await
+        .map_err(|e| anyhow::anyhow!("opening the echo session: {e}"))?;
+    // The echo also serves the map, so the load generator can read it as usual.
+    let keys = service_client.keys().clone();
+    let map = service_client.get_map(&config.map).await?;
+    let map_key = keys.map(&config.map);
+    let map_bytes = service_client.format().encode(&map);
+    let encoding = service_client.format().encoding();
+    let map_queryable = host
+        .declare_queryable(&map_key)
+        .complete(true)
+        .callback(move |q| {
+            use zenoh::Wait;
+            let _ = q
+                .reply(q.key_expr().clone(), map_bytes.clone())
+                .encoding(zenoh::bytes::Encoding::from(encoding))
+                .wait();
+        })
+        .await
+        .map_err(|e| anyhow::anyhow!("declaring the echo's map: {e}"))?;
+    let echo = Echo::declare(&host, &keys).await?;
+    echo.set_reply_bytes(reply_bytes);
+    let client = Client::connect(&ConnectArgs::connect_to(&endpoint))
+        .await?
+        .with_prefix(keys.prefix())
+        .with_format(service_client.format());
+    let probe = echo::key(&keys, "probe");
+    let deadline = tokio::time::Instant::now() + CONNECT_TIMEOUT;
+    while client
+        .raw(&probe, Vec::new(), Duration::from_millis(500))
+        .await
+        .is_err()
+    {
+        anyhow::ensure!(
+            tokio::time::Instant::now() < deadline,
+            "the echo did not answer"
+        );
+    }
+    let (report, _) = run_once(&client, Target::Echo, config, args.quiet).await?;
+    drop(map_queryable);
+    drop(echo);
+    let _ = client.session().close().await;
+    let _ = host.close().await;
+    Ok(report)
+}
+
+/// What a load run produced.
+#[derive(Debug)]
+pub struct Outcome {
+    /// The report.
+    pub report: LoadReport,
+    /// The robots at the end, with their traces.
+    pub robots: Vec<Robot>,
+    /// The map's obstacles, for plots.
+    pub outlines: Vec<(String, Vec<[f64; 2]>)>,
+}
+
+/// Runs `polycbf loadgen`: connects (or starts the embedded server), drives the fleet,
+/// runs the baseline if asked, writes the JSON and SVG if asked.
+pub async fn execute(args: &LoadgenArgs) -> anyhow::Result<Outcome> {
+    let embedded = if args.embedded {
+        Some(Embedded::start(args.workers, &args.prefix).await?)
+    } else {
+        None
+    };
+    let net = match &embedded {
+        Some(e) => ConnectArgs::connect_to(&e.endpoint),
+        None => args.net.clone(),
+    };
+    let client = connect(&net, &args.prefix)
+        .await?
+        .with_format(args.format());
+    let config = args.config();
+    let map = client.get_map(&config.map).await?;
+    let world = loadgen::world::World::new(&map, config.shape.as_deref())?;
+    let (service, robots) = run_once(&client, Target::Service, &config, args.quiet).await?;
+    let echo = match args.baseline {
+        Some(Baseline::Echo) => {
+            let mut echo_config = config.clone();
+            echo_config.trace_hz = 0.0;
+            Some(
+                echo_run(
+                    args,
+                    &echo_config,
+                    service.reply_bytes.round() as usize,
+                    &client,
+                )
+                .await?,
+            )
+        }
+        None => None,
+    };
+    let ratio = echo
+        .as_ref()
+        .map(|e| service.queries_per_s / e.queries_per_s.max(1e-9));
+    let report = LoadReport {
+        service,
+        echo,
+        ratio,
+    };
+    let _ = client.session().close().await;
+    if let Some(e) = embedded {
+        e.server.stop().await?;
+    }
+    let outcome = Outcome {
+        report,
+        robots,
+        outlines: world.outlines.clone(),
+    };
+    if let Some(path) = &args.json {
+        write_json(path, &outcome.report)?;
+    }
+    if let Some(path) = &args.svg {
+        write_svg(path, &outcome, &world.robot)?;
+    }
+    Ok(outcome)
+}
+
+fn write_svg(
+    path: &Path,
+    outcome: &Outcome,
+    shape: &polycbf_core::ConvexPolygon,
+) -> anyhow::Result<()> {
+    let r = &outcome.report.service;
+    let title = format!(
+        "{} robots ({}) in {} for {:.0} s at {} Hz: {} goals, min h {}, {} collisions",
+        r.robots,
+        r.model,
+        r.map,
+        r.seconds,
+        r.rate_hz,
+        r.goals_reached,
+        r.min_h.map_or("-".into(), |h| format!("{h:.3} m")),
+        r.collisions
+    );
+    let tracks: Vec<plot::Track<'_>> = outcome
+        .robots
+        .iter()
+        .map(|robot| plot::Track {
+            samples: &robot.trace,
+            collided: robot.collisions > 0,
+        })
+        .collect();
+    plot::fleet(path, &title, &outcome.outlines, shape, &tracks)
+}
+
+fn write_json(path: &Path, report: &LoadReport) -> anyhow::Result<()> {
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    let text = serde_json::to_string_pretty(report).expect("reports serialize");
+    std::fs::write(path, text + "\n").with_context(|| format!("writing {}", path.display()))
+}

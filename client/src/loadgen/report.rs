@@ -1,0 +1,366 @@
+//! The load generator's report: a table for people, JSON for scripts.
+
+use std::fmt::Write as _;
+use std::sync::atomic::Ordering;
+
+use hdrhistogram::Histogram;
+use serde::Serialize;
+
+use super::world::{World, COLLISION_TOLERANCE};
+use super::{Live, LoadConfig, Robot, Target};
+
+/// Latencies are recorded up to a minute, µs.
+pub const MAX_LATENCY_US: u64 = 60_000_000;
+
+/// A latency histogram: 1 µs to a minute, three significant digits.
+pub fn histogram() -> Histogram<u64> {
+    Histogram::new_with_bounds(1, MAX_LATENCY_US, 3).expect("valid bounds")
+}
+
+/// Replies and misses per second of the run.
+#[derive(Debug, Clone, Default, Serialize, PartialEq)]
+pub struct Timeline {
+    /// Replies received in time, per second.
+    pub ok: Vec<u64>,
+    /// Robot ticks without a control, per second.
+    pub misses: Vec<u64>,
+}
+
+impl Timeline {
+    fn grow(&mut self, second: usize) {
+        if self.ok.len() <= second {
+            self.ok.resize(second + 1, 0);
+            self.misses.resize(second + 1, 0);
+        }
+    }
+
+    pub(super) fn add_ok(&mut self, second: usize) {
+        self.grow(second);
+        self.ok[second] += 1;
+    }
+
+    pub(super) fn add_misses(&mut self, second: usize, n: u64) {
+        self.grow(second);
+        self.misses[second] += n;
+    }
+}
+
+/// Latency percentiles, ms.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct Latency {
+    /// Median.
+    pub p50: f64,
+    /// 90th percentile.
+    pub p90: f64,
+    /// 99th percentile.
+    pub p99: f64,
+    /// 99.9th percentile.
+    pub p999: f64,
+    /// Largest.
+    pub max: f64,
+}
+
+/// Query counts.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct Queries {
+    /// Sent.
+    pub sent: u64,
+    /// Answered in time.
+    pub ok: u64,
+    /// Answered with an error (for a batch: robots whose result was an error).
+    pub error: u64,
+    /// Not answered by the deadline.
+    pub timeout: u64,
+}
+
+/// Filter statuses among the replies.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct Statuses {
+    /// Every constraint held.
+    pub optimal: u64,
+    /// Constraints relaxed.
+    pub relaxed: u64,
+    /// No control found; the robot braked.
+    pub infeasible: u64,
+}
+
+/// What one load run measured.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct Report {
+    /// `service` or `echo`.
+    pub target: &'static str,
+    /// `per_robot` or `batch`.
+    pub mode: &'static str,
+    /// The map and its version.
+    pub map: String,
+    /// Its version.
+    pub map_version: u64,
+    /// The robots' model.
+    pub model: &'static str,
+    /// How many robots.
+    pub robots: usize,
+    /// Loop rate, Hz (0: back to back).
+    pub rate_hz: f64,
+    /// The reply deadline, ms.
+    pub deadline_ms: f64,
+    /// Wall time of the run, s.
+    pub seconds: f64,
+    /// Queries.
+    pub queries: Queries,
+    /// Replies in time per second.
+    pub queries_per_s: f64,
+    /// Robot ticks per second (equal to `queries_per_s` per robot; robots × that batched).
+    pub robot_ticks_per_s: f64,
+    /// Latency of the replies in time.
+    pub latency_ms: Latency,
+    /// Robot ticks without a control by the deadline: the robot braked.
+    pub deadline_misses: u64,
+    /// Goals reached.
+    pub goals_reached: u64,
+    /// Goals given up after no progress for 5 s (the filter is not a planner).
+    pub goals_abandoned: u64,
+    /// Smallest h in any reply (`null` for the echo).
+    pub min_h: Option<f64>,
+    /// Smallest robot-to-obstacle signed distance by the load generator's own check, m
+    /// (capped at 1 m).
+    pub min_clearance: f64,
+    /// Robot ticks in collision by that check (sd < −1e-6).
+    pub collisions: u64,
+    /// Robots that collided at least once.
+    pub robots_in_collision: usize,
+    /// Robots that moved more than 0.1 m.
+    pub robots_moved: usize,
+    /// Shortest path of any robot, m.
+    pub min_travelled: f64,
+    /// Filter statuses.
+    pub statuses: Statuses,
+    /// Mean request size, bytes.
+    pub request_bytes: f64,
+    /// Mean reply size, bytes.
+    pub reply_bytes: f64,
+    /// Replies and misses per second.
+    pub timeline: Timeline,
+    /// The first error reply, to say what went wrong.
+    pub first_error: Option<String>,
+}
+
+impl Report {
+    pub(super) fn new(
+        config: &LoadConfig,
+        target: Target,
+        world: &World,
+        robots: &[Robot],
+        live: &Live,
+        seconds: f64,
+    ) -> Self {
+        let get = |a: &std::sync::atomic::AtomicU64| a.load(Ordering::Relaxed);
+        let ok = get(&live.ok);
+        let h = live.latency_us.lock().expect("live lock").clone();
+        let ms = |q: f64| h.value_at_quantile(q) as f64 / 1000.0;
+        let per_query = if config.batch {
+            robots.len() as f64
+        } else {
+            1.0
+        };
+        let min_h = live.min_h();
+        Self {
+            target: match target {
+                Target::Service => "service",
+                Target::Echo => "echo",
+            },
+            mode: if config.batch { "batch" } else { "per_robot" },
+            map: world.map.clone(),
+            map_version: world.version,
+            model: config.model.name(),
+            robots: robots.len(),
+            rate_hz: config.rate_hz,
+            deadline_ms: config.tick_deadline().as_secs_f64() * 1000.0,
+            seconds,
+            queries: Queries {
+                sent: get(&live.sent),
+                ok,
+                error: get(&live.errors),
+                timeout: get(&live.timeouts),
+            },
+            queries_per_s: ok as f64 / seconds,
+            robot_ticks_per_s: ok as f64 * per_query / seconds,
+            latency_ms: Latency {
+                p50: ms(0.5),
+                p90: ms(0.9),
+                p99: ms(0.99),
+                p999: ms(0.999),
+                max: h.max() as f64 / 1000.0,
+            },
+            deadline_misses: get(&live.deadline_misses),
+            goals_reached: robots.iter().map(|r| r.goals_reached).sum(),
+            goals_abandoned: robots.iter().map(|r| r.goals_abandoned).sum(),
+            min_h: (target == Target::Service && min_h.is_finite()).then_some(min_h),
+            min_clearance: robots
+                .iter()
+                .map(|r| r.min_clearance)
+                .fold(f64::INFINITY, f64::min),
+            collisions: robots.iter().map(|r| r.collisions).sum(),
+            robots_in_collision: robots.iter().filter(|r| r.collisions > 0).count(),
+            robots_moved: robots.iter().filter(|r| r.travelled > 0.1).count(),
+            min_travelled: robots
+                .iter()
+                .map(|r| r.travelled)
+                .fold(f64::INFINITY, f64::min),
+            statuses: Statuses {
+                optimal: get(&live.statuses[0]),
+                relaxed: get(&live.statuses[1]),
+                infeasible: get(&live.statuses[2]),
+            },
+            request_bytes: get(&live.request_bytes) as f64 / ok.max(1) as f64,
+            reply_bytes: get(&live.reply_bytes) as f64 / ok.max(1) as f64,
+            timeline: live.timeline.lock().expect("live lock").clone(),
+            first_error: live.first_error.lock().expect("live lock").clone(),
+        }
+    }
+
+    /// Whether the independent check found a collision.
+    pub fn collided(&self) -> bool {
+        self.collisions > 0 || self.min_clearance < -COLLISION_TOLERANCE
+    }
+}
+
+/// A run against the service, and optionally the echo baseline with the same load.
+#[derive(Debug, Clone, Serialize)]
+pub struct LoadReport {
+    /// Against the service.
+    pub service: Report,
+    /// Against the echo.
+    pub echo: Option<Report>,
+    /// Service queries/s over echo queries/s.
+    pub ratio: Option<f64>,
+}
+
+impl LoadReport {
+    /// The report as a table.
+    pub fn table(&self) -> String {
+        let reports: Vec<&Report> = std::iter::once(&self.service).chain(&self.echo).collect();
+        let mut rows: Vec<(&str, Vec<String>)> = Vec::new();
+        let mut row = |name: &'static str, f: &dyn Fn(&Report) -> String| {
+            rows.push((name, reports.iter().map(|r| f(r)).collect()));
+        };
+        let n = |v: u64| group(v);
+        row("robots", &|r| format!("{} × {} Hz", r.robots, r.rate_hz));
+        row("mode", &|r| r.mode.to_string());
+        row("queries sent", &|r| n(r.queries.sent));
+        row("  ok / error / timeout", &|r| {
+            format!(
+                "{} / {} / {}",
+                n(r.queries.ok),
+                n(r.queries.error),
+                n(r.queries.timeout)
+            )
+        });
+        row("queries/s", &|r| format!("{:.0}", r.queries_per_s));
+        row("robot ticks/s", &|r| format!("{:.0}", r.robot_ticks_per_s));
+        row("latency p50 / p90 ms", &|r| {
+            format!("{:.2} / {:.2}", r.latency_ms.p50, r.latency_ms.p90)
+        });
+        row("latency p99 / p99.9 ms", &|r| {
+            format!("{:.2} / {:.2}", r.latency_ms.p99, r.latency_ms.p999)
+        });
+        row("latency max ms", &|r| format!("{:.1}", r.latency_ms.max));
+        row("deadline misses", &|r| {
+            format!(
+                "{} (deadline {:.0} ms)",
+                n(r.deadline_misses),
+                r.deadline_ms
+            )
+        });
+        row("goals reached / given up", &|r| {
+            format!("{} / {}", n(r.goals_reached), n(r.goals_abandoned))
+        });
+        row("min h (replies)", &|r| {
+            r.min_h.map_or("-".into(), |h| format!("{h:.4} m"))
+        });
+        row("min clearance (own check)", &|r| {
+            format!("{:.4} m", r.min_clearance)
+        });
+        row("collisions (own check)", &|r| {
+            format!(
+                "{} ticks, {} robots",
+                n(r.collisions),
+                r.robots_in_collision
+            )
+        });
+        row("relaxed / infeasible", &|r| {
+            format!("{} / {}", n(r.statuses.relaxed), n(r.statuses.infeasible))
+        });
+        row("robots moved", &|r| {
+            format!("{} of {}", r.robots_moved, r.robots)
+        });
+        row("request / reply bytes", &|r| {
+            format!("{:.0} / {:.0}", r.request_bytes, r.reply_bytes)
+        });
+        let width = rows
+            .iter()
+            .map(|(k, _)| k.chars().count())
+            .max()
+            .unwrap_or(0);
+        let col = rows
+            .iter()
+            .flat_map(|(_, v)| v.iter().map(|s| s.chars().count()))
+            .max()
+            .unwrap_or(0)
+            .max(7);
+        let mut out = String::new();
+        let _ = write!(out, "{:width$}", "");
+        for r in &reports {
+            let _ = write!(out, "  {:>col$}", r.target);
+        }
+        out.push('\n');
+        for (name, values) in rows {
+            let _ = write!(out, "{name:width$}");
+            for v in values {
+                let _ = write!(out, "  {v:>col$}");
+            }
+            out.push('\n');
+        }
+        if let Some(ratio) = self.ratio {
+            let _ = writeln!(out, "service / echo queries/s: {ratio:.2}");
+        }
+        if let Some(e) = &self.service.first_error {
+            let _ = writeln!(out, "first error: {e}");
+        }
+        out
+    }
+}
+
+/// `1234567` as `1,234,567`.
+fn group(v: u64) -> String {
+    let s = v.to_string();
+    let mut out = String::new();
+    for (i, c) in s.chars().enumerate() {
+        if i > 0 && (s.len() - i) % 3 == 0 {
+            out.push(',');
+        }
+        out.push(c);
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn groups_thousands() {
+        assert_eq!(group(0), "0");
+        assert_eq!(group(999), "999");
+        assert_eq!(group(1000), "1,000");
+        assert_eq!(group(1_234_567), "1,234,567");
+    }
+
+    #[test]
+    fn timeline_grows_with_the_run() {
+        let mut t = Timeline::default();
+        t.add_ok(2);
+        t.add_misses(0, 3);
+        assert_eq!(t.ok, vec![0, 0, 1]);
+        assert_eq!(t.misses, vec![3, 0, 0]);
+    }
+}

@@ -1,0 +1,224 @@
+//! The load generator's own view of a map: obstacle polygons, free space to spawn robots
+//! and goals in, and the independent collision check.
+//!
+//! The collision check uses parry's contact query, not polycbf's signed distance, so a
+//! bug in the service's geometry cannot hide a collision from the report.
+
+use parry2d_f64::na::{Isometry2, Point2, Vector2};
+use parry2d_f64::query;
+use parry2d_f64::shape::{Ball, ConvexPolygon as ParryPolygon};
+use polycbf_core::model::Model;
+use polycbf_core::ConvexPolygon;
+use polycbf_proto::{MapState, ShapeRef};
+use rand::Rng;
+
+/// A signed distance below this is a collision.
+pub const COLLISION_TOLERANCE: f64 = 1e-6;
+
+/// Contacts are looked for this far out, so the check also measures clearance.
+const PREDICTION: f64 = 1.0;
+
+/// An obstacle, as the independent check sees it.
+#[derive(Debug)]
+struct Obstacle {
+    shape: ParryPolygon,
+    center: Point2<f64>,
+    radius: f64,
+}
+
+/// A map and a robot shape, ready for spawning and checking.
+#[derive(Debug)]
+pub struct World {
+    /// The map's name.
+    pub map: String,
+    /// The map's version when it was read.
+    pub version: u64,
+    /// Obstacles as (id, vertices), for plots.
+    pub outlines: Vec<(String, Vec<[f64; 2]>)>,
+    /// The robot's body-frame shape.
+    pub robot: ConvexPolygon,
+    /// How requests name the robot's shape.
+    pub shape_ref: ShapeRef,
+    /// The CBF rate the map asks for (`defaults.gamma`, else the server's default).
+    pub gamma: f64,
+    obstacles: Vec<Obstacle>,
+    robot_parry: ParryPolygon,
+    robot_radius: f64,
+    lo: [f64; 2],
+    hi: [f64; 2],
+}
+
+fn parry_polygon(vertices: &[[f64; 2]]) -> Option<ParryPolygon> {
+    let points: Vec<Point2<f64>> = vertices.iter().map(|v| Point2::new(v[0], v[1])).collect();
+    ParryPolygon::from_convex_polyline(points)
+}
+
+impl World {
+    /// The map's obstacles and the robot `shape` (a shape named in the map; `None` takes
+    /// the map's first shape, or a 0.4 m triangle if it has none).
+    pub fn new(map: &MapState, shape: Option<&str>) -> anyhow::Result<Self> {
+        let (shape_ref, vertices) = match shape {
+            Some(name) => {
+                let v = map.shapes.get(name).ok_or_else(|| {
+                    anyhow::anyhow!(
+                        "map {:?} has no shape {name:?} (it has: {})",
+                        map.map,
+                        map.shapes.keys().cloned().collect::<Vec<_>>().join(", ")
+                    )
+                })?;
+                (ShapeRef::Named(name.to_string()), v.clone())
+            }
+            None => match map.shapes.iter().next() {
+                Some((name, v)) => (ShapeRef::Named(name.clone()), v.clone()),
+                None => {
+                    let v = vec![[0.25, 0.0], [-0.15, 0.15], [-0.15, -0.15]];
+                    (ShapeRef::Vertices(v.clone()), v)
+                }
+            },
+        };
+        let robot =
+            ConvexPolygon::new(&vertices).map_err(|e| anyhow::anyhow!("robot shape: {e}"))?;
+        let robot_parry =
+            parry_polygon(&vertices).ok_or_else(|| anyhow::anyhow!("robot shape: degenerate"))?;
+        let mut obstacles = Vec::new();
+        let mut outlines = Vec::new();
+        let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+        for o in &map.obstacles {
+            let polygon = ConvexPolygon::new(&o.vertices)
+                .map_err(|e| anyhow::anyhow!("obstacle {}: {e}", o.id))?;
+            let (center, radius) = polygon.bounding_circle();
+            let shape = parry_polygon(&o.vertices)
+                .ok_or_else(|| anyhow::anyhow!("obstacle {}: degenerate", o.id))?;
+            for v in &o.vertices {
+                for k in 0..2 {
+                    lo[k] = lo[k].min(v[k]);
+                    hi[k] = hi[k].max(v[k]);
+                }
+            }
+            obstacles.push(Obstacle {
+                shape,
+                center,
+                radius,
+            });
+            outlines.push((o.id.clone(), o.vertices.clone()));
+        }
+        if obstacles.is_empty() {
+            lo = [-10.0, -10.0];
+            hi = [10.0, 10.0];
+        }
+        Ok(Self {
+            map: map.map.clone(),
+            version: map.version,
+            outlines,
+            robot_radius: robot.radius(),
+            robot,
+            robot_parry,
+            shape_ref,
+            gamma: map
+                .defaults
+                .gamma
+                .unwrap_or(polycbf_server::service::DEFAULT_GAMMA),
+            obstacles,
+            lo,
+            hi,
+        })
+    }
+
+    /// The box spanned by the obstacles (the map's extent).
+    pub fn extent(&self) -> ([f64; 2], [f64; 2]) {
+        (self.lo, self.hi)
+    }
+
+    /// A point where a disk around the robot, `clearance` wider than it, touches nothing.
+    pub fn free_point(&self, rng: &mut impl Rng, clearance: f64) -> Option<[f64; 2]> {
+        let ball = Ball::new(self.robot_radius + clearance);
+        (0..10_000).find_map(|_| {
+            let p = [
+                rng.gen_range(self.lo[0]..self.hi[0]),
+                rng.gen_range(self.lo[1]..self.hi[1]),
+            ];
+            let at = Isometry2::translation(p[0], p[1]);
+            let free = self.obstacles.iter().all(|o| {
+                query::distance(&at, &ball, &Isometry2::identity(), &o.shape).is_ok_and(|d| d > 0.0)
+            });
+            (free && self.inside(p)).then_some(p)
+        })
+    }
+
+    /// A free point (as [`World::free_point`]) that the robot can see from `from`: the
+    /// straight segment between them keeps the robot's bounding circle off every
+    /// obstacle. Falls back to any free point when none is found in a few hundred tries.
+    pub fn goal_from(
+        &self,
+        rng: &mut impl Rng,
+        from: [f64; 2],
+        clearance: f64,
+    ) -> Option<[f64; 2]> {
+        let ball = Ball::new(self.robot_radius);
+        let visible = |p: [f64; 2]| {
+            let length = (p[0] - from[0]).hypot(p[1] - from[1]);
+            let steps = (length / 0.2).ceil().max(1.0) as usize;
+            (0..=steps).all(|k| {
+                let s = k as f64 / steps as f64;
+                let at = Isometry2::translation(
+                    from[0] + s * (p[0] - from[0]),
+                    from[1] + s * (p[1] - from[1]),
+                );
+                self.obstacles.iter().all(|o| {
+                    query::distance(&at, &ball, &Isometry2::identity(), &o.shape)
+                        .is_ok_and(|d| d > 0.0)
+                })
+            })
+        };
+        (0..300)
+            .filter_map(|_| self.free_point(rng, clearance))
+            .find(|&p| visible(p))
+            .or_else(|| self.free_point(rng, clearance))
+    }
+
+    /// Whether `p` is enclosed by the map, not just within its bounding box: a ray to
+    /// each side meets an obstacle (the walls).
+    fn inside(&self, p: [f64; 2]) -> bool {
+        if self.obstacles.len() < 4 {
+            return true;
+        }
+        let origin = Point2::new(p[0], p[1]);
+        [(1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0)]
+            .iter()
+            .all(|&(dx, dy)| {
+                let ray = parry2d_f64::query::Ray::new(origin, Vector2::new(dx, dy));
+                self.obstacles.iter().any(|o| {
+                    parry2d_f64::query::RayCast::intersects_ray(
+                        &o.shape,
+                        &Isometry2::identity(),
+                        &ray,
+                        f64::MAX,
+                    )
+                })
+            })
+    }
+
+    /// The robot's smallest signed distance to any obstacle at state `x` (capped at the
+    /// look-ahead of 1 m), by parry: negative is a collision.
+    pub fn clearance(&self, model: Model, x: &[f64]) -> f64 {
+        let pose = model.pose(x);
+        let at = Isometry2::new(Vector2::new(pose.x, pose.y), pose.theta);
+        let center = Point2::new(pose.x, pose.y);
+        let mut min = PREDICTION;
+        for o in &self.obstacles {
+            if (o.center - center).norm() > o.radius + self.robot_radius + PREDICTION {
+                continue;
+            }
+            if let Ok(Some(c)) = query::contact(
+                &at,
+                &self.robot_parry,
+                &Isometry2::identity(),
+                &o.shape,
+                PREDICTION,
+            ) {
+                min = min.min(c.dist);
+            }
+        }
+        min
+    }
+}
