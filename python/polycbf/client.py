@@ -1,0 +1,300 @@
+"""The client: one Zenoh peer session and a method per request of the service."""
+
+from __future__ import annotations
+
+import json
+import time
+from typing import Any, Callable, Iterable, List, Mapping, Optional, Sequence, Tuple, TypeVar, Union
+
+import zenoh
+
+from .errors import NoReplyError, PolycbfError
+from .keys import DEFAULT_PREFIX, Keys
+from .types import (
+    BatchResult,
+    FilterReply,
+    FilterRequest,
+    MapAck,
+    MapState,
+    Obstacle,
+    ObstacleLike,
+    Params,
+    Status,
+    VerticesLike,
+    _ids,
+    _shapes,
+)
+
+__all__ = ["Client", "PROTOCOL_ATTACHMENT", "DEFAULT_CONNECT"]
+
+#: The protocol version, sent as the attachment of every request.
+PROTOCOL_ATTACHMENT = b"polycbf/1"
+#: Where the server listens by default.
+DEFAULT_CONNECT = "tcp/127.0.0.1:7447"
+
+RequestLike = Union[FilterRequest, Mapping[str, Any]]
+T = TypeVar("T")
+
+
+def session_config(endpoints: Sequence[str]) -> zenoh.Config:
+    """A Zenoh peer config that connects to ``endpoints`` and nothing else: no listening
+    socket, multicast scouting and gossip off."""
+    conf = zenoh.Config()
+    settings = [
+        ("mode", '"peer"'),
+        ("connect/endpoints", json.dumps(list(endpoints))),
+        ("listen/endpoints", "[]"),
+        ("scouting/multicast/enabled", "false"),
+        ("scouting/gossip/enabled", "false"),
+    ]
+    for key, value in settings:
+        try:
+            conf.insert_json5(key, value)
+        except zenoh.ZError as e:
+            raise ValueError(f"Zenoh config {key} = {value}: {e}") from None
+    return conf
+
+
+class Client:
+    """A client of the polycbf safety service.
+
+    ``connect`` is the server's Zenoh endpoint (or a list of them), ``timeout`` the
+    longest any request waits for its reply, in seconds, and ``prefix`` the server's key
+    prefix. The session is a Zenoh peer that only connects out (it opens no listening
+    socket, and multicast scouting is off).
+
+    The constructor waits, at most ``timeout``, until the service's queryables are
+    visible; when they do not appear it still returns, and every request then raises
+    :class:`NoReplyError`. Every request raises :class:`PolycbfError` with the server's
+    code when the server refuses it. Use it as a context manager, or call
+    :meth:`close`::
+
+        with Client("tcp/127.0.0.1:7447") as c:
+            c.put_map("hall", [("box", [[1, 1], [2, 1], [2, 2], [1, 2]])])
+            reply = c.filter("hall", "r1", shape=[[0.3, 0], [-0.2, 0.2], [-0.2, -0.2]],
+                             model="single_integrator", state=[0, 0], u_nom=[1, 1])
+    """
+
+    def __init__(
+        self,
+        connect: Union[str, Sequence[str]] = DEFAULT_CONNECT,
+        timeout: float = 5.0,
+        prefix: str = DEFAULT_PREFIX,
+    ) -> None:
+        self.endpoints: Tuple[str, ...] = (connect,) if isinstance(connect, str) else tuple(connect)
+        self.timeout = float(timeout)
+        if not self.timeout > 0:
+            raise ValueError(f"timeout must be > 0 seconds, got {timeout!r}")
+        self.keys = Keys(prefix)
+        self._session: Optional[zenoh.Session] = zenoh.open(session_config(self.endpoints))
+        self._wait_for_service()
+
+    # --- lifecycle ---------------------------------------------------------------------
+
+    def close(self) -> None:
+        """Closes the session. Idempotent; any later request raises ``RuntimeError``."""
+        session, self._session = self._session, None
+        if session is not None:
+            session.close()
+
+    def __enter__(self) -> "Client":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def __repr__(self) -> str:
+        state = "closed" if self._session is None else "open"
+        return f"Client(connect={list(self.endpoints)!r}, prefix={self.keys.prefix!r}, {state})"
+
+    def _wait_for_service(self) -> None:
+        # The session is up once open() returns, but the server's queryables may become
+        # visible a moment later; a query sent before gets no reply.
+        deadline = time.monotonic() + self.timeout
+        with self._live().declare_querier(self.keys.status()) as querier:
+            while not querier.matching_status.matching and time.monotonic() < deadline:
+                time.sleep(0.01)
+
+    def _live(self) -> zenoh.Session:
+        if self._session is None:
+            raise RuntimeError("the polycbf client is closed")
+        return self._session
+
+    # --- maps --------------------------------------------------------------------------
+
+    def put_map(
+        self,
+        name: str,
+        obstacles: Iterable[ObstacleLike],
+        defaults: Union[Params, Mapping[str, Any], None] = None,
+        shapes: Optional[Mapping[str, VerticesLike]] = None,
+    ) -> MapAck:
+        """Creates map ``name`` or replaces all of it.
+
+        ``obstacles``: :class:`Obstacle`\\ s, ``{"id", "vertices"}`` mappings or
+        ``(id, vertices)`` pairs; convex parts in the world frame, a non-convex obstacle
+        being several parts under one id. ``defaults``: :class:`Params` (or a mapping)
+        for requests that leave a field unset. ``shapes``: named robot shapes, one convex
+        polygon each in the body frame. ``defaults`` and ``shapes`` left ``None`` are
+        cleared on an existing map too: this is a replace-all.
+
+        Returns the :class:`MapAck` once the server has the map on disk; the whole write
+        is refused (and nothing changes) if any part of it is invalid.
+        """
+        message: dict = {"obstacles": [Obstacle.of(o).to_json() for o in obstacles]}
+        message["defaults"] = (Params.of(defaults) or Params()).to_json()
+        message["shapes"] = _shapes(shapes or {})
+        return self._call(self.keys.map(name), message, MapAck.from_json)
+
+    def update_map(
+        self,
+        name: str,
+        upsert: Optional[Iterable[ObstacleLike]] = None,
+        remove: Optional[Iterable[str]] = None,
+    ) -> MapAck:
+        """Edits map ``name`` in one atomic write: every part whose id is in ``remove``
+        or among the ``upsert`` ids is dropped, then the ``upsert`` obstacles are added
+        (so upserting an id replaces all of its parts). The map must exist
+        (``unknown_map`` otherwise)."""
+        message: dict = {}
+        if upsert is not None:
+            message["upsert"] = [Obstacle.of(o).to_json() for o in upsert]
+        if remove is not None:
+            message["remove"] = list(_ids("remove", remove))
+        return self._call(self.keys.map(name), message, MapAck.from_json)
+
+    def delete_map(self, name: str) -> MapAck:
+        """Deletes map ``name`` (its ack has version 0); ``unknown_map`` if there is none."""
+        return self._call(self.keys.map(name), {"delete": True}, MapAck.from_json)
+
+    def get_map(self, name: str) -> MapState:
+        """Map ``name`` as stored, with its version."""
+        return self._call(self.keys.map(name), None, MapState.from_json)
+
+    # --- filter ------------------------------------------------------------------------
+
+    def filter(
+        self,
+        map: str,
+        robot: str,
+        shape: Union[str, VerticesLike],
+        model: str,
+        state: Iterable[float],
+        u_nom: Iterable[float],
+        params: Union[Params, Mapping[str, Any], None] = None,
+    ) -> FilterReply:
+        """The safety-filtered control of one robot against ``map``.
+
+        ``shape`` is the name of a shape in the map or the robot's vertices in its body
+        frame; ``model`` is ``"single_integrator"``, ``"unicycle"`` or
+        ``"kinematic_unicycle"``; ``state`` and ``u_nom`` are the model's state and
+        nominal input (any sequence of numbers, numpy arrays included); ``params``
+        overrides the map's defaults. ``robot`` names the robot in the key. The reply's
+        ``status`` says whether the constraints could all be met; see
+        :class:`FilterReply`.
+        """
+        request = FilterRequest(shape, model, state, u_nom, params)
+        key = self.keys.filter(map, robot)
+        return self._call(key, request.to_json(), FilterReply.from_json)
+
+    def filter_batch(
+        self,
+        map: str,
+        robots: Union[Mapping[str, RequestLike], Iterable[Tuple[str, RequestLike]]],
+    ) -> List[BatchResult]:
+        """Many robots against ``map`` in one round trip; one :class:`BatchResult` per
+        robot, in order.
+
+        ``robots`` maps robot names to requests, or is a list of ``(name, request)``
+        pairs; a request is a :class:`FilterRequest` or a mapping of the arguments of
+        :meth:`filter` (``shape``, ``model``, ``state``, ``u_nom``, optional ``params``).
+        A robot whose request is refused gets its error in its own result and the others
+        are answered; a request that cannot even be sent (a NaN in it) fails alone the
+        same way. The batch as a whole raises only for what concerns all of it: an
+        unknown map, limits on the batch, no reply.
+        """
+        items = list(robots.items()) if isinstance(robots, Mapping) else list(robots)
+        prepared: List[Tuple[str, Union[FilterRequest, PolycbfError]]] = []
+        for robot, request in items:
+            if not isinstance(robot, str):
+                raise TypeError(f"a robot name must be a string, got {robot!r}")
+            try:
+                prepared.append((robot, FilterRequest.of(request)))
+            except PolycbfError as e:
+                prepared.append((robot, e))
+        sent = [(r, q) for r, q in prepared if isinstance(q, FilterRequest)]
+        message = {"robots": [{"robot": r, "request": q.to_json()} for r, q in sent]}
+        answered = iter(self._call(self.keys.batch(map), message, _batch_results(len(sent))))
+        return [
+            BatchResult(robot, None, q) if isinstance(q, PolycbfError) else next(answered)
+            for robot, q in prepared
+        ]
+
+    # --- status ------------------------------------------------------------------------
+
+    def status(self) -> Status:
+        """The server's health: protocol, uptime, maps, request counts, latency."""
+        return self._call(self.keys.status(), None, Status.from_json)
+
+    # --- one query ---------------------------------------------------------------------
+
+    def _call(self, key: str, message: Optional[Mapping[str, Any]], parse: Callable[[Any], T]) -> T:
+        """Sends one query (JSON, the protocol attachment, the client's timeout) and
+        parses its reply; raises for an error reply, a malformed one, or none."""
+        options: dict = {
+            "encoding": zenoh.Encoding.APPLICATION_JSON,
+            "attachment": PROTOCOL_ATTACHMENT,
+            "timeout": self.timeout,
+        }
+        if message is not None:
+            options["payload"] = json.dumps(message, allow_nan=False, separators=(",", ":"))
+        for reply in self._live().get(key, **options):
+            data = _decode(key, reply, self.timeout)
+            try:
+                return parse(data)
+            except (KeyError, TypeError, ValueError) as e:
+                raise PolycbfError("bad_reply", f"reply to {key}: {e!r} in {data!r:.200}") from None
+        raise NoReplyError(
+            f"no reply to {key}: no polycbf server with prefix {self.keys.prefix!r} "
+            f"is reachable at {', '.join(self.endpoints)}"
+        )
+
+
+def _batch_results(expected: int) -> Callable[[Any], List[BatchResult]]:
+    def parse(reply: Any) -> List[BatchResult]:
+        results = [BatchResult.from_json(r) for r in reply["results"]]
+        if len(results) != expected:
+            raise ValueError(f"{len(results)} results for {expected} robots")
+        return results
+
+    return parse
+
+
+def _decode(key: str, reply: zenoh.Reply, timeout: float) -> Any:
+    """A reply's JSON, or the exception its error reply stands for."""
+    sample = reply.ok
+    if sample is not None:
+        attachment = sample.attachment
+        if attachment is not None and attachment.to_bytes() != PROTOCOL_ATTACHMENT:
+            raise PolycbfError(
+                "version_mismatch",
+                f"the reply to {key} speaks {attachment.to_bytes()!r}, "
+                f"this client speaks {PROTOCOL_ATTACHMENT!r}",
+            )
+        body = sample.payload.to_bytes()
+        try:
+            return json.loads(body)
+        except ValueError:
+            raise PolycbfError("bad_reply", f"reply to {key} is not JSON: {body[:200]!r}") from None
+    body = reply.err.payload.to_bytes()
+    if body == b"Timeout":
+        # Zenoh's own error reply when the query outlives its timeout.
+        raise NoReplyError(f"no reply to {key} within the {timeout:g} s timeout")
+    try:
+        error = json.loads(body)["error"]
+        code, message = error["code"], error["message"]
+    except (ValueError, KeyError, TypeError):
+        raise PolycbfError(
+            "bad_reply", f"error reply to {key} is not a polycbf error: {body[:200]!r}"
+        ) from None
+    raise PolycbfError(str(code), str(message))

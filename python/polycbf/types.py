@@ -1,0 +1,454 @@
+"""The protocol's messages as dataclasses, and their JSON form (``proto/src/messages.rs``).
+
+Inputs are converted, not validated: any sequence of numbers (lists, tuples, numpy arrays)
+is turned into floats with ``float()``, and the server checks everything else (convexity,
+dimensions, ranges) and names the offending field. The one check made here is
+finiteness, because JSON cannot carry a NaN or an infinity: such a number raises
+``PolycbfError("non_finite", ...)`` before anything is sent.
+
+Conventions (see the README): robot vertices are in the body frame, obstacle vertices in
+the world frame, either winding; ``sd > 0`` disjoint, ``sd < 0`` overlapping;
+``h = sd - d_safe``; ``grad = dh/dx`` over the model's full state.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields
+from typing import Any, Dict, Iterable, List, Mapping, Optional, Sequence, Tuple, Union
+
+from .errors import PolycbfError
+
+__all__ = [
+    "Vertex",
+    "Obstacle",
+    "Params",
+    "FilterRequest",
+    "Barrier",
+    "FilterReply",
+    "BatchResult",
+    "MapAck",
+    "MapState",
+    "MapSummary",
+    "Latency",
+    "Status",
+]
+
+#: A point ``(x, y)``.
+Vertex = Tuple[float, float]
+#: Anything that converts to one: ``(x, y)``, ``[x, y]``, a numpy row.
+VertexLike = Sequence[float]
+#: A vertex list, e.g. a list of pairs or an ``(n, 2)`` numpy array.
+VerticesLike = Iterable[VertexLike]
+
+
+# --- inputs: conversion to plain floats -------------------------------------------------
+
+
+def _not_text(what: str, x: Any) -> None:
+    # A string is a sequence too; taking one for numbers is always a mistake.
+    if isinstance(x, (str, bytes)):
+        raise TypeError(f"{what}: expected numbers, got {x!r}")
+
+
+def _number(what: str, x: Any) -> float:
+    _not_text(what, x)
+    v = float(x)
+    if not math.isfinite(v):
+        raise PolycbfError("non_finite", f"{what} is not finite")
+    return v
+
+
+def _vector(what: str, v: Iterable[Any]) -> Tuple[float, ...]:
+    _not_text(what, v)
+    return tuple(_number(f"{what}[{k}]", x) for k, x in enumerate(v))
+
+
+def _vertices(what: str, vertices: VerticesLike) -> Tuple[Tuple[float, ...], ...]:
+    """Vertices as tuples of floats. A vertex of the wrong length is passed on for the
+    server to refuse (``bad_request``)."""
+    _not_text(what, vertices)
+    out = []
+    for k, vertex in enumerate(vertices):
+        _not_text(f"{what}: vertex {k}", vertex)
+        for c in vertex:
+            _not_text(f"{what}: vertex {k}", c)
+        coords = tuple(float(c) for c in vertex)
+        if not all(math.isfinite(c) for c in coords):
+            raise PolycbfError(
+                "non_finite", f"{what}: vertex {k} has a non-finite coordinate {coords}"
+            )
+        out.append(coords)
+    return tuple(out)
+
+
+def _ids(what: str, ids: Iterable[str]) -> Tuple[str, ...]:
+    if isinstance(ids, (str, bytes)):
+        raise TypeError(f"{what}: expected a list of ids, got the single string {ids!r}")
+    return tuple(ids)
+
+
+# --- replies: reading JSON ---------------------------------------------------------------
+
+
+def _float(x: Any) -> float:
+    # serde_json writes a NaN or an infinity as null.
+    return math.nan if x is None else float(x)
+
+
+def _floats(v: Iterable[Any]) -> Tuple[float, ...]:
+    return tuple(_float(x) for x in v)
+
+
+def _polygon(v: Iterable[Any]) -> Tuple[Vertex, ...]:
+    return tuple((_float(x), _float(y)) for x, y in v)
+
+
+# --- messages ----------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Obstacle:
+    """One convex obstacle part, world frame, either winding. A non-convex obstacle is
+    several parts with the same ``id``; the id is what barriers report."""
+
+    id: str
+    vertices: Tuple[Vertex, ...]
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "vertices", _vertices(f"obstacle {self.id!r}", self.vertices))
+
+    @classmethod
+    def of(cls, spec: Union["Obstacle", Mapping[str, Any], Tuple[str, VerticesLike]]) -> "Obstacle":
+        """An obstacle from an :class:`Obstacle`, a ``{"id", "vertices"}`` mapping or an
+        ``(id, vertices)`` pair."""
+        if isinstance(spec, Obstacle):
+            return spec
+        if isinstance(spec, Mapping):
+            return cls(spec["id"], spec["vertices"])
+        oid, vertices = spec
+        return cls(oid, vertices)
+
+    def to_json(self) -> Dict[str, Any]:
+        """The JSON form, as sent."""
+        return {"id": self.id, "vertices": [list(v) for v in self.vertices]}
+
+    @classmethod
+    def from_json(cls, d: Mapping[str, Any]) -> "Obstacle":
+        """Parses the JSON form, as received."""
+        return cls(d["id"], _polygon(d["vertices"]))
+
+
+ObstacleLike = Union[Obstacle, Mapping[str, Any], Tuple[str, VerticesLike]]
+
+
+@dataclass(frozen=True)
+class Params:
+    """Barrier parameters; a field left ``None`` falls back to the map's defaults, then to
+    the server's (gamma 1, d_safe 0, epsilon 0, the model's input bounds).
+
+    - ``gamma``: class-K gain ``γ > 0`` of ``L_f h + L_g h u + γ h >= ε``;
+    - ``d_safe``: safety margin ``>= 0``, metres (``h = sd − d_safe``);
+    - ``epsilon``: right-hand side ``ε >= 0``;
+    - ``u_min``, ``u_max``: input bounds, one entry per input.
+    """
+
+    gamma: Optional[float] = None
+    d_safe: Optional[float] = None
+    epsilon: Optional[float] = None
+    u_min: Optional[Tuple[float, ...]] = None
+    u_max: Optional[Tuple[float, ...]] = None
+
+    def __post_init__(self) -> None:
+        for name in ("gamma", "d_safe", "epsilon"):
+            v = getattr(self, name)
+            if v is not None:
+                object.__setattr__(self, name, _number(f"params.{name}", v))
+        for name in ("u_min", "u_max"):
+            v = getattr(self, name)
+            if v is not None:
+                object.__setattr__(self, name, _vector(f"params.{name}", v))
+
+    @classmethod
+    def of(cls, p: Union["Params", Mapping[str, Any], None]) -> Optional["Params"]:
+        """``Params`` from a ``Params``, a mapping of its fields, or ``None``."""
+        if p is None or isinstance(p, Params):
+            return p
+        return cls(**p)
+
+    def to_json(self) -> Dict[str, Any]:
+        """The JSON form, as sent."""
+        out: Dict[str, Any] = {}
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if v is not None:
+                out[f.name] = list(v) if isinstance(v, tuple) else v
+        return out
+
+    @classmethod
+    def from_json(cls, d: Mapping[str, Any]) -> "Params":
+        """Parses the JSON form, as received."""
+        # Every field is optional; an unset one is absent or null.
+        scalar = {k: d.get(k) for k in ("gamma", "d_safe", "epsilon")}
+        vector = {k: d.get(k) for k in ("u_min", "u_max")}
+        return cls(
+            **{k: None if v is None else _float(v) for k, v in scalar.items()},
+            **{k: None if v is None else _floats(v) for k, v in vector.items()},
+        )
+
+
+@dataclass(frozen=True)
+class FilterRequest:
+    """One robot's request.
+
+    - ``shape``: the name of a shape stored in the map, or vertices ``[[x, y], ...]`` in
+      the robot's body frame (one convex polygon);
+    - ``model``: ``"single_integrator"`` (state ``[x, y]``, input ``[vx, vy]``),
+      ``"unicycle"`` (``[x, y, θ, v]``, ``[ω, a]``) or ``"kinematic_unicycle"``
+      (``[x, y, θ]``, ``[v, ω]``);
+    - ``state``, ``u_nom``: the state and the nominal input;
+    - ``params``: :class:`Params` (or a mapping of its fields) overriding the map's
+      defaults.
+    """
+
+    shape: Union[str, Tuple[Tuple[float, ...], ...]]
+    model: str
+    state: Tuple[float, ...]
+    u_nom: Tuple[float, ...]
+    params: Optional[Params] = None
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.shape, str):
+            object.__setattr__(self, "shape", _vertices("shape", self.shape))
+        object.__setattr__(self, "state", _vector("state", self.state))
+        object.__setattr__(self, "u_nom", _vector("u_nom", self.u_nom))
+        object.__setattr__(self, "params", Params.of(self.params))
+
+    @classmethod
+    def of(cls, r: Union["FilterRequest", Mapping[str, Any]]) -> "FilterRequest":
+        """A request from a ``FilterRequest`` or a mapping of its fields."""
+        return r if isinstance(r, FilterRequest) else cls(**r)
+
+    def to_json(self) -> Dict[str, Any]:
+        """The JSON form, as sent."""
+        out: Dict[str, Any] = {
+            "shape": self.shape if isinstance(self.shape, str) else [list(v) for v in self.shape],
+            "model": self.model,
+            "state": list(self.state),
+            "u_nom": list(self.u_nom),
+        }
+        if self.params is not None:
+            out["params"] = self.params.to_json()
+        return out
+
+
+@dataclass(frozen=True)
+class Barrier:
+    """One evaluated (robot, obstacle part) pair.
+
+    ``h = sd − d_safe``; ``sd`` the signed distance (``> 0`` disjoint, ``< 0`` minus the
+    penetration depth); ``grad = ∂h/∂x``, one entry per state; ``lf_h = L_f h``;
+    ``lg_h = L_g h``, one entry per input; ``z`` the critical point ``z*`` in M_D-space
+    (``witness_obstacle − witness_robot``).
+    """
+
+    obstacle: str
+    h: float
+    sd: float
+    grad: Tuple[float, ...]
+    lf_h: float
+    lg_h: Tuple[float, ...]
+    z: Tuple[float, float]
+
+    @classmethod
+    def from_json(cls, d: Mapping[str, Any]) -> "Barrier":
+        """Parses the JSON form, as received."""
+        zx, zy = d["z"]
+        return cls(
+            obstacle=d["obstacle"],
+            h=_float(d["h"]),
+            sd=_float(d["sd"]),
+            grad=_floats(d["grad"]),
+            lf_h=_float(d["lf_h"]),
+            lg_h=_floats(d["lg_h"]),
+            z=(_float(zx), _float(zy)),
+        )
+
+
+@dataclass(frozen=True)
+class FilterReply:
+    """The filtered control.
+
+    ``u`` is the input to apply, within the bounds. ``status`` is an outcome, not an
+    error: ``"optimal"``; ``"relaxed"`` when the constraints conflict, with the total CBF
+    ``violation``; ``"infeasible"`` if even the relaxation failed. ``barriers`` lists the
+    obstacles that were evaluated: those that provably cannot constrain the input this
+    tick are skipped. ``compute_us`` is the server's compute time in microseconds.
+    """
+
+    u: Tuple[float, ...]
+    status: str
+    violation: float
+    map_version: int
+    barriers: Tuple[Barrier, ...]
+    compute_us: float
+
+    @property
+    def min_h(self) -> float:
+        """The least ``h`` over the evaluated barriers (``inf`` when none was)."""
+        return min((b.h for b in self.barriers), default=math.inf)
+
+    @classmethod
+    def from_json(cls, d: Mapping[str, Any]) -> "FilterReply":
+        """Parses the JSON form, as received."""
+        return cls(
+            u=_floats(d["u"]),
+            status=d["status"],
+            violation=_float(d["violation"]),
+            map_version=int(d["map_version"]),
+            barriers=tuple(Barrier.from_json(b) for b in d["barriers"]),
+            compute_us=_float(d["compute_us"]),
+        )
+
+
+@dataclass(frozen=True)
+class BatchResult:
+    """One robot's outcome in a batch: ``reply`` when it succeeded, else ``error`` (a
+    :class:`PolycbfError`, not raised)."""
+
+    robot: str
+    reply: Optional[FilterReply]
+    error: Optional[PolycbfError]
+
+    @property
+    def ok(self) -> bool:
+        """True when the robot got a reply."""
+        return self.error is None
+
+    def unwrap(self) -> FilterReply:
+        """The reply, or the robot's error raised."""
+        if self.error is not None:
+            raise self.error
+        assert self.reply is not None
+        return self.reply
+
+    @classmethod
+    def from_json(cls, d: Mapping[str, Any]) -> "BatchResult":
+        """Parses the JSON form, as received."""
+        ok, err = d.get("ok"), d.get("error")
+        if (ok is None) == (err is None):
+            raise ValueError("a batch result holds exactly one of ok and error")
+        return cls(
+            robot=d["robot"],
+            reply=None if ok is None else FilterReply.from_json(ok),
+            error=None if err is None else PolycbfError(err["code"], err["message"]),
+        )
+
+
+@dataclass(frozen=True)
+class MapAck:
+    """A map write is on the server's disk: the map's ``version`` after it (0 once
+    deleted) and the number of obstacle parts it now holds."""
+
+    map: str
+    version: int
+    obstacles: int
+
+    @classmethod
+    def from_json(cls, d: Mapping[str, Any]) -> "MapAck":
+        """Parses the JSON form, as received."""
+        return cls(map=d["map"], version=int(d["version"]), obstacles=int(d["obstacles"]))
+
+
+@dataclass(frozen=True)
+class MapState:
+    """A map as stored: ``version`` is bumped by every acknowledged write, starting at 1;
+    ``shapes`` are named robot shapes (body frame)."""
+
+    map: str
+    version: int
+    obstacles: Tuple[Obstacle, ...]
+    defaults: Params = field(default_factory=Params)
+    shapes: Dict[str, Tuple[Vertex, ...]] = field(default_factory=dict)
+
+    @classmethod
+    def from_json(cls, d: Mapping[str, Any]) -> "MapState":
+        """Parses the JSON form, as received."""
+        return cls(
+            map=d["map"],
+            version=int(d["version"]),
+            obstacles=tuple(Obstacle.from_json(o) for o in d["obstacles"]),
+            defaults=Params.from_json(d.get("defaults") or {}),
+            shapes={name: _polygon(v) for name, v in (d.get("shapes") or {}).items()},
+        )
+
+
+@dataclass(frozen=True)
+class MapSummary:
+    """One map in the status."""
+
+    map: str
+    version: int
+    obstacles: int
+
+    @classmethod
+    def from_json(cls, d: Mapping[str, Any]) -> "MapSummary":
+        """Parses the JSON form, as received."""
+        return cls(map=d["map"], version=int(d["version"]), obstacles=int(d["obstacles"]))
+
+
+@dataclass(frozen=True)
+class Latency:
+    """Latency from a request's arrival to its reply, microseconds, since the server
+    started."""
+
+    count: int
+    p50: float
+    p90: float
+    p99: float
+    max: float
+
+    @classmethod
+    def from_json(cls, d: Mapping[str, Any]) -> "Latency":
+        """Parses the JSON form, as received."""
+        return cls(
+            count=int(d["count"]),
+            p50=_float(d["p50"]),
+            p90=_float(d["p90"]),
+            p99=_float(d["p99"]),
+            max=_float(d["max"]),
+        )
+
+
+@dataclass(frozen=True)
+class Status:
+    """Server health: protocol version, uptime, maps held, requests answered (``errors``
+    of them with an error), ``refused`` (queue full or deadline passed), latency."""
+
+    protocol: int
+    uptime_s: float
+    maps: Tuple[MapSummary, ...]
+    requests: int
+    errors: int
+    refused: int
+    latency_us: Latency
+
+    @classmethod
+    def from_json(cls, d: Mapping[str, Any]) -> "Status":
+        """Parses the JSON form, as received."""
+        return cls(
+            protocol=int(d["protocol"]),
+            uptime_s=_float(d["uptime_s"]),
+            maps=tuple(MapSummary.from_json(m) for m in d["maps"]),
+            requests=int(d["requests"]),
+            errors=int(d["errors"]),
+            refused=int(d["refused"]),
+            latency_us=Latency.from_json(d["latency_us"]),
+        )
+
+
+def _shapes(shapes: Mapping[str, VerticesLike]) -> Dict[str, List[List[float]]]:
+    return {
+        str(name): [list(v) for v in _vertices(f"shapes.{name}", vertices)]
+        for name, vertices in shapes.items()
+    }

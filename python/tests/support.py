@@ -1,0 +1,187 @@
+"""Helpers for the tests: the real server binary on a free loopback port, raw gets.
+
+``POLYCBF_SERVER_BIN`` names the server binary and ``POLYCBF_BIN`` the ``polycbf`` CLI
+(``scripts/test-python`` sets both).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import itertools
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Optional, Sequence, Tuple
+
+import zenoh
+
+from polycbf import Client, NoReplyError, PolycbfError
+from polycbf.client import PROTOCOL_ATTACHMENT
+
+#: Longest a server may take to answer its first status.
+STARTUP_S = 20.0
+#: Longest a server may take to exit after SIGTERM before it is killed.
+STOP_S = 10.0
+#: Timeout of every request the tests' clients send.
+REQUEST_S = 5.0
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def binary(var: str) -> str:
+    """The path in environment variable ``var``, which must name an executable."""
+    path = os.environ.get(var)
+    if not path or not os.access(path, os.X_OK):
+        raise RuntimeError(
+            f"{var} must name the executable to test (got {path!r}); scripts/test-python sets it"
+        )
+    return path
+
+
+def free_port() -> int:
+    """A TCP port on 127.0.0.1 that was free a moment ago (bind, read, release)."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@dataclass
+class Server:
+    """A running ``polycbf-server`` process."""
+
+    proc: subprocess.Popen
+    port: int
+    data_dir: Path
+    log: Path
+
+    @property
+    def endpoint(self) -> str:
+        return f"tcp/127.0.0.1:{self.port}"
+
+    def stop(self) -> Optional[int]:
+        """SIGTERM, wait at most ``STOP_S``, then SIGKILL; the exit status."""
+        if self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(STOP_S)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(STOP_S)
+        return self.proc.returncode
+
+    def log_tail(self, chars: int = 2000) -> str:
+        try:
+            return self.log.read_text(errors="replace")[-chars:]
+        except OSError:
+            return ""
+
+
+def _wait_until_serving(server: Server) -> None:
+    deadline = time.monotonic() + STARTUP_S
+
+    def alive() -> None:
+        if server.proc.poll() is not None:
+            raise RuntimeError(
+                f"polycbf-server exited with {server.proc.returncode}:\n{server.log_tail()}"
+            )
+        if time.monotonic() > deadline:
+            raise RuntimeError(f"polycbf-server did not answer within {STARTUP_S} s")
+
+    # The port first (cheap), so that the client's first connect finds the listener.
+    while True:
+        alive()
+        try:
+            socket.create_connection(("127.0.0.1", server.port), timeout=0.2).close()
+            break
+        except OSError:
+            time.sleep(0.02)
+    with Client(server.endpoint, timeout=0.5) as client:
+        while True:
+            alive()
+            try:
+                client.status()
+                return
+            except NoReplyError:
+                time.sleep(0.05)
+            except PolycbfError:
+                return  # a refusal (e.g. deadline_exceeded) is an answer too
+
+
+def _die_with_parent() -> None:
+    """In the child before exec (Linux): SIGTERM when the test process dies, so that a
+    killed test run leaves no server behind even without its teardown."""
+    try:
+        ctypes.CDLL(None).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+
+
+def start_server(data_dir: Path, extra: Sequence[str] = ()) -> Server:
+    """Starts ``$POLYCBF_SERVER_BIN`` on a free port with maps under ``data_dir`` and no
+    demo map, and waits until ``status`` answers. Retries on another port when the one
+    picked was taken in between."""
+    exe = binary("POLYCBF_SERVER_BIN")
+    data_dir.mkdir(parents=True, exist_ok=True)
+    for attempt in itertools.count(1):
+        port = free_port()
+        log = data_dir.parent / f"{data_dir.name}-server-{port}.log"
+        with open(log, "wb") as out:
+            proc = subprocess.Popen(
+                [
+                    exe,
+                    "--listen",
+                    f"tcp/127.0.0.1:{port}",
+                    "--data",
+                    str(data_dir),
+                    "--no-demo",
+                    *extra,
+                ],
+                stdin=subprocess.DEVNULL,
+                stdout=out,
+                stderr=subprocess.STDOUT,
+                preexec_fn=_die_with_parent if sys.platform.startswith("linux") else None,
+            )
+        server = Server(proc, port, data_dir, log)
+        try:
+            _wait_until_serving(server)
+            return server
+        except BaseException:
+            server.stop()
+            if attempt < 3 and "Address already in use" in server.log_tail():
+                continue
+            raise
+    raise AssertionError("unreachable")
+
+
+def raw_get(
+    session: zenoh.Session,
+    key: str,
+    payload: Optional[bytes] = None,
+    encoding: str = "application/json",
+    attachment: Optional[bytes] = PROTOCOL_ATTACHMENT,
+) -> Optional[Tuple[bool, bytes]]:
+    """One get: ``(True, payload)`` for a reply, ``(False, payload)`` for an error reply,
+    ``None`` when no reply came."""
+    options: dict = {"encoding": zenoh.Encoding(encoding), "timeout": REQUEST_S}
+    if payload is not None:
+        options["payload"] = payload
+    if attachment is not None:
+        options["attachment"] = attachment
+    for reply in session.get(key, **options):
+        if reply.ok is not None:
+            return True, reply.ok.payload.to_bytes()
+        return False, reply.err.payload.to_bytes()
+    return None
+
+
+#: A triangle robot, body frame.
+TRIANGLE = [[0.6, 0.0], [-0.4, 0.45], [-0.4, -0.45]]
+
+
+def square(cx: float, cy: float, r: float) -> list:
+    return [[cx - r, cy - r], [cx + r, cy - r], [cx + r, cy + r], [cx - r, cy + r]]
