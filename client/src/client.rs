@@ -325,10 +325,27 @@ impl Client {
             .await
             .map_err(|_| no_reply())?
             .map_err(|_| no_reply())?;
-        Ok(match reply.result() {
-            Ok(sample) => Ok(sample.payload().to_bytes().into_owned()),
-            Err(err) => Err(err.payload().to_bytes().into_owned()),
-        })
+        match reply.result() {
+            Ok(sample) => Ok(Ok(sample.payload().to_bytes().into_owned())),
+            Err(err) => {
+                let bytes = err.payload().to_bytes().into_owned();
+                let encoding = err.encoding().to_string();
+                if encoding.starts_with(Format::Json.encoding())
+                    || encoding.starts_with(Format::Postcard.encoding())
+                {
+                    return Ok(Err(bytes));
+                }
+                // Not the server's: Zenoh's own error reply, "Timeout" when the query's
+                // timeout passed before any reply.
+                if bytes == b"Timeout" {
+                    Err(no_reply())
+                } else {
+                    Err(ClientError::Zenoh(
+                        String::from_utf8_lossy(&bytes).into_owned(),
+                    ))
+                }
+            }
+        }
     }
 }
 

@@ -41,7 +41,7 @@ const PATIENCE_S: f64 = 5.0;
 /// Start poses and goals keep this much free space around the robot's bounding circle, m.
 const SPAWN_CLEARANCE: f64 = 0.3;
 /// Integration sub-steps per tick.
-const SUBSTEPS: usize = 4;
+const SUBSTEPS: usize = 1;
 
 /// What the load generator asks.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -304,6 +304,8 @@ pub struct Live {
     pub deadline_misses: AtomicU64,
     /// Robot ticks in collision.
     pub collisions: AtomicU64,
+    /// Robot ticks skipped because the loop itself fell behind its rate.
+    pub skipped: AtomicU64,
     /// Filter statuses: optimal, relaxed, infeasible.
     pub statuses: [AtomicU64; 3],
     /// Bytes of requests and replies.
@@ -326,6 +328,7 @@ impl Live {
             timeouts: AtomicU64::new(0),
             deadline_misses: AtomicU64::new(0),
             collisions: AtomicU64::new(0),
+            skipped: AtomicU64::new(0),
             statuses: Default::default(),
             request_bytes: AtomicU64::new(0),
             reply_bytes: AtomicU64::new(0),
@@ -509,6 +512,7 @@ async fn robot_loop(
             let now = Instant::now();
             while next + p < now {
                 next += p;
+                live.skipped.fetch_add(1, Ordering::Relaxed);
             }
         }
         if Instant::now() >= end {
@@ -591,6 +595,7 @@ async fn batch_loop(
             let now = Instant::now();
             while next + p < now {
                 next += p;
+                live.skipped.fetch_add(n, Ordering::Relaxed);
             }
         }
         if Instant::now() >= end {

@@ -115,6 +115,8 @@ pub struct Report {
     pub latency_ms: Latency,
     /// Robot ticks without a control by the deadline: the robot braked.
     pub deadline_misses: u64,
+    /// Robot ticks skipped because the load generator's own loop fell behind its rate.
+    pub ticks_skipped: u64,
     /// Goals reached.
     pub goals_reached: u64,
     /// Goals given up after no progress for 5 s (the filter is not a planner).
@@ -192,6 +194,7 @@ impl Report {
                 max: h.max() as f64 / 1000.0,
             },
             deadline_misses: get(&live.deadline_misses),
+            ticks_skipped: get(&live.skipped),
             goals_reached: robots.iter().map(|r| r.goals_reached).sum(),
             goals_abandoned: robots.iter().map(|r| r.goals_abandoned).sum(),
             min_h: (target == Target::Service && min_h.is_finite()).then_some(min_h),
@@ -271,6 +274,7 @@ impl LoadReport {
                 r.deadline_ms
             )
         });
+        row("ticks skipped (loop behind)", &|r| n(r.ticks_skipped));
         row("goals reached / given up", &|r| {
             format!("{} / {}", n(r.goals_reached), n(r.goals_abandoned))
         });
