@@ -214,6 +214,11 @@ pub struct BatchItem {
 pub struct BatchRequest {
     /// The robots, answered in this order.
     pub robots: Vec<BatchItem>,
+    /// How long the sender will wait, ms. Robots the server has not reached this long
+    /// after receiving the batch are answered `deadline_exceeded` instead of computed, so a
+    /// batch its sender has given up on does not hold up the next one. Optional in JSON.
+    #[serde(default)]
+    pub deadline_ms: Option<f64>,
 }
 
 /// One robot's outcome in a batch: `ok` or `error`.
@@ -376,6 +381,14 @@ impl Limits for FilterRequest {
 impl Limits for BatchRequest {
     fn check_limits(&self) -> Result<(), ErrorBody> {
         limit("robots", self.robots.len(), MAX_BATCH)?;
+        if let Some(ms) = self.deadline_ms {
+            if !(ms.is_finite() && ms > 0.0) {
+                return Err(ErrorBody::new(
+                    ErrorCode::BadParams,
+                    format!("deadline_ms: {ms} must be a positive number of milliseconds"),
+                ));
+            }
+        }
         for (k, item) in self.robots.iter().enumerate() {
             name_limit(&format!("robots[{k}].robot"), &item.robot)?;
         }

@@ -348,7 +348,9 @@ fn serve(job: Job, shared: &Shared, keys: &Keys) {
                 Route::Filter { map, .. } => {
                     service::handle_filter(&shared.store, map, format, body)
                 }
-                Route::Batch { map } => service::handle_batch(&shared.store, map, format, body),
+                Route::Batch { map } => {
+                    service::handle_batch(&shared.store, map, format, body, received)
+                }
                 Route::Status => Ok(format.encode(&status(shared))),
             }
         })

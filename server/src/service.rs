@@ -1,5 +1,7 @@
 //! What the service answers, independent of Zenoh: a route and a payload in, bytes out.
 
+use std::time::{Duration, Instant};
+
 use polycbf_core::cbf::{BarrierError, CbfParams, ParamError};
 use polycbf_core::controller::{safety_filter, FilterStatus};
 use polycbf_core::model::{Model, ModelError};
@@ -142,31 +144,45 @@ pub fn handle_filter(
 /// Robots a batch hands to one core at a time.
 const BATCH_CHUNK: usize = 16;
 
-/// `batch/{map}`: one result per robot, in order; a bad robot fails alone.
+/// `batch/{map}`: one result per robot, in order; a bad robot fails alone. Robots not
+/// reached within the batch's `deadline_ms` of `received` are refused unanswered.
 pub fn handle_batch(
     store: &MapStore,
     map: &str,
     format: Format,
     payload: &[u8],
+    received: Instant,
 ) -> Result<Vec<u8>, ErrorBody> {
     let request: BatchRequest = format.decode(payload)?;
     let map = store.get(map).ok_or_else(|| unknown_map(map))?;
+    let budget = request
+        .deadline_ms
+        .map(|ms| Duration::from_secs_f64(ms / 1000.0));
     // A fleet's tick is spread over every core; results keep the request's order.
     let results = request
         .robots
         .par_iter()
         .with_min_len(BATCH_CHUNK)
-        .map(|item| match filter(&map, &item.request) {
-            Ok(r) => BatchResult {
-                robot: item.robot.clone(),
-                ok: Some(r),
-                error: None,
-            },
-            Err(e) => BatchResult {
-                robot: item.robot.clone(),
-                ok: None,
-                error: Some(e),
-            },
+        .map(|item| {
+            let outcome = match budget {
+                Some(b) if received.elapsed() > b => Err(ErrorBody::new(
+                    ErrorCode::DeadlineExceeded,
+                    format!("not reached within the batch's deadline_ms of {b:?}"),
+                )),
+                _ => filter(&map, &item.request),
+            };
+            match outcome {
+                Ok(r) => BatchResult {
+                    robot: item.robot.clone(),
+                    ok: Some(r),
+                    error: None,
+                },
+                Err(e) => BatchResult {
+                    robot: item.robot.clone(),
+                    ok: None,
+                    error: Some(e),
+                },
+            }
         })
         .collect();
     Ok(format.encode(&BatchReply {

@@ -93,6 +93,7 @@ async fn typed_calls_and_typed_errors() {
                 request: request.clone(),
             },
         ],
+        deadline_ms: None,
     };
     let results = client
         .filter_batch("warehouse", &batch)
@@ -104,6 +105,27 @@ async fn typed_calls_and_typed_errors() {
         results[1].error.as_ref().map(|e| e.code),
         Some(ErrorCode::BadDimension)
     );
+
+    // A batch past its own deadline is refused robot by robot, not computed.
+    let mut late = batch.clone();
+    late.deadline_ms = Some(1e-6);
+    let results = client
+        .filter_batch("warehouse", &late)
+        .await
+        .unwrap()
+        .results;
+    assert_eq!(results.len(), 3);
+    for r in &results {
+        assert_eq!(
+            r.error.as_ref().map(|e| e.code),
+            Some(ErrorCode::DeadlineExceeded),
+            "{r:?}"
+        );
+    }
+    late.deadline_ms = Some(-1.0);
+    let e = client.filter_batch("warehouse", &late).await.unwrap_err();
+    assert_eq!(e.code(), Some(ErrorCode::BadParams), "{e}");
+    assert!(e.to_string().contains("deadline_ms"), "{e}");
 
     let e = client.get_map("nowhere").await.unwrap_err();
     assert_eq!(e.code(), Some(ErrorCode::UnknownMap), "{e}");

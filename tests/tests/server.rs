@@ -224,6 +224,7 @@ async fn a_bad_robot_fails_alone_in_a_batch() {
                 request: request(),
             },
         ],
+        deadline_ms: None,
     };
     for format in [Format::Json, Format::Postcard] {
         let reply: BatchReply = get(&s, &Keys::default().batch("hall"), Some(&batch), format)

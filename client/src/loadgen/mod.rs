@@ -614,6 +614,7 @@ async fn batch_loop(
                     request: q.clone(),
                 })
                 .collect(),
+            deadline_ms: Some(deadline.as_secs_f64() * 1000.0),
         };
         let payload = format.encode(&batch);
         let bytes = payload.len();
