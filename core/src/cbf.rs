@@ -27,6 +27,22 @@ pub enum CbfOrder {
     },
 }
 
+impl CbfOrder {
+    /// The order under which `model` is kept safe: first order when the input moves the
+    /// pose directly (single integrator, kinematic unicycle); high order (`α1 = 1`,
+    /// `α2 = 2`) for the unicycle, whose acceleration does not enter the first-order
+    /// constraint, so that it can brake.
+    pub fn safe_default(model: Model) -> CbfOrder {
+        match model {
+            Model::SingleIntegrator | Model::KinematicUnicycle => CbfOrder::FirstOrder,
+            Model::Unicycle => CbfOrder::HighOrder {
+                alpha1: 1.0,
+                alpha2: 2.0,
+            },
+        }
+    }
+}
+
 /// The shapes the barriers are computed on.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Geometry {

@@ -19,7 +19,8 @@ pub struct ObstacleSpec {
 }
 
 /// Barrier parameters; every field is optional and falls back to the map's defaults, then
-/// to the server's (gamma 1, d_safe 0, epsilon 0, the model's input bounds).
+/// to the server's (gamma 1, d_safe 0, epsilon 0, the model's input bounds, first order
+/// except for `unicycle`: high order with alpha1 1, alpha2 2).
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ParamsPatch {
@@ -33,6 +34,25 @@ pub struct ParamsPatch {
     pub u_min: Option<Vec<f64>>,
     /// Upper input bounds.
     pub u_max: Option<Vec<f64>>,
+    /// The CBF's order (default: first order, high order for `unicycle`).
+    pub order: Option<Order>,
+}
+
+/// The order of the CBF constraint.
+///
+/// JSON: `"first"`, or `{"high": {"alpha1": 1.0, "alpha2": 2.0}}`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum Order {
+    /// The paper's `L_f h + L_g h u + γ h >= ε`.
+    First,
+    /// `ψ1 = L_f h + α1 h`, imposed as `L_f ψ1 + L_g ψ1 u + α2 ψ1 >= ε`.
+    High {
+        /// `α1 > 0`.
+        alpha1: f64,
+        /// `α2 > 0`.
+        alpha2: f64,
+    },
 }
 
 impl ParamsPatch {
@@ -44,6 +64,7 @@ impl ParamsPatch {
             epsilon: self.epsilon.or(base.epsilon),
             u_min: self.u_min.clone().or_else(|| base.u_min.clone()),
             u_max: self.u_max.clone().or_else(|| base.u_max.clone()),
+            order: self.order.or(base.order),
         }
     }
 }

@@ -145,12 +145,15 @@ ObstacleLike = Union[Obstacle, Mapping[str, Any], Tuple[str, VerticesLike]]
 @dataclass(frozen=True)
 class Params:
     """Barrier parameters; a field left ``None`` falls back to the map's defaults, then to
-    the server's (gamma 1, d_safe 0, epsilon 0, the model's input bounds).
+    the server's (gamma 1, d_safe 0, epsilon 0, the model's input bounds, first order
+    except for ``unicycle``: high order with alpha1 1, alpha2 2).
 
     - ``gamma``: class-K gain ``γ > 0`` of ``L_f h + L_g h u + γ h >= ε``;
     - ``d_safe``: safety margin ``>= 0``, metres (``h = sd − d_safe``);
     - ``epsilon``: right-hand side ``ε >= 0``;
-    - ``u_min``, ``u_max``: input bounds, one entry per input.
+    - ``u_min``, ``u_max``: input bounds, one entry per input;
+    - ``order``: ``"first"``, or ``{"high": {"alpha1": a1, "alpha2": a2}}`` for
+      ``ψ1 = L_f h + α1 h``, ``L_f ψ1 + L_g ψ1 u + α2 ψ1 >= ε``.
     """
 
     gamma: Optional[float] = None
@@ -158,8 +161,17 @@ class Params:
     epsilon: Optional[float] = None
     u_min: Optional[Tuple[float, ...]] = None
     u_max: Optional[Tuple[float, ...]] = None
+    order: Optional[Union[str, Mapping[str, Any]]] = None
 
     def __post_init__(self) -> None:
+        if self.order is not None and self.order != "first":
+            high = self.order.get("high") if isinstance(self.order, Mapping) else None
+            if not isinstance(high, Mapping) or set(high) != {"alpha1", "alpha2"}:
+                raise ValueError(
+                    'params.order must be "first" or {"high": {"alpha1": .., "alpha2": ..}}'
+                )
+            gains = {k: _number(f"params.order.high.{k}", high[k]) for k in ("alpha1", "alpha2")}
+            object.__setattr__(self, "order", {"high": gains})
         for name in ("gamma", "d_safe", "epsilon"):
             v = getattr(self, name)
             if v is not None:
@@ -183,6 +195,8 @@ class Params:
             v = getattr(self, f.name)
             if v is not None:
                 out[f.name] = list(v) if isinstance(v, tuple) else v
+        if isinstance(self.order, Mapping):
+            out["order"] = {"high": dict(self.order["high"])}
         return out
 
     @classmethod
@@ -194,6 +208,7 @@ class Params:
         return cls(
             **{k: None if v is None else _float(v) for k, v in scalar.items()},
             **{k: None if v is None else _floats(v) for k, v in vector.items()},
+            order=d.get("order"),
         )
 
 

@@ -116,7 +116,14 @@ def test_barriers_equal_polycbf_sdf(client, obstacle_map, model, shape):
 
 @pytest.mark.parametrize("model", MODELS)
 def test_the_filter_meets_every_constraint_within_the_bounds(client, obstacle_map, model):
-    params = {"gamma": 2.0, "epsilon": 0.01, "u_min": [-1.0, -1.5], "u_max": [1.0, 1.5]}
+    # The first-order constraint, as checked below (the unicycle defaults to the high order).
+    params = {
+        "gamma": 2.0,
+        "epsilon": 0.01,
+        "u_min": [-1.0, -1.5],
+        "u_max": [1.0, 1.5],
+        "order": "first",
+    }
     rng = random.Random(7)
     statuses = set()
     for x, y, theta in poses(seed=11, n=25):

@@ -2,7 +2,8 @@
 //! with the same request and reply sizes, in the same run, over tcp loopback.
 //!
 //! `cargo run --release -p polycbf-server --example throughput -- [IN_FLIGHT] [SECONDS]`
-//! (defaults 256 and 5). The server (two workers) and the echo share one Zenoh session
+//! (defaults 256 and 5). The requests are a triangle unicycle at 512 poses in the demo
+//! warehouse's free space. The server (two workers) and the echo share one Zenoh session
 //! in this process; the load comes from a second session connected over loopback.
 
 /// Many small allocations per request on every worker: mimalloc keeps them cheap.
@@ -14,6 +15,7 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use hdrhistogram::Histogram;
+use polycbf_core::{signed_distance, ConvexPolygon, Pose, SdOptions};
 use polycbf_proto::{version_attachment, FilterRequest, Format, Keys, ShapeRef};
 use polycbf_server::net::ConnectArgs;
 use polycbf_server::{start, ServerConfig};
@@ -115,19 +117,39 @@ async fn main() -> anyhow::Result<()> {
     ))
     .await?;
 
-    // Requests: a triangle robot at spread-out poses in the demo warehouse.
-    let payloads: Vec<Vec<u8>> = (0..512)
-        .map(|k| {
-            let t = k as f64 * 0.37;
+    // Requests: a triangle robot at spread-out poses in the demo warehouse's free space
+    // (at least 0.3 m from every obstacle, as a fleet in service would be).
+    let map: polycbf_proto::MapUpdate = serde_json::from_str(polycbf_server::DEMO_MAP)?;
+    let obstacles: Vec<ConvexPolygon> = map
+        .obstacles
+        .iter()
+        .flatten()
+        .map(|o| ConvexPolygon::new(&o.vertices))
+        .collect::<Result<_, _>>()?;
+    let shapes = map.shapes.unwrap_or_default();
+    let tri = ConvexPolygon::new(&shapes["tri"])?;
+    let free = |x: f64, y: f64, theta: f64| {
+        obstacles.iter().all(|o| {
+            signed_distance(&tri, Pose::new(x, y, theta), o, &SdOptions::default())
+                .is_ok_and(|s| s.sd > 0.3)
+        })
+    };
+    let payloads: Vec<Vec<u8>> = (0..)
+        .map(|k| k as f64 * 0.37)
+        .map(|t| {
+            (
+                1.0 + (t * 7.1) % 22.0,
+                1.0 + (t * 3.3) % 14.0,
+                t % std::f64::consts::TAU,
+            )
+        })
+        .filter(|&(x, y, theta)| free(x, y, theta))
+        .take(512)
+        .map(|(x, y, theta)| {
             let request = FilterRequest {
                 shape: ShapeRef::Named("tri".into()),
                 model: "unicycle".into(),
-                state: vec![
-                    1.0 + (t * 7.1) % 22.0,
-                    1.0 + (t * 3.3) % 14.0,
-                    t % std::f64::consts::TAU,
-                    0.8,
-                ],
+                state: vec![x, y, theta, 0.8],
                 u_nom: vec![0.2, 0.5],
                 params: None,
             };

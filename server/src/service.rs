@@ -2,13 +2,13 @@
 
 use std::time::{Duration, Instant};
 
-use polycbf_core::cbf::{BarrierError, CbfParams, ParamError};
+use polycbf_core::cbf::{BarrierError, CbfOrder, CbfParams, ParamError};
 use polycbf_core::controller::{safety_filter, FilterStatus};
 use polycbf_core::model::{Model, ModelError};
 use polycbf_core::ConvexPolygon;
 use polycbf_proto::{
     BarrierReply, BatchReply, BatchRequest, BatchResult, ErrorBody, ErrorCode, FilterReply,
-    FilterRequest, Format, MapUpdate, ParamsPatch, ShapeRef,
+    FilterRequest, Format, MapUpdate, Order, ParamsPatch, ShapeRef,
 };
 
 use rayon::prelude::*;
@@ -37,12 +37,19 @@ fn barrier_error(e: &BarrierError) -> ErrorBody {
 
 /// The CBF parameters of a request: its own, else the map's, else the server's.
 pub fn resolve_params(
+    model: Model,
     request: Option<&ParamsPatch>,
     map: &ParamsPatch,
 ) -> Result<CbfParams, ErrorBody> {
     let p = request.cloned().unwrap_or_default().or(map);
     check_params("params", &p)?;
+    let order = match p.order {
+        None => CbfOrder::safe_default(model),
+        Some(Order::First) => CbfOrder::FirstOrder,
+        Some(Order::High { alpha1, alpha2 }) => CbfOrder::HighOrder { alpha1, alpha2 },
+    };
     Ok(CbfParams {
+        order,
         gamma: p.gamma.unwrap_or(DEFAULT_GAMMA),
         d_safe: p.d_safe.unwrap_or(0.0),
         epsilon: p.epsilon.unwrap_or(0.0),
@@ -88,7 +95,7 @@ pub fn filter(map: &Map, request: &FilterRequest) -> Result<FilterReply, ErrorBo
     model
         .check("u_nom", &request.u_nom, model.input_dim())
         .map_err(|e| model_error(&e))?;
-    let params = resolve_params(request.params.as_ref(), &map.state.defaults)?;
+    let params = resolve_params(model, request.params.as_ref(), &map.state.defaults)?;
     let step = safety_filter(
         model,
         std::slice::from_ref(shape),

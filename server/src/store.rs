@@ -12,7 +12,7 @@ use std::sync::{Arc, Mutex, RwLock};
 
 use polycbf_core::ConvexPolygon;
 use polycbf_proto::{
-    check_name, ErrorBody, ErrorCode, MapAck, MapState, MapSummary, MapUpdate, ObstacleSpec,
+    check_name, ErrorBody, ErrorCode, MapAck, MapState, MapSummary, MapUpdate, ObstacleSpec, Order,
     ParamsPatch,
 };
 
@@ -54,6 +54,20 @@ pub fn check_params(what: &str, p: &ParamsPatch) -> Result<(), ErrorBody> {
     scalar("gamma", p.gamma, |x| x > 0.0, "must be > 0")?;
     scalar("d_safe", p.d_safe, |x| x >= 0.0, "must be >= 0")?;
     scalar("epsilon", p.epsilon, |x| x >= 0.0, "must be >= 0")?;
+    if let Some(Order::High { alpha1, alpha2 }) = p.order {
+        scalar(
+            "order.high.alpha1",
+            Some(alpha1),
+            |x| x > 0.0,
+            "must be > 0",
+        )?;
+        scalar(
+            "order.high.alpha2",
+            Some(alpha2),
+            |x| x > 0.0,
+            "must be > 0",
+        )?;
+    }
     for (field, v) in [("u_min", &p.u_min), ("u_max", &p.u_max)] {
         if let Some(v) = v {
             if v.iter().any(|x| !x.is_finite()) {

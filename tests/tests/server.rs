@@ -1,6 +1,6 @@
 //! The service end to end: a real server on a free loopback port, real Zenoh sessions.
 
-use polycbf_core::cbf::CbfParams;
+use polycbf_core::cbf::{CbfOrder, CbfParams};
 use polycbf_core::controller::safety_filter;
 use polycbf_core::model::Model;
 use polycbf_core::ConvexPolygon;
@@ -143,12 +143,14 @@ async fn filter_equals_the_core_and_both_encodings_agree() {
     let s = client(port).await;
     put(&s, "hall", &replace_all()).await.unwrap();
     let key = Keys::default().filter("hall", "r1");
-    let json: FilterReply = get(&s, &key, Some(&request()), Format::Json).await.unwrap();
-    let post: FilterReply = get(&s, &key, Some(&request()), Format::Postcard)
-        .await
-        .unwrap();
-
-    // The core, by hand, with the map's defaults.
+    // The unicycle's default is the high-order CBF; "order": "first" asks for the paper's.
+    let first = FilterRequest {
+        params: Some(ParamsPatch {
+            order: Some(Order::First),
+            ..ParamsPatch::default()
+        }),
+        ..request()
+    };
     let shape = ConvexPolygon::new(&[[0.45, 0.0], [-0.3, 0.3], [-0.3, -0.3]]).unwrap();
     let obstacles: Vec<ConvexPolygon> = replace_all()
         .obstacles
@@ -156,45 +158,55 @@ async fn filter_equals_the_core_and_both_encodings_agree() {
         .iter()
         .map(|o| ConvexPolygon::new(&o.vertices).unwrap())
         .collect();
-    let params = CbfParams {
-        gamma: 2.0,
-        d_safe: 0.05,
-        ..CbfParams::default()
-    };
-    let r = request();
-    let want = safety_filter(
-        Model::Unicycle,
-        &[shape],
-        &obstacles,
-        &r.state,
-        &r.u_nom,
-        None,
-        &params,
-    )
-    .unwrap();
+    for (r, order) in [
+        (request(), CbfOrder::safe_default(Model::Unicycle)),
+        (first, CbfOrder::FirstOrder),
+    ] {
+        let json: FilterReply = get(&s, &key, Some(&r), Format::Json).await.unwrap();
+        let post: FilterReply = get(&s, &key, Some(&r), Format::Postcard).await.unwrap();
 
-    for got in [&json, &post] {
-        assert_eq!(got.status, "optimal");
-        assert_eq!(got.map_version, 1);
-        // Same computation on the same inputs; 1e-9 allows for JSON's shortest round trip.
-        for k in 0..2 {
-            assert!(
-                (got.u[k] - want.u[k]).abs() < 1e-9,
-                "{:?} vs {:?}",
-                got.u,
-                want.u
-            );
-        }
-        assert_eq!(got.barriers.len(), want.barriers.len());
-        for (g, w) in got.barriers.iter().zip(&want.barriers) {
-            assert!((g.h - w.h).abs() < 1e-9);
-            for (a, b) in g.grad.iter().zip(w.grad.iter()) {
-                assert!((a - b).abs() < 1e-9);
+        // The core, by hand, with the map's defaults.
+        let params = CbfParams {
+            gamma: 2.0,
+            d_safe: 0.05,
+            order,
+            ..CbfParams::default()
+        };
+        let want = safety_filter(
+            Model::Unicycle,
+            std::slice::from_ref(&shape),
+            &obstacles,
+            &r.state,
+            &r.u_nom,
+            None,
+            &params,
+        )
+        .unwrap();
+
+        for got in [&json, &post] {
+            assert_eq!(got.status, "optimal");
+            assert_eq!(got.map_version, 1);
+            // Same computation on the same inputs; 1e-9 allows for JSON's shortest round
+            // trip.
+            for k in 0..2 {
+                assert!(
+                    (got.u[k] - want.u[k]).abs() < 1e-9,
+                    "{order:?}: {:?} vs {:?}",
+                    got.u,
+                    want.u
+                );
+            }
+            assert_eq!(got.barriers.len(), want.barriers.len());
+            for (g, w) in got.barriers.iter().zip(&want.barriers) {
+                assert!((g.h - w.h).abs() < 1e-9);
+                for (a, b) in g.grad.iter().zip(w.grad.iter()) {
+                    assert!((a - b).abs() < 1e-9);
+                }
             }
         }
+        assert_eq!(json.u, post.u);
+        assert_eq!(json.barriers, post.barriers);
     }
-    assert_eq!(json.u, post.u);
-    assert_eq!(json.barriers, post.barriers);
     server.stop().await.unwrap();
 }
 
@@ -302,6 +314,16 @@ async fn every_bad_input_gets_its_code_and_the_server_keeps_serving() {
             "bad gamma",
             br#"{"shape": "tri", "model": "unicycle", "state": [0,0,0,0], "u_nom": [0,0], "params": {"gamma": -1}}"#.to_vec(),
             ErrorCode::BadParams,
+        ),
+        (
+            "bad high-order gain",
+            br#"{"shape": "tri", "model": "unicycle", "state": [0,0,0,0], "u_nom": [0,0], "params": {"order": {"high": {"alpha1": 0, "alpha2": 2}}}}"#.to_vec(),
+            ErrorCode::BadParams,
+        ),
+        (
+            "unknown order",
+            br#"{"shape": "tri", "model": "unicycle", "state": [0,0,0,0], "u_nom": [0,0], "params": {"order": "third"}}"#.to_vec(),
+            ErrorCode::BadRequest,
         ),
     ];
     for (what, payload, code) in cases {

@@ -409,7 +409,7 @@ fn write_svg(
         r.rate_hz,
         r.goals_reached,
         r.min_h.map_or("-".into(), |h| format!("{h:.3} m")),
-        r.collisions
+        r.collisions.unwrap_or(0)
     );
     let tracks: Vec<plot::Track<'_>> = outcome
         .robots

@@ -18,6 +18,7 @@ use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use hdrhistogram::Histogram;
+use polycbf_core::cbf::CbfOrder;
 use polycbf_core::model::Model;
 use polycbf_core::nominal::{go_to_goal, GoToGoal};
 use polycbf_core::sim::step;
@@ -217,8 +218,16 @@ impl Robot {
             &bounds.1,
         );
         let epsilon = config.epsilon.unwrap_or_else(|| {
+            // h settles where the constraint's right-hand side vanishes: at ε/γ for the
+            // first order, ε/(α1 α2) for the high order. Put that at the most h can fall
+            // in one tick of held input.
             let (p_rate, theta_rate) = model.pose_rate_bound(&self.x, &bounds.0, &bounds.1);
-            world.gamma * (p_rate + world.robot.radius() * theta_rate) * config.dt()
+            let fall = (p_rate + world.robot.radius() * theta_rate) * config.dt();
+            let gain = match CbfOrder::safe_default(model) {
+                CbfOrder::FirstOrder => world.gamma,
+                CbfOrder::HighOrder { alpha1, alpha2 } => alpha1 * alpha2,
+            };
+            gain * fall
         });
         FilterRequest {
             shape: world.shape_ref.clone(),
@@ -232,17 +241,19 @@ impl Robot {
         }
     }
 
-    /// Applies `u` for one tick, checks the new pose, moves the goal when reached or
-    /// given up.
-    fn advance(&mut self, u: &[f64], world: &World, config: &LoadConfig, t: f64) {
+    /// Applies `u` for one tick, checks the new pose (if `check`), moves the goal when
+    /// reached or given up.
+    fn advance(&mut self, u: &[f64], world: &World, config: &LoadConfig, t: f64, check: bool) {
         let dt = config.dt();
         let before = [self.x[0], self.x[1]];
         self.x = step(config.model, &self.x, u, dt, SUBSTEPS);
         self.travelled += (self.x[0] - before[0]).hypot(self.x[1] - before[1]);
-        let clearance = world.clearance(config.model, &self.x);
-        self.min_clearance = self.min_clearance.min(clearance);
-        if clearance < -COLLISION_TOLERANCE {
-            self.collisions += 1;
+        if check {
+            let clearance = world.clearance(config.model, &self.x);
+            self.min_clearance = self.min_clearance.min(clearance);
+            if clearance < -COLLISION_TOLERANCE {
+                self.collisions += 1;
+            }
         }
         if config.trace_hz > 0.0 {
             let every = 1.0 / config.trace_hz;
@@ -561,7 +572,13 @@ async fn robot_loop(
         });
         ticks += 1;
         let before = robot.collisions;
-        robot.advance(&u, &world, &config, ticks as f64 * config.dt());
+        robot.advance(
+            &u,
+            &world,
+            &config,
+            ticks as f64 * config.dt(),
+            route.target == Target::Service,
+        );
         live.collisions
             .fetch_add(robot.collisions - before, Ordering::Relaxed);
         if period.is_none() {
@@ -688,7 +705,7 @@ async fn batch_loop(
                 fallback(config.model, &robot.x, config.dt(), &bounds)
             });
             let before = robot.collisions;
-            robot.advance(&u, &world, &config, t);
+            robot.advance(&u, &world, &config, t, route.target == Target::Service);
             collided += robot.collisions - before;
         }
         if missed > 0 {
