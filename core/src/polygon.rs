@@ -8,6 +8,10 @@ use nalgebra::{Point2, Vector2};
 /// service bounded in time.
 pub const MAX_VERTICES: usize = 256;
 
+/// Largest coordinate magnitude accepted, metres (a million kilometres): far beyond any
+/// map, and far enough below `f64::MAX` that differences and squares stay finite.
+pub const MAX_COORDINATE: f64 = 1e9;
+
 /// Relative tolerance under which two vertices coincide or three are collinear,
 /// as a fraction of the polygon's diameter.
 const REL_EPS: f64 = 1e-12;
@@ -35,6 +39,18 @@ pub enum PolygonError {
         x: f64,
         /// Its y coordinate.
         y: f64,
+    },
+    /// A coordinate is larger in magnitude than [`MAX_COORDINATE`].
+    #[error("vertex {vertex} has a coordinate beyond ±{max:e}: ({x}, {y})")]
+    OutOfRange {
+        /// Index of the vertex in the input list.
+        vertex: usize,
+        /// Its x coordinate.
+        x: f64,
+        /// Its y coordinate.
+        y: f64,
+        /// [`MAX_COORDINATE`].
+        max: f64,
     },
     /// The vertices are (nearly) collinear: the polygon has no interior.
     #[error("the polygon has zero area (area {area:e} for diameter {diameter:e})")]
@@ -98,6 +114,14 @@ impl ConvexPolygon {
                     vertex,
                     x: v[0],
                     y: v[1],
+                });
+            }
+            if v[0].abs().max(v[1].abs()) > MAX_COORDINATE {
+                return Err(PolygonError::OutOfRange {
+                    vertex,
+                    x: v[0],
+                    y: v[1],
+                    max: MAX_COORDINATE,
                 });
             }
         }
@@ -417,6 +441,19 @@ mod tests {
         assert!(err.to_string().contains("vertex 1"));
         let err = ConvexPolygon::new(&[[0.0, 0.0], [1.0, 0.0], [f64::INFINITY, 1.0]]).unwrap_err();
         assert!(matches!(err, PolygonError::NonFinite { vertex: 2, .. }));
+    }
+
+    #[test]
+    fn huge_coordinates_are_out_of_range() {
+        let err = ConvexPolygon::new(&[[0.0, 0.0], [1e300, 0.0], [0.0, 1e300]]).unwrap_err();
+        assert!(
+            matches!(err, PolygonError::OutOfRange { vertex: 1, .. }),
+            "{err}"
+        );
+        assert!(err.to_string().contains("vertex 1"));
+        // At the limit itself the polygon is fine.
+        let p = [[0.0, 0.0], [MAX_COORDINATE, 0.0], [0.0, MAX_COORDINATE]];
+        assert!(ConvexPolygon::new(&p).is_ok());
     }
 
     #[test]

@@ -133,7 +133,7 @@ enum ShapeTagged {
 }
 
 #[derive(Deserialize)]
-#[serde(untagged)]
+#[serde(untagged, expecting = "a shape name, or a list of [x, y] vertices")]
 enum ShapeUntagged {
     Vertices(Vec<[f64; 2]>),
     Named(String),
@@ -410,9 +410,14 @@ impl Limits for BatchRequest {
                 ));
             }
         }
-        for (k, item) in self.robots.iter().enumerate() {
-            name_limit(&format!("robots[{k}].robot"), &item.robot)?;
-        }
+        // Each robot's own limits are its own error (see `BatchItem`), not the batch's.
         Ok(())
+    }
+}
+
+impl Limits for BatchItem {
+    fn check_limits(&self) -> Result<(), ErrorBody> {
+        name_limit("robot", &self.robot)?;
+        self.request.check_limits()
     }
 }

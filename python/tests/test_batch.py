@@ -76,7 +76,11 @@ def test_what_concerns_the_whole_batch_raises(client, hall):
     with pytest.raises(PolycbfError) as e:
         client.filter_batch("no-such-map", [("r1", GOOD)])
     assert e.value.code == "unknown_map"
-    with pytest.raises(PolycbfError) as e:
-        client.filter_batch(hall, [("r" * 129, GOOD)])
-    assert e.value.code == "bad_request"  # a robot name over 128 characters
     assert client.filter_batch(hall, []) == []
+
+
+def test_a_robot_name_over_the_limit_fails_alone(client, hall):
+    results = client.filter_batch(hall, [("r" * 129, GOOD), ("r2", GOOD)])
+    assert [r.ok for r in results] == [False, True]
+    assert results[0].error.code == "bad_request"
+    assert "robot" in results[0].error.message

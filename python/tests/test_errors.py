@@ -42,12 +42,6 @@ CASES = [
         "invalid JSON",
     ),
     (
-        "batch robot name too long",
-        lambda c: c.filter_batch(MAP, [("r" * 129, GOOD)]),
-        "bad_request",
-        "robots[0].robot",
-    ),
-    (
         "filter on a missing map",
         lambda c: c.filter("nowhere", "r1", **GOOD),
         "unknown_map",

@@ -1,10 +1,11 @@
 //! Queries per second and latency of the filter service against a bare echo queryable
 //! with the same request and reply sizes, in the same run, over tcp loopback.
 //!
-//! `cargo run --release -p polycbf-server --example throughput -- [IN_FLIGHT] [SECONDS]`
-//! (defaults 256 and 5). The requests are a triangle unicycle at 512 poses in the demo
-//! warehouse's free space. The server (two workers) and the echo share one Zenoh session
-//! in this process; the load comes from a second session connected over loopback.
+//! `cargo run --release -p polycbf-server --example throughput -- [IN_FLIGHT] [SECONDS] [MODEL]`
+//! (defaults 256, 5, `unicycle`; or `kinematic_unicycle`). The requests are a triangle
+//! robot at 512 poses in the demo warehouse's free space. The server (two workers) and
+//! the echo share one Zenoh session in this process; the load comes from a second
+//! session connected over loopback.
 
 /// Many small allocations per request on every worker: mimalloc keeps them cheap.
 #[global_allocator]
@@ -106,6 +107,11 @@ async fn main() -> anyhow::Result<()> {
     let mut args = std::env::args().skip(1);
     let in_flight: usize = args.next().map_or(Ok(256), |a| a.parse())?;
     let seconds: f64 = args.next().map_or(Ok(5.0), |a| a.parse())?;
+    let model = args.next().unwrap_or_else(|| "unicycle".into());
+    anyhow::ensure!(
+        model == "unicycle" || model == "kinematic_unicycle",
+        "MODEL is unicycle or kinematic_unicycle"
+    );
     let dir = std::env::temp_dir().join(format!("polycbf-throughput-{}", std::process::id()));
     let port = std::net::TcpListener::bind("127.0.0.1:0")?
         .local_addr()?
@@ -148,9 +154,17 @@ async fn main() -> anyhow::Result<()> {
         .map(|(x, y, theta)| {
             let request = FilterRequest {
                 shape: ShapeRef::Named("tri".into()),
-                model: "unicycle".into(),
-                state: vec![x, y, theta, 0.8],
-                u_nom: vec![0.2, 0.5],
+                model: model.clone(),
+                state: if model == "unicycle" {
+                    vec![x, y, theta, 0.8]
+                } else {
+                    vec![x, y, theta]
+                },
+                u_nom: if model == "unicycle" {
+                    vec![0.2, 0.5]
+                } else {
+                    vec![0.8, 0.2]
+                },
                 params: None,
             };
             Format::Postcard.encode(&request)

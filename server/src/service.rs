@@ -8,7 +8,7 @@ use polycbf_core::model::{Model, ModelError};
 use polycbf_core::ConvexPolygon;
 use polycbf_proto::{
     BarrierReply, BatchReply, BatchRequest, BatchResult, ErrorBody, ErrorCode, FilterReply,
-    FilterRequest, Format, MapUpdate, Order, ParamsPatch, ShapeRef,
+    FilterRequest, Format, Limits, MapUpdate, Order, ParamsPatch, ShapeRef,
 };
 
 use rayon::prelude::*;
@@ -29,7 +29,10 @@ fn model_error(e: &ModelError) -> ErrorBody {
 fn barrier_error(e: &BarrierError) -> ErrorBody {
     match e {
         BarrierError::Model(m) => model_error(m),
-        BarrierError::Param(ParamError::Model(m)) => model_error(m),
+        BarrierError::Param(ParamError::Model(m)) => {
+            let e = model_error(m);
+            ErrorBody::new(e.code, format!("params.{}", e.message))
+        }
         BarrierError::Param(p) => ErrorBody::new(ErrorCode::BadParams, format!("params: {p}")),
         BarrierError::Sd(s) => ErrorBody::new(ErrorCode::NonFinite, s.to_string()),
     }
@@ -176,7 +179,9 @@ pub fn handle_batch(
                     ErrorCode::DeadlineExceeded,
                     format!("not reached within the batch's deadline_ms of {b:?}"),
                 )),
-                _ => filter(&map, &item.request),
+                _ => item
+                    .check_limits()
+                    .and_then(|()| filter(&map, &item.request)),
             };
             match outcome {
                 Ok(r) => BatchResult {

@@ -244,6 +244,10 @@ impl MapStore {
             }
             let remove: Vec<String> = update.remove.unwrap_or_default();
             let upsert: Vec<ObstacleSpec> = update.upsert.unwrap_or_default();
+            // Named as the writer wrote them, before they join the map.
+            for (k, o) in upsert.iter().enumerate() {
+                polygon(&format!("upsert[{k}] ({})", o.id), &o.vertices)?;
+            }
             state
                 .obstacles
                 .retain(|o| !remove.contains(&o.id) && !upsert.iter().any(|u| u.id == o.id));
