@@ -215,13 +215,8 @@ fn pair_sd(
 
 /// Centroid and radius of the circle about the centroid through the farthest vertex.
 pub fn bounding_circle(p: &ConvexPolygon) -> (Vector2<f64>, f64) {
-    let c = p.centroid().coords;
-    let r = p
-        .vertices()
-        .iter()
-        .map(|v| (v.coords - c).norm())
-        .fold(0.0, f64::max);
-    (c, r)
+    let (c, r) = p.bounding_circle();
+    (c.coords, r)
 }
 
 /// Why barriers could not be computed.
@@ -268,7 +263,14 @@ fn evaluate_placed(
     geometry: Geometry,
 ) -> Result<Evaluation, SdError> {
     let (sd, grad_q, z_star) = pair_sd(placed, obstacle, geometry)?;
-    let grad = model.pose_jacobian().transpose() * grad_q;
+    // `(∂q/∂x)ᵀ ∂sd/∂q`: the pose is the first entries of the state (x, y, and θ when
+    // the model has it), so the product is a copy.
+    let mut grad = DVector::zeros(model.state_dim());
+    grad[0] = grad_q.x;
+    grad[1] = grad_q.y;
+    if model != Model::SingleIntegrator {
+        grad[2] = grad_q.z;
+    }
     Ok(Evaluation { sd, grad, z_star })
 }
 

@@ -1,0 +1,50 @@
+//! What one filter request costs on the server, without Zenoh: decode, filter, encode,
+//! for a kinematic unicycle (`amr`) at poses in the demo warehouse's free space.
+//!
+//! `cargo run --release -p polycbf-server --example filter_cost`
+
+#[global_allocator]
+static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
+use std::time::Instant;
+
+use polycbf_proto::{FilterRequest, Format, MapUpdate, ShapeRef};
+use polycbf_server::service::handle_filter;
+use polycbf_server::store::MapStore;
+
+fn main() -> anyhow::Result<()> {
+    let dir = tempfile::tempdir()?;
+    let store = MapStore::open(dir.path())?;
+    let map: MapUpdate = serde_json::from_str(polycbf_server::DEMO_MAP)?;
+    store
+        .apply("warehouse", map)
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let payloads: Vec<Vec<u8>> = (0..512)
+        .map(|k| {
+            let t = k as f64 * 0.37;
+            // The aisles: y in {1.6, 5.5, 9.5, 13.6}, x along them.
+            let y = [1.6, 5.5, 9.5, 13.6][k % 4] + 0.3 * (t * 1.7).sin();
+            let x = 1.5 + (t * 7.1) % 21.0;
+            Format::Postcard.encode(&FilterRequest {
+                shape: ShapeRef::Named("amr".into()),
+                model: "kinematic_unicycle".into(),
+                state: vec![x, y, t % std::f64::consts::TAU],
+                u_nom: vec![0.8, 0.3],
+                params: None,
+            })
+        })
+        .collect();
+    let rounds = 200;
+    let mut failed = 0;
+    let start = Instant::now();
+    for _ in 0..rounds {
+        for p in &payloads {
+            if handle_filter(&store, "warehouse", Format::Postcard, p).is_err() {
+                failed += 1;
+            }
+        }
+    }
+    let per = start.elapsed().as_secs_f64() * 1e6 / (rounds * payloads.len()) as f64;
+    println!("{per:.2} µs per request (decode, filter, encode); {failed} refused");
+    Ok(())
+}
