@@ -247,7 +247,8 @@ async fn a_server_restart_mid_run_is_survived() {
     let config = LoadConfig {
         robots: 10,
         rate_hz: 20.0,
-        seconds: 9.0,
+        // Zenoh retries the lost link with a growing period: leave it time to come back.
+        seconds: 11.0,
         model: Model::KinematicUnicycle,
         deadline: Some(Duration::from_millis(250)),
         ..LoadConfig::default()
