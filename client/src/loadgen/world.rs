@@ -6,7 +6,7 @@
 
 use parry2d_f64::na::{Isometry2, Point2, Vector2};
 use parry2d_f64::query;
-use parry2d_f64::shape::{Ball, ConvexPolygon as ParryPolygon};
+use parry2d_f64::shape::{Ball, ConvexPolygon as ParryPolygon, Segment};
 use polycbf_core::model::Model;
 use polycbf_core::ConvexPolygon;
 use polycbf_proto::{MapState, ShapeRef};
@@ -147,30 +147,26 @@ impl World {
 
     /// A free point (as [`World::free_point`]) that the robot can see from `from`: the
     /// straight segment between them keeps the robot's bounding circle off every
-    /// obstacle. Falls back to any free point when none is found in a few hundred tries.
+    /// obstacle. Falls back to any free point when none is found in a hundred tries.
     pub fn goal_from(
         &self,
         rng: &mut impl Rng,
         from: [f64; 2],
         clearance: f64,
     ) -> Option<[f64; 2]> {
-        let ball = Ball::new(self.robot_radius);
         let visible = |p: [f64; 2]| {
-            let length = (p[0] - from[0]).hypot(p[1] - from[1]);
-            let steps = (length / 0.2).ceil().max(1.0) as usize;
-            (0..=steps).all(|k| {
-                let s = k as f64 / steps as f64;
-                let at = Isometry2::translation(
-                    from[0] + s * (p[0] - from[0]),
-                    from[1] + s * (p[1] - from[1]),
-                );
-                self.obstacles.iter().all(|o| {
-                    query::distance(&at, &ball, &Isometry2::identity(), &o.shape)
-                        .is_ok_and(|d| d > 0.0)
-                })
+            let segment = Segment::new(Point2::new(from[0], from[1]), Point2::new(p[0], p[1]));
+            self.obstacles.iter().all(|o| {
+                query::distance(
+                    &Isometry2::identity(),
+                    &segment,
+                    &Isometry2::identity(),
+                    &o.shape,
+                )
+                .is_ok_and(|d| d > self.robot_radius)
             })
         };
-        (0..300)
+        (0..100)
             .filter_map(|_| self.free_point(rng, clearance))
             .find(|&p| visible(p))
             .or_else(|| self.free_point(rng, clearance))
