@@ -51,6 +51,36 @@ fn equal_aspect(((x0, x1), (y0, y1)): ((f64, f64), (f64, f64))) -> ((f64, f64), 
     }
 }
 
+type Plan<'a, 'b> = ChartContext<
+    'a,
+    SVGBackend<'b>,
+    Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+>;
+
+/// A chart of the plane in metres, `x` and `y` labelled, with or without the grid.
+fn plan_chart<'a, 'b>(
+    root: &'a Area<'b>,
+    caption: &str,
+    (x0, x1): (f64, f64),
+    (y0, y1): (f64, f64),
+    grid: bool,
+) -> anyhow::Result<Plan<'a, 'b>> {
+    let mut chart = ChartBuilder::on(root)
+        .caption(caption, ("sans-serif", 20))
+        .margin(15)
+        .x_label_area_size(40)
+        .y_label_area_size(50)
+        .build_cartesian_2d(x0..x1, y0..y1)
+        .map_err(err)?;
+    let mut mesh = chart.configure_mesh();
+    mesh.x_desc("x [m]").y_desc("y [m]");
+    if !grid {
+        mesh.disable_mesh();
+    }
+    mesh.draw().map_err(err)?;
+    Ok(chart)
+}
+
 fn closed(points: &[(f64, f64)]) -> Vec<(f64, f64)> {
     let mut v = points.to_vec();
     if let Some(&first) = points.first() {
@@ -143,19 +173,13 @@ fn workspace(
     pts.push((config.goal[0], config.goal[1]));
     let r = config.robot.iter().map(|p| p.radius()).fold(0.0, f64::max);
     let ((x0, x1), (y0, y1)) = equal_aspect(bounds(pts.into_iter(), r));
-    let mut chart = ChartBuilder::on(root)
-        .caption(format!("{title}: workspace"), ("sans-serif", 20))
-        .margin(15)
-        .x_label_area_size(40)
-        .y_label_area_size(50)
-        .build_cartesian_2d(x0..x1, y0..y1)
-        .map_err(err)?;
-    chart
-        .configure_mesh()
-        .x_desc("x [m]")
-        .y_desc("y [m]")
-        .draw()
-        .map_err(err)?;
+    let mut chart = plan_chart(
+        root,
+        &format!("{title}: workspace"),
+        (x0, x1),
+        (y0, y1),
+        true,
+    )?;
     for (k, o) in config.obstacles.iter().enumerate() {
         let v: Vec<(f64, f64)> = o.vertices().iter().map(|v| (v.x, v.y)).collect();
         let series = chart
@@ -492,20 +516,7 @@ pub fn fleet(
                 .flat_map(|t| t.samples.iter().map(|s| (s[1], s[2]))),
         );
     let ((x0, x1), (y0, y1)) = bounds(pts, 0.5);
-    let mut chart = ChartBuilder::on(&root)
-        .caption(title, ("sans-serif", 20))
-        .margin(15)
-        .x_label_area_size(40)
-        .y_label_area_size(50)
-        .build_cartesian_2d(x0..x1, y0..y1)
-        .map_err(err)?;
-    chart
-        .configure_mesh()
-        .x_desc("x [m]")
-        .y_desc("y [m]")
-        .disable_mesh()
-        .draw()
-        .map_err(err)?;
+    let mut chart = plan_chart(&root, title, (x0, x1), (y0, y1), false)?;
     for (_, v) in obstacles {
         let v: Vec<(f64, f64)> = v.iter().map(|p| (p[0], p[1])).collect();
         chart

@@ -493,8 +493,38 @@ pub fn live() -> Arc<Live> {
     Arc::new(Live::new())
 }
 
-fn period(config: &LoadConfig) -> Option<Duration> {
-    (config.rate_hz > 0.0).then(|| Duration::from_secs_f64(1.0 / config.rate_hz))
+/// A loop's tick clock at the configured rate (or none, back to back).
+struct Clock {
+    period: Option<Duration>,
+    next: Instant,
+}
+
+impl Clock {
+    /// First tick at `start` plus `offset` periods.
+    fn new(config: &LoadConfig, start: Instant, offset: f64) -> Self {
+        let period = (config.rate_hz > 0.0).then(|| Duration::from_secs_f64(1.0 / config.rate_hz));
+        Self {
+            period,
+            next: start + period.map_or(Duration::ZERO, |p| p.mul_f64(offset)),
+        }
+    }
+
+    /// Waits for the next tick and returns how many ticks were skipped: a loop that
+    /// fell behind skips the ticks it missed rather than bursting.
+    async fn tick(&mut self) -> u64 {
+        let Some(p) = self.period else {
+            return 0;
+        };
+        tokio::time::sleep_until(self.next).await;
+        self.next += p;
+        let now = Instant::now();
+        let mut skipped = 0;
+        while self.next + p < now {
+            self.next += p;
+            skipped += 1;
+        }
+        skipped
+    }
 }
 
 async fn robot_loop(
@@ -507,25 +537,16 @@ async fn robot_loop(
 ) -> Robot {
     let start = Instant::now();
     let end = start + Duration::from_secs_f64(config.seconds);
-    let period = period(&config);
     let deadline = config.tick_deadline();
     let bounds = config.model.default_bounds();
     let format = route.client.format();
     let key = route.filter_key(&config.map, &robot.name);
     // Ticks of different robots are spread evenly over the period.
-    let mut next = start + period.map_or(Duration::ZERO, |p| p.mul_f64(offset));
+    let mut clock = Clock::new(&config, start, offset);
     let mut ticks = 0u64;
     loop {
-        if let Some(p) = period {
-            tokio::time::sleep_until(next).await;
-            next += p;
-            // A loop that fell behind skips the ticks it missed rather than bursting.
-            let now = Instant::now();
-            while next + p < now {
-                next += p;
-                live.skipped.fetch_add(1, Ordering::Relaxed);
-            }
-        }
+        let skipped = clock.tick().await;
+        live.skipped.fetch_add(skipped, Ordering::Relaxed);
         if Instant::now() >= end {
             break;
         }
@@ -581,7 +602,7 @@ async fn robot_loop(
         );
         live.collisions
             .fetch_add(robot.collisions - before, Ordering::Relaxed);
-        if period.is_none() {
+        if config.rate_hz <= 0.0 {
             tokio::task::yield_now().await;
         }
     }
@@ -597,24 +618,16 @@ async fn batch_loop(
 ) -> Vec<Robot> {
     let start = Instant::now();
     let end = start + Duration::from_secs_f64(config.seconds);
-    let period = period(&config);
     let deadline = config.tick_deadline();
     let bounds = config.model.default_bounds();
     let format: Format = route.client.format();
     let key = route.batch_key(&config.map);
-    let mut next = start;
+    let mut clock = Clock::new(&config, start, 0.0);
     let mut ticks = 0u64;
     let n = robots.len() as u64;
     loop {
-        if let Some(p) = period {
-            tokio::time::sleep_until(next).await;
-            next += p;
-            let now = Instant::now();
-            while next + p < now {
-                next += p;
-                live.skipped.fetch_add(n, Ordering::Relaxed);
-            }
-        }
+        let skipped = clock.tick().await;
+        live.skipped.fetch_add(skipped * n, Ordering::Relaxed);
         if Instant::now() >= end {
             break;
         }
@@ -713,7 +726,7 @@ async fn batch_loop(
         }
         live.collisions.fetch_add(collided, Ordering::Relaxed);
         debug_assert!(missed <= n);
-        if period.is_none() {
+        if config.rate_hz <= 0.0 {
             tokio::task::yield_now().await;
         }
     }
