@@ -200,23 +200,17 @@ fn pair_sd(
             Ok((s.sd, s.grad, s.z_star))
         }
         Geometry::Circles => {
-            let (cb, rr) = bounding_circle(robot.shape);
-            let (co, ro) = bounding_circle(obstacle);
+            let (cb, rr) = robot.shape.bounding_circle();
+            let (co, ro) = obstacle.bounding_circle();
             let (s, c) = robot.pose.theta.sin_cos();
             let arm = Vector2::new(c * cb.x - s * cb.y, s * cb.x + c * cb.y);
-            let d = robot.pose.position() + arm - co;
+            let d = robot.pose.position() + arm - co.coords;
             let dist = d.norm();
             let u = if dist > 0.0 { d / dist } else { Vector2::x() };
             let sd = dist - rr - ro;
             Ok((sd, Vector3::new(u.x, u.y, u.dot(&perp(&arm))), -u * sd))
         }
     }
-}
-
-/// Centroid and radius of the circle about the centroid through the farthest vertex.
-pub fn bounding_circle(p: &ConvexPolygon) -> (Vector2<f64>, f64) {
-    let (c, r) = p.bounding_circle();
-    (c.coords, r)
 }
 
 /// Why barriers could not be computed.
@@ -303,15 +297,15 @@ pub fn barriers(
         let placed = PlacedRobot::new(shape, model.pose(x));
         let horizon = (p_rate + shape.radius() * theta_rate + params.epsilon) / params.gamma;
         // The robot part's bounding circle in the world, once for all obstacles.
-        let (cb, rr) = bounding_circle(shape);
+        let (cb, rr) = shape.bounding_circle();
         let (s, c) = placed.pose.theta.sin_cos();
         let centre =
             placed.pose.position() + Vector2::new(c * cb.x - s * cb.y, s * cb.x + c * cb.y);
         for (index, obstacle) in obstacles.iter().enumerate() {
             if params.skip_far && params.order == CbfOrder::FirstOrder {
                 // Bounding-circle distance: a lower bound of sd.
-                let (co, ro) = bounding_circle(obstacle);
-                let lb = (centre - co).norm() - rr - ro;
+                let (co, ro) = obstacle.bounding_circle();
+                let lb = (centre - co.coords).norm() - rr - ro;
                 if lb - params.d_safe > horizon {
                     continue;
                 }
