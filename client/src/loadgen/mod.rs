@@ -18,7 +18,6 @@ use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use hdrhistogram::Histogram;
-use polycbf_core::cbf::CbfOrder;
 use polycbf_core::model::Model;
 use polycbf_core::nominal::{go_to_goal, GoToGoal};
 use polycbf_core::sim::step;
@@ -202,11 +201,13 @@ impl Robot {
         })
     }
 
+    /// This tick's request; `margin_gain` is [`World::margin_gain`] for the run's model.
     fn request(
         &self,
         world: &World,
         config: &LoadConfig,
         bounds: &(Vec<f64>, Vec<f64>),
+        margin_gain: f64,
     ) -> FilterRequest {
         let model = config.model;
         let u_nom = go_to_goal(
@@ -218,16 +219,10 @@ impl Robot {
             &bounds.1,
         );
         let epsilon = config.epsilon.unwrap_or_else(|| {
-            // h settles where the constraint's right-hand side vanishes: at ε/γ for the
-            // first order, ε/(α1 α2) for the high order. Put that at the most h can fall
-            // in one tick of held input.
+            // Where h settles, put the most h can fall in one tick of held input.
             let (p_rate, theta_rate) = model.pose_rate_bound(&self.x, &bounds.0, &bounds.1);
             let fall = (p_rate + world.robot.radius() * theta_rate) * config.dt();
-            let gain = match CbfOrder::safe_default(model) {
-                CbfOrder::FirstOrder => world.gamma,
-                CbfOrder::HighOrder { alpha1, alpha2 } => alpha1 * alpha2,
-            };
-            gain * fall
+            margin_gain * fall
         });
         FilterRequest {
             shape: world.shape_ref.clone(),
@@ -399,10 +394,17 @@ impl Live {
             ClientError::NoReply { .. } => self.timeouts.fetch_add(1, Ordering::Relaxed),
             _ => self.errors.fetch_add(1, Ordering::Relaxed),
         };
-        let mut first = self.first_error.lock().expect("live lock");
-        if first.is_none() && !matches!(e, ClientError::NoReply { .. }) {
-            *first = Some(e.to_string());
+        if !matches!(e, ClientError::NoReply { .. }) {
+            self.note_error(e.to_string());
         }
+    }
+
+    /// Keeps the first error of the run, to say in the report what went wrong.
+    fn note_error(&self, message: String) {
+        self.first_error
+            .lock()
+            .expect("live lock")
+            .get_or_insert(message);
     }
 
     fn record_reply(&self, reply: &FilterReply) {
@@ -539,6 +541,7 @@ async fn robot_loop(
     let end = start + Duration::from_secs_f64(config.seconds);
     let deadline = config.tick_deadline();
     let bounds = config.model.default_bounds();
+    let margin_gain = world.margin_gain(config.model);
     let format = route.client.format();
     let key = route.filter_key(&config.map, &robot.name);
     // Ticks of different robots are spread evenly over the period.
@@ -550,7 +553,7 @@ async fn robot_loop(
         if Instant::now() >= end {
             break;
         }
-        let request = robot.request(&world, &config, &bounds);
+        let request = robot.request(&world, &config, &bounds, margin_gain);
         let payload = format.encode(&request);
         let bytes = payload.len();
         live.sent.fetch_add(1, Ordering::Relaxed);
@@ -620,6 +623,7 @@ async fn batch_loop(
     let end = start + Duration::from_secs_f64(config.seconds);
     let deadline = config.tick_deadline();
     let bounds = config.model.default_bounds();
+    let margin_gain = world.margin_gain(config.model);
     let format: Format = route.client.format();
     let key = route.batch_key(&config.map);
     let mut clock = Clock::new(&config, start, 0.0);
@@ -633,7 +637,7 @@ async fn batch_loop(
         }
         let requests: Vec<FilterRequest> = robots
             .iter()
-            .map(|r| r.request(&world, &config, &bounds))
+            .map(|r| r.request(&world, &config, &bounds, margin_gain))
             .collect();
         let batch = BatchRequest {
             robots: robots
@@ -670,9 +674,8 @@ async fn batch_loop(
                                 }
                                 (None, error) => {
                                     live.errors.fetch_add(1, Ordering::Relaxed);
-                                    let mut first = live.first_error.lock().expect("live lock");
-                                    if first.is_none() {
-                                        *first = error.map(|e| format!("{}: {e}", item.robot));
+                                    if let Some(e) = error {
+                                        live.note_error(format!("{}: {e}", item.robot));
                                     }
                                     None
                                 }

@@ -7,9 +7,10 @@
 use parry2d_f64::na::{Isometry2, Point2, Vector2};
 use parry2d_f64::query;
 use parry2d_f64::shape::{Ball, ConvexPolygon as ParryPolygon, Segment};
+use polycbf_core::cbf::CbfOrder;
 use polycbf_core::model::Model;
 use polycbf_core::ConvexPolygon;
-use polycbf_proto::{MapState, ShapeRef};
+use polycbf_proto::{MapState, Order, ShapeRef};
 use rand::Rng;
 
 /// A signed distance below this is a collision.
@@ -41,6 +42,8 @@ pub struct World {
     pub shape_ref: ShapeRef,
     /// The CBF rate the map asks for (`defaults.gamma`, else the server's default).
     pub gamma: f64,
+    /// The CBF order the map asks for (`defaults.order`; `None`: the model's default).
+    pub order: Option<Order>,
     obstacles: Vec<Obstacle>,
     robot_parry: ParryPolygon,
     robot_radius: f64,
@@ -118,10 +121,26 @@ impl World {
                 .defaults
                 .gamma
                 .unwrap_or(polycbf_server::service::DEFAULT_GAMMA),
+            order: map.defaults.order,
             obstacles,
             lo,
             hi,
         })
+    }
+
+    /// What multiplies the most h can fall in one tick to give the sampling margin ε:
+    /// h settles where the constraint's right-hand side vanishes, at ε/γ for the first
+    /// order and ε/(α1 α2) for the high order the server will use for `model` here.
+    pub fn margin_gain(&self, model: Model) -> f64 {
+        let order = match self.order {
+            Some(Order::First) => CbfOrder::FirstOrder,
+            Some(Order::High { alpha1, alpha2 }) => CbfOrder::HighOrder { alpha1, alpha2 },
+            None => CbfOrder::safe_default(model),
+        };
+        match order {
+            CbfOrder::FirstOrder => self.gamma,
+            CbfOrder::HighOrder { alpha1, alpha2 } => alpha1 * alpha2,
+        }
     }
 
     /// The box spanned by the obstacles (the map's extent).
@@ -216,5 +235,42 @@ impl World {
             }
         }
         min
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use polycbf_proto::{ObstacleSpec, ParamsPatch};
+
+    fn map(defaults: ParamsPatch) -> MapState {
+        MapState {
+            map: "m".into(),
+            version: 1,
+            obstacles: vec![ObstacleSpec {
+                id: "box".into(),
+                vertices: vec![[2.0, 0.0], [3.0, 0.0], [3.0, 1.0], [2.0, 1.0]],
+            }],
+            defaults,
+            shapes: Default::default(),
+        }
+    }
+
+    #[test]
+    fn the_margin_follows_the_order_the_server_will_use() {
+        let plain = World::new(&map(ParamsPatch::default()), None).unwrap();
+        assert_eq!(plain.margin_gain(Model::KinematicUnicycle), 1.0);
+        // The unicycle's default high order, alpha1 1 and alpha2 2.
+        assert_eq!(plain.margin_gain(Model::Unicycle), 2.0);
+        let first = World::new(
+            &map(ParamsPatch {
+                gamma: Some(3.0),
+                order: Some(Order::First),
+                ..ParamsPatch::default()
+            }),
+            None,
+        )
+        .unwrap();
+        assert_eq!(first.margin_gain(Model::Unicycle), 3.0);
     }
 }
