@@ -15,6 +15,7 @@ use polycbf_server::{start, RunningServer, ServerConfig};
 use crate::client::{Client, ClientError};
 use crate::loadgen::echo::{self, Echo};
 use crate::loadgen::report::LoadReport;
+use crate::loadgen::world::World;
 use crate::loadgen::{self, Live, LoadConfig, Robot, Target};
 use crate::plot;
 
@@ -248,8 +249,9 @@ fn progress(live: Arc<Live>, seconds: f64, label: &'static str, quiet: bool) -> 
     bar
 }
 
-/// One run with its progress display.
+/// One run in `world` with its progress display.
 async fn run_once(
+    world: &Arc<World>,
     client: &Client,
     target: Target,
     config: &LoadConfig,
@@ -261,7 +263,7 @@ async fn run_once(
         Target::Echo => "echo",
     };
     let bar = progress(live.clone(), config.seconds, label, quiet);
-    let result = loadgen::run(client, target, config, live).await;
+    let result = loadgen::run_in(world.clone(), client, target, config, live).await;
     bar.finish_and_clear();
     result
 }
@@ -270,6 +272,7 @@ async fn run_once(
 /// a client session connected to it, as the service's are.
 async fn echo_run(
     args: &LoadgenArgs,
+    world: &Arc<World>,
     config: &LoadConfig,
     reply_bytes: usize,
     service_client: &Client,
@@ -278,24 +281,7 @@ async fn echo_run(
     let host = zenoh::open(ConnectArgs::listen_on(&endpoint).to_config()?)
         .await
         .map_err(|e| anyhow::anyhow!("opening the echo session: {e}"))?;
-    // The echo also serves the map, so the load generator can read it as usual.
     let keys = service_client.keys().clone();
-    let map = service_client.get_map(&config.map).await?;
-    let map_key = keys.map(&config.map);
-    let map_bytes = service_client.format().encode(&map);
-    let encoding = service_client.format().encoding();
-    let map_queryable = host
-        .declare_queryable(&map_key)
-        .complete(true)
-        .callback(move |q| {
-            use zenoh::Wait;
-            let _ = q
-                .reply(q.key_expr().clone(), map_bytes.clone())
-                .encoding(zenoh::bytes::Encoding::from(encoding))
-                .wait();
-        })
-        .await
-        .map_err(|e| anyhow::anyhow!("declaring the echo's map: {e}"))?;
     let echo = Echo::declare(&host, &keys).await?;
     echo.set_reply_bytes(reply_bytes);
     let client = Client::connect(&ConnectArgs::connect_to(&endpoint))
@@ -314,8 +300,7 @@ async fn echo_run(
             "the echo did not answer"
         );
     }
-    let (report, _) = run_once(&client, Target::Echo, config, args.quiet).await?;
-    drop(map_queryable);
+    let (report, _) = run_once(world, &client, Target::Echo, config, args.quiet).await?;
     drop(echo);
     let _ = client.session().close().await;
     let _ = host.close().await;
@@ -349,9 +334,8 @@ pub async fn execute(args: &LoadgenArgs) -> anyhow::Result<Outcome> {
         .await?
         .with_format(args.format());
     let config = args.config();
-    let map = client.get_map(&config.map).await?;
-    let world = loadgen::world::World::new(&map, config.shape.as_deref())?;
-    let (service, robots) = run_once(&client, Target::Service, &config, args.quiet).await?;
+    let world = Arc::new(World::read(&client, &config).await?);
+    let (service, robots) = run_once(&world, &client, Target::Service, &config, args.quiet).await?;
     let echo = match args.baseline {
         Some(Baseline::Echo) => {
             let mut echo_config = config.clone();
@@ -359,6 +343,7 @@ pub async fn execute(args: &LoadgenArgs) -> anyhow::Result<Outcome> {
             Some(
                 echo_run(
                     args,
+                    &world,
                     &echo_config,
                     service.reply_bytes.round() as usize,
                     &client,

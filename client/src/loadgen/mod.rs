@@ -444,17 +444,28 @@ impl Route {
     }
 }
 
-/// Runs a load against `client`; `live` is updated as it goes (share it with a progress
-/// display). `target` says whether replies are filter replies or echoes.
+/// Reads `config.map` from the server and runs a load against `client`; `live` is
+/// updated as it goes (share it with a progress display). `target` says whether replies
+/// are filter replies or echoes.
 pub async fn run(
     client: &Client,
     target: Target,
     config: &LoadConfig,
     live: Arc<Live>,
 ) -> anyhow::Result<(Report, Vec<Robot>)> {
+    let world = Arc::new(World::read(client, config).await?);
+    run_in(world, client, target, config, live).await
+}
+
+/// [`run`] in a world already read (the echo baseline drives the service's world).
+pub async fn run_in(
+    world: Arc<World>,
+    client: &Client,
+    target: Target,
+    config: &LoadConfig,
+    live: Arc<Live>,
+) -> anyhow::Result<(Report, Vec<Robot>)> {
     config.check()?;
-    let map = client.get_map(&config.map).await?;
-    let world = Arc::new(World::new(&map, config.shape.as_deref())?);
     let robots = (0..config.robots)
         .map(|k| Robot::spawn(k, &world, config))
         .collect::<anyhow::Result<Vec<_>>>()?;

@@ -143,6 +143,12 @@ impl World {
         }
     }
 
+    /// The map `config` names, read from the server, with the robot shape it asks for.
+    pub async fn read(client: &crate::Client, config: &super::LoadConfig) -> anyhow::Result<Self> {
+        let map = client.get_map(&config.map).await?;
+        Self::new(&map, config.shape.as_deref())
+    }
+
     /// The box spanned by the obstacles (the map's extent).
     pub fn extent(&self) -> ([f64; 2], [f64; 2]) {
         (self.lo, self.hi)
