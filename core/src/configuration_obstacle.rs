@@ -94,9 +94,7 @@ pub struct ConfigurationObstacle<'a> {
 impl<'a> ConfigurationObstacle<'a> {
     /// Computes the CO by the O(n + m) merge of edges sorted by angle (Lemma 2).
     pub fn new(robot: &'a PlacedRobot<'a>, obstacle: &'a ConvexPolygon) -> Self {
-        let o = obstacle.vertices();
-        let w = robot.vertices();
-        let (n, m) = (o.len(), w.len());
+        let (n, m) = (obstacle.len(), robot.shape.len());
         let ko = obstacle.normal_angles();
         let mut facets = Vec::with_capacity(n + m);
         // Both edge sequences start at their least normal angle and are merged by angle.
@@ -113,26 +111,8 @@ impl<'a> ConfigurationObstacle<'a> {
                     f64::INFINITY
                 },
             );
-            let tol = PARALLEL_EPS * (1.0 + ao.min(ar));
-            let (take_o, take_r) = (ao <= ar + tol, ar <= ao + tol);
-            // Each facet passes through its start vertex c = o_i − w_j, so b = a · c.
-            let a = if take_o {
-                obstacle.normals()[oi]
-            } else {
-                -robot.normal(rj)
-            };
-            let b = a.dot(&(o[oi] - w[rj]));
-            let kind = match (take_o, take_r) {
-                (true, false) => FeatureKind::ObstacleEdge,
-                (false, _) => FeatureKind::RobotEdge,
-                (true, true) => FeatureKind::ParallelEdges,
-            };
-            let feature = Feature {
-                kind,
-                obstacle: oi,
-                robot: rj,
-            };
-            facets.push(Facet { a, b, feature });
+            let (take_o, take_r) = merge_step(ao, ar);
+            facets.push(make_facet(robot, obstacle, oi, rj, take_o, take_r));
             i += take_o as usize;
             j += take_r as usize;
             oi = if take_o { next(oi, n) } else { oi };
@@ -197,16 +177,15 @@ impl<'a> ConfigurationObstacle<'a> {
     /// World witness points `(on robot, on obstacle)` for a point `z` on facet `k`:
     /// the pair whose difference `obstacle − robot` is `z`.
     pub fn witnesses_on_facet(&self, k: usize, z: &Vector2<f64>) -> (Point2<f64>, Point2<f64>) {
-        let start = self.vertex(k);
-        let end = self.vertex((k + 1) % self.len());
-        let d = end.point - start.point;
-        let t = ((z - start.point.coords).dot(&d) / d.norm_squared()).clamp(0.0, 1.0);
-        let o = self.obstacle.vertices();
-        let w = self.robot.vertices();
-        let lerp = |p: &Point2<f64>, q: &Point2<f64>| p + (q - p) * t;
-        let on_obstacle = lerp(&o[start.obstacle_vertex], &o[end.obstacle_vertex]);
-        let on_robot = lerp(&w[start.robot_vertex], &w[end.robot_vertex]);
-        (on_robot, on_obstacle)
+        let start = self.facets[k].feature;
+        let end = self.facets[(k + 1) % self.len()].feature;
+        witnesses_on_facet(
+            self.robot,
+            self.obstacle,
+            (start.obstacle, start.robot),
+            (end.obstacle, end.robot),
+            z,
+        )
     }
 
     /// World witness points `(on robot, on obstacle)` of CO vertex `k`.
@@ -258,6 +237,70 @@ fn vertex_of(robot: &PlacedRobot<'_>, obstacle: &ConvexPolygon, facet: &Facet) -
     }
 }
 
+/// Which edge the merge takes next, by normal angle: the obstacle's, the robot's, or both
+/// when they are parallel.
+#[inline]
+pub(crate) fn merge_step(obstacle_angle: f64, robot_angle: f64) -> (bool, bool) {
+    let tol = PARALLEL_EPS * (1.0 + obstacle_angle.abs().min(robot_angle.abs()));
+    (
+        obstacle_angle <= robot_angle + tol,
+        robot_angle <= obstacle_angle + tol,
+    )
+}
+
+/// The facet the merge makes from obstacle edge (or vertex) `oi` and robot vertex (or
+/// edge) `rj`, given which edges it takes.
+#[inline]
+pub(crate) fn make_facet(
+    robot: &PlacedRobot<'_>,
+    obstacle: &ConvexPolygon,
+    oi: usize,
+    rj: usize,
+    take_o: bool,
+    take_r: bool,
+) -> Facet {
+    let a = if take_o {
+        obstacle.normals()[oi]
+    } else {
+        -robot.normal(rj)
+    };
+    // Each facet passes through its start vertex c = o_i − w_j, so b = a · c.
+    let b = a.dot(&(obstacle.vertices()[oi] - robot.vertices[rj]));
+    let kind = match (take_o, take_r) {
+        (true, false) => FeatureKind::ObstacleEdge,
+        (false, _) => FeatureKind::RobotEdge,
+        (true, true) => FeatureKind::ParallelEdges,
+    };
+    Facet {
+        a,
+        b,
+        feature: Feature {
+            kind,
+            obstacle: oi,
+            robot: rj,
+        },
+    }
+}
+
+/// World witness points `(on robot, on obstacle)` for a point `z` on the facet that runs
+/// from CO vertex `start` to CO vertex `end`, each given as `(obstacle vertex, robot
+/// vertex)`.
+pub(crate) fn witnesses_on_facet(
+    robot: &PlacedRobot<'_>,
+    obstacle: &ConvexPolygon,
+    start: (usize, usize),
+    end: (usize, usize),
+    z: &Vector2<f64>,
+) -> (Point2<f64>, Point2<f64>) {
+    let o = obstacle.vertices();
+    let w = robot.vertices();
+    let p = o[start.0] - w[start.1];
+    let d = (o[end.0] - w[end.1]) - p;
+    let t = ((z - p).dot(&d) / d.norm_squared()).clamp(0.0, 1.0);
+    let lerp = |p: &Point2<f64>, q: &Point2<f64>| p + (q - p) * t;
+    (lerp(&w[start.1], &w[end.1]), lerp(&o[start.0], &o[end.0]))
+}
+
 /// The plane `(a, b)` of the facet that `feature` makes, at the robot's current pose.
 pub(crate) fn plane(
     robot: &PlacedRobot<'_>,
@@ -287,7 +330,7 @@ pub(crate) fn facet_derivative(
     match facet.feature.kind {
         FeatureKind::ObstacleEdge | FeatureKind::ParallelEdges => {
             let n = obstacle.normals()[i];
-            let db_dtheta = -n.dot(&perp(&robot.arms[j]));
+            let db_dtheta = -n.dot(&perp(&robot.arm(j)));
             (Matrix2x3::zeros(), Vector3::new(-n.x, -n.y, db_dtheta))
         }
         FeatureKind::RobotEdge => {
@@ -296,7 +339,7 @@ pub(crate) fn facet_derivative(
             let mut da = Matrix2x3::zeros();
             da.set_column(2, &perp(&a));
             let rel = robot.vertices[j] - obstacle.vertices()[i];
-            let db_dtheta = perp(&m).dot(&rel) + m.dot(&perp(&robot.arms[j]));
+            let db_dtheta = perp(&m).dot(&rel) + m.dot(&perp(&robot.arm(j)));
             (da, Vector3::new(m.x, m.y, db_dtheta))
         }
     }

@@ -90,6 +90,8 @@ pub struct ConvexPolygon {
     normal_angles: Vec<f64>,
     /// Index of the edge whose normal angle is least: where the CO merge starts.
     first_edge: usize,
+    /// The normal angles in merge order, from `first_edge` on, then `+∞` as a sentinel.
+    merge_angles: Vec<f64>,
     radius: f64,
     /// Centroid and the distance from it to the farthest vertex.
     circle: (Point2<f64>, f64),
@@ -210,6 +212,10 @@ impl ConvexPolygon {
         }
         let normal_angles: Vec<f64> = normals.iter().map(normal_angle).collect();
         let first_edge = first_edge(&normal_angles);
+        let merge_angles = (0..n)
+            .map(|i| normal_angles[(first_edge + i) % n])
+            .chain([f64::INFINITY])
+            .collect();
         let radius = vertices.iter().map(|v| v.coords.norm()).fold(0.0, f64::max);
         let c = area_centroid(&vertices);
         let circle = (
@@ -222,6 +228,7 @@ impl ConvexPolygon {
             offsets,
             normal_angles,
             first_edge,
+            merge_angles,
             radius,
             circle,
         }
@@ -277,6 +284,12 @@ impl ConvexPolygon {
     /// The edge whose outward normal has the least angle in [0, 2π).
     pub fn first_edge(&self) -> usize {
         self.first_edge
+    }
+
+    /// The normal angles from [`first_edge`](Self::first_edge) on (ascending), followed
+    /// by `+∞`.
+    pub(crate) fn merge_angles(&self) -> &[f64] {
+        &self.merge_angles
     }
 
     /// Distance from the frame's origin to the farthest vertex.

@@ -57,8 +57,6 @@ pub struct PlacedRobot<'a> {
     pub shape: &'a ConvexPolygon,
     /// The pose it is placed at.
     pub pose: Pose,
-    /// `Rot(theta) v_j`: each vertex relative to the body origin, in world axes.
-    pub(crate) arms: Vec<Vector2<f64>>,
     /// World vertices `w_j = p + Rot(theta) v_j`.
     pub(crate) vertices: Vec<Point2<f64>>,
     /// `(cos θ, sin θ)`.
@@ -72,25 +70,24 @@ pub struct PlacedRobot<'a> {
 impl<'a> PlacedRobot<'a> {
     /// Places `shape` (body frame) at `pose`.
     pub fn new(shape: &'a ConvexPolygon, pose: Pose) -> Self {
+        use std::f64::consts::{PI, TAU};
         let (s, c) = pose.theta.sin_cos();
         let rot = |v: &Vector2<f64>| Vector2::new(c * v.x - s * v.y, s * v.x + c * v.y);
         let p = pose.position();
-        let arms: Vec<Vector2<f64>> = shape.vertices().iter().map(|v| rot(&v.coords)).collect();
-        let vertices: Vec<Point2<f64>> = arms.iter().map(|a| Point2::from(p + a)).collect();
-        let turn = (pose.theta + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU);
+        let vertices = shape
+            .vertices()
+            .iter()
+            .map(|v| Point2::from(p + rot(&v.coords)))
+            .collect();
+        let turn = (pose.theta + PI).rem_euclid(TAU);
         // The body's normal angles increase from its first edge; adding `turn`, the world
         // sequence starts where the sum first passes 2π (or at the body's first edge).
         let m = shape.len();
-        let b0 = shape.first_edge();
-        let angles = shape.normal_angles();
-        let first_edge = (0..m)
-            .map(|t| (b0 + t) % m)
-            .find(|&j| angles[j] + turn >= std::f64::consts::TAU)
-            .unwrap_or(b0);
+        let wrapped = shape.merge_angles()[..m].partition_point(|&t| t + turn < TAU);
+        let first_edge = (shape.first_edge() + wrapped % m) % m;
         Self {
             shape,
             pose,
-            arms,
             vertices,
             cos_sin: (c, s),
             turn,
@@ -101,9 +98,10 @@ impl<'a> PlacedRobot<'a> {
     /// Merge key of edge `j` of `−R`: the angle of `−m_j` in [0, 2π).
     #[inline]
     pub(crate) fn mirror_angle(&self, j: usize) -> f64 {
+        use std::f64::consts::TAU;
         let t = self.shape.normal_angles()[j] + self.turn;
-        if t >= std::f64::consts::TAU {
-            t - std::f64::consts::TAU
+        if t >= TAU {
+            t - TAU
         } else {
             t
         }
@@ -120,5 +118,13 @@ impl<'a> PlacedRobot<'a> {
     /// World vertices, counter-clockwise.
     pub fn vertices(&self) -> &[Point2<f64>] {
         &self.vertices
+    }
+
+    /// `Rot(θ) v_j`: vertex `j` relative to the body origin, in world axes.
+    #[inline]
+    pub(crate) fn arm(&self, j: usize) -> Vector2<f64> {
+        let (c, s) = self.cos_sin;
+        let v = self.shape.vertices()[j];
+        Vector2::new(c * v.x - s * v.y, s * v.x + c * v.y)
     }
 }

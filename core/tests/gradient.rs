@@ -15,16 +15,8 @@ const H: f64 = 1e-6;
 const TOL: f64 = 1e-6;
 
 /// The active features and side: sd is smooth in q while these stay the same.
-fn signature(
-    robot: &ConvexPolygon,
-    pose: Pose,
-    obstacle: &ConvexPolygon,
-    s: &SignedDistance,
-) -> (bool, Vec<Feature>) {
-    let placed = PlacedRobot::new(robot, pose);
-    let co = ConfigurationObstacle::new(&placed, obstacle);
-    let features = s.active.facets().map(|k| co.facets()[k].feature).collect();
-    (s.sd < 0.0, features)
+fn signature(s: &SignedDistance) -> (bool, Vec<Feature>) {
+    (s.sd < 0.0, s.active.features().collect())
 }
 
 /// `None` when q sits within H of a kink (the active features change).
@@ -34,7 +26,7 @@ fn finite_difference(
     obstacle: &ConvexPolygon,
 ) -> Option<[f64; 3]> {
     let here = signed_distance(robot, pose, obstacle, &SdOptions::default()).unwrap();
-    let sig = signature(robot, pose, obstacle, &here);
+    let sig = signature(&here);
     let mut fd = [0.0; 3];
     for (c, slot) in fd.iter_mut().enumerate() {
         let mut values = [0.0; 2];
@@ -43,7 +35,7 @@ fn finite_difference(
             q[c] += sign * H;
             let p = Pose::from_vector(&q);
             let s = signed_distance(robot, p, obstacle, &SdOptions::default()).unwrap();
-            if signature(robot, p, obstacle, &s) != sig {
+            if signature(&s) != sig {
                 return None;
             }
             values[side] = s.sd;
@@ -86,6 +78,14 @@ proptest! {
         check(&robot, pose, &obstacle)?;
     }
 
+    /// Up to 40 vertices each, so that the outside case takes the local walk.
+    #[test]
+    fn gradient_matches_finite_differences_on_large_pairs(
+        robot in convex_polygon(40), obstacle in convex_polygon(40), pose in pose_near(),
+    ) {
+        check(&robot, pose, &obstacle)?;
+    }
+
     /// Across contact: with the origin 1e-5 outside and 1e-5 inside the middle of the
     /// same CO facet, the two gradients agree, and both match finite differences.
     #[test]
@@ -106,7 +106,7 @@ proptest! {
         let out = signed_distance(&robot, out_pose, &obstacle, &SdOptions::default()).unwrap();
         let inn = signed_distance(&robot, in_pose, &obstacle, &SdOptions::default()).unwrap();
         prop_assert!((out.sd - 1e-5).abs() < 1e-9 && (inn.sd + 1e-5).abs() < 1e-9, "{} {}", out.sd, inn.sd);
-        let (so, si) = (signature(&robot, out_pose, &obstacle, &out), signature(&robot, in_pose, &obstacle, &inn));
+        let (so, si) = (signature(&out), signature(&inn));
         // A facet shorter than 2e-5 may hand the inside case to a neighbour.
         prop_assume!(so.1 == si.1);
         // The two poses are 2e-5 apart and sd is smooth through contact on one facet:

@@ -49,6 +49,19 @@ proptest! {
 }
 
 proptest! {
+    #![proptest_config(ProptestConfig { cases: 2000, ..ProptestConfig::default() })]
+
+    /// Pairs with up to 40 vertices each: the outside case is answered by the local walk,
+    /// the inside case by the whole CO.
+    #[test]
+    fn exact_matches_oracle_on_large_pairs(
+        robot in convex_polygon(40), obstacle in convex_polygon(40), pose in pose_near(),
+    ) {
+        check_against_oracle(&robot, pose, &obstacle)?;
+    }
+}
+
+proptest! {
     #![proptest_config(ProptestConfig { cases: 2500, ..ProptestConfig::default() })]
 
     /// Within 1e-6 of contact, from either side.

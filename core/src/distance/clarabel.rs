@@ -8,7 +8,7 @@ use clarabel::solver::{
 };
 use nalgebra::Vector2;
 
-use super::{ActiveSet, Critical, SdError};
+use super::{Critical, SdError, Slot};
 use crate::configuration_obstacle::ConfigurationObstacle;
 
 /// A dual above this fraction of the largest dual marks its constraint active.
@@ -55,12 +55,7 @@ pub(crate) fn critical_point(co: &ConfigurationObstacle<'_>) -> Result<Critical,
         });
     }
     let z = Vector2::new(qp.solution.x[0], qp.solution.x[1]);
-    let outside = Critical {
-        sd: z.norm(),
-        z_star: z,
-        active: active_from_duals(&qp.solution.z, n),
-        inside: false,
-    };
+    let outside = Critical::on(co, z.norm(), z, active_from_duals(&qp.solution.z, n), false);
     if z.norm() > 1e-8 * scale {
         return Ok(outside);
     }
@@ -92,12 +87,8 @@ pub(crate) fn critical_point(co: &ConfigurationObstacle<'_>) -> Result<Critical,
             let f = &facets[k];
             // Eq. (13): project the origin on the active hyperplane.
             let z_star = f.a * (f.b / f.a.norm_squared());
-            Ok(Critical {
-                sd: if depth <= 0.0 { 0.0 } else { -depth },
-                z_star,
-                active: ActiveSet::Facet(k),
-                inside: true,
-            })
+            let sd = if depth <= 0.0 { 0.0 } else { -depth };
+            Ok(Critical::on(co, sd, z_star, Slot::Facet(k), true))
         }
         s => Err(SdError::Solver {
             problem: "LP (12)",
@@ -107,18 +98,18 @@ pub(crate) fn critical_point(co: &ConfigurationObstacle<'_>) -> Result<Critical,
 }
 
 /// The active set of QP (10) from its duals: one facet, or two adjacent ones (a vertex).
-fn active_from_duals(duals: &[f64], n: usize) -> ActiveSet {
+fn active_from_duals(duals: &[f64], n: usize) -> Slot {
     let mut order: Vec<usize> = (0..n).collect();
     order.sort_by(|&i, &j| duals[j].total_cmp(&duals[i]));
     let (first, second) = (order[0], order[1]);
     if duals[second] <= ACTIVE_DUAL_REL * duals[first] {
-        return ActiveSet::Facet(first);
+        return Slot::Facet(first);
     }
     if (first + 1) % n == second {
-        ActiveSet::Vertex(first, second)
+        Slot::Vertex(first, second)
     } else if (second + 1) % n == first {
-        ActiveSet::Vertex(second, first)
+        Slot::Vertex(second, first)
     } else {
-        ActiveSet::Facet(first)
+        Slot::Facet(first)
     }
 }

@@ -2,7 +2,7 @@
 
 use nalgebra::Vector2;
 
-use super::{ActiveSet, Critical};
+use super::{Critical, Slot};
 use crate::configuration_obstacle::ConfigurationObstacle;
 
 /// `z*` of QP (10) when the origin is outside the CO, of eq. (13) when inside.
@@ -28,46 +28,71 @@ pub(crate) fn critical_point(co: &ConfigurationObstacle<'_>) -> Critical {
                 }
             });
     if least >= 0.0 {
-        let a = facets[deepest].a;
-        return Critical {
-            // -0.0 for an origin on the boundary would print as "-0": report +0.
-            sd: if least == 0.0 { 0.0 } else { -least },
-            z_star: a * least,
-            active: ActiveSet::Facet(deepest),
-            inside: true,
-        };
+        // -0.0 for an origin on the boundary would print as "-0": report +0.
+        let sd = if least == 0.0 { 0.0 } else { -least };
+        let z_star = facets[deepest].a * least;
+        return Critical::on(co, sd, z_star, Slot::Facet(deepest), true);
     }
 
-    let mut best = (f64::INFINITY, Vector2::zeros(), ActiveSet::Facet(deepest));
+    // Outside: the origin projects into the interior of exactly one facet that faces it,
+    // or onto the vertex whose normal cone holds it. Either way the first such feature met
+    // is the answer, at distance `|z|`: on a facet `a · z <= b` with `b < 0` that contains
+    // the foot of the perpendicular, the distance to the line is the distance to the CO.
+    let along = |k: usize| {
+        let k1 = if k + 1 == n { 0 } else { k + 1 };
+        let start = co.vertex_point(k).coords;
+        let d = co.vertex_point(k1).coords - start;
+        // The foot's parameter on the facet, t = num / den.
+        (-start.dot(&d), d.norm_squared(), start)
+    };
+    for (k, facet) in facets.iter().enumerate() {
+        if facet.b >= 0.0 {
+            continue;
+        }
+        let (num, den, start) = along(k);
+        if num <= 0.0 {
+            // Before the facet's start: its start vertex, if the previous facet ends there.
+            let prev = if k == 0 { n - 1 } else { k - 1 };
+            let (num_prev, den_prev, _) = along(prev);
+            if num_prev >= den_prev {
+                return outside(co, start, Slot::Vertex(prev, k));
+            }
+        } else if num >= den {
+            // Past the facet's end: its end vertex, if the next facet starts there.
+            let next = if k + 1 == n { 0 } else { k + 1 };
+            let (num_next, _, end) = along(next);
+            if num_next <= 0.0 {
+                return outside(co, end, Slot::Vertex(k, next));
+            }
+        } else {
+            // On the facet's line: exact from its plane rather than from the vertices.
+            return outside(co, facet.a * facet.b, Slot::Facet(k));
+        }
+    }
+    // Rounding left no feature claiming the origin (a facet of almost zero length next to
+    // it): fall back to the nearest of all candidates.
+    let mut best = (f64::INFINITY, Vector2::zeros(), Slot::Facet(deepest));
     for (k, facet) in facets.iter().enumerate() {
         if facet.b >= 0.0 {
             continue;
         }
         let k1 = if k + 1 == n { 0 } else { k + 1 };
-        let start = co.vertex_point(k).coords;
-        let end = co.vertex_point(k1).coords;
-        let d = end - start;
-        let t = -start.dot(&d) / d.norm_squared();
-        let (z, active) = if t <= 0.0 {
-            (
-                start,
-                ActiveSet::Vertex(if k == 0 { n - 1 } else { k - 1 }, k),
-            )
-        } else if t >= 1.0 {
-            (end, ActiveSet::Vertex(k, k1))
+        let (num, den, start) = along(k);
+        let (z, active) = if num <= 0.0 {
+            (start, Slot::Vertex(if k == 0 { n - 1 } else { k - 1 }, k))
+        } else if num >= den {
+            (co.vertex_point(k1).coords, Slot::Vertex(k, k1))
         } else {
-            // On the facet's line: exact from its plane rather than from the vertices.
-            (facet.a * facet.b, ActiveSet::Facet(k))
+            (facet.a * facet.b, Slot::Facet(k))
         };
         let dist = z.norm();
         if dist < best.0 {
             best = (dist, z, active);
         }
     }
-    Critical {
-        sd: best.0,
-        z_star: best.1,
-        active: best.2,
-        inside: false,
-    }
+    outside(co, best.1, best.2)
+}
+
+fn outside(co: &ConfigurationObstacle<'_>, z_star: Vector2<f64>, slot: Slot) -> Critical {
+    Critical::on(co, z_star.norm(), z_star, slot, false)
 }

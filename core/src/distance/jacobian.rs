@@ -16,8 +16,9 @@
 
 use nalgebra::{Matrix2, Matrix2x3, Matrix3, Matrix4, Vector2, Vector3, Vector4};
 
-use super::{ActiveSet, Critical};
-use crate::configuration_obstacle::{plane, ConfigurationObstacle, Facet};
+use super::{Active, Critical};
+use crate::configuration_obstacle::{facet_derivative, plane, Facet};
+use crate::polygon::ConvexPolygon;
 use crate::pose::{PlacedRobot, Pose};
 
 /// How the facet derivatives `∂A^c/∂q`, `∂b^c/∂q` that enter eq. (16) are obtained.
@@ -37,22 +38,24 @@ pub enum JacobianMethod {
 type FacetDerivative = (Matrix2x3<f64>, Vector3<f64>);
 
 pub(crate) fn critical_point_jacobian(
-    co: &ConfigurationObstacle<'_>,
+    robot: &PlacedRobot<'_>,
+    obstacle: &ConvexPolygon,
     c: &Critical,
     method: JacobianMethod,
 ) -> Matrix2x3<f64> {
-    let derivative = |k: usize| match method {
-        JacobianMethod::Analytic => co.facet_derivative(k),
+    let derivative = |f: &Facet| match method {
+        JacobianMethod::Analytic => facet_derivative(robot, obstacle, f),
         JacobianMethod::CentralDifference { step } => {
-            numeric_facet_derivative(co, &co.facets()[k], step)
+            numeric_facet_derivative(robot, obstacle, f, step)
         }
     };
-    let facets = co.facets();
     let z = c.z_star;
     match c.active {
-        ActiveSet::Facet(k) => single(&facets[k], derivative(k), &z),
-        ActiveSet::Vertex(k, l) => pair(&facets[k], &facets[l], derivative(k), derivative(l), &z)
-            .unwrap_or_else(|| single(&facets[l], derivative(l), &z)),
+        Active::Facet { facet, .. } => single(&facet, derivative(&facet), &z),
+        Active::Vertex { before, after } => {
+            pair(&before, &after, derivative(&before), derivative(&after), &z)
+                .unwrap_or_else(|| single(&after, derivative(&after), &z))
+        }
     }
 }
 
@@ -106,11 +109,11 @@ fn pair(
 
 /// `(∂a/∂q, ∂b/∂q)` of one facet by central differences of its plane, the features held.
 fn numeric_facet_derivative(
-    co: &ConfigurationObstacle<'_>,
+    robot: &PlacedRobot<'_>,
+    obstacle: &ConvexPolygon,
     facet: &Facet,
     step: f64,
 ) -> FacetDerivative {
-    let robot = co.robot();
     let q = robot.pose.to_vector();
     let mut da = Matrix2x3::zeros();
     let mut db = Vector3::zeros();
@@ -121,8 +124,8 @@ fn numeric_facet_derivative(
         minus[c] -= step;
         let rp = PlacedRobot::new(robot.shape, Pose::from_vector(&plus));
         let rm = PlacedRobot::new(robot.shape, Pose::from_vector(&minus));
-        let (ap, bp) = plane(&rp, co.obstacle(), facet.feature);
-        let (am, bm) = plane(&rm, co.obstacle(), facet.feature);
+        let (ap, bp) = plane(&rp, obstacle, facet.feature);
+        let (am, bm) = plane(&rm, obstacle, facet.feature);
         da.set_column(c, &((ap - am) / (2.0 * step)));
         db[c] = (bp - bm) / (2.0 * step);
     }

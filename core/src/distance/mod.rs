@@ -9,10 +9,11 @@
 mod clarabel;
 mod exact;
 mod jacobian;
+mod walk;
 
 use nalgebra::{Matrix2x3, Point2, Vector2, Vector3};
 
-use crate::configuration_obstacle::ConfigurationObstacle;
+use crate::configuration_obstacle::{witnesses_on_facet, ConfigurationObstacle, Facet, Feature};
 use crate::polygon::ConvexPolygon;
 use crate::pose::{PlacedRobot, Pose};
 
@@ -22,7 +23,10 @@ pub use jacobian::JacobianMethod;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum SdMethod {
     /// Closed form: projection of the origin on the CO polygon when outside, the facet of
-    /// least offset when inside (eq. 12–13). O(n + m), no solver.
+    /// least offset when inside (eq. 12–13), no solver. Outside, a walk along the edge
+    /// merge from the facet that faces the robot finds the projection without building
+    /// the rest of the CO (O(log n + log m) and a step per facet passed); inside, the whole
+    /// CO is built, O(n + m).
     #[default]
     Exact,
     /// The paper's optimisation route: QP (10) when outside, LP (12) when inside, solved by
@@ -39,21 +43,22 @@ pub struct SdOptions {
     pub jacobian: JacobianMethod,
 }
 
-/// The constraints of the CO that are active at `z*`.
+/// The constraints of the CO that are active at `z*`, named by the features that make
+/// them (see [`Feature`]), so they can be read without the CO at hand.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ActiveSet {
-    /// One facet: `z*` lies on facet `k` (inside it, or the facet of least depth).
-    Facet(usize),
-    /// Two facets: `z*` is the CO vertex where facet `.0` ends and facet `.1` begins.
-    Vertex(usize, usize),
+    /// One facet: `z*` lies on it (inside it, or it is the facet of least depth).
+    Facet(Feature),
+    /// Two facets: `z*` is the CO vertex where the first ends and the second begins.
+    Vertex(Feature, Feature),
 }
 
 impl ActiveSet {
-    /// The active facet indices.
-    pub fn facets(&self) -> impl Iterator<Item = usize> {
+    /// The features of the active facets, in CO order.
+    pub fn features(&self) -> impl Iterator<Item = Feature> {
         let (a, b) = match *self {
-            ActiveSet::Facet(k) => (k, None),
-            ActiveSet::Vertex(k, l) => (k, Some(l)),
+            ActiveSet::Facet(f) => (f, None),
+            ActiveSet::Vertex(f, g) => (f, Some(g)),
         };
         std::iter::once(a).chain(b)
     }
@@ -142,12 +147,32 @@ pub fn signed_distance_placed(
     obstacle: &ConvexPolygon,
     options: &SdOptions,
 ) -> Result<SignedDistance, SdError> {
-    let co = ConfigurationObstacle::new(robot, obstacle);
     let critical = match options.method {
-        SdMethod::Exact => exact::critical_point(&co),
-        SdMethod::Clarabel => clarabel::critical_point(&co)?,
+        SdMethod::Exact => walk::critical_point(robot, obstacle)
+            .unwrap_or_else(|| exact::critical_point(&ConfigurationObstacle::new(robot, obstacle))),
+        SdMethod::Clarabel => {
+            clarabel::critical_point(&ConfigurationObstacle::new(robot, obstacle))?
+        }
     };
-    Ok(finish(&co, critical, options.jacobian))
+    Ok(finish(robot, obstacle, critical, options.jacobian))
+}
+
+/// Active constraints by their place in a whole CO's facet list.
+#[derive(Debug, Clone, Copy)]
+pub(crate) enum Slot {
+    /// Facet `k`.
+    Facet(usize),
+    /// The vertex where facet `.0` ends and facet `.1` begins.
+    Vertex(usize, usize),
+}
+
+/// The active facets, with what [`finish`] needs of their neighbours.
+#[derive(Debug, Clone, Copy)]
+pub(crate) enum Active {
+    /// One facet, and the CO vertex where it ends, `(obstacle vertex, robot vertex)`.
+    Facet { facet: Facet, end: (usize, usize) },
+    /// The facets before and after the active CO vertex.
+    Vertex { before: Facet, after: Facet },
 }
 
 /// What a method finds: `sd`, `z*` and the active set.
@@ -155,32 +180,83 @@ pub fn signed_distance_placed(
 pub(crate) struct Critical {
     pub sd: f64,
     pub z_star: Vector2<f64>,
-    pub active: ActiveSet,
+    pub active: Active,
     /// True when the origin is inside (or on) the CO.
     pub inside: bool,
 }
 
+impl Critical {
+    /// A critical point found on a whole CO, its active set given by facet positions.
+    pub(crate) fn on(
+        co: &ConfigurationObstacle<'_>,
+        sd: f64,
+        z_star: Vector2<f64>,
+        slot: Slot,
+        inside: bool,
+    ) -> Self {
+        let facets = co.facets();
+        let active = match slot {
+            Slot::Facet(k) => {
+                let end = facets[(k + 1) % facets.len()].feature;
+                Active::Facet {
+                    facet: facets[k],
+                    end: (end.obstacle, end.robot),
+                }
+            }
+            Slot::Vertex(k, l) => Active::Vertex {
+                before: facets[k],
+                after: facets[l],
+            },
+        };
+        Self {
+            sd,
+            z_star,
+            active,
+            inside,
+        }
+    }
+}
+
 /// Normal, witnesses and gradient from the critical point, common to every method.
-fn finish(co: &ConfigurationObstacle<'_>, c: Critical, jacobian: JacobianMethod) -> SignedDistance {
-    let facets = co.facets();
-    let (normal, (witness_robot, witness_obstacle)) = match c.active {
-        ActiveSet::Facet(k) => (facets[k].a, co.witnesses_on_facet(k, &c.z_star)),
-        ActiveSet::Vertex(_, l) => {
+fn finish(
+    robot: &PlacedRobot<'_>,
+    obstacle: &ConvexPolygon,
+    c: Critical,
+    jacobian: JacobianMethod,
+) -> SignedDistance {
+    let (normal, (witness_robot, witness_obstacle), active) = match c.active {
+        Active::Facet { facet, end } => (
+            facet.a,
+            witnesses_on_facet(
+                robot,
+                obstacle,
+                (facet.feature.obstacle, facet.feature.robot),
+                end,
+                &c.z_star,
+            ),
+            ActiveSet::Facet(facet.feature),
+        ),
+        Active::Vertex { before, after } => {
             let normal = if c.inside || c.z_star.norm() == 0.0 {
-                facets[l].a
+                after.a
             } else {
                 -c.z_star / c.z_star.norm()
             };
-            (normal, co.witnesses_at_vertex(l))
+            let v = after.feature;
+            (
+                normal,
+                (robot.vertices()[v.robot], obstacle.vertices()[v.obstacle]),
+                ActiveSet::Vertex(before.feature, after.feature),
+            )
         }
     };
-    let dz_dq = jacobian::critical_point_jacobian(co, &c, jacobian);
+    let dz_dq = jacobian::critical_point_jacobian(robot, obstacle, &c, jacobian);
     // sd = |z*| outside, -|z*| inside; either way d sd = -normal · dz*.
     let grad = -(dz_dq.transpose() * normal);
     SignedDistance {
         sd: c.sd,
         z_star: c.z_star,
-        active: c.active,
+        active,
         normal,
         witness_robot,
         witness_obstacle,

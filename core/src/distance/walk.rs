@@ -1,0 +1,342 @@
+//! The critical point by a local walk on the CO, without building all of it.
+//!
+//! When the origin is outside the CO, its projection lies on one of the few facets that
+//! face the origin, near the facet whose normal points from the obstacle's centroid to
+//! the robot's. The edge merge of Lemma 2 can be entered at any angle: binary search
+//! finds the obstacle edge and the robot edge that come first at or after it. From there
+//! the walk steps along the merge, forwards or backwards, towards the projection. Finding
+//! the start costs O(log n + log m), and each step one facet.
+//!
+//! Every answer carries a certificate that it is the projection: a facet that faces the
+//! origin (`b < 0`) and holds the foot of the perpendicular from it, or a CO vertex whose
+//! normal cone holds the origin. Where the walk cannot produce one — the origin inside,
+//! a start facet that does not face the origin, rounding at a parallel pair — it returns
+//! `None` and the caller builds the whole CO.
+//!
+//! The merge is walked as two infinite periodic sequences of normal angles: obstacle edge
+//! `i` (any integer) has angle `ko[i mod n] + 2π ⌊i / n⌋`, and likewise for the robot, so a
+//! walk may cross angle 0 in either direction without a special case.
+
+use std::f64::consts::TAU;
+
+use nalgebra::Vector2;
+
+use super::{Active, Critical};
+use crate::configuration_obstacle::{make_facet, merge_step, Facet};
+use crate::polygon::{normal_angle, ConvexPolygon};
+use crate::pose::PlacedRobot;
+
+/// Below this many CO facets the whole merge is as fast as the walk.
+const MIN_FACETS: usize = 12;
+
+/// `z*` when the origin is outside the CO, by the walk; `None` hands over to the whole CO.
+#[inline]
+pub(crate) fn critical_point(
+    robot: &PlacedRobot<'_>,
+    obstacle: &ConvexPolygon,
+) -> Option<Critical> {
+    if obstacle.len() + robot.shape.len() < MIN_FACETS {
+        return None;
+    }
+    walk(robot, obstacle)
+}
+
+#[inline(never)]
+fn walk(robot: &PlacedRobot<'_>, obstacle: &ConvexPolygon) -> Option<Critical> {
+    let walk = Walk::new(robot, obstacle);
+    let (c, s) = robot.cos_sin;
+    let centre = robot.shape.bounding_circle().0;
+    let robot_centre = robot.pose.position()
+        + Vector2::new(c * centre.x - s * centre.y, s * centre.x + c * centre.y);
+    let towards = robot_centre - obstacle.bounding_circle().0.coords;
+    if towards == Vector2::zeros() {
+        return None;
+    }
+    let mut state = walk.start(normal_angle(&towards));
+    // +1 walking forwards, -1 backwards: a walk that turns back has lost its way.
+    let mut heading = 0;
+    for _ in 0..obstacle.len() + robot.shape.len() {
+        let (facet, next) = walk.facet(state);
+        if facet.b >= 0.0 {
+            return None;
+        }
+        let start = walk.point(state);
+        let d = walk.point(next) - start;
+        // The foot of the perpendicular is at start + t d, t = along / length².
+        let along = -start.dot(&d);
+        if along <= 0.0 {
+            // Before this facet: its start vertex, if the origin is in that vertex's
+            // normal cone, that is past the end of the facet before.
+            let prev = walk.prev(state)?;
+            let (before, _) = walk.facet(prev);
+            if -start.dot(&(start - walk.point(prev))) >= 0.0 {
+                return Some(outside(
+                    start,
+                    Active::Vertex {
+                        before,
+                        after: facet,
+                    },
+                ));
+            }
+            if heading > 0 {
+                return None;
+            }
+            (heading, state) = (-1, prev);
+        } else if along >= d.norm_squared() {
+            // Past this facet: its end vertex, if the origin is before the next facet.
+            let end = start + d;
+            let (after, after_next) = walk.facet(next);
+            if -end.dot(&(walk.point(after_next) - end)) <= 0.0 {
+                return Some(outside(
+                    end,
+                    Active::Vertex {
+                        before: facet,
+                        after,
+                    },
+                ));
+            }
+            if heading < 0 {
+                return None;
+            }
+            (heading, state) = (1, next);
+        } else {
+            // On the facet's line: exact from its plane rather than from the vertices.
+            let end = walk.vertex(next);
+            return Some(outside(facet.a * facet.b, Active::Facet { facet, end }));
+        }
+    }
+    None
+}
+
+fn outside(z_star: Vector2<f64>, active: Active) -> Critical {
+    Critical {
+        sd: z_star.norm(),
+        z_star,
+        active,
+        inside: false,
+    }
+}
+
+/// A place in the merge: `i` obstacle edges and `j` robot edges come before it, counted
+/// from each polygon's first edge in merge order. The facet there is made by obstacle
+/// edge or vertex `i` and robot vertex or edge `j`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct State {
+    i: isize,
+    j: isize,
+}
+
+struct Walk<'a> {
+    robot: &'a PlacedRobot<'a>,
+    obstacle: &'a ConvexPolygon,
+    /// The obstacle's normal angles in merge order.
+    ko: &'a [f64],
+    /// The robot's body-frame normal angles in merge order; `−R`'s are these plus `turn`.
+    kr: &'a [f64],
+}
+
+impl<'a> Walk<'a> {
+    fn new(robot: &'a PlacedRobot<'a>, obstacle: &'a ConvexPolygon) -> Self {
+        Self {
+            robot,
+            obstacle,
+            ko: &obstacle.merge_angles()[..obstacle.len()],
+            kr: &robot.shape.merge_angles()[..robot.shape.len()],
+        }
+    }
+
+    /// The place of the first facet whose normal angle is at least `phi` (in [0, 2π)).
+    fn start(&self, phi: f64) -> State {
+        let i = self.ko.partition_point(|&a| a < phi) as isize;
+        let psi = phi - self.robot.turn;
+        let j = if psi >= 0.0 {
+            self.kr.partition_point(|&a| a < psi) as isize
+        } else {
+            self.kr.partition_point(|&a| a < psi + TAU) as isize - self.kr.len() as isize
+        };
+        State { i, j }
+    }
+
+    /// Obstacle edge `i` of the merge: its index and its unwrapped normal angle.
+    fn obstacle_edge(&self, i: isize) -> (usize, f64) {
+        let (index, turns) = cyclic(i, self.ko.len(), self.obstacle.first_edge());
+        (index, self.ko[local(i, self.ko.len())] + TAU * turns)
+    }
+
+    /// Robot edge `j` of the merge: its index and the unwrapped normal angle of `−m_j`.
+    fn robot_edge(&self, j: isize) -> (usize, f64) {
+        let (index, turns) = cyclic(j, self.kr.len(), self.robot.shape.first_edge());
+        let angle = self.kr[local(j, self.kr.len())] + self.robot.turn + TAU * turns;
+        (index, angle)
+    }
+
+    /// The facet at `s` and the place after it.
+    fn facet(&self, s: State) -> (Facet, State) {
+        let ((oi, ao), (rj, ar)) = (self.obstacle_edge(s.i), self.robot_edge(s.j));
+        let (take_o, take_r) = merge_step(ao, ar);
+        let facet = make_facet(self.robot, self.obstacle, oi, rj, take_o, take_r);
+        let next = State {
+            i: s.i + take_o as isize,
+            j: s.j + take_r as isize,
+        };
+        (facet, next)
+    }
+
+    /// The place before `s`: the later of the two edges before it was taken last, both
+    /// when they are parallel. `None` if stepping forward from there would not return to
+    /// `s` (rounding at a parallel pair).
+    fn prev(&self, s: State) -> Option<State> {
+        let ((_, ao), (_, ar)) = (self.obstacle_edge(s.i - 1), self.robot_edge(s.j - 1));
+        let (robot_later, obstacle_later) = merge_step(ao, ar);
+        let prev = State {
+            i: s.i - obstacle_later as isize,
+            j: s.j - robot_later as isize,
+        };
+        (self.facet(prev).1 == s).then_some(prev)
+    }
+
+    /// The CO vertex at `s` as `(obstacle vertex, robot vertex)`.
+    fn vertex(&self, s: State) -> (usize, usize) {
+        (
+            cyclic(s.i, self.ko.len(), self.obstacle.first_edge()).0,
+            cyclic(s.j, self.kr.len(), self.robot.shape.first_edge()).0,
+        )
+    }
+
+    /// The CO vertex at `s`, where its facet starts, in M_D-space.
+    fn point(&self, s: State) -> Vector2<f64> {
+        let (oi, rj) = self.vertex(s);
+        self.obstacle.vertices()[oi] - self.robot.vertices()[rj]
+    }
+}
+
+/// `k mod len`.
+fn local(k: isize, len: usize) -> usize {
+    k.rem_euclid(len as isize) as usize
+}
+
+/// Element `k` (any integer) of a cyclic sequence of `len` that starts at index `first`:
+/// its index, and how many whole turns lie before it.
+fn cyclic(k: isize, len: usize, first: usize) -> (usize, f64) {
+    let index = first + local(k, len);
+    let index = if index >= len { index - len } else { index };
+    (index, k.div_euclid(len as isize) as f64)
+}
+
+#[cfg(test)]
+mod tests {
+    use proptest::prelude::*;
+
+    use super::*;
+    use crate::configuration_obstacle::ConfigurationObstacle;
+    use crate::distance::exact;
+    use crate::pose::Pose;
+
+    /// `n` corners on an ellipse at jittered, evenly spread angles.
+    fn ellipse(n: usize, rx: f64, ry: f64, rot: f64, jitter: &[f64]) -> ConvexPolygon {
+        let (s, c) = rot.sin_cos();
+        let pts: Vec<[f64; 2]> = (0..n)
+            .map(|k| {
+                let t = TAU * (k as f64 + 0.4 * jitter[k % jitter.len()]) / n as f64;
+                let (x, y) = (rx * t.cos(), ry * t.sin());
+                [c * x - s * y, s * x + c * y]
+            })
+            .collect();
+        ConvexPolygon::new(&pts).unwrap()
+    }
+
+    fn whole(robot: &PlacedRobot<'_>, obstacle: &ConvexPolygon) -> Critical {
+        exact::critical_point(&ConfigurationObstacle::new(robot, obstacle))
+    }
+
+    fn features(a: &Active) -> Vec<crate::configuration_obstacle::Feature> {
+        match a {
+            Active::Facet { facet, .. } => vec![facet.feature],
+            Active::Vertex { before, after } => vec![before.feature, after.feature],
+        }
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 3000, ..ProptestConfig::default() })]
+
+        /// Wherever the walk answers, it gives the whole CO's sd, z* and active features
+        /// (to 1e-12 of the pair's size: both evaluate the same facet planes).
+        #[test]
+        fn walk_agrees_with_the_whole_co(
+            n in 3usize..40, m in 3usize..40,
+            shape in (0.1..2.0f64, 0.1..2.0f64, 0.0..TAU, prop::collection::vec(0.0..1.0f64, 8)),
+            obstacle in (0.1..2.0f64, 0.1..2.0f64, 0.0..TAU, prop::collection::vec(0.0..1.0f64, 8)),
+            x in -5.0..5.0f64, y in -5.0..5.0f64, theta in -10.0..10.0f64,
+        ) {
+            let shape = ellipse(m, shape.0, shape.1, shape.2, &shape.3);
+            let obstacle = ellipse(n, obstacle.0, obstacle.1, obstacle.2, &obstacle.3);
+            let robot = PlacedRobot::new(&shape, Pose::new(x, y, theta));
+            let want = whole(&robot, &obstacle);
+            if let Some(got) = critical_point(&robot, &obstacle) {
+                let tol = 1e-12 * (10.0 + x.abs() + y.abs());
+                prop_assert!(!want.inside);
+                prop_assert!((got.sd - want.sd).abs() <= tol, "sd {} whole {}", got.sd, want.sd);
+                prop_assert!((got.z_star - want.z_star).norm() <= tol);
+                prop_assert_eq!(features(&got.active), features(&want.active));
+            }
+        }
+    }
+
+    /// Rectangles at headings that line their edges up: parallel pairs merge into one
+    /// facet, and the walk still finds the whole CO's distance.
+    #[test]
+    fn walk_handles_parallel_edges() {
+        let shape = ConvexPolygon::regular(8, 0.7).unwrap();
+        let obstacle = ConvexPolygon::regular(8, 1.1).unwrap();
+        let mut answered = 0;
+        for k in 0..64 {
+            let theta = k as f64 * std::f64::consts::FRAC_PI_4 / 2.0;
+            let phi = 0.3 * k as f64;
+            let robot =
+                PlacedRobot::new(&shape, Pose::new(3.0 * phi.cos(), 3.0 * phi.sin(), theta));
+            let want = whole(&robot, &obstacle);
+            if let Some(got) = critical_point(&robot, &obstacle) {
+                answered += 1;
+                assert!(
+                    (got.sd - want.sd).abs() < 1e-12,
+                    "k {k}: {} vs {}",
+                    got.sd,
+                    want.sd
+                );
+                assert!((got.z_star - want.z_star).norm() < 1e-12);
+            }
+        }
+        assert!(answered >= 48, "the walk answered only {answered} of 64");
+    }
+
+    /// The walk answers almost every outside pair itself, on the benchmark's kind of
+    /// pairs (32 vertices each, centres 0.5 to 4 apart).
+    #[test]
+    fn walk_answers_most_outside_pairs() {
+        let mut seed = 0x1234_5678_u64;
+        let mut next = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let (mut walked, mut outside) = (0, 0);
+        for _ in 0..1000 {
+            let mut poly = || {
+                let (rx, ry, rot) = (0.5 + next(), 0.5 + next(), TAU * next());
+                let jitter: Vec<f64> = (0..32).map(|_| next()).collect();
+                ellipse(32, rx, ry, rot, &jitter)
+            };
+            let (shape, obstacle) = (poly(), poly());
+            let (d, phi, theta) = (0.5 + 3.5 * next(), TAU * next(), TAU * next());
+            let robot = PlacedRobot::new(&shape, Pose::new(d * phi.cos(), d * phi.sin(), theta));
+            outside += !whole(&robot, &obstacle).inside as usize;
+            walked += critical_point(&robot, &obstacle).is_some() as usize;
+        }
+        assert!(outside > 300, "only {outside} of 1000 pairs are apart");
+        assert!(
+            walked * 100 >= outside * 95,
+            "walked {walked} of {outside} outside pairs"
+        );
+    }
+}
