@@ -2,7 +2,7 @@
 //! constraints `L_f h + L_g h u + γ h >= ε` (eq. 3, 18), one per (robot part, obstacle
 //! part) pair (Remarks 1–2).
 
-use nalgebra::{DVector, Vector2, Vector3};
+use nalgebra::{DVector, Matrix2, Matrix2x3, Vector2, Vector3};
 
 use crate::distance::{signed_distance_placed, SdError, SdOptions};
 use crate::model::{Model, ModelError};
@@ -18,7 +18,8 @@ pub enum CbfOrder {
     /// A high-order CBF (Xiao & Belta): `ψ1 = L_f h + α1 h`, imposed as
     /// `L_f ψ1 + L_g ψ1 u + α2 ψ1 >= ε`. For the paper's unicycle `ψ1` depends on the
     /// speed `v`, so the acceleration `a` enters the constraint and the robot can brake.
-    /// `∂ψ1/∂x` is taken by central differences of the analytic `∂h/∂x`.
+    /// `∂ψ1/∂x` is analytic: it needs the `(x, y)` rows of the Hessian of `sd`, which
+    /// are the pose Jacobian of its normal ([`crate::SignedDistance::normal_dq`]).
     HighOrder {
         /// Gain of the first class-K function.
         alpha1: f64,
@@ -188,16 +189,19 @@ impl Barrier {
     }
 }
 
-/// The value and `∂/∂q` of `sd` for one pair.
+/// `sd` of one pair, its gradient `∂sd/∂q`, the critical point, and `∂n/∂q` of the unit
+/// normal `n = ∂sd/∂(x, y)`.
+type PairSd = (f64, Vector3<f64>, Vector2<f64>, Matrix2x3<f64>);
+
 fn pair_sd(
     robot: &PlacedRobot<'_>,
     obstacle: &ConvexPolygon,
     geometry: Geometry,
-) -> Result<(f64, Vector3<f64>, Vector2<f64>), SdError> {
+) -> Result<PairSd, SdError> {
     match geometry {
         Geometry::Polygons => {
             let s = signed_distance_placed(robot, obstacle, &SdOptions::default())?;
-            Ok((s.sd, s.grad, s.z_star))
+            Ok((s.sd, s.grad, s.z_star, s.normal_dq))
         }
         Geometry::Circles => {
             let (cb, rr) = robot.shape.bounding_circle();
@@ -208,7 +212,14 @@ fn pair_sd(
             let dist = d.norm();
             let u = if dist > 0.0 { d / dist } else { Vector2::x() };
             let sd = dist - rr - ro;
-            Ok((sd, Vector3::new(u.x, u.y, u.dot(&perp(&arm))), -u * sd))
+            // u = d / |d| with ∂d/∂q = [I | J arm]: ∂u/∂q = (I − u uᵀ) ∂d/∂q / |d|.
+            let dd = Matrix2x3::new(1.0, 0.0, -arm.y, 0.0, 1.0, arm.x);
+            let du = if dist > 0.0 {
+                (Matrix2::identity() - u * u.transpose()) * dd / dist
+            } else {
+                Matrix2x3::zeros()
+            };
+            Ok((sd, Vector3::new(u.x, u.y, u.dot(&perp(&arm))), -u * sd, du))
         }
     }
 }
@@ -227,27 +238,12 @@ pub enum BarrierError {
     Sd(#[from] SdError),
 }
 
-/// `h`, `∂h/∂x` and `(L_f h, L_g h)` of one pair at state `x`.
+/// `sd`, `∂sd/∂x`, `z*` and `∂n/∂q` of one pair at a state.
 struct Evaluation {
     sd: f64,
     grad: DVector<f64>,
     z_star: Vector2<f64>,
-}
-
-fn evaluate(
-    model: Model,
-    parts: &[ConvexPolygon],
-    part: usize,
-    obstacle: &ConvexPolygon,
-    x: &[f64],
-    geometry: Geometry,
-) -> Result<Evaluation, SdError> {
-    evaluate_placed(
-        model,
-        &PlacedRobot::new(&parts[part], model.pose(x)),
-        obstacle,
-        geometry,
-    )
+    normal_dq: Matrix2x3<f64>,
 }
 
 fn evaluate_placed(
@@ -256,7 +252,7 @@ fn evaluate_placed(
     obstacle: &ConvexPolygon,
     geometry: Geometry,
 ) -> Result<Evaluation, SdError> {
-    let (sd, grad_q, z_star) = pair_sd(placed, obstacle, geometry)?;
+    let (sd, grad_q, z_star, normal_dq) = pair_sd(placed, obstacle, geometry)?;
     // `(∂q/∂x)ᵀ ∂sd/∂q`: the pose is the first entries of the state (x, y, and θ when
     // the model has it), so the product is a copy.
     let mut grad = DVector::zeros(model.state_dim());
@@ -265,7 +261,42 @@ fn evaluate_placed(
     if model != Model::SingleIntegrator {
         grad[2] = grad_q.z;
     }
-    Ok(Evaluation { sd, grad, z_star })
+    Ok(Evaluation {
+        sd,
+        grad,
+        z_star,
+        normal_dq,
+    })
+}
+
+/// `∂ψ₁/∂x` of `ψ₁ = L_f h + α₁ h`, from the pair's derivatives:
+///
+/// `∂ψ₁/∂x = (∂f/∂x)ᵀ ∇h + (∂∇h/∂x)ᵀ f + α₁ ∇h`.
+///
+/// Of the Hessian `∂∇h/∂x` only the rows that meet a nonzero drift enter. Every model's
+/// drift leaves `θ` alone (`θ'` is an input, or the model has no `θ`), so those are the
+/// `(x, y)` rows, `∂n/∂x`, which the signed distance provides.
+fn psi1_gradient(
+    model: Model,
+    x: &[f64],
+    f: &DVector<f64>,
+    e: &Evaluation,
+    alpha1: f64,
+) -> DVector<f64> {
+    let mut d = model.f_jacobian(x).transpose() * &e.grad + &e.grad * alpha1;
+    let pose_dims = if model == Model::SingleIntegrator {
+        2
+    } else {
+        3
+    };
+    for j in 0..pose_dims {
+        d[j] += f[0] * e.normal_dq[(0, j)] + f[1] * e.normal_dq[(1, j)];
+    }
+    debug_assert!(
+        pose_dims == 2 || f[2] == 0.0,
+        "a drift that turns θ needs the θ row of the Hessian"
+    );
+    d
 }
 
 /// The barriers of every (robot part, obstacle) pair at state `x`, with constraints.
@@ -317,22 +348,8 @@ pub fn barriers(
             let (lhs, rhs) = match params.order {
                 CbfOrder::FirstOrder => (lg_h.clone(), params.epsilon - lf_h - params.gamma * h),
                 CbfOrder::HighOrder { alpha1, alpha2 } => {
-                    let psi1 = |x: &[f64]| -> Result<f64, SdError> {
-                        let e = evaluate(model, robot, part, obstacle, x, params.geometry)?;
-                        Ok(e.grad.dot(&model.f(x)) + alpha1 * (e.sd - params.d_safe))
-                    };
                     let psi = lf_h + alpha1 * h;
-                    let step = 1e-6;
-                    let mut dpsi = DVector::zeros(x.len());
-                    let mut xp = x.to_vec();
-                    for k in 0..x.len() {
-                        xp[k] = x[k] + step;
-                        let plus = psi1(&xp)?;
-                        xp[k] = x[k] - step;
-                        let minus = psi1(&xp)?;
-                        xp[k] = x[k];
-                        dpsi[k] = (plus - minus) / (2.0 * step);
-                    }
+                    let dpsi = psi1_gradient(model, x, &f, &e, alpha1);
                     let lf_psi = dpsi.dot(&f);
                     let lg_psi = g.transpose() * &dpsi;
                     (lg_psi, params.epsilon - lf_psi - alpha2 * psi)

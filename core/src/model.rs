@@ -142,6 +142,21 @@ impl Model {
         }
     }
 
+    /// The drift's Jacobian `∂f/∂x`, n × n.
+    pub fn f_jacobian(self, x: &[f64]) -> DMatrix<f64> {
+        let n = self.state_dim();
+        let mut j = DMatrix::zeros(n, n);
+        if self == Model::Unicycle {
+            // f = (v cos θ, v sin θ, 0, 0).
+            let (s, c) = x[2].sin_cos();
+            j[(0, 2)] = -x[3] * s;
+            j[(0, 3)] = c;
+            j[(1, 2)] = x[3] * c;
+            j[(1, 3)] = s;
+        }
+        j
+    }
+
     /// The input matrix `g(x)`, n × q.
     pub fn g(self, x: &[f64]) -> DMatrix<f64> {
         match self {

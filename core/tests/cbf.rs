@@ -257,3 +257,63 @@ fn clf_cbf_qp_heads_for_the_goal() {
     assert_eq!(step.status, FilterStatus::Optimal);
     assert_eq!(step.u, vec![5.0, 5.0]);
 }
+
+/// `ψ₁ = L_f h + α₁ h` of every pair at `x`, from the first-order barriers.
+fn psi1(x: &[f64], alpha1: f64) -> Vec<f64> {
+    let params = CbfParams {
+        skip_far: false,
+        ..CbfParams::default()
+    };
+    barriers(Model::Unicycle, &triangle(), &obstacles(), x, &params)
+        .unwrap()
+        .iter()
+        .map(|b| b.lf_h + alpha1 * b.h)
+        .collect()
+}
+
+/// Central differences of ψ₁ along coordinate `k`, with step `step`.
+fn dpsi1(x: &[f64], k: usize, step: f64, alpha1: f64) -> Vec<f64> {
+    let (mut plus, mut minus) = (x.to_vec(), x.to_vec());
+    plus[k] += step;
+    minus[k] -= step;
+    psi1(&plus, alpha1)
+        .iter()
+        .zip(psi1(&minus, alpha1))
+        .map(|(p, m)| (p - m) / (2.0 * step))
+        .collect()
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 500, ..ProptestConfig::default() })]
+
+    /// The high-order constraint `L_g ψ₁ u >= ε − L_f ψ₁ − α₂ ψ₁`, with `∂ψ₁/∂x` taken
+    /// analytically (normal Jacobian of the signed distance), against central differences
+    /// of ψ₁. Where the differences at steps 1e-5 and 5e-6 disagree by over 1e-7 the state
+    /// sits by a kink (an active set changing) and is left out; elsewhere the two agree
+    /// to 1e-5.
+    #[test]
+    fn high_order_constraint_matches_finite_differences(x in state(Model::Unicycle)) {
+        let (alpha1, alpha2) = (1.0, 2.0);
+        let params = CbfParams {
+            skip_far: false,
+            order: CbfOrder::HighOrder { alpha1, alpha2 },
+            ..CbfParams::default()
+        };
+        let high = barriers(Model::Unicycle, &triangle(), &obstacles(), &x, &params).unwrap();
+        let psi = psi1(&x, alpha1);
+        let fd: Vec<Vec<f64>> = (0..4).map(|k| dpsi1(&x, k, 1e-5, alpha1)).collect();
+        let check: Vec<Vec<f64>> = (0..4).map(|k| dpsi1(&x, k, 5e-6, alpha1)).collect();
+        let f = Model::Unicycle.f(&x);
+        let g = Model::Unicycle.g(&x);
+        for (i, b) in high.iter().enumerate() {
+            if (0..4).any(|k| (fd[k][i] - check[k][i]).abs() > 1e-7) || b.sd.abs() < 0.05 {
+                continue;
+            }
+            let d = nalgebra::DVector::from_fn(4, |k, _| fd[k][i]);
+            let lg = g.transpose() * &d;
+            let rhs = params.epsilon - d.dot(&f) - alpha2 * psi[i];
+            prop_assert!((&b.lhs - &lg).norm() < 1e-5, "lhs {} fd {}", b.lhs, lg);
+            prop_assert!((b.rhs - rhs).abs() < 1e-5, "rhs {} fd {}", b.rhs, rhs);
+        }
+    }
+}

@@ -133,6 +133,61 @@ fn most_random_cases_are_away_from_kinks() {
     assert!(smooth > 450, "only {smooth} of 500 cases were smooth");
 }
 
+/// `∂n/∂q` against central differences of the normal, on the same smooth pieces.
+/// At a CO vertex `n` turns at a rate `1/sd`, and its central difference errs by
+/// O(h² / sd³): pairs closer than 0.05 are left out and the tolerance is 1e-5.
+fn check_normal(
+    robot: &ConvexPolygon,
+    pose: Pose,
+    obstacle: &ConvexPolygon,
+) -> Result<bool, TestCaseError> {
+    let here = signed_distance(robot, pose, obstacle, &SdOptions::default()).unwrap();
+    if here.sd.abs() < 0.05 {
+        return Ok(false);
+    }
+    let sig = signature(&here);
+    for c in 0..3 {
+        let mut normals = Vec::new();
+        for sign in [1.0, -1.0] {
+            let mut q = pose.to_vector();
+            q[c] += sign * H;
+            let s = signed_distance(
+                robot,
+                Pose::from_vector(&q),
+                obstacle,
+                &SdOptions::default(),
+            )
+            .unwrap();
+            if signature(&s) != sig {
+                return Ok(false);
+            }
+            normals.push(s.normal);
+        }
+        let fd = (normals[0] - normals[1]) / (2.0 * H);
+        prop_assert!(
+            (here.normal_dq.column(c) - fd).norm() < 1e-5,
+            "d n/d q{}: analytic {} fd {} (sd {})",
+            c,
+            here.normal_dq.column(c),
+            fd,
+            here.sd
+        );
+    }
+    Ok(true)
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 2000, ..ProptestConfig::default() })]
+
+    /// The normal's pose Jacobian (the Hessian rows the high-order CBF uses).
+    #[test]
+    fn normal_jacobian_matches_finite_differences(
+        robot in convex_polygon(12), obstacle in convex_polygon(12), pose in pose_near(),
+    ) {
+        check_normal(&robot, pose, &obstacle)?;
+    }
+}
+
 /// Pure translation: the paper's closed form d_p b^c = -A^c gives grad_xy = normal.
 #[test]
 fn translation_gradient_is_the_normal() {

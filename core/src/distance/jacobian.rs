@@ -37,12 +37,19 @@ pub enum JacobianMethod {
 
 type FacetDerivative = (Matrix2x3<f64>, Vector3<f64>);
 
+/// `(∂z*/∂q, ∂n/∂q)`: the Jacobians of the critical point and of the unit normal `n`
+/// (the first two entries of `∂sd/∂q`).
+///
+/// On one active facet `n` is its normal `a`, so `∂n/∂q = ∂a/∂q`. At a CO vertex outside,
+/// `n = −z*/|z*|`, so `∂n/∂q = −(I − n nᵀ) ∂z*/∂q / |z*|`: the normal turns as the
+/// projection slides round the vertex, the faster the nearer it is.
 pub(crate) fn critical_point_jacobian(
     robot: &PlacedRobot<'_>,
     obstacle: &ConvexPolygon,
     c: &Critical,
+    normal: &Vector2<f64>,
     method: JacobianMethod,
-) -> Matrix2x3<f64> {
+) -> (Matrix2x3<f64>, Matrix2x3<f64>) {
     let derivative = |f: &Facet| match method {
         JacobianMethod::Analytic => facet_derivative(robot, obstacle, f),
         JacobianMethod::CentralDifference { step } => {
@@ -51,10 +58,21 @@ pub(crate) fn critical_point_jacobian(
     };
     let z = c.z_star;
     match c.active {
-        Active::Facet { facet, .. } => single(&facet, derivative(&facet), &z),
+        Active::Facet { facet, .. } => {
+            let d = derivative(&facet);
+            (single(&facet, d, &z), d.0)
+        }
         Active::Vertex { before, after } => {
-            pair(&before, &after, derivative(&before), derivative(&after), &z)
-                .unwrap_or_else(|| single(&after, derivative(&after), &z))
+            let d_after = derivative(&after);
+            let dz = pair(&before, &after, derivative(&before), d_after, &z)
+                .unwrap_or_else(|| single(&after, d_after, &z));
+            let distance = z.norm();
+            let dn = if c.inside || distance == 0.0 {
+                d_after.0
+            } else {
+                -(Matrix2::identity() - normal * normal.transpose()) * dz / distance
+            };
+            (dz, dn)
         }
     }
 }

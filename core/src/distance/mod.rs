@@ -110,6 +110,9 @@ pub struct SignedDistance {
     pub grad: Vector3<f64>,
     /// Jacobian `∂z*/∂q` of the critical point (from eq. 16).
     pub dz_dq: Matrix2x3<f64>,
+    /// Jacobian `∂n/∂q` of [`normal`](Self::normal): the `(x, y)` rows of the Hessian of
+    /// `sd` with respect to `q`. Outside at a CO vertex it grows as `1 / sd`.
+    pub normal_dq: Matrix2x3<f64>,
 }
 
 /// Signed distance between `robot` (body frame) placed at `pose` and `obstacle` (world
@@ -250,7 +253,8 @@ fn finish(
             )
         }
     };
-    let dz_dq = jacobian::critical_point_jacobian(robot, obstacle, &c, jacobian);
+    let (dz_dq, normal_dq) =
+        jacobian::critical_point_jacobian(robot, obstacle, &c, &normal, jacobian);
     // sd = |z*| outside, -|z*| inside; either way d sd = -normal · dz*.
     let grad = -(dz_dq.transpose() * normal);
     SignedDistance {
@@ -262,5 +266,6 @@ fn finish(
         witness_obstacle,
         grad,
         dz_dq,
+        normal_dq,
     }
 }
