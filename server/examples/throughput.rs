@@ -1,5 +1,6 @@
 //! Queries per second and latency of the filter service against a bare echo queryable
-//! with the same request and reply sizes, in the same run, over tcp loopback.
+//! with the same request and reply sizes and the same key shape, in the same run, over
+//! tcp loopback.
 //!
 //! `cargo run --release -p polycbf-server --example throughput -- [IN_FLIGHT] [SECONDS] [MODEL]`
 //! (defaults 256, 5, `unicycle`; or `kinematic_unicycle`). The requests are a triangle
@@ -179,7 +180,10 @@ async fn main() -> anyhow::Result<()> {
     let keys = Keys::default();
     let filter_key = keys.filter("warehouse", "bench");
 
-    // The echo answers with a payload as large as a typical filter reply.
+    // The echo answers with a payload as large as a typical filter reply, on a key of the
+    // filter's shape (`{prefix}/echo/{map}/{robot}` under a `*/*` queryable), so that both
+    // pay Zenoh the same key matching: a wildcard match costs the echo about a fifth of
+    // its queries/s against an exact key here.
     let sample = client
         .get(&filter_key)
         .payload(payloads[0].clone())
@@ -192,14 +196,15 @@ async fn main() -> anyhow::Result<()> {
         .map_err(|e| anyhow::anyhow!("no reply from the filter: {e}"))?;
     let reply_size = sample
         .result()
-        .map_err(|_| anyhow::anyhow!("filter failed"))?
+        .map_err(|e| anyhow::anyhow!("filter failed: {:?}", e.payload().try_to_string()))?
         .payload()
         .len();
-    let echo_key = format!("{}/echo", keys.prefix());
+    let echo_key = format!("{}/echo/warehouse/bench", keys.prefix());
     let echo_reply = vec![0u8; reply_size];
     let _echo = server
         .session()
-        .declare_queryable(&echo_key)
+        .declare_queryable(format!("{}/echo/*/*", keys.prefix()))
+        .complete(true)
         .callback(move |q| {
             let _ = q.reply(q.key_expr().clone(), echo_reply.clone()).wait();
         })
