@@ -185,7 +185,7 @@ fn verdict(outcome: &Outcome) -> ExitCode {
     if r.collided() {
         eprintln!(
             "polycbf: the independent check found {} collision ticks",
-            r.collisions.unwrap_or(0)
+            r.collisions
         );
         ExitCode::FAILURE
     } else if r.queries.ok == 0 {

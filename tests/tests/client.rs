@@ -178,8 +178,8 @@ async fn short_run_moves_every_robot_without_collision() {
     assert_eq!(r.robots, 20);
     assert!(r.queries.ok > 20 * 20, "{r:?}");
     assert_eq!(r.queries.error, 0, "{:?}", r.first_error);
-    assert_eq!(r.collisions, Some(0));
-    let clearance = r.min_clearance.expect("the service run is checked");
+    assert_eq!(r.collisions, 0);
+    let clearance = r.min_clearance;
     assert!(clearance >= 0.0, "{clearance}");
     let min_h = r.min_h.expect("replies carry barriers");
     assert!(min_h >= -1e-6, "min h {min_h}");
@@ -203,7 +203,7 @@ async fn batched_run_with_json_report_and_plot() {
     assert_eq!(r.mode, "batch");
     assert!(r.queries.ok >= 20, "{r:?}");
     assert_eq!(r.queries.error, 0, "{:?}", r.first_error);
-    assert_eq!(r.collisions, Some(0));
+    assert_eq!(r.collisions, 0);
     assert!(r.min_h.unwrap() >= -1e-6);
     assert_eq!(r.robots_moved, 30);
     assert!((r.robot_ticks_per_s / r.queries_per_s - 30.0).abs() < 1e-9);
@@ -227,7 +227,9 @@ async fn echo_baseline_reports_a_ratio() {
     let report = &outcome.report;
     let echo = report.echo.as_ref().expect("an echo run");
     assert_eq!(echo.target, "echo");
-    assert_eq!(echo.collisions, None, "the echo's robots are not checked");
+    // The echo's robots are checked as the service's are (the same client work); they
+    // drive u_nom unfiltered, so collisions there are no failure.
+    assert!(echo.min_clearance.is_finite());
     assert!(echo.queries.ok > 0 && report.service.queries.ok > 0);
     // The echo answers with the service's mean reply size.
     assert!((echo.reply_bytes - report.service.reply_bytes).abs() <= 1.0);
@@ -280,6 +282,6 @@ async fn a_server_restart_mid_run_is_survived() {
         ok[ok.len() - 2] > 0,
         "service resumed after the restart: {ok:?}"
     );
-    assert_eq!(report.collisions, Some(0));
+    assert_eq!(report.collisions, 0);
     assert!(report.min_h.unwrap() >= -1e-6);
 }

@@ -394,7 +394,7 @@ fn write_svg(
         r.rate_hz,
         r.goals_reached,
         r.min_h.map_or("-".into(), |h| format!("{h:.3} m")),
-        r.collisions.unwrap_or(0)
+        r.collisions
     );
     let tracks: Vec<plot::Track<'_>> = outcome
         .robots

@@ -236,19 +236,17 @@ impl Robot {
         }
     }
 
-    /// Applies `u` for one tick, checks the new pose (if `check`), moves the goal when
-    /// reached or given up.
-    fn advance(&mut self, u: &[f64], world: &World, config: &LoadConfig, t: f64, check: bool) {
+    /// Applies `u` for one tick, checks the new pose, moves the goal when reached or
+    /// given up.
+    fn advance(&mut self, u: &[f64], world: &World, config: &LoadConfig, t: f64) {
         let dt = config.dt();
         let before = [self.x[0], self.x[1]];
         self.x = step(config.model, &self.x, u, dt, SUBSTEPS);
         self.travelled += (self.x[0] - before[0]).hypot(self.x[1] - before[1]);
-        if check {
-            let clearance = world.clearance(config.model, &self.x);
-            self.min_clearance = self.min_clearance.min(clearance);
-            if clearance < -COLLISION_TOLERANCE {
-                self.collisions += 1;
-            }
+        let clearance = world.clearance(config.model, &self.x);
+        self.min_clearance = self.min_clearance.min(clearance);
+        if clearance < -COLLISION_TOLERANCE {
+            self.collisions += 1;
         }
         if config.trace_hz > 0.0 {
             let every = 1.0 / config.trace_hz;
@@ -607,13 +605,7 @@ async fn robot_loop(
         });
         ticks += 1;
         let before = robot.collisions;
-        robot.advance(
-            &u,
-            &world,
-            &config,
-            ticks as f64 * config.dt(),
-            route.target == Target::Service,
-        );
+        robot.advance(&u, &world, &config, ticks as f64 * config.dt());
         live.collisions
             .fetch_add(robot.collisions - before, Ordering::Relaxed);
         if config.rate_hz <= 0.0 {
@@ -732,7 +724,7 @@ async fn batch_loop(
                 fallback(config.model, &robot.x, config.dt(), &bounds)
             });
             let before = robot.collisions;
-            robot.advance(&u, &world, &config, t, route.target == Target::Service);
+            robot.advance(&u, &world, &config, t);
             collided += robot.collisions - before;
         }
         if missed > 0 {

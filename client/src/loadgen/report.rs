@@ -125,11 +125,11 @@ pub struct Report {
     pub min_h: Option<f64>,
     /// Smallest robot-to-obstacle signed distance by the load generator's own check, m
     /// (capped at 1 m).
-    pub min_clearance: Option<f64>,
+    pub min_clearance: f64,
     /// Robot ticks in collision by that check (sd < −1e-6).
-    pub collisions: Option<u64>,
+    pub collisions: u64,
     /// Robots that collided at least once.
-    pub robots_in_collision: Option<usize>,
+    pub robots_in_collision: usize,
     /// Robots that moved more than 0.1 m.
     pub robots_moved: usize,
     /// Shortest path of any robot, m.
@@ -165,7 +165,6 @@ impl Report {
             1.0
         };
         let min_h = live.min_h();
-        let checked = target == Target::Service;
         Self {
             target: match target {
                 Target::Service => "service",
@@ -199,16 +198,14 @@ impl Report {
             goals_reached: robots.iter().map(|r| r.goals_reached).sum(),
             goals_abandoned: robots.iter().map(|r| r.goals_abandoned).sum(),
             min_h: (target == Target::Service && min_h.is_finite()).then_some(min_h),
-            // The echo's robots apply u_nom unfiltered: nothing to check.
-            min_clearance: checked.then(|| {
-                robots
-                    .iter()
-                    .map(|r| r.min_clearance)
-                    .fold(f64::INFINITY, f64::min)
-            }),
-            collisions: checked.then(|| robots.iter().map(|r| r.collisions).sum()),
-            robots_in_collision: checked
-                .then(|| robots.iter().filter(|r| r.collisions > 0).count()),
+            // The echo's robots are checked too, so that both runs load the client alike;
+            // they drive u_nom unfiltered, so theirs are the collisions the filter prevents.
+            min_clearance: robots
+                .iter()
+                .map(|r| r.min_clearance)
+                .fold(f64::INFINITY, f64::min),
+            collisions: robots.iter().map(|r| r.collisions).sum(),
+            robots_in_collision: robots.iter().filter(|r| r.collisions > 0).count(),
             robots_moved: robots.iter().filter(|r| r.travelled > 0.1).count(),
             min_travelled: robots
                 .iter()
@@ -228,8 +225,7 @@ impl Report {
 
     /// Whether the independent check found a collision.
     pub fn collided(&self) -> bool {
-        self.collisions.is_some_and(|c| c > 0)
-            || self.min_clearance.is_some_and(|c| c < -COLLISION_TOLERANCE)
+        self.collisions > 0 || self.min_clearance < -COLLISION_TOLERANCE
     }
 }
 
@@ -288,15 +284,15 @@ impl LoadReport {
             r.min_h.map_or("-".into(), |h| format!("{h:.4} m"))
         });
         row("min clearance (own check)", &|r| {
-            r.min_clearance.map_or("-".into(), |c| format!("{c:.4} m"))
+            format!("{:.4} m", r.min_clearance)
         });
-        row(
-            "collisions (own check)",
-            &|r| match (r.collisions, r.robots_in_collision) {
-                (Some(c), Some(k)) => format!("{} ticks, {k} robots", n(c)),
-                _ => "-".into(),
-            },
-        );
+        row("collisions (own check)", &|r| {
+            format!(
+                "{} ticks, {} robots",
+                n(r.collisions),
+                r.robots_in_collision
+            )
+        });
         row("relaxed / infeasible", &|r| {
             format!("{} / {}", n(r.statuses.relaxed), n(r.statuses.infeasible))
         });
@@ -332,6 +328,10 @@ impl LoadReport {
         }
         if let Some(ratio) = self.ratio {
             let _ = writeln!(out, "service / echo queries/s: {ratio:.2}");
+            let _ = writeln!(
+                out,
+                "(the echo's robots drive u_nom unfiltered: its collisions are what the filter prevents)"
+            );
         }
         if let Some(e) = &self.service.first_error {
             let _ = writeln!(out, "first error: {e}");
