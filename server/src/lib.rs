@@ -29,7 +29,7 @@ use polycbf_proto::{
     check_version, version_attachment, ErrorBody, ErrorCode, ErrorReply, Format, Keys,
     LatencySummary, MapUpdate, Route, StatusReply, PROTOCOL_VERSION,
 };
-use zenoh::bytes::Encoding;
+use zenoh::bytes::{Encoding, ZBytes};
 use zenoh::query::{Query, Queryable};
 use zenoh::Wait;
 
@@ -127,6 +127,8 @@ struct Shared {
     store: MapStore,
     stats: Stats,
     deadline: Duration,
+    /// The protocol-version attachment every reply carries, built once.
+    version: ZBytes,
 }
 
 /// A running server; [`RunningServer::stop`] shuts it down gracefully.
@@ -197,6 +199,7 @@ pub async fn start(config: ServerConfig) -> anyhow::Result<RunningServer> {
         store,
         stats: Stats::new(),
         deadline: config.deadline,
+        version: ZBytes::from(version_attachment()),
     });
     let keys = Keys::new(&config.prefix);
     let (sender, receiver) = sync_channel::<Job>(config.queue_capacity.max(1));
@@ -323,11 +326,11 @@ fn serve(job: Job, shared: &Shared, keys: &Keys) {
     // An empty payload is no payload: a get on a map without one reads it.
     let payload = query
         .payload()
-        .map(|p| p.to_bytes().into_owned())
+        .map(|p| p.to_bytes())
         .filter(|p| !p.is_empty());
     let encoding = query.encoding().map(|e| e.to_string()).unwrap_or_default();
     let format = Format::of(&encoding, payload.as_deref().unwrap_or_default());
-    let attachment = query.attachment().map(|a| a.to_bytes().into_owned());
+    let attachment = query.attachment().map(|a| a.to_bytes());
     let result = if received.elapsed() > shared.deadline {
         shared.stats.refused.fetch_add(1, Ordering::Relaxed);
         Err(ErrorBody::new(
@@ -361,7 +364,7 @@ fn serve(job: Job, shared: &Shared, keys: &Keys) {
             let sent = query
                 .reply(query.key_expr().clone(), bytes)
                 .encoding(Encoding::from(format.encoding()))
-                .attachment(version_attachment())
+                .attachment(shared.version.clone())
                 .wait();
             if let Err(e) = sent {
                 tracing::debug!("reply not sent: {e}");
