@@ -110,6 +110,68 @@ proptest! {
     }
 }
 
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 300, ..ProptestConfig::default() })]
+
+    /// The unicycle's high-order constraints of far pairs are skipped only where they
+    /// hold for every input: the filtered input is the same with and without skipping.
+    #[test]
+    fn skipping_far_obstacles_changes_nothing_high_order(
+        x in state(Model::Unicycle), u0 in -5.0..5.0f64, u1 in -8.0..8.0f64,
+    ) {
+        let mut obs = obstacles();
+        for k in 0..6 {
+            obs.push(ConvexPolygon::regular(4, 0.5).unwrap().translated([30.0 + 5.0 * k as f64, -20.0].into()));
+        }
+        let skip = CbfParams {
+            order: CbfOrder::HighOrder { alpha1: 1.0, alpha2: 2.0 },
+            ..CbfParams::default()
+        };
+        let all = CbfParams { skip_far: false, ..skip.clone() };
+        let a = safety_filter(Model::Unicycle, &triangle(), &obs, &x, &[u0, u1], None, &skip).unwrap();
+        let b = safety_filter(Model::Unicycle, &triangle(), &obs, &x, &[u0, u1], None, &all).unwrap();
+        prop_assert!(a.barriers.len() < b.barriers.len());
+        prop_assert_eq!(a.status, b.status);
+        for k in 0..2 {
+            prop_assert!((a.u[k] - b.u[k]).abs() < 1e-6, "{:?} vs {:?}", a.u, b.u);
+        }
+    }
+
+    /// Every skipped high-order constraint holds at every corner of the input box (so
+    /// everywhere in it, being linear in u), for obstacles from 2 to 40 m away: the
+    /// skip bound is sound where it is tight too.
+    #[test]
+    fn skipped_high_order_constraints_hold_for_every_input(
+        x in state(Model::Unicycle), v in 0.0..3.0f64, distances in prop::collection::vec(2.0..40.0f64, 6),
+    ) {
+        let mut x = x;
+        x[3] = v;
+        let obs: Vec<ConvexPolygon> = distances
+            .iter()
+            .enumerate()
+            .map(|(k, d)| {
+                let phi = k as f64;
+                ConvexPolygon::regular(5, 0.7)
+                    .unwrap()
+                    .translated([x[0] + d * phi.cos(), x[1] + d * phi.sin()].into())
+            })
+            .collect();
+        let skip = CbfParams {
+            order: CbfOrder::HighOrder { alpha1: 1.0, alpha2: 2.0 },
+            ..CbfParams::default()
+        };
+        let all = CbfParams { skip_far: false, ..skip.clone() };
+        let kept = barriers(Model::Unicycle, &triangle(), &obs, &x, &skip).unwrap();
+        let every = barriers(Model::Unicycle, &triangle(), &obs, &x, &all).unwrap();
+        let (lo, hi) = skip.bounds(Model::Unicycle);
+        for b in every.iter().filter(|b| kept.iter().all(|k| k.obstacle != b.obstacle)) {
+            for u in [[lo[0], lo[1]], [lo[0], hi[1]], [hi[0], lo[1]], [hi[0], hi[1]]] {
+                prop_assert!(b.violation(&u) == 0.0, "obstacle {} sd {} violated at {:?}", b.obstacle, b.sd, u);
+            }
+        }
+    }
+}
+
 /// The CLF Lie derivatives match finite differences of V along the dynamics.
 #[test]
 fn clf_lie_derivatives() {
