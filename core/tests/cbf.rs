@@ -92,22 +92,40 @@ proptest! {
     /// Skipping far obstacles changes nothing: the same input with and without skipping.
     #[test]
     fn skipping_far_obstacles_changes_nothing(x in state(Model::SingleIntegrator), u0 in -5.0..5.0f64, u1 in -5.0..5.0f64) {
-        let mut obs = obstacles();
-        for k in 0..6 {
-            obs.push(ConvexPolygon::regular(4, 0.5).unwrap().translated([30.0 + 5.0 * k as f64, -20.0].into()));
-        }
         let skip = CbfParams { gamma: 3.0, ..CbfParams::default() };
-        let all = CbfParams { skip_far: false, ..skip.clone() };
-        let a = safety_filter(Model::SingleIntegrator, &triangle(), &obs, &x, &[u0, u1], None, &skip).unwrap();
-        let b = safety_filter(Model::SingleIntegrator, &triangle(), &obs, &x, &[u0, u1], None, &all).unwrap();
-        prop_assert!(a.barriers.len() < b.barriers.len());
-        prop_assert_eq!(a.status, b.status);
-        // Same QP up to constraints that are inactive everywhere in the box: the
-        // interior-point solutions agree to solver tolerance.
-        for k in 0..2 {
-            prop_assert!((a.u[k] - b.u[k]).abs() < 1e-6, "{:?} vs {:?}", a.u, b.u);
-        }
+        same_input_with_and_without_skipping(Model::SingleIntegrator, &x, [u0, u1], skip)?;
     }
+}
+
+/// The filter with far obstacles added gives the same input with and without skipping.
+fn same_input_with_and_without_skipping(
+    model: Model,
+    x: &[f64],
+    u: [f64; 2],
+    skip: CbfParams,
+) -> Result<(), TestCaseError> {
+    let mut obs = obstacles();
+    for k in 0..6 {
+        obs.push(
+            ConvexPolygon::regular(4, 0.5)
+                .unwrap()
+                .translated([30.0 + 5.0 * k as f64, -20.0].into()),
+        );
+    }
+    let all = CbfParams {
+        skip_far: false,
+        ..skip.clone()
+    };
+    let a = safety_filter(model, &triangle(), &obs, x, &u, None, &skip).unwrap();
+    let b = safety_filter(model, &triangle(), &obs, x, &u, None, &all).unwrap();
+    prop_assert!(a.barriers.len() < b.barriers.len());
+    prop_assert_eq!(a.status, b.status);
+    // Same QP up to constraints that are inactive everywhere in the box: the solutions
+    // agree to solver tolerance.
+    for k in 0..2 {
+        prop_assert!((a.u[k] - b.u[k]).abs() < 1e-6, "{:?} vs {:?}", a.u, b.u);
+    }
+    Ok(())
 }
 
 proptest! {
@@ -119,22 +137,11 @@ proptest! {
     fn skipping_far_obstacles_changes_nothing_high_order(
         x in state(Model::Unicycle), u0 in -5.0..5.0f64, u1 in -8.0..8.0f64,
     ) {
-        let mut obs = obstacles();
-        for k in 0..6 {
-            obs.push(ConvexPolygon::regular(4, 0.5).unwrap().translated([30.0 + 5.0 * k as f64, -20.0].into()));
-        }
         let skip = CbfParams {
             order: CbfOrder::HighOrder { alpha1: 1.0, alpha2: 2.0 },
             ..CbfParams::default()
         };
-        let all = CbfParams { skip_far: false, ..skip.clone() };
-        let a = safety_filter(Model::Unicycle, &triangle(), &obs, &x, &[u0, u1], None, &skip).unwrap();
-        let b = safety_filter(Model::Unicycle, &triangle(), &obs, &x, &[u0, u1], None, &all).unwrap();
-        prop_assert!(a.barriers.len() < b.barriers.len());
-        prop_assert_eq!(a.status, b.status);
-        for k in 0..2 {
-            prop_assert!((a.u[k] - b.u[k]).abs() < 1e-6, "{:?} vs {:?}", a.u, b.u);
-        }
+        same_input_with_and_without_skipping(Model::Unicycle, &x, [u0, u1], skip)?;
     }
 
     /// Every skipped high-order constraint holds at every corner of the input box (so
