@@ -90,7 +90,7 @@ pub struct ConvexPolygon {
     normal_angles: Vec<f64>,
     /// Index of the edge whose normal angle is least: where the CO merge starts.
     first_edge: usize,
-    /// The normal angles in merge order, from `first_edge` on, then `+∞` as a sentinel.
+    /// The normal angles in merge order (ascending), from `first_edge` on.
     merge_angles: Vec<f64>,
     radius: f64,
     /// Centroid and the distance from it to the farthest vertex.
@@ -214,7 +214,6 @@ impl ConvexPolygon {
         let first_edge = first_edge(&normal_angles);
         let merge_angles = (0..n)
             .map(|i| normal_angles[(first_edge + i) % n])
-            .chain([f64::INFINITY])
             .collect();
         let radius = vertices.iter().map(|v| v.coords.norm()).fold(0.0, f64::max);
         let c = area_centroid(&vertices);
@@ -286,8 +285,7 @@ impl ConvexPolygon {
         self.first_edge
     }
 
-    /// The normal angles from [`first_edge`](Self::first_edge) on (ascending), followed
-    /// by `+∞`.
+    /// The normal angles from [`first_edge`](Self::first_edge) on, ascending.
     pub(crate) fn merge_angles(&self) -> &[f64] {
         &self.merge_angles
     }

@@ -83,7 +83,7 @@ impl<'a> PlacedRobot<'a> {
         // The body's normal angles increase from its first edge; adding `turn`, the world
         // sequence starts where the sum first passes 2π (or at the body's first edge).
         let m = shape.len();
-        let wrapped = shape.merge_angles()[..m].partition_point(|&t| t + turn < TAU);
+        let wrapped = shape.merge_angles().partition_point(|&t| t + turn < TAU);
         let first_edge = (shape.first_edge() + wrapped % m) % m;
         Self {
             shape,

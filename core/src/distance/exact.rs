@@ -38,35 +38,24 @@ pub(crate) fn critical_point(co: &ConfigurationObstacle<'_>) -> Critical {
     // or onto the vertex whose normal cone holds it. Either way the first such feature met
     // is the answer, at distance `|z|`: on a facet `a · z <= b` with `b < 0` that contains
     // the foot of the perpendicular, the distance to the line is the distance to the CO.
-    let along = |k: usize| {
-        let k1 = if k + 1 == n { 0 } else { k + 1 };
-        let start = co.vertex_point(k).coords;
-        let d = co.vertex_point(k1).coords - start;
-        // The foot's parameter on the facet, t = num / den.
-        (-start.dot(&d), d.norm_squared(), start)
-    };
+    let point = |k: usize| co.vertex_point(k).coords;
+    let next = |k: usize| if k + 1 == n { 0 } else { k + 1 };
+    let prev = |k: usize| if k == 0 { n - 1 } else { k - 1 };
+    let on = |k: usize| foot(&point(k), &point(next(k)));
     for (k, facet) in facets.iter().enumerate() {
         if facet.b >= 0.0 {
             continue;
         }
-        let (num, den, start) = along(k);
-        if num <= 0.0 {
-            // Before the facet's start: its start vertex, if the previous facet ends there.
-            let prev = if k == 0 { n - 1 } else { k - 1 };
-            let (num_prev, den_prev, _) = along(prev);
-            if num_prev >= den_prev {
-                return outside(co, start, Slot::Vertex(prev, k));
+        match on(k) {
+            Foot::Before if on(prev(k)) == Foot::Past => {
+                return outside(co, point(k), Slot::Vertex(prev(k), k));
             }
-        } else if num >= den {
-            // Past the facet's end: its end vertex, if the next facet starts there.
-            let next = if k + 1 == n { 0 } else { k + 1 };
-            let (num_next, _, end) = along(next);
-            if num_next <= 0.0 {
-                return outside(co, end, Slot::Vertex(k, next));
+            Foot::Past if on(next(k)) == Foot::Before => {
+                return outside(co, point(next(k)), Slot::Vertex(k, next(k)));
             }
-        } else {
             // On the facet's line: exact from its plane rather than from the vertices.
-            return outside(co, facet.a * facet.b, Slot::Facet(k));
+            Foot::On => return outside(co, facet.a * facet.b, Slot::Facet(k)),
+            _ => {}
         }
     }
     // Rounding left no feature claiming the origin (a facet of almost zero length next to
@@ -76,14 +65,10 @@ pub(crate) fn critical_point(co: &ConfigurationObstacle<'_>) -> Critical {
         if facet.b >= 0.0 {
             continue;
         }
-        let k1 = if k + 1 == n { 0 } else { k + 1 };
-        let (num, den, start) = along(k);
-        let (z, active) = if num <= 0.0 {
-            (start, Slot::Vertex(if k == 0 { n - 1 } else { k - 1 }, k))
-        } else if num >= den {
-            (co.vertex_point(k1).coords, Slot::Vertex(k, k1))
-        } else {
-            (facet.a * facet.b, Slot::Facet(k))
+        let (z, active) = match on(k) {
+            Foot::Before => (point(k), Slot::Vertex(prev(k), k)),
+            Foot::Past => (point(next(k)), Slot::Vertex(k, next(k))),
+            Foot::On => (facet.a * facet.b, Slot::Facet(k)),
         };
         let dist = z.norm();
         if dist < best.0 {
@@ -95,4 +80,30 @@ pub(crate) fn critical_point(co: &ConfigurationObstacle<'_>) -> Critical {
 
 fn outside(co: &ConfigurationObstacle<'_>, z_star: Vector2<f64>, slot: Slot) -> Critical {
     Critical::on(co, z_star.norm(), z_star, slot, false)
+}
+
+/// Where the foot of the perpendicular from the origin falls on the segment
+/// `start → end`. The origin is in the normal cone of the vertex between two facets when
+/// the foot is past the end of the first and before the start of the second.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Foot {
+    /// At or before `start`.
+    Before,
+    /// Strictly inside the segment.
+    On,
+    /// At or past `end`.
+    Past,
+}
+
+pub(crate) fn foot(start: &Vector2<f64>, end: &Vector2<f64>) -> Foot {
+    let d = end - start;
+    // The foot is at start + t d with t = along / |d|².
+    let along = -start.dot(&d);
+    if along <= 0.0 {
+        Foot::Before
+    } else if along >= d.norm_squared() {
+        Foot::Past
+    } else {
+        Foot::On
+    }
 }

@@ -21,6 +21,7 @@ use std::f64::consts::TAU;
 
 use nalgebra::Vector2;
 
+use super::exact::{foot, Foot};
 use super::{Active, Critical};
 use crate::configuration_obstacle::{make_facet, merge_step, Facet};
 use crate::polygon::{normal_angle, ConvexPolygon};
@@ -60,49 +61,44 @@ fn walk(robot: &PlacedRobot<'_>, obstacle: &ConvexPolygon) -> Option<Critical> {
         if facet.b >= 0.0 {
             return None;
         }
-        let start = walk.point(state);
-        let d = walk.point(next) - start;
-        // The foot of the perpendicular is at start + t d, t = along / length².
-        let along = -start.dot(&d);
-        if along <= 0.0 {
-            // Before this facet: its start vertex, if the origin is in that vertex's
-            // normal cone, that is past the end of the facet before.
-            let prev = walk.prev(state)?;
-            let (before, _) = walk.facet(prev);
-            if -start.dot(&(start - walk.point(prev))) >= 0.0 {
-                return Some(outside(
-                    start,
-                    Active::Vertex {
+        let (start, end) = (walk.point(state), walk.point(next));
+        match foot(&start, &end) {
+            Foot::Before => {
+                // Its start vertex, if the origin is past the end of the facet before.
+                let prev = walk.prev(state)?;
+                let (before, _) = walk.facet(prev);
+                if foot(&walk.point(prev), &start) == Foot::Past {
+                    let active = Active::Vertex {
                         before,
                         after: facet,
-                    },
-                ));
+                    };
+                    return Some(outside(start, active));
+                }
+                if heading > 0 {
+                    return None;
+                }
+                (heading, state) = (-1, prev);
             }
-            if heading > 0 {
-                return None;
-            }
-            (heading, state) = (-1, prev);
-        } else if along >= d.norm_squared() {
-            // Past this facet: its end vertex, if the origin is before the next facet.
-            let end = start + d;
-            let (after, after_next) = walk.facet(next);
-            if -end.dot(&(walk.point(after_next) - end)) <= 0.0 {
-                return Some(outside(
-                    end,
-                    Active::Vertex {
+            Foot::Past => {
+                // Its end vertex, if the origin is before the start of the next facet.
+                let (after, after_next) = walk.facet(next);
+                if foot(&end, &walk.point(after_next)) == Foot::Before {
+                    let active = Active::Vertex {
                         before: facet,
                         after,
-                    },
-                ));
+                    };
+                    return Some(outside(end, active));
+                }
+                if heading < 0 {
+                    return None;
+                }
+                (heading, state) = (1, next);
             }
-            if heading < 0 {
-                return None;
+            Foot::On => {
+                // On the facet's line: exact from its plane rather than from the vertices.
+                let end = walk.vertex(next);
+                return Some(outside(facet.a * facet.b, Active::Facet { facet, end }));
             }
-            (heading, state) = (1, next);
-        } else {
-            // On the facet's line: exact from its plane rather than from the vertices.
-            let end = walk.vertex(next);
-            return Some(outside(facet.a * facet.b, Active::Facet { facet, end }));
         }
     }
     None
@@ -140,8 +136,8 @@ impl<'a> Walk<'a> {
         Self {
             robot,
             obstacle,
-            ko: &obstacle.merge_angles()[..obstacle.len()],
-            kr: &robot.shape.merge_angles()[..robot.shape.len()],
+            ko: obstacle.merge_angles(),
+            kr: robot.shape.merge_angles(),
         }
     }
 
