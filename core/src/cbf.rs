@@ -299,37 +299,47 @@ fn psi1_gradient(
     d
 }
 
-/// Whether the high-order constraint of a pair whose sd is at least `lb` holds for every
-/// input in the bounds, so the pair can be skipped. Only the unicycle is covered (the
-/// high-order CBF exists for it); other models are never skipped.
+/// The test, for one robot part at state `x`, of whether a pair whose sd is at least `lb`
+/// can be skipped: its constraint holds for every input in the bounds.
 ///
-/// With `v` the speed, `a`, `ω` the input bounds' largest magnitudes and `r` the robot
-/// part's radius about its body origin: `ψ1 = v n·e + α1 h >= α1 h − |v|`, and
+/// First order: once `γ (lb − d_safe)` exceeds `horizon · γ = |p'|max + r |θ'|max + ε` (see
+/// [`barriers`]). High order, the unicycle only (other models are never skipped): with `v`
+/// the speed, `a`, `ω` the input bounds' largest magnitudes and `r` the robot part's radius
+/// about its body origin, `ψ1 = v n·e + α1 h >= α1 h − |v|`, and
 /// `ψ1' = a n·e + v (ṅ·e + n·ė) + α1 ḣ` with `|ḣ| <= |v| + r ω` and
 /// `|ṅ| <= |v| / sd + max(1, r / sd) ω`: outside the CO the normal turns only at a CO vertex
 /// (`∂n/∂p = (I − n nᵀ) / sd`, `|∂n/∂θ| <= r / sd`) or with a robot edge (`|∂n/∂θ| = 1`).
 /// So `ψ1' + α2 ψ1 >= ε` for every input once
 /// `α2 (α1 (lb − d_safe) − |v|) − a − |v| (|v| / lb + max(1, r / lb) ω + ω) − α1 (|v| + r ω) >= ε`.
-fn high_order_implied(
+fn far_pair_test(
     model: Model,
     x: &[f64],
     (u_min, u_max): (&[f64], &[f64]),
     r: f64,
-    lb: f64,
+    horizon: f64,
     params: &CbfParams,
-    (alpha1, alpha2): (f64, f64),
-) -> bool {
-    if model != Model::Unicycle || lb <= 0.0 {
-        return false;
-    }
+) -> impl Fn(f64) -> bool {
     let largest = |k: usize| u_min[k].abs().max(u_max[k].abs());
-    let (omega, accel, v) = (largest(0), largest(1), x[3].abs());
-    let turn = v / lb + (r / lb).max(1.0) * omega;
-    let worst = alpha2 * (alpha1 * (lb - params.d_safe) - v)
-        - accel
-        - v * (turn + omega)
-        - alpha1 * (v + r * omega);
-    worst >= params.epsilon
+    let (omega, accel, v) = if model == Model::Unicycle {
+        (largest(0), largest(1), x[3].abs())
+    } else {
+        (0.0, 0.0, 0.0)
+    };
+    let (order, d_safe, epsilon) = (params.order, params.d_safe, params.epsilon);
+    move |lb: f64| match order {
+        CbfOrder::FirstOrder => lb - d_safe > horizon,
+        CbfOrder::HighOrder { alpha1, alpha2 } => {
+            if model != Model::Unicycle || lb <= 0.0 {
+                return false;
+            }
+            let turn = v / lb + (r / lb).max(1.0) * omega;
+            let worst = alpha2 * (alpha1 * (lb - d_safe) - v)
+                - accel
+                - v * (turn + omega)
+                - alpha1 * (v + r * omega);
+            worst >= epsilon
+        }
+    }
 }
 
 /// The barriers of every (robot part, obstacle) pair at state `x`, with constraints.
@@ -366,24 +376,12 @@ pub fn barriers(
         let (s, c) = placed.pose.theta.sin_cos();
         let centre =
             placed.pose.position() + Vector2::new(c * cb.x - s * cb.y, s * cb.x + c * cb.y);
+        let skip = far_pair_test(model, x, (&u_min, &u_max), shape.radius(), horizon, params);
         for (index, obstacle) in obstacles.iter().enumerate() {
             if params.skip_far {
                 // Bounding-circle distance: a lower bound of sd.
                 let (co, ro) = obstacle.bounding_circle();
-                let lb = (centre - co.coords).norm() - rr - ro;
-                let implied = match params.order {
-                    CbfOrder::FirstOrder => lb - params.d_safe > horizon,
-                    CbfOrder::HighOrder { alpha1, alpha2 } => high_order_implied(
-                        model,
-                        x,
-                        (&u_min, &u_max),
-                        shape.radius(),
-                        lb,
-                        params,
-                        (alpha1, alpha2),
-                    ),
-                };
-                if implied {
+                if skip((centre - co.coords).norm() - rr - ro) {
                     continue;
                 }
             }
