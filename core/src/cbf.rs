@@ -4,7 +4,8 @@
 
 use nalgebra::{DVector, Matrix2, Matrix2x3, Vector2, Vector3};
 
-use crate::distance::{signed_distance_placed, SdError, SdOptions};
+use crate::configuration_obstacle::{Feature, FeatureKind};
+use crate::distance::{signed_distance_placed, ActiveSet, SdError, SdOptions};
 use crate::model::{Model, ModelError};
 use crate::polygon::ConvexPolygon;
 use crate::pose::{perp, PlacedRobot};
@@ -180,6 +181,13 @@ pub struct Barrier {
     pub lhs: DVector<f64>,
     /// Right-hand side of the constraint.
     pub rhs: f64,
+    /// `None` for the pair's own barrier. Where the pair's closest features are an edge
+    /// and a vertex, sd is the least gap between the edge's line and the other polygon's
+    /// vertices; as the robot turns another vertex can take over, and sd has a kink
+    /// there that one gradient cannot see. `Some(k)` is the barrier of the gap to such
+    /// a neighbouring vertex `k` (the robot's for an obstacle edge, the obstacle's for a
+    /// robot edge), imposed too unless it holds for every input in the bounds.
+    pub support: Option<usize>,
 }
 
 impl Barrier {
@@ -191,7 +199,15 @@ impl Barrier {
 
 /// `sd` of one pair, its gradient `∂sd/∂q`, the critical point, and `∂n/∂q` of the unit
 /// normal `n = ∂sd/∂(x, y)`.
-type PairSd = (f64, Vector3<f64>, Vector2<f64>, Matrix2x3<f64>);
+/// sd, `∂sd/∂q`, `z*`, `∂n/∂q`, and the active facet when the foot of the origin lies on
+/// one facet outside the CO.
+type PairSd = (
+    f64,
+    Vector3<f64>,
+    Vector2<f64>,
+    Matrix2x3<f64>,
+    Option<Feature>,
+);
 
 fn pair_sd(
     robot: &PlacedRobot<'_>,
@@ -201,7 +217,11 @@ fn pair_sd(
     match geometry {
         Geometry::Polygons => {
             let s = signed_distance_placed(robot, obstacle, &SdOptions::default())?;
-            Ok((s.sd, s.grad, s.z_star, s.normal_dq))
+            let facet = match s.active {
+                ActiveSet::Facet(f) if s.sd > 0.0 => Some(f),
+                _ => None,
+            };
+            Ok((s.sd, s.grad, s.z_star, s.normal_dq, facet))
         }
         Geometry::Circles => {
             let (cb, rr) = robot.shape.bounding_circle();
@@ -219,7 +239,13 @@ fn pair_sd(
             } else {
                 Matrix2x3::zeros()
             };
-            Ok((sd, Vector3::new(u.x, u.y, u.dot(&perp(&arm))), -u * sd, du))
+            Ok((
+                sd,
+                Vector3::new(u.x, u.y, u.dot(&perp(&arm))),
+                -u * sd,
+                du,
+                None,
+            ))
         }
     }
 }
@@ -246,26 +272,87 @@ struct Evaluation {
     normal_dq: Matrix2x3<f64>,
 }
 
-fn evaluate_placed(
-    model: Model,
-    placed: &PlacedRobot<'_>,
-    obstacle: &ConvexPolygon,
-    geometry: Geometry,
-) -> Result<Evaluation, SdError> {
-    let (sd, grad_q, z_star, normal_dq) = pair_sd(placed, obstacle, geometry)?;
-    // `(∂q/∂x)ᵀ ∂sd/∂q`: the pose is the first entries of the state (x, y, and θ when
-    // the model has it), so the product is a copy.
+/// `(∂q/∂x)ᵀ ∂sd/∂q`: the pose is the first entries of the state (x, y, and θ when the
+/// model has it), so the product is a copy.
+fn state_gradient(model: Model, grad_q: &Vector3<f64>) -> DVector<f64> {
     let mut grad = DVector::zeros(model.state_dim());
     grad[0] = grad_q.x;
     grad[1] = grad_q.y;
     if model != Model::SingleIntegrator {
         grad[2] = grad_q.z;
     }
-    Ok(Evaluation {
+    grad
+}
+
+fn evaluate_placed(
+    model: Model,
+    placed: &PlacedRobot<'_>,
+    obstacle: &ConvexPolygon,
+    geometry: Geometry,
+) -> Result<(Evaluation, Option<Feature>), SdError> {
+    let (sd, grad_q, z_star, normal_dq, facet) = pair_sd(placed, obstacle, geometry)?;
+    let e = Evaluation {
         sd,
-        grad,
+        grad: state_gradient(model, &grad_q),
         z_star,
         normal_dq,
+    };
+    Ok((e, facet))
+}
+
+/// The gaps between the line of `facet`'s edge and the other polygon's vertices next to
+/// the one that supports it, with their derivatives: `(vertex, gap)`.
+///
+/// Obstacle edge `e` (outward normal `n`, offset `b`) against robot vertex `w_k = p + R v_k`:
+/// the gap `n · w_k − b` has `∂/∂p = n`, `∂/∂θ = n · J R v_k`, and a fixed normal. Robot
+/// edge `j` (world normal `m = R m_j`) against obstacle vertex `o_i`: the gap
+/// `m · (o_i − w_j)` has `∂/∂p = −m`, `∂/∂θ = J m · (o_i − p)`, and its normal `−m` turns
+/// with the robot, `∂(−m)/∂θ = −J m`. Parallel edges merged into one facet have both
+/// robot vertices of their robot edge as candidates. Each comes with its lever, a bound
+/// of `|∂gap/∂θ|`: `|v_k|`, or `|o_i − p|`.
+fn neighbouring_supports<'a>(
+    model: Model,
+    placed: &'a PlacedRobot<'_>,
+    obstacle: &'a ConvexPolygon,
+    facet: Feature,
+) -> impl Iterator<Item = (usize, Evaluation, f64)> + 'a {
+    let m = placed.shape.len();
+    let n_o = obstacle.len();
+    let candidates = match facet.kind {
+        FeatureKind::ObstacleEdge => [(facet.robot + m - 1) % m, (facet.robot + 1) % m],
+        FeatureKind::ParallelEdges => [facet.robot, (facet.robot + 1) % m],
+        FeatureKind::RobotEdge => [(facet.obstacle + n_o - 1) % n_o, (facet.obstacle + 1) % n_o],
+    };
+    candidates.into_iter().map(move |k| {
+        let (gap, grad_q, z_star, normal_dq, lever) = match facet.kind {
+            FeatureKind::ObstacleEdge | FeatureKind::ParallelEdges => {
+                let e = facet.obstacle;
+                let n = obstacle.normals()[e];
+                let gap = n.dot(&placed.vertices()[k].coords) - obstacle.offsets()[e];
+                let arm = placed.arm(k);
+                let grad_q = Vector3::new(n.x, n.y, n.dot(&perp(&arm)));
+                (gap, grad_q, -n * gap, Matrix2x3::zeros(), arm.norm())
+            }
+            FeatureKind::RobotEdge => {
+                let j = facet.robot;
+                let mj = placed.normal(j);
+                let o = obstacle.vertices()[k];
+                let gap = mj.dot(&(o - placed.vertices()[j]));
+                let turn = perp(&mj);
+                let lever = o.coords - placed.pose.position();
+                let grad_q = Vector3::new(-mj.x, -mj.y, turn.dot(&lever));
+                let mut normal_dq = Matrix2x3::zeros();
+                normal_dq.set_column(2, &-turn);
+                (gap, grad_q, mj * gap, normal_dq, lever.norm())
+            }
+        };
+        let e = Evaluation {
+            sd: gap,
+            grad: state_gradient(model, &grad_q),
+            z_star,
+            normal_dq,
+        };
+        (k, e, lever)
     })
 }
 
@@ -342,6 +429,17 @@ fn far_pair_test(
     }
 }
 
+/// Whether `b`'s constraint holds for every input in the box `[u_min, u_max]`.
+fn holds_in_box(b: &Barrier, u_min: &[f64], u_max: &[f64]) -> bool {
+    let least: f64 = b
+        .lhs
+        .iter()
+        .zip(u_min.iter().zip(u_max))
+        .map(|(&c, (&lo, &hi))| (c * lo).min(c * hi))
+        .sum();
+    least >= b.rhs
+}
+
 /// The barriers of every (robot part, obstacle) pair at state `x`, with constraints.
 ///
 /// `robot` is the robot's shape as a union of convex parts in its body frame;
@@ -385,32 +483,54 @@ pub fn barriers(
                     continue;
                 }
             }
-            let e = evaluate_placed(model, &placed, obstacle, params.geometry)?;
-            let h = e.sd - params.d_safe;
-            let lf_h = e.grad.dot(&f);
-            let lg_h = g.transpose() * &e.grad;
-            let (lhs, rhs) = match params.order {
-                CbfOrder::FirstOrder => (lg_h.clone(), params.epsilon - lf_h - params.gamma * h),
-                CbfOrder::HighOrder { alpha1, alpha2 } => {
-                    let psi = lf_h + alpha1 * h;
-                    let dpsi = psi1_gradient(model, x, &f, &e, alpha1);
-                    let lf_psi = dpsi.dot(&f);
-                    let lg_psi = g.transpose() * &dpsi;
-                    (lg_psi, params.epsilon - lf_psi - alpha2 * psi)
+            let (e, facet) = evaluate_placed(model, &placed, obstacle, params.geometry)?;
+            let barrier = |support: Option<usize>, e: Evaluation| {
+                let h = e.sd - params.d_safe;
+                let lf_h = e.grad.dot(&f);
+                let lg_h = g.transpose() * &e.grad;
+                let (lhs, rhs) = match params.order {
+                    CbfOrder::FirstOrder => {
+                        (lg_h.clone(), params.epsilon - lf_h - params.gamma * h)
+                    }
+                    CbfOrder::HighOrder { alpha1, alpha2 } => {
+                        let psi = lf_h + alpha1 * h;
+                        let dpsi = psi1_gradient(model, x, &f, &e, alpha1);
+                        let lf_psi = dpsi.dot(&f);
+                        let lg_psi = g.transpose() * &dpsi;
+                        (lg_psi, params.epsilon - lf_psi - alpha2 * psi)
+                    }
+                };
+                Barrier {
+                    obstacle: index,
+                    robot_part: part,
+                    sd: e.sd,
+                    h,
+                    grad: e.grad,
+                    lf_h,
+                    lg_h,
+                    z_star: e.z_star,
+                    lhs,
+                    rhs,
+                    support,
                 }
             };
-            out.push(Barrier {
-                obstacle: index,
-                robot_part: part,
-                sd: e.sd,
-                h,
-                grad: e.grad,
-                lf_h,
-                lg_h,
-                z_star: e.z_star,
-                lhs,
-                rhs,
-            });
+            out.push(barrier(None, e));
+            // Translation alone never hands the support to another vertex: only models
+            // that turn meet the kink.
+            if let (Some(facet), true) = (facet, model != Model::SingleIntegrator) {
+                for (k, e, lever) in neighbouring_supports(model, &placed, obstacle, facet) {
+                    // The far-pair test holds for a gap as for sd, with its own lever
+                    // in place of the radius; what passes it is checked exactly.
+                    let horizon = (p_rate + lever * theta_rate + params.epsilon) / params.gamma;
+                    if far_pair_test(model, x, (&u_min, &u_max), lever, horizon, params)(e.sd) {
+                        continue;
+                    }
+                    let b = barrier(Some(k), e);
+                    if !holds_in_box(&b, &u_min, &u_max) {
+                        out.push(b);
+                    }
+                }
+            }
         }
     }
     Ok(out)

@@ -42,7 +42,7 @@ fn lie_derivatives_match(model: Model, x: Vec<f64>, u: [f64; 2]) -> Result<(), T
     let bs = barriers(model, &robot, &obs, &x, &params).unwrap();
     let dx = model.dynamics(&x, &u);
     let tau = 1e-6;
-    for b in &bs {
+    for b in bs.iter().filter(|b| b.support.is_none()) {
         let h = |x: &[f64]| pair_sd(model, &robot, &obs[b.obstacle], x);
         let xp: Vec<f64> = x.iter().zip(dx.iter()).map(|(a, d)| a + tau * d).collect();
         let xm: Vec<f64> = x.iter().zip(dx.iter()).map(|(a, d)| a - tau * d).collect();
@@ -336,6 +336,7 @@ fn psi1(x: &[f64], alpha1: f64) -> Vec<f64> {
     barriers(Model::Unicycle, &triangle(), &obstacles(), x, &params)
         .unwrap()
         .iter()
+        .filter(|b| b.support.is_none())
         .map(|b| b.lf_h + alpha1 * b.h)
         .collect()
 }
@@ -369,6 +370,7 @@ proptest! {
             ..CbfParams::default()
         };
         let high = barriers(Model::Unicycle, &triangle(), &obstacles(), &x, &params).unwrap();
+        let high: Vec<_> = high.into_iter().filter(|b| b.support.is_none()).collect();
         let psi = psi1(&x, alpha1);
         let fd: Vec<Vec<f64>> = (0..4).map(|k| dpsi1(&x, k, 1e-5, alpha1)).collect();
         let check: Vec<Vec<f64>> = (0..4).map(|k| dpsi1(&x, k, 5e-6, alpha1)).collect();
@@ -383,6 +385,159 @@ proptest! {
             let rhs = params.epsilon - d.dot(&f) - alpha2 * psi[i];
             prop_assert!((&b.lhs - &lg).norm() < 1e-5, "lhs {} fd {}", b.lhs, lg);
             prop_assert!((b.rhs - rhs).abs() < 1e-5, "rhs {} fd {}", b.rhs, rhs);
+        }
+    }
+}
+
+/// Every gap between an edge's line and a vertex of the other polygon, the robot at `x`:
+/// each obstacle edge against each robot vertex, then each robot edge against each
+/// obstacle vertex. Brute force, from the placed polygons.
+fn gaps(model: Model, robot: &ConvexPolygon, obstacle: &ConvexPolygon, x: &[f64]) -> Vec<f64> {
+    let pose = model.pose(x);
+    let placed = robot.transformed([pose.x, pose.y].into(), pose.theta);
+    let mut out = Vec::new();
+    for (a, b) in [(obstacle, &placed), (&placed, obstacle)] {
+        for (n, c) in a.normals().iter().zip(a.offsets()) {
+            out.extend(b.vertices().iter().map(|v| n.dot(&v.coords) - c));
+        }
+    }
+    out
+}
+
+/// A support barrier's value is one of the brute-force gaps, and its Lie derivatives
+/// match central differences of that gap along the dynamics (to 1e-6, step 1e-6); where
+/// several gaps tie, one of them must match.
+fn support_barriers_match_their_gaps(
+    model: Model,
+    x: Vec<f64>,
+    u: [f64; 2],
+) -> Result<(), TestCaseError> {
+    let robot = triangle();
+    let params = CbfParams {
+        skip_far: false,
+        gamma: 0.5,
+        ..CbfParams::default()
+    };
+    let bs = barriers(model, &robot, &obstacles(), &x, &params).unwrap();
+    let dx = model.dynamics(&x, &u);
+    let tau = 1e-6;
+    let moved = |s: f64| -> Vec<f64> { x.iter().zip(dx.iter()).map(|(a, d)| a + s * d).collect() };
+    for b in bs.iter().filter(|b| b.support.is_some()) {
+        let obstacle = &obstacles()[b.obstacle];
+        let here = gaps(model, &robot[0], obstacle, &x);
+        let plus = gaps(model, &robot[0], obstacle, &moved(tau));
+        let minus = gaps(model, &robot[0], obstacle, &moved(-tau));
+        let analytic = b.lf_h + b.lg_h[0] * u[0] + b.lg_h[1] * u[1];
+        let matches = (0..here.len())
+            .filter(|&i| (here[i] - b.sd).abs() < 1e-12)
+            .any(|i| ((plus[i] - minus[i]) / (2.0 * tau) - analytic).abs() < 1e-6);
+        prop_assert!(
+            matches,
+            "{model:?} support {:?} sd {} d/dt {analytic}",
+            b.support,
+            b.sd
+        );
+        prop_assert!(b.sd >= pair_sd(model, &robot, obstacle, &x) - 1e-12);
+    }
+    Ok(())
+}
+
+/// A triangle whose back edge (length 0.9) is within `tilt` of parallel to a long wall,
+/// `gap` from it.
+fn by_the_wall(gap: f64, tilt: f64) -> (Vec<f64>, ConvexPolygon) {
+    // At θ = 0 the back edge is the line x = −0.4 of the body: put the wall left of it.
+    let wall = ConvexPolygon::rectangle(1.0, 6.0)
+        .unwrap()
+        .translated([-0.4 - gap - 0.5, 0.0].into());
+    (vec![0.0, 0.0, tilt], wall)
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 500, ..ProptestConfig::default() })]
+
+    #[test]
+    fn support_barriers_kinematic_unicycle(x in state(Model::KinematicUnicycle), u0 in -1.0..1.0f64, u1 in -2.0..2.0f64) {
+        support_barriers_match_their_gaps(Model::KinematicUnicycle, x, [u0, u1])?;
+    }
+
+    #[test]
+    fn support_barriers_unicycle(x in state(Model::Unicycle), u0 in -5.0..5.0f64, u1 in -8.0..8.0f64) {
+        support_barriers_match_their_gaps(Model::Unicycle, x, [u0, u1])?;
+    }
+
+    /// Turning with its back edge nearly parallel to a wall hands the closest point from
+    /// one back vertex to the other within a step. The filtered input, held for a step of
+    /// 10 ms, keeps `sd` above what the barrier condition allows,
+    /// `sd − dt (γ (sd − d_safe) − ε)`, up to the step's curvature (5e-4 m: the gaps'
+    /// second derivatives are below 5 m/s² here). With the closest vertex's gradient
+    /// alone, turning towards the wall loses up to 9 mm in a step.
+    #[test]
+    fn turning_by_a_wall_keeps_the_barrier_condition(
+        gap in 0.06..0.3f64,
+        tilt in -0.05..0.05f64,
+        v in -1.0..1.0f64,
+        omega in -2.0..2.0f64,
+    ) {
+        let model = Model::KinematicUnicycle;
+        let (x, wall) = by_the_wall(gap, tilt);
+        let params = CbfParams { gamma: 2.0, d_safe: 0.05, ..CbfParams::default() };
+        let step = safety_filter(model, &triangle(), std::slice::from_ref(&wall), &x, &[v, omega], None, &params).unwrap();
+        prop_assume!(step.status == FilterStatus::Optimal);
+        let dt = 0.01;
+        let next = polycbf_core::sim::step(model, &x, &step.u, dt, 4);
+        let sd = pair_sd(model, &triangle(), &wall, &x);
+        let after = pair_sd(model, &triangle(), &wall, &next);
+        let allowed = sd - dt * (params.gamma * (sd - params.d_safe) - params.epsilon);
+        prop_assert!(after >= allowed - 5e-4, "sd {sd} -> {after}, allowed {allowed}, u {:?}", step.u);
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 300, ..ProptestConfig::default() })]
+
+    /// The high-order constraint of a support barrier against differences of its gap:
+    /// `ψ₁ = (gap(x + τ f) − gap(x − τ f)) / 2τ + α₁ gap` (τ = 1e-6), then `∂ψ₁/∂x` by
+    /// central differences (step 1e-4), to 1e-5. A gap is affine in the pose's position
+    /// and smooth in θ, so the nested differences are accurate to O(1e-8 + 1e-16 / 1e-10).
+    #[test]
+    fn high_order_support_barriers_match_their_gaps(x in state(Model::Unicycle)) {
+        let model = Model::Unicycle;
+        let (alpha1, alpha2) = (1.0, 2.0);
+        let params = CbfParams {
+            skip_far: false,
+            gamma: 0.5,
+            order: CbfOrder::HighOrder { alpha1, alpha2 },
+            ..CbfParams::default()
+        };
+        let robot = triangle();
+        let bs = barriers(model, &robot, &obstacles(), &x, &params).unwrap();
+        let f = model.f(&x);
+        let g = model.g(&x);
+        for b in bs.iter().filter(|b| b.support.is_some()) {
+            let obstacle = &obstacles()[b.obstacle];
+            let here = gaps(model, &robot[0], obstacle, &x);
+            let psi = |x: &[f64], i: usize| {
+                let f = model.f(x);
+                let at = |s: f64| -> Vec<f64> { x.iter().zip(f.iter()).map(|(a, d)| a + s * d).collect() };
+                let tau = 1e-6;
+                (gaps(model, &robot[0], obstacle, &at(tau))[i]
+                    - gaps(model, &robot[0], obstacle, &at(-tau))[i]) / (2.0 * tau)
+                    + alpha1 * gaps(model, &robot[0], obstacle, x)[i]
+            };
+            let matches = (0..here.len())
+                .filter(|&i| (here[i] - b.sd).abs() < 1e-12)
+                .any(|i| {
+                    let d = nalgebra::DVector::from_fn(4, |k, _| {
+                        let (mut p, mut m) = (x.clone(), x.clone());
+                        p[k] += 1e-4;
+                        m[k] -= 1e-4;
+                        (psi(&p, i) - psi(&m, i)) / 2e-4
+                    });
+                    let lhs = g.transpose() * &d;
+                    let rhs = params.epsilon - d.dot(&f) - alpha2 * psi(&x, i);
+                    (&b.lhs - &lhs).norm() < 1e-5 && (b.rhs - rhs).abs() < 1e-5
+                });
+            prop_assert!(matches, "support {:?} sd {} lhs {} rhs {}", b.support, b.sd, b.lhs, b.rhs);
         }
     }
 }

@@ -121,6 +121,7 @@ pub fn filter(map: &Map, request: &FilterRequest) -> Result<FilterReply, ErrorBo
         barriers: step
             .barriers
             .iter()
+            .filter(|b| b.support.is_none())
             .map(|b| BarrierReply {
                 obstacle: map.state.obstacles[b.obstacle].id.clone(),
                 h: b.h,

@@ -196,8 +196,14 @@ async fn filter_equals_the_core_and_both_encodings_agree() {
                     want.u
                 );
             }
-            assert_eq!(got.barriers.len(), want.barriers.len());
-            for (g, w) in got.barriers.iter().zip(&want.barriers) {
+            // The reply lists the pairs' own barriers, not the support barriers.
+            let pairs: Vec<_> = want
+                .barriers
+                .iter()
+                .filter(|b| b.support.is_none())
+                .collect();
+            assert_eq!(got.barriers.len(), pairs.len());
+            for (g, w) in got.barriers.iter().zip(pairs) {
                 assert!((g.h - w.h).abs() < 1e-9);
                 for (a, b) in g.grad.iter().zip(w.grad.iter()) {
                     assert!((a - b).abs() < 1e-9);
