@@ -429,6 +429,21 @@ fn far_pair_test(
     }
 }
 
+/// A lower bound of sd between a robot part inside the circle (`centre`, `radius`) and
+/// `obstacle`: the larger of the bounding circles' distance and how far the circle lies
+/// beyond an obstacle edge's line (the obstacle is inside every one), which is the
+/// tighter for long obstacles.
+fn sd_lower_bound(centre: &Vector2<f64>, radius: f64, obstacle: &ConvexPolygon) -> f64 {
+    let (co, ro) = obstacle.bounding_circle();
+    let beyond = obstacle
+        .normals()
+        .iter()
+        .zip(obstacle.offsets())
+        .map(|(n, b)| n.dot(centre) - b)
+        .fold(f64::NEG_INFINITY, f64::max);
+    ((centre - co.coords).norm() - ro).max(beyond) - radius
+}
+
 /// Whether `b`'s constraint holds for every input in the box `[u_min, u_max]`.
 fn holds_in_box(b: &Barrier, u_min: &[f64], u_max: &[f64]) -> bool {
     let least: f64 = b
@@ -477,9 +492,7 @@ pub fn barriers(
         let skip = far_pair_test(model, x, (&u_min, &u_max), shape.radius(), horizon, params);
         for (index, obstacle) in obstacles.iter().enumerate() {
             if params.skip_far {
-                // Bounding-circle distance: a lower bound of sd.
-                let (co, ro) = obstacle.bounding_circle();
-                if skip((centre - co.coords).norm() - rr - ro) {
+                if skip(sd_lower_bound(&centre, rr, obstacle)) {
                     continue;
                 }
             }
@@ -534,4 +547,36 @@ pub fn barriers(
         }
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::pose::Pose;
+    use crate::sim::pair_sd;
+    use proptest::prelude::*;
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 2000, ..ProptestConfig::default() })]
+
+        /// The far-pair skip's bound never exceeds sd (to 1e-12), for a triangle at any
+        /// pose about a long wall and a pentagon.
+        #[test]
+        fn sd_lower_bound_is_below_sd(x in -6.0..6.0f64, y in -6.0..6.0f64, theta in -4.0..4.0f64) {
+            let robot = ConvexPolygon::new(&[[0.45, 0.0], [-0.3, 0.3], [-0.3, -0.3]]).unwrap();
+            let obstacles = [
+                ConvexPolygon::rectangle(8.0, 0.6).unwrap(),
+                ConvexPolygon::regular(5, 1.5).unwrap().translated([2.0, 3.0].into()),
+            ];
+            let placed = PlacedRobot::new(&robot, Pose::new(x, y, theta));
+            let (cb, rr) = robot.bounding_circle();
+            let (s, c) = theta.sin_cos();
+            let centre = placed.pose.position() + Vector2::new(c * cb.x - s * cb.y, s * cb.x + c * cb.y);
+            for o in &obstacles {
+                let sd = pair_sd(Model::KinematicUnicycle, std::slice::from_ref(&robot), o, &[x, y, theta]);
+                let lb = sd_lower_bound(&centre, rr, o);
+                prop_assert!(lb <= sd + 1e-12, "bound {lb} over sd {sd}");
+            }
+        }
+    }
 }

@@ -70,7 +70,12 @@ impl Format {
     pub fn encode<T: Serialize>(self, message: &T) -> Vec<u8> {
         match self {
             Format::Json => serde_json::to_vec(message).expect("messages serialize"),
-            Format::Postcard => postcard::to_stdvec(message).expect("messages serialize"),
+            Format::Postcard => {
+                // Sized once: growing from empty costs several copies per reply.
+                let size =
+                    postcard::experimental::serialized_size(message).expect("messages serialize");
+                postcard::to_extend(message, Vec::with_capacity(size)).expect("messages serialize")
+            }
         }
     }
 
