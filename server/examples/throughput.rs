@@ -6,7 +6,8 @@
 //! (defaults 256, 5, `unicycle`; or `kinematic_unicycle`). The requests are a triangle
 //! robot at 512 poses in the demo warehouse's free space. The server (two workers) and
 //! the echo share one Zenoh session in this process; the load comes from a second
-//! session connected over loopback.
+//! session connected over loopback. SECONDS is each target's total, taken in four rounds
+//! that alternate between the two (filter, echo, echo, filter, ...).
 
 /// Many small allocations per request on every worker: mimalloc keeps them cheap.
 #[global_allocator]
@@ -89,6 +90,27 @@ async fn load(
         seconds: start.elapsed().as_secs_f64(),
     }
 }
+
+impl Outcome {
+    fn empty() -> Self {
+        Self {
+            ok: 0,
+            failed: 0,
+            latency: Histogram::new_with_bounds(1, 60_000_000, 3).unwrap(),
+            seconds: 0.0,
+        }
+    }
+
+    fn add(&mut self, other: Outcome) {
+        self.ok += other.ok;
+        self.failed += other.failed;
+        self.latency.add(other.latency).unwrap();
+        self.seconds += other.seconds;
+    }
+}
+
+/// Rounds per target: the load alternates between them.
+const ROUNDS: usize = 4;
 
 fn row(name: &str, o: &Outcome) -> String {
     let ms = |q: f64| o.latency.value_at_quantile(q) as f64 / 1000.0;
@@ -199,14 +221,19 @@ async fn main() -> anyhow::Result<()> {
         .map_err(|e| anyhow::anyhow!("filter failed: {:?}", e.payload().try_to_string()))?
         .payload()
         .len();
+    // It attaches the protocol version to its replies, as the filter does.
     let echo_key = format!("{}/echo/warehouse/bench", keys.prefix());
     let echo_reply = vec![0u8; reply_size];
+    let version = zenoh::bytes::ZBytes::from(version_attachment());
     let _echo = server
         .session()
         .declare_queryable(format!("{}/echo/*/*", keys.prefix()))
         .complete(true)
         .callback(move |q| {
-            let _ = q.reply(q.key_expr().clone(), echo_reply.clone()).wait();
+            let _ = q
+                .reply(q.key_expr().clone(), echo_reply.clone())
+                .attachment(version.clone())
+                .wait();
         })
         .await
         .map_err(|e| anyhow::anyhow!("{e}"))?;
@@ -215,22 +242,28 @@ async fn main() -> anyhow::Result<()> {
         "{in_flight} requests in flight, {seconds} s each, request {} B, reply {reply_size} B",
         payloads[0].len()
     );
-    let filter = load(
-        &client,
-        &filter_key,
-        Arc::clone(&payloads),
-        in_flight,
-        seconds,
-    )
-    .await;
-    let echo = load(
-        &client,
-        &echo_key,
-        Arc::clone(&payloads),
-        in_flight,
-        seconds,
-    )
-    .await;
+    // Rounds alternate filter, echo, echo, filter, ... so that drift in the machine's
+    // speed over the run falls on both alike.
+    let mut filter = Outcome::empty();
+    let mut echo = Outcome::empty();
+    for round in 0..ROUNDS {
+        for target in [round % 2, 1 - round % 2] {
+            let (key, total) = if target == 0 {
+                (&filter_key, &mut filter)
+            } else {
+                (&echo_key, &mut echo)
+            };
+            let o = load(
+                &client,
+                key,
+                Arc::clone(&payloads),
+                in_flight,
+                seconds / ROUNDS as f64,
+            )
+            .await;
+            total.add(o);
+        }
+    }
     if std::env::var_os("POLYCBF_STATUS").is_some() {
         let st = load(
             &client,
