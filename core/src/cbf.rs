@@ -491,10 +491,8 @@ pub fn barriers(
             placed.pose.position() + Vector2::new(c * cb.x - s * cb.y, s * cb.x + c * cb.y);
         let skip = far_pair_test(model, x, (&u_min, &u_max), shape.radius(), horizon, params);
         for (index, obstacle) in obstacles.iter().enumerate() {
-            if params.skip_far {
-                if skip(sd_lower_bound(&centre, rr, obstacle)) {
-                    continue;
-                }
+            if params.skip_far && skip(sd_lower_bound(&centre, rr, obstacle)) {
+                continue;
             }
             let (e, facet) = evaluate_placed(model, &placed, obstacle, params.geometry)?;
             let barrier = |support: Option<usize>, e: Evaluation| {
