@@ -18,12 +18,12 @@ pub mod store;
 use std::future::Future;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::mpsc::{sync_channel, Receiver, SyncSender, TrySendError};
 use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
+use crossbeam_channel::{bounded, Receiver, Sender, TrySendError};
 use hdrhistogram::Histogram;
 use polycbf_proto::{
     check_version, version_attachment, ErrorBody, ErrorCode, ErrorReply, Format, Keys,
@@ -129,13 +129,35 @@ struct Shared {
     deadline: Duration,
     /// The protocol-version attachment every reply carries, built once.
     version: ZBytes,
+    /// Reply encodings, built once.
+    json: Encoding,
+    postcard: Encoding,
+}
+
+impl Shared {
+    fn encoding(&self, format: Format) -> Encoding {
+        match format {
+            Format::Json => self.json.clone(),
+            Format::Postcard => self.postcard.clone(),
+        }
+    }
+
+    /// The format of `query`: its encoding, compared with the two this server sends
+    /// before any string is made, else sniffed (see [`Format::of`]).
+    fn format_of(&self, query: &Query, payload: &[u8]) -> Format {
+        match query.encoding() {
+            Some(e) if *e == self.postcard => Format::Postcard,
+            Some(e) if *e == self.json => Format::Json,
+            e => Format::of(&e.map(|e| e.to_string()).unwrap_or_default(), payload),
+        }
+    }
 }
 
 /// A running server; [`RunningServer::stop`] shuts it down gracefully.
 pub struct RunningServer {
     session: zenoh::Session,
     queryables: Vec<Queryable<()>>,
-    sender: Option<SyncSender<Job>>,
+    sender: Option<Sender<Job>>,
     workers: Vec<JoinHandle<()>>,
     shared: Arc<Shared>,
 }
@@ -200,13 +222,14 @@ pub async fn start(config: ServerConfig) -> anyhow::Result<RunningServer> {
         stats: Stats::new(),
         deadline: config.deadline,
         version: ZBytes::from(version_attachment()),
+        json: Encoding::from(Format::Json.encoding()),
+        postcard: Encoding::from(Format::Postcard.encoding()),
     });
     let keys = Keys::new(&config.prefix);
-    let (sender, receiver) = sync_channel::<Job>(config.queue_capacity.max(1));
-    let receiver = Arc::new(Mutex::new(receiver));
+    let (sender, receiver) = bounded::<Job>(config.queue_capacity.max(1));
     let workers = (0..config.workers.max(1))
         .map(|k| {
-            let receiver = Arc::clone(&receiver);
+            let receiver = receiver.clone();
             let shared = Arc::clone(&shared);
             let keys = keys.clone();
             std::thread::Builder::new()
@@ -271,7 +294,7 @@ fn reply_error(query: &Query, format: Format, error: ErrorBody) {
 }
 
 /// Runs on Zenoh's thread: no work beyond parsing the key and a non-blocking send.
-fn enqueue(query: Query, sender: &SyncSender<Job>, shared: &Shared, keys: &Keys) {
+fn enqueue(query: Query, sender: &Sender<Job>, shared: &Shared, keys: &Keys) {
     let received = Instant::now();
     let route = match keys.parse(query.key_expr().as_str()) {
         Ok(r) => r,
@@ -307,12 +330,9 @@ fn enqueue(query: Query, sender: &SyncSender<Job>, shared: &Shared, keys: &Keys)
     }
 }
 
-fn worker(receiver: &Mutex<Receiver<Job>>, shared: &Shared, keys: &Keys) {
-    loop {
-        let job = match receiver.lock().expect("queue lock").recv() {
-            Ok(job) => job,
-            Err(_) => return,
-        };
+fn worker(receiver: &Receiver<Job>, shared: &Shared, keys: &Keys) {
+    // Ends when every sender is gone and the queue is drained.
+    for job in receiver.iter() {
         serve(job, shared, keys);
     }
 }
@@ -328,8 +348,7 @@ fn serve(job: Job, shared: &Shared, keys: &Keys) {
         .payload()
         .map(|p| p.to_bytes())
         .filter(|p| !p.is_empty());
-    let encoding = query.encoding().map(|e| e.to_string()).unwrap_or_default();
-    let format = Format::of(&encoding, payload.as_deref().unwrap_or_default());
+    let format = shared.format_of(&query, payload.as_deref().unwrap_or_default());
     let attachment = query.attachment().map(|a| a.to_bytes());
     let result = if received.elapsed() > shared.deadline {
         shared.stats.refused.fetch_add(1, Ordering::Relaxed);
@@ -363,7 +382,7 @@ fn serve(job: Job, shared: &Shared, keys: &Keys) {
         Ok(bytes) => {
             let sent = query
                 .reply(query.key_expr().clone(), bytes)
-                .encoding(Encoding::from(format.encoding()))
+                .encoding(shared.encoding(format))
                 .attachment(shared.version.clone())
                 .wait();
             if let Err(e) = sent {
