@@ -288,7 +288,7 @@ async fn echo_run(
         .await?
         .with_prefix(keys.prefix())
         .with_format(service_client.format());
-    let probe = echo::key(&keys, "probe");
+    let probe = echo::key(&keys, "batch/probe");
     let deadline = tokio::time::Instant::now() + CONNECT_TIMEOUT;
     while client
         .raw(&probe, Vec::new(), Duration::from_millis(500))
