@@ -57,6 +57,12 @@ pub struct ServerConfig {
     pub queue_capacity: usize,
     /// Longest a query may wait in the queue (default 1 s).
     pub deadline: Duration,
+    /// Threads a batch is split across (default twice the cores). A thread that wakes
+    /// late leaves its share to the others: with one per core, about one batch in fifty
+    /// here took as long as on one core. The p99 of a 1,000-robot batch was 3.2–4.6 ms
+    /// on 2 threads and 2.8–3.6 ms (once 4.5) on 4, in eight runs each of
+    /// `polycbf-client`'s `--example batch_cost`.
+    pub batch_threads: usize,
 }
 
 impl ServerConfig {
@@ -67,11 +73,16 @@ impl ServerConfig {
             data_dir,
             prefix: polycbf_proto::DEFAULT_PREFIX.to_string(),
             seed_demo: true,
-            workers: std::thread::available_parallelism().map_or(2, |n| n.get()),
+            workers: cores(),
             queue_capacity: 4096,
             deadline: Duration::from_secs(1),
+            batch_threads: 2 * cores(),
         }
     }
+}
+
+fn cores() -> usize {
+    std::thread::available_parallelism().map_or(2, |n| n.get())
 }
 
 #[derive(Debug)]
@@ -132,6 +143,8 @@ struct Shared {
     /// Reply encodings, built once.
     json: Encoding,
     postcard: Encoding,
+    /// Where batches are computed.
+    batch_pool: rayon::ThreadPool,
 }
 
 impl Shared {
@@ -224,6 +237,11 @@ pub async fn start(config: ServerConfig) -> anyhow::Result<RunningServer> {
         version: ZBytes::from(version_attachment()),
         json: Encoding::from(Format::Json.encoding()),
         postcard: Encoding::from(Format::Postcard.encoding()),
+        batch_pool: rayon::ThreadPoolBuilder::new()
+            .num_threads(config.batch_threads.max(1))
+            .thread_name(|k| format!("polycbf-batch-{k}"))
+            .build()
+            .context("starting the batch threads")?,
     });
     let keys = Keys::new(&config.prefix);
     let (sender, receiver) = bounded::<Job>(config.queue_capacity.max(1));
@@ -370,9 +388,14 @@ fn serve(job: Job, shared: &Shared, keys: &Keys) {
                 Route::Filter { map, .. } => {
                     service::handle_filter(&shared.store, map, format, body)
                 }
-                Route::Batch { map } => {
-                    service::handle_batch(&shared.store, map, format, body, received)
-                }
+                Route::Batch { map } => service::handle_batch(
+                    &shared.store,
+                    &shared.batch_pool,
+                    map,
+                    format,
+                    body,
+                    received,
+                ),
                 Route::Status => Ok(format.encode(&status(shared))),
             }
         })

@@ -155,10 +155,12 @@ pub fn handle_filter(
 /// Robots a batch hands to one core at a time.
 const BATCH_CHUNK: usize = 16;
 
-/// `batch/{map}`: one result per robot, in order; a bad robot fails alone. Robots not
-/// reached within the batch's `deadline_ms` of `received` are refused unanswered.
+/// `batch/{map}`: one result per robot, in order, computed on `pool`; a bad robot fails
+/// alone. Robots not reached within the batch's `deadline_ms` of `received` are refused
+/// unanswered.
 pub fn handle_batch(
     store: &MapStore,
+    pool: &rayon::ThreadPool,
     map: &str,
     format: Format,
     payload: &[u8],
@@ -169,35 +171,37 @@ pub fn handle_batch(
     let budget = request
         .deadline_ms
         .map(|ms| Duration::from_secs_f64(ms / 1000.0));
-    // A fleet's tick is spread over every core; results keep the request's order.
-    let results = request
-        .robots
-        .par_iter()
-        .with_min_len(BATCH_CHUNK)
-        .map(|item| {
-            let outcome = match budget {
-                Some(b) if received.elapsed() > b => Err(ErrorBody::new(
-                    ErrorCode::DeadlineExceeded,
-                    format!("not reached within the batch's deadline_ms of {b:?}"),
-                )),
-                _ => item
-                    .check_limits()
-                    .and_then(|()| filter(&map, &item.request)),
-            };
-            match outcome {
-                Ok(r) => BatchResult {
-                    robot: item.robot.clone(),
-                    ok: Some(r),
-                    error: None,
-                },
-                Err(e) => BatchResult {
-                    robot: item.robot.clone(),
-                    ok: None,
-                    error: Some(e),
-                },
-            }
-        })
-        .collect();
+    // A fleet's tick is spread over the pool; results keep the request's order.
+    let results = pool.install(|| {
+        request
+            .robots
+            .par_iter()
+            .with_min_len(BATCH_CHUNK)
+            .map(|item| {
+                let outcome = match budget {
+                    Some(b) if received.elapsed() > b => Err(ErrorBody::new(
+                        ErrorCode::DeadlineExceeded,
+                        format!("not reached within the batch's deadline_ms of {b:?}"),
+                    )),
+                    _ => item
+                        .check_limits()
+                        .and_then(|()| filter(&map, &item.request)),
+                };
+                match outcome {
+                    Ok(r) => BatchResult {
+                        robot: item.robot.clone(),
+                        ok: Some(r),
+                        error: None,
+                    },
+                    Err(e) => BatchResult {
+                        robot: item.robot.clone(),
+                        ok: None,
+                        error: Some(e),
+                    },
+                }
+            })
+            .collect()
+    });
     Ok(format.encode(&BatchReply {
         map_version: map.state.version,
         results,
