@@ -188,12 +188,25 @@ pub struct Barrier {
     /// a neighbouring vertex `k` (the robot's for an obstacle edge, the obstacle's for a
     /// robot edge), imposed too unless it holds for every input in the bounds.
     pub support: Option<usize>,
+    /// High order only: the first-order row `L_f h + L_g h u + α1 h >= ε / α2`, when some
+    /// input acts on h directly (the unicycle's turn rate swings the robot's shape).
+    /// `ψ1 = L_f h + α1 h` leaves that term out, so `ψ1 >= 0` alone would let a robot
+    /// at rest turn its corner into a shelf; this row bounds it, and `ψ1 >= ε / α2`,
+    /// where the high-order row keeps ψ1, satisfies it with that input at zero.
+    pub turn: Option<(DVector<f64>, f64)>,
 }
 
 impl Barrier {
     /// How much `u` violates this barrier's constraint (0 when satisfied).
     pub fn violation(&self, u: &[f64]) -> f64 {
-        (self.rhs - self.lhs.dot(&DVector::from_column_slice(u))).max(0.0)
+        self.rows()
+            .map(|(lhs, rhs)| (rhs - lhs.iter().zip(u).map(|(a, b)| a * b).sum::<f64>()).max(0.0))
+            .sum()
+    }
+
+    /// The constraint rows `lhs · u >= rhs`: the barrier's, then [`turn`](Self::turn)'s.
+    pub fn rows(&self) -> impl Iterator<Item = (&DVector<f64>, f64)> {
+        std::iter::once((&self.lhs, self.rhs)).chain(self.turn.as_ref().map(|(l, r)| (l, *r)))
     }
 }
 
@@ -301,15 +314,19 @@ fn evaluate_placed(
 }
 
 /// The gaps between the line of `facet`'s edge and the other polygon's vertices next to
-/// the one that supports it, with their derivatives: `(vertex, gap)`.
+/// the one that supports it, with their derivatives: `(vertex, gap, |∂gap/∂θ|)`.
 ///
 /// Obstacle edge `e` (outward normal `n`, offset `b`) against robot vertex `w_k = p + R v_k`:
 /// the gap `n · w_k − b` has `∂/∂p = n`, `∂/∂θ = n · J R v_k`, and a fixed normal. Robot
 /// edge `j` (world normal `m = R m_j`) against obstacle vertex `o_i`: the gap
 /// `m · (o_i − w_j)` has `∂/∂p = −m`, `∂/∂θ = J m · (o_i − p)`, and its normal `−m` turns
 /// with the robot, `∂(−m)/∂θ = −J m`. Parallel edges merged into one facet have both
-/// robot vertices of their robot edge as candidates. Each comes with its lever, a bound
-/// of `|∂gap/∂θ|`: `|v_k|`, or `|o_i − p|`.
+/// robot vertices of their robot edge as candidates.
+///
+/// A gap to an edge's line is what sd becomes if that vertex takes over with its foot
+/// on the edge; where the foot would fall beyond the edge's end the gap is stricter
+/// than sd, and holds the robot back more than needed (a robot edge's line runs on past
+/// a shelf's far corner), which the far-pair test and the box check mostly drop.
 fn neighbouring_supports<'a>(
     model: Model,
     placed: &'a PlacedRobot<'_>,
@@ -324,28 +341,29 @@ fn neighbouring_supports<'a>(
         FeatureKind::RobotEdge => [(facet.obstacle + n_o - 1) % n_o, (facet.obstacle + 1) % n_o],
     };
     candidates.into_iter().map(move |k| {
-        let (gap, grad_q, z_star, normal_dq, lever) = match facet.kind {
+        let (gap, grad_q, z_star, normal_dq) = match facet.kind {
             FeatureKind::ObstacleEdge | FeatureKind::ParallelEdges => {
+                let w = placed.vertices()[k];
                 let e = facet.obstacle;
                 let n = obstacle.normals()[e];
-                let gap = n.dot(&placed.vertices()[k].coords) - obstacle.offsets()[e];
-                let arm = placed.arm(k);
-                let grad_q = Vector3::new(n.x, n.y, n.dot(&perp(&arm)));
-                (gap, grad_q, -n * gap, Matrix2x3::zeros(), arm.norm())
+                let gap = n.dot(&w.coords) - obstacle.offsets()[e];
+                let grad_q = Vector3::new(n.x, n.y, n.dot(&perp(&placed.arm(k))));
+                (gap, grad_q, -n * gap, Matrix2x3::zeros())
             }
             FeatureKind::RobotEdge => {
+                let o = obstacle.vertices()[k];
                 let j = facet.robot;
                 let mj = placed.normal(j);
-                let o = obstacle.vertices()[k];
                 let gap = mj.dot(&(o - placed.vertices()[j]));
                 let turn = perp(&mj);
-                let lever = o.coords - placed.pose.position();
-                let grad_q = Vector3::new(-mj.x, -mj.y, turn.dot(&lever));
+                let grad_q =
+                    Vector3::new(-mj.x, -mj.y, turn.dot(&(o.coords - placed.pose.position())));
                 let mut normal_dq = Matrix2x3::zeros();
                 normal_dq.set_column(2, &-turn);
-                (gap, grad_q, mj * gap, normal_dq, lever.norm())
+                (gap, grad_q, mj * gap, normal_dq)
             }
         };
+        let lever = grad_q.z.abs();
         let e = Evaluation {
             sd: gap,
             grad: state_gradient(model, &grad_q),
@@ -424,7 +442,9 @@ fn far_pair_test(
                 - accel
                 - v * (turn + omega)
                 - alpha1 * (v + r * omega);
-            worst >= epsilon
+            // The turn row: `ḣ + α1 h >= α1 h − |v| − r ω`.
+            let worst_turn = alpha1 * (lb - d_safe) - v - r * omega;
+            worst >= epsilon && worst_turn >= epsilon / alpha2
         }
     }
 }
@@ -446,13 +466,14 @@ fn sd_lower_bound(centre: &Vector2<f64>, radius: f64, obstacle: &ConvexPolygon) 
 
 /// Whether `b`'s constraint holds for every input in the box `[u_min, u_max]`.
 fn holds_in_box(b: &Barrier, u_min: &[f64], u_max: &[f64]) -> bool {
-    let least: f64 = b
-        .lhs
-        .iter()
-        .zip(u_min.iter().zip(u_max))
-        .map(|(&c, (&lo, &hi))| (c * lo).min(c * hi))
-        .sum();
-    least >= b.rhs
+    b.rows().all(|(lhs, rhs)| {
+        let least: f64 = lhs
+            .iter()
+            .zip(u_min.iter().zip(u_max))
+            .map(|(&c, (&lo, &hi))| (c * lo).min(c * hi))
+            .sum();
+        least >= rhs
+    })
 }
 
 /// The barriers of every (robot part, obstacle) pair at state `x`, with constraints.
@@ -499,16 +520,20 @@ pub fn barriers(
                 let h = e.sd - params.d_safe;
                 let lf_h = e.grad.dot(&f);
                 let lg_h = g.transpose() * &e.grad;
-                let (lhs, rhs) = match params.order {
+                let (lhs, rhs, turn) = match params.order {
                     CbfOrder::FirstOrder => {
-                        (lg_h.clone(), params.epsilon - lf_h - params.gamma * h)
+                        (lg_h.clone(), params.epsilon - lf_h - params.gamma * h, None)
                     }
                     CbfOrder::HighOrder { alpha1, alpha2 } => {
                         let psi = lf_h + alpha1 * h;
                         let dpsi = psi1_gradient(model, x, &f, &e, alpha1);
                         let lf_psi = dpsi.dot(&f);
                         let lg_psi = g.transpose() * &dpsi;
-                        (lg_psi, params.epsilon - lf_psi - alpha2 * psi)
+                        let turn = lg_h
+                            .iter()
+                            .any(|&c| c != 0.0)
+                            .then(|| (lg_h.clone(), params.epsilon / alpha2 - psi));
+                        (lg_psi, params.epsilon - lf_psi - alpha2 * psi, turn)
                     }
                 };
                 Barrier {
@@ -523,6 +548,7 @@ pub fn barriers(
                     lhs,
                     rhs,
                     support,
+                    turn,
                 }
             };
             out.push(barrier(None, e));
@@ -530,7 +556,7 @@ pub fn barriers(
             // that turn meet the kink.
             if let (Some(facet), true) = (facet, model != Model::SingleIntegrator) {
                 for (k, e, lever) in neighbouring_supports(model, &placed, obstacle, facet) {
-                    // The far-pair test holds for a gap as for sd, with its own lever
+                    // The far-pair test holds for a gap as for sd, with its `|∂gap/∂θ|`
                     // in place of the radius; what passes it is checked exactly.
                     let horizon = (p_rate + lever * theta_rate + params.epsilon) / params.gamma;
                     if far_pair_test(model, x, (&u_min, &u_max), lever, horizon, params)(e.sd) {

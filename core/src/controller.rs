@@ -223,10 +223,10 @@ fn add_cbf_rows(model: Model, qp: &mut DenseQp, barriers: &[Barrier], params: &C
     let m = model.input_dim();
     let n = qp.dim();
     let (u_min, u_max) = params.bounds(model);
-    for b in barriers {
+    for (lhs, rhs) in barriers.iter().flat_map(Barrier::rows) {
         let mut row = DVector::zeros(n);
-        row.rows_mut(0, m).copy_from(&(-&b.lhs));
-        qp.rows.push((row, -b.rhs));
+        row.rows_mut(0, m).copy_from(&(-lhs));
+        qp.rows.push((row, -rhs));
     }
     qp.lo[..m].copy_from_slice(&u_min);
     qp.hi[..m].copy_from_slice(&u_max);
@@ -289,20 +289,21 @@ fn least_violation(
     u_ref: &[f64],
 ) -> DenseQp {
     const M: f64 = 1e4;
-    let k = barriers.len();
+    let rows: Vec<_> = barriers.iter().flat_map(Barrier::rows).collect();
+    let k = rows.len();
     let n = m + k;
     let mut qp = DenseQp::new(n);
     for (j, r) in u_ref.iter().enumerate() {
         qp.p[(j, j)] = 2.0;
         qp.q[j] = -2.0 * r;
     }
-    for (i, b) in barriers.iter().enumerate() {
+    for (i, (lhs, rhs)) in rows.into_iter().enumerate() {
         qp.p[(m + i, m + i)] = 2.0 * M;
         qp.lo[m + i] = 0.0;
         let mut row = DVector::zeros(n);
-        row.rows_mut(0, m).copy_from(&(-&b.lhs));
+        row.rows_mut(0, m).copy_from(&(-lhs));
         row[m + i] = -1.0;
-        qp.rows.push((row, -b.rhs));
+        qp.rows.push((row, -rhs));
     }
     qp.lo[..m].copy_from_slice(u_min);
     qp.hi[..m].copy_from_slice(u_max);

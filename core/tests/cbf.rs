@@ -119,7 +119,14 @@ fn same_input_with_and_without_skipping(
     let a = safety_filter(model, &triangle(), &obs, x, &u, None, &skip).unwrap();
     let b = safety_filter(model, &triangle(), &obs, x, &u, None, &all).unwrap();
     prop_assert!(a.barriers.len() < b.barriers.len());
-    prop_assert_eq!(a.status, b.status);
+    // The same status; a relaxed one's violation sums more rows without skipping, so it
+    // agrees to rounding (1e-9).
+    match (a.status, b.status) {
+        (FilterStatus::Relaxed { violation: va }, FilterStatus::Relaxed { violation: vb }) => {
+            prop_assert!((va - vb).abs() < 1e-9, "violations {va} and {vb}");
+        }
+        (sa, sb) => prop_assert_eq!(sa, sb),
+    }
     // Same QP up to constraints that are inactive everywhere in the box: the solutions
     // agree to solver tolerance.
     for k in 0..2 {
@@ -146,10 +153,12 @@ proptest! {
 
     /// Every skipped high-order constraint holds at every corner of the input box (so
     /// everywhere in it, being linear in u), for obstacles from 2 to 40 m away: the
-    /// skip bound is sound where it is tight too.
+    /// skip bound is sound where it is tight too. The second parameter set (weak brakes,
+    /// `α1 < α2`) is where the turn row, not the high-order one, decides.
     #[test]
     fn skipped_high_order_constraints_hold_for_every_input(
         x in state(Model::Unicycle), v in 0.0..3.0f64, distances in prop::collection::vec(2.0..40.0f64, 6),
+        weak_brakes in any::<bool>(),
     ) {
         let mut x = x;
         x[3] = v;
@@ -163,15 +172,29 @@ proptest! {
                     .translated([x[0] + d * phi.cos(), x[1] + d * phi.sin()].into())
             })
             .collect();
-        let skip = CbfParams {
-            order: CbfOrder::HighOrder { alpha1: 1.0, alpha2: 2.0 },
-            ..CbfParams::default()
+        let skip = if weak_brakes {
+            CbfParams {
+                order: CbfOrder::HighOrder { alpha1: 0.2, alpha2: 5.0 },
+                u_min: Some(vec![-5.0, -0.01]),
+                u_max: Some(vec![5.0, 0.01]),
+                ..CbfParams::default()
+            }
+        } else {
+            CbfParams {
+                order: CbfOrder::HighOrder { alpha1: 1.0, alpha2: 2.0 },
+                ..CbfParams::default()
+            }
         };
         let all = CbfParams { skip_far: false, ..skip.clone() };
         let kept = barriers(Model::Unicycle, &triangle(), &obs, &x, &skip).unwrap();
         let every = barriers(Model::Unicycle, &triangle(), &obs, &x, &all).unwrap();
         let (lo, hi) = skip.bounds(Model::Unicycle);
-        for b in every.iter().filter(|b| kept.iter().all(|k| k.obstacle != b.obstacle)) {
+        // Support barriers stand for a kink of sd, which matters only near d_safe: a
+        // skipped pair is provably farther, and its supports go with it.
+        for b in every
+            .iter()
+            .filter(|b| b.support.is_none() && kept.iter().all(|k| k.obstacle != b.obstacle))
+        {
             for u in [[lo[0], lo[1]], [lo[0], hi[1]], [hi[0], lo[1]], [hi[0], hi[1]]] {
                 prop_assert!(b.violation(&u) == 0.0, "obstacle {} sd {} violated at {:?}", b.obstacle, b.sd, u);
             }
@@ -470,7 +493,7 @@ proptest! {
     /// 10 ms, keeps `sd` above what the barrier condition allows,
     /// `sd − dt (γ (sd − d_safe) − ε)`, up to the step's curvature (5e-4 m: the gaps'
     /// second derivatives are below 5 m/s² here). With the closest vertex's gradient
-    /// alone, turning towards the wall loses up to 9 mm in a step.
+    /// alone, a step that turned towards the wall lost 4.8 mm beyond that.
     #[test]
     fn turning_by_a_wall_keeps_the_barrier_condition(
         gap in 0.06..0.3f64,
@@ -489,6 +512,43 @@ proptest! {
         let after = pair_sd(model, &triangle(), &wall, &next);
         let allowed = sd - dt * (params.gamma * (sd - params.d_safe) - params.epsilon);
         prop_assert!(after >= allowed - 5e-4, "sd {sd} -> {after}, allowed {allowed}, u {:?}", step.u);
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 500, ..ProptestConfig::default() })]
+
+    /// A slow unicycle by a wall, told to turn hard: the high-order constraint alone
+    /// (`ψ1 = L_f h + α1 h` leaves the turn rate out) would let it swing a corner into
+    /// the wall at `|∂h/∂θ| ω`, up to 25 mm in a 10 ms step. With the turn row, a step of
+    /// the filtered input keeps `sd >= sd − dt (α1 (sd − d_safe) − ε / α2)` up to the
+    /// step's curvature (2 mm: accelerations up to 8 m/s², turns up to 5 rad/s).
+    #[test]
+    fn turning_by_a_wall_keeps_the_high_order_barrier(
+        gap in 0.06..0.3f64,
+        tilt in -0.5..0.5f64,
+        v in -0.1..0.1f64,
+        omega in -5.0..5.0f64,
+        accel in -8.0..8.0f64,
+    ) {
+        let model = Model::Unicycle;
+        let (mut x, wall) = by_the_wall(gap, tilt);
+        x.push(v);
+        let (alpha1, alpha2) = (1.0, 2.0);
+        let params = CbfParams {
+            d_safe: 0.05,
+            epsilon: 0.01,
+            order: CbfOrder::HighOrder { alpha1, alpha2 },
+            ..CbfParams::default()
+        };
+        let step = safety_filter(model, &triangle(), std::slice::from_ref(&wall), &x, &[omega, accel], None, &params).unwrap();
+        prop_assume!(step.status == FilterStatus::Optimal);
+        let dt = 0.01;
+        let next = polycbf_core::sim::step(model, &x, &step.u, dt, 4);
+        let sd = pair_sd(model, &triangle(), &wall, &x);
+        let after = pair_sd(model, &triangle(), &wall, &next);
+        let allowed = sd - dt * (alpha1 * (sd - params.d_safe) - params.epsilon / alpha2);
+        prop_assert!(after >= allowed - 2e-3, "sd {sd} -> {after}, allowed {allowed}, u {:?}", step.u);
     }
 }
 
