@@ -13,7 +13,7 @@ use std::time::Instant;
 use polycbf_client::loadgen::world::World;
 use polycbf_core::model::Model;
 use polycbf_core::nominal::{go_to_goal, GoToGoal};
-use polycbf_proto::{BatchItem, BatchRequest, FilterRequest, Format, MapUpdate};
+use polycbf_proto::{BatchItem, BatchRequest, FilterRequest, Format};
 use polycbf_server::service::handle_batch;
 use polycbf_server::store::MapStore;
 use rand::{rngs::StdRng, Rng, SeedableRng};
@@ -29,10 +29,7 @@ fn main() -> anyhow::Result<()> {
         .build()?;
     let dir = tempfile::tempdir()?;
     let store = MapStore::open(dir.path())?;
-    let map: MapUpdate = serde_json::from_str(polycbf_server::DEMO_MAP)?;
-    store
-        .apply("warehouse", map)
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    polycbf_server::seed_demo(&store)?;
     let world = World::new(&store.get("warehouse").expect("stored").state, Some("amr"))?;
     let model = Model::KinematicUnicycle;
     let (lo, hi) = model.default_bounds();

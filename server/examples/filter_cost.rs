@@ -8,17 +8,14 @@ static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
 use std::time::Instant;
 
-use polycbf_proto::{FilterRequest, Format, MapUpdate, ShapeRef};
+use polycbf_proto::{FilterRequest, Format, ShapeRef};
 use polycbf_server::service::handle_filter;
 use polycbf_server::store::MapStore;
 
 fn main() -> anyhow::Result<()> {
     let dir = tempfile::tempdir()?;
     let store = MapStore::open(dir.path())?;
-    let map: MapUpdate = serde_json::from_str(polycbf_server::DEMO_MAP)?;
-    store
-        .apply("warehouse", map)
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    polycbf_server::seed_demo(&store)?;
     let payloads: Vec<Vec<u8>> = (0..512)
         .map(|k| {
             let t = k as f64 * 0.37;

@@ -217,15 +217,21 @@ impl RunningServer {
     }
 }
 
+/// Stores the demo map as [`DEMO_MAP_NAME`] in `store`.
+pub fn seed_demo(store: &MapStore) -> anyhow::Result<()> {
+    let update: MapUpdate = serde_json::from_str(DEMO_MAP).context("the demo map")?;
+    store
+        .apply(DEMO_MAP_NAME, update)
+        .map_err(|e| anyhow::anyhow!("seeding the demo map: {e}"))?;
+    Ok(())
+}
+
 /// Opens the session, loads the maps and declares the queryables.
 pub async fn start(config: ServerConfig) -> anyhow::Result<RunningServer> {
     let store = MapStore::open(&config.data_dir)
         .with_context(|| format!("opening data directory {}", config.data_dir.display()))?;
     if config.seed_demo && store.is_empty() {
-        let update: MapUpdate = serde_json::from_str(DEMO_MAP).context("the demo map")?;
-        store
-            .apply(DEMO_MAP_NAME, update)
-            .map_err(|e| anyhow::anyhow!("seeding the demo map: {e}"))?;
+        seed_demo(&store)?;
     }
     let session = zenoh::open(config.zenoh)
         .await
