@@ -138,9 +138,9 @@ impl CbfParams {
             check("alpha2", alpha2, alpha2 > 0.0, "must be > 0")?;
         }
         let (lo, hi) = self.bounds(model);
-        model.check("u_min", &lo, model.input_dim())?;
-        model.check("u_max", &hi, model.input_dim())?;
-        for (index, (&lo, &hi)) in lo.iter().zip(&hi).enumerate() {
+        model.check("u_min", lo, model.input_dim())?;
+        model.check("u_max", hi, model.input_dim())?;
+        for (index, (&lo, &hi)) in lo.iter().zip(hi).enumerate() {
             if lo > hi {
                 return Err(ParamError::EmptyBounds { index, lo, hi });
             }
@@ -149,11 +149,11 @@ impl CbfParams {
     }
 
     /// The input bounds in force: the given ones, or the model's defaults.
-    pub fn bounds(&self, model: Model) -> (Vec<f64>, Vec<f64>) {
-        let (lo, hi) = model.default_bounds();
+    pub fn bounds(&self, model: Model) -> (&[f64], &[f64]) {
+        let (lo, hi) = model.bound_slices();
         (
-            self.u_min.clone().unwrap_or(lo),
-            self.u_max.clone().unwrap_or(hi),
+            self.u_min.as_deref().unwrap_or(lo),
+            self.u_max.as_deref().unwrap_or(hi),
         )
     }
 }
@@ -388,7 +388,7 @@ fn psi1_gradient(
     e: &Evaluation,
     alpha1: f64,
 ) -> DVector<f64> {
-    let mut d = model.f_jacobian(x).transpose() * &e.grad + &e.grad * alpha1;
+    let mut d = model.f_jacobian(x).tr_mul(&e.grad) + &e.grad * alpha1;
     let pose_dims = if model == Model::SingleIntegrator {
         2
     } else {
@@ -498,7 +498,7 @@ pub fn barriers(
     model.check_state(x)?;
     params.validate(model)?;
     let (u_min, u_max) = params.bounds(model);
-    let (p_rate, theta_rate) = model.pose_rate_bound(x, &u_min, &u_max);
+    let (p_rate, theta_rate) = model.pose_rate_bound(x, u_min, u_max);
     let f = model.f(x);
     let g = model.g(x);
     let mut out = Vec::new();
@@ -510,7 +510,7 @@ pub fn barriers(
         let (s, c) = placed.pose.theta.sin_cos();
         let centre =
             placed.pose.position() + Vector2::new(c * cb.x - s * cb.y, s * cb.x + c * cb.y);
-        let skip = far_pair_test(model, x, (&u_min, &u_max), shape.radius(), horizon, params);
+        let skip = far_pair_test(model, x, (u_min, u_max), shape.radius(), horizon, params);
         for (index, obstacle) in obstacles.iter().enumerate() {
             if params.skip_far && skip(sd_lower_bound(&centre, rr, obstacle)) {
                 continue;
@@ -519,7 +519,7 @@ pub fn barriers(
             let barrier = |support: Option<usize>, e: Evaluation| {
                 let h = e.sd - params.d_safe;
                 let lf_h = e.grad.dot(&f);
-                let lg_h = g.transpose() * &e.grad;
+                let lg_h = g.tr_mul(&e.grad);
                 let (lhs, rhs, turn) = match params.order {
                     CbfOrder::FirstOrder => {
                         (lg_h.clone(), params.epsilon - lf_h - params.gamma * h, None)
@@ -528,7 +528,7 @@ pub fn barriers(
                         let psi = lf_h + alpha1 * h;
                         let dpsi = psi1_gradient(model, x, &f, &e, alpha1);
                         let lf_psi = dpsi.dot(&f);
-                        let lg_psi = g.transpose() * &dpsi;
+                        let lg_psi = g.tr_mul(&dpsi);
                         let turn = lg_h
                             .iter()
                             .any(|&c| c != 0.0)
@@ -559,11 +559,11 @@ pub fn barriers(
                     // The far-pair test holds for a gap as for sd, with its `|∂gap/∂θ|`
                     // in place of the radius; what passes it is checked exactly.
                     let horizon = (p_rate + lever * theta_rate + params.epsilon) / params.gamma;
-                    if far_pair_test(model, x, (&u_min, &u_max), lever, horizon, params)(e.sd) {
+                    if far_pair_test(model, x, (u_min, u_max), lever, horizon, params)(e.sd) {
                         continue;
                     }
                     let b = barrier(Some(k), e);
-                    if !holds_in_box(&b, &u_min, &u_max) {
+                    if !holds_in_box(&b, u_min, u_max) {
                         out.push(b);
                     }
                 }

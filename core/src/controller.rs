@@ -228,8 +228,8 @@ fn add_cbf_rows(model: Model, qp: &mut DenseQp, barriers: &[Barrier], params: &C
         row.rows_mut(0, m).copy_from(&(-lhs));
         qp.rows.push((row, -rhs));
     }
-    qp.lo[..m].copy_from_slice(&u_min);
-    qp.hi[..m].copy_from_slice(&u_max);
+    qp.lo[..m].copy_from_slice(u_min);
+    qp.hi[..m].copy_from_slice(u_max);
 }
 
 /// Solves `qp` (CBF rows and bounds included) and falls back to the least-violation
@@ -246,7 +246,7 @@ fn finish(
     let (u_min, u_max) = params.bounds(model);
     let clamp = |u: &[f64]| -> Vec<f64> {
         u.iter()
-            .zip(u_min.iter().zip(&u_max))
+            .zip(u_min.iter().zip(u_max))
             .map(|(&v, (&lo, &hi))| v.clamp(lo, hi))
             .collect()
     };
@@ -256,7 +256,7 @@ fn finish(
     let (u, status) = match first.status {
         QpStatus::Solved => (clamp(&first.x.as_slice()[..m]), FilterStatus::Optimal),
         _ => {
-            let fallback = least_violation(m, &barriers, &u_min, &u_max, u_ref);
+            let fallback = least_violation(m, &barriers, u_min, u_max, u_ref);
             let sol = fallback.solve();
             qp_us += sol.solve_us;
             if sol.status == QpStatus::Solved {

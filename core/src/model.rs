@@ -81,12 +81,17 @@ impl Model {
     /// Default input bounds `(u_min, u_max)`: Case I's `|u| <= 5 m/s`, Case II's
     /// `|ω| <= 5 rad/s`, `|a| <= 8 m/s^2`, and `|v| <= 1 m/s`, `|ω| <= 2 rad/s` for `cmd_vel`.
     pub fn default_bounds(self) -> (Vec<f64>, Vec<f64>) {
-        let max = match self {
-            Model::SingleIntegrator => vec![5.0, 5.0],
-            Model::Unicycle => vec![5.0, 8.0],
-            Model::KinematicUnicycle => vec![1.0, 2.0],
-        };
-        (max.iter().map(|m| -m).collect(), max)
+        let (lo, hi) = self.bound_slices();
+        (lo.to_vec(), hi.to_vec())
+    }
+
+    /// [`default_bounds`](Self::default_bounds), borrowed.
+    pub fn bound_slices(self) -> (&'static [f64], &'static [f64]) {
+        match self {
+            Model::SingleIntegrator => (&[-5.0, -5.0], &[5.0, 5.0]),
+            Model::Unicycle => (&[-5.0, -8.0], &[5.0, 8.0]),
+            Model::KinematicUnicycle => (&[-1.0, -2.0], &[1.0, 2.0]),
+        }
     }
 
     /// Checks that `v` has `want` finite entries.

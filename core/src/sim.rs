@@ -190,7 +190,7 @@ pub fn simulate(config: &SimConfig) -> Result<SimResult, BarrierError> {
                 )?,
             ),
             Control::Filter(gains) => {
-                let u_nom = go_to_goal(model, &x, config.goal, gains, &u_min, &u_max);
+                let u_nom = go_to_goal(model, &x, config.goal, gains, u_min, u_max);
                 let c = safety_filter(
                     model,
                     &config.robot,
