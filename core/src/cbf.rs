@@ -188,11 +188,13 @@ pub struct Barrier {
     /// a neighbouring vertex `k` (the robot's for an obstacle edge, the obstacle's for a
     /// robot edge), imposed too unless it holds for every input in the bounds.
     pub support: Option<usize>,
-    /// High order only: the first-order row `L_f h + L_g h u + α1 h >= ε / α2`, when some
-    /// input acts on h directly (the unicycle's turn rate swings the robot's shape).
-    /// `ψ1 = L_f h + α1 h` leaves that term out, so `ψ1 >= 0` alone would let a robot
-    /// at rest turn its corner into a shelf; this row bounds it, and `ψ1 >= ε / α2`,
-    /// where the high-order row keeps ψ1, satisfies it with that input at zero.
+    /// High order only, when some input acts on h directly (the unicycle's turn rate
+    /// swings the robot's shape): the row `L_g h u >= min(0, ε / α2 − ψ1)`.
+    /// `ψ1 = L_f h + α1 h` leaves that term out, so `ψ1 >= 0` alone would let a robot at
+    /// rest turn its corner into a shelf. Where the drift leaves room (`ψ1 >= ε / α2`,
+    /// where the high-order row keeps ψ1), the row is `ḣ + α1 h >= ε / α2`; where it
+    /// does not, the turn may not make it worse while the high-order row brakes. Either
+    /// way no turn satisfies it.
     pub turn: Option<(DVector<f64>, f64)>,
 }
 
@@ -442,7 +444,8 @@ fn far_pair_test(
                 - accel
                 - v * (turn + omega)
                 - alpha1 * (v + r * omega);
-            // The turn row: `ḣ + α1 h >= α1 h − |v| − r ω`.
+            // The turn row holds for every input once `ψ1 − r ω >= ε / α2`, and
+            // `ψ1 >= α1 h − |v|`.
             let worst_turn = alpha1 * (lb - d_safe) - v - r * omega;
             worst >= epsilon && worst_turn >= epsilon / alpha2
         }
@@ -532,7 +535,7 @@ pub fn barriers(
                         let turn = lg_h
                             .iter()
                             .any(|&c| c != 0.0)
-                            .then(|| (lg_h.clone(), params.epsilon / alpha2 - psi));
+                            .then(|| (lg_h.clone(), (params.epsilon / alpha2 - psi).min(0.0)));
                         (lg_psi, params.epsilon - lf_psi - alpha2 * psi, turn)
                     }
                 };

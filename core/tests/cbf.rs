@@ -520,9 +520,10 @@ proptest! {
 
     /// A slow unicycle by a wall, told to turn hard: the high-order constraint alone
     /// (`ψ1 = L_f h + α1 h` leaves the turn rate out) would let it swing a corner into
-    /// the wall at `|∂h/∂θ| ω`, up to 25 mm in a 10 ms step. With the turn row, a step of
-    /// the filtered input keeps `sd >= sd − dt (α1 (sd − d_safe) − ε / α2)` up to the
-    /// step's curvature (2 mm: accelerations up to 8 m/s², turns up to 5 rad/s).
+    /// the wall at `|∂h/∂θ| ω`, up to 25 mm in a 10 ms step. With the turn row, where
+    /// `ψ1 >= ε / α2`, a step of the filtered input keeps
+    /// `sd >= sd − dt (α1 (sd − d_safe) − ε / α2)` up to the step's curvature (2 mm:
+    /// accelerations up to 8 m/s², turns up to 5 rad/s).
     #[test]
     fn turning_by_a_wall_keeps_the_high_order_barrier(
         gap in 0.06..0.3f64,
@@ -543,6 +544,8 @@ proptest! {
         };
         let step = safety_filter(model, &triangle(), std::slice::from_ref(&wall), &x, &[omega, accel], None, &params).unwrap();
         prop_assume!(step.status == FilterStatus::Optimal);
+        let pair = step.barriers.iter().find(|b| b.support.is_none()).unwrap();
+        prop_assume!(pair.lf_h + alpha1 * pair.h >= params.epsilon / alpha2);
         let dt = 0.01;
         let next = polycbf_core::sim::step(model, &x, &step.u, dt, 4);
         let sd = pair_sd(model, &triangle(), &wall, &x);
