@@ -483,14 +483,16 @@ fn holds_in_box(b: &Barrier, u_min: &[f64], u_max: &[f64]) -> bool {
 ///
 /// `robot` is the robot's shape as a union of convex parts in its body frame;
 /// `obstacles` are convex parts in the world. With `params.skip_far`, a pair is skipped
-/// when its bounding circles are so far apart that the constraint holds for *every* input
-/// in the bounds: the first-order constraint is implied once
-/// `γ (sd_lb − d_safe) > |p'|max + r |θ'|max + ε`, where `sd_lb` is the bounding-circle
-/// distance (a lower bound of sd), `r` the robot part's radius about its body origin
+/// when it is provably so far apart that the constraint holds for *every* input in the
+/// bounds: the first-order constraint is implied once
+/// `γ (sd_lb − d_safe) > |p'|max + r |θ'|max + ε`, where `sd_lb` is a lower bound of sd
+/// (`sd_lower_bound`), `r` the robot part's radius about its body origin
 /// (which bounds `|∂sd/∂θ|`; `|∂sd/∂p| = 1`), and the rates come from
 /// [`Model::pose_rate_bound`]. The unicycle's high-order constraint is skipped on a like
 /// bound of `ψ1' + α2 ψ1` over the input box, which also bounds how fast the sd normal
-/// turns (by `1 / sd`). Skipping therefore never changes the filtered input.
+/// turns (by `1 / sd`), and of the turn row. Skipping therefore never changes the
+/// filtered input. Where the closest features are an edge and a vertex, the gaps to the
+/// neighbouring vertices follow as support barriers (see [`Barrier::support`]).
 pub fn barriers(
     model: Model,
     robot: &[ConvexPolygon],

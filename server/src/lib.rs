@@ -156,12 +156,26 @@ impl Shared {
     }
 
     /// The format of `query`: its encoding, compared with the two this server sends
-    /// before any string is made, else sniffed (see [`Format::of`]).
-    fn format_of(&self, query: &Query, payload: &[u8]) -> Format {
+    /// before any string is made, else sniffed from the payload (see [`Format::of`]).
+    fn format_of(&self, query: &Query) -> Format {
         match query.encoding() {
             Some(e) if *e == self.postcard => Format::Postcard,
             Some(e) if *e == self.json => Format::Json,
-            e => Format::of(&e.map(|e| e.to_string()).unwrap_or_default(), payload),
+            e => {
+                let payload = query.payload().map(|p| p.to_bytes()).unwrap_or_default();
+                Format::of(&e.map(|e| e.to_string()).unwrap_or_default(), &payload)
+            }
+        }
+    }
+
+    fn reply_error(&self, query: &Query, format: Format, error: ErrorBody) {
+        let bytes = format.encode(&ErrorReply { error });
+        if let Err(e) = query
+            .reply_err(bytes)
+            .encoding(self.encoding(format))
+            .wait()
+        {
+            tracing::debug!("error reply not sent: {e}");
         }
     }
 }
@@ -297,26 +311,6 @@ pub async fn run(config: ServerConfig, shutdown: impl Future<Output = ()>) -> an
     server.stop().await
 }
 
-fn format_of(query: &Query) -> Format {
-    let encoding = query.encoding().map(|e| e.to_string()).unwrap_or_default();
-    let payload = query
-        .payload()
-        .map(|p| p.to_bytes().into_owned())
-        .unwrap_or_default();
-    Format::of(&encoding, &payload)
-}
-
-fn reply_error(query: &Query, format: Format, error: ErrorBody) {
-    let bytes = format.encode(&ErrorReply { error });
-    if let Err(e) = query
-        .reply_err(bytes)
-        .encoding(Encoding::from(format.encoding()))
-        .wait()
-    {
-        tracing::debug!("error reply not sent: {e}");
-    }
-}
-
 /// Runs on Zenoh's thread: no work beyond parsing the key and a non-blocking send.
 fn enqueue(query: Query, sender: &Sender<Job>, shared: &Shared, keys: &Keys) {
     let received = Instant::now();
@@ -324,9 +318,9 @@ fn enqueue(query: Query, sender: &Sender<Job>, shared: &Shared, keys: &Keys) {
         Ok(r) => r,
         Err(e) => {
             shared.stats.record(received, false);
-            reply_error(
+            shared.reply_error(
                 &query,
-                format_of(&query),
+                shared.format_of(&query),
                 ErrorBody::new(ErrorCode::BadKey, e.to_string()),
             );
             return;
@@ -342,9 +336,9 @@ fn enqueue(query: Query, sender: &Sender<Job>, shared: &Shared, keys: &Keys) {
         Err(TrySendError::Full(job)) | Err(TrySendError::Disconnected(job)) => {
             shared.stats.refused.fetch_add(1, Ordering::Relaxed);
             shared.stats.record(received, false);
-            reply_error(
+            shared.reply_error(
                 &job.query,
-                format_of(&job.query),
+                shared.format_of(&job.query),
                 ErrorBody::new(
                     ErrorCode::Overloaded,
                     "the server's queue is full; retry later",
@@ -372,7 +366,7 @@ fn serve(job: Job, shared: &Shared, keys: &Keys) {
         .payload()
         .map(|p| p.to_bytes())
         .filter(|p| !p.is_empty());
-    let format = shared.format_of(&query, payload.as_deref().unwrap_or_default());
+    let format = shared.format_of(&query);
     let attachment = query.attachment().map(|a| a.to_bytes());
     let result = if received.elapsed() > shared.deadline {
         shared.stats.refused.fetch_add(1, Ordering::Relaxed);
@@ -420,7 +414,7 @@ fn serve(job: Job, shared: &Shared, keys: &Keys) {
         }
         Err(e) => {
             tracing::debug!(key = %keys.prefix(), code = e.code.as_str(), "request refused: {}", e.message);
-            reply_error(&query, format, e);
+            shared.reply_error(&query, format, e);
         }
     }
 }

@@ -152,7 +152,7 @@ pub fn handle_filter(
     Ok(format.encode(&filter(&map, &request)?))
 }
 
-/// Robots a batch hands to one core at a time.
+/// Robots a batch hands to one thread at a time.
 const BATCH_CHUNK: usize = 16;
 
 /// `batch/{map}`: one result per robot, in order, computed on `pool`; a bad robot fails
