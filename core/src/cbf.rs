@@ -194,7 +194,7 @@ pub struct Barrier {
     /// rest turn its corner into a shelf. Where the drift leaves room (`ψ1 >= ε / α2`,
     /// where the high-order row keeps ψ1), the row is `ḣ + α1 h >= ε / α2`; where it
     /// does not, the turn may not make it worse while the high-order row brakes. Either
-    /// way no turn satisfies it.
+    /// way, not turning satisfies it.
     pub turn: Option<(DVector<f64>, f64)>,
 }
 
