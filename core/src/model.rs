@@ -181,7 +181,25 @@ impl Model {
 
     /// `x' = f(x) + g(x) u`.
     pub fn dynamics(self, x: &[f64], u: &[f64]) -> DVector<f64> {
-        self.f(x) + self.g(x) * DVector::from_column_slice(u)
+        let mut dx = DVector::zeros(self.state_dim());
+        self.dynamics_into(x, u, dx.as_mut_slice());
+        dx
+    }
+
+    /// `x' = f(x) + g(x) u` written into `dx` (of the state's length), in closed form and
+    /// without allocating: the simulator's inner loop.
+    pub fn dynamics_into(self, x: &[f64], u: &[f64], dx: &mut [f64]) {
+        match self {
+            Model::SingleIntegrator => dx[..2].copy_from_slice(&u[..2]),
+            Model::Unicycle => {
+                let (s, c) = x[2].sin_cos();
+                dx[..4].copy_from_slice(&[x[3] * c, x[3] * s, u[0], u[1]]);
+            }
+            Model::KinematicUnicycle => {
+                let (s, c) = x[2].sin_cos();
+                dx[..3].copy_from_slice(&[u[0] * c, u[0] * s, u[1]]);
+            }
+        }
     }
 
     /// An upper bound on how fast the pose can move: `(|p'|, |θ'|)` over every input in
@@ -238,6 +256,17 @@ mod tests {
                 index: 1
             })
         );
+    }
+
+    #[test]
+    fn closed_form_dynamics_is_f_plus_g_u() {
+        for m in Model::ALL {
+            let x: Vec<f64> = (0..m.state_dim()).map(|i| 0.7 - 0.4 * i as f64).collect();
+            let u: Vec<f64> = (0..m.input_dim()).map(|i| 1.3 + 0.9 * i as f64).collect();
+            let want = m.f(&x) + m.g(&x) * DVector::from_column_slice(&u);
+            let got = m.dynamics(&x, &u);
+            assert!((got - &want).amax() < 1e-15, "{m:?}");
+        }
     }
 
     #[test]

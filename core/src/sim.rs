@@ -5,8 +5,6 @@
 //! tick (h = 1 ms) and the unicycle's speeds of a few m/s, the position error per tick is
 //! below 1e-12 m (a test compares against 1000 sub-steps).
 
-use nalgebra::DVector;
-
 use crate::cbf::{BarrierError, CbfParams};
 use crate::controller::{clf_cbf_qp, safety_filter, ClfParams, FilterStatus};
 use crate::distance::{signed_distance, SdOptions};
@@ -119,17 +117,30 @@ pub struct SimResult {
 
 /// One RK4 step of length `h` with `u` held.
 pub fn rk4(model: Model, x: &[f64], u: &[f64], h: f64) -> Vec<f64> {
-    let x0 = DVector::from_column_slice(x);
-    let k1 = model.dynamics(x, u);
-    let x2 = &x0 + &k1 * (h / 2.0);
-    let k2 = model.dynamics(x2.as_slice(), u);
-    let x3 = &x0 + &k2 * (h / 2.0);
-    let k3 = model.dynamics(x3.as_slice(), u);
-    let x4 = &x0 + &k3 * h;
-    let k4 = model.dynamics(x4.as_slice(), u);
-    (x0 + (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (h / 6.0))
-        .as_slice()
-        .to_vec()
+    let mut x = x.to_vec();
+    rk4_in_place(model, &mut x, u, h);
+    x
+}
+
+/// The longest state of any [`Model`].
+const MAX_STATE: usize = 4;
+
+/// [`rk4`] on `x` itself, with its stages on the stack.
+fn rk4_in_place(model: Model, x: &mut [f64], u: &[f64], h: f64) {
+    let n = x.len();
+    debug_assert!(n <= MAX_STATE && n == model.state_dim());
+    let mut k = [[0.0; MAX_STATE]; 4];
+    let mut at = [0.0; MAX_STATE];
+    // Stage i is evaluated at x + c_i h k_{i-1}, with c = (0, 1/2, 1/2, 1).
+    for (i, c) in [0.0, 0.5, 0.5, 1.0].into_iter().enumerate() {
+        for j in 0..n {
+            at[j] = x[j] + if i == 0 { 0.0 } else { c * h * k[i - 1][j] };
+        }
+        model.dynamics_into(&at[..n], u, &mut k[i][..n]);
+    }
+    for j in 0..n {
+        x[j] += h / 6.0 * (k[0][j] + 2.0 * k[1][j] + 2.0 * k[2][j] + k[3][j]);
+    }
 }
 
 /// Advances `x` by one control period `dt` in `substeps` RK4 steps.
@@ -137,7 +148,7 @@ pub fn step(model: Model, x: &[f64], u: &[f64], dt: f64, substeps: usize) -> Vec
     let n = substeps.max(1);
     let mut x = x.to_vec();
     for _ in 0..n {
-        x = rk4(model, &x, u, dt / n as f64);
+        rk4_in_place(model, &mut x, u, dt / n as f64);
     }
     x
 }
@@ -285,5 +296,22 @@ mod tests {
             .map(|(a, b)| (a - b).abs())
             .fold(0.0, f64::max);
         assert!(err < 1e-12, "error {err}");
+    }
+
+    /// A kinematic unicycle at constant `(v, ω)` drives an arc of radius `v / ω`: one RK4
+    /// step of 10 ms lands on it to within its local error, O(h⁵).
+    #[test]
+    fn rk4_follows_the_exact_arc() {
+        let (v, w, theta, h) = (1.5, 2.0, 0.4, 0.01);
+        let x = step(Model::KinematicUnicycle, &[1.0, -2.0, theta], &[v, w], h, 1);
+        let r = v / w;
+        let exact = [
+            1.0 + r * ((theta + w * h).sin() - theta.sin()),
+            -2.0 - r * ((theta + w * h).cos() - theta.cos()),
+            theta + w * h,
+        ];
+        for (a, b) in x.iter().zip(exact) {
+            assert!((a - b).abs() < 1e-11, "{x:?} against {exact:?}");
+        }
     }
 }

@@ -25,6 +25,19 @@ struct Obstacle {
     shape: ParryPolygon,
     center: Point2<f64>,
     radius: f64,
+    /// Axis-aligned bounds (lower, upper corner): far tighter than the circle for a
+    /// long shelf.
+    aabb: ([f64; 2], [f64; 2]),
+}
+
+impl Obstacle {
+    /// A lower bound on the distance from `p` to the obstacle.
+    fn distance_bound(&self, p: &Point2<f64>) -> f64 {
+        let (lo, hi) = self.aabb;
+        let dx = (lo[0] - p.x).max(p.x - hi[0]).max(0.0);
+        let dy = (lo[1] - p.y).max(p.y - hi[1]).max(0.0);
+        dx.hypot(dy).max((self.center - p).norm() - self.radius)
+    }
 }
 
 /// A map and a robot shape, ready for spawning and checking.
@@ -92,16 +105,22 @@ impl World {
             let (center, radius) = polygon.bounding_circle();
             let shape = parry_polygon(&o.vertices)
                 .ok_or_else(|| anyhow::anyhow!("obstacle {}: degenerate", o.id))?;
+            let mut aabb = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
             for v in &o.vertices {
                 for k in 0..2 {
-                    lo[k] = lo[k].min(v[k]);
-                    hi[k] = hi[k].max(v[k]);
+                    aabb.0[k] = aabb.0[k].min(v[k]);
+                    aabb.1[k] = aabb.1[k].max(v[k]);
                 }
+            }
+            for k in 0..2 {
+                lo[k] = lo[k].min(aabb.0[k]);
+                hi[k] = hi[k].max(aabb.1[k]);
             }
             obstacles.push(Obstacle {
                 shape,
                 center,
                 radius,
+                aabb,
             });
             outlines.push((o.id.clone(), o.vertices.clone()));
         }
@@ -227,7 +246,7 @@ impl World {
         let center = Point2::new(pose.x, pose.y);
         let mut min = PREDICTION;
         for o in &self.obstacles {
-            if (o.center - center).norm() > o.radius + self.robot_radius + PREDICTION {
+            if o.distance_bound(&center) > self.robot_radius + PREDICTION {
                 continue;
             }
             if let Ok(Some(c)) = query::contact(
@@ -278,5 +297,57 @@ mod tests {
         )
         .unwrap();
         assert_eq!(first.margin_gain(Model::Unicycle), 3.0);
+    }
+
+    /// The culls only skip obstacles beyond the look-ahead: the clearance is exactly the
+    /// one found by asking parry about every obstacle.
+    #[test]
+    fn culled_clearance_is_the_clearance_over_every_obstacle() {
+        use rand::{rngs::StdRng, SeedableRng};
+        let mut state = map(ParamsPatch::default());
+        // A long shelf at 30°, where the bounding circle is loose and the box is not
+        // tight either, and a small box.
+        let (s, c) = 0.5f64.sin_cos();
+        let shelf = [[-2.0, -0.3], [2.0, -0.3], [2.0, 0.3], [-2.0, 0.3]]
+            .map(|[x, y]| [c * x - s * y - 1.0, s * x + c * y + 1.5]);
+        state.obstacles.push(ObstacleSpec {
+            id: "shelf".into(),
+            vertices: shelf.to_vec(),
+        });
+        state.obstacles.push(ObstacleSpec {
+            id: "small".into(),
+            vertices: vec![[0.0, -2.0], [0.2, -2.0], [0.2, -1.8]],
+        });
+        let world = World::new(&state, None).unwrap();
+        let model = Model::KinematicUnicycle;
+        let mut rng = StdRng::seed_from_u64(7);
+        let mut near = 0;
+        for _ in 0..3000 {
+            let x = [
+                rng.gen_range(-5.0..5.0),
+                rng.gen_range(-4.0..5.0),
+                rng.gen_range(-3.2..3.2),
+            ];
+            let pose = model.pose(&x);
+            let at = Isometry2::new(Vector2::new(pose.x, pose.y), pose.theta);
+            let every = world
+                .obstacles
+                .iter()
+                .filter_map(|o| {
+                    query::contact(
+                        &at,
+                        &world.robot_parry,
+                        &Isometry2::identity(),
+                        &o.shape,
+                        PREDICTION,
+                    )
+                    .unwrap()
+                    .map(|c| c.dist)
+                })
+                .fold(PREDICTION, f64::min);
+            near += usize::from(every < PREDICTION);
+            assert_eq!(world.clearance(model, &x), every, "at {x:?}");
+        }
+        assert!(near > 500, "only {near} poses came near an obstacle");
     }
 }
