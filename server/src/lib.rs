@@ -11,6 +11,7 @@
 //! `deadline_exceeded` instead of being computed late.
 #![warn(missing_docs)]
 
+pub mod hedge;
 pub mod net;
 pub mod service;
 pub mod store;
@@ -57,11 +58,12 @@ pub struct ServerConfig {
     pub queue_capacity: usize,
     /// Longest a query may wait in the queue (default 1 s).
     pub deadline: Duration,
-    /// Threads a batch is split across (default twice the cores). A thread that wakes
-    /// late leaves its share to the others: with one per core, about one batch in fifty
-    /// here took as long as on one core. The p99 of a 1,000-robot batch was 3.2–4.6 ms
-    /// on 2 threads and 2.8–3.6 ms (once 4.5) on 4, in eight runs each of
-    /// `polycbf-client`'s `--example batch_cost`.
+    /// Threads a batch is split across (default twice the cores), in chunks handed out
+    /// one at a time and hedged ([`hedge::map_chunks`]). A thread that wakes late leaves
+    /// its share to the others: with one per core, about one batch in fifty here took as
+    /// long as on one core. The p99 of a 1,000-robot batch was 3.2–4.6 ms on 2 threads
+    /// and 2.8–3.6 ms (once 4.5) on 4, in eight runs each of `polycbf-client`'s
+    /// `--example batch_cost`, before the hedging.
     pub batch_threads: usize,
 }
 

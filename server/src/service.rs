@@ -1,5 +1,6 @@
 //! What the service answers, independent of Zenoh: a route and a payload in, bytes out.
 
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use polycbf_core::cbf::{BarrierError, CbfOrder, CbfParams, ParamError};
@@ -11,8 +12,7 @@ use polycbf_proto::{
     FilterRequest, Format, Limits, MapUpdate, Order, ParamsPatch, ShapeRef,
 };
 
-use rayon::prelude::*;
-
+use crate::hedge;
 use crate::store::{check_params, Map, MapStore};
 
 /// Server defaults for parameters neither the request nor the map sets.
@@ -171,15 +171,18 @@ pub fn handle_batch(
     let budget = request
         .deadline_ms
         .map(|ms| Duration::from_secs_f64(ms / 1000.0));
-    // A fleet's tick is spread over the pool; results keep the request's order.
-    let results = pool.install(|| {
-        request
-            .robots
-            .par_iter()
-            .with_min_len(BATCH_CHUNK)
+    let map_version = map.state.version;
+    let robots = Arc::new(request.robots);
+    let items = Arc::clone(&robots);
+    // A fleet's tick is spread over the pool, hedged against a descheduled thread; the
+    // clock is read once a chunk.
+    let results = hedge::map_chunks(pool, robots.len(), BATCH_CHUNK, move |range| {
+        let late = budget.is_some_and(|b| received.elapsed() > b);
+        items[range]
+            .iter()
             .map(|item| {
                 let outcome = match budget {
-                    Some(b) if received.elapsed() > b => Err(ErrorBody::new(
+                    Some(b) if late => Err(ErrorBody::new(
                         ErrorCode::DeadlineExceeded,
                         format!("not reached within the batch's deadline_ms of {b:?}"),
                     )),
@@ -203,7 +206,7 @@ pub fn handle_batch(
             .collect()
     });
     Ok(format.encode(&BatchReply {
-        map_version: map.state.version,
+        map_version,
         results,
     }))
 }
