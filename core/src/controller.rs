@@ -225,7 +225,7 @@ fn add_cbf_rows(model: Model, qp: &mut DenseQp, barriers: &[Barrier], params: &C
     let (u_min, u_max) = params.bounds(model);
     for (lhs, rhs) in barriers.iter().flat_map(Barrier::rows) {
         let mut row = DVector::zeros(n);
-        row.rows_mut(0, m).copy_from(&(-lhs));
+        row.rows_mut(0, m).zip_apply(lhs, |r, l| *r = -l);
         qp.rows.push((row, -rhs));
     }
     qp.lo[..m].copy_from_slice(u_min);

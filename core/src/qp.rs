@@ -86,23 +86,24 @@ impl DenseQp {
     pub fn solve_dual_active_set(&self) -> Option<(DVector<f64>, QpStatus)> {
         let n = self.dim();
         let g_inv = self.p.clone().cholesky()?.inverse();
-        // Every constraint as c · x >= d.
-        let mut c: Vec<DVector<f64>> = Vec::with_capacity(self.rows.len() + 2 * n);
-        let mut d: Vec<f64> = Vec::with_capacity(c.capacity());
-        for (a, b) in &self.rows {
-            c.push(-a);
+        // Every constraint as c_k · x >= d_k, c_k the k-th column of c.
+        let bounds = |b: &[f64]| b.iter().filter(|v| v.is_finite()).count();
+        let m = self.rows.len() + bounds(&self.lo) + bounds(&self.hi);
+        let mut c = DMatrix::zeros(n, m);
+        let mut d: Vec<f64> = Vec::with_capacity(m);
+        for (k, (a, b)) in self.rows.iter().enumerate() {
+            let mut column = c.column_mut(k);
+            column.copy_from(a);
+            column.neg_mut();
             d.push(-b);
         }
         for j in 0..n {
-            let mut e = DVector::zeros(n);
             if self.lo[j].is_finite() {
-                e[j] = 1.0;
-                c.push(e.clone());
+                c[(j, d.len())] = 1.0;
                 d.push(self.lo[j]);
             }
             if self.hi[j].is_finite() {
-                e[j] = -1.0;
-                c.push(e);
+                c[(j, d.len())] = -1.0;
                 d.push(-self.hi[j]);
             }
         }
@@ -111,19 +112,19 @@ impl DenseQp {
         let mut x = -(&g_inv * &self.q);
         let mut active: Vec<usize> = Vec::new();
         let mut u: Vec<f64> = Vec::new();
-        let max_steps = 10 * (c.len() + n) + 10;
+        let max_steps = 10 * (m + n) + 10;
         let mut steps = 0;
         loop {
             // Most violated constraint.
-            let Some((p, s_p)) = (0..c.len())
+            let Some((p, s_p)) = (0..m)
                 .filter(|k| !active.contains(k))
-                .map(|k| (k, c[k].dot(&x) - d[k]))
+                .map(|k| (k, c.column(k).dot(&x) - d[k]))
                 .filter(|&(_, s)| s < -feas_tol)
                 .min_by(|a, b| a.1.total_cmp(&b.1))
             else {
                 // Every row holds, the active ones included (rounding aside).
-                let worst = (0..c.len())
-                    .map(|k| d[k] - c[k].dot(&x))
+                let worst = (0..m)
+                    .map(|k| d[k] - c.column(k).dot(&x))
                     .fold(0.0, f64::max);
                 return (worst <= 1e-9 * scale).then_some((x, QpStatus::Solved));
             };
@@ -135,7 +136,8 @@ impl DenseQp {
                     return None;
                 }
                 // z = H n+, r = N* n+ with N the active normals.
-                let (z, r) = directions(&g_inv, &c, &active, &c[p])?;
+                let c_p = c.column(p);
+                let (z, r) = directions(&g_inv, &c, &active, p)?;
                 let t1 = active
                     .iter()
                     .enumerate()
@@ -144,8 +146,8 @@ impl DenseQp {
                     .min_by(|a, b| a.0.total_cmp(&b.0));
                 // z = 0 when c_p lies in the span of the active normals; measured relative
                 // to the full step c_pᵀ G⁻¹ c_p so that rounding never counts as a direction.
-                let zn = z.dot(&c[p]);
-                let full = c[p].dot(&(&g_inv * &c[p]));
+                let zn = z.dot(&c_p);
+                let full = c_p.dot(&(&g_inv * c_p));
                 let t2 = if zn > 1e-10 * full {
                     Some(-s_p / zn)
                 } else {
@@ -172,7 +174,7 @@ impl DenseQp {
                             *ui -= t * r[i];
                         }
                         u_p += t;
-                        s_p = c[p].dot(&x) - d[p];
+                        s_p = c_p.dot(&x) - d[p];
                         match drop {
                             Some(k) => {
                                 active.remove(k);
@@ -265,28 +267,25 @@ impl DenseQp {
     }
 }
 
-/// The Goldfarb–Idnani step directions for adding `np` to the active set:
-/// primal `z = H np` and dual `r = N* np`, with `N` the active normals,
-/// `N* = (Nᵀ G⁻¹ N)⁻¹ Nᵀ G⁻¹` and `H = G⁻¹ (I − N N*)`.
+/// The Goldfarb–Idnani step directions for adding constraint `p` (column `p` of `c`)
+/// to the active set: primal `z = H c_p` and dual `r = N* c_p`, with `N` the active
+/// columns, `N* = (Nᵀ G⁻¹ N)⁻¹ Nᵀ G⁻¹` and `H = G⁻¹ (I − N N*)`.
 fn directions(
     g_inv: &DMatrix<f64>,
-    c: &[DVector<f64>],
+    c: &DMatrix<f64>,
     active: &[usize],
-    np: &DVector<f64>,
+    p: usize,
 ) -> Option<(DVector<f64>, DVector<f64>)> {
+    let np = c.column(p);
     let gn = g_inv * np;
     if active.is_empty() {
         return Some((gn, DVector::zeros(0)));
     }
-    let n = g_inv.nrows();
-    let mut big_n = DMatrix::zeros(n, active.len());
-    for (i, &k) in active.iter().enumerate() {
-        big_n.set_column(i, &c[k]);
-    }
+    let big_n = c.select_columns(active);
     let gin = g_inv * &big_n;
-    let m = big_n.transpose() * &gin;
+    let m = big_n.tr_mul(&gin);
     let m_inv = m.try_inverse()?;
-    let r = &m_inv * (gin.transpose() * np);
+    let r = &m_inv * gin.tr_mul(&np);
     let z = gn - gin * &r;
     Some((z, r))
 }
