@@ -81,8 +81,8 @@ where
 }
 
 /// `run` over `0..len` in chunks of `chunk`, spread over `pool`, with hedging (see the
-/// module docs); returns the concatenated results in order. `run` must return the same
-/// results for a range whenever it is called, since either copy may supply them.
+/// module docs); returns the concatenated results in order. `run` may be called twice
+/// for a range, and either call's results may be the ones returned.
 ///
 /// Blocks the calling thread, which does no chunk work itself. A panic in `run` is
 /// resumed here once every chunk has an outcome.
