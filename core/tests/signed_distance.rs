@@ -87,7 +87,11 @@ proptest! {
 proptest! {
     #![proptest_config(ProptestConfig { cases: 1500, ..ProptestConfig::default() })]
 
-    /// The paper's QP/LP route agrees with the closed form to 1e-7 on sd and z*.
+    /// The paper's QP/LP route agrees with the closed form to 1e-7 on sd, and on z* to
+    /// 1e-6 (1 + |sd|): Clarabel stops at a duality gap of 1e-12, relative to |z|², and
+    /// for the strongly convex |z|² the gap bounds |Δz|² only, so z* off by 2.3e-7 at
+    /// |z| = 3.4 is a solved QP (the saved case). Along the boundary an error moves |z|
+    /// only to second order, which is why sd agrees closer.
     #[test]
     fn clarabel_matches_exact(
         robot in convex_polygon(8), obstacle in convex_polygon(8), pose in pose_near(),
@@ -96,7 +100,8 @@ proptest! {
         let options = SdOptions { method: SdMethod::Clarabel, ..SdOptions::default() };
         let qp = signed_distance(&robot, pose, &obstacle, &options).unwrap();
         prop_assert!((exact.sd - qp.sd).abs() < 1e-7, "sd exact {} clarabel {}", exact.sd, qp.sd);
-        prop_assert!((exact.z_star - qp.z_star).norm() < 1e-7, "z* exact {} clarabel {}", exact.z_star, qp.z_star);
+        let z_tol = 1e-6 * (1.0 + exact.sd.abs());
+        prop_assert!((exact.z_star - qp.z_star).norm() < z_tol, "z* exact {} clarabel {}", exact.z_star, qp.z_star);
     }
 }
 
