@@ -16,7 +16,7 @@
 use std::ops::Range;
 use std::panic::{self, AssertUnwindSafe};
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
-use std::sync::{Arc, Condvar, Mutex};
+use std::sync::{Arc, Condvar, Mutex, MutexGuard, PoisonError};
 
 /// One chunk's outcome: its results, or the payload of a panic.
 type Outcome<R> = std::thread::Result<Vec<R>>;
@@ -65,19 +65,28 @@ where
     fn run_chunk(&self, k: usize) {
         let range = k * self.chunk..((k + 1) * self.chunk).min(self.len);
         let outcome = panic::catch_unwind(AssertUnwindSafe(|| (self.run)(range)));
-        let mut slot = self.slots[k].lock().expect("slot lock");
-        if slot.is_some() {
+        // `done`, not the slot, says whether a copy got here first: the caller empties
+        // the slots once every chunk is done, and a late copy must still see it done.
+        let mut slot = lock(&self.slots[k]);
+        if self.done[k].load(Ordering::Acquire) {
             return;
         }
         *slot = Some(outcome);
         self.done[k].store(true, Ordering::Release);
         drop(slot);
-        let mut left = self.left.lock().expect("count lock");
+        let mut left = lock(&self.left);
         *left -= 1;
         if *left == 0 {
             self.finished.notify_all();
         }
     }
+}
+
+/// Nothing panics while holding these locks (`run` is called outside them), so a poisoned
+/// one still holds consistent data; a pool thread must not panic on it either, since rayon
+/// aborts the process on a panic in a spawned job.
+fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(PoisonError::into_inner)
 }
 
 /// `run` over `0..len` in chunks of `chunk`, spread over `pool`, with hedging (see the
@@ -111,15 +120,21 @@ where
         let job = Arc::clone(&job);
         pool.spawn(move || job.work());
     }
-    let mut left = job.left.lock().expect("count lock");
+    let mut left = lock(&job.left);
     while *left > 0 {
-        left = job.finished.wait(left).expect("count lock");
+        left = job
+            .finished
+            .wait(left)
+            .unwrap_or_else(PoisonError::into_inner);
     }
     drop(left);
     let mut out = Vec::with_capacity(len);
 
     for slot in &job.slots {
-        match slot.lock().expect("slot lock").take() {
+        // Out of the lock first: resuming a panic while holding it would poison it for a
+        // late copy.
+        let outcome = lock(slot).take();
+        match outcome {
             Some(Ok(results)) => out.extend(results),
             Some(Err(payload)) => panic::resume_unwind(payload),
             None => unreachable!("every chunk has an outcome once none is left"),
