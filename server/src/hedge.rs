@@ -116,6 +116,7 @@ where
         left: Mutex::new(chunks),
         finished: Condvar::new(),
     });
+    // One thread more than there are chunks, so that even a single chunk has a hedge.
     for _ in 0..pool.current_num_threads().min(chunks + 1) {
         let job = Arc::clone(&job);
         pool.spawn(move || job.work());
@@ -129,7 +130,6 @@ where
     }
     drop(left);
     let mut out = Vec::with_capacity(len);
-
     for slot in &job.slots {
         // Out of the lock first: resuming a panic while holding it would poison it for a
         // late copy.
