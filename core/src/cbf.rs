@@ -467,6 +467,20 @@ fn sd_lower_bound(centre: &Vector2<f64>, radius: f64, obstacle: &ConvexPolygon) 
     ((centre - co.coords).norm() - ro).max(beyond) - radius
 }
 
+/// `skip(sd_lower_bound(..))`, trying the bounding circles' part of the bound alone first:
+/// it is a lower bound of sd by itself and costs one norm where the edge lines cost one dot
+/// product an edge, and `skip` only grows with the bound, so the answer is the same.
+fn provably_far(
+    skip: &impl Fn(f64) -> bool,
+    centre: &Vector2<f64>,
+    radius: f64,
+    obstacle: &ConvexPolygon,
+) -> bool {
+    let (co, ro) = obstacle.bounding_circle();
+    skip((centre - co.coords).norm() - ro - radius)
+        || skip(sd_lower_bound(centre, radius, obstacle))
+}
+
 /// Whether `b`'s constraint holds for every input in the box `[u_min, u_max]`.
 fn holds_in_box(b: &Barrier, u_min: &[f64], u_max: &[f64]) -> bool {
     b.rows().all(|(lhs, rhs)| {
@@ -517,7 +531,7 @@ pub fn barriers(
             placed.pose.position() + Vector2::new(c * cb.x - s * cb.y, s * cb.x + c * cb.y);
         let skip = far_pair_test(model, x, (u_min, u_max), shape.radius(), horizon, params);
         for (index, obstacle) in obstacles.iter().enumerate() {
-            if params.skip_far && skip(sd_lower_bound(&centre, rr, obstacle)) {
+            if params.skip_far && provably_far(&skip, &centre, rr, obstacle) {
                 continue;
             }
             let (e, facet) = evaluate_placed(model, &placed, obstacle, params.geometry)?;
@@ -587,6 +601,28 @@ mod tests {
 
     proptest! {
         #![proptest_config(ProptestConfig { cases: 2000, ..ProptestConfig::default() })]
+
+        /// `provably_far` may try the circles' bound alone first only because the skip
+        /// test grows with its bound: where it skips at `lb` it skips at every larger one.
+        #[test]
+        fn the_skip_test_grows_with_its_bound(
+            v in -2.0..2.0f64, theta in -4.0..4.0f64, alpha1 in 0.2..4.0f64,
+            alpha2 in 0.2..4.0f64, first in any::<bool>(), lb in 0.0..6.0f64, more in 0.0..3.0f64,
+        ) {
+            let (model, x) = if first {
+                (Model::KinematicUnicycle, vec![0.0, 0.0, theta])
+            } else {
+                (Model::Unicycle, vec![0.0, 0.0, theta, v])
+            };
+            let params = CbfParams {
+                order: if first { CbfOrder::FirstOrder } else { CbfOrder::HighOrder { alpha1, alpha2 } },
+                epsilon: 0.05,
+                ..CbfParams::default()
+            };
+            let (u_min, u_max) = params.bounds(model);
+            let skip = far_pair_test(model, &x, (u_min, u_max), 0.5, 0.8, &params);
+            prop_assert!(!skip(lb) || skip(lb + more), "skips at {lb} but not at {}", lb + more);
+        }
 
         /// The far-pair skip's bound never exceeds sd (to 1e-12), for a triangle at any
         /// pose about a long wall and a pentagon.
