@@ -559,9 +559,11 @@ proptest! {
     #![proptest_config(ProptestConfig { cases: 300, ..ProptestConfig::default() })]
 
     /// The high-order constraint of a support barrier against differences of its gap:
-    /// `ψ₁ = (gap(x + τ f) − gap(x − τ f)) / 2τ + α₁ gap` (τ = 1e-6), then `∂ψ₁/∂x` by
-    /// central differences (step 1e-4), to 1e-5. A gap is affine in the pose's position
-    /// and smooth in θ, so the nested differences are accurate to O(1e-8 + 1e-16 / 1e-10).
+    /// `ψ₁ = (gap(x + τ f) − gap(x − τ f)) / 2τ + α₁ gap`, then `∂ψ₁/∂x` by central
+    /// differences (step 1e-4), to 1e-5. A gap is affine in the pose's position and `f`
+    /// moves only the position, so the inner difference is exact for any τ: τ = 0.1 keeps
+    /// its rounding at 1e-14 (at τ = 1e-6 the rounding of gaps about 3 m, divided by both
+    /// steps, reached 2e-5 in a saved case). The outer difference is accurate to O(1e-8).
     #[test]
     fn high_order_support_barriers_match_their_gaps(x in state(Model::Unicycle)) {
         let model = Model::Unicycle;
@@ -582,7 +584,7 @@ proptest! {
             let psi = |x: &[f64], i: usize| {
                 let f = model.f(x);
                 let at = |s: f64| -> Vec<f64> { x.iter().zip(f.iter()).map(|(a, d)| a + s * d).collect() };
-                let tau = 1e-6;
+                let tau = 0.1;
                 (gaps(model, &robot[0], obstacle, &at(tau))[i]
                     - gaps(model, &robot[0], obstacle, &at(-tau))[i]) / (2.0 * tau)
                     + alpha1 * gaps(model, &robot[0], obstacle, x)[i]
