@@ -64,6 +64,9 @@ impl Model {
         Self::ALL.into_iter().find(|m| m.name() == name)
     }
 
+    /// The longest state of any model: a bound for state buffers on the stack.
+    pub const MAX_STATE_DIM: usize = 4;
+
     /// Dimension `n` of the state.
     pub fn state_dim(self) -> usize {
         match self {
@@ -231,6 +234,7 @@ mod tests {
         for m in Model::ALL {
             let x = vec![0.3; m.state_dim()];
             assert_eq!(m.f(&x).len(), m.state_dim());
+            assert!(m.state_dim() <= Model::MAX_STATE_DIM);
             assert_eq!(m.g(&x).shape(), (m.state_dim(), m.input_dim()));
             assert_eq!(m.pose_jacobian().ncols(), m.state_dim());
             let (lo, hi) = m.default_bounds();

@@ -122,15 +122,12 @@ pub fn rk4(model: Model, x: &[f64], u: &[f64], h: f64) -> Vec<f64> {
     x
 }
 
-/// The longest state of any [`Model`].
-const MAX_STATE: usize = 4;
-
 /// [`rk4`] on `x` itself, with its stages on the stack.
 fn rk4_in_place(model: Model, x: &mut [f64], u: &[f64], h: f64) {
     let n = x.len();
-    debug_assert!(n <= MAX_STATE && n == model.state_dim());
-    let mut k = [[0.0; MAX_STATE]; 4];
-    let mut at = [0.0; MAX_STATE];
+    debug_assert!(n <= Model::MAX_STATE_DIM && n == model.state_dim());
+    let mut k = [[0.0; Model::MAX_STATE_DIM]; 4];
+    let mut at = [0.0; Model::MAX_STATE_DIM];
     // Stage i is evaluated at x + c_i h k_{i-1}, with c = (0, 1/2, 1/2, 1).
     for (i, c) in [0.0, 0.5, 0.5, 1.0].into_iter().enumerate() {
         for j in 0..n {
