@@ -1,4 +1,5 @@
-//! Small dense quadratic programs, solved with Clarabel.
+//! Small dense quadratic programs: the dual active-set method, Clarabel where it does
+//! not apply.
 
 use std::time::Instant;
 
@@ -42,9 +43,12 @@ pub struct QpSolution {
     pub x: DVector<f64>,
     /// How it ended.
     pub status: QpStatus,
-    /// Wall time of Clarabel's setup and solve, microseconds.
+    /// Wall time of the solve, microseconds.
     pub solve_us: f64,
 }
+
+/// The relative violation above which a point Clarabel calls solved is not taken as one.
+const FEASIBILITY_TOL: f64 = 1e-6;
 
 impl DenseQp {
     /// A problem in `n` variables with no constraints and zero cost.
@@ -61,6 +65,22 @@ impl DenseQp {
     /// Number of variables.
     pub fn dim(&self) -> usize {
         self.q.len()
+    }
+
+    /// The largest violation at `x` of a row or bound, each relative to `1 + |rhs|`
+    /// (0 when `x` is feasible).
+    pub fn violation(&self, x: &[f64]) -> f64 {
+        let dot = |a: &DVector<f64>| a.iter().zip(x).map(|(a, x)| a * x).sum::<f64>();
+        let rows = self
+            .rows
+            .iter()
+            .map(|(a, b)| (dot(a) - b) / (1.0 + b.abs()));
+        let finite = |b: &&f64| b.is_finite();
+        let lo = (self.lo.iter().zip(x).filter(|(l, _)| finite(l)))
+            .map(|(l, x)| (l - x) / (1.0 + l.abs()));
+        let hi = (self.hi.iter().zip(x).filter(|(h, _)| finite(h)))
+            .map(|(h, x)| (x - h) / (1.0 + h.abs()));
+        rows.chain(lo).chain(hi).fold(0.0, f64::max)
     }
 
     /// Solves by the dual active-set method of Goldfarb and Idnani when `P` is positive
@@ -247,6 +267,13 @@ impl DenseQp {
                 solver.solve();
                 x = DVector::from_vec(solver.solution.x.clone());
                 status = match solver.solution.status {
+                    // A reduced-accuracy "solution" of a nearly degenerate problem can be
+                    // far outside the constraints (seen: 2 off on an infeasible problem).
+                    SolverStatus::Solved | SolverStatus::AlmostSolved
+                        if self.violation(x.as_slice()) > FEASIBILITY_TOL =>
+                    {
+                        QpStatus::Failed
+                    }
                     SolverStatus::Solved | SolverStatus::AlmostSolved => QpStatus::Solved,
                     SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
                         QpStatus::Infeasible
@@ -320,5 +347,34 @@ mod tests {
         qp.rows.push((DVector::from_vec(vec![-1.0]), -1.0)); // x >= 1
         assert_eq!(qp.solve().status, QpStatus::Infeasible);
         assert_eq!(qp.solve_clarabel().status, QpStatus::Infeasible);
+    }
+
+    /// Two nearly opposed rows through the origin leave a thin wedge that runs off to
+    /// infinity, and x0 <= -3 with x0 >= 1 admits no point. Clarabel ends "solved" at a
+    /// point with x0 = -1, 2 past a row: that is a failure, not a solution.
+    #[test]
+    fn an_infeasible_clarabel_point_is_a_failure() {
+        let mut qp = DenseQp::new(3);
+        qp.p = DMatrix::from_diagonal(&DVector::from_vec(vec![0.05, 0.05, 5.598482513169351]));
+        let row = |a: [f64; 3], b| (DVector::from_row_slice(&a), b);
+        qp.rows = vec![
+            row([0.0, -0.8874661774089055, 0.19424435200141427], 0.0),
+            row([0.0, 0.9837739488921379, -0.21532109596337926], 0.0),
+            row([1.0, 0.0, 0.0], -3.0),
+            row([-1.0, 0.0, 0.0], -1.0),
+        ];
+        let reference = qp.solve_clarabel();
+        assert_ne!(reference.status, QpStatus::Solved, "x = {}", reference.x);
+        assert_eq!(qp.solve().status, QpStatus::Infeasible);
+    }
+
+    #[test]
+    fn violation_is_relative_and_skips_infinite_bounds() {
+        let mut qp = DenseQp::new(2);
+        qp.rows.push((DVector::from_vec(vec![1.0, 0.0]), 1.0)); // x0 <= 1
+        qp.hi = vec![f64::INFINITY, 2.0];
+        assert_eq!(qp.violation(&[0.5, 1.0]), 0.0);
+        assert_eq!(qp.violation(&[3.0, 1.0]), 1.0); // 2 past, over 1 + 1
+        assert_eq!(qp.violation(&[0.0, 5.0]), 1.0); // 3 past, over 1 + 2
     }
 }

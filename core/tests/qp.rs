@@ -14,9 +14,10 @@ fn max_violation(qp: &DenseQp, x: &DVector<f64>) -> f64 {
     rows.chain(bounds).fold(0.0, f64::max)
 }
 
-/// A random problem of the control QPs' shape: diagonal positive cost, rows through a
-/// random point (feasible) or, with `infeasible`, two opposed rows that cannot both hold.
-fn problem() -> impl Strategy<Value = DenseQp> {
+/// A random problem of the control QPs' shape: diagonal positive cost, rows with a random
+/// point of the box on their side (feasible) or, with `infeasible`, two opposed rows that
+/// cannot both hold; and whether it is infeasible.
+fn problem() -> impl Strategy<Value = (DenseQp, bool)> {
     (2usize..=4)
         .prop_flat_map(|n| {
             (
@@ -49,23 +50,26 @@ fn problem() -> impl Strategy<Value = DenseQp> {
                 qp.rows.push((a.clone(), -3.0)); // x0 <= -3
                 qp.rows.push((-a, -1.0)); // x0 >= 1
             }
-            qp
+            (qp, infeasible)
         })
 }
 
 proptest! {
     #![proptest_config(ProptestConfig { cases: 2000, ..ProptestConfig::default() })]
 
-    /// Same status; when solved, both feasible and the same optimal value. Clarabel stops at
-    /// its 1e-8 gap tolerance, so values agree to 1e-6 (relative to the objective's size).
+    /// The status the problem was built with; when solved, feasible and, where Clarabel
+    /// solved it too, the same optimal value. Clarabel stops at its 1e-8 gap tolerance, so
+    /// values agree to 1e-6 (relative to the objective's size). Clarabel is not the judge
+    /// of feasibility: on nearly opposed rows it has called an infeasible problem solved.
     #[test]
-    fn dual_active_set_matches_clarabel(qp in problem()) {
+    fn dual_active_set_matches_clarabel((qp, infeasible) in problem()) {
         let (x, status) = qp.solve_dual_active_set().expect("positive definite");
-        let reference = qp.solve_clarabel();
-        prop_assume!(reference.status != QpStatus::Failed);
-        prop_assert_eq!(status, reference.status);
+        let truth = if infeasible { QpStatus::Infeasible } else { QpStatus::Solved };
+        prop_assert_eq!(status, truth);
         if status == QpStatus::Solved {
             prop_assert!(max_violation(&qp, &x) < 1e-9, "violation {}", max_violation(&qp, &x));
+            let reference = qp.solve_clarabel();
+            prop_assume!(reference.status == QpStatus::Solved);
             let (f, g) = (objective(&qp, &x), objective(&qp, &reference.x));
             prop_assert!((f - g).abs() < 1e-6 * (1.0 + g.abs()), "dual {f} clarabel {g}");
             prop_assert!(f <= g + 1e-9 * (1.0 + g.abs()), "dual {f} worse than clarabel {g}");
