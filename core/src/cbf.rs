@@ -504,9 +504,10 @@ fn holds_in_box(b: &Barrier, u_min: &[f64], u_max: &[f64]) -> bool {
 /// (which bounds `|∂sd/∂θ|`; `|∂sd/∂p| = 1`), and the rates come from
 /// [`Model::pose_rate_bound`]. The unicycle's high-order constraint is skipped on a like
 /// bound of `ψ1' + α2 ψ1` over the input box, which also bounds how fast the sd normal
-/// turns (by `1 / sd`), and of the turn row. Skipping therefore never changes the
-/// filtered input. Where the closest features are an edge and a vertex, the gaps to the
-/// neighbouring vertices follow as support barriers (see [`Barrier::support`]).
+/// turns (by `1 / sd`), and of the turn row. Where the closest features are an edge and
+/// a vertex, the gaps to the neighbouring vertices follow as support barriers (see
+/// [`Barrier::support`]), unless the pair passes that test on its exact sd. Skipping
+/// therefore never changes the filtered input: what it leaves out holds for every input.
 pub fn barriers(
     model: Model,
     robot: &[ConvexPolygon],
@@ -535,6 +536,7 @@ pub fn barriers(
                 continue;
             }
             let (e, facet) = evaluate_placed(model, &placed, obstacle, params.geometry)?;
+            let far = skip(e.sd);
             let barrier = |support: Option<usize>, e: Evaluation| {
                 let h = e.sd - params.d_safe;
                 let lf_h = e.grad.dot(&f);
@@ -572,8 +574,11 @@ pub fn barriers(
             };
             out.push(barrier(None, e));
             // Translation alone never hands the support to another vertex: only models
-            // that turn meet the kink.
-            if let (Some(facet), true) = (facet, model != Model::SingleIntegrator) {
+            // that turn meet the kink. A pair that passes the far-pair test on its exact
+            // sd holds for every input, kink or not (the test bounds sd's own rates), so
+            // it needs no support barriers: they would hold the robot to a gap stricter
+            // than sd, and drop out whenever the pair is skipped on a lower bound.
+            if let (Some(facet), true, false) = (facet, model != Model::SingleIntegrator, far) {
                 for (k, e, lever) in neighbouring_supports(model, &placed, obstacle, facet) {
                     // The far-pair test holds for a gap as for sd, with its `|∂gap/∂θ|`
                     // in place of the radius; what passes it is checked exactly.
