@@ -9,8 +9,10 @@ use polycbf_core::{
 };
 use proptest::prelude::*;
 
-/// Finite-difference step and tolerance. Central differences err by O(h^2 |sd'''|) plus
-/// O(eps |sd| / h): about 1e-10 here, so 1e-6 leaves room for curvature near vertices.
+/// Finite-difference step and tolerance. The central difference is Richardson-extrapolated
+/// from steps `H` and `H / 2`, so it errs by O(H^4 |sd^(5)|) plus O(eps |sd| / H): near a
+/// vertex-vertex contact sd curves like `lever^2 / sd`, and at sd = 2.5e-3 with a 2.3 m
+/// lever the plain central difference alone was 1.1e-6 off.
 const H: f64 = 1e-6;
 const TOL: f64 = 1e-6;
 
@@ -27,12 +29,11 @@ fn finite_difference(
 ) -> Option<[f64; 3]> {
     let here = signed_distance(robot, pose, obstacle, &SdOptions::default()).unwrap();
     let sig = signature(&here);
-    let mut fd = [0.0; 3];
-    for (c, slot) in fd.iter_mut().enumerate() {
+    let central = |c: usize, h: f64| -> Option<f64> {
         let mut values = [0.0; 2];
         for (side, sign) in [1.0, -1.0].into_iter().enumerate() {
             let mut q = pose.to_vector();
-            q[c] += sign * H;
+            q[c] += sign * h;
             let p = Pose::from_vector(&q);
             let s = signed_distance(robot, p, obstacle, &SdOptions::default()).unwrap();
             if signature(&s) != sig {
@@ -40,7 +41,12 @@ fn finite_difference(
             }
             values[side] = s.sd;
         }
-        *slot = (values[0] - values[1]) / (2.0 * H);
+        Some((values[0] - values[1]) / (2.0 * h))
+    };
+    let mut fd = [0.0; 3];
+    for (c, slot) in fd.iter_mut().enumerate() {
+        let (coarse, fine) = (central(c, H)?, central(c, H / 2.0)?);
+        *slot = (4.0 * fine - coarse) / 3.0;
     }
     Some(fd)
 }
