@@ -14,6 +14,16 @@ fn max_violation(qp: &DenseQp, x: &DVector<f64>) -> f64 {
     rows.chain(bounds).fold(0.0, f64::max)
 }
 
+/// How much lower the objective can be at `x` than anywhere feasible, to first order, for
+/// lying as far past a row or bound as `x` does: `|∇f(x)|` times that distance.
+fn infeasibility_allowance(qp: &DenseQp, x: &DVector<f64>) -> f64 {
+    let rows =
+        (qp.rows.iter().filter(|(a, _)| a.norm() > 0.0)).map(|(a, b)| (a.dot(x) - b) / a.norm());
+    let bounds = (0..qp.dim()).flat_map(|j| [qp.lo[j] - x[j], x[j] - qp.hi[j]]);
+    let past = rows.chain(bounds).fold(0.0, f64::max);
+    (&qp.p * x + &qp.q).norm() * past
+}
+
 /// A random problem of the control QPs' shape: diagonal positive cost, rows with a random
 /// point of the box on their side (feasible) or, with `infeasible`, two opposed rows that
 /// cannot both hold; and whether it is infeasible.
@@ -58,7 +68,7 @@ proptest! {
     #![proptest_config(ProptestConfig { cases: 2000, ..ProptestConfig::default() })]
 
     /// The status the problem was built with; when solved, feasible and, where Clarabel
-    /// solved it too, the same optimal value. Clarabel stops at its 1e-8 gap tolerance, so
+    /// solved it too, the same optimal value and no worse. Clarabel stops at its 1e-8 gap tolerance, so
     /// values agree to 1e-6 (relative to the objective's size). Clarabel is not the judge
     /// of feasibility: on nearly opposed rows it has called an infeasible problem solved.
     #[test]
@@ -72,7 +82,9 @@ proptest! {
             prop_assume!(reference.status == QpStatus::Solved);
             let (f, g) = (objective(&qp, &x), objective(&qp, &reference.x));
             prop_assert!((f - g).abs() < 1e-6 * (1.0 + g.abs()), "dual {f} clarabel {g}");
-            prop_assert!(f <= g + 1e-9 * (1.0 + g.abs()), "dual {f} worse than clarabel {g}");
+            // Clarabel's point may lie past a row by its tolerance, and be that much lower.
+            let allowance = 1e-9 * (1.0 + g.abs()) + infeasibility_allowance(&qp, &reference.x);
+            prop_assert!(f <= g + allowance, "dual {f} worse than clarabel {g} by more than {allowance}");
         }
     }
 }
