@@ -3,8 +3,8 @@
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
-    DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT,
-    SolverStatus,
+    DefaultSettings, DefaultSettingsBuilder, DefaultSolution, DefaultSolver, IPSolver,
+    NonnegativeConeT, SolverStatus,
 };
 use nalgebra::Vector2;
 
@@ -14,9 +14,10 @@ use crate::configuration_obstacle::ConfigurationObstacle;
 /// A dual above this fraction of the largest dual marks its constraint active.
 const ACTIVE_DUAL_REL: f64 = 1e-6;
 
-fn settings() -> DefaultSettings<f64> {
+fn settings(equilibrate: bool) -> DefaultSettings<f64> {
     DefaultSettingsBuilder::default()
         .verbose(false)
+        .equilibrate_enable(equilibrate)
         .max_iter(100)
         .tol_gap_abs(1e-12)
         .tol_gap_rel(1e-12)
@@ -30,6 +31,51 @@ fn solved(status: SolverStatus) -> bool {
     matches!(status, SolverStatus::Solved | SolverStatus::AlmostSolved)
 }
 
+/// Ended without an answer either way (iterations, progress, numerics).
+fn unfinished(status: SolverStatus) -> bool {
+    !solved(status)
+        && !matches!(
+            status,
+            SolverStatus::PrimalInfeasible
+                | SolverStatus::AlmostPrimalInfeasible
+                | SolverStatus::DualInfeasible
+                | SolverStatus::AlmostDualInfeasible
+        )
+}
+
+/// `min ½ xᵀ P x + qᵀ x` s.t. `A x + s = b`, `s >= 0`, with equilibration and, if that
+/// ends unfinished, without. Each way Clarabel has cycled short of even a 1e-8 gap on a
+/// plain one-facet projection, never both ways on one (the saved cases of
+/// `clarabel_matches_exact`).
+fn solve(
+    problem: &'static str,
+    p: &CscMatrix<f64>,
+    q: &[f64],
+    a: &CscMatrix<f64>,
+    b: &[f64],
+) -> Result<DefaultSolution<f64>, SdError> {
+    let cones = [NonnegativeConeT(b.len())];
+    let mut last = None;
+    for equilibrate in [true, false] {
+        let mut solver =
+            DefaultSolver::new(p, q, a, b, &cones, settings(equilibrate)).map_err(|e| {
+                SdError::Solver {
+                    problem,
+                    status: e.to_string(),
+                }
+            })?;
+        solver.solve();
+        if !unfinished(solver.solution.status) {
+            return Ok(solver.solution);
+        }
+        last = Some(solver.solution.status);
+    }
+    Err(SdError::Solver {
+        problem,
+        status: format!("{:?}", last.expect("tried at least once")),
+    })
+}
+
 pub(crate) fn critical_point(co: &ConfigurationObstacle<'_>) -> Result<Critical, SdError> {
     let facets = co.facets();
     let n = facets.len();
@@ -40,22 +86,15 @@ pub(crate) fn critical_point(co: &ConfigurationObstacle<'_>) -> Result<Critical,
     let rows: Vec<[f64; 2]> = facets.iter().map(|f| [f.a.x, f.a.y]).collect();
     let a = CscMatrix::from(&rows);
     let b: Vec<f64> = facets.iter().map(|f| f.b).collect();
-    let cones = [NonnegativeConeT(n)];
-    let mut qp = DefaultSolver::new(&p, &[0.0, 0.0], &a, &b, &cones, settings()).map_err(|e| {
-        SdError::Solver {
-            problem: "QP (10)",
-            status: e.to_string(),
-        }
-    })?;
-    qp.solve();
-    if !solved(qp.solution.status) {
+    let qp = solve("QP (10)", &p, &[0.0, 0.0], &a, &b)?;
+    if !solved(qp.status) {
         return Err(SdError::Solver {
             problem: "QP (10)",
-            status: format!("{:?}", qp.solution.status),
+            status: format!("{:?}", qp.status),
         });
     }
-    let z = Vector2::new(qp.solution.x[0], qp.solution.x[1]);
-    let outside = Critical::on(co, z.norm(), z, active_from_duals(&qp.solution.z, n), false);
+    let z = Vector2::new(qp.x[0], qp.x[1]);
+    let outside = Critical::on(co, z.norm(), z, active_from_duals(&qp.z, n), false);
     if z.norm() > 1e-8 * scale {
         return Ok(outside);
     }
@@ -67,20 +106,13 @@ pub(crate) fn critical_point(co: &ConfigurationObstacle<'_>) -> Result<Critical,
     let a = CscMatrix::from(&col);
     let mut rhs = vec![0.0];
     rhs.extend_from_slice(&b);
-    let cones = [NonnegativeConeT(n + 1)];
-    let mut lp = DefaultSolver::new(&p, &[-1.0], &a, &rhs, &cones, settings()).map_err(|e| {
-        SdError::Solver {
-            problem: "LP (12)",
-            status: e.to_string(),
-        }
-    })?;
-    lp.solve();
-    match lp.solution.status {
+    let lp = solve("LP (12)", &p, &[-1.0], &a, &rhs)?;
+    match lp.status {
         // Some b_k < 0 by a hair: the origin is just outside, and QP (10) said so.
         SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => Ok(outside),
         s if solved(s) => {
-            let depth = lp.solution.x[0];
-            let duals = &lp.solution.z[1..];
+            let depth = lp.x[0];
+            let duals = &lp.z[1..];
             let k = (0..n)
                 .max_by(|&i, &j| duals[i].total_cmp(&duals[j]))
                 .unwrap_or(0);
