@@ -164,11 +164,13 @@ impl DenseQp {
                     .filter(|&(i, _)| r[i] > 0.0)
                     .map(|(i, _)| (u[i] / r[i], i))
                     .min_by(|a, b| a.0.total_cmp(&b.0));
-                // z = 0 when c_p lies in the span of the active normals; measured relative
-                // to the full step c_pᵀ G⁻¹ c_p so that rounding never counts as a direction.
+                // z = 0 when c_p lies in the span of the active normals, as it does once
+                // n of them are active (they are independent); else measured relative to
+                // the full step c_pᵀ G⁻¹ c_p so that rounding never counts as a direction.
+                // A rounding "direction" against n active rows sent x 4,000 off.
                 let zn = z.dot(&c_p);
                 let full = c_p.dot(&(&g_inv * c_p));
-                let t2 = if zn > 1e-10 * full {
+                let t2 = if active.len() < n && zn > 1e-10 * full {
                     Some(-s_p / zn)
                 } else {
                     None
