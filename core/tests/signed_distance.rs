@@ -91,7 +91,9 @@ proptest! {
     /// 1e-6 (1 + |sd|): Clarabel stops at a duality gap of 1e-12, relative to |z|², and
     /// for the strongly convex |z|² the gap bounds |Δz|² only, so z* off by 2.3e-7 at
     /// |z| = 3.4 is a solved QP (the saved case). Along the boundary an error moves |z|
-    /// only to second order, which is why sd agrees closer.
+    /// only to second order, which is why sd agrees closer; but within 1e-5 of contact
+    /// the absolute gap of 1e-12 is all there is, and bounds sd's error by 1e-6 (a saved
+    /// case had sd 8.4e-7 solved as 1.0e-6).
     #[test]
     fn clarabel_matches_exact(
         robot in convex_polygon(8), obstacle in convex_polygon(8), pose in pose_near(),
@@ -99,7 +101,8 @@ proptest! {
         let exact = signed_distance(&robot, pose, &obstacle, &SdOptions::default()).unwrap();
         let options = SdOptions { method: SdMethod::Clarabel, ..SdOptions::default() };
         let qp = signed_distance(&robot, pose, &obstacle, &options).unwrap();
-        prop_assert!((exact.sd - qp.sd).abs() < 1e-7, "sd exact {} clarabel {}", exact.sd, qp.sd);
+        let sd_tol = if exact.sd.abs() < 1e-5 { 1e-6 } else { 1e-7 };
+        prop_assert!((exact.sd - qp.sd).abs() < sd_tol, "sd exact {} clarabel {}", exact.sd, qp.sd);
         let z_tol = 1e-6 * (1.0 + exact.sd.abs());
         prop_assert!((exact.z_star - qp.z_star).norm() < z_tol, "z* exact {} clarabel {}", exact.z_star, qp.z_star);
     }

@@ -95,7 +95,10 @@ pub(crate) fn critical_point(co: &ConfigurationObstacle<'_>) -> Result<Critical,
     }
     let z = Vector2::new(qp.x[0], qp.x[1]);
     let outside = Critical::on(co, z.norm(), z, active_from_duals(&qp.z, n), false);
-    if z.norm() > 1e-8 * scale {
+    // The gap tolerance bounds |Δz|² only, so a projection this short does not tell a
+    // point just outside from one just inside (seen: |z| = 2.0e-7 at sd = −4.2e-7): the
+    // LP, which is feasible exactly when the origin is inside, decides.
+    if z.norm() > 1e-6 * scale {
         return Ok(outside);
     }
 
@@ -106,7 +109,12 @@ pub(crate) fn critical_point(co: &ConfigurationObstacle<'_>) -> Result<Critical,
     let a = CscMatrix::from(&col);
     let mut rhs = vec![0.0];
     rhs.extend_from_slice(&b);
-    let lp = solve("LP (12)", &p, &[-1.0], &a, &rhs)?;
+    let lp = match solve("LP (12)", &p, &[-1.0], &a, &rhs) {
+        Ok(lp) => lp,
+        // Within 1e-6 of contact the LP is degenerate too; the projection stands.
+        Err(_) if z.norm() > 1e-8 * scale => return Ok(outside),
+        Err(e) => return Err(e),
+    };
     match lp.status {
         // Some b_k < 0 by a hair: the origin is just outside, and QP (10) said so.
         SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => Ok(outside),
