@@ -536,7 +536,7 @@ pub fn barriers(
                 continue;
             }
             let (e, facet) = evaluate_placed(model, &placed, obstacle, params.geometry)?;
-            let far = skip(e.sd);
+            let sd = e.sd;
             let barrier = |support: Option<usize>, e: Evaluation| {
                 let h = e.sd - params.d_safe;
                 let lf_h = e.grad.dot(&f);
@@ -578,7 +578,8 @@ pub fn barriers(
             // sd holds for every input, kink or not (the test bounds sd's own rates), so
             // it needs no support barriers: they would hold the robot to a gap stricter
             // than sd, and drop out whenever the pair is skipped on a lower bound.
-            if let (Some(facet), true, false) = (facet, model != Model::SingleIntegrator, far) {
+            let facet = facet.filter(|_| model != Model::SingleIntegrator && !skip(sd));
+            if let Some(facet) = facet {
                 for (k, e, lever) in neighbouring_supports(model, &placed, obstacle, facet) {
                     // The far-pair test holds for a gap as for sd, with its `|∂gap/∂θ|`
                     // in place of the radius; what passes it is checked exactly.

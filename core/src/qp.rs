@@ -75,10 +75,9 @@ impl DenseQp {
             .rows
             .iter()
             .map(|(a, b)| (dot(a) - b) / (1.0 + b.abs()));
-        let finite = |b: &&f64| b.is_finite();
-        let lo = (self.lo.iter().zip(x).filter(|(l, _)| finite(l)))
+        let lo = (self.lo.iter().zip(x).filter(|(l, _)| l.is_finite()))
             .map(|(l, x)| (l - x) / (1.0 + l.abs()));
-        let hi = (self.hi.iter().zip(x).filter(|(h, _)| finite(h)))
+        let hi = (self.hi.iter().zip(x).filter(|(h, _)| h.is_finite()))
             .map(|(h, x)| (x - h) / (1.0 + h.abs()));
         rows.chain(lo).chain(hi).fold(0.0, f64::max)
     }
