@@ -4,7 +4,7 @@
 //! # async fn demo() -> Result<(), polycbf_client::ClientError> {
 //! use polycbf_client::Client;
 //! use polycbf_proto::{FilterRequest, ShapeRef};
-//! use polycbf_server::net::ConnectArgs;
+//! use polycbf_proto::ConnectArgs;
 //!
 //! let client = Client::connect(&ConnectArgs::connect_to("tcp/127.0.0.1:7447")).await?;
 //! let reply = client
@@ -28,10 +28,9 @@
 use std::time::Duration;
 
 use polycbf_proto::{
-    check_name, version_attachment, BatchReply, BatchRequest, ErrorCode, ErrorReply, FilterReply,
-    FilterRequest, Format, Keys, MapAck, MapState, MapUpdate, StatusReply,
+    check_name, version_attachment, BatchReply, BatchRequest, ConnectArgs, ErrorCode, ErrorReply,
+    FilterReply, FilterRequest, Format, Keys, MapAck, MapState, MapUpdate, StatusReply,
 };
-use polycbf_server::net::ConnectArgs;
 use serde::de::DeserializeOwned;
 use serde::Serialize;
 use zenoh::bytes::Encoding;
@@ -101,15 +100,16 @@ pub struct Client {
 }
 
 impl Client {
-    /// Opens a peer session as `args` say (scouting off unless asked for).
+    /// Opens a peer session as `args` say (scouting off unless asked for), on their
+    /// prefix.
     pub async fn connect(args: &ConnectArgs) -> Result<Self, ClientError> {
         let config = args
             .to_config()
-            .map_err(|e| ClientError::Zenoh(format!("{e:#}")))?;
+            .map_err(|e| ClientError::Zenoh(e.to_string()))?;
         let session = zenoh::open(config)
             .await
             .map_err(|e| ClientError::Zenoh(e.to_string()))?;
-        Ok(Self::new(session))
+        Ok(Self::new(session).with_prefix(&args.prefix))
     }
 
     /// A client over an open session: prefix `polycbf`, postcard, 5 s timeout.

@@ -3,7 +3,9 @@
 
 pub mod cli;
 pub mod client;
+pub mod embedded;
 pub mod loadgen;
+mod loopback;
 pub mod plot;
 pub mod scenario;
 

@@ -12,7 +12,7 @@ use clap::{Parser, Subcommand, ValueEnum};
 use polycbf_client::cli;
 use polycbf_client::cli::loadgen::{LoadgenArgs, Outcome};
 use polycbf_core::SdMethod;
-use polycbf_server::net::ConnectArgs;
+use polycbf_proto::ConnectArgs;
 
 /// Safe navigation for polygonal robots: exact signed-distance control barrier functions.
 #[derive(Debug, Parser)]
@@ -135,7 +135,7 @@ fn run(args: Args) -> anyhow::Result<ExitCode> {
             out,
         } => {
             let args = LoadgenArgs {
-                map: polycbf_server::DEMO_MAP_NAME.to_string(),
+                map: polycbf_client::loadgen::DEFAULT_MAP.to_string(),
                 robots,
                 rate,
                 seconds,
@@ -151,7 +151,6 @@ fn run(args: Args) -> anyhow::Result<ExitCode> {
                 svg: Some(out.join("trajectories.svg")),
                 embedded: true,
                 workers: None,
-                prefix: polycbf_proto::DEFAULT_PREFIX.to_string(),
                 quiet: false,
                 net: ConnectArgs::default(),
             };

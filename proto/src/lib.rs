@@ -1,6 +1,7 @@
 //! The wire protocol of the polycbf safety service: messages, their two encodings
-//! (postcard and JSON), the protocol version, key expressions and limits. It knows
-//! nothing of Zenoh sessions or of how a filter is computed.
+//! (postcard and JSON), the protocol version and defaults, key expressions, limits, and
+//! the connection arguments every node shares. It knows nothing of how a filter is
+//! computed.
 //!
 //! ```
 //! use polycbf_proto::{Format, FilterRequest, Keys, ShapeRef};
@@ -20,8 +21,10 @@ pub mod error;
 pub mod keys;
 pub mod limits;
 pub mod messages;
+pub mod net;
 
 pub use codec::{check_version, version_attachment, Format, PROTOCOL_VERSION};
 pub use error::{ErrorBody, ErrorCode, ErrorReply};
 pub use keys::{check_name, KeyError, Keys, Route, DEFAULT_PREFIX};
 pub use messages::*;
+pub use net::{ConfigError, ConnectArgs, DEFAULT_ENDPOINT};

@@ -19,8 +19,8 @@ use std::time::{Duration, Instant};
 
 use hdrhistogram::Histogram;
 use polycbf_core::{signed_distance, ConvexPolygon, Pose, SdOptions};
+use polycbf_proto::ConnectArgs;
 use polycbf_proto::{version_attachment, FilterRequest, Format, Keys, ShapeRef};
-use polycbf_server::net::ConnectArgs;
 use polycbf_server::{start, ServerConfig};
 use zenoh::bytes::Encoding;
 use zenoh::Wait;

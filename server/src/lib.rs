@@ -12,7 +12,7 @@
 #![warn(missing_docs)]
 
 pub mod hedge;
-pub mod net;
+pub mod refusal;
 pub mod service;
 pub mod store;
 
@@ -44,7 +44,7 @@ pub const DEMO_MAP_NAME: &str = "warehouse";
 /// How a server runs.
 #[derive(Debug)]
 pub struct ServerConfig {
-    /// The Zenoh session's config (see [`net::ConnectArgs`]).
+    /// The Zenoh session's config (see [`polycbf_proto::ConnectArgs`]).
     pub zenoh: zenoh::Config,
     /// Where maps are stored.
     pub data_dir: PathBuf,

@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use clap::Parser;
-use polycbf_server::net::{ConnectArgs, DEFAULT_LISTEN};
+use polycbf_proto::{ConnectArgs, DEFAULT_ENDPOINT};
 use polycbf_server::{run, ServerConfig};
 
 /// The polycbf safety service: obstacle maps in, safety-filtered controls out, over Zenoh.
@@ -18,9 +18,6 @@ struct Args {
     /// Directory of the durable maps (created if missing).
     #[arg(long, default_value = "polycbf-data")]
     data: PathBuf,
-    /// Key expression prefix.
-    #[arg(long, default_value = polycbf_proto::DEFAULT_PREFIX)]
-    prefix: String,
     /// Do not store the demo map into an empty data directory.
     #[arg(long)]
     no_demo: bool,
@@ -64,10 +61,10 @@ async fn serve() -> anyhow::Result<()> {
         .init();
     let mut args = Args::parse();
     if args.net.listen.is_empty() && args.net.config.is_none() {
-        args.net.listen.push(DEFAULT_LISTEN.to_string());
+        args.net.listen.push(DEFAULT_ENDPOINT.to_string());
     }
     let mut config = ServerConfig::new(args.net.to_config()?, args.data);
-    config.prefix = args.prefix;
+    config.prefix = args.net.prefix.clone();
     config.seed_demo = !args.no_demo;
     config.queue_capacity = args.queue;
     config.deadline = Duration::from_millis(args.deadline_ms);

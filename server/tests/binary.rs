@@ -5,8 +5,8 @@ use std::net::TcpListener;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
+use polycbf_proto::ConnectArgs;
 use polycbf_proto::{version_attachment, Format, Keys, StatusReply};
-use polycbf_server::net::ConnectArgs;
 use zenoh::bytes::Encoding;
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

@@ -6,8 +6,7 @@ use std::net::TcpListener;
 use std::path::Path;
 use std::time::Duration;
 
-use polycbf_proto::{version_attachment, ErrorReply, Format};
-use polycbf_server::net::ConnectArgs;
+use polycbf_proto::{version_attachment, ConnectArgs, ErrorReply, Format};
 use polycbf_server::{start, RunningServer, ServerConfig};
 use serde::de::DeserializeOwned;
 use serde::Serialize;

@@ -8,11 +8,10 @@ use anyhow::Context;
 use clap::{Args, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
 use polycbf_core::model::Model;
-use polycbf_proto::Format;
-use polycbf_server::net::{ConnectArgs, DEFAULT_LISTEN};
-use polycbf_server::{start, RunningServer, ServerConfig};
+use polycbf_proto::{ConnectArgs, Format, DEFAULT_ENDPOINT};
 
 use crate::client::{Client, ClientError};
+use crate::embedded::Embedded;
 use crate::loadgen::echo::{self, Echo};
 use crate::loadgen::report::LoadReport;
 use crate::loadgen::world::World;
@@ -22,14 +21,18 @@ use crate::plot;
 /// How long the load generator waits for a server to answer before giving up.
 pub const CONNECT_TIMEOUT: Duration = Duration::from_secs(5);
 
-/// The robots' model on the command line.
+/// The robots' model on the command line: the wire names (`single_integrator`, ...), or
+/// the same with hyphens.
 #[derive(Debug, Clone, Copy, ValueEnum)]
 pub enum ModelArg {
     /// State (x, y), input velocity (vx, vy).
+    #[value(name = "single_integrator", alias = "single-integrator")]
     SingleIntegrator,
     /// State (x, y, theta, v), input (omega, a).
+    #[value(name = "unicycle")]
     Unicycle,
     /// State (x, y, theta), input (v, omega): a `cmd_vel` robot.
+    #[value(name = "kinematic_unicycle", alias = "kinematic-unicycle")]
     KinematicUnicycle,
 }
 
@@ -63,7 +66,7 @@ pub enum Baseline {
 #[derive(Debug, Args)]
 pub struct LoadgenArgs {
     /// The map to drive in.
-    #[arg(long, default_value = polycbf_server::DEMO_MAP_NAME)]
+    #[arg(long, default_value = loadgen::DEFAULT_MAP)]
     pub map: String,
     /// Robots simulated at once.
     #[arg(long, default_value_t = 100)]
@@ -111,13 +114,10 @@ pub struct LoadgenArgs {
     /// Worker threads of the embedded server (default: one per core).
     #[arg(long)]
     pub workers: Option<usize>,
-    /// Key prefix of the service.
-    #[arg(long, default_value = polycbf_proto::DEFAULT_PREFIX)]
-    pub prefix: String,
     /// No progress display.
     #[arg(long)]
     pub quiet: bool,
-    /// How to reach the server (ignored with --embedded).
+    /// How to reach the server (with --embedded, only --prefix applies).
     #[command(flatten)]
     pub net: ConnectArgs,
 }
@@ -150,53 +150,15 @@ impl LoadgenArgs {
     }
 }
 
-/// An in-process server on a free loopback port, with the demo map in a temporary
-/// directory.
-#[derive(Debug)]
-pub struct Embedded {
-    /// The server.
-    pub server: RunningServer,
-    /// Where it listens.
-    pub endpoint: String,
-    _data: tempfile::TempDir,
-}
-
-impl Embedded {
-    /// Starts it.
-    pub async fn start(workers: Option<usize>, prefix: &str) -> anyhow::Result<Self> {
-        let data = tempfile::tempdir().context("a temporary data directory")?;
-        let endpoint = format!("tcp/127.0.0.1:{}", free_port()?);
-        let mut config = ServerConfig::new(
-            ConnectArgs::listen_on(&endpoint).to_config()?,
-            data.path().to_path_buf(),
-        );
-        config.prefix = prefix.to_string();
-        if let Some(w) = workers {
-            config.workers = w;
-        }
-        let server = start(config).await?;
-        Ok(Self {
-            server,
-            endpoint,
-            _data: data,
-        })
-    }
-}
-
-fn free_port() -> anyhow::Result<u16> {
-    Ok(std::net::TcpListener::bind("127.0.0.1:0")
-        .context("finding a free port")?
-        .local_addr()?
-        .port())
-}
-
-/// A client connected as `net` says, once the server answers `status`.
-pub async fn connect(net: &ConnectArgs, prefix: &str) -> anyhow::Result<Client> {
+/// A client connected as `net` says (to [`DEFAULT_ENDPOINT`] when it says nothing), once
+/// the server answers `status`.
+pub async fn connect(net: &ConnectArgs) -> anyhow::Result<Client> {
     let mut net = net.clone();
-    if net.connect.is_empty() && net.listen.is_empty() && net.config.is_none() {
-        net.connect.push(DEFAULT_LISTEN.to_string());
+    if net.is_unset() {
+        net.connect.push(DEFAULT_ENDPOINT.to_string());
     }
-    let client = Client::connect(&net).await?.with_prefix(prefix);
+    let prefix = &net.prefix;
+    let client = Client::connect(&net).await?;
     match client.wait_ready(CONNECT_TIMEOUT).await {
         Ok(_) => Ok(client),
         Err(ClientError::NoReply { .. }) => anyhow::bail!(
@@ -277,17 +239,19 @@ async fn echo_run(
     reply_bytes: usize,
     service_client: &Client,
 ) -> anyhow::Result<loadgen::Report> {
-    let endpoint = format!("tcp/127.0.0.1:{}", free_port()?);
+    let endpoint = crate::loopback::free_endpoint()?;
     let host = zenoh::open(ConnectArgs::listen_on(&endpoint).to_config()?)
         .await
         .map_err(|e| anyhow::anyhow!("opening the echo session: {e}"))?;
     let keys = service_client.keys().clone();
     let echo = Echo::declare(&host, &keys).await?;
     echo.set_reply_bytes(reply_bytes);
-    let client = Client::connect(&ConnectArgs::connect_to(&endpoint))
-        .await?
-        .with_prefix(keys.prefix())
-        .with_format(service_client.format());
+    let client = Client::connect(&ConnectArgs {
+        prefix: keys.prefix().to_string(),
+        ..ConnectArgs::connect_to(&endpoint)
+    })
+    .await?
+    .with_format(service_client.format());
     let probe = echo::key(&keys, "batch/probe");
     let deadline = tokio::time::Instant::now() + CONNECT_TIMEOUT;
     while client
@@ -322,17 +286,15 @@ pub struct Outcome {
 /// runs the baseline if asked, writes the JSON and SVG if asked.
 pub async fn execute(args: &LoadgenArgs) -> anyhow::Result<Outcome> {
     let embedded = if args.embedded {
-        Some(Embedded::start(args.workers, &args.prefix).await?)
+        Some(Embedded::start(args.workers, &args.net.prefix).await?)
     } else {
         None
     };
     let net = match &embedded {
-        Some(e) => ConnectArgs::connect_to(&e.endpoint),
+        Some(e) => e.connect_args(&args.net.prefix),
         None => args.net.clone(),
     };
-    let client = connect(&net, &args.prefix)
-        .await?
-        .with_format(args.format());
+    let client = connect(&net).await?.with_format(args.format());
     let config = args.config();
     let world = Arc::new(World::read(&client, &config).await?);
     let (service, robots) = run_once(&world, &client, Target::Service, &config, args.quiet).await?;
@@ -363,7 +325,7 @@ pub async fn execute(args: &LoadgenArgs) -> anyhow::Result<Outcome> {
     };
     let _ = client.session().close().await;
     if let Some(e) = embedded {
-        e.server.stop().await?;
+        e.stop().await?;
     }
     let outcome = Outcome {
         report,

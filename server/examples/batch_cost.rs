@@ -2,7 +2,7 @@
 //! (`kinematic_unicycle`) at random free poses in the demo warehouse, decoded, filtered
 //! on every core and encoded.
 //!
-//! `cargo run --release -p polycbf-client --example batch_cost -- [ROBOTS] [THREADS]`
+//! `cargo run --release -p polycbf-server --example batch_cost -- [ROBOTS] [THREADS]`
 //! (defaults 1000, and the server's twice the cores)
 
 #[global_allocator]
@@ -10,13 +10,44 @@ static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
 use std::time::Instant;
 
-use polycbf_client::loadgen::world::World;
 use polycbf_core::model::Model;
 use polycbf_core::nominal::{go_to_goal, GoToGoal};
-use polycbf_proto::{BatchItem, BatchRequest, FilterRequest, Format};
+use polycbf_core::{signed_distance, Pose, SdOptions};
+use polycbf_proto::{BatchItem, BatchRequest, FilterRequest, Format, ShapeRef};
 use polycbf_server::service::handle_batch;
-use polycbf_server::store::MapStore;
+use polycbf_server::store::{Map, MapStore};
 use rand::{rngs::StdRng, Rng, SeedableRng};
+
+/// A uniformly random point of the map's bounding box where `shape`, at any heading, is
+/// at least `clearance` from every obstacle (its bounding circle about the body origin
+/// clears them).
+fn free_point(map: &Map, shape: &str, clearance: f64, rng: &mut StdRng) -> [f64; 2] {
+    let robot = &map.shapes[shape];
+    let disc = polycbf_core::ConvexPolygon::regular(
+        16,
+        robot.radius() / (std::f64::consts::PI / 16.0).cos(),
+    )
+    .expect("a disc");
+    let (lo, hi) = map.obstacles.iter().flat_map(|o| o.vertices()).fold(
+        ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]),
+        |(lo, hi), v| {
+            (
+                [lo[0].min(v.x), lo[1].min(v.y)],
+                [hi[0].max(v.x), hi[1].max(v.y)],
+            )
+        },
+    );
+    loop {
+        let p = [rng.gen_range(lo[0]..hi[0]), rng.gen_range(lo[1]..hi[1])];
+        let clear = map.obstacles.iter().all(|o| {
+            signed_distance(&disc, Pose::new(p[0], p[1], 0.0), o, &SdOptions::default())
+                .is_ok_and(|s| s.sd > clearance)
+        });
+        if clear {
+            return p;
+        }
+    }
+}
 
 fn main() -> anyhow::Result<()> {
     let robots: usize = std::env::args().nth(1).map_or(Ok(1000), |a| a.parse())?;
@@ -30,15 +61,15 @@ fn main() -> anyhow::Result<()> {
     let dir = tempfile::tempdir()?;
     let store = MapStore::open(dir.path())?;
     polycbf_server::seed_demo(&store)?;
-    let world = World::new(&store.get("warehouse").expect("stored").state, Some("amr"))?;
+    let map = store.get("warehouse").expect("the demo map is stored");
     let model = Model::KinematicUnicycle;
     let (lo, hi) = model.default_bounds();
     let mut rng = StdRng::seed_from_u64(7);
     let batch = BatchRequest {
         robots: (0..robots)
             .map(|k| {
-                let p = world.free_point(&mut rng, 0.05).expect("free space");
-                let goal = world.free_point(&mut rng, 0.3).expect("free space");
+                let p = free_point(&map, "amr", 0.05, &mut rng);
+                let goal = free_point(&map, "amr", 0.3, &mut rng);
                 let x = vec![
                     p[0],
                     p[1],
@@ -47,7 +78,7 @@ fn main() -> anyhow::Result<()> {
                 BatchItem {
                     robot: format!("r{k}"),
                     request: FilterRequest {
-                        shape: world.shape_ref.clone(),
+                        shape: ShapeRef::Named("amr".into()),
                         model: model.name().into(),
                         u_nom: go_to_goal(model, &x, goal, &GoToGoal::default(), &lo, &hi),
                         state: x,
