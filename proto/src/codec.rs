@@ -203,6 +203,82 @@ mod tests {
         assert!(e.message.contains("state"));
     }
 
+    fn reply() -> FilterReply {
+        FilterReply {
+            u: vec![0.5, -0.25],
+            status: FilterOutcome::Relaxed,
+            violation: 0.125,
+            map_version: 3,
+            barriers: Vec::new(),
+            compute_us: 4.5,
+        }
+    }
+
+    /// The status is the same string in both encodings, and a wrong one is refused.
+    #[test]
+    fn the_status_travels_as_its_name() {
+        for status in FilterOutcome::ALL {
+            let r = FilterReply { status, ..reply() };
+            let json = String::from_utf8(Format::Json.encode(&r)).unwrap();
+            assert!(json.contains(&format!("\"status\":\"{status}\"")), "{json}");
+            let post = Format::Postcard.encode(&r);
+            assert!(post
+                .windows(status.as_str().len())
+                .any(|w| w == status.as_str().as_bytes()));
+            for (format, bytes) in [(Format::Json, json.into_bytes()), (Format::Postcard, post)] {
+                assert_eq!(format.decode_reply::<FilterReply>(&bytes).unwrap(), r);
+            }
+        }
+        let bad = String::from_utf8(Format::Json.encode(&reply()))
+            .unwrap()
+            .replace("relaxed", "fine");
+        let e = Format::Json
+            .decode_reply::<FilterReply>(bad.as_bytes())
+            .unwrap_err();
+        assert!(
+            e.message.contains("\"fine\" is not one of"),
+            "{}",
+            e.message
+        );
+    }
+
+    /// A batch result is `{"robot", "ok", "error"}` on the wire with exactly one of the two.
+    #[test]
+    fn a_batch_result_has_exactly_one_of_ok_and_error() {
+        let results = vec![
+            BatchResult {
+                robot: "a".into(),
+                outcome: Ok(reply()),
+            },
+            BatchResult {
+                robot: "b".into(),
+                outcome: Err(ErrorBody::new(ErrorCode::BadDimension, "state")),
+            },
+        ];
+        let batch = BatchReply {
+            map_version: 2,
+            results,
+        };
+        for format in [Format::Json, Format::Postcard] {
+            let back: BatchReply = format.decode_reply(&format.encode(&batch)).unwrap();
+            assert_eq!(back, batch);
+        }
+        let json = String::from_utf8(Format::Json.encode(&batch)).unwrap();
+        assert!(
+            json.contains(r#""robot":"b","ok":null,"error":{"code":"bad_dimension""#),
+            "{json}"
+        );
+        for wrong in [
+            r#"{"robot": "c", "ok": null, "error": null}"#,
+            r#"{"robot": "c", "ok": {"u": [0, 0], "status": "optimal", "violation": 0, "map_version": 1, "barriers": [], "compute_us": 1}, "error": {"code": "storage", "message": "x"}}"#,
+        ] {
+            let e = Format::Json
+                .decode_reply::<BatchResult>(wrong.as_bytes())
+                .unwrap_err();
+            assert!(e.message.contains("not exactly one"), "{}", e.message);
+        }
+    }
+
     #[test]
     fn version_is_checked() {
         assert!(check_version(None).is_ok());

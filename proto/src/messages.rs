@@ -18,9 +18,17 @@ pub struct ObstacleSpec {
     pub vertices: Vec<[f64; 2]>,
 }
 
+/// `gamma` when neither the request nor the map sets it.
+pub const DEFAULT_GAMMA: f64 = 1.0;
+/// `d_safe` when neither the request nor the map sets it, metres.
+pub const DEFAULT_D_SAFE: f64 = 0.0;
+/// `epsilon` when neither the request nor the map sets it.
+pub const DEFAULT_EPSILON: f64 = 0.0;
+
 /// Barrier parameters; every field is optional and falls back to the map's defaults, then
-/// to the server's (gamma 1, d_safe 0, epsilon 0, the model's input bounds, first order
-/// except for `unicycle`: high order with alpha1 1, alpha2 2).
+/// to the protocol's ([`DEFAULT_GAMMA`] 1, [`DEFAULT_D_SAFE`] 0, [`DEFAULT_EPSILON`] 0, the
+/// model's input bounds, first order except for `unicycle`: high order with alpha1 1,
+/// alpha2 2).
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ParamsPatch {
@@ -202,13 +210,70 @@ pub struct BarrierReply {
     pub z: [f64; 2],
 }
 
+/// How a filter's QP ended: `"optimal"` (every constraint met), `"relaxed"` (the
+/// constraints conflict; `u` minimises their violation) or `"infeasible"` (no answer; `u`
+/// is the nominal input clamped to the bounds). The same string in JSON and postcard.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum FilterOutcome {
+    /// Every CBF constraint and bound met.
+    Optimal,
+    /// The constraints conflict; `violation` says by how much `u` misses them.
+    Relaxed,
+    /// The solver gave no answer.
+    Infeasible,
+}
+
+impl FilterOutcome {
+    /// Every outcome.
+    pub const ALL: [FilterOutcome; 3] = [
+        FilterOutcome::Optimal,
+        FilterOutcome::Relaxed,
+        FilterOutcome::Infeasible,
+    ];
+
+    /// The wire name.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            FilterOutcome::Optimal => "optimal",
+            FilterOutcome::Relaxed => "relaxed",
+            FilterOutcome::Infeasible => "infeasible",
+        }
+    }
+}
+
+impl std::fmt::Display for FilterOutcome {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+impl Serialize for FilterOutcome {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(self.as_str())
+    }
+}
+
+impl<'de> Deserialize<'de> for FilterOutcome {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let name = std::borrow::Cow::<'de, str>::deserialize(d)?;
+        Self::ALL
+            .into_iter()
+            .find(|o| o.as_str() == name)
+            .ok_or_else(|| {
+                serde::de::Error::custom(format!(
+                    "status {name:?} is not one of optimal, relaxed, infeasible"
+                ))
+            })
+    }
+}
+
 /// The filtered control.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct FilterReply {
     /// Input to apply, within the bounds.
     pub u: Vec<f64>,
-    /// `optimal`, `relaxed` or `infeasible`.
-    pub status: String,
+    /// How the filter's QP ended.
+    pub status: FilterOutcome,
     /// Total CBF violation when `relaxed`, else 0.
     pub violation: f64,
     /// Version of the map used.
@@ -242,15 +307,75 @@ pub struct BatchRequest {
     pub deadline_ms: Option<f64>,
 }
 
-/// One robot's outcome in a batch: `ok` or `error`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+/// One robot's outcome in a batch: its reply or its error, never both, never neither.
+///
+/// On the wire, `{"robot", "ok": reply or null, "error": error or null}` (postcard: the
+/// same three fields in order, `ok` and `error` as options); a message with both or
+/// neither is refused on decode.
+#[derive(Debug, Clone, PartialEq)]
 pub struct BatchResult {
     /// Robot name.
     pub robot: String,
-    /// The reply, when it succeeded.
-    pub ok: Option<FilterReply>,
-    /// The error, when it failed.
-    pub error: Option<ErrorBody>,
+    /// Its reply, or why it has none.
+    pub outcome: Result<FilterReply, ErrorBody>,
+}
+
+impl BatchResult {
+    /// The reply, when the robot succeeded.
+    pub fn ok(&self) -> Option<&FilterReply> {
+        self.outcome.as_ref().ok()
+    }
+
+    /// The error, when the robot failed.
+    pub fn error(&self) -> Option<&ErrorBody> {
+        self.outcome.as_ref().err()
+    }
+}
+
+#[derive(Serialize)]
+struct BatchResultOut<'a> {
+    robot: &'a str,
+    ok: Option<&'a FilterReply>,
+    error: Option<&'a ErrorBody>,
+}
+
+#[derive(Deserialize)]
+struct BatchResultIn {
+    robot: String,
+    ok: Option<FilterReply>,
+    error: Option<ErrorBody>,
+}
+
+impl Serialize for BatchResult {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        BatchResultOut {
+            robot: &self.robot,
+            ok: self.ok(),
+            error: self.error(),
+        }
+        .serialize(s)
+    }
+}
+
+impl<'de> Deserialize<'de> for BatchResult {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let r = BatchResultIn::deserialize(d)?;
+        let outcome = match (r.ok, r.error) {
+            (Some(ok), None) => Ok(ok),
+            (None, Some(e)) => Err(e),
+            (ok, _) => {
+                return Err(serde::de::Error::custom(format!(
+                    "batch result of {:?} has {} of ok and error, not exactly one",
+                    r.robot,
+                    if ok.is_some() { "both" } else { "neither" }
+                )))
+            }
+        };
+        Ok(BatchResult {
+            robot: r.robot,
+            outcome,
+        })
+    }
 }
 
 /// The reply to a batch: one result per robot, in request order.

@@ -6,8 +6,8 @@ use polycbf_client::cli::loadgen::{connect, execute, FormatArg, LoadgenArgs, Mod
 use polycbf_client::loadgen::{self, LoadConfig, Target};
 use polycbf_client::{Client, ClientError};
 use polycbf_core::model::Model;
+use polycbf_proto::ConnectArgs;
 use polycbf_proto::*;
-use polycbf_server::net::ConnectArgs;
 use polycbf_tests::*;
 
 fn demo_map() -> MapUpdate {
@@ -42,7 +42,6 @@ fn args(robots: usize, rate: f64, seconds: f64) -> LoadgenArgs {
         svg: None,
         embedded: true,
         workers: None,
-        prefix: DEFAULT_PREFIX.into(),
         quiet: true,
         net: ConnectArgs::default(),
     }
@@ -100,9 +99,9 @@ async fn typed_calls_and_typed_errors() {
         .await
         .unwrap()
         .results;
-    assert!(results[0].ok.is_some() && results[2].ok.is_some());
+    assert!(results[0].ok().is_some() && results[2].ok().is_some());
     assert_eq!(
-        results[1].error.as_ref().map(|e| e.code),
+        results[1].error().map(|e| e.code),
         Some(ErrorCode::BadDimension)
     );
 
@@ -117,7 +116,7 @@ async fn typed_calls_and_typed_errors() {
     assert_eq!(results.len(), 3);
     for r in &results {
         assert_eq!(
-            r.error.as_ref().map(|e| e.code),
+            r.error().map(|e| e.code),
             Some(ErrorCode::DeadlineExceeded),
             "{r:?}"
         );
@@ -156,7 +155,7 @@ async fn no_server_is_a_clear_error_within_the_timeout() {
     let port = free_port();
     let net = ConnectArgs::connect_to(&format!("tcp/127.0.0.1:{port}"));
     let started = Instant::now();
-    let e = tokio::time::timeout(Duration::from_secs(20), connect(&net, DEFAULT_PREFIX))
+    let e = tokio::time::timeout(Duration::from_secs(20), connect(&net))
         .await
         .expect("connect returns by itself")
         .unwrap_err();

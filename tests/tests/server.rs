@@ -184,7 +184,7 @@ async fn filter_equals_the_core_and_both_encodings_agree() {
         .unwrap();
 
         for got in [&json, &post] {
-            assert_eq!(got.status, "optimal");
+            assert_eq!(got.status, polycbf_proto::FilterOutcome::Optimal);
             assert_eq!(got.map_version, 1);
             // Same computation on the same inputs; 1e-9 allows for JSON's shortest round
             // trip.
@@ -250,14 +250,14 @@ async fn a_bad_robot_fails_alone_in_a_batch() {
             .unwrap();
         let robots: Vec<&str> = reply.results.iter().map(|r| r.robot.as_str()).collect();
         assert_eq!(robots, ["r1", "r2", "r3"]);
-        assert!(reply.results[0].ok.is_some() && reply.results[2].ok.is_some());
+        assert!(reply.results[0].ok().is_some() && reply.results[2].ok().is_some());
         assert_eq!(
-            reply.results[1].error.as_ref().unwrap().code,
+            reply.results[1].error().unwrap().code,
             ErrorCode::UnknownModel
         );
         let (a, b) = (
-            reply.results[0].ok.as_ref().unwrap(),
-            reply.results[2].ok.as_ref().unwrap(),
+            reply.results[0].ok().unwrap(),
+            reply.results[2].ok().unwrap(),
         );
         assert_eq!((&a.u, &a.barriers), (&b.u, &b.barriers));
     }
@@ -400,7 +400,7 @@ async fn every_bad_input_gets_its_code_and_the_server_keeps_serving() {
 
     // Still serving, the map intact, the errors counted.
     let ok: FilterReply = get(&s, &key, Some(&request()), Format::Json).await.unwrap();
-    assert_eq!(ok.status, "optimal");
+    assert_eq!(ok.status, polycbf_proto::FilterOutcome::Optimal);
     let status: StatusReply = get::<(), _>(&s, &keys.status(), None, Format::Json)
         .await
         .unwrap();

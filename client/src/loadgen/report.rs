@@ -4,6 +4,7 @@ use std::fmt::Write as _;
 use std::sync::atomic::Ordering;
 
 use hdrhistogram::Histogram;
+use polycbf_proto::FilterOutcome;
 use serde::Serialize;
 
 use super::world::{World, COLLISION_TOLERANCE};
@@ -212,9 +213,9 @@ impl Report {
                 .map(|r| r.travelled)
                 .fold(f64::INFINITY, f64::min),
             statuses: Statuses {
-                optimal: get(&live.statuses[0]),
-                relaxed: get(&live.statuses[1]),
-                infeasible: get(&live.statuses[2]),
+                optimal: live.status_count(FilterOutcome::Optimal),
+                relaxed: live.status_count(FilterOutcome::Relaxed),
+                infeasible: live.status_count(FilterOutcome::Infeasible),
             },
             request_bytes: get(&live.request_bytes) as f64 / ok.max(1) as f64,
             reply_bytes: get(&live.reply_bytes) as f64 / ok.max(1) as f64,

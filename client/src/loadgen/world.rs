@@ -136,10 +136,7 @@ impl World {
             robot,
             robot_parry,
             shape_ref,
-            gamma: map
-                .defaults
-                .gamma
-                .unwrap_or(polycbf_server::service::DEFAULT_GAMMA),
+            gamma: map.defaults.gamma.unwrap_or(polycbf_proto::DEFAULT_GAMMA),
             order: map.defaults.order,
             obstacles,
             lo,

@@ -1,0 +1,100 @@
+//! How a load run goes: the fleet, its rate and length, and what it asks.
+
+use std::time::Duration;
+
+use polycbf_core::model::Model;
+
+/// The map the load generator drives in when none is named: the demo warehouse.
+pub const DEFAULT_MAP: &str = "warehouse";
+
+/// What the load generator asks.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Target {
+    /// The safety service.
+    Service,
+    /// A bare echo queryable answering with the service's reply size (the baseline).
+    Echo,
+}
+
+/// How a load run goes.
+#[derive(Debug, Clone)]
+pub struct LoadConfig {
+    /// The map to drive in.
+    pub map: String,
+    /// How many robots.
+    pub robots: usize,
+    /// Ticks per second of every robot's loop; 0 runs each loop back to back.
+    pub rate_hz: f64,
+    /// How long, s.
+    pub seconds: f64,
+    /// The robots' model.
+    pub model: Model,
+    /// A shape named in the map (`None`: the map's first).
+    pub shape: Option<String>,
+    /// One batch request per tick for all robots instead of one query per robot.
+    pub batch: bool,
+    /// Seed of start poses and goals.
+    pub seed: u64,
+    /// How long a reply may take before the robot falls back (default: one tick, or 1 s
+    /// back to back).
+    pub deadline: Option<Duration>,
+    /// Trajectory samples kept per second and robot, for plots (0: none).
+    pub trace_hz: f64,
+    /// The CBF margin ε sent with every request. `None`: the sampling margin, γ times
+    /// the most the robot's pose can move h in one tick at the input bounds, so that h
+    /// settles where one held input cannot take it below zero.
+    pub epsilon: Option<f64>,
+}
+
+impl Default for LoadConfig {
+    fn default() -> Self {
+        Self {
+            map: DEFAULT_MAP.to_string(),
+            robots: 100,
+            rate_hz: 100.0,
+            seconds: 10.0,
+            model: Model::KinematicUnicycle,
+            shape: None,
+            batch: false,
+            seed: 1,
+            deadline: None,
+            trace_hz: 0.0,
+            epsilon: None,
+        }
+    }
+}
+
+impl LoadConfig {
+    /// The simulated time step of one tick, s.
+    pub fn dt(&self) -> f64 {
+        if self.rate_hz > 0.0 {
+            1.0 / self.rate_hz
+        } else {
+            0.01
+        }
+    }
+
+    /// The reply deadline of one tick.
+    pub fn tick_deadline(&self) -> Duration {
+        self.deadline.unwrap_or_else(|| {
+            if self.rate_hz > 0.0 {
+                Duration::from_secs_f64(1.0 / self.rate_hz)
+            } else {
+                Duration::from_secs(1)
+            }
+        })
+    }
+
+    pub(super) fn check(&self) -> anyhow::Result<()> {
+        anyhow::ensure!(self.robots >= 1, "--robots must be at least 1");
+        anyhow::ensure!(
+            self.rate_hz.is_finite() && self.rate_hz >= 0.0,
+            "--rate must be 0 (back to back) or a positive number of Hz"
+        );
+        anyhow::ensure!(
+            self.seconds.is_finite() && self.seconds > 0.0,
+            "--seconds must be positive"
+        );
+        Ok(())
+    }
+}
