@@ -34,6 +34,9 @@ pub enum ErrorCode {
     DeadlineExceeded,
     /// Storing a map failed on the server.
     Storage,
+    /// The server failed on a request it had accepted (a bug: the request is answered,
+    /// the server stays up).
+    Internal,
 }
 
 impl ErrorCode {
@@ -54,6 +57,7 @@ impl ErrorCode {
             ErrorCode::Overloaded => "overloaded",
             ErrorCode::DeadlineExceeded => "deadline_exceeded",
             ErrorCode::Storage => "storage",
+            ErrorCode::Internal => "internal",
         }
     }
 }

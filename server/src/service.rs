@@ -3,63 +3,38 @@
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use polycbf_core::cbf::{BarrierError, CbfOrder, CbfParams, ParamError};
+use polycbf_core::cbf::{CbfOrder, CbfParams};
 use polycbf_core::controller::{safety_filter, FilterStatus};
-use polycbf_core::model::{Model, ModelError};
+use polycbf_core::model::Model;
 use polycbf_core::ConvexPolygon;
 use polycbf_proto::{
-    BarrierReply, BatchReply, BatchRequest, BatchResult, ErrorBody, ErrorCode, FilterReply,
-    FilterRequest, Format, Limits, MapUpdate, Order, ParamsPatch, ShapeRef,
+    BarrierReply, BatchReply, BatchRequest, BatchResult, ErrorBody, ErrorCode, FilterOutcome,
+    FilterReply, FilterRequest, Format, Limits, MapUpdate, Order, ParamsPatch, ShapeRef,
+    DEFAULT_D_SAFE, DEFAULT_EPSILON, DEFAULT_GAMMA,
 };
 
 use crate::hedge;
-use crate::store::{check_params, Map, MapStore};
+use crate::refusal::Refusal;
+use crate::store::{Map, MapStore};
 
-/// Server defaults for parameters neither the request nor the map sets.
-pub const DEFAULT_GAMMA: f64 = 1.0;
-
-fn model_error(e: &ModelError) -> ErrorBody {
-    let code = match e {
-        ModelError::Dimension { .. } => ErrorCode::BadDimension,
-        ModelError::NonFinite { .. } => ErrorCode::NonFinite,
-    };
-    ErrorBody::new(code, e.to_string())
-}
-
-fn barrier_error(e: &BarrierError) -> ErrorBody {
-    match e {
-        BarrierError::Model(m) => model_error(m),
-        BarrierError::Param(ParamError::Model(m)) => {
-            let e = model_error(m);
-            ErrorBody::new(e.code, format!("params.{}", e.message))
-        }
-        BarrierError::Param(p) => ErrorBody::new(ErrorCode::BadParams, format!("params: {p}")),
-        BarrierError::Sd(s) => ErrorBody::new(ErrorCode::NonFinite, s.to_string()),
-    }
-}
-
-/// The CBF parameters of a request: its own, else the map's, else the server's.
-pub fn resolve_params(
-    model: Model,
-    request: Option<&ParamsPatch>,
-    map: &ParamsPatch,
-) -> Result<CbfParams, ErrorBody> {
+/// The CBF parameters of a request: its own, else the map's, else the protocol's
+/// defaults. Not checked here: the core checks them with the request ([`safety_filter`]).
+pub fn resolve_params(model: Model, request: Option<&ParamsPatch>, map: &ParamsPatch) -> CbfParams {
     let p = request.cloned().unwrap_or_default().or(map);
-    check_params("params", &p)?;
     let order = match p.order {
         None => CbfOrder::safe_default(model),
         Some(Order::First) => CbfOrder::FirstOrder,
         Some(Order::High { alpha1, alpha2 }) => CbfOrder::HighOrder { alpha1, alpha2 },
     };
-    Ok(CbfParams {
+    CbfParams {
         order,
         gamma: p.gamma.unwrap_or(DEFAULT_GAMMA),
-        d_safe: p.d_safe.unwrap_or(0.0),
-        epsilon: p.epsilon.unwrap_or(0.0),
+        d_safe: p.d_safe.unwrap_or(DEFAULT_D_SAFE),
+        epsilon: p.epsilon.unwrap_or(DEFAULT_EPSILON),
         u_min: p.u_min,
         u_max: p.u_max,
         ..CbfParams::default()
-    })
+    }
 }
 
 /// One robot's filtered control against `map`.
@@ -76,13 +51,7 @@ pub fn filter(map: &Map, request: &FilterRequest) -> Result<FilterReply, ErrorBo
     let own;
     let shape: &ConvexPolygon = match &request.shape {
         ShapeRef::Vertices(v) => {
-            own = ConvexPolygon::new(v).map_err(|e| {
-                let code = match e {
-                    polycbf_core::PolygonError::NonFinite { .. } => ErrorCode::NonFinite,
-                    _ => ErrorCode::BadPolygon,
-                };
-                ErrorBody::new(code, format!("shape: {e}"))
-            })?;
+            own = ConvexPolygon::new(v).map_err(|e| e.refusal("shape"))?;
             &own
         }
         ShapeRef::Named(name) => map.shapes.get(name).ok_or_else(|| {
@@ -92,13 +61,7 @@ pub fn filter(map: &Map, request: &FilterRequest) -> Result<FilterReply, ErrorBo
             )
         })?,
     };
-    model
-        .check_state(&request.state)
-        .map_err(|e| model_error(&e))?;
-    model
-        .check("u_nom", &request.u_nom, model.input_dim())
-        .map_err(|e| model_error(&e))?;
-    let params = resolve_params(model, request.params.as_ref(), &map.state.defaults)?;
+    let params = resolve_params(model, request.params.as_ref(), &map.state.defaults);
     let step = safety_filter(
         model,
         std::slice::from_ref(shape),
@@ -108,14 +71,15 @@ pub fn filter(map: &Map, request: &FilterRequest) -> Result<FilterReply, ErrorBo
         None,
         &params,
     )
-    .map_err(|e| barrier_error(&e))?;
-    let violation = match step.status {
-        FilterStatus::Relaxed { violation } => violation,
-        _ => 0.0,
+    .map_err(|e| e.refusal(""))?;
+    let (status, violation) = match step.status {
+        FilterStatus::Optimal => (FilterOutcome::Optimal, 0.0),
+        FilterStatus::Relaxed { violation } => (FilterOutcome::Relaxed, violation),
+        FilterStatus::Infeasible => (FilterOutcome::Infeasible, 0.0),
     };
     Ok(FilterReply {
         u: step.u,
-        status: step.status.name().to_string(),
+        status,
         violation,
         map_version: map.state.version,
         barriers: step
@@ -190,17 +154,9 @@ pub fn handle_batch(
                         .check_limits()
                         .and_then(|()| filter(&map, &item.request)),
                 };
-                match outcome {
-                    Ok(r) => BatchResult {
-                        robot: item.robot.clone(),
-                        ok: Some(r),
-                        error: None,
-                    },
-                    Err(e) => BatchResult {
-                        robot: item.robot.clone(),
-                        ok: None,
-                        error: Some(e),
-                    },
+                BatchResult {
+                    robot: item.robot.clone(),
+                    outcome,
                 }
             })
             .collect()

@@ -10,6 +10,7 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex, RwLock};
 
+use crate::refusal::Refusal;
 use polycbf_core::ConvexPolygon;
 use polycbf_proto::{
     check_name, ErrorBody, ErrorCode, MapAck, MapState, MapSummary, MapUpdate, ObstacleSpec, Order,
@@ -28,14 +29,7 @@ pub struct Map {
 }
 
 fn polygon(what: &str, vertices: &[[f64; 2]]) -> Result<ConvexPolygon, ErrorBody> {
-    ConvexPolygon::new(vertices).map_err(|e| {
-        let code = match e {
-            polycbf_core::PolygonError::NonFinite { .. } => ErrorCode::NonFinite,
-            polycbf_core::PolygonError::TooManyVertices { .. } => ErrorCode::LimitExceeded,
-            _ => ErrorCode::BadPolygon,
-        };
-        ErrorBody::new(code, format!("{what}: {e}"))
-    })
+    ConvexPolygon::new(vertices).map_err(|e| e.refusal(what))
 }
 
 /// Checks the fields a patch sets (ranges only; lengths depend on the robot's model).

@@ -1,0 +1,97 @@
+//! Every error the core can raise on a request, as the error reply the service sends: one
+//! code per kind of error, decided here and nowhere else.
+//!
+//! | core error | code |
+//! |---|---|
+//! | `PolygonError::NonFinite` | `non_finite` |
+//! | `PolygonError::TooManyVertices` | `limit_exceeded` |
+//! | any other `PolygonError` | `bad_polygon` |
+//! | `ModelError::Dimension` | `bad_dimension` |
+//! | `ModelError::NonFinite` | `non_finite` |
+//! | `ParamError::OutOfRange` with a NaN or infinite value | `non_finite` |
+//! | any other `ParamError` | `bad_params` (its `Model` case: the model error's code) |
+//! | `SdError::NonFinitePose` | `non_finite` |
+//! | `SdError::Solver` | `internal` |
+//!
+//! (The core's error types and `ErrorBody` both live outside this crate, so the mapping is
+//! a trait here rather than `From` impls.)
+
+use std::fmt::Display;
+
+use polycbf_core::cbf::{BarrierError, ParamError};
+use polycbf_core::model::ModelError;
+use polycbf_core::{PolygonError, SdError};
+use polycbf_proto::{ErrorBody, ErrorCode};
+
+/// A core error the service answers with an error reply.
+pub trait Refusal: Display {
+    /// The code it is answered with.
+    fn code(&self) -> ErrorCode;
+
+    /// The error reply; `field` (may be empty) names what in the request it is about.
+    fn refusal(&self, field: &str) -> ErrorBody {
+        let message = if field.is_empty() {
+            self.to_string()
+        } else {
+            format!("{field}: {self}")
+        };
+        ErrorBody::new(self.code(), message)
+    }
+}
+
+impl Refusal for PolygonError {
+    fn code(&self) -> ErrorCode {
+        match self {
+            PolygonError::NonFinite { .. } => ErrorCode::NonFinite,
+            PolygonError::TooManyVertices { .. } => ErrorCode::LimitExceeded,
+            _ => ErrorCode::BadPolygon,
+        }
+    }
+}
+
+impl Refusal for ModelError {
+    fn code(&self) -> ErrorCode {
+        match self {
+            ModelError::Dimension { .. } => ErrorCode::BadDimension,
+            ModelError::NonFinite { .. } => ErrorCode::NonFinite,
+        }
+    }
+}
+
+impl Refusal for ParamError {
+    fn code(&self) -> ErrorCode {
+        match self {
+            ParamError::OutOfRange { value, .. } if !value.is_finite() => ErrorCode::NonFinite,
+            ParamError::Model(m) => m.code(),
+            _ => ErrorCode::BadParams,
+        }
+    }
+}
+
+impl Refusal for SdError {
+    fn code(&self) -> ErrorCode {
+        match self {
+            SdError::NonFinitePose { .. } => ErrorCode::NonFinite,
+            SdError::Solver { .. } => ErrorCode::Internal,
+        }
+    }
+}
+
+impl Refusal for BarrierError {
+    fn code(&self) -> ErrorCode {
+        match self {
+            BarrierError::Model(e) => e.code(),
+            BarrierError::Param(e) => e.code(),
+            BarrierError::Sd(e) => e.code(),
+        }
+    }
+
+    /// Parameter errors are about `params`, whatever `field` says.
+    fn refusal(&self, field: &str) -> ErrorBody {
+        match self {
+            BarrierError::Param(e) => e.refusal("params"),
+            BarrierError::Model(e) => e.refusal(field),
+            BarrierError::Sd(e) => e.refusal(field),
+        }
+    }
+}
