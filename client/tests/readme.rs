@@ -1,0 +1,214 @@
+//! Every command the README shows runs as written. `polycbf` commands run for real, cut
+//! short (`--seconds` at most 0.5, `--robots` at most 20, outputs in a temporary
+//! directory); a placeholder such as `N` or `T` becomes a small number. Server and
+//! example commands are checked as far as a test can without running them for minutes:
+//! the binary answers `--help`, the example or bench exists in the package named, the
+//! script or file is there.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn workspace() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+/// The commands in the README: lines of its `sh` blocks, and inline code that starts as
+/// a command does. A synopsis (`[--out DIR]`, `exact|clarabel`) is not a command, nor is
+/// a subcommand's bare name (`polycbf loadgen`).
+fn readme_commands() -> Vec<String> {
+    let text = std::fs::read_to_string(workspace().join("README.md")).unwrap();
+    let mut commands = Vec::new();
+    let mut prose = String::new();
+    let mut fence: Option<String> = None;
+    for line in text.lines() {
+        match &fence {
+            Some(_) if line.starts_with("```") => fence = None,
+            Some(lang) => {
+                let command = line.split(" #").next().unwrap_or("").trim();
+                if lang == "sh" && !command.is_empty() {
+                    commands.push(command.to_string());
+                }
+            }
+            None if line.starts_with("```") => fence = Some(line[3..].trim().to_string()),
+            None => {
+                prose.push_str(line);
+                prose.push('\n');
+            }
+        }
+    }
+    // Inline code may run over a line break.
+    for (k, span) in prose.split('`').enumerate() {
+        let span = span.split_whitespace().collect::<Vec<_>>().join(" ");
+        let starts = [
+            "cargo run",
+            "cargo bench",
+            "polycbf ",
+            "scripts/",
+            "python python/",
+        ];
+        if k % 2 == 1
+            && starts.iter().any(|s| span.starts_with(s))
+            && !span.contains('[')
+            && !span.contains('|')
+            && !(span.starts_with("polycbf ") && span.split(' ').count() < 3)
+        {
+            commands.push(span);
+        }
+    }
+    commands
+}
+
+/// The placeholders the README's commands use, and what the test puts in their place.
+fn fill(word: &str) -> String {
+    match word {
+        "N" => "20".into(),
+        "T" => "0.5".into(),
+        other => other.into(),
+    }
+}
+
+fn polycbf(args: &[String], scratch: &Path) {
+    let mut args: Vec<String> = args.iter().map(|a| fill(a)).collect();
+    let sub = args[0].clone();
+    let cap = |args: &mut Vec<String>, flag: &str, most: f64| {
+        if let Some(k) = args.iter().position(|a| a == flag) {
+            let v: f64 = args[k + 1].parse().unwrap();
+            args[k + 1] = v.min(most).to_string();
+        } else {
+            args.extend([flag.to_string(), most.to_string()]);
+        }
+    };
+    match sub.as_str() {
+        "demo" | "loadgen" => {
+            if sub == "loadgen" {
+                assert!(
+                    args.contains(&"--embedded".to_string()),
+                    "a README loadgen command without --embedded needs a server: {args:?}"
+                );
+            }
+            cap(&mut args, "--seconds", 0.5);
+            cap(&mut args, "--robots", 20.0);
+            if sub == "demo" {
+                args.extend(["--out".into(), scratch.join("demo").display().to_string()]);
+            } else {
+                args.push("--quiet".into());
+            }
+        }
+        "sim" => {
+            if let Some(k) = args.iter().position(|a| a == "--out") {
+                args[k + 1] = scratch.join("sim").display().to_string();
+            }
+        }
+        other => panic!("the README runs `polycbf {other}`, which this test does not know"),
+    }
+    let out = Command::new(env!("CARGO_BIN_EXE_polycbf"))
+        .args(&args)
+        .current_dir(workspace())
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "polycbf {}: {}\n{}",
+        args.join(" "),
+        out.status,
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+/// `cargo run [--release] -p PKG [--example NAME] [-- ARGS]`.
+fn cargo_run(words: &[&str], scratch: &Path) {
+    let package = words[words.iter().position(|w| *w == "-p").unwrap() + 1];
+    let args: Vec<String> = match words.iter().position(|w| *w == "--") {
+        Some(k) => words[k + 1..].iter().map(|w| w.to_string()).collect(),
+        None => Vec::new(),
+    };
+    if let Some(k) = words.iter().position(|w| *w == "--example") {
+        let dir = package.trim_start_matches("polycbf-");
+        let file = workspace()
+            .join(dir)
+            .join("examples")
+            .join(format!("{}.rs", words[k + 1]));
+        assert!(file.exists(), "{} is not there", file.display());
+        return;
+    }
+    match package {
+        "polycbf-client" => polycbf(&args, scratch),
+        "polycbf-server" => {
+            // The server runs until stopped; its binary is built beside `polycbf`.
+            let bin = Path::new(env!("CARGO_BIN_EXE_polycbf")).with_file_name("polycbf-server");
+            assert!(
+                bin.exists(),
+                "{} is not built: run the workspace's tests (scripts/test)",
+                bin.display()
+            );
+            let out = Command::new(bin)
+                .args(&args)
+                .arg("--help")
+                .output()
+                .unwrap();
+            assert!(out.status.success(), "polycbf-server {args:?} --help");
+        }
+        other => panic!("cargo run -p {other}: no such binary package"),
+    }
+}
+
+#[test]
+fn every_readme_command_runs_as_written() {
+    let commands = readme_commands();
+    assert!(commands.len() >= 10, "found only {commands:?}");
+    let scratch = tempfile::tempdir().unwrap();
+    for command in &commands {
+        let words: Vec<&str> = command.split_whitespace().collect();
+        match words.as_slice() {
+            ["cargo", "run", ..] => cargo_run(&words, scratch.path()),
+            ["cargo", "bench", "-p", package, "--bench", name] => {
+                let dir = package.trim_start_matches("polycbf-");
+                let manifest =
+                    std::fs::read_to_string(workspace().join(dir).join("Cargo.toml")).unwrap();
+                assert!(
+                    manifest.contains(&format!("name = \"{name}\"")),
+                    "{package} has no bench {name}"
+                );
+            }
+            ["polycbf", rest @ ..] => {
+                let args: Vec<String> = rest.iter().map(|w| w.to_string()).collect();
+                polycbf(&args, scratch.path());
+            }
+            [script, ..] if script.starts_with("scripts/") => {
+                assert!(workspace().join(script).is_file(), "{script} is not there");
+            }
+            ["python", file, ..] => assert!(workspace().join(file).is_file(), "{file}"),
+            ["pip", "install", path] => {
+                assert!(
+                    workspace().join(path).join("pyproject.toml").is_file(),
+                    "{path}"
+                )
+            }
+            _ => panic!("the README shows `{command}`, which this test does not know"),
+        }
+    }
+}
+
+/// Without its default `embedded` feature the client does not depend on the server.
+#[test]
+fn the_client_without_embedded_does_not_depend_on_the_server() {
+    let out = Command::new(env!("CARGO"))
+        .args([
+            "tree",
+            "-p",
+            "polycbf-client",
+            "--no-default-features",
+            "--offline",
+        ])
+        .current_dir(workspace())
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let tree = String::from_utf8_lossy(&out.stdout);
+    assert!(tree.contains("polycbf-proto"), "{tree}");
+    assert!(!tree.contains("polycbf-server"), "{tree}");
+}
