@@ -49,6 +49,13 @@ pub(crate) fn perp(v: &Vector2<f64>) -> Vector2<f64> {
     Vector2::new(-v.y, v.x)
 }
 
+/// `Rot(θ) v` with `cos_sin = (cos θ, sin θ)`: a body-frame vector `v` in world axes.
+/// One `sin_cos` serves every vector of a pose.
+#[inline]
+pub fn rotate((c, s): (f64, f64), v: &Vector2<f64>) -> Vector2<f64> {
+    Vector2::new(c * v.x - s * v.y, s * v.x + c * v.y)
+}
+
 /// A robot shape placed at a pose: world vertices and normals, computed once per pose
 /// and shared by every obstacle.
 #[derive(Debug, Clone)]
@@ -126,5 +133,13 @@ impl<'a> PlacedRobot<'a> {
         let (c, s) = self.cos_sin;
         let v = self.shape.vertices()[j];
         Vector2::new(c * v.x - s * v.y, s * v.x + c * v.y)
+    }
+}
+
+impl PlacedRobot<'_> {
+    /// `Rot(θ) v`: a body-frame vector in world axes, at this pose.
+    #[inline]
+    pub fn rotate(&self, v: &Vector2<f64>) -> Vector2<f64> {
+        rotate(self.cos_sin, v)
     }
 }
