@@ -602,7 +602,7 @@ pub fn barriers(
 mod tests {
     use super::*;
     use crate::pose::Pose;
-    use crate::sim::pair_sd;
+    use crate::sim::least_sd;
     use proptest::prelude::*;
 
     proptest! {
@@ -644,7 +644,7 @@ mod tests {
             let (s, c) = theta.sin_cos();
             let centre = placed.pose.position() + Vector2::new(c * cb.x - s * cb.y, s * cb.x + c * cb.y);
             for o in &obstacles {
-                let sd = pair_sd(Model::KinematicUnicycle, std::slice::from_ref(&robot), o, &[x, y, theta]);
+                let sd = least_sd(Model::KinematicUnicycle, std::slice::from_ref(&robot), o, &[x, y, theta]);
                 let lb = sd_lower_bound(&centre, rr, o);
                 prop_assert!(lb <= sd + 1e-12, "bound {lb} over sd {sd}");
             }

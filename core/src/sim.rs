@@ -115,14 +115,7 @@ pub struct SimResult {
     pub summary: Summary,
 }
 
-/// One RK4 step of length `h` with `u` held.
-pub fn rk4(model: Model, x: &[f64], u: &[f64], h: f64) -> Vec<f64> {
-    let mut x = x.to_vec();
-    rk4_in_place(model, &mut x, u, h);
-    x
-}
-
-/// [`rk4`] on `x` itself, with its stages on the stack.
+/// One RK4 step of length `h` with `u` held, on `x` itself, with its stages on the stack.
 fn rk4_in_place(model: Model, x: &mut [f64], u: &[f64], h: f64) {
     let n = x.len();
     debug_assert!(n <= Model::MAX_STATE_DIM && n == model.state_dim());
@@ -151,7 +144,7 @@ pub fn step(model: Model, x: &[f64], u: &[f64], dt: f64, substeps: usize) -> Vec
 }
 
 /// Least signed distance between any robot part at `x` and `obstacle`, exact method.
-pub fn pair_sd(model: Model, robot: &[ConvexPolygon], obstacle: &ConvexPolygon, x: &[f64]) -> f64 {
+pub fn least_sd(model: Model, robot: &[ConvexPolygon], obstacle: &ConvexPolygon, x: &[f64]) -> f64 {
     robot
         .iter()
         .map(|part| {
@@ -176,7 +169,7 @@ pub fn simulate(config: &SimConfig) -> Result<SimResult, BarrierError> {
         let h: Vec<f64> = config
             .obstacles
             .iter()
-            .map(|o| pair_sd(model, &config.robot, o, &x) - config.cbf.d_safe)
+            .map(|o| least_sd(model, &config.robot, o, &x) - config.cbf.d_safe)
             .collect();
         let dist = (x[0] - config.goal[0]).hypot(x[1] - config.goal[1]);
         if dist <= config.goal_tolerance && time_to_goal.is_none() {

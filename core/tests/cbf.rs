@@ -3,7 +3,7 @@
 use polycbf_core::cbf::{barriers, CbfOrder, CbfParams};
 use polycbf_core::controller::{clf_cbf_qp, goal_clfs, safety_filter, ClfParams, FilterStatus};
 use polycbf_core::model::Model;
-use polycbf_core::sim::pair_sd;
+use polycbf_core::sim::least_sd;
 use polycbf_core::ConvexPolygon;
 use proptest::prelude::*;
 
@@ -43,7 +43,7 @@ fn lie_derivatives_match(model: Model, x: Vec<f64>, u: [f64; 2]) -> Result<(), T
     let dx = model.dynamics(&x, &u);
     let tau = 1e-6;
     for b in bs.iter().filter(|b| b.support.is_none()) {
-        let h = |x: &[f64]| pair_sd(model, &robot, &obs[b.obstacle], x);
+        let h = |x: &[f64]| least_sd(model, &robot, &obs[b.obstacle], x);
         let xp: Vec<f64> = x.iter().zip(dx.iter()).map(|(a, d)| a + tau * d).collect();
         let xm: Vec<f64> = x.iter().zip(dx.iter()).map(|(a, d)| a - tau * d).collect();
         let fd = (h(&xp) - h(&xm)) / (2.0 * tau);
@@ -460,7 +460,7 @@ fn support_barriers_match_their_gaps(
             b.support,
             b.sd
         );
-        prop_assert!(b.sd >= pair_sd(model, &robot, obstacle, &x) - 1e-12);
+        prop_assert!(b.sd >= least_sd(model, &robot, obstacle, &x) - 1e-12);
     }
     Ok(())
 }
@@ -508,8 +508,8 @@ proptest! {
         prop_assume!(step.status == FilterStatus::Optimal);
         let dt = 0.01;
         let next = polycbf_core::sim::step(model, &x, &step.u, dt, 4);
-        let sd = pair_sd(model, &triangle(), &wall, &x);
-        let after = pair_sd(model, &triangle(), &wall, &next);
+        let sd = least_sd(model, &triangle(), &wall, &x);
+        let after = least_sd(model, &triangle(), &wall, &next);
         let allowed = sd - dt * (params.gamma * (sd - params.d_safe) - params.epsilon);
         prop_assert!(after >= allowed - 5e-4, "sd {sd} -> {after}, allowed {allowed}, u {:?}", step.u);
     }
@@ -548,8 +548,8 @@ proptest! {
         prop_assume!(pair.lf_h + alpha1 * pair.h >= params.epsilon / alpha2);
         let dt = 0.01;
         let next = polycbf_core::sim::step(model, &x, &step.u, dt, 4);
-        let sd = pair_sd(model, &triangle(), &wall, &x);
-        let after = pair_sd(model, &triangle(), &wall, &next);
+        let sd = least_sd(model, &triangle(), &wall, &x);
+        let after = least_sd(model, &triangle(), &wall, &next);
         let allowed = sd - dt * (alpha1 * (sd - params.d_safe) - params.epsilon / alpha2);
         prop_assert!(after >= allowed - 2e-3, "sd {sd} -> {after}, allowed {allowed}, u {:?}", step.u);
     }
