@@ -11,7 +11,7 @@
 
 use std::time::Instant;
 
-use nalgebra::DVector;
+use nalgebra::Vector2;
 
 use crate::cbf::{barriers, Barrier, BarrierError, CbfParams};
 use crate::model::Model;
@@ -67,7 +67,7 @@ pub struct Clf {
     /// `L_f V`.
     pub lf_v: f64,
     /// `L_g V`.
-    pub lg_v: DVector<f64>,
+    pub lg_v: Vector2<f64>,
 }
 
 /// Parameters of the CLF-CBF-QP (18).
@@ -98,7 +98,7 @@ pub fn goal_clfs(model: Model, x: &[f64], params: &ClfParams) -> Vec<Clf> {
         Model::SingleIntegrator => vec![Clf {
             v: dx * dx + dy * dy,
             lf_v: 0.0,
-            lg_v: DVector::from_vec(vec![-2.0 * dx, -2.0 * dy]),
+            lg_v: Vector2::new(-2.0 * dx, -2.0 * dy),
         }],
         Model::Unicycle => {
             let (theta, v) = (x[2], x[3]);
@@ -108,12 +108,12 @@ pub fn goal_clfs(model: Model, x: &[f64], params: &ClfParams) -> Vec<Clf> {
                 Clf {
                     v: e * e,
                     lf_v: g[0] * v * c + g[1] * v * s,
-                    lg_v: DVector::from_vec(vec![g[2], 0.0]),
+                    lg_v: Vector2::new(g[2], 0.0),
                 },
                 Clf {
                     v: (v - params.v_d).powi(2),
                     lf_v: 0.0,
-                    lg_v: DVector::from_vec(vec![0.0, 2.0 * (v - params.v_d)]),
+                    lg_v: Vector2::new(0.0, 2.0 * (v - params.v_d)),
                 },
             ]
         }
@@ -125,12 +125,12 @@ pub fn goal_clfs(model: Model, x: &[f64], params: &ClfParams) -> Vec<Clf> {
                 Clf {
                     v: e * e,
                     lf_v: 0.0,
-                    lg_v: DVector::from_vec(vec![g[0] * c + g[1] * s, g[2]]),
+                    lg_v: Vector2::new(g[0] * c + g[1] * s, g[2]),
                 },
                 Clf {
                     v: dx * dx + dy * dy,
                     lf_v: 0.0,
-                    lg_v: DVector::from_vec(vec![-2.0 * (dx * c + dy * s), 0.0]),
+                    lg_v: Vector2::new(-2.0 * (dx * c + dy * s), 0.0),
                 },
             ]
         }
@@ -162,8 +162,8 @@ pub fn safety_filter(
     let start = Instant::now();
     model.check("u_nom", u_nom, model.input_dim())?;
     let m = model.input_dim();
-    let w: Vec<f64> = weights.map_or_else(|| vec![1.0; m], <[f64]>::to_vec);
-    model.check("weights", &w, m)?;
+    let w = weights.unwrap_or(&[1.0; Model::INPUT_DIM]);
+    model.check("weights", w, m)?;
     let barriers = barriers(model, robot, obstacles, x, params)?;
     let mut qp = DenseQp::new(m);
     for k in 0..m {
@@ -186,8 +186,8 @@ pub fn clf_cbf_qp(
 ) -> Result<ControlStep, BarrierError> {
     let start = Instant::now();
     let (qp, barriers) = clf_cbf_problem(model, robot, obstacles, x, clf, params)?;
-    let m = model.input_dim();
-    Ok(finish(model, qp, barriers, &vec![0.0; m], params, start))
+    let u_ref = [0.0; Model::INPUT_DIM];
+    Ok(finish(model, qp, barriers, &u_ref, params, start))
 }
 
 /// The QP (18) that [`clf_cbf_qp`] solves, variables `[u; δ]`, with its barriers.
@@ -207,26 +207,36 @@ pub fn clf_cbf_problem(
     for k in 0..m {
         qp.p[(k, k)] = 2.0;
     }
+    qp.rows.reserve(clfs.len() + cbf_row_count(&barriers));
     for (j, v) in clfs.iter().enumerate() {
         qp.p[(m + j, m + j)] = 2.0 * clf.p;
-        let mut row = DVector::zeros(n);
-        row.rows_mut(0, m).copy_from(&v.lg_v);
+        let row = qp.rows.push_zeroed(-v.lf_v - clf.c * v.v);
+        row[..m].copy_from_slice(v.lg_v.as_slice());
         row[m + j] = -1.0;
-        qp.rows.push((row, -v.lf_v - clf.c * v.v));
     }
     add_cbf_rows(model, &mut qp, &barriers, params);
     Ok((qp, barriers))
 }
 
-/// Adds one row per barrier and the input bounds to `qp`, whose first variables are `u`.
+/// Number of constraint rows of `barriers` (a barrier's own and its turn row).
+fn cbf_row_count(barriers: &[Barrier]) -> usize {
+    barriers
+        .iter()
+        .map(|b| 1 + usize::from(b.turn.is_some()))
+        .sum()
+}
+
+/// Adds the barriers' rows (each `lhs · u >= rhs` as `−lhs · u <= −rhs`) and the input
+/// bounds to `qp`, whose first variables are `u`, with one reservation for all rows.
 fn add_cbf_rows(model: Model, qp: &mut DenseQp, barriers: &[Barrier], params: &CbfParams) {
     let m = model.input_dim();
-    let n = qp.dim();
     let (u_min, u_max) = params.bounds(model);
+    qp.rows.reserve(cbf_row_count(barriers));
     for (lhs, rhs) in barriers.iter().flat_map(Barrier::rows) {
-        let mut row = DVector::zeros(n);
-        row.rows_mut(0, m).zip_apply(lhs, |r, l| *r = -l);
-        qp.rows.push((row, -rhs));
+        let row = qp.rows.push_zeroed(-rhs);
+        for (r, l) in row[..m].iter_mut().zip(lhs.iter()) {
+            *r = -l;
+        }
     }
     qp.lo[..m].copy_from_slice(u_min);
     qp.hi[..m].copy_from_slice(u_max);
@@ -289,21 +299,22 @@ fn least_violation(
     u_ref: &[f64],
 ) -> DenseQp {
     const M: f64 = 1e4;
-    let rows: Vec<_> = barriers.iter().flat_map(Barrier::rows).collect();
-    let k = rows.len();
+    let k = cbf_row_count(barriers);
     let n = m + k;
     let mut qp = DenseQp::new(n);
     for (j, r) in u_ref.iter().enumerate() {
         qp.p[(j, j)] = 2.0;
         qp.q[j] = -2.0 * r;
     }
-    for (i, (lhs, rhs)) in rows.into_iter().enumerate() {
+    qp.rows.reserve(k);
+    for (i, (lhs, rhs)) in barriers.iter().flat_map(Barrier::rows).enumerate() {
         qp.p[(m + i, m + i)] = 2.0 * M;
         qp.lo[m + i] = 0.0;
-        let mut row = DVector::zeros(n);
-        row.rows_mut(0, m).copy_from(&(-lhs));
+        let row = qp.rows.push_zeroed(-rhs);
+        for (r, l) in row[..m].iter_mut().zip(lhs.iter()) {
+            *r = -l;
+        }
         row[m + i] = -1.0;
-        qp.rows.push((row, -rhs));
     }
     qp.lo[..m].copy_from_slice(u_min);
     qp.hi[..m].copy_from_slice(u_max);

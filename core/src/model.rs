@@ -76,9 +76,12 @@ impl Model {
         }
     }
 
+    /// Every model's input has two entries.
+    pub const INPUT_DIM: usize = 2;
+
     /// Dimension `q` of the input.
     pub fn input_dim(self) -> usize {
-        2
+        Self::INPUT_DIM
     }
 
     /// Default input bounds `(u_min, u_max)`: Case I's `|u| <= 5 m/s`, Case II's

@@ -7,10 +7,10 @@ use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
     DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus,
 };
-use nalgebra::{DMatrix, DVector};
+use nalgebra::{DMatrix, DVector, DVectorView, Dim, RawStorage, Vector};
 
-/// `min ½ xᵀ P x + qᵀ x` subject to `rows[k].0 · x <= rows[k].1` and `lo <= x <= hi`
-/// (infinite bounds are left out).
+/// `min ½ xᵀ P x + qᵀ x` subject to `a_k · x <= b_k` for every row `(a_k, b_k)` of
+/// `rows` and `lo <= x <= hi` (infinite bounds are left out).
 #[derive(Debug, Clone, PartialEq)]
 pub struct DenseQp {
     /// Symmetric positive semidefinite cost matrix.
@@ -18,11 +18,83 @@ pub struct DenseQp {
     /// Linear cost.
     pub q: DVector<f64>,
     /// Inequalities `a · x <= b`.
-    pub rows: Vec<(DVector<f64>, f64)>,
+    pub rows: Rows,
     /// Lower bounds on `x`.
     pub lo: Vec<f64>,
     /// Upper bounds on `x`.
     pub hi: Vec<f64>,
+}
+
+/// The inequalities `a_k · x <= b_k` of a problem in `n` variables, in one flat buffer
+/// (row `k`'s coefficients are entries `k n .. (k + 1) n`), so that adding a row allocates
+/// nothing once the capacity is there and [`clear`](Self::clear) keeps it for reuse.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Rows {
+    n: usize,
+    coeffs: Vec<f64>,
+    rhs: Vec<f64>,
+}
+
+impl Rows {
+    /// No rows, over `n` variables.
+    pub fn new(n: usize) -> Self {
+        Self {
+            n,
+            coeffs: Vec::new(),
+            rhs: Vec::new(),
+        }
+    }
+
+    /// Number of rows.
+    pub fn len(&self) -> usize {
+        self.rhs.len()
+    }
+
+    /// True when there are no rows.
+    pub fn is_empty(&self) -> bool {
+        self.rhs.is_empty()
+    }
+
+    /// Makes room for `additional` more rows.
+    pub fn reserve(&mut self, additional: usize) {
+        self.coeffs.reserve(additional * self.n);
+        self.rhs.reserve(additional);
+    }
+
+    /// Drops every row, keeping the capacity.
+    pub fn clear(&mut self) {
+        self.coeffs.clear();
+        self.rhs.clear();
+    }
+
+    /// Adds the row `a · x <= b`.
+    ///
+    /// # Panics
+    /// If `a` does not have one entry per variable.
+    pub fn push<R: Dim, S: RawStorage<f64, R>>(&mut self, (a, b): (Vector<f64, R, S>, f64)) {
+        assert_eq!(a.len(), self.n, "a row of a QP in {} variables", self.n);
+        self.coeffs.extend(a.iter());
+        self.rhs.push(b);
+    }
+
+    /// Adds the row `a · x <= b` with `a = 0` and returns `a` to be filled in.
+    pub fn push_zeroed(&mut self, b: f64) -> &mut [f64] {
+        let start = self.coeffs.len();
+        self.coeffs.resize(start + self.n, 0.0);
+        self.rhs.push(b);
+        &mut self.coeffs[start..]
+    }
+
+    /// Row `k`: `(a_k, b_k)`.
+    pub fn get(&self, k: usize) -> (DVectorView<'_, f64>, f64) {
+        let a = &self.coeffs[k * self.n..(k + 1) * self.n];
+        (DVectorView::from_slice(a, self.n), self.rhs[k])
+    }
+
+    /// Every row `(a_k, b_k)`, in order.
+    pub fn iter(&self) -> impl ExactSizeIterator<Item = (DVectorView<'_, f64>, f64)> + '_ {
+        (0..self.len()).map(|k| self.get(k))
+    }
 }
 
 /// How a solve ended.
@@ -56,7 +128,7 @@ impl DenseQp {
         Self {
             p: DMatrix::zeros(n, n),
             q: DVector::zeros(n),
-            rows: Vec::new(),
+            rows: Rows::new(n),
             lo: vec![f64::NEG_INFINITY; n],
             hi: vec![f64::INFINITY; n],
         }
@@ -70,7 +142,7 @@ impl DenseQp {
     /// The largest violation at `x` of a row or bound, each relative to `1 + |rhs|`
     /// (0 when `x` is feasible).
     pub fn violation(&self, x: &[f64]) -> f64 {
-        let dot = |a: &DVector<f64>| a.iter().zip(x).map(|(a, x)| a * x).sum::<f64>();
+        let dot = |a: DVectorView<'_, f64>| a.iter().zip(x).map(|(a, x)| a * x).sum::<f64>();
         let rows = self
             .rows
             .iter()
@@ -112,7 +184,7 @@ impl DenseQp {
         let mut d: Vec<f64> = Vec::with_capacity(m);
         for (k, (a, b)) in self.rows.iter().enumerate() {
             let mut column = c.column_mut(k);
-            column.copy_from(a);
+            column.copy_from(&a);
             column.neg_mut();
             d.push(-b);
         }
@@ -241,8 +313,8 @@ impl DenseQp {
                 }
                 b.push(rhs);
             };
-        for (a, rhs) in &self.rows {
-            push_row(&mut a.iter().copied().enumerate(), *rhs, &mut b);
+        for (a, rhs) in self.rows.iter() {
+            push_row(&mut a.iter().copied().enumerate(), rhs, &mut b);
         }
         for j in 0..n {
             if self.hi[j].is_finite() {
@@ -358,12 +430,14 @@ mod tests {
         let mut qp = DenseQp::new(3);
         qp.p = DMatrix::from_diagonal(&DVector::from_vec(vec![0.05, 0.05, 5.598482513169351]));
         let row = |a: [f64; 3], b| (DVector::from_row_slice(&a), b);
-        qp.rows = vec![
+        for r in [
             row([0.0, -0.8874661774089055, 0.19424435200141427], 0.0),
             row([0.0, 0.9837739488921379, -0.21532109596337926], 0.0),
             row([1.0, 0.0, 0.0], -3.0),
             row([-1.0, 0.0, 0.0], -1.0),
-        ];
+        ] {
+            qp.rows.push(r);
+        }
         let reference = qp.solve_clarabel();
         assert_ne!(reference.status, QpStatus::Solved, "x = {}", reference.x);
         assert_eq!(qp.solve().status, QpStatus::Infeasible);
