@@ -1,5 +1,6 @@
 //! The two CBF controllers: a minimum-deviation safety filter and the paper's
-//! CLF-CBF-QP (eq. 18). Both are QPs in the input, solved with Clarabel.
+//! CLF-CBF-QP (eq. 18). Both are QPs in the input, solved by the dual active-set method
+//! (Goldfarb–Idnani, [`DenseQp::solve`]), with Clarabel as its fallback.
 //!
 //! How a solve ends is a [`FilterStatus`], never an error: `Optimal` when every CBF
 //! constraint and the input bounds can be met; otherwise the fallback minimises the CBF
@@ -53,7 +54,7 @@ pub struct ControlStep {
     pub status: FilterStatus,
     /// Every barrier that was evaluated (see [`barriers`] for which are skipped).
     pub barriers: Vec<Barrier>,
-    /// Time spent in Clarabel, microseconds.
+    /// Time spent in the QP solver (the fallback's solve included), microseconds.
     pub qp_us: f64,
     /// Time of the whole step (CO, sd, gradients, QP), microseconds.
     pub total_us: f64,
@@ -171,7 +172,9 @@ pub fn safety_filter(
         qp.q[k] = -2.0 * w[k].max(1e-9) * u_nom[k];
     }
     add_cbf_rows(model, &mut qp, &barriers, params);
-    Ok(finish(model, qp, barriers, u_nom, params, start))
+    Ok(solve_with_fallback(
+        model, qp, barriers, u_nom, params, start,
+    ))
 }
 
 /// The CLF-CBF-QP (18): `min uᵀu + p Σ δ_j^2` s.t. every CBF constraint,
@@ -187,7 +190,9 @@ pub fn clf_cbf_qp(
     let start = Instant::now();
     let (qp, barriers) = clf_cbf_problem(model, robot, obstacles, x, clf, params)?;
     let u_ref = [0.0; Model::INPUT_DIM];
-    Ok(finish(model, qp, barriers, &u_ref, params, start))
+    Ok(solve_with_fallback(
+        model, qp, barriers, &u_ref, params, start,
+    ))
 }
 
 /// The QP (18) that [`clf_cbf_qp`] solves, variables `[u; δ]`, with its barriers.
@@ -242,9 +247,9 @@ fn add_cbf_rows(model: Model, qp: &mut DenseQp, barriers: &[Barrier], params: &C
     qp.hi[..m].copy_from_slice(u_max);
 }
 
-/// Solves `qp` (CBF rows and bounds included) and falls back to the least-violation
-/// problem when it is infeasible.
-fn finish(
+/// Solves `qp` (CBF rows and bounds included) and, when it is infeasible or the solver
+/// fails, solves the least-violation problem instead.
+fn solve_with_fallback(
     model: Model,
     qp: DenseQp,
     barriers: Vec<Barrier>,
