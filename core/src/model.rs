@@ -1,8 +1,57 @@
 //! Control-affine robot models `x' = f(x) + g(x) u` (paper eq. 1).
 
-use nalgebra::{DMatrix, DVector, Matrix3xX};
+use std::ops::Deref;
+
+use nalgebra::{DMatrix, DVector, SMatrix, SVector};
 
 use crate::pose::Pose;
+
+/// A state-sized vector on the stack: entries past the model's state are zero.
+pub type PaddedState = SVector<f64, { Model::MAX_STATE_DIM }>;
+
+/// `g(x)` on the stack, `MAX_STATE_DIM × INPUT_DIM`: rows past the model's state are zero.
+pub type PaddedInputMatrix = SMatrix<f64, { Model::MAX_STATE_DIM }, { Model::INPUT_DIM }>;
+
+/// `∂f/∂x` on the stack, `MAX_STATE_DIM × MAX_STATE_DIM`: rows and columns past the
+/// model's state are zero.
+pub type PaddedStateMatrix = SMatrix<f64, { Model::MAX_STATE_DIM }, { Model::MAX_STATE_DIM }>;
+
+/// A vector with one entry per state of a model (a gradient `∂h/∂x`), kept on the stack.
+///
+/// It reads as the slice of the model's state length (`v.len()`, `v[k]`, `v.iter()`);
+/// [`padded`](Self::padded) gives the zero-padded fixed-size vector for arithmetic.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StateVector {
+    padded: PaddedState,
+    len: usize,
+}
+
+impl StateVector {
+    /// `model`'s state-sized vector of the padded `v`; entries past the state are zeroed.
+    pub fn new(model: Model, mut v: PaddedState) -> Self {
+        let len = model.state_dim();
+        v.as_mut_slice()[len..].fill(0.0);
+        Self { padded: v, len }
+    }
+
+    /// The zero-padded fixed-size vector.
+    pub fn padded(&self) -> &PaddedState {
+        &self.padded
+    }
+
+    /// The entries, one per state.
+    pub fn as_slice(&self) -> &[f64] {
+        &self.padded.as_slice()[..self.len]
+    }
+}
+
+impl Deref for StateVector {
+    type Target = [f64];
+
+    fn deref(&self) -> &[f64] {
+        self.as_slice()
+    }
+}
 
 /// The robot models the filter supports.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -129,34 +178,53 @@ impl Model {
         }
     }
 
-    /// `∂q/∂x`: 3 × n, how the pose moves with the state.
-    pub fn pose_jacobian(self) -> Matrix3xX<f64> {
-        let n = self.state_dim();
-        let mut j = Matrix3xX::zeros(n);
-        j[(0, 0)] = 1.0;
-        j[(1, 1)] = 1.0;
-        if self != Model::SingleIntegrator {
-            j[(2, 2)] = 1.0;
-        }
-        j
+    /// The drift `f(x)`, n entries.
+    pub fn f(self, x: &[f64]) -> DVector<f64> {
+        DVector::from_column_slice(&self.f_padded(x).as_slice()[..self.state_dim()])
     }
 
-    /// The drift `f(x)`.
-    pub fn f(self, x: &[f64]) -> DVector<f64> {
+    /// The input matrix `g(x)`, n × q.
+    pub fn g(self, x: &[f64]) -> DMatrix<f64> {
+        let g = self.g_padded(x);
+        DMatrix::from_fn(self.state_dim(), Self::INPUT_DIM, |i, j| g[(i, j)])
+    }
+
+    /// [`f`](Self::f) on the stack, zero past the state: the barriers' hot path.
+    pub fn f_padded(self, x: &[f64]) -> PaddedState {
         match self {
-            Model::SingleIntegrator => DVector::zeros(2),
+            Model::SingleIntegrator | Model::KinematicUnicycle => PaddedState::zeros(),
             Model::Unicycle => {
                 let (s, c) = x[2].sin_cos();
-                DVector::from_vec(vec![x[3] * c, x[3] * s, 0.0, 0.0])
+                PaddedState::new(x[3] * c, x[3] * s, 0.0, 0.0)
             }
-            Model::KinematicUnicycle => DVector::zeros(3),
         }
     }
 
-    /// The drift's Jacobian `∂f/∂x`, n × n.
-    pub fn f_jacobian(self, x: &[f64]) -> DMatrix<f64> {
-        let n = self.state_dim();
-        let mut j = DMatrix::zeros(n, n);
+    /// [`g`](Self::g) on the stack, zero past the state.
+    pub fn g_padded(self, x: &[f64]) -> PaddedInputMatrix {
+        let mut g = PaddedInputMatrix::zeros();
+        match self {
+            Model::SingleIntegrator => {
+                g[(0, 0)] = 1.0;
+                g[(1, 1)] = 1.0;
+            }
+            Model::Unicycle => {
+                g[(2, 0)] = 1.0;
+                g[(3, 1)] = 1.0;
+            }
+            Model::KinematicUnicycle => {
+                let (s, c) = x[2].sin_cos();
+                g[(0, 0)] = c;
+                g[(1, 0)] = s;
+                g[(2, 1)] = 1.0;
+            }
+        }
+        g
+    }
+
+    /// The drift's Jacobian `∂f/∂x` on the stack, zero past the state.
+    pub fn f_jacobian_padded(self, x: &[f64]) -> PaddedStateMatrix {
+        let mut j = PaddedStateMatrix::zeros();
         if self == Model::Unicycle {
             // f = (v cos θ, v sin θ, 0, 0).
             let (s, c) = x[2].sin_cos();
@@ -166,23 +234,6 @@ impl Model {
             j[(1, 3)] = s;
         }
         j
-    }
-
-    /// The input matrix `g(x)`, n × q.
-    pub fn g(self, x: &[f64]) -> DMatrix<f64> {
-        match self {
-            Model::SingleIntegrator => DMatrix::identity(2, 2),
-            Model::Unicycle => {
-                let mut g = DMatrix::zeros(4, 2);
-                g[(2, 0)] = 1.0;
-                g[(3, 1)] = 1.0;
-                g
-            }
-            Model::KinematicUnicycle => {
-                let (s, c) = x[2].sin_cos();
-                DMatrix::from_row_slice(3, 2, &[c, 0.0, s, 0.0, 0.0, 1.0])
-            }
-        }
     }
 
     /// `x' = f(x) + g(x) u`.
@@ -223,6 +274,19 @@ impl Model {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use nalgebra::Matrix3xX;
+
+    /// `∂q/∂x`: 3 × n, how the pose moves with the state.
+    fn pose_jacobian(m: Model) -> Matrix3xX<f64> {
+        let n = m.state_dim();
+        let mut j = Matrix3xX::zeros(n);
+        j[(0, 0)] = 1.0;
+        j[(1, 1)] = 1.0;
+        if m != Model::SingleIntegrator {
+            j[(2, 2)] = 1.0;
+        }
+        j
+    }
 
     #[test]
     fn names_round_trip() {
@@ -239,7 +303,7 @@ mod tests {
             assert_eq!(m.f(&x).len(), m.state_dim());
             assert!(m.state_dim() <= Model::MAX_STATE_DIM);
             assert_eq!(m.g(&x).shape(), (m.state_dim(), m.input_dim()));
-            assert_eq!(m.pose_jacobian().ncols(), m.state_dim());
+            assert_eq!(pose_jacobian(m).ncols(), m.state_dim());
             let (lo, hi) = m.default_bounds();
             assert_eq!((lo.len(), hi.len()), (m.input_dim(), m.input_dim()));
         }

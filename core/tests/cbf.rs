@@ -406,7 +406,7 @@ proptest! {
             let d = nalgebra::DVector::from_fn(4, |k, _| fd[k][i]);
             let lg = g.transpose() * &d;
             let rhs = params.epsilon - d.dot(&f) - alpha2 * psi[i];
-            prop_assert!((&b.lhs - &lg).norm() < 1e-5, "lhs {} fd {}", b.lhs, lg);
+            prop_assert!((b.lhs - &lg).norm() < 1e-5, "lhs {} fd {}", b.lhs, lg);
             prop_assert!((b.rhs - rhs).abs() < 1e-5, "rhs {} fd {}", b.rhs, rhs);
         }
     }
@@ -600,7 +600,7 @@ proptest! {
                     });
                     let lhs = g.transpose() * &d;
                     let rhs = params.epsilon - d.dot(&f) - alpha2 * psi(&x, i);
-                    (&b.lhs - &lhs).norm() < 1e-5 && (b.rhs - rhs).abs() < 1e-5
+                    (b.lhs - lhs).norm() < 1e-5 && (b.rhs - rhs).abs() < 1e-5
                 });
             prop_assert!(matches, "support {:?} sd {} lhs {} rhs {}", b.support, b.sd, b.lhs, b.rhs);
         }

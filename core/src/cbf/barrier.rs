@@ -1,0 +1,189 @@
+//! One barrier and its constraint rows: `h`, its Lie derivatives, and the first-order
+//! (eq. 3, 18) or high-order row built from a pair's signed distance, on the stack.
+
+use nalgebra::{Matrix2x3, Vector2, Vector3};
+
+use super::pair::PairSd;
+use super::{CbfOrder, CbfParams, ParamError};
+use crate::distance::SdError;
+use crate::model::{
+    Model, ModelError, PaddedInputMatrix, PaddedState, PaddedStateMatrix, StateVector,
+};
+
+/// One barrier `h = sd − d_safe` and its safety constraint `lhs · u >= rhs`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Barrier {
+    /// Index of the obstacle part.
+    pub obstacle: usize,
+    /// Index of the robot part.
+    pub robot_part: usize,
+    /// Signed distance of the pair.
+    pub sd: f64,
+    /// `h = sd − d_safe`.
+    pub h: f64,
+    /// `∂h/∂x`, one entry per state: it reads as a slice of the model's state length
+    /// (`grad.iter()`, `grad[k]`), and [`StateVector::padded`] gives the fixed-size vector.
+    pub grad: StateVector,
+    /// `L_f h = ∂h/∂x · f(x)`.
+    pub lf_h: f64,
+    /// `L_g h = ∂h/∂x · g(x)`, one entry per input.
+    pub lg_h: Vector2<f64>,
+    /// Critical point `z*` in M_D-space.
+    pub z_star: Vector2<f64>,
+    /// Coefficients of `u` in the constraint.
+    pub lhs: Vector2<f64>,
+    /// Right-hand side of the constraint.
+    pub rhs: f64,
+    /// `None` for the pair's own barrier. Where the pair's closest features are an edge
+    /// and a vertex, sd is the least gap between the edge's line and the other polygon's
+    /// vertices; as the robot turns another vertex can take over, and sd has a kink
+    /// there that one gradient cannot see. `Some(k)` is the barrier of the gap to such
+    /// a neighbouring vertex `k` (the robot's for an obstacle edge, the obstacle's for a
+    /// robot edge), imposed too unless it holds for every input in the bounds.
+    pub support: Option<usize>,
+    /// High order only, when some input acts on h directly (the unicycle's turn rate
+    /// swings the robot's shape): the row `L_g h u >= min(0, ε / α2 − ψ1)`.
+    /// `ψ1 = L_f h + α1 h` leaves that term out, so `ψ1 >= 0` alone would let a robot at
+    /// rest turn its corner into a shelf. Where the drift leaves room (`ψ1 >= ε / α2`,
+    /// where the high-order row keeps ψ1), the row is `ḣ + α1 h >= ε / α2`; where it
+    /// does not, the turn may not make it worse while the high-order row brakes. Either
+    /// way, not turning satisfies it.
+    pub turn: Option<(Vector2<f64>, f64)>,
+}
+
+/// Why barriers could not be computed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum BarrierError {
+    /// The state does not fit the model.
+    #[error(transparent)]
+    Model(#[from] ModelError),
+    /// A parameter is out of range.
+    #[error(transparent)]
+    Param(#[from] ParamError),
+    /// The signed distance failed.
+    #[error(transparent)]
+    Sd(#[from] SdError),
+}
+
+impl Barrier {
+    /// How much `u` violates this barrier's constraint (0 when satisfied).
+    pub fn violation(&self, u: &[f64]) -> f64 {
+        self.rows()
+            .map(|(lhs, rhs)| (rhs - lhs.iter().zip(u).map(|(a, b)| a * b).sum::<f64>()).max(0.0))
+            .sum()
+    }
+
+    /// The constraint rows `lhs · u >= rhs`: the barrier's, then [`turn`](Self::turn)'s.
+    pub fn rows(&self) -> impl Iterator<Item = (Vector2<f64>, f64)> {
+        std::iter::once((self.lhs, self.rhs)).chain(self.turn)
+    }
+
+    /// The barrier of `pair` between robot part `robot_part` and obstacle `obstacle`, with
+    /// the constraint `params.order` asks for. `support` is as in [`Barrier::support`].
+    pub(crate) fn new(
+        at: &StateTerms,
+        params: &CbfParams,
+        (robot_part, obstacle): (usize, usize),
+        support: Option<usize>,
+        pair: &PairSd,
+    ) -> Barrier {
+        let grad = state_gradient(at.model, &pair.grad_q);
+        let h = pair.sd - params.d_safe;
+        let lf_h = grad.padded().dot(&at.f);
+        let lg_h = at.g.tr_mul(grad.padded());
+        let (lhs, rhs, turn) = match params.order {
+            CbfOrder::FirstOrder => (lg_h, params.epsilon - lf_h - params.gamma * h, None),
+            CbfOrder::HighOrder { alpha1, alpha2 } => {
+                let psi = lf_h + alpha1 * h;
+                let dpsi = psi1_gradient(at, grad.padded(), &pair.normal_dq, alpha1);
+                let lf_psi = dpsi.dot(&at.f);
+                let lg_psi = at.g.tr_mul(&dpsi);
+                let turn = lg_h
+                    .iter()
+                    .any(|&c| c != 0.0)
+                    .then(|| (lg_h, (params.epsilon / alpha2 - psi).min(0.0)));
+                (lg_psi, params.epsilon - lf_psi - alpha2 * psi, turn)
+            }
+        };
+        Barrier {
+            obstacle,
+            robot_part,
+            sd: pair.sd,
+            h,
+            grad,
+            lf_h,
+            lg_h,
+            z_star: pair.z_star,
+            lhs,
+            rhs,
+            support,
+            turn,
+        }
+    }
+}
+
+/// The model's terms at the state of a tick, evaluated once and shared by every barrier.
+#[derive(Debug)]
+pub(crate) struct StateTerms {
+    /// The robot model.
+    pub model: Model,
+    /// `f(x)`, zero-padded.
+    pub f: PaddedState,
+    /// `g(x)`, zero-padded.
+    pub g: PaddedInputMatrix,
+    /// `∂f/∂x`, zero-padded.
+    pub f_jacobian: PaddedStateMatrix,
+}
+
+impl StateTerms {
+    /// The terms of `model` at `x` (a checked state).
+    pub fn new(model: Model, x: &[f64]) -> Self {
+        Self {
+            model,
+            f: model.f_padded(x),
+            g: model.g_padded(x),
+            f_jacobian: model.f_jacobian_padded(x),
+        }
+    }
+}
+
+/// `(∂q/∂x)ᵀ ∂sd/∂q`: the pose is the first entries of the state (x, y, and θ when the
+/// model has it), so the product is a copy.
+fn state_gradient(model: Model, grad_q: &Vector3<f64>) -> StateVector {
+    let theta = if model == Model::SingleIntegrator {
+        0.0
+    } else {
+        grad_q.z
+    };
+    StateVector::new(model, PaddedState::new(grad_q.x, grad_q.y, theta, 0.0))
+}
+
+/// `∂ψ₁/∂x` of `ψ₁ = L_f h + α₁ h`, from the pair's derivatives:
+///
+/// `∂ψ₁/∂x = (∂f/∂x)ᵀ ∇h + (∂∇h/∂x)ᵀ f + α₁ ∇h`.
+///
+/// Of the Hessian `∂∇h/∂x` only the rows that meet a nonzero drift enter. Every model's
+/// drift leaves `θ` alone (`θ'` is an input, or the model has no `θ`), so those are the
+/// `(x, y)` rows, `∂n/∂x`, which the signed distance provides.
+fn psi1_gradient(
+    at: &StateTerms,
+    grad: &PaddedState,
+    normal_dq: &Matrix2x3<f64>,
+    alpha1: f64,
+) -> PaddedState {
+    let f = &at.f;
+    let mut d = at.f_jacobian.tr_mul(grad) + grad * alpha1;
+    let pose_dims = if at.model == Model::SingleIntegrator {
+        2
+    } else {
+        3
+    };
+    for j in 0..pose_dims {
+        d[j] += f[0] * normal_dq[(0, j)] + f[1] * normal_dq[(1, j)];
+    }
+    debug_assert!(
+        pose_dims == 2 || f[2] == 0.0,
+        "a drift that turns θ needs the θ row of the Hessian"
+    );
+    d
+}

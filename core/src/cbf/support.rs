@@ -1,0 +1,76 @@
+//! The support barriers at sd's kink: where a pair's closest features are an edge and a
+//! vertex, the gaps between that edge's line and the vertices next to the supporting one,
+//! any of which can take over as the robot turns.
+
+use nalgebra::{Matrix2x3, Vector3};
+
+use super::pair::PairSd;
+use crate::configuration_obstacle::{Feature, FeatureKind};
+use crate::polygon::ConvexPolygon;
+use crate::pose::{perp, PlacedRobot};
+
+/// The gaps between the line of `facet`'s edge and the other polygon's vertices next to
+/// the one that supports it, with their derivatives: `(vertex, gap, |∂gap/∂θ|)`.
+///
+/// Obstacle edge `e` (outward normal `n`, offset `b`) against robot vertex `w_k = p + R v_k`:
+/// the gap `n · w_k − b` has `∂/∂p = n`, `∂/∂θ = n · J R v_k`, and a fixed normal. Robot
+/// edge `j` (world normal `m = R m_j`) against obstacle vertex `o_i`: the gap
+/// `m · (o_i − w_j)` has `∂/∂p = −m`, `∂/∂θ = J m · (o_i − p)`, and its normal `−m` turns
+/// with the robot, `∂(−m)/∂θ = −J m`. Parallel edges merged into one facet have both
+/// robot vertices of their robot edge as candidates.
+///
+/// A gap to an edge's line is what sd becomes if that vertex takes over with its foot
+/// on the edge; where the foot would fall beyond the edge's end the gap is stricter
+/// than sd, and holds the robot back more than needed (a robot edge's line runs on past
+/// a shelf's far corner), which the far-pair test and the box check mostly drop.
+pub(crate) fn neighbouring_supports<'a>(
+    placed: &'a PlacedRobot<'_>,
+    obstacle: &'a ConvexPolygon,
+    facet: Feature,
+) -> impl Iterator<Item = (usize, PairSd, f64)> + 'a {
+    let m = placed.shape.len();
+    let n_o = obstacle.len();
+    let candidates = match facet.kind {
+        FeatureKind::ObstacleEdge => [(facet.robot + m - 1) % m, (facet.robot + 1) % m],
+        FeatureKind::ParallelEdges => [facet.robot, (facet.robot + 1) % m],
+        FeatureKind::RobotEdge => [(facet.obstacle + n_o - 1) % n_o, (facet.obstacle + 1) % n_o],
+    };
+    candidates.into_iter().map(move |k| {
+        let gap = match facet.kind {
+            FeatureKind::ObstacleEdge | FeatureKind::ParallelEdges => {
+                let w = placed.vertices()[k];
+                let e = facet.obstacle;
+                let n = obstacle.normals()[e];
+                let gap = n.dot(&w.coords) - obstacle.offsets()[e];
+                PairSd {
+                    sd: gap,
+                    grad_q: Vector3::new(n.x, n.y, n.dot(&perp(&placed.arm(k)))),
+                    z_star: -n * gap,
+                    normal_dq: Matrix2x3::zeros(),
+                    facet: None,
+                }
+            }
+            FeatureKind::RobotEdge => {
+                let o = obstacle.vertices()[k];
+                let j = facet.robot;
+                let mj = placed.normal(j);
+                let gap = mj.dot(&(o - placed.vertices()[j]));
+                let turn = perp(&mj);
+                let mut normal_dq = Matrix2x3::zeros();
+                normal_dq.set_column(2, &-turn);
+                PairSd {
+                    sd: gap,
+                    grad_q: Vector3::new(
+                        -mj.x,
+                        -mj.y,
+                        turn.dot(&(o.coords - placed.pose.position())),
+                    ),
+                    z_star: mj * gap,
+                    normal_dq,
+                    facet: None,
+                }
+            }
+        };
+        (k, gap, gap.grad_q.z.abs())
+    })
+}
