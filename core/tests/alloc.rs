@@ -1,0 +1,102 @@
+//! How often one control step allocates: the same number of times whatever the number of
+//! obstacles it evaluates, so a map's size costs no allocator calls.
+//!
+//! Sizes are chosen so that every allocation left is per call, not per obstacle: each
+//! obstacle is a 12-gon, so with the triangular robot the configuration obstacle has 15
+//! facets and its signed distance is found by the walk along the edge merge, which
+//! builds nothing (a CO of fewer than 12 facets, or an origin inside it, is built whole,
+//! one facet list per pair: that belongs to `distance`, not to this test).
+
+use allocation_counter::measure;
+use polycbf_core::cbf::{CbfOrder, CbfParams};
+use polycbf_core::controller::{safety_filter, ControlStep, FilterStatus};
+use polycbf_core::model::Model;
+use polycbf_core::ConvexPolygon;
+
+fn triangle() -> Vec<ConvexPolygon> {
+    vec![ConvexPolygon::new(&[[0.6, 0.0], [-0.4, 0.45], [-0.4, -0.45]]).unwrap()]
+}
+
+/// Obstacle 0, a 12-gon 0.9 m ahead of the nose of the robot at the origin, then `n − 1`
+/// more on a ring of radius 6 m, at least 5.1 m from the robot: none of those binds at
+/// the filtered input, yet none is far enough to be skipped (the first-order skip needs
+/// `γ sd > |u|max = 5 √2`; the tests assert the barrier counts). Asked to drive into
+/// obstacle 0, the filter meets the same one active row with one obstacle or with many.
+fn obstacles(n: usize) -> Vec<ConvexPolygon> {
+    let gon = ConvexPolygon::regular(12, 0.3).unwrap();
+    let mut out = vec![gon.translated([1.2 + 0.6, 0.0].into())];
+    for k in 1..n {
+        let phi = std::f64::consts::TAU * k as f64 / n as f64;
+        out.push(gon.translated([6.0 * phi.cos(), 6.0 * phi.sin()].into()));
+    }
+    out
+}
+
+/// One `safety_filter` call after a warm-up call with the same inputs (so that nothing
+/// lazily set up once is counted): its step and allocation count.
+fn counted_step(
+    model: Model,
+    x: &[f64],
+    u_nom: &[f64],
+    n: usize,
+    params: &CbfParams,
+) -> (ControlStep, u64) {
+    let (robot, obstacles) = (triangle(), obstacles(n));
+    let run = || safety_filter(model, &robot, &obstacles, x, u_nom, None, params).unwrap();
+    run();
+    let mut step = None;
+    let info = measure(|| step = Some(run()));
+    (step.unwrap(), info.count_total)
+}
+
+/// First order, translation: no support barriers, one barrier per obstacle.
+#[test]
+fn a_filter_step_allocates_the_same_for_1_and_32_obstacles() {
+    let params = CbfParams::default();
+    let (model, x, u_nom) = (Model::SingleIntegrator, [0.0, 0.0], [5.0, 0.0]);
+    let (one, a) = counted_step(model, &x, &u_nom, 1, &params);
+    let (many, b) = counted_step(model, &x, &u_nom, 32, &params);
+    assert_eq!((one.barriers.len(), many.barriers.len()), (1, 32));
+    assert_eq!(
+        (one.status, many.status),
+        (FilterStatus::Optimal, FilterStatus::Optimal)
+    );
+    assert!(
+        one.u[0] < 5.0,
+        "obstacle 0 brakes the robot: u = {:?}",
+        one.u
+    );
+    // The same one active row, so the same arithmetic: the inputs agree exactly.
+    assert_eq!(one.u, many.u);
+    assert_eq!(a, b, "allocations with 1 obstacle: {a}, with 32: {b}");
+}
+
+/// The unicycle's high-order rows (ψ1 and its gradient, the turn row), at 1 m/s towards
+/// obstacle 0 and told to speed up: the high-order row makes it brake.
+#[test]
+fn a_high_order_filter_step_allocates_the_same_for_1_and_32_obstacles() {
+    let params = CbfParams {
+        order: CbfOrder::HighOrder {
+            alpha1: 1.0,
+            alpha2: 2.0,
+        },
+        ..CbfParams::default()
+    };
+    let (model, x, u_nom) = (Model::Unicycle, [0.0, 0.0, 0.0, 1.0], [0.0, 8.0]);
+    let (one, a) = counted_step(model, &x, &u_nom, 1, &params);
+    let (many, b) = counted_step(model, &x, &u_nom, 32, &params);
+    // The robot's nose meets a vertex of obstacle 0 (a CO vertex is active, not one
+    // facet), so no support barrier follows: one barrier per obstacle.
+    assert_eq!((one.barriers.len(), many.barriers.len()), (1, 32));
+    assert_eq!(
+        (one.status, many.status),
+        (FilterStatus::Optimal, FilterStatus::Optimal)
+    );
+    assert!(
+        one.u[1] < 0.0,
+        "obstacle 0 makes the robot brake: u = {:?}",
+        one.u
+    );
+    assert_eq!(one.u, many.u);
+    assert_eq!(a, b, "allocations with 1 obstacle: {a}, with 32: {b}");
+}
