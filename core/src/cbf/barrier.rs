@@ -187,3 +187,34 @@ fn psi1_gradient(
     );
     d
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::cbf::barriers;
+    use crate::polygon::ConvexPolygon;
+
+    /// The server puts `grad.iter()` and `lg_h.iter()` on the wire: one entry per state and
+    /// per input, the padding of the fixed-size vectors left out.
+    #[test]
+    fn grad_reads_one_entry_per_state() {
+        let robot = [ConvexPolygon::rectangle(1.0, 1.0).unwrap()];
+        let wall = [ConvexPolygon::rectangle(1.0, 4.0)
+            .unwrap()
+            .translated([3.0, 0.0].into())];
+        let params = CbfParams::default();
+        for model in Model::ALL {
+            let x = vec![0.0; model.state_dim()];
+            let b = &barriers(model, &robot, &wall, &x, &params).unwrap()[0];
+            let grad: Vec<f64> = b.grad.iter().copied().collect();
+            let lg_h: Vec<f64> = b.lg_h.iter().copied().collect();
+            assert_eq!(
+                (grad.len(), lg_h.len()),
+                (model.state_dim(), 2),
+                "{model:?}"
+            );
+            // The wall 2 m to the right: ∂h/∂x = −1 exactly (an edge against an edge).
+            assert_eq!(grad[0], -1.0, "{model:?}");
+        }
+    }
+}
