@@ -1,5 +1,6 @@
 //! The two CBF controllers: a minimum-deviation safety filter and the paper's
-//! CLF-CBF-QP (eq. 18). Both are QPs in the input, solved with Clarabel.
+//! CLF-CBF-QP (eq. 18). Both are QPs in the input, solved by the dual active-set method
+//! (Goldfarb–Idnani, [`DenseQp::solve`]), with Clarabel as its fallback.
 //!
 //! How a solve ends is a [`FilterStatus`], never an error: `Optimal` when every CBF
 //! constraint and the input bounds can be met; otherwise the fallback minimises the CBF
@@ -11,7 +12,7 @@
 
 use std::time::Instant;
 
-use nalgebra::DVector;
+use nalgebra::Vector2;
 
 use crate::cbf::{barriers, Barrier, BarrierError, CbfParams};
 use crate::model::Model;
@@ -53,7 +54,7 @@ pub struct ControlStep {
     pub status: FilterStatus,
     /// Every barrier that was evaluated (see [`barriers`] for which are skipped).
     pub barriers: Vec<Barrier>,
-    /// Time spent in Clarabel, microseconds.
+    /// Time spent in the QP solver (the fallback's solve included), microseconds.
     pub qp_us: f64,
     /// Time of the whole step (CO, sd, gradients, QP), microseconds.
     pub total_us: f64,
@@ -67,7 +68,7 @@ pub struct Clf {
     /// `L_f V`.
     pub lf_v: f64,
     /// `L_g V`.
-    pub lg_v: DVector<f64>,
+    pub lg_v: Vector2<f64>,
 }
 
 /// Parameters of the CLF-CBF-QP (18).
@@ -98,7 +99,7 @@ pub fn goal_clfs(model: Model, x: &[f64], params: &ClfParams) -> Vec<Clf> {
         Model::SingleIntegrator => vec![Clf {
             v: dx * dx + dy * dy,
             lf_v: 0.0,
-            lg_v: DVector::from_vec(vec![-2.0 * dx, -2.0 * dy]),
+            lg_v: Vector2::new(-2.0 * dx, -2.0 * dy),
         }],
         Model::Unicycle => {
             let (theta, v) = (x[2], x[3]);
@@ -108,12 +109,12 @@ pub fn goal_clfs(model: Model, x: &[f64], params: &ClfParams) -> Vec<Clf> {
                 Clf {
                     v: e * e,
                     lf_v: g[0] * v * c + g[1] * v * s,
-                    lg_v: DVector::from_vec(vec![g[2], 0.0]),
+                    lg_v: Vector2::new(g[2], 0.0),
                 },
                 Clf {
                     v: (v - params.v_d).powi(2),
                     lf_v: 0.0,
-                    lg_v: DVector::from_vec(vec![0.0, 2.0 * (v - params.v_d)]),
+                    lg_v: Vector2::new(0.0, 2.0 * (v - params.v_d)),
                 },
             ]
         }
@@ -125,12 +126,12 @@ pub fn goal_clfs(model: Model, x: &[f64], params: &ClfParams) -> Vec<Clf> {
                 Clf {
                     v: e * e,
                     lf_v: 0.0,
-                    lg_v: DVector::from_vec(vec![g[0] * c + g[1] * s, g[2]]),
+                    lg_v: Vector2::new(g[0] * c + g[1] * s, g[2]),
                 },
                 Clf {
                     v: dx * dx + dy * dy,
                     lf_v: 0.0,
-                    lg_v: DVector::from_vec(vec![-2.0 * (dx * c + dy * s), 0.0]),
+                    lg_v: Vector2::new(-2.0 * (dx * c + dy * s), 0.0),
                 },
             ]
         }
@@ -162,8 +163,8 @@ pub fn safety_filter(
     let start = Instant::now();
     model.check("u_nom", u_nom, model.input_dim())?;
     let m = model.input_dim();
-    let w: Vec<f64> = weights.map_or_else(|| vec![1.0; m], <[f64]>::to_vec);
-    model.check("weights", &w, m)?;
+    let w = weights.unwrap_or(&[1.0; Model::INPUT_DIM]);
+    model.check("weights", w, m)?;
     let barriers = barriers(model, robot, obstacles, x, params)?;
     let mut qp = DenseQp::new(m);
     for k in 0..m {
@@ -171,7 +172,9 @@ pub fn safety_filter(
         qp.q[k] = -2.0 * w[k].max(1e-9) * u_nom[k];
     }
     add_cbf_rows(model, &mut qp, &barriers, params);
-    Ok(finish(model, qp, barriers, u_nom, params, start))
+    Ok(solve_with_fallback(
+        model, qp, barriers, u_nom, params, start,
+    ))
 }
 
 /// The CLF-CBF-QP (18): `min uᵀu + p Σ δ_j^2` s.t. every CBF constraint,
@@ -186,8 +189,10 @@ pub fn clf_cbf_qp(
 ) -> Result<ControlStep, BarrierError> {
     let start = Instant::now();
     let (qp, barriers) = clf_cbf_problem(model, robot, obstacles, x, clf, params)?;
-    let m = model.input_dim();
-    Ok(finish(model, qp, barriers, &vec![0.0; m], params, start))
+    let u_ref = [0.0; Model::INPUT_DIM];
+    Ok(solve_with_fallback(
+        model, qp, barriers, &u_ref, params, start,
+    ))
 }
 
 /// The QP (18) that [`clf_cbf_qp`] solves, variables `[u; δ]`, with its barriers.
@@ -207,34 +212,44 @@ pub fn clf_cbf_problem(
     for k in 0..m {
         qp.p[(k, k)] = 2.0;
     }
+    qp.rows.reserve(clfs.len() + cbf_row_count(&barriers));
     for (j, v) in clfs.iter().enumerate() {
         qp.p[(m + j, m + j)] = 2.0 * clf.p;
-        let mut row = DVector::zeros(n);
-        row.rows_mut(0, m).copy_from(&v.lg_v);
+        let row = qp.rows.push_zeroed(-v.lf_v - clf.c * v.v);
+        row[..m].copy_from_slice(v.lg_v.as_slice());
         row[m + j] = -1.0;
-        qp.rows.push((row, -v.lf_v - clf.c * v.v));
     }
     add_cbf_rows(model, &mut qp, &barriers, params);
     Ok((qp, barriers))
 }
 
-/// Adds one row per barrier and the input bounds to `qp`, whose first variables are `u`.
+/// Number of constraint rows of `barriers` (a barrier's own and its turn row).
+fn cbf_row_count(barriers: &[Barrier]) -> usize {
+    barriers
+        .iter()
+        .map(|b| 1 + usize::from(b.turn.is_some()))
+        .sum()
+}
+
+/// Adds the barriers' rows (each `lhs · u >= rhs` as `−lhs · u <= −rhs`) and the input
+/// bounds to `qp`, whose first variables are `u`, with one reservation for all rows.
 fn add_cbf_rows(model: Model, qp: &mut DenseQp, barriers: &[Barrier], params: &CbfParams) {
     let m = model.input_dim();
-    let n = qp.dim();
     let (u_min, u_max) = params.bounds(model);
+    qp.rows.reserve(cbf_row_count(barriers));
     for (lhs, rhs) in barriers.iter().flat_map(Barrier::rows) {
-        let mut row = DVector::zeros(n);
-        row.rows_mut(0, m).zip_apply(lhs, |r, l| *r = -l);
-        qp.rows.push((row, -rhs));
+        let row = qp.rows.push_zeroed(-rhs);
+        for (r, l) in row[..m].iter_mut().zip(lhs.iter()) {
+            *r = -l;
+        }
     }
     qp.lo[..m].copy_from_slice(u_min);
     qp.hi[..m].copy_from_slice(u_max);
 }
 
-/// Solves `qp` (CBF rows and bounds included) and falls back to the least-violation
-/// problem when it is infeasible.
-fn finish(
+/// Solves `qp` (CBF rows and bounds included) and, when it is infeasible or the solver
+/// fails, solves the least-violation problem instead.
+fn solve_with_fallback(
     model: Model,
     qp: DenseQp,
     barriers: Vec<Barrier>,
@@ -289,21 +304,22 @@ fn least_violation(
     u_ref: &[f64],
 ) -> DenseQp {
     const M: f64 = 1e4;
-    let rows: Vec<_> = barriers.iter().flat_map(Barrier::rows).collect();
-    let k = rows.len();
+    let k = cbf_row_count(barriers);
     let n = m + k;
     let mut qp = DenseQp::new(n);
     for (j, r) in u_ref.iter().enumerate() {
         qp.p[(j, j)] = 2.0;
         qp.q[j] = -2.0 * r;
     }
-    for (i, (lhs, rhs)) in rows.into_iter().enumerate() {
+    qp.rows.reserve(k);
+    for (i, (lhs, rhs)) in barriers.iter().flat_map(Barrier::rows).enumerate() {
         qp.p[(m + i, m + i)] = 2.0 * M;
         qp.lo[m + i] = 0.0;
-        let mut row = DVector::zeros(n);
-        row.rows_mut(0, m).copy_from(&(-lhs));
+        let row = qp.rows.push_zeroed(-rhs);
+        for (r, l) in row[..m].iter_mut().zip(lhs.iter()) {
+            *r = -l;
+        }
         row[m + i] = -1.0;
-        qp.rows.push((row, -rhs));
     }
     qp.lo[..m].copy_from_slice(u_min);
     qp.hi[..m].copy_from_slice(u_max);
