@@ -1,0 +1,327 @@
+//! The one chart every plot is drawn on: a captioned plane with labelled axes, series
+//! helpers that may carry a legend key, and the legend drawn when the plot is done.
+
+use std::path::Path;
+
+use anyhow::anyhow;
+use plotters::chart::SeriesAnno;
+use plotters::coord::types::RangedCoordf64;
+use plotters::element::{Drawable, PointCollection};
+use plotters::prelude::*;
+
+/// Size of a run's plots, pixels.
+pub(super) const SIZE: (u32, u32) = (900, 720);
+
+/// Pixels the caption, labels and margins take from the width and the height of a chart;
+/// what is left is the plotting area that [`Chart::equal_aspect`] fills.
+const FRAME: (u32, u32) = (80, 100);
+
+/// Font of text drawn among the series.
+const TEXT: (&str, u32) = ("sans-serif", 14);
+
+/// Every plotting error, with where it came from.
+pub(super) fn err<E: std::fmt::Display>(e: E) -> anyhow::Error {
+    anyhow!("plotting: {e}")
+}
+
+/// An axis range, low to high.
+pub(super) type Range = (f64, f64);
+
+/// Bounding box of points, padded by 5 % of the longer side (and at least `min_pad`);
+/// non-finite points are skipped, and no finite point gives `[-1, 1]²`.
+pub(super) fn bounds(points: impl Iterator<Item = (f64, f64)>, min_pad: f64) -> (Range, Range) {
+    let (mut x0, mut x1, mut y0, mut y1) = (
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+    );
+    for (x, y) in points {
+        if x.is_finite() && y.is_finite() {
+            x0 = x0.min(x);
+            x1 = x1.max(x);
+            y0 = y0.min(y);
+            y1 = y1.max(y);
+        }
+    }
+    if !x0.is_finite() {
+        return ((-1.0, 1.0), (-1.0, 1.0));
+    }
+    let pad = (0.05 * (x1 - x0).max(y1 - y0)).max(min_pad);
+    ((x0 - pad, x1 + pad), (y0 - pad, y1 + pad))
+}
+
+/// Equal axis scales on a chart of `size` pixels: grows the shorter range, about its
+/// middle, to the plotting area's aspect ratio.
+fn equal_aspect((x0, x1): Range, (y0, y1): Range, size: (u32, u32)) -> (Range, Range) {
+    let aspect = f64::from(size.0 - FRAME.0) / f64::from(size.1 - FRAME.1);
+    let (w, h) = (x1 - x0, y1 - y0);
+    if w / h < aspect {
+        let extra = (h * aspect - w) / 2.0;
+        ((x0 - extra, x1 + extra), (y0, y1))
+    } else {
+        let extra = (w / aspect - h) / 2.0;
+        ((x0, x1), (y0 - extra, y1 + extra))
+    }
+}
+
+/// The points of a polygon with the first repeated at the end, to stroke it closed.
+fn closed(points: &[(f64, f64)]) -> Vec<(f64, f64)> {
+    let mut v = points.to_vec();
+    if let Some(&first) = points.first() {
+        v.push(first);
+    }
+    v
+}
+
+/// What a chart shows: caption, axes, size; [`Chart::render`] draws it into an SVG.
+#[derive(Debug, Clone)]
+pub(super) struct Chart {
+    caption: String,
+    size: (u32, u32),
+    x: Range,
+    y: Range,
+    x_desc: String,
+    y_desc: String,
+    y_label_area: u32,
+    equal_aspect: bool,
+    grid: bool,
+}
+
+impl Chart {
+    /// A [`SIZE`] chart with a grid, unit axes and no axis labels.
+    pub(super) fn new(caption: impl Into<String>) -> Self {
+        Self {
+            caption: caption.into(),
+            size: SIZE,
+            x: (0.0, 1.0),
+            y: (0.0, 1.0),
+            x_desc: String::new(),
+            y_desc: String::new(),
+            y_label_area: 50,
+            equal_aspect: false,
+            grid: true,
+        }
+    }
+
+    /// The image's size, pixels.
+    pub(super) fn size(mut self, size: (u32, u32)) -> Self {
+        self.size = size;
+        self
+    }
+
+    /// The horizontal axis: its range and its label.
+    pub(super) fn x(mut self, range: Range, desc: impl Into<String>) -> Self {
+        self.x = range;
+        self.x_desc = desc.into();
+        self
+    }
+
+    /// The vertical axis: its range and its label.
+    pub(super) fn y(mut self, range: Range, desc: impl Into<String>) -> Self {
+        self.y = range;
+        self.y_desc = desc.into();
+        self
+    }
+
+    /// Pixels left of the plot for the vertical axis's numbers and label (default 50).
+    pub(super) fn y_label_area(mut self, pixels: u32) -> Self {
+        self.y_label_area = pixels;
+        self
+    }
+
+    /// One metre as long on both axes: the shorter range grows to fit the image.
+    pub(super) fn equal_aspect(mut self) -> Self {
+        self.equal_aspect = true;
+        self
+    }
+
+    /// Axes and their numbers, but no grid lines.
+    pub(super) fn no_grid(mut self) -> Self {
+        self.grid = false;
+        self
+    }
+
+    /// Draws the chart into an SVG at `path`: background, caption, axes, then what `draw`
+    /// adds, then the legend of the keyed series (if any).
+    pub(super) fn render(
+        self,
+        path: &Path,
+        draw: impl FnOnce(&mut Plot<'_, '_>) -> anyhow::Result<()>,
+    ) -> anyhow::Result<()> {
+        let root = SVGBackend::new(path, self.size).into_drawing_area();
+        root.fill(&WHITE).map_err(err)?;
+        let ((x0, x1), (y0, y1)) = if self.equal_aspect {
+            equal_aspect(self.x, self.y, self.size)
+        } else {
+            (self.x, self.y)
+        };
+        let mut chart = ChartBuilder::on(&root)
+            .caption(&self.caption, ("sans-serif", 20))
+            .margin(15)
+            .x_label_area_size(40)
+            .y_label_area_size(self.y_label_area)
+            .build_cartesian_2d(x0..x1, y0..y1)
+            .map_err(err)?;
+        let mut mesh = chart.configure_mesh();
+        mesh.x_desc(&self.x_desc).y_desc(&self.y_desc);
+        if !self.grid {
+            mesh.disable_mesh();
+        }
+        mesh.draw().map_err(err)?;
+        let mut plot = Plot {
+            chart,
+            keyed: false,
+        };
+        draw(&mut plot)?;
+        if plot.keyed {
+            plot.chart
+                .configure_series_labels()
+                .background_style(WHITE.mix(0.85))
+                .border_style(BLACK)
+                .draw()
+                .map_err(err)?;
+        }
+        root.present().map_err(err)
+    }
+}
+
+/// The glyph beside a series' label in the legend.
+#[derive(Debug, Clone, Copy)]
+pub(super) enum Key {
+    /// A filled rectangle, for areas.
+    Swatch(RGBAColor),
+    /// A short line, for paths and outlines.
+    Line(ShapeStyle),
+    /// A small cross, for marked points.
+    Cross(ShapeStyle),
+}
+
+impl Key {
+    /// The glyph with its left end at `(x, y)`, pixels.
+    fn glyph<DB: DrawingBackend>(self, (x, y): (i32, i32)) -> DynElement<'static, DB, (i32, i32)> {
+        match self {
+            Key::Swatch(color) => {
+                Rectangle::new([(x, y - 5), (x + 14, y + 5)], color.filled()).into_dyn()
+            }
+            Key::Line(style) => PathElement::new(vec![(x, y), (x + 14, y)], style).into_dyn(),
+            Key::Cross(style) => Cross::new((x + 7, y), 5, style).into_dyn(),
+        }
+    }
+}
+
+/// The plane being drawn on, in the axes' units.
+pub(super) struct Plot<'a, 'b: 'a> {
+    chart: ChartContext<'a, SVGBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>,
+    /// Whether any series has a legend key.
+    keyed: bool,
+}
+
+/// A series just drawn; [`Series::key`] gives it a line in the legend.
+pub(super) struct Series<'p, 'a, 'b: 'a> {
+    anno: &'p mut SeriesAnno<'a, SVGBackend<'b>>,
+    keyed: &'p mut bool,
+}
+
+impl<'a, 'b: 'a> Series<'_, 'a, 'b> {
+    /// Lists the series in the legend as `label`, beside `key`.
+    pub(super) fn key(self, label: impl Into<String>, key: Key) {
+        self.anno.label(label).legend(move |at| key.glyph(at));
+        *self.keyed = true;
+    }
+}
+
+impl<'a, 'b: 'a> Plot<'a, 'b> {
+    fn draw<E>(&mut self, element: E) -> anyhow::Result<Series<'_, 'a, 'b>>
+    where
+        for<'e> &'e E: PointCollection<'e, (f64, f64)>,
+        E: Drawable<SVGBackend<'b>>,
+    {
+        let anno = self
+            .chart
+            .draw_series(std::iter::once(element))
+            .map_err(err)?;
+        Ok(Series {
+            anno,
+            keyed: &mut self.keyed,
+        })
+    }
+
+    /// A filled polygon.
+    pub(super) fn fill(
+        &mut self,
+        points: &[(f64, f64)],
+        style: impl Into<ShapeStyle>,
+    ) -> anyhow::Result<Series<'_, 'a, 'b>> {
+        self.draw(Polygon::new(points.to_vec(), style))
+    }
+
+    /// A polygon's outline, stroked closed.
+    pub(super) fn outline(
+        &mut self,
+        points: &[(f64, f64)],
+        style: impl Into<ShapeStyle>,
+    ) -> anyhow::Result<Series<'_, 'a, 'b>> {
+        self.draw(PathElement::new(closed(points), style))
+    }
+
+    /// A polyline through the points, in order.
+    pub(super) fn line(
+        &mut self,
+        points: impl IntoIterator<Item = (f64, f64)>,
+        style: impl Into<ShapeStyle>,
+    ) -> anyhow::Result<Series<'_, 'a, 'b>> {
+        self.draw(PathElement::new(
+            points.into_iter().collect::<Vec<_>>(),
+            style,
+        ))
+    }
+
+    /// A dashed polyline through the points: 6 px dashes, 4 px gaps.
+    pub(super) fn dashed(
+        &mut self,
+        points: impl IntoIterator<Item = (f64, f64)>,
+        style: impl Into<ShapeStyle>,
+    ) -> anyhow::Result<Series<'_, 'a, 'b>> {
+        let series =
+            DashedLineSeries::new(points.into_iter().collect::<Vec<_>>(), 6, 4, style.into());
+        let anno = self.chart.draw_series(series).map_err(err)?;
+        Ok(Series {
+            anno,
+            keyed: &mut self.keyed,
+        })
+    }
+
+    /// A cross marking a point.
+    pub(super) fn cross(
+        &mut self,
+        at: (f64, f64),
+        style: impl Into<ShapeStyle>,
+    ) -> anyhow::Result<Series<'_, 'a, 'b>> {
+        self.draw(Cross::new(at, 8, style))
+    }
+
+    /// Text anchored at `at`, in the plot's text font.
+    pub(super) fn text(&mut self, text: impl Into<String>, at: (f64, f64)) -> anyhow::Result<()> {
+        self.draw(Text::new(text.into(), at, TEXT))?;
+        Ok(())
+    }
+
+    /// A legend line that stands for no one series (nothing is drawn on the plane).
+    pub(super) fn legend_entry(
+        &mut self,
+        label: impl Into<String>,
+        key: Key,
+    ) -> anyhow::Result<()> {
+        let anno = self
+            .chart
+            .draw_series(std::iter::empty::<PathElement<(f64, f64)>>())
+            .map_err(err)?;
+        Series {
+            anno,
+            keyed: &mut self.keyed,
+        }
+        .key(label, key);
+        Ok(())
+    }
+}
