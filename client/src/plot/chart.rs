@@ -232,15 +232,14 @@ impl<'a, 'b: 'a> Series<'_, 'a, 'b> {
 }
 
 impl<'a, 'b: 'a> Plot<'a, 'b> {
-    fn draw<E>(&mut self, element: E) -> anyhow::Result<Series<'_, 'a, 'b>>
+    /// Draws the elements as one series.
+    fn series<S, E>(&mut self, elements: S) -> anyhow::Result<Series<'_, 'a, 'b>>
     where
+        S: IntoIterator<Item = E>,
         for<'e> &'e E: PointCollection<'e, (f64, f64)>,
         E: Drawable<SVGBackend<'b>>,
     {
-        let anno = self
-            .chart
-            .draw_series(std::iter::once(element))
-            .map_err(err)?;
+        let anno = self.chart.draw_series(elements).map_err(err)?;
         Ok(Series {
             anno,
             keyed: &mut self.keyed,
@@ -253,7 +252,7 @@ impl<'a, 'b: 'a> Plot<'a, 'b> {
         points: &[(f64, f64)],
         style: impl Into<ShapeStyle>,
     ) -> anyhow::Result<Series<'_, 'a, 'b>> {
-        self.draw(Polygon::new(points.to_vec(), style))
+        self.series(std::iter::once(Polygon::new(points.to_vec(), style)))
     }
 
     /// A polygon's outline, stroked closed.
@@ -262,7 +261,7 @@ impl<'a, 'b: 'a> Plot<'a, 'b> {
         points: &[(f64, f64)],
         style: impl Into<ShapeStyle>,
     ) -> anyhow::Result<Series<'_, 'a, 'b>> {
-        self.draw(PathElement::new(closed(points), style))
+        self.series(std::iter::once(PathElement::new(closed(points), style)))
     }
 
     /// A polyline through the points, in order.
@@ -271,10 +270,8 @@ impl<'a, 'b: 'a> Plot<'a, 'b> {
         points: impl IntoIterator<Item = (f64, f64)>,
         style: impl Into<ShapeStyle>,
     ) -> anyhow::Result<Series<'_, 'a, 'b>> {
-        self.draw(PathElement::new(
-            points.into_iter().collect::<Vec<_>>(),
-            style,
-        ))
+        let points: Vec<_> = points.into_iter().collect();
+        self.series(std::iter::once(PathElement::new(points, style)))
     }
 
     /// A dashed polyline through the points: 6 px dashes, 4 px gaps.
@@ -283,13 +280,8 @@ impl<'a, 'b: 'a> Plot<'a, 'b> {
         points: impl IntoIterator<Item = (f64, f64)>,
         style: impl Into<ShapeStyle>,
     ) -> anyhow::Result<Series<'_, 'a, 'b>> {
-        let series =
-            DashedLineSeries::new(points.into_iter().collect::<Vec<_>>(), 6, 4, style.into());
-        let anno = self.chart.draw_series(series).map_err(err)?;
-        Ok(Series {
-            anno,
-            keyed: &mut self.keyed,
-        })
+        let points: Vec<_> = points.into_iter().collect();
+        self.series(DashedLineSeries::new(points, 6, 4, style.into()))
     }
 
     /// A cross marking a point.
@@ -298,12 +290,12 @@ impl<'a, 'b: 'a> Plot<'a, 'b> {
         at: (f64, f64),
         style: impl Into<ShapeStyle>,
     ) -> anyhow::Result<Series<'_, 'a, 'b>> {
-        self.draw(Cross::new(at, 8, style))
+        self.series(std::iter::once(Cross::new(at, 8, style)))
     }
 
     /// Text anchored at `at`, in the plot's text font.
     pub(super) fn text(&mut self, text: impl Into<String>, at: (f64, f64)) -> anyhow::Result<()> {
-        self.draw(Text::new(text.into(), at, TEXT))?;
+        self.series(std::iter::once(Text::new(text.into(), at, TEXT)))?;
         Ok(())
     }
 
@@ -313,15 +305,43 @@ impl<'a, 'b: 'a> Plot<'a, 'b> {
         label: impl Into<String>,
         key: Key,
     ) -> anyhow::Result<()> {
-        let anno = self
-            .chart
-            .draw_series(std::iter::empty::<PathElement<(f64, f64)>>())
-            .map_err(err)?;
-        Series {
-            anno,
-            keyed: &mut self.keyed,
-        }
-        .key(label, key);
+        self.series(std::iter::empty::<PathElement<(f64, f64)>>())?
+            .key(label, key);
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A few roundings of numbers of order 10.
+    const TOL: f64 = 1e-12;
+
+    #[test]
+    fn bounds_pad_by_five_percent_of_the_longer_side_and_skip_non_finite_points() {
+        let points = [
+            (0.0, 0.0),
+            (10.0, 2.0),
+            (f64::NAN, 50.0),
+            (f64::INFINITY, 0.0),
+        ];
+        let ((x0, x1), (y0, y1)) = bounds(points.into_iter(), 0.1);
+        for (got, want) in [(x0, -0.5), (x1, 10.5), (y0, -0.5), (y1, 2.5)] {
+            assert!((got - want).abs() < TOL, "{got} != {want}");
+        }
+        assert_eq!(bounds(std::iter::empty(), 0.1), ((-1.0, 1.0), (-1.0, 1.0)));
+    }
+
+    #[test]
+    fn equal_aspect_grows_the_shorter_range_about_its_middle() {
+        let aspect = f64::from(SIZE.0 - FRAME.0) / f64::from(SIZE.1 - FRAME.1);
+        for (x, y) in [((0.0, 1.0), (0.0, 10.0)), ((-5.0, 5.0), (2.0, 3.0))] {
+            let ((x0, x1), (y0, y1)) = equal_aspect(x, y, SIZE);
+            assert!(((x1 - x0) / (y1 - y0) - aspect).abs() < TOL);
+            assert!(((x0 + x1) - (x.0 + x.1)).abs() < TOL);
+            assert!(((y0 + y1) - (y.0 + y.1)).abs() < TOL);
+            assert!(x0 <= x.0 && x1 >= x.1 && y0 <= y.0 && y1 >= y.1);
+        }
     }
 }
