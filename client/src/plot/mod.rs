@@ -1,0 +1,9 @@
+//! SVG plots (plotters): a simulation run's four and the load generator's fleet, all
+//! drawn with one chart builder (`chart.rs`).
+
+mod chart;
+mod fleet;
+mod run;
+
+pub use fleet::{fleet, Track};
+pub use run::plot_run;
