@@ -66,6 +66,39 @@ impl Refusal for ParamError {
             _ => ErrorCode::BadParams,
         }
     }
+
+    /// The message names the parameter inside `field`: `params.gamma = -1 ...`.
+    fn refusal(&self, field: &str) -> ErrorBody {
+        ErrorBody::new(self.code(), format!("{field}.{self}"))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn parameter_errors_name_the_field_and_the_kind() {
+        let bad = |gamma: f64| {
+            polycbf_core::cbf::CbfParams {
+                gamma,
+                ..Default::default()
+            }
+            .validate_gains()
+            .unwrap_err()
+            .refusal("defaults")
+        };
+        let e = bad(-1.0);
+        assert_eq!(e.code, ErrorCode::BadParams);
+        assert!(
+            e.message.starts_with("defaults.gamma = -1"),
+            "{}",
+            e.message
+        );
+        assert_eq!(bad(f64::NAN).code, ErrorCode::NonFinite);
+        let many = PolygonError::TooManyVertices { got: 300, max: 256 };
+        assert_eq!(many.refusal("shape").code, ErrorCode::LimitExceeded);
+    }
 }
 
 impl Refusal for SdError {

@@ -3,39 +3,17 @@
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use polycbf_core::cbf::{CbfOrder, CbfParams};
 use polycbf_core::controller::{safety_filter, FilterStatus};
 use polycbf_core::model::Model;
 use polycbf_core::ConvexPolygon;
 use polycbf_proto::{
     BarrierReply, BatchReply, BatchRequest, BatchResult, ErrorBody, ErrorCode, FilterOutcome,
-    FilterReply, FilterRequest, Format, Limits, MapUpdate, Order, ParamsPatch, ShapeRef,
-    DEFAULT_D_SAFE, DEFAULT_EPSILON, DEFAULT_GAMMA,
+    FilterReply, FilterRequest, Format, Limits, MapUpdate, ShapeRef,
 };
 
 use crate::hedge;
 use crate::refusal::Refusal;
-use crate::store::{Map, MapStore};
-
-/// The CBF parameters of a request: its own, else the map's, else the protocol's
-/// defaults. Not checked here: the core checks them with the request ([`safety_filter`]).
-pub fn resolve_params(model: Model, request: Option<&ParamsPatch>, map: &ParamsPatch) -> CbfParams {
-    let p = request.cloned().unwrap_or_default().or(map);
-    let order = match p.order {
-        None => CbfOrder::safe_default(model),
-        Some(Order::First) => CbfOrder::FirstOrder,
-        Some(Order::High { alpha1, alpha2 }) => CbfOrder::HighOrder { alpha1, alpha2 },
-    };
-    CbfParams {
-        order,
-        gamma: p.gamma.unwrap_or(DEFAULT_GAMMA),
-        d_safe: p.d_safe.unwrap_or(DEFAULT_D_SAFE),
-        epsilon: p.epsilon.unwrap_or(DEFAULT_EPSILON),
-        u_min: p.u_min,
-        u_max: p.u_max,
-        ..CbfParams::default()
-    }
-}
+use crate::store::{resolve_params, Map, MapStore};
 
 /// One robot's filtered control against `map`.
 pub fn filter(map: &Map, request: &FilterRequest) -> Result<FilterReply, ErrorBody> {
@@ -61,7 +39,11 @@ pub fn filter(map: &Map, request: &FilterRequest) -> Result<FilterReply, ErrorBo
             )
         })?,
     };
-    let params = resolve_params(model, request.params.as_ref(), &map.state.defaults);
+    let patch = match &request.params {
+        Some(p) => p.or(&map.state.defaults),
+        None => map.state.defaults.clone(),
+    };
+    let params = resolve_params(model, &patch);
     let step = safety_filter(
         model,
         std::slice::from_ref(shape),

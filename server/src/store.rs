@@ -11,10 +11,12 @@ use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex, RwLock};
 
 use crate::refusal::Refusal;
+use polycbf_core::cbf::{CbfOrder, CbfParams};
+use polycbf_core::model::Model;
 use polycbf_core::ConvexPolygon;
 use polycbf_proto::{
     check_name, ErrorBody, ErrorCode, MapAck, MapState, MapSummary, MapUpdate, ObstacleSpec, Order,
-    ParamsPatch,
+    ParamsPatch, DEFAULT_D_SAFE, DEFAULT_EPSILON, DEFAULT_GAMMA,
 };
 
 /// A map ready for the filter.
@@ -32,47 +34,23 @@ fn polygon(what: &str, vertices: &[[f64; 2]]) -> Result<ConvexPolygon, ErrorBody
     ConvexPolygon::new(vertices).map_err(|e| e.refusal(what))
 }
 
-/// Checks the fields a patch sets (ranges only; lengths depend on the robot's model).
-pub fn check_params(what: &str, p: &ParamsPatch) -> Result<(), ErrorBody> {
-    let scalar = |field: &str, v: Option<f64>, ok: fn(f64) -> bool, rule: &str| match v {
-        Some(x) if !x.is_finite() => Err(ErrorBody::new(
-            ErrorCode::NonFinite,
-            format!("{what}.{field} is not finite"),
-        )),
-        Some(x) if !ok(x) => Err(ErrorBody::new(
-            ErrorCode::BadParams,
-            format!("{what}.{field} = {x} {rule}"),
-        )),
-        _ => Ok(()),
+/// The CBF parameters `model`'s robots get from `patch`, the rest from the protocol's
+/// defaults. Not checked here: the core checks them ([`CbfParams::validate`]).
+pub fn resolve_params(model: Model, patch: &ParamsPatch) -> CbfParams {
+    let order = match patch.order {
+        None => CbfOrder::safe_default(model),
+        Some(Order::First) => CbfOrder::FirstOrder,
+        Some(Order::High { alpha1, alpha2 }) => CbfOrder::HighOrder { alpha1, alpha2 },
     };
-    scalar("gamma", p.gamma, |x| x > 0.0, "must be > 0")?;
-    scalar("d_safe", p.d_safe, |x| x >= 0.0, "must be >= 0")?;
-    scalar("epsilon", p.epsilon, |x| x >= 0.0, "must be >= 0")?;
-    if let Some(Order::High { alpha1, alpha2 }) = p.order {
-        scalar(
-            "order.high.alpha1",
-            Some(alpha1),
-            |x| x > 0.0,
-            "must be > 0",
-        )?;
-        scalar(
-            "order.high.alpha2",
-            Some(alpha2),
-            |x| x > 0.0,
-            "must be > 0",
-        )?;
+    CbfParams {
+        order,
+        gamma: patch.gamma.unwrap_or(DEFAULT_GAMMA),
+        d_safe: patch.d_safe.unwrap_or(DEFAULT_D_SAFE),
+        epsilon: patch.epsilon.unwrap_or(DEFAULT_EPSILON),
+        u_min: patch.u_min.clone(),
+        u_max: patch.u_max.clone(),
+        ..CbfParams::default()
     }
-    for (field, v) in [("u_min", &p.u_min), ("u_max", &p.u_max)] {
-        if let Some(v) = v {
-            if v.iter().any(|x| !x.is_finite()) {
-                return Err(ErrorBody::new(
-                    ErrorCode::NonFinite,
-                    format!("{what}.{field} is not finite"),
-                ));
-            }
-        }
-    }
-    Ok(())
 }
 
 impl Map {
@@ -89,7 +67,11 @@ impl Map {
             .iter()
             .map(|(name, v)| Ok((name.clone(), polygon(&format!("shapes.{name}"), v)?)))
             .collect::<Result<BTreeMap<_, _>, ErrorBody>>()?;
-        check_params("defaults", &state.defaults)?;
+        // Checked for any model (the high-order default included); bound lengths wait
+        // for the robot's model.
+        resolve_params(Model::Unicycle, &state.defaults)
+            .validate_gains()
+            .map_err(|e| e.refusal("defaults"))?;
         Ok(Self {
             state,
             obstacles,

@@ -117,6 +117,22 @@ pub enum ParamError {
 impl CbfParams {
     /// Checks every field, naming the first bad one.
     pub fn validate(&self, model: Model) -> Result<(), ParamError> {
+        self.validate_gains()?;
+        let (lo, hi) = self.bounds(model);
+        model.check("u_min", lo, model.input_dim())?;
+        model.check("u_max", hi, model.input_dim())?;
+        for (index, (&lo, &hi)) in lo.iter().zip(hi).enumerate() {
+            if lo > hi {
+                return Err(ParamError::EmptyBounds { index, lo, hi });
+            }
+        }
+        Ok(())
+    }
+
+    /// Checks what does not depend on the model: the gains, margins and orders, and that
+    /// the bounds given are finite (their lengths are the model's business, see
+    /// [`validate`](Self::validate)). For defaults that robots of any model will use.
+    pub fn validate_gains(&self) -> Result<(), ParamError> {
         let check = |field, value: f64, ok: bool, rule| {
             if ok && value.is_finite() {
                 Ok(())
@@ -131,12 +147,10 @@ impl CbfParams {
             check("alpha1", alpha1, alpha1 > 0.0, "must be > 0")?;
             check("alpha2", alpha2, alpha2 > 0.0, "must be > 0")?;
         }
-        let (lo, hi) = self.bounds(model);
-        model.check("u_min", lo, model.input_dim())?;
-        model.check("u_max", hi, model.input_dim())?;
-        for (index, (&lo, &hi)) in lo.iter().zip(hi).enumerate() {
-            if lo > hi {
-                return Err(ParamError::EmptyBounds { index, lo, hi });
+        for (what, bound) in [("u_min", &self.u_min), ("u_max", &self.u_max)] {
+            let bound = bound.as_deref().unwrap_or_default();
+            if let Some(index) = bound.iter().position(|v| !v.is_finite()) {
+                return Err(ModelError::NonFinite { what, index }.into());
             }
         }
         Ok(())
