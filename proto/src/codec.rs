@@ -7,9 +7,14 @@ use crate::error::{ErrorBody, ErrorCode};
 use crate::limits::MAX_PAYLOAD_BYTES;
 use crate::messages::Limits;
 
-/// The protocol version. It travels as the attachment `polycbf/1` on every request and
+/// The protocol version. It travels as the attachment `polycbf/2` on every request and
 /// reply; a request without an attachment is taken to speak this version.
-pub const PROTOCOL_VERSION: u16 = 1;
+///
+/// Version 2 added robots that see each other: barriers say what they guard against
+/// (`kind` and `id` instead of `obstacle`), parameters `robot_d_safe`, `peers` and
+/// `fleet_ttl_s`, the `fleet/{map}` key and agent samples. A version 1 request is refused
+/// with `version_mismatch`, whose message names both versions.
+pub const PROTOCOL_VERSION: u16 = 2;
 
 /// The attachment that carries [`PROTOCOL_VERSION`].
 pub fn version_attachment() -> Vec<u8> {
@@ -27,7 +32,8 @@ pub fn check_version(attachment: Option<&[u8]>) -> Result<(), ErrorBody> {
     Err(ErrorBody::new(
         ErrorCode::VersionMismatch,
         format!(
-            "the request speaks {:?}, this server speaks polycbf/{PROTOCOL_VERSION}",
+            "the request speaks {:?}, this server speaks polycbf/{PROTOCOL_VERSION} (version 2 \
+             names each barrier's kind and id; upgrade the client)",
             String::from_utf8_lossy(bytes)
         ),
     ))

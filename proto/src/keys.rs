@@ -5,6 +5,8 @@
 //! | `{prefix}/maps/{map}` | get a map; with a payload, update it |
 //! | `{prefix}/filter/{map}/{robot}` | one robot's filter request |
 //! | `{prefix}/batch/{map}` | many robots in one request |
+//! | `{prefix}/fleet/{map}` | the robots and agents the service sees on a map |
+//! | `{prefix}/agents/{map}/{agent}` | put: a moving agent's latest sample |
 //! | `{prefix}/status` | server health |
 
 use crate::limits::MAX_NAME_LEN;
@@ -32,6 +34,11 @@ pub enum Route {
         /// Map name.
         map: String,
     },
+    /// `fleet/{map}`.
+    Fleet {
+        /// Map name.
+        map: String,
+    },
     /// `status`.
     Status,
 }
@@ -39,10 +46,10 @@ pub enum Route {
 /// Why a name or key is not acceptable.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum KeyError {
-    /// A map or robot name that cannot be one chunk of a key expression.
+    /// A map, robot or agent name that cannot be one chunk of a key expression.
     #[error("{what} name {name:?} must be 1 to {MAX_NAME_LEN} characters from [A-Za-z0-9_.-]")]
     BadName {
-        /// "map" or "robot".
+        /// "map", "robot" or "agent".
         what: &'static str,
         /// The name.
         name: String,
@@ -114,14 +121,47 @@ impl Keys {
         format!("{}/status", self.prefix)
     }
 
+    /// `{prefix}/fleet/{map}`.
+    pub fn fleet(&self, map: &str) -> String {
+        format!("{}/fleet/{map}", self.prefix)
+    }
+
+    /// `{prefix}/agents/{map}/{agent}`: where an agent's samples are put.
+    pub fn agent(&self, map: &str, agent: &str) -> String {
+        format!("{}/agents/{map}/{agent}", self.prefix)
+    }
+
+    /// The key expression a server subscribes to for agent samples.
+    pub fn agents(&self) -> String {
+        format!("{}/agents/*/*", self.prefix)
+    }
+
     /// The key expressions a server declares queryables on.
-    pub fn queryables(&self) -> [String; 4] {
+    pub fn queryables(&self) -> [String; 5] {
         [
             format!("{}/maps/*", self.prefix),
             format!("{}/filter/*/*", self.prefix),
             format!("{}/batch/*", self.prefix),
+            format!("{}/fleet/*", self.prefix),
             self.status(),
         ]
+    }
+
+    /// Parses an agent sample's key into `(map, agent)`.
+    pub fn parse_agent(&self, key: &str) -> Result<(String, String), KeyError> {
+        let unknown = || KeyError::Unknown(key.to_string());
+        let rest = key
+            .strip_prefix(self.prefix.as_str())
+            .and_then(|r| r.strip_prefix("/agents/"))
+            .ok_or_else(unknown)?;
+        match rest.split('/').collect::<Vec<_>>().as_slice() {
+            [map, agent] => {
+                check_name("map", map)?;
+                check_name("agent", agent)?;
+                Ok((map.to_string(), agent.to_string()))
+            }
+            _ => Err(unknown()),
+        }
     }
 
     /// Parses a concrete key.
@@ -143,6 +183,12 @@ impl Keys {
             ["batch", map] => {
                 check_name("map", map)?;
                 Ok(Route::Batch {
+                    map: map.to_string(),
+                })
+            }
+            ["fleet", map] => {
+                check_name("map", map)?;
+                Ok(Route::Fleet {
                     map: map.to_string(),
                 })
             }
@@ -188,6 +234,13 @@ mod tests {
             ),
             (Keys::default(), "polycbf/status", Route::Status),
             (
+                Keys::default(),
+                "polycbf/fleet/warehouse",
+                Route::Fleet {
+                    map: "warehouse".into(),
+                },
+            ),
+            (
                 Keys::new("site/a/"),
                 "site/a/maps/m",
                 Route::Map { map: "m".into() },
@@ -199,6 +252,7 @@ mod tests {
                 Route::Map { map } => keys.map(map),
                 Route::Filter { map, robot } => keys.filter(map, robot),
                 Route::Batch { map } => keys.batch(map),
+                Route::Fleet { map } => keys.fleet(map),
                 Route::Status => keys.status(),
             };
             assert_eq!(built, key);
@@ -232,6 +286,26 @@ mod tests {
     }
 
     #[test]
+    fn agent_keys_round_trip() {
+        let keys = Keys::new("site");
+        let key = keys.agent("hall", "person-3");
+        assert_eq!(key, "site/agents/hall/person-3");
+        assert_eq!(
+            keys.parse_agent(&key),
+            Ok(("hall".into(), "person-3".into()))
+        );
+        for bad in [
+            "site/agents/hall",
+            "site/agents/hall/a/b",
+            "site/maps/hall",
+            "site/agents/h all/a",
+        ] {
+            assert!(keys.parse_agent(bad).is_err(), "{bad}");
+        }
+        assert_eq!(keys.agents(), "site/agents/*/*");
+    }
+
+    #[test]
     fn queryables_cover_every_route() {
         let keys = Keys::default();
         assert_eq!(
@@ -240,6 +314,7 @@ mod tests {
                 "polycbf/maps/*",
                 "polycbf/filter/*/*",
                 "polycbf/batch/*",
+                "polycbf/fleet/*",
                 "polycbf/status"
             ]
             .map(String::from)

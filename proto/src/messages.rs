@@ -24,6 +24,14 @@ pub const DEFAULT_GAMMA: f64 = 1.0;
 pub const DEFAULT_D_SAFE: f64 = 0.0;
 /// `epsilon` when neither the request nor the map sets it.
 pub const DEFAULT_EPSILON: f64 = 0.0;
+/// `robot_d_safe`, the margin kept between two robots or a robot and an agent, when
+/// neither the request nor the map sets it, metres.
+pub const DEFAULT_ROBOT_D_SAFE: f64 = 0.05;
+/// `fleet_ttl_s`, how long a robot's or an agent's latest entry is taken into account,
+/// when neither the request nor the map sets it, seconds.
+pub const DEFAULT_FLEET_TTL_S: f64 = 0.5;
+/// The longest `fleet_ttl_s` (and agent `ttl_s`) accepted, seconds.
+pub const MAX_FLEET_TTL_S: f64 = 60.0;
 
 /// Barrier parameters; every field is optional and falls back to the map's defaults, then
 /// to the protocol's ([`DEFAULT_GAMMA`] 1, [`DEFAULT_D_SAFE`] 0, [`DEFAULT_EPSILON`] 0, the
@@ -44,6 +52,14 @@ pub struct ParamsPatch {
     pub u_max: Option<Vec<f64>>,
     /// The CBF's order (default: first order, high order for `unicycle`).
     pub order: Option<Order>,
+    /// Margin between this robot and another robot or an agent, metres (default
+    /// [`DEFAULT_ROBOT_D_SAFE`]).
+    pub robot_d_safe: Option<f64>,
+    /// Whether the robot is kept off the other robots and agents on the map (default true).
+    pub peers: Option<bool>,
+    /// How long another robot's or an agent's latest entry counts, seconds (default
+    /// [`DEFAULT_FLEET_TTL_S`], at most [`MAX_FLEET_TTL_S`]).
+    pub fleet_ttl_s: Option<f64>,
 }
 
 /// The order of the CBF constraint.
@@ -73,6 +89,9 @@ impl ParamsPatch {
             u_min: self.u_min.clone().or_else(|| base.u_min.clone()),
             u_max: self.u_max.clone().or_else(|| base.u_max.clone()),
             order: self.order.or(base.order),
+            robot_d_safe: self.robot_d_safe.or(base.robot_d_safe),
+            peers: self.peers.or(base.peers),
+            fleet_ttl_s: self.fleet_ttl_s.or(base.fleet_ttl_s),
         }
     }
 }
@@ -191,11 +210,78 @@ pub struct FilterRequest {
     pub params: Option<ParamsPatch>,
 }
 
+/// What a barrier keeps the robot off: `"obstacle"` (a part of the map), `"peer"` (another
+/// robot the service filters; the pair's constraint is shared half and half) or `"agent"`
+/// (a moving body the service does not filter; the robot takes the whole constraint). The
+/// same string in JSON and postcard.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum BarrierKind {
+    /// A part of the map.
+    Obstacle,
+    /// Another robot the service filters.
+    Peer,
+    /// A moving body published to the service.
+    Agent,
+}
+
+impl BarrierKind {
+    /// Every kind.
+    pub const ALL: [BarrierKind; 3] =
+        [BarrierKind::Obstacle, BarrierKind::Peer, BarrierKind::Agent];
+
+    /// The wire name.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            BarrierKind::Obstacle => "obstacle",
+            BarrierKind::Peer => "peer",
+            BarrierKind::Agent => "agent",
+        }
+    }
+}
+
+/// A unit enum that travels as its name in both encodings.
+macro_rules! named_on_the_wire {
+    ($ty:ty, $what:literal) => {
+        impl std::fmt::Display for $ty {
+            fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                f.write_str(self.as_str())
+            }
+        }
+
+        impl Serialize for $ty {
+            fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+                s.serialize_str(self.as_str())
+            }
+        }
+
+        impl<'de> Deserialize<'de> for $ty {
+            fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+                let name = std::borrow::Cow::<'de, str>::deserialize(d)?;
+                <$ty>::ALL
+                    .into_iter()
+                    .find(|o| o.as_str() == name)
+                    .ok_or_else(|| {
+                        let names: Vec<&str> = <$ty>::ALL.iter().map(|o| o.as_str()).collect();
+                        serde::de::Error::custom(format!(
+                            "{} {name:?} is not one of {}",
+                            $what,
+                            names.join(", ")
+                        ))
+                    })
+            }
+        }
+    };
+}
+
+named_on_the_wire!(BarrierKind, "barrier kind");
+
 /// One barrier in a reply.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct BarrierReply {
-    /// Obstacle id.
-    pub obstacle: String,
+    /// What the barrier keeps the robot off.
+    pub kind: BarrierKind,
+    /// Its id: the obstacle's, the peer robot's or the agent's.
+    pub id: String,
     /// `h = sd − d_safe`.
     pub h: f64,
     /// Signed distance.
@@ -241,31 +327,7 @@ impl FilterOutcome {
     }
 }
 
-impl std::fmt::Display for FilterOutcome {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.as_str())
-    }
-}
-
-impl Serialize for FilterOutcome {
-    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
-        s.serialize_str(self.as_str())
-    }
-}
-
-impl<'de> Deserialize<'de> for FilterOutcome {
-    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
-        let name = std::borrow::Cow::<'de, str>::deserialize(d)?;
-        Self::ALL
-            .into_iter()
-            .find(|o| o.as_str() == name)
-            .ok_or_else(|| {
-                serde::de::Error::custom(format!(
-                    "status {name:?} is not one of optimal, relaxed, infeasible"
-                ))
-            })
-    }
-}
+named_on_the_wire!(FilterOutcome, "status");
 
 /// The filtered control.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -387,6 +449,67 @@ pub struct BatchReply {
     pub results: Vec<BatchResult>,
 }
 
+/// A moving body's latest sample, put on `agents/{map}/{agent}` by whoever tracks it: a
+/// person, a manual forklift, another vendor's robot. The service keeps its robots off it
+/// for `ttl_s` (default the map's `fleet_ttl_s`), predicting it forward at `velocity`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AgentSample {
+    /// Its outline, a convex polygon in its own frame.
+    pub shape: Vec<[f64; 2]>,
+    /// Where its frame is: `[x, y, θ]`, world.
+    pub pose: [f64; 3],
+    /// Its velocity `[vx, vy]`, world, m/s.
+    pub velocity: [f64; 2],
+    /// The most it can move, m/s: how far it may stray from the prediction while its
+    /// sample ages (default: `|velocity|`).
+    #[serde(default)]
+    pub max_speed: Option<f64>,
+    /// How long the sample counts, seconds (default the map's `fleet_ttl_s`).
+    #[serde(default)]
+    pub ttl_s: Option<f64>,
+}
+
+/// A robot in the fleet table.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FleetRobot {
+    /// Its name.
+    pub id: String,
+    /// Its model.
+    pub model: String,
+    /// Its state when it last asked.
+    pub state: Vec<f64>,
+    /// The control it was given.
+    pub u: Vec<f64>,
+    /// Seconds since.
+    pub age_s: f64,
+}
+
+/// An agent in the fleet table.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FleetAgent {
+    /// Its name.
+    pub id: String,
+    /// Its pose when sampled.
+    pub pose: [f64; 3],
+    /// Its velocity when sampled.
+    pub velocity: [f64; 2],
+    /// Seconds since.
+    pub age_s: f64,
+}
+
+/// The reply to `fleet/{map}`: every robot and agent the service currently takes into
+/// account on the map.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FleetReply {
+    /// Map name.
+    pub map: String,
+    /// Robots, by name.
+    pub robots: Vec<FleetRobot>,
+    /// Agents, by name.
+    pub agents: Vec<FleetAgent>,
+}
+
 /// One map in the status.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct MapSummary {
@@ -428,6 +551,9 @@ pub struct StatusReply {
     pub errors: u64,
     /// Requests refused because the queue was full or their deadline passed.
     pub refused: u64,
+    /// Agent samples that were put but refused (malformed, unknown map, bad numbers): a
+    /// put has no reply, so they are counted here and logged.
+    pub bad_agent_samples: u64,
     /// Latency from arrival to reply.
     pub latency_us: LatencySummary,
 }
@@ -495,6 +621,12 @@ impl Limits for MapUpdate {
             d.check_limits()?;
         }
         Ok(())
+    }
+}
+
+impl Limits for AgentSample {
+    fn check_limits(&self) -> Result<(), ErrorBody> {
+        limit("shape", self.shape.len(), MAX_VERTICES)
     }
 }
 

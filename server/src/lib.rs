@@ -398,6 +398,11 @@ fn serve(job: Job, shared: &Shared, keys: &Keys) {
                     body,
                     received,
                 ),
+                Route::Fleet { map } => Ok(format.encode(&polycbf_proto::FleetReply {
+                    map: map.clone(),
+                    robots: Vec::new(),
+                    agents: Vec::new(),
+                })),
                 Route::Status => Ok(format.encode(&status(shared))),
             }
         })
@@ -430,6 +435,7 @@ fn status(shared: &Shared) -> StatusReply {
         requests: s.requests.load(Ordering::Relaxed),
         errors: s.errors.load(Ordering::Relaxed),
         refused: s.refused.load(Ordering::Relaxed),
+        bad_agent_samples: 0,
         latency_us: s.summary(),
     }
 }

@@ -7,8 +7,8 @@ use polycbf_core::controller::{safety_filter, FilterStatus};
 use polycbf_core::model::Model;
 use polycbf_core::ConvexPolygon;
 use polycbf_proto::{
-    BarrierReply, BatchReply, BatchRequest, BatchResult, ErrorBody, ErrorCode, FilterOutcome,
-    FilterReply, FilterRequest, Format, Limits, MapUpdate, ShapeRef,
+    BarrierKind, BarrierReply, BatchReply, BatchRequest, BatchResult, ErrorBody, ErrorCode,
+    FilterOutcome, FilterReply, FilterRequest, Format, Limits, MapUpdate, ShapeRef,
 };
 
 use crate::hedge;
@@ -69,7 +69,8 @@ pub fn filter(map: &Map, request: &FilterRequest) -> Result<FilterReply, ErrorBo
             .iter()
             .filter(|b| b.support.is_none())
             .map(|b| BarrierReply {
-                obstacle: map.state.obstacles[b.obstacle].id.clone(),
+                kind: BarrierKind::Obstacle,
+                id: map.state.obstacles[b.obstacle].id.clone(),
                 h: b.h,
                 sd: b.sd,
                 grad: b.grad.iter().copied().collect(),
