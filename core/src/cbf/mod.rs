@@ -10,10 +10,12 @@ mod barrier;
 mod cull;
 mod pair;
 mod params;
+mod reach;
 mod support;
 
 pub use barrier::{Barrier, BarrierError};
 pub use params::{CbfOrder, CbfParams, Geometry, ParamError};
+pub use reach::obstacle_reach;
 
 use barrier::StateTerms;
 use cull::{far_pair_test, holds_in_box, provably_far};

@@ -1,0 +1,158 @@
+//! How near an obstacle must be to a robot part for its pair to matter this tick: the
+//! radius within which a broad phase must look, so that what it leaves out is what
+//! [`barriers`](super::barriers) would have skipped anyway.
+
+use super::cull::far_pair_test;
+use super::params::{CbfOrder, CbfParams};
+use crate::model::Model;
+
+/// Beyond this the skip test is not searched: the pair is taken to matter.
+const FARTHEST: f64 = 1e6;
+
+/// The distance `reach` such that every pair of this robot part (radius `part_radius`
+/// about the body origin) with an obstacle whose sd lower bound exceeds `reach` is
+/// skipped by [`barriers`](super::barriers) at state `x`: its constraint holds for every
+/// input in the bounds. Infinite when no distance up to 1e6 m is provably harmless (the
+/// high-order CBF on a model other than the unicycle, `skip_far` off, or parameters
+/// that [`CbfParams::validate`] refuses).
+///
+/// First order: `d_safe + (|p'|max + r |θ'|max + ε) / γ` exactly. High order: the skip
+/// test grows with its bound, so the least passing distance is found by bisection to
+/// 1e-9 m relative, and `reach` is a distance where it passes.
+pub fn obstacle_reach(model: Model, x: &[f64], part_radius: f64, params: &CbfParams) -> f64 {
+    if !params.skip_far || model.check_state(x).is_err() || params.validate(model).is_err() {
+        return f64::INFINITY;
+    }
+    let bounds = params.bounds(model);
+    let (p_rate, theta_rate) = model.pose_rate_bound(x, bounds.0, bounds.1);
+    let horizon = (p_rate + part_radius * theta_rate + params.epsilon) / params.gamma;
+    if params.order == CbfOrder::FirstOrder {
+        return params.d_safe + horizon;
+    }
+    let skip = far_pair_test(model, x, bounds, part_radius, horizon, params);
+    let mut hi = params.d_safe.max(1e-3);
+    while !skip(hi) {
+        hi *= 2.0;
+        if hi > FARTHEST {
+            return f64::INFINITY;
+        }
+    }
+    let mut lo = hi / 2.0;
+    while hi - lo > 1e-9 * hi {
+        let mid = 0.5 * (lo + hi);
+        if skip(mid) {
+            hi = mid;
+        } else {
+            lo = mid;
+        }
+    }
+    hi
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::cbf::barriers;
+    use crate::polygon::ConvexPolygon;
+
+    /// An obstacle just beyond the reach is skipped by `barriers`, and one just inside
+    /// it, on the first order, is not.
+    #[test]
+    fn beyond_the_reach_nothing_is_evaluated() {
+        let robot = ConvexPolygon::new(&[[0.45, 0.0], [-0.3, 0.3], [-0.3, -0.3]]).unwrap();
+        let (cb, rr) = robot.bounding_circle();
+        let cases = [
+            (
+                Model::KinematicUnicycle,
+                vec![0.0, 0.0, 0.3],
+                CbfOrder::FirstOrder,
+            ),
+            (
+                Model::SingleIntegrator,
+                vec![0.0, 0.0],
+                CbfOrder::FirstOrder,
+            ),
+            (
+                Model::Unicycle,
+                vec![0.0, 0.0, 0.3, 0.8],
+                CbfOrder::HighOrder {
+                    alpha1: 1.0,
+                    alpha2: 2.0,
+                },
+            ),
+        ];
+        for (model, x, order) in cases {
+            let params = CbfParams {
+                order,
+                d_safe: 0.05,
+                epsilon: 0.02,
+                ..CbfParams::default()
+            };
+            let reach = obstacle_reach(model, &x, robot.radius(), &params);
+            assert!(
+                reach.is_finite() && reach > params.d_safe,
+                "{model:?}: {reach}"
+            );
+            // A wall whose near face is `gap` beyond the robot's bounding circle.
+            let pose = model.pose(&x);
+            let centre = pose.position()
+                + crate::pose::rotate((pose.theta.cos(), pose.theta.sin()), &cb.coords);
+            let wall = |gap: f64| {
+                let left = centre.x + rr + gap;
+                ConvexPolygon::new(&[
+                    [left, -20.0],
+                    [left + 1.0, -20.0],
+                    [left + 1.0, 20.0],
+                    [left, 20.0],
+                ])
+                .unwrap()
+            };
+            let far = barriers(
+                model,
+                std::slice::from_ref(&robot),
+                &[wall(reach * 1.001 + 1e-9)],
+                &x,
+                &params,
+            )
+            .unwrap();
+            assert!(
+                far.is_empty(),
+                "{model:?}: a wall beyond the reach was evaluated"
+            );
+            if order == CbfOrder::FirstOrder {
+                let near = barriers(
+                    model,
+                    std::slice::from_ref(&robot),
+                    &[wall(reach * 0.999)],
+                    &x,
+                    &params,
+                )
+                .unwrap();
+                assert!(
+                    !near.is_empty(),
+                    "{model:?}: a wall inside the reach was skipped"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn no_reach_without_the_skip() {
+        let params = CbfParams {
+            skip_far: false,
+            ..CbfParams::default()
+        };
+        assert_eq!(
+            obstacle_reach(Model::SingleIntegrator, &[0.0, 0.0], 0.5, &params),
+            f64::INFINITY
+        );
+        let bad = CbfParams {
+            gamma: -1.0,
+            ..CbfParams::default()
+        };
+        assert_eq!(
+            obstacle_reach(Model::SingleIntegrator, &[0.0, 0.0], 0.5, &bad),
+            f64::INFINITY
+        );
+    }
+}
