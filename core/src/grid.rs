@@ -132,7 +132,7 @@ impl BoxGrid {
     /// (all of them for an infinite or NaN radius).
     pub fn within(&self, centre: &Vector2<f64>, radius: f64, out: &mut Vec<usize>) {
         out.clear();
-        if !(radius < f64::INFINITY) || !centre.iter().all(|v| v.is_finite()) {
+        if radius.is_nan() || radius == f64::INFINITY || !centre.iter().all(|v| v.is_finite()) {
             out.extend(0..self.boxes.len());
             return;
         }
