@@ -11,6 +11,7 @@
 //! `deadline_exceeded` instead of being computed late.
 #![warn(missing_docs)]
 
+pub mod fleet;
 pub mod hedge;
 pub mod refusal;
 pub mod service;

@@ -1,0 +1,447 @@
+//! The service's view of the fleet, per map: the latest entry of every robot it filtered
+//! and of every agent published to it, each counted for its TTL, and the neighbours of a
+//! robot found through a uniform grid of cells, so that a request meets only what is
+//! near it.
+//!
+//! Workers share the table without a global lock: the maps, the entries and the cells
+//! are sharded hash maps (`dashmap`), so a robot's update locks one shard of each. No
+//! reference into a shard is held across another operation on the same map.
+//!
+//! An entry is predicted to the moment it is read: a robot from its state under the
+//! control it was given, an agent at its constant velocity. How far the real one may be
+//! from the prediction is the entry's margin, added to the pair's clearance:
+//! `2 (|p'|max + r |θ'|max) age` for a robot (both the real and the predicted pose move at
+//! most that fast from the same start), `(max_speed + |v|) age` for an agent.
+
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use dashmap::DashMap;
+use nalgebra::Vector2;
+use polycbf_core::model::Model;
+use polycbf_core::pose::rotate;
+use polycbf_core::sim::step;
+use polycbf_core::{ConvexPolygon, Pose};
+use polycbf_proto::{FleetAgent, FleetReply, FleetRobot};
+
+/// Side of a cell, metres: about a robot's reach at a metre a second.
+const CELL: f64 = 2.0;
+/// Above this many cells a neighbour search scans every entry instead.
+const MAX_CELLS_SEARCHED: i64 = 1024;
+/// The longest a prediction integrates in one RK4 step, seconds.
+const PREDICTION_STEP: f64 = 0.01;
+
+type Cell = (i64, i64);
+
+fn cell_of(p: &Vector2<f64>) -> Cell {
+    // Saturating casts: a far-off (but finite) position lands in an edge cell.
+    ((p.x / CELL).floor() as i64, (p.y / CELL).floor() as i64)
+}
+
+/// What an entry is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Kind {
+    /// A robot the service filters.
+    Robot,
+    /// A moving body published to the service.
+    Agent,
+}
+
+/// A robot's latest filtered request.
+#[derive(Debug, Clone)]
+pub struct RobotEntry {
+    /// Its shape, body frame.
+    pub shape: Arc<ConvexPolygon>,
+    /// Its model.
+    pub model: Model,
+    /// Its state then.
+    pub state: Vec<f64>,
+    /// The control it was given.
+    pub u: Vec<f64>,
+    /// `|p'|max + r |θ'|max` under its input bounds at that state.
+    pub rate: f64,
+    /// When.
+    pub at: Instant,
+    /// How long the entry counts.
+    pub ttl: Duration,
+}
+
+/// An agent's latest sample.
+#[derive(Debug, Clone)]
+pub struct AgentEntry {
+    /// Its outline, own frame.
+    pub shape: Arc<ConvexPolygon>,
+    /// Its pose then.
+    pub pose: Pose,
+    /// Its velocity, world.
+    pub velocity: Vector2<f64>,
+    /// The most any point of it moves, m/s.
+    pub max_speed: f64,
+    /// When.
+    pub at: Instant,
+    /// How long the sample counts.
+    pub ttl: Duration,
+}
+
+/// A neighbour as a filter sees it now.
+#[derive(Debug, Clone)]
+pub struct Neighbour {
+    /// Its name.
+    pub id: Arc<str>,
+    /// Robot or agent.
+    pub kind: Kind,
+    /// Its shape, own frame.
+    pub shape: Arc<ConvexPolygon>,
+    /// Its predicted pose.
+    pub pose: Pose,
+    /// The rate of its position under its drift (a robot's model drift, an agent's
+    /// velocity).
+    pub velocity: Vector2<f64>,
+    /// How far it may be from `pose`, metres.
+    pub margin: f64,
+    /// The most its position and turning move points of it, m/s (for search radii).
+    pub speed: f64,
+}
+
+/// The world centre of a shape's bounding circle at `pose`, and the circle's radius.
+pub fn bounding_disc(shape: &ConvexPolygon, pose: Pose) -> (Vector2<f64>, f64) {
+    let (cb, r) = shape.bounding_circle();
+    let c = pose.position() + rotate((pose.theta.cos(), pose.theta.sin()), &cb.coords);
+    (c, r)
+}
+
+/// One map's robots and agents.
+#[derive(Debug, Default)]
+pub struct MapFleet {
+    robots: DashMap<Arc<str>, (RobotEntry, Cell)>,
+    agents: DashMap<Arc<str>, (AgentEntry, Cell)>,
+    cells: DashMap<Cell, Vec<(Arc<str>, Kind)>>,
+    /// The largest `radius + speed · ttl` of any entry so far (f64 bits): how far from
+    /// its cell an entry's body may reach while it counts.
+    reach: AtomicU64,
+}
+
+impl MapFleet {
+    fn reach(&self) -> f64 {
+        f64::from_bits(self.reach.load(Ordering::Relaxed))
+    }
+
+    fn widen(&self, reach: f64) {
+        let _ = self
+            .reach
+            .fetch_update(Ordering::Relaxed, Ordering::Relaxed, |bits| {
+                (reach > f64::from_bits(bits)).then_some(reach.to_bits())
+            });
+    }
+
+    fn move_member(&self, id: &Arc<str>, kind: Kind, from: Option<Cell>, to: Cell) {
+        if from == Some(to) {
+            return;
+        }
+        if let Some(from) = from {
+            if let Some(mut members) = self.cells.get_mut(&from) {
+                members.retain(|(m, k)| !(k == &kind && m == id));
+            }
+        }
+        self.cells.entry(to).or_default().push((id.clone(), kind));
+    }
+
+    /// Stores robot `id`'s latest entry.
+    pub fn put_robot(&self, id: &str, entry: RobotEntry) {
+        let pose = entry.model.pose(&entry.state);
+        let (centre, radius) = bounding_disc(&entry.shape, pose);
+        let cell = cell_of(&centre);
+        self.widen(radius + entry.rate * entry.ttl.as_secs_f64());
+        let id: Arc<str> = Arc::from(id);
+        let from = self
+            .robots
+            .insert(id.clone(), (entry, cell))
+            .map(|(_, c)| c);
+        self.move_member(&id, Kind::Robot, from, cell);
+    }
+
+    /// Stores agent `id`'s latest sample.
+    pub fn put_agent(&self, id: &str, entry: AgentEntry) {
+        let (centre, radius) = bounding_disc(&entry.shape, entry.pose);
+        let cell = cell_of(&centre);
+        self.widen(radius + entry.max_speed * entry.ttl.as_secs_f64());
+        let id: Arc<str> = Arc::from(id);
+        let from = self
+            .agents
+            .insert(id.clone(), (entry, cell))
+            .map(|(_, c)| c);
+        self.move_member(&id, Kind::Agent, from, cell);
+    }
+
+    /// The robots and agents whose bodies may lie within `radius` of `centre` at `now`,
+    /// predicted to `now`, leaving out the robots `skip` names. Expired entries are
+    /// dropped on the way.
+    pub fn near(
+        &self,
+        centre: &Vector2<f64>,
+        radius: f64,
+        now: Instant,
+        skip: impl Fn(&str) -> bool,
+    ) -> Vec<Neighbour> {
+        let reach = radius + self.reach();
+        let (x0, y0) = cell_of(&(centre - Vector2::repeat(reach)));
+        let (x1, y1) = cell_of(&(centre + Vector2::repeat(reach)));
+        let mut members: Vec<(Arc<str>, Kind)> = Vec::new();
+        let cells = (x1 - x0 + 1).saturating_mul(y1 - y0 + 1);
+        if !reach.is_finite() || cells > MAX_CELLS_SEARCHED {
+            members.extend(self.robots.iter().map(|e| (e.key().clone(), Kind::Robot)));
+            members.extend(self.agents.iter().map(|e| (e.key().clone(), Kind::Agent)));
+        } else {
+            for cy in y0..=y1 {
+                for cx in x0..=x1 {
+                    if let Some(m) = self.cells.get(&(cx, cy)) {
+                        members.extend(m.iter().cloned());
+                    }
+                }
+            }
+        }
+        let mut out = Vec::new();
+        let mut expired = Vec::new();
+        for (id, kind) in members {
+            if kind == Kind::Robot && skip(&id) {
+                continue;
+            }
+            let found = match kind {
+                Kind::Robot => self.robots.get(&id).map(|e| predict_robot(&id, &e.0, now)),
+                Kind::Agent => self.agents.get(&id).map(|e| predict_agent(&id, &e.0, now)),
+            };
+            match found {
+                Some(Some(n)) => {
+                    let (c, r) = bounding_disc(&n.shape, n.pose);
+                    if (c - centre).norm() - r - n.margin <= radius {
+                        out.push(n);
+                    }
+                }
+                Some(None) => expired.push((id, kind)),
+                None => {}
+            }
+        }
+        for (id, kind) in expired {
+            self.forget(&id, kind, now);
+        }
+        out
+    }
+
+    /// Drops `id` if it has expired by `now`.
+    fn forget(&self, id: &Arc<str>, kind: Kind, now: Instant) {
+        let cell = match kind {
+            Kind::Robot => self
+                .robots
+                .remove_if(id, |_, (e, _)| now.saturating_duration_since(e.at) > e.ttl)
+                .map(|(_, (_, c))| c),
+            Kind::Agent => self
+                .agents
+                .remove_if(id, |_, (e, _)| now.saturating_duration_since(e.at) > e.ttl)
+                .map(|(_, (_, c))| c),
+        };
+        if let Some(c) = cell {
+            if let Some(mut members) = self.cells.get_mut(&c) {
+                members.retain(|(m, k)| !(k == &kind && m == id));
+            }
+        }
+    }
+
+    /// The live table, for `fleet/{map}`: every entry that has not expired, by name.
+    pub fn table(&self, map: &str, now: Instant) -> FleetReply {
+        let age = |at: Instant| now.saturating_duration_since(at).as_secs_f64();
+        let mut robots: Vec<FleetRobot> = self
+            .robots
+            .iter()
+            .filter(|e| now.saturating_duration_since(e.0.at) <= e.0.ttl)
+            .map(|e| FleetRobot {
+                id: e.key().to_string(),
+                model: e.0.model.name().to_string(),
+                state: e.0.state.clone(),
+                u: e.0.u.clone(),
+                age_s: age(e.0.at),
+            })
+            .collect();
+        let mut agents: Vec<FleetAgent> = self
+            .agents
+            .iter()
+            .filter(|e| now.saturating_duration_since(e.0.at) <= e.0.ttl)
+            .map(|e| FleetAgent {
+                id: e.key().to_string(),
+                pose: [e.0.pose.x, e.0.pose.y, e.0.pose.theta],
+                velocity: [e.0.velocity.x, e.0.velocity.y],
+                age_s: age(e.0.at),
+            })
+            .collect();
+        robots.sort_by(|a, b| a.id.cmp(&b.id));
+        agents.sort_by(|a, b| a.id.cmp(&b.id));
+        FleetReply {
+            map: map.to_string(),
+            robots,
+            agents,
+        }
+    }
+}
+
+/// The drift part of a model's position rate at `x` (zero for models whose position
+/// moves only by the input).
+pub fn drift_velocity(model: Model, x: &[f64]) -> Vector2<f64> {
+    match model {
+        Model::Unicycle => Vector2::new(x[3] * x[2].cos(), x[3] * x[2].sin()),
+        Model::SingleIntegrator | Model::KinematicUnicycle => Vector2::zeros(),
+    }
+}
+
+fn predict_robot(id: &Arc<str>, e: &RobotEntry, now: Instant) -> Option<Neighbour> {
+    let age = now.saturating_duration_since(e.at);
+    if age > e.ttl {
+        return None;
+    }
+    let dt = age.as_secs_f64();
+    let steps = (dt / PREDICTION_STEP).ceil().max(1.0) as usize;
+    let state = if dt > 0.0 {
+        step(e.model, &e.state, &e.u, dt, steps)
+    } else {
+        e.state.clone()
+    };
+    Some(Neighbour {
+        id: id.clone(),
+        kind: Kind::Robot,
+        shape: e.shape.clone(),
+        pose: e.model.pose(&state),
+        velocity: drift_velocity(e.model, &state),
+        margin: 2.0 * e.rate * dt,
+        speed: e.rate,
+    })
+}
+
+fn predict_agent(id: &Arc<str>, e: &AgentEntry, now: Instant) -> Option<Neighbour> {
+    let age = now.saturating_duration_since(e.at);
+    if age > e.ttl {
+        return None;
+    }
+    let dt = age.as_secs_f64();
+    let p = e.pose.position() + e.velocity * dt;
+    Some(Neighbour {
+        id: id.clone(),
+        kind: Kind::Agent,
+        shape: e.shape.clone(),
+        pose: Pose::new(p.x, p.y, e.pose.theta),
+        velocity: e.velocity,
+        margin: (e.max_speed + e.velocity.norm()) * dt,
+        speed: e.max_speed,
+    })
+}
+
+/// Every map's fleet.
+#[derive(Debug, Default)]
+pub struct Fleet {
+    maps: DashMap<String, Arc<MapFleet>>,
+    /// Agent samples refused (a put has no reply).
+    pub bad_agent_samples: AtomicU64,
+}
+
+impl Fleet {
+    /// Map `map`'s fleet, created on first use.
+    pub fn map(&self, map: &str) -> Arc<MapFleet> {
+        if let Some(m) = self.maps.get(map) {
+            return m.clone();
+        }
+        self.maps.entry(map.to_string()).or_default().clone()
+    }
+
+    /// Forgets a map's fleet (the map was deleted).
+    pub fn drop_map(&self, map: &str) {
+        self.maps.remove(map);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn square() -> Arc<ConvexPolygon> {
+        Arc::new(ConvexPolygon::rectangle(0.5, 0.5).unwrap())
+    }
+
+    fn robot(x: f64, y: f64, vx: f64, at: Instant) -> RobotEntry {
+        RobotEntry {
+            shape: square(),
+            model: Model::SingleIntegrator,
+            state: vec![x, y],
+            u: vec![vx, 0.0],
+            rate: 1.0,
+            at,
+            ttl: Duration::from_millis(500),
+        }
+    }
+
+    #[test]
+    fn neighbours_are_found_predicted_and_expire() {
+        let fleet = MapFleet::default();
+        let t0 = Instant::now();
+        fleet.put_robot("a", robot(0.0, 0.0, 1.0, t0));
+        fleet.put_robot("far", robot(40.0, 0.0, 0.0, t0));
+        let now = t0 + Duration::from_millis(100);
+        let near = fleet.near(&Vector2::new(1.0, 0.0), 1.0, now, |id| id == "me");
+        assert_eq!(near.len(), 1);
+        let a = &near[0];
+        assert_eq!(&*a.id, "a");
+        // Predicted 0.1 s at 1 m/s, to rounding; margin 2 · 1 m/s · 0.1 s.
+        assert!((a.pose.x - 0.1).abs() < 1e-12, "{}", a.pose.x);
+        assert!((a.margin - 0.2).abs() < 1e-12);
+        assert!(fleet
+            .near(&Vector2::new(1.0, 0.0), 1.0, now, |id| id == "a")
+            .is_empty());
+        assert_eq!(fleet.table("m", now).robots.len(), 2);
+        // Past the TTL it is gone, from the table too.
+        let later = t0 + Duration::from_millis(600);
+        assert!(fleet
+            .near(&Vector2::new(1.0, 0.0), 1.0, later, |_| false)
+            .is_empty());
+        assert!(fleet.table("m", later).robots.is_empty());
+    }
+
+    #[test]
+    fn a_robot_that_moves_changes_cells() {
+        let fleet = MapFleet::default();
+        let t0 = Instant::now();
+        fleet.put_robot("a", robot(0.0, 0.0, 0.0, t0));
+        fleet.put_robot("a", robot(30.0, 0.0, 0.0, t0));
+        assert!(fleet.near(&Vector2::zeros(), 1.0, t0, |_| false).is_empty());
+        assert_eq!(
+            fleet
+                .near(&Vector2::new(30.0, 0.0), 1.0, t0, |_| false)
+                .len(),
+            1
+        );
+        let members: usize = fleet.cells.iter().map(|c| c.len()).sum();
+        assert_eq!(members, 1);
+    }
+
+    #[test]
+    fn agents_move_at_their_velocity() {
+        let fleet = MapFleet::default();
+        let t0 = Instant::now();
+        fleet.put_agent(
+            "p",
+            AgentEntry {
+                shape: square(),
+                pose: Pose::new(0.0, 0.0, 0.0),
+                velocity: Vector2::new(0.0, 1.0),
+                max_speed: 1.5,
+                at: t0,
+                ttl: Duration::from_secs(1),
+            },
+        );
+        let n = fleet.near(
+            &Vector2::new(0.0, 0.5),
+            0.5,
+            t0 + Duration::from_millis(200),
+            |_| true,
+        );
+        assert_eq!(n.len(), 1, "agents are not skipped as robots are");
+        assert!((n[0].pose.y - 0.2).abs() < 1e-12);
+        assert!((n[0].margin - 0.5).abs() < 1e-12);
+    }
+}
