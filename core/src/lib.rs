@@ -27,8 +27,8 @@ pub mod pose;
 
 pub use configuration_obstacle::{ConfigurationObstacle, Facet, Feature, FeatureKind};
 pub use distance::{
-    signed_distance, signed_distance_placed, ActiveSet, JacobianMethod, SdError, SdMethod,
-    SdOptions, SignedDistance,
+    signed_distance, signed_distance_placed, signed_distance_posed, ActiveSet, JacobianMethod,
+    PosedSignedDistance, SdError, SdMethod, SdOptions, SignedDistance,
 };
 pub use polygon::{ConvexPolygon, PolygonError, MAX_COORDINATE, MAX_VERTICES};
 pub use pose::{PlacedRobot, Pose};

@@ -9,6 +9,7 @@
 mod clarabel;
 mod exact;
 mod jacobian;
+mod posed;
 mod walk;
 
 use nalgebra::{Matrix2x3, Point2, Vector2, Vector3};
@@ -18,6 +19,7 @@ use crate::polygon::ConvexPolygon;
 use crate::pose::{PlacedRobot, Pose};
 
 pub use jacobian::JacobianMethod;
+pub use posed::{signed_distance_posed, PosedSignedDistance};
 
 /// How `sd` and `z*` are computed. Both give the same answer to solver tolerance.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]

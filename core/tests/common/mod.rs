@@ -26,6 +26,33 @@ pub fn oracle_sd(robot: &ConvexPolygon, pose: Pose, obstacle: &ConvexPolygon) ->
     origin_sd(&hull)
 }
 
+/// Brute-force signed distance of two posed polygons: the origin against
+/// `hull(w_j − w_i)` over every pair of world vertices, `w_i` of `robot` at `pose`, `w_j`
+/// of `other` at `other_pose`.
+pub fn oracle_sd_posed(
+    robot: &ConvexPolygon,
+    pose: Pose,
+    other: &ConvexPolygon,
+    other_pose: Pose,
+) -> f64 {
+    let world = |shape: &ConvexPolygon, q: Pose| -> Vec<Point2<f64>> {
+        let (s, c) = q.theta.sin_cos();
+        shape
+            .vertices()
+            .iter()
+            .map(|v| Point2::new(q.x + c * v.x - s * v.y, q.y + s * v.x + c * v.y))
+            .collect()
+    };
+    let (wi, wj) = (world(robot, pose), world(other, other_pose));
+    let mut diffs = Vec::new();
+    for o in &wj {
+        for w in &wi {
+            diffs.push(Point2::from(o - w));
+        }
+    }
+    origin_sd(&convex_hull(diffs))
+}
+
 /// Andrew's monotone chain, CCW, collinear points dropped.
 pub fn convex_hull(mut pts: Vec<Point2<f64>>) -> Vec<Point2<f64>> {
     pts.sort_by(|a, b| a.x.total_cmp(&b.x).then(a.y.total_cmp(&b.y)));
