@@ -14,7 +14,7 @@ use std::time::Instant;
 
 use nalgebra::Vector2;
 
-use crate::cbf::{barriers, Barrier, BarrierError, CbfParams};
+use crate::cbf::{barriers, barriers_among, Barrier, BarrierError, CbfParams, Scene};
 use crate::model::Model;
 use crate::polygon::ConvexPolygon;
 use crate::qp::{DenseQp, QpStatus};
@@ -160,12 +160,29 @@ pub fn safety_filter(
     weights: Option<&[f64]>,
     params: &CbfParams,
 ) -> Result<ControlStep, BarrierError> {
+    let scene = Scene::obstacles(obstacles);
+    safety_filter_among(model, robot, &scene, x, u_nom, weights, params)
+}
+
+/// [`safety_filter`] against a whole [`Scene`]: the obstacles it names and its movers,
+/// peers with their half of each shared constraint and agents with the whole (see
+/// [`crate::cbf::mover`]). With every robot of a fleet filtered each tick against the
+/// others as peers, each pair's whole constraint holds while both QPs are `Optimal`.
+pub fn safety_filter_among(
+    model: Model,
+    robot: &[ConvexPolygon],
+    scene: &Scene<'_>,
+    x: &[f64],
+    u_nom: &[f64],
+    weights: Option<&[f64]>,
+    params: &CbfParams,
+) -> Result<ControlStep, BarrierError> {
     let start = Instant::now();
     model.check("u_nom", u_nom, model.input_dim())?;
     let m = model.input_dim();
     let w = weights.unwrap_or(&[1.0; Model::INPUT_DIM]);
     model.check("weights", w, m)?;
-    let barriers = barriers(model, robot, obstacles, x, params)?;
+    let barriers = barriers_among(model, robot, scene, x, params)?;
     let mut qp = DenseQp::new(m);
     for k in 0..m {
         qp.p[(k, k)] = 2.0 * w[k].max(1e-9);

@@ -200,6 +200,13 @@ impl Model {
         }
     }
 
+    /// The position part `(ẋ, ẏ)` of the drift `f(x)`, world frame: how a robot of this
+    /// model moves with no input, the `velocity` of a peer [`crate::cbf::Mover`].
+    pub fn position_drift(self, x: &[f64]) -> nalgebra::Vector2<f64> {
+        let f = self.f_padded(x);
+        nalgebra::Vector2::new(f[0], f[1])
+    }
+
     /// [`g`](Self::g) on the stack, zero past the state.
     pub fn g_padded(self, x: &[f64]) -> PaddedInputMatrix {
         let mut g = PaddedInputMatrix::zeros();

@@ -43,7 +43,7 @@ fn lie_derivatives_match(model: Model, x: Vec<f64>, u: [f64; 2]) -> Result<(), T
     let dx = model.dynamics(&x, &u);
     let tau = 1e-6;
     for b in bs.iter().filter(|b| b.support.is_none()) {
-        let h = |x: &[f64]| least_sd(model, &robot, &obs[b.obstacle], x);
+        let h = |x: &[f64]| least_sd(model, &robot, &obs[b.against.obstacle().unwrap()], x);
         let xp: Vec<f64> = x.iter().zip(dx.iter()).map(|(a, d)| a + tau * d).collect();
         let xm: Vec<f64> = x.iter().zip(dx.iter()).map(|(a, d)| a - tau * d).collect();
         let fd = (h(&xp) - h(&xm)) / (2.0 * tau);
@@ -193,10 +193,10 @@ proptest! {
         // skipped pair is provably farther, and its supports go with it.
         for b in every
             .iter()
-            .filter(|b| b.support.is_none() && kept.iter().all(|k| k.obstacle != b.obstacle))
+            .filter(|b| b.support.is_none() && kept.iter().all(|k| k.against != b.against))
         {
             for u in [[lo[0], lo[1]], [lo[0], hi[1]], [hi[0], lo[1]], [hi[0], hi[1]]] {
-                prop_assert!(b.violation(&u) == 0.0, "obstacle {} sd {} violated at {:?}", b.obstacle, b.sd, u);
+                prop_assert!(b.violation(&u) == 0.0, "{:?} sd {} violated at {:?}", b.against, b.sd, u);
             }
         }
     }
@@ -446,7 +446,7 @@ fn support_barriers_match_their_gaps(
     let tau = 1e-6;
     let moved = |s: f64| -> Vec<f64> { x.iter().zip(dx.iter()).map(|(a, d)| a + s * d).collect() };
     for b in bs.iter().filter(|b| b.support.is_some()) {
-        let obstacle = &obstacles()[b.obstacle];
+        let obstacle = &obstacles()[b.against.obstacle().unwrap()];
         let here = gaps(model, &robot[0], obstacle, &x);
         let plus = gaps(model, &robot[0], obstacle, &moved(tau));
         let minus = gaps(model, &robot[0], obstacle, &moved(-tau));
@@ -579,7 +579,7 @@ proptest! {
         let f = model.f(&x);
         let g = model.g(&x);
         for b in bs.iter().filter(|b| b.support.is_some()) {
-            let obstacle = &obstacles()[b.obstacle];
+            let obstacle = &obstacles()[b.against.obstacle().unwrap()];
             let here = gaps(model, &robot[0], obstacle, &x);
             let psi = |x: &[f64], i: usize| {
                 let f = model.f(x);

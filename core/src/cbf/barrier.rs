@@ -10,21 +10,75 @@ use crate::model::{
     Model, ModelError, PaddedInputMatrix, PaddedState, PaddedStateMatrix, StateVector,
 };
 
+/// What a barrier keeps the robot off: an index into the obstacle slice or into the
+/// mover slice, and for a mover how the constraint is shared (see [`super::mover`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Against {
+    /// Obstacle part `k`, fixed in the world.
+    Obstacle(usize),
+    /// Mover `k`, a peer robot that filters its own input: each robot of the pair carries
+    /// half of the constraint.
+    Peer(usize),
+    /// Mover `k`, an agent that does not: the robot carries the whole constraint, the
+    /// agent's velocity included.
+    Agent(usize),
+}
+
+impl Against {
+    /// The obstacle's index, if this is an obstacle.
+    pub fn obstacle(self) -> Option<usize> {
+        match self {
+            Against::Obstacle(k) => Some(k),
+            Against::Peer(_) | Against::Agent(_) => None,
+        }
+    }
+
+    /// The mover's index, if this is a mover (peer or agent).
+    pub fn mover(self) -> Option<usize> {
+        match self {
+            Against::Peer(k) | Against::Agent(k) => Some(k),
+            Against::Obstacle(_) => None,
+        }
+    }
+}
+
+/// The other body of a pair as a barrier's rows see it.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Other {
+    /// What it is.
+    pub against: Against,
+    /// The pair's `d_safe`.
+    pub clearance: f64,
+    /// Its position's rate under its drift, world frame; zero for an obstacle.
+    pub velocity: Vector2<f64>,
+}
+
+impl Other {
+    /// Obstacle `index`, kept `d_safe` off.
+    pub fn obstacle(index: usize, d_safe: f64) -> Self {
+        Self {
+            against: Against::Obstacle(index),
+            clearance: d_safe,
+            velocity: Vector2::zeros(),
+        }
+    }
+}
+
 /// One barrier `h = sd − d_safe` and its safety constraint `lhs · u >= rhs`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Barrier {
-    /// Index of the obstacle part.
-    pub obstacle: usize,
+    /// The obstacle or mover the barrier keeps the robot off.
+    pub against: Against,
     /// Index of the robot part.
     pub robot_part: usize,
     /// Signed distance of the pair.
     pub sd: f64,
-    /// `h = sd − d_safe`.
+    /// `h = sd − d_safe` (a mover's `clearance` in place of `d_safe`).
     pub h: f64,
     /// `∂h/∂x`, one entry per state: it reads as a slice of the model's state length
     /// (`grad.iter()`, `grad[k]`), and [`StateVector::padded`] gives the fixed-size vector.
     pub grad: StateVector,
-    /// `L_f h = ∂h/∂x · f(x)`.
+    /// `L_f h = ∂h/∂x · f(x)`, the robot's own drift (a mover's is not in it).
     pub lf_h: f64,
     /// `L_g h = ∂h/∂x · g(x)`, one entry per input.
     pub lg_h: Vector2<f64>,
@@ -63,6 +117,27 @@ pub enum BarrierError {
     /// The signed distance failed.
     #[error(transparent)]
     Sd(#[from] SdError),
+    /// A mover's pose, velocity, clearance or shape is not finite, or its clearance is
+    /// negative.
+    #[error("mover {index}: {field} = {value} {rule}")]
+    Mover {
+        /// The mover's index in the mover slice.
+        index: usize,
+        /// `pose.x`, `velocity.y`, `clearance`, `shape`, ...
+        field: &'static str,
+        /// The bad value.
+        value: f64,
+        /// What it must satisfy.
+        rule: &'static str,
+    },
+    /// A candidate obstacle index past the obstacle slice.
+    #[error("candidate obstacle {index} is out of range: there are {count} obstacles")]
+    UnknownObstacle {
+        /// The index given.
+        index: usize,
+        /// How many obstacles there are.
+        count: usize,
+    },
 }
 
 impl Barrier {
@@ -78,35 +153,60 @@ impl Barrier {
         std::iter::once((self.lhs, self.rhs)).chain(self.turn)
     }
 
-    /// The barrier of `pair` between robot part `robot_part` and obstacle `obstacle`, with
-    /// the constraint `params.order` asks for. `support` is as in [`Barrier::support`].
+    /// The barrier of `pair` between robot part `robot_part` and `other`, with the
+    /// constraint `params.order` asks for, whole or shared as `other.against` says (see
+    /// [`super::mover`] for a mover's rows). `support` is as in [`Barrier::support`].
     pub(crate) fn new(
         at: &StateTerms,
         params: &CbfParams,
-        (robot_part, obstacle): (usize, usize),
+        robot_part: usize,
+        other: &Other,
         support: Option<usize>,
         pair: &PairSd,
     ) -> Barrier {
         let grad = state_gradient(at.model, &pair.grad_q);
-        let h = pair.sd - params.d_safe;
+        let h = pair.sd - other.clearance;
         let lf_h = grad.padded().dot(&at.f);
         let lg_h = at.g.tr_mul(grad.padded());
+        let (n, v) = (pair.grad_q.xy(), other.velocity);
         let (lhs, rhs, turn) = match params.order {
-            CbfOrder::FirstOrder => (lg_h, params.epsilon - lf_h - params.gamma * h, None),
+            CbfOrder::FirstOrder => {
+                let rhs = match other.against {
+                    Against::Obstacle(_) => params.epsilon - lf_h - params.gamma * h,
+                    Against::Peer(_) => 0.5 * (params.epsilon - params.gamma * h) - lf_h,
+                    Against::Agent(_) => params.epsilon - lf_h - params.gamma * h + n.dot(&v),
+                };
+                (lg_h, rhs, None)
+            }
             CbfOrder::HighOrder { alpha1, alpha2 } => {
-                let psi = lf_h + alpha1 * h;
-                let dpsi = psi1_gradient(at, grad.padded(), &pair.normal_dq, alpha1);
+                // ψ1 with the pair's whole drift: the robot's, and a mover's `−n · v`.
+                let psi = match other.against {
+                    Against::Obstacle(_) => lf_h + alpha1 * h,
+                    Against::Peer(_) | Against::Agent(_) => lf_h - n.dot(&v) + alpha1 * h,
+                };
+                let relative = Vector2::new(at.f[0], at.f[1]) - v;
+                let dpsi = psi1_gradient(at, grad.padded(), &pair.normal_dq, &relative, alpha1);
                 let lf_psi = dpsi.dot(&at.f);
                 let lg_psi = at.g.tr_mul(&dpsi);
-                let turn = lg_h
-                    .iter()
-                    .any(|&c| c != 0.0)
-                    .then(|| (lg_h, (params.epsilon / alpha2 - psi).min(0.0)));
-                (lg_psi, params.epsilon - lf_psi - alpha2 * psi, turn)
+                let room = (params.epsilon / alpha2 - psi).min(0.0);
+                let (rhs, room) = match other.against {
+                    Against::Obstacle(_) => (params.epsilon - lf_psi - alpha2 * psi, room),
+                    Against::Peer(_) => {
+                        (0.5 * (params.epsilon - alpha2 * psi) - lf_psi, 0.5 * room)
+                    }
+                    Against::Agent(_) => {
+                        // ∂ψ1/∂p_a · v_a, with ∂n/∂p_a = −∂n/∂p_i and ∂h/∂p_a = −n.
+                        let dn_dp = pair.normal_dq.fixed_columns::<2>(0);
+                        let agent = -relative.dot(&(dn_dp * v)) - alpha1 * n.dot(&v);
+                        (params.epsilon - lf_psi - agent - alpha2 * psi, room)
+                    }
+                };
+                let turn = lg_h.iter().any(|&c| c != 0.0).then_some((lg_h, room));
+                (lg_psi, rhs, turn)
             }
         };
         Barrier {
-            obstacle,
+            against: other.against,
             robot_part,
             sd: pair.sd,
             h,
@@ -158,9 +258,11 @@ fn state_gradient(model: Model, grad_q: &Vector3<f64>) -> StateVector {
     StateVector::new(model, PaddedState::new(grad_q.x, grad_q.y, theta, 0.0))
 }
 
-/// `∂ψ₁/∂x` of `ψ₁ = L_f h + α₁ h`, from the pair's derivatives:
+/// `∂ψ₁/∂x` of `ψ₁ = L_f h − n · v + α₁ h`, from the pair's derivatives:
 ///
-/// `∂ψ₁/∂x = (∂f/∂x)ᵀ ∇h + (∂∇h/∂x)ᵀ f + α₁ ∇h`.
+/// `∂ψ₁/∂x = (∂f/∂x)ᵀ ∇h + (∂∇h/∂x)ᵀ f + α₁ ∇h` for an obstacle (`v = 0`), and for a
+/// mover of velocity `v` the same with the Hessian term's drift `f` replaced by the
+/// relative one, `(∂n/∂x)ᵀ (f^p − v)`. `relative` is `f^p − v`.
 ///
 /// Of the Hessian `∂∇h/∂x` only the rows that meet a nonzero drift enter. Every model's
 /// drift leaves `θ` alone (`θ'` is an input, or the model has no `θ`), so those are the
@@ -169,6 +271,7 @@ fn psi1_gradient(
     at: &StateTerms,
     grad: &PaddedState,
     normal_dq: &Matrix2x3<f64>,
+    relative: &Vector2<f64>,
     alpha1: f64,
 ) -> PaddedState {
     let f = &at.f;
@@ -179,7 +282,7 @@ fn psi1_gradient(
         3
     };
     for j in 0..pose_dims {
-        d[j] += f[0] * normal_dq[(0, j)] + f[1] * normal_dq[(1, j)];
+        d[j] += relative.x * normal_dq[(0, j)] + relative.y * normal_dq[(1, j)];
     }
     debug_assert!(
         pose_dims == 2 || f[2] == 0.0,

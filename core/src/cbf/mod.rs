@@ -2,21 +2,26 @@
 //! constraints `L_f h + L_g h u + γ h >= ε` (eq. 3, 18), one per (robot part, obstacle
 //! part) pair (Remarks 1–2).
 //!
-//! [`barriers`] is the front door. Behind it: `params` (the settings), `pair` (a pair's
-//! signed distance and derivatives), `barrier` (a barrier's constraint rows), `support`
-//! (the support barriers at sd's kink) and `cull` (which pairs provably cannot constrain).
+//! [`barriers`] and [`barriers_among`] (obstacles and moving bodies) are the front door.
+//! Behind them: `params` (the settings), `pair` (a pair's signed distance and
+//! derivatives), `barrier` (a barrier's constraint rows), `support` (the support barriers
+//! at sd's kink), `cull` (which pairs provably cannot constrain) and [`mover`] (barriers
+//! against peers and agents, shared or whole).
 
 mod barrier;
 mod cull;
+pub mod mover;
 mod pair;
 mod params;
 mod support;
 
-pub use barrier::{Barrier, BarrierError};
+pub use barrier::{Against, Barrier, BarrierError};
+pub use mover::{Mover, MoverKind, Scene};
 pub use params::{CbfOrder, CbfParams, Geometry, ParamError};
 
-use barrier::StateTerms;
+use barrier::{Other, StateTerms};
 use cull::{far_pair_test, holds_in_box, provably_far};
+use mover::push_mover_barriers;
 use pair::PairSd;
 use support::neighbouring_supports;
 
@@ -49,12 +54,32 @@ pub fn barriers(
     x: &[f64],
     params: &CbfParams,
 ) -> Result<Vec<Barrier>, BarrierError> {
+    barriers_among(model, robot, &Scene::obstacles(obstacles), x, params)
+}
+
+/// [`barriers`] against a whole [`Scene`]: the obstacles it names (all, or the broad
+/// phase's candidates) as there, then every mover, a barrier per (robot part, mover) pair
+/// with rows shared with a peer or whole against an agent (see [`mover`]). Robot part by
+/// robot part, obstacles come before movers.
+///
+/// A mover whose pose, velocity or clearance is not finite, or whose clearance is
+/// negative, is an error naming it, and so is a candidate index past the obstacles.
+pub fn barriers_among(
+    model: Model,
+    robot: &[ConvexPolygon],
+    scene: &Scene<'_>,
+    x: &[f64],
+    params: &CbfParams,
+) -> Result<Vec<Barrier>, BarrierError> {
     model.check_state(x)?;
     params.validate(model)?;
+    scene.check()?;
     let (u_min, u_max) = params.bounds(model);
     let (p_rate, theta_rate) = model.pose_rate_bound(x, u_min, u_max);
     let at = StateTerms::new(model, x);
-    let mut out = Vec::with_capacity(robot.len() * obstacles.len());
+    let world: Vec<ConvexPolygon> = scene.movers.iter().map(Mover::placed).collect();
+    let (obstacles, candidates) = (scene.obstacles, scene.candidate_count());
+    let mut out = Vec::with_capacity(robot.len() * (candidates + scene.movers.len()));
     for (part, shape) in robot.iter().enumerate() {
         let placed = PlacedRobot::new(shape, model.pose(x));
         let horizon = (p_rate + shape.radius() * theta_rate + params.epsilon) / params.gamma;
@@ -62,12 +87,15 @@ pub fn barriers(
         let (cb, rr) = shape.bounding_circle();
         let centre = placed.pose.position() + placed.rotate(&cb.coords);
         let skip = far_pair_test(model, x, (u_min, u_max), shape.radius(), horizon, params);
-        for (index, obstacle) in obstacles.iter().enumerate() {
+        for k in 0..candidates {
+            let index = scene.candidate(k);
+            let obstacle = &obstacles[index];
             if params.skip_far && provably_far(&skip, &centre, rr, obstacle) {
                 continue;
             }
+            let other = Other::obstacle(index, params.d_safe);
             let pair = PairSd::at(&placed, obstacle, params.geometry)?;
-            out.push(Barrier::new(&at, params, (part, index), None, &pair));
+            out.push(Barrier::new(&at, params, part, &other, None, &pair));
             // Translation alone never hands the support to another vertex: only models
             // that turn meet the kink. A pair that passes the far-pair test on its exact
             // sd holds for every input, kink or not (the test bounds sd's own rates), so
@@ -78,34 +106,46 @@ pub fn barriers(
                 .filter(|_| model != Model::SingleIntegrator && !skip(pair.sd));
             if let Some(facet) = facet {
                 let supports = neighbouring_supports(&placed, obstacle, facet);
-                push_support_barriers(&mut out, &at, x, params, (part, index), supports);
+                let far = |lever: f64, sd: f64| {
+                    let horizon = (p_rate + lever * theta_rate + params.epsilon) / params.gamma;
+                    far_pair_test(model, x, (u_min, u_max), lever, horizon, params)(sd)
+                };
+                push_support_barriers(&mut out, &at, params, part, &other, far, supports);
             }
         }
+        push_mover_barriers(
+            &mut out,
+            &at,
+            x,
+            params,
+            (part, &placed),
+            scene.movers,
+            &world,
+        )?;
     }
     Ok(out)
 }
 
 /// Appends to `out` the barriers of the `supports` gaps `(vertex, gap, |∂gap/∂θ|)` of
-/// pair `(part, obstacle)` that can constrain the input: the far-pair test holds for a gap
-/// as for sd, with its `|∂gap/∂θ|` in place of the radius; what passes it is checked
-/// exactly, and what holds in the whole input box is left out.
+/// robot part `part` against `other` that can constrain the input: `far(lever, gap)` is
+/// the far-pair test of the pair, which holds for a gap as for sd with its `|∂gap/∂θ|` in
+/// place of the radius; what passes it is checked exactly, and what holds in the whole
+/// input box is left out.
 fn push_support_barriers(
     out: &mut Vec<Barrier>,
     at: &StateTerms,
-    x: &[f64],
     params: &CbfParams,
-    pair: (usize, usize),
+    part: usize,
+    other: &Other,
+    far: impl Fn(f64, f64) -> bool,
     supports: impl Iterator<Item = (usize, PairSd, f64)>,
 ) {
-    let model = at.model;
-    let (u_min, u_max) = params.bounds(model);
-    let (p_rate, theta_rate) = model.pose_rate_bound(x, u_min, u_max);
+    let (u_min, u_max) = params.bounds(at.model);
     for (k, gap, lever) in supports {
-        let horizon = (p_rate + lever * theta_rate + params.epsilon) / params.gamma;
-        if far_pair_test(model, x, (u_min, u_max), lever, horizon, params)(gap.sd) {
+        if far(lever, gap.sd) {
             continue;
         }
-        let b = Barrier::new(at, params, pair, Some(k), &gap);
+        let b = Barrier::new(at, params, part, other, Some(k), &gap);
         if !holds_in_box(&b, u_min, u_max) {
             out.push(b);
         }

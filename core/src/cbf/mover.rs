@@ -1,0 +1,245 @@
+//! Barriers against bodies that move: peer robots that filter their own input, and agents
+//! that do not.
+//!
+//! # The barrier and its derivatives
+//!
+//! A [`Mover`] `M` is a convex polygon in its body frame at pose `q_m`, its position moving
+//! at `v_m` under its drift. Robot part `R_i` at `q_i` keeps
+//! `h = sd(R_i(q_i), M(q_m)) − clearance >= 0`, with the mover's `clearance` in place of
+//! `d_safe`. Placed at `q_m`, `M` is an obstacle polygon, so `sd`, `n = ∂sd/∂p_i` (from `M`
+//! towards the robot), `∂sd/∂θ_i` and `∂n/∂q_i` are the robot–obstacle ones (see
+//! [`crate::distance::signed_distance_posed`] for the other side). Translating both bodies
+//! together changes nothing, so `∂sd/∂p_m = −n` and `∂n/∂p_m = −∂n/∂p_i`.
+//!
+//! Assumptions: a peer cooperates (it imposes its own half of every shared constraint) and
+//! both states are current; an agent moves at constant velocity and does not turn, so its
+//! `θ_m` does not enter. Whatever the states' age or an agent's turning add is the
+//! caller's margin, already in `clearance`.
+//!
+//! # First order
+//!
+//! With both robots' inputs, `ḣ = ∂h/∂x_i (f_i + g_i u_i) + ∂h/∂x_j (f_j + g_j u_j)`.
+//!
+//! * **Peer** (reciprocal half split): robot `i` imposes
+//!   `∂h/∂x_i (f_i + g_i u_i) >= ½ (ε − γ h)`, and robot `j` the same on its side, so when
+//!   both hold `ḣ + γ h >= ε`. Each robot accounts for its own drift: the mover's velocity
+//!   does not enter.
+//! * **Agent** (the whole constraint, known drift): `ḣ = ∂h/∂x_i ẋ_i − n · v_a`, so the row
+//!   is `∂h/∂x_i (f_i + g_i u) − n · v_a >= ε − γ h`.
+//!
+//! # High order
+//!
+//! `ψ1 = ḣ_drift + α1 h` takes the pair's whole drift: `ψ1 = ∇_i h · f_i − n · v_m + α1 h`,
+//! for peers and agents alike. For a peer, `v_m = f_j^p(x_j)`, and `ψ1` is the same function
+//! of the joint state seen from either side (`∇_j h · f_j = −n · f_j^p`: no drift turns `θ`).
+//! Its gradient over the robot's state is the obstacle's with the robot's drift replaced by
+//! the relative one in the Hessian term:
+//! `∂ψ1/∂x_i = (∂f_i/∂x_i)ᵀ ∇_i h + (∂n/∂x_i)ᵀ (f_i^p − v_m) + α1 ∇_i h`.
+//!
+//! * **Peer**: `∂ψ1/∂x_i (f_i + g_i u) >= ½ (ε − α2 ψ1)`, and the turn row (see
+//!   [`Barrier::turn`]) `L_g h u >= ½ min(0, ε / α2 − ψ1)`; with both halves
+//!   `ψ̇1 + α2 ψ1 >= ε` and `ḣ + α1 h >= min(ψ1, ε / α2)`.
+//! * **Agent**: `ψ̇1 = ∂ψ1/∂x_i ẋ_i + ∂ψ1/∂p_a · v_a` (`v_a` is constant), with
+//!   `∂ψ1/∂p_a · v_a = −(f_i^p − v_a)ᵀ (∂n/∂p_i) v_a − α1 n · v_a`, so the row is
+//!   `∂ψ1/∂x_i (f_i + g_i u) + ∂ψ1/∂p_a · v_a >= ε − α2 ψ1`, and the turn row
+//!   `L_g h u >= min(0, ε / α2 − ψ1)`.
+//!
+//! # Which mover pairs are left out
+//!
+//! A first-order pair is skipped only when its row holds for every input in the bounds.
+//! With `|∂sd/∂p| = 1` and `|∂sd/∂θ| <= r` (the part's radius), the row's left side is at
+//! least `−(|p'|max + r |θ'|max)`; so a peer's row holds once
+//! `½ γ (lb − clearance) > |p'|max + r |θ'|max + ½ ε`, and an agent's once
+//! `γ (lb − clearance) > |p'|max + r |θ'|max + ε + |v_a|`, for `lb` a lower bound of sd.
+//! High-order mover pairs are never skipped: the obstacle's bound on `ψ1' + α2 ψ1` holds
+//! for a fixed obstacle only. Support barriers at the kink ([`Barrier::support`]) follow
+//! as for obstacles, with the same split or whole rows, and are left out only where their
+//! rows hold for every input in the bounds.
+
+use nalgebra::Vector2;
+
+use super::barrier::{Against, Other, StateTerms};
+use super::cull::provably_far;
+use super::pair::PairSd;
+use super::support::neighbouring_supports;
+use super::{push_support_barriers, Barrier, BarrierError, CbfOrder, CbfParams};
+use crate::model::Model;
+use crate::polygon::ConvexPolygon;
+use crate::pose::{PlacedRobot, Pose};
+
+/// Whether a mover filters its own input.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum MoverKind {
+    /// Another robot that the same filter runs for: cooperative, the constraint is shared.
+    Peer,
+    /// A body that is not filtered (a person, a robot of another fleet): the robot carries
+    /// the whole constraint.
+    Agent,
+}
+
+/// Another body the robot must keep off. A body of several convex parts is one mover a
+/// part.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Mover<'a> {
+    /// Its shape, body frame.
+    pub shape: &'a ConvexPolygon,
+    /// Its current (predicted) pose.
+    pub pose: Pose,
+    /// The rate of its position under its drift, world frame, m/s: for a peer its
+    /// model's `f(x_j)` position part ([`Model::position_drift`], zero for kinematic
+    /// models); for an agent its measured velocity.
+    pub velocity: Vector2<f64>,
+    /// The pair's `d_safe >= 0`, metres, staleness margin included.
+    pub clearance: f64,
+    /// Peer or agent.
+    pub kind: MoverKind,
+}
+
+impl Mover<'_> {
+    /// Checks that every number is finite and the clearance is not negative.
+    pub(crate) fn check(&self, index: usize) -> Result<(), BarrierError> {
+        let bad = |field, value, rule| BarrierError::Mover {
+            index,
+            field,
+            value,
+            rule,
+        };
+        let finite = [
+            ("pose.x", self.pose.x),
+            ("pose.y", self.pose.y),
+            ("pose.theta", self.pose.theta),
+            ("velocity.x", self.velocity.x),
+            ("velocity.y", self.velocity.y),
+            ("clearance", self.clearance),
+        ];
+        if let Some(&(field, value)) = finite.iter().find(|(_, v)| !v.is_finite()) {
+            return Err(bad(field, value, "must be finite"));
+        }
+        if self.clearance < 0.0 {
+            return Err(bad("clearance", self.clearance, "must be >= 0"));
+        }
+        let coordinates = self.shape.vertices().iter().flat_map(|v| [v.x, v.y]);
+        if let Some(value) = coordinates.into_iter().find(|v| !v.is_finite()) {
+            return Err(bad("shape", value, "must be finite"));
+        }
+        Ok(())
+    }
+
+    /// Its shape in the world, at its pose.
+    pub(crate) fn placed(&self) -> ConvexPolygon {
+        self.shape
+            .transformed(self.pose.position(), self.pose.theta)
+    }
+
+    fn other(&self, index: usize) -> Other {
+        Other {
+            against: match self.kind {
+                MoverKind::Peer => Against::Peer(index),
+                MoverKind::Agent => Against::Agent(index),
+            },
+            clearance: self.clearance,
+            velocity: self.velocity,
+        }
+    }
+}
+
+/// What one robot keeps off at a tick: obstacles fixed in the world, and movers.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Scene<'a> {
+    /// Obstacle parts, world frame.
+    pub obstacles: &'a [ConvexPolygon],
+    /// The obstacles to consider, by index (each once), from a broad phase; `None` for all.
+    /// The far-pair skip applies to these as to all.
+    pub near: Option<&'a [usize]>,
+    /// Other bodies that move.
+    pub movers: &'a [Mover<'a>],
+}
+
+impl<'a> Scene<'a> {
+    /// Every obstacle of `obstacles` and no movers.
+    pub fn obstacles(obstacles: &'a [ConvexPolygon]) -> Self {
+        Self {
+            obstacles,
+            near: None,
+            movers: &[],
+        }
+    }
+
+    /// Checks the candidate indices and the movers.
+    pub(crate) fn check(&self) -> Result<(), BarrierError> {
+        let count = self.obstacles.len();
+        if let Some(&index) = self.near.unwrap_or_default().iter().find(|&&k| k >= count) {
+            return Err(BarrierError::UnknownObstacle { index, count });
+        }
+        for (index, m) in self.movers.iter().enumerate() {
+            m.check(index)?;
+        }
+        Ok(())
+    }
+
+    /// How many obstacles are considered.
+    pub(crate) fn candidate_count(&self) -> usize {
+        self.near.map_or(self.obstacles.len(), <[usize]>::len)
+    }
+
+    /// The index of the `k`-th obstacle considered.
+    #[inline]
+    pub(crate) fn candidate(&self, k: usize) -> usize {
+        self.near.map_or(k, |near| near[k])
+    }
+}
+
+/// The far-pair test of a first-order mover pair, lever `r` (see the module doc): true
+/// when a pair whose sd is at least `lb` holds for every input in the bounds.
+fn mover_far_test(
+    params: &CbfParams,
+    mover: &Mover<'_>,
+    (p_rate, theta_rate): (f64, f64),
+    r: f64,
+) -> impl Fn(f64) -> bool {
+    let reach = p_rate + r * theta_rate;
+    let horizon = match mover.kind {
+        MoverKind::Peer => (2.0 * reach + params.epsilon) / params.gamma,
+        MoverKind::Agent => (reach + params.epsilon + mover.velocity.norm()) / params.gamma,
+    };
+    let first = params.order == CbfOrder::FirstOrder;
+    let clearance = mover.clearance;
+    move |lb: f64| first && lb - clearance > horizon
+}
+
+/// Appends the barriers of robot part `part` (placed) against every mover, `world` the
+/// movers' shapes placed at their poses.
+pub(crate) fn push_mover_barriers(
+    out: &mut Vec<Barrier>,
+    at: &StateTerms,
+    x: &[f64],
+    params: &CbfParams,
+    (part, placed): (usize, &PlacedRobot<'_>),
+    movers: &[Mover<'_>],
+    world: &[ConvexPolygon],
+) -> Result<(), BarrierError> {
+    let model = at.model;
+    let (u_min, u_max) = params.bounds(model);
+    let rates = model.pose_rate_bound(x, u_min, u_max);
+    let shape = placed.shape;
+    let (cb, rr) = shape.bounding_circle();
+    let centre = placed.pose.position() + placed.rotate(&cb.coords);
+    for (index, (mover, body)) in movers.iter().zip(world).enumerate() {
+        let skip = mover_far_test(params, mover, rates, shape.radius());
+        if params.skip_far && provably_far(&skip, &centre, rr, body) {
+            continue;
+        }
+        let other = mover.other(index);
+        let pair = PairSd::at(placed, body, params.geometry)?;
+        out.push(Barrier::new(at, params, part, &other, None, &pair));
+        let facet = pair
+            .facet
+            .filter(|_| model != Model::SingleIntegrator && !skip(pair.sd));
+        if let Some(facet) = facet {
+            let supports = neighbouring_supports(placed, body, facet);
+            let far = |lever: f64, sd: f64| mover_far_test(params, mover, rates, lever)(sd);
+            push_support_barriers(out, at, params, part, &other, far, supports);
+        }
+    }
+    Ok(())
+}
