@@ -1,12 +1,17 @@
 //! Signed distance with full pose gradient, `Exact` and `Clarabel`, beside parry's
-//! `contact` query (distance and normal, no gradient) on the same posed pairs.
+//! `contact` query on the same posed pairs.
+//!
+//! Both sides get the same 64 seeded pairs per size, cycled under `black_box`, with every
+//! shape built beforehand and the pose in each side's own type (ours `Pose`, parry's
+//! `Pose2`). Ours computes `sd`, `z*`, the active set, the witnesses, the normal, `∂sd/∂q`,
+//! `∂z*/∂q` and `∂n/∂q`; parry's `contact` computes the distance, the normals and the
+//! contact points, no derivative.
 
 use std::f64::consts::TAU;
 use std::hint::black_box;
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
-use parry2d_f64::math::Isometry;
-use parry2d_f64::na::{Point2 as PPoint2, Vector2 as PVector2};
+use parry2d_f64::math::{Pose as PPose, Vector as PVector};
 use polycbf_core::{signed_distance, ConvexPolygon, Pose, SdMethod, SdOptions};
 
 /// splitmix64: a seeded stream of uniforms in [0, 1).
@@ -39,6 +44,7 @@ struct Case {
     robot: ConvexPolygon,
     obstacle: ConvexPolygon,
     pose: Pose,
+    parry_pose: PPose,
     parry_robot: parry2d_f64::shape::ConvexPolygon,
     parry_obstacle: parry2d_f64::shape::ConvexPolygon,
 }
@@ -46,7 +52,7 @@ struct Case {
 fn cases(n: usize, count: usize) -> Vec<Case> {
     let mut rng = Rng(0x5eed ^ n as u64);
     let to_parry = |v: &[[f64; 2]]| {
-        let pts = v.iter().map(|p| PPoint2::new(p[0], p[1])).collect();
+        let pts = v.iter().map(|p| PVector::new(p[0], p[1])).collect();
         parry2d_f64::shape::ConvexPolygon::from_convex_polyline(pts).expect("convex")
     };
     (0..count)
@@ -55,10 +61,12 @@ fn cases(n: usize, count: usize) -> Vec<Case> {
             let o = polygon(&mut rng, n);
             // Centres 0.5 to 4 apart: about a third of the pairs overlap.
             let (d, phi, theta) = (0.5 + 3.5 * rng.next(), TAU * rng.next(), TAU * rng.next());
+            let pose = Pose::new(d * phi.cos(), d * phi.sin(), theta);
             Case {
                 robot: ConvexPolygon::new(&r).unwrap(),
                 obstacle: ConvexPolygon::new(&o).unwrap(),
-                pose: Pose::new(d * phi.cos(), d * phi.sin(), theta),
+                pose,
+                parry_pose: PPose::new(PVector::new(pose.x, pose.y), pose.theta),
                 parry_robot: to_parry(&r),
                 parry_obstacle: to_parry(&o),
             }
@@ -93,15 +101,14 @@ fn bench(c: &mut Criterion) {
                 })
             });
         }
-        let identity = Isometry::identity();
+        let identity = PPose::identity();
         let mut i = 0;
         group.bench_function(BenchmarkId::new("parry_contact", &label), |b| {
             b.iter(|| {
                 let c = &cases[i % cases.len()];
                 i += 1;
-                let pos = Isometry::new(PVector2::new(c.pose.x, c.pose.y), c.pose.theta);
                 black_box(parry2d_f64::query::contact(
-                    black_box(&pos),
+                    black_box(&c.parry_pose),
                     black_box(&c.parry_robot),
                     &identity,
                     black_box(&c.parry_obstacle),

@@ -4,7 +4,7 @@
 //! The collision check uses parry's contact query, not polycbf's signed distance, so a
 //! bug in the service's geometry cannot hide a collision from the report.
 
-use parry2d_f64::na::{Isometry2, Point2, Vector2};
+use parry2d_f64::math::{Pose, Vector};
 use parry2d_f64::query;
 use parry2d_f64::shape::{Ball, ConvexPolygon as ParryPolygon, Segment};
 use polycbf_core::cbf::CbfOrder;
@@ -23,7 +23,7 @@ const PREDICTION: f64 = 1.0;
 #[derive(Debug)]
 struct Obstacle {
     shape: ParryPolygon,
-    center: Point2<f64>,
+    center: Vector,
     radius: f64,
     /// Axis-aligned bounds (lower, upper corner): far tighter than the circle for a
     /// long shelf.
@@ -32,11 +32,11 @@ struct Obstacle {
 
 impl Obstacle {
     /// A lower bound on the distance from `p` to the obstacle.
-    fn distance_bound(&self, p: &Point2<f64>) -> f64 {
+    fn distance_bound(&self, p: &Vector) -> f64 {
         let (lo, hi) = self.aabb;
         let dx = (lo[0] - p.x).max(p.x - hi[0]).max(0.0);
         let dy = (lo[1] - p.y).max(p.y - hi[1]).max(0.0);
-        dx.hypot(dy).max((self.center - p).norm() - self.radius)
+        dx.hypot(dy).max((self.center - p).length() - self.radius)
     }
 }
 
@@ -65,7 +65,7 @@ pub struct World {
 }
 
 fn parry_polygon(vertices: &[[f64; 2]]) -> Option<ParryPolygon> {
-    let points: Vec<Point2<f64>> = vertices.iter().map(|v| Point2::new(v[0], v[1])).collect();
+    let points: Vec<Vector> = vertices.iter().map(|v| Vector::new(v[0], v[1])).collect();
     ParryPolygon::from_convex_polyline(points)
 }
 
@@ -118,7 +118,7 @@ impl World {
             }
             obstacles.push(Obstacle {
                 shape,
-                center,
+                center: Vector::new(center.x, center.y),
                 radius,
                 aabb,
             });
@@ -181,9 +181,10 @@ impl World {
                 rng.gen_range(self.lo[0]..self.hi[0]),
                 rng.gen_range(self.lo[1]..self.hi[1]),
             ];
-            let at = Isometry2::translation(p[0], p[1]);
+            let at = Pose::translation(p[0], p[1]);
             let free = self.obstacles.iter().all(|o| {
-                query::distance(&at, &ball, &Isometry2::identity(), &o.shape).is_ok_and(|d| d > 0.0)
+                query::distance(&at, &ball, &Pose::identity(), &o.shape)
+                    .is_ok_and(|d| d.distance > 0.0)
             });
             (free && self.inside(p)).then_some(p)
         })
@@ -199,15 +200,10 @@ impl World {
         clearance: f64,
     ) -> Option<[f64; 2]> {
         let visible = |p: [f64; 2]| {
-            let segment = Segment::new(Point2::new(from[0], from[1]), Point2::new(p[0], p[1]));
+            let segment = Segment::new(Vector::new(from[0], from[1]), Vector::new(p[0], p[1]));
             self.obstacles.iter().all(|o| {
-                query::distance(
-                    &Isometry2::identity(),
-                    &segment,
-                    &Isometry2::identity(),
-                    &o.shape,
-                )
-                .is_ok_and(|d| d > self.robot_radius)
+                query::distance(&Pose::identity(), &segment, &Pose::identity(), &o.shape)
+                    .is_ok_and(|d| d.distance > self.robot_radius)
             })
         };
         (0..100)
@@ -222,15 +218,15 @@ impl World {
         if self.obstacles.len() < 4 {
             return true;
         }
-        let origin = Point2::new(p[0], p[1]);
+        let origin = Vector::new(p[0], p[1]);
         [(1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0)]
             .iter()
             .all(|&(dx, dy)| {
-                let ray = parry2d_f64::query::Ray::new(origin, Vector2::new(dx, dy));
+                let ray = parry2d_f64::query::Ray::new(origin, Vector::new(dx, dy));
                 self.obstacles.iter().any(|o| {
                     parry2d_f64::query::RayCast::intersects_ray(
                         &o.shape,
-                        &Isometry2::identity(),
+                        &Pose::identity(),
                         &ray,
                         f64::MAX,
                     )
@@ -242,8 +238,8 @@ impl World {
     /// look-ahead of 1 m), by parry: negative is a collision.
     pub fn clearance(&self, model: Model, x: &[f64]) -> f64 {
         let pose = model.pose(x);
-        let at = Isometry2::new(Vector2::new(pose.x, pose.y), pose.theta);
-        let center = Point2::new(pose.x, pose.y);
+        let at = Pose::new(Vector::new(pose.x, pose.y), pose.theta);
+        let center = Vector::new(pose.x, pose.y);
         let mut min = PREDICTION;
         for o in &self.obstacles {
             if o.distance_bound(&center) > self.robot_radius + PREDICTION {
@@ -252,7 +248,7 @@ impl World {
             if let Ok(Some(c)) = query::contact(
                 &at,
                 &self.robot_parry,
-                &Isometry2::identity(),
+                &Pose::identity(),
                 &o.shape,
                 PREDICTION,
             ) {
@@ -329,7 +325,7 @@ mod tests {
                 rng.gen_range(-3.2..3.2),
             ];
             let pose = model.pose(&x);
-            let at = Isometry2::new(Vector2::new(pose.x, pose.y), pose.theta);
+            let at = Pose::new(Vector::new(pose.x, pose.y), pose.theta);
             let every = world
                 .obstacles
                 .iter()
@@ -337,7 +333,7 @@ mod tests {
                     query::contact(
                         &at,
                         &world.robot_parry,
-                        &Isometry2::identity(),
+                        &Pose::identity(),
                         &o.shape,
                         PREDICTION,
                     )
