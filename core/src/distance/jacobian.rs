@@ -13,8 +13,11 @@
 //!
 //! which is eq. (16)–(17) with the rows of inactive constraints removed (they have
 //! `λ_k = 0`) and the active rows divided by `λ_k`.
+//!
+//! Both systems are small enough to solve by hand, per pose coordinate: with one active
+//! constraint by eliminating `∂z`, with two from their constraint rows alone.
 
-use nalgebra::{Matrix2, Matrix2x3, Matrix3, Matrix4, Vector2, Vector3, Vector4};
+use nalgebra::{Matrix2, Matrix2x3, Vector2, Vector3};
 
 use super::{Active, Critical};
 use crate::configuration_obstacle::{facet_derivative, plane, Facet};
@@ -77,25 +80,28 @@ pub(crate) fn critical_point_jacobian(
     }
 }
 
-/// One active constraint: a 3×3 KKT system per pose coordinate.
+/// One active constraint: the 3×3 KKT system per pose coordinate, solved in closed form.
+/// With `r = −λ ∂a` and `s = ∂b − ∂a · z`, the rows `2 ∂z + a ∂λ = r`, `a · ∂z = s` give
+/// `∂λ = (a · r − 2s) / |a|²` and `∂z = (r − a ∂λ) / 2`.
 fn single(f: &Facet, (da, db): FacetDerivative, z: &Vector2<f64>) -> Matrix2x3<f64> {
     let a = f.a;
-    let lambda = -2.0 * a.dot(z) / a.norm_squared();
-    let kkt = Matrix3::new(2.0, 0.0, a.x, 0.0, 2.0, a.y, a.x, a.y, 0.0);
-    // |a| = 1, so det = -2 |a|^2 != 0.
-    let inv = kkt.try_inverse().unwrap_or_else(Matrix3::zeros);
+    let a2 = a.norm_squared();
+    let lambda = -2.0 * a.dot(z) / a2;
     let mut dz = Matrix2x3::zeros();
     for c in 0..3 {
-        let dac = da.column(c);
-        let rhs = -Vector3::new(lambda * dac[0], lambda * dac[1], dac.dot(z) - db[c]);
-        let sol = inv * rhs;
-        dz.set_column(c, &Vector2::new(sol[0], sol[1]));
+        let dac = Vector2::new(da[(0, c)], da[(1, c)]);
+        let r = dac * -lambda;
+        let s = db[c] - dac.dot(z);
+        let dlambda = (a.dot(&r) - 2.0 * s) / a2;
+        dz.set_column(c, &((r - a * dlambda) * 0.5));
     }
     dz
 }
 
-/// Two active constraints (a CO vertex): a 4×4 KKT system per pose coordinate.
-/// `None` when the two normals are (numerically) parallel.
+/// Two active constraints (a CO vertex): of the 4×4 KKT system per pose coordinate, the
+/// rows of the constraints alone fix `∂z`, `A_act ∂z = ∂b − (∂A_act) z`, two equations in
+/// two unknowns (`∂λ` follows from the others and is not needed).
+/// `None` when the two normals are parallel.
 fn pair(
     f: &Facet,
     g: &Facet,
@@ -103,24 +109,16 @@ fn pair(
     (da_g, db_g): FacetDerivative,
     z: &Vector2<f64>,
 ) -> Option<Matrix2x3<f64>> {
-    let a = Matrix2::new(f.a.x, f.a.y, g.a.x, g.a.y);
-    // Stationarity 2z + Aᵀλ = 0.
-    let lambda = -(a.transpose().try_inverse()? * z * 2.0);
-    #[rustfmt::skip]
-    let kkt = Matrix4::new(
-        2.0, 0.0, f.a.x, g.a.x,
-        0.0, 2.0, f.a.y, g.a.y,
-        f.a.x, f.a.y, 0.0, 0.0,
-        g.a.x, g.a.y, 0.0, 0.0,
-    );
-    let inv = kkt.try_inverse()?;
+    let det = f.a.x * g.a.y - f.a.y * g.a.x;
+    if det == 0.0 {
+        return None;
+    }
     let mut dz = Matrix2x3::zeros();
     for c in 0..3 {
-        let (dfc, dgc) = (da_f.column(c), da_g.column(c));
-        let stat = dfc * lambda[0] + dgc * lambda[1];
-        let rhs = -Vector4::new(stat[0], stat[1], dfc.dot(z) - db_f[c], dgc.dot(z) - db_g[c]);
-        let sol = inv * rhs;
-        dz.set_column(c, &Vector2::new(sol[0], sol[1]));
+        let sf = db_f[c] - (da_f[(0, c)] * z.x + da_f[(1, c)] * z.y);
+        let sg = db_g[c] - (da_g[(0, c)] * z.x + da_g[(1, c)] * z.y);
+        dz[(0, c)] = (g.a.y * sf - f.a.y * sg) / det;
+        dz[(1, c)] = (f.a.x * sg - g.a.x * sf) / det;
     }
     Some(dz)
 }
