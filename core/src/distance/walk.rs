@@ -24,7 +24,7 @@ use nalgebra::Vector2;
 use super::exact::{foot, Foot};
 use super::{Active, Critical};
 use crate::configuration_obstacle::{make_facet, merge_step, Facet};
-use crate::polygon::{normal_angle, ConvexPolygon};
+use crate::polygon::ConvexPolygon;
 use crate::pose::PlacedRobot;
 
 /// Below this many CO facets the whole merge is as fast as the walk.
@@ -53,7 +53,7 @@ fn walk(robot: &PlacedRobot<'_>, obstacle: &ConvexPolygon) -> Option<Critical> {
     if towards == Vector2::zeros() {
         return None;
     }
-    let mut state = walk.start(normal_angle(&towards));
+    let mut state = walk.start(rough_angle(&towards));
     // +1 walking forwards, -1 backwards: a walk that turns back has lost its way.
     let mut heading = 0;
     for _ in 0..obstacle.len() + robot.shape.len() {
@@ -102,6 +102,30 @@ fn walk(robot: &PlacedRobot<'_>, obstacle: &ConvexPolygon) -> Option<Critical> {
         }
     }
     None
+}
+
+/// The angle of `v` in [0, 2π), to 4e-6 rad: where the walk starts matters only for
+/// how far it walks, so `atan2` itself is not needed.
+#[inline]
+fn rough_angle(v: &Vector2<f64>) -> f64 {
+    use std::f64::consts::{FRAC_PI_2, PI};
+    let (x, y) = (v.x.abs(), v.y.abs());
+    let r = x.min(y) / x.max(y);
+    let r2 = r * r;
+    // atan on [0, 1]: an odd polynomial of degree 11 (3.4e-6 rad at most).
+    let t = (((((-0.013_480_47 * r2 + 0.057_477_314) * r2 - 0.121_239_071) * r2 + 0.195_635_925)
+        * r2
+        - 0.332_994_597)
+        * r2
+        + 0.999_995_63)
+        * r;
+    let t = if y > x { FRAC_PI_2 - t } else { t };
+    let t = if v.x < 0.0 { PI - t } else { t };
+    if v.y < 0.0 {
+        TAU - t
+    } else {
+        t
+    }
 }
 
 fn outside(z_star: Vector2<f64>, active: Active) -> Critical {
@@ -206,17 +230,36 @@ impl<'a> Walk<'a> {
     }
 }
 
+/// `(k mod len, ⌊k / len⌋)`. A walk stays within a turn or so of its start, where this
+/// needs no integer division.
+#[inline]
+fn wrap(k: isize, len: usize) -> (usize, isize) {
+    let l = len as isize;
+    if (0..l).contains(&k) {
+        (k as usize, 0)
+    } else if (l..2 * l).contains(&k) {
+        ((k - l) as usize, 1)
+    } else if (-l..0).contains(&k) {
+        ((k + l) as usize, -1)
+    } else {
+        (k.rem_euclid(l) as usize, k.div_euclid(l))
+    }
+}
+
 /// `k mod len`.
+#[inline]
 fn local(k: isize, len: usize) -> usize {
-    k.rem_euclid(len as isize) as usize
+    wrap(k, len).0
 }
 
 /// Element `k` (any integer) of a cyclic sequence of `len` that starts at index `first`:
 /// its index, and how many whole turns lie before it.
+#[inline]
 fn cyclic(k: isize, len: usize, first: usize) -> (usize, f64) {
-    let index = first + local(k, len);
+    let (local, turns) = wrap(k, len);
+    let index = first + local;
     let index = if index >= len { index - len } else { index };
-    (index, k.div_euclid(len as isize) as f64)
+    (index, turns as f64)
 }
 
 #[cfg(test)]
@@ -275,6 +318,20 @@ mod tests {
                 prop_assert!((got.z_star - want.z_star).norm() <= tol);
                 prop_assert_eq!(features(&got.active), features(&want.active));
             }
+        }
+    }
+
+    /// The walk's start angle is within 4e-6 rad of `atan2`'s, all round the circle.
+    #[test]
+    fn rough_angle_follows_atan2() {
+        for k in 0..10_000 {
+            let t = TAU * k as f64 / 10_000.0;
+            let v = Vector2::new(t.cos(), t.sin()) * (0.1 + k as f64);
+            let got = rough_angle(&v);
+            let want = crate::polygon::normal_angle(&v);
+            let diff = (got - want).abs();
+            assert!((0.0..TAU).contains(&got), "{got} at {t}");
+            assert!(diff.min(TAU - diff) < 4e-6, "{got} vs {want} at {t}");
         }
     }
 
