@@ -94,31 +94,13 @@ pub struct ConfigurationObstacle<'a> {
 impl<'a> ConfigurationObstacle<'a> {
     /// Computes the CO by the O(n + m) merge of edges sorted by angle (Lemma 2).
     pub fn new(robot: &'a PlacedRobot<'a>, obstacle: &'a ConvexPolygon) -> Self {
-        let (n, m) = (obstacle.len(), robot.shape.len());
-        let ko = obstacle.normal_angles();
-        let mut facets = Vec::with_capacity(n + m);
-        // Both edge sequences start at their least normal angle and are merged by angle.
-        // i, j count the edges taken; oi, rj are the current edge (= start vertex) indices.
-        let (mut i, mut j) = (0, 0);
-        let (mut oi, mut rj) = (obstacle.first_edge(), robot.first_edge);
-        let next = |k: usize, len: usize| if k + 1 == len { 0 } else { k + 1 };
-        while i < n || j < m {
-            let (ao, ar) = (
-                if i < n { ko[oi] } else { f64::INFINITY },
-                if j < m {
-                    robot.mirror_angle(rj)
-                } else {
-                    f64::INFINITY
-                },
-            );
-            let (take_o, take_r) = merge_step(ao, ar);
-            facets.push(make_facet(robot, obstacle, oi, rj, take_o, take_r));
-            i += take_o as usize;
-            j += take_r as usize;
-            oi = if take_o { next(oi, n) } else { oi };
-            rj = if take_r { next(rj, m) } else { rj };
+        let mut facets = Vec::with_capacity(obstacle.len() + robot.shape.len());
+        facets.extend(Merge::new(robot, obstacle));
+        let n = facets.len();
+        if let Some(merged) = wrap_around(robot, obstacle, &facets[0], &facets[1], &facets[n - 1]) {
+            facets.pop();
+            facets[0] = merged;
         }
-        merge_wrap_around(robot, obstacle, &mut facets);
         Self {
             robot,
             obstacle,
@@ -198,34 +180,137 @@ impl<'a> ConfigurationObstacle<'a> {
     }
 }
 
+/// The facets of the CO in order, by the O(n + m) merge of edges sorted by angle
+/// (Lemma 2), before [`wrap_around`]. Both edge sequences start at their least normal angle.
+#[derive(Debug, Clone)]
+pub(crate) struct Merge<'a> {
+    robot: &'a PlacedRobot<'a>,
+    obstacle: &'a ConvexPolygon,
+    /// Edges taken so far, of the obstacle and of the robot.
+    i: usize,
+    j: usize,
+    /// The current edge (= start vertex) of each.
+    oi: usize,
+    rj: usize,
+}
+
+impl<'a> Merge<'a> {
+    #[inline]
+    pub(crate) fn new(robot: &'a PlacedRobot<'a>, obstacle: &'a ConvexPolygon) -> Self {
+        Self {
+            robot,
+            obstacle,
+            i: 0,
+            j: 0,
+            oi: obstacle.first_edge(),
+            rj: robot.first_edge,
+        }
+    }
+
+    /// Where the next facet starts, `(obstacle vertex, robot vertex)`: after the last
+    /// facet, where the first one started.
+    #[inline]
+    pub(crate) fn start(&self) -> (usize, usize) {
+        (self.oi, self.rj)
+    }
+
+    /// The next facet, by what makes it.
+    #[inline(always)]
+    pub(crate) fn step(&mut self) -> Option<Step> {
+        let (n, m) = (self.obstacle.len(), self.robot.shape.len());
+        if self.i >= n && self.j >= m {
+            return None;
+        }
+        let ao = if self.i < n {
+            self.obstacle.normal_angles()[self.oi]
+        } else {
+            f64::INFINITY
+        };
+        let ar = if self.j < m {
+            self.robot.mirror_angle(self.rj)
+        } else {
+            f64::INFINITY
+        };
+        let (take_o, take_r) = merge_step(ao, ar);
+        let step = Step {
+            oi: self.oi,
+            rj: self.rj,
+            take_o,
+            take_r,
+        };
+        let next = |k: usize, len: usize| if k + 1 == len { 0 } else { k + 1 };
+        if take_o {
+            self.i += 1;
+            self.oi = next(self.oi, n);
+        }
+        if take_r {
+            self.j += 1;
+            self.rj = next(self.rj, m);
+        }
+        Some(step)
+    }
+}
+
+impl Iterator for Merge<'_> {
+    type Item = Facet;
+
+    #[inline]
+    fn next(&mut self) -> Option<Facet> {
+        let s = self.step()?;
+        Some(make_facet(
+            self.robot,
+            self.obstacle,
+            s.oi,
+            s.rj,
+            s.take_o,
+            s.take_r,
+        ))
+    }
+}
+
+/// A facet of the merge by what makes it: its start vertex `(oi, rj)` (obstacle, robot)
+/// and which edges the merge takes there.
+#[derive(Debug, Clone, Copy, Default)]
+pub(crate) struct Step {
+    pub oi: usize,
+    pub rj: usize,
+    pub take_o: bool,
+    pub take_r: bool,
+}
+
 /// The merge starts at the least normal angle of each polygon. When a normal of one lies
 /// within rounding of angle 0, it may sort last in one polygon while its parallel partner
 /// sorts first in the other; the two then sit at the two ends of the facet list as
-/// collinear facets. Merge them into one, as the merge does everywhere else.
-fn merge_wrap_around(robot: &PlacedRobot<'_>, obstacle: &ConvexPolygon, facets: &mut Vec<Facet>) {
-    let (first, last) = (facets[0].feature, facets[facets.len() - 1].feature);
-    let (o_edge, r_edge) = match (first.kind, last.kind) {
-        (FeatureKind::ObstacleEdge, FeatureKind::RobotEdge) => (first.obstacle, last.robot),
-        (FeatureKind::RobotEdge, FeatureKind::ObstacleEdge) => (last.obstacle, first.robot),
-        _ => return,
+/// collinear facets. Returns the one facet they merge into, as the merge does everywhere
+/// else; it replaces `first` and `last` is dropped.
+pub(crate) fn wrap_around(
+    robot: &PlacedRobot<'_>,
+    obstacle: &ConvexPolygon,
+    first: &Facet,
+    second: &Facet,
+    last: &Facet,
+) -> Option<Facet> {
+    let (f, l) = (first.feature, last.feature);
+    let (o_edge, r_edge) = match (f.kind, l.kind) {
+        (FeatureKind::ObstacleEdge, FeatureKind::RobotEdge) => (f.obstacle, l.robot),
+        (FeatureKind::RobotEdge, FeatureKind::ObstacleEdge) => (l.obstacle, f.robot),
+        _ => return None,
     };
     let feature = Feature {
         kind: FeatureKind::ParallelEdges,
         obstacle: o_edge,
         robot: r_edge,
     };
-    let n = facets.len();
-    let point = |k: usize| vertex_of(robot, obstacle, &facets[k]).point;
-    let d_last = point(0) - point(n - 1);
-    let d_first = point(1) - point(0);
+    let point = |facet: &Facet| vertex_of(robot, obstacle, facet).point;
+    let d_last = point(first) - point(last);
+    let d_first = point(second) - point(first);
     let c = cross(&d_last, &d_first);
     if c.abs() > PARALLEL_EPS * d_last.norm() * d_first.norm() || d_last.dot(&d_first) <= 0.0 {
-        return;
+        return None;
     }
     // The merged facet starts where the last one did: (o_edge, r_edge) is that vertex.
-    facets.pop();
     let (a, b) = plane(robot, obstacle, feature);
-    facets[0] = Facet { a, b, feature };
+    Some(Facet { a, b, feature })
 }
 
 fn vertex_of(robot: &PlacedRobot<'_>, obstacle: &ConvexPolygon, facet: &Facet) -> CoVertex {
@@ -259,13 +344,7 @@ pub(crate) fn make_facet(
     take_o: bool,
     take_r: bool,
 ) -> Facet {
-    let a = if take_o {
-        obstacle.normals()[oi]
-    } else {
-        -robot.normal(rj)
-    };
-    // Each facet passes through its start vertex c = o_i − w_j, so b = a · c.
-    let b = a.dot(&(obstacle.vertices()[oi] - robot.vertices[rj]));
+    let (a, b) = start_plane(robot, obstacle, oi, rj, take_o);
     let kind = match (take_o, take_r) {
         (true, false) => FeatureKind::ObstacleEdge,
         (false, _) => FeatureKind::RobotEdge,
@@ -280,6 +359,25 @@ pub(crate) fn make_facet(
             robot: rj,
         },
     }
+}
+
+/// The plane `(a, b)` of the facet that starts at CO vertex `o_oi − w_rj`, along obstacle
+/// edge `oi` if `take_o`, else along robot edge `rj` (mirrored).
+#[inline(always)]
+pub(crate) fn start_plane(
+    robot: &PlacedRobot<'_>,
+    obstacle: &ConvexPolygon,
+    oi: usize,
+    rj: usize,
+    take_o: bool,
+) -> (Vector2<f64>, f64) {
+    let a = if take_o {
+        obstacle.normals()[oi]
+    } else {
+        -robot.normal(rj)
+    };
+    // Each facet passes through its start vertex c = o_i − w_j, so b = a · c.
+    (a, a.dot(&(obstacle.vertices()[oi] - robot.vertices[rj])))
 }
 
 /// World witness points `(on robot, on obstacle)` for a point `z` on the facet that runs

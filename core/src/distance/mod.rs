@@ -8,6 +8,7 @@
 
 mod clarabel;
 mod exact;
+mod inside;
 mod jacobian;
 mod walk;
 
@@ -25,8 +26,8 @@ pub enum SdMethod {
     /// Closed form: projection of the origin on the CO polygon when outside, the facet of
     /// least offset when inside (eq. 12–13), no solver. Outside, a walk along the edge
     /// merge from the facet that faces the robot finds the projection without building
-    /// the rest of the CO (O(log n + log m) and a step per facet passed); inside, the whole
-    /// CO is built, O(n + m).
+    /// the rest of the CO (O(log n + log m) and a step per facet passed); inside, one pass
+    /// of the merge finds the facet of least offset without keeping the others, O(n + m).
     #[default]
     Exact,
     /// The paper's optimisation route: QP (10) when outside, LP (12) when inside, solved by
@@ -152,6 +153,7 @@ pub fn signed_distance_placed(
 ) -> Result<SignedDistance, SdError> {
     let critical = match options.method {
         SdMethod::Exact => walk::critical_point(robot, obstacle)
+            .or_else(|| inside::critical_point(robot, obstacle))
             .unwrap_or_else(|| exact::critical_point(&ConfigurationObstacle::new(robot, obstacle))),
         SdMethod::Clarabel => {
             clarabel::critical_point(&ConfigurationObstacle::new(robot, obstacle))?
