@@ -29,6 +29,10 @@ pub(crate) fn critical_point(
     let (mut count, mut ends, mut last) = (0, [Step::default(); 2], Step::default());
     while let Some(s) = merge.step() {
         let (_, b) = start_plane(robot, obstacle, s.oi, s.rj, s.take_o);
+        if b < 0.0 {
+            // The origin is outside this facet, so outside the CO.
+            return None;
+        }
         if b < least {
             (least, deepest, end) = (b, s, merge.start());
         }
@@ -39,7 +43,7 @@ pub(crate) fn critical_point(
         last = s;
     }
     // A CO has at least three facets.
-    if least < 0.0 || count < 3 {
+    if count < 3 {
         return None;
     }
     let facet = |s: &Step| make_facet(robot, obstacle, s.oi, s.rj, s.take_o, s.take_r);
