@@ -9,11 +9,11 @@ pub const MAX_VERTICES: usize = 64;
 pub const MAX_OBSTACLES: usize = 4096;
 /// Named robot shapes per map.
 pub const MAX_SHAPES: usize = 64;
-/// Convex parts per robot shape.
-pub const MAX_SHAPE_PARTS: usize = 8;
 /// Robots per batch request.
 pub const MAX_BATCH: usize = 4096;
 /// Characters in a map, robot, obstacle or shape name.
 pub const MAX_NAME_LEN: usize = 128;
 /// Entries in a state or input vector.
 pub const MAX_VECTOR: usize = 16;
+/// The longest a batch's `deadline_ms` may be, milliseconds (a minute).
+pub const MAX_DEADLINE_MS: f64 = 60_000.0;

@@ -660,10 +660,13 @@ impl Limits for BatchRequest {
     fn check_limits(&self) -> Result<(), ErrorBody> {
         limit("robots", self.robots.len(), MAX_BATCH)?;
         if let Some(ms) = self.deadline_ms {
-            if !(ms.is_finite() && ms > 0.0) {
+            if !(ms.is_finite() && ms > 0.0 && ms <= MAX_DEADLINE_MS) {
                 return Err(ErrorBody::new(
                     ErrorCode::BadParams,
-                    format!("deadline_ms: {ms} must be a positive number of milliseconds"),
+                    format!(
+                        "deadline_ms: {ms} must be a positive number of milliseconds, at most \
+                         {MAX_DEADLINE_MS}"
+                    ),
                 ));
             }
         }

@@ -90,6 +90,9 @@ fn main() -> anyhow::Result<()> {
         deadline_ms: None,
     };
     let payload = Format::Postcard.encode(&batch);
+    // The batch's robots see each other (peers on, the default); the fleet table holds
+    // their entries between rounds, as a server's does between ticks.
+    let fleet = polycbf_server::fleet::Fleet::default();
     // Ten rounds to warm up (allocator, caches, the thread pool), then the measured ones.
     let rounds = 500;
     let mut times = Vec::with_capacity(rounds);
@@ -98,6 +101,7 @@ fn main() -> anyhow::Result<()> {
         let start = Instant::now();
         let bytes = handle_batch(
             &store,
+            &fleet,
             &pool,
             "warehouse",
             Format::Postcard,

@@ -31,12 +31,14 @@ fn main() -> anyhow::Result<()> {
             })
         })
         .collect();
+    // One robot name: its own entry is skipped, so the fleet stays empty as before.
+    let fleet = polycbf_server::fleet::Fleet::default();
     let rounds = 200;
     let mut failed = 0;
     let start = Instant::now();
     for _ in 0..rounds {
         for p in &payloads {
-            if handle_filter(&store, "warehouse", Format::Postcard, p).is_err() {
+            if handle_filter(&store, &fleet, "warehouse", "bench", Format::Postcard, p).is_err() {
                 failed += 1;
             }
         }

@@ -120,6 +120,8 @@ pub struct MapFleet {
     /// The largest `radius + speed · ttl` of any entry so far (f64 bits): how far from
     /// its cell an entry's body may reach while it counts.
     reach: AtomicU64,
+    /// The largest speed of any entry so far (f64 bits).
+    max_speed: AtomicU64,
 }
 
 impl MapFleet {
@@ -127,12 +129,19 @@ impl MapFleet {
         f64::from_bits(self.reach.load(Ordering::Relaxed))
     }
 
-    fn widen(&self, reach: f64) {
-        let _ = self
-            .reach
-            .fetch_update(Ordering::Relaxed, Ordering::Relaxed, |bits| {
-                (reach > f64::from_bits(bits)).then_some(reach.to_bits())
+    /// The largest speed of any entry so far, m/s.
+    pub fn max_speed(&self) -> f64 {
+        f64::from_bits(self.max_speed.load(Ordering::Relaxed))
+    }
+
+    fn widen(&self, reach: f64, speed: f64) {
+        let grow = |cell: &AtomicU64, value: f64| {
+            let _ = cell.fetch_update(Ordering::Relaxed, Ordering::Relaxed, |bits| {
+                (value > f64::from_bits(bits)).then_some(value.to_bits())
             });
+        };
+        grow(&self.reach, reach);
+        grow(&self.max_speed, speed);
     }
 
     fn move_member(&self, id: &Arc<str>, kind: Kind, from: Option<Cell>, to: Cell) {
@@ -152,7 +161,7 @@ impl MapFleet {
         let pose = entry.model.pose(&entry.state);
         let (centre, radius) = bounding_disc(&entry.shape, pose);
         let cell = cell_of(&centre);
-        self.widen(radius + entry.rate * entry.ttl.as_secs_f64());
+        self.widen(radius + entry.rate * entry.ttl.as_secs_f64(), entry.rate);
         let id: Arc<str> = Arc::from(id);
         let from = self
             .robots
@@ -165,7 +174,10 @@ impl MapFleet {
     pub fn put_agent(&self, id: &str, entry: AgentEntry) {
         let (centre, radius) = bounding_disc(&entry.shape, entry.pose);
         let cell = cell_of(&centre);
-        self.widen(radius + entry.max_speed * entry.ttl.as_secs_f64());
+        self.widen(
+            radius + entry.max_speed * entry.ttl.as_secs_f64(),
+            entry.max_speed,
+        );
         let id: Arc<str> = Arc::from(id);
         let from = self
             .agents
@@ -174,17 +186,17 @@ impl MapFleet {
         self.move_member(&id, Kind::Agent, from, cell);
     }
 
-    /// The robots and agents whose bodies may lie within `radius` of `centre` at `now`,
-    /// predicted to `now`, leaving out the robots `skip` names. Expired entries are
-    /// dropped on the way.
+    /// The robots and agents whose bodies may lie within `radius(speed)` of `centre` at
+    /// `now` (`speed` the neighbour's; `radius` must grow with it), predicted to `now`,
+    /// leaving out the robots `skip` names. Expired entries are dropped on the way.
     pub fn near(
         &self,
         centre: &Vector2<f64>,
-        radius: f64,
+        radius: impl Fn(f64) -> f64,
         now: Instant,
         skip: impl Fn(&str) -> bool,
     ) -> Vec<Neighbour> {
-        let reach = radius + self.reach();
+        let reach = radius(self.max_speed()) + self.reach();
         let (x0, y0) = cell_of(&(centre - Vector2::repeat(reach)));
         let (x1, y1) = cell_of(&(centre + Vector2::repeat(reach)));
         let mut members: Vec<(Arc<str>, Kind)> = Vec::new();
@@ -214,7 +226,7 @@ impl MapFleet {
             match found {
                 Some(Some(n)) => {
                     let (c, r) = bounding_disc(&n.shape, n.pose);
-                    if (c - centre).norm() - r - n.margin <= radius {
+                    if (c - centre).norm() - r - n.margin <= radius(n.speed) {
                         out.push(n);
                     }
                 }
@@ -383,7 +395,7 @@ mod tests {
         fleet.put_robot("a", robot(0.0, 0.0, 1.0, t0));
         fleet.put_robot("far", robot(40.0, 0.0, 0.0, t0));
         let now = t0 + Duration::from_millis(100);
-        let near = fleet.near(&Vector2::new(1.0, 0.0), 1.0, now, |id| id == "me");
+        let near = fleet.near(&Vector2::new(1.0, 0.0), |_| 1.0, now, |id| id == "me");
         assert_eq!(near.len(), 1);
         let a = &near[0];
         assert_eq!(&*a.id, "a");
@@ -391,13 +403,13 @@ mod tests {
         assert!((a.pose.x - 0.1).abs() < 1e-12, "{}", a.pose.x);
         assert!((a.margin - 0.2).abs() < 1e-12);
         assert!(fleet
-            .near(&Vector2::new(1.0, 0.0), 1.0, now, |id| id == "a")
+            .near(&Vector2::new(1.0, 0.0), |_| 1.0, now, |id| id == "a")
             .is_empty());
         assert_eq!(fleet.table("m", now).robots.len(), 2);
         // Past the TTL it is gone, from the table too.
         let later = t0 + Duration::from_millis(600);
         assert!(fleet
-            .near(&Vector2::new(1.0, 0.0), 1.0, later, |_| false)
+            .near(&Vector2::new(1.0, 0.0), |_| 1.0, later, |_| false)
             .is_empty());
         assert!(fleet.table("m", later).robots.is_empty());
     }
@@ -408,10 +420,12 @@ mod tests {
         let t0 = Instant::now();
         fleet.put_robot("a", robot(0.0, 0.0, 0.0, t0));
         fleet.put_robot("a", robot(30.0, 0.0, 0.0, t0));
-        assert!(fleet.near(&Vector2::zeros(), 1.0, t0, |_| false).is_empty());
+        assert!(fleet
+            .near(&Vector2::zeros(), |_| 1.0, t0, |_| false)
+            .is_empty());
         assert_eq!(
             fleet
-                .near(&Vector2::new(30.0, 0.0), 1.0, t0, |_| false)
+                .near(&Vector2::new(30.0, 0.0), |_| 1.0, t0, |_| false)
                 .len(),
             1
         );
@@ -436,7 +450,7 @@ mod tests {
         );
         let n = fleet.near(
             &Vector2::new(0.0, 0.5),
-            0.5,
+            |_| 0.5,
             t0 + Duration::from_millis(200),
             |_| true,
         );

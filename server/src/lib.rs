@@ -11,6 +11,7 @@
 //! `deadline_exceeded` instead of being computed late.
 #![warn(missing_docs)]
 
+pub mod agents;
 pub mod fleet;
 pub mod hedge;
 pub mod refusal;
@@ -32,6 +33,7 @@ use polycbf_proto::{
     LatencySummary, MapUpdate, Route, StatusReply, PROTOCOL_VERSION,
 };
 use zenoh::bytes::{Encoding, ZBytes};
+use zenoh::pubsub::Subscriber;
 use zenoh::query::{Query, Queryable};
 use zenoh::Wait;
 
@@ -139,6 +141,7 @@ struct Job {
 
 struct Shared {
     store: MapStore,
+    fleet: fleet::Fleet,
     stats: Stats,
     deadline: Duration,
     /// The protocol-version attachment every reply carries, built once.
@@ -187,6 +190,7 @@ impl Shared {
 pub struct RunningServer {
     session: zenoh::Session,
     queryables: Vec<Queryable<()>>,
+    agents: Option<Subscriber<()>>,
     sender: Option<Sender<Job>>,
     workers: Vec<JoinHandle<()>>,
     shared: Arc<Shared>,
@@ -210,6 +214,9 @@ impl RunningServer {
     pub async fn stop(mut self) -> anyhow::Result<()> {
         for q in self.queryables.drain(..) {
             q.undeclare().await.map_err(|e| anyhow::anyhow!("{e}"))?;
+        }
+        if let Some(s) = self.agents.take() {
+            s.undeclare().await.map_err(|e| anyhow::anyhow!("{e}"))?;
         }
         drop(self.sender.take());
         let workers = std::mem::take(&mut self.workers);
@@ -255,6 +262,7 @@ pub async fn start(config: ServerConfig) -> anyhow::Result<RunningServer> {
         .map_err(|e| anyhow::anyhow!("opening Zenoh: {e}"))?;
     let shared = Arc::new(Shared {
         store,
+        fleet: fleet::Fleet::default(),
         stats: Stats::new(),
         deadline: config.deadline,
         version: ZBytes::from(version_attachment()),
@@ -292,6 +300,27 @@ pub async fn start(config: ServerConfig) -> anyhow::Result<RunningServer> {
             .map_err(|e| anyhow::anyhow!("declaring {key}: {e}"))?;
         queryables.push(q);
     }
+    let agents = {
+        let shared = Arc::clone(&shared);
+        let key = keys.agents();
+        let keys = keys.clone();
+        session
+            .declare_subscriber(key.as_str())
+            .callback(move |sample| {
+                let payload = sample.payload().to_bytes();
+                let format = Format::of(&sample.encoding().to_string(), &payload);
+                agents::take_or_count(
+                    &shared.store,
+                    &shared.fleet,
+                    &keys,
+                    sample.key_expr().as_str(),
+                    format,
+                    &payload,
+                );
+            })
+            .await
+            .map_err(|e| anyhow::anyhow!("subscribing to {key}: {e}"))?
+    };
     tracing::info!(
         prefix = keys.prefix(),
         maps = shared.store.summaries().len(),
@@ -300,6 +329,7 @@ pub async fn start(config: ServerConfig) -> anyhow::Result<RunningServer> {
     Ok(RunningServer {
         session,
         queryables,
+        agents: Some(agents),
         sender: Some(sender),
         workers,
         shared,
@@ -386,24 +416,27 @@ fn serve(job: Job, shared: &Shared, keys: &Keys) {
             let body = payload.as_deref().unwrap_or_default();
             match &route {
                 Route::Map { map } => {
-                    service::handle_map(&shared.store, map, format, payload.as_deref())
+                    let reply = service::handle_map(&shared.store, map, format, payload.as_deref());
+                    if shared.store.get(map).is_none() {
+                        shared.fleet.drop_map(map);
+                    }
+                    reply
                 }
-                Route::Filter { map, .. } => {
-                    service::handle_filter(&shared.store, map, format, body)
+                Route::Filter { map, robot } => {
+                    service::handle_filter(&shared.store, &shared.fleet, map, robot, format, body)
                 }
                 Route::Batch { map } => service::handle_batch(
                     &shared.store,
+                    &shared.fleet,
                     &shared.batch_pool,
                     map,
                     format,
                     body,
                     received,
                 ),
-                Route::Fleet { map } => Ok(format.encode(&polycbf_proto::FleetReply {
-                    map: map.clone(),
-                    robots: Vec::new(),
-                    agents: Vec::new(),
-                })),
+                Route::Fleet { map } => {
+                    service::handle_fleet(&shared.store, &shared.fleet, map, format)
+                }
                 Route::Status => Ok(format.encode(&status(shared))),
             }
         })
@@ -436,7 +469,7 @@ fn status(shared: &Shared) -> StatusReply {
         requests: s.requests.load(Ordering::Relaxed),
         errors: s.errors.load(Ordering::Relaxed),
         refused: s.refused.load(Ordering::Relaxed),
-        bad_agent_samples: 0,
+        bad_agent_samples: shared.fleet.bad_agent_samples.load(Ordering::Relaxed),
         latency_us: s.summary(),
     }
 }

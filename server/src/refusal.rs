@@ -12,6 +12,7 @@
 //! | any other `ParamError` | `bad_params` (its `Model` case: the model error's code) |
 //! | `SdError::NonFinitePose` | `non_finite` |
 //! | `SdError::Solver` | `internal` |
+//! | `BarrierError::Mover`, `BarrierError::UnknownObstacle` (built by the server) | `internal` |
 //!
 //! (The core's error types and `ErrorBody` both live outside this crate, so the mapping is
 //! a trait here rather than `From` impls.)
@@ -73,6 +74,39 @@ impl Refusal for ParamError {
     }
 }
 
+impl Refusal for SdError {
+    fn code(&self) -> ErrorCode {
+        match self {
+            SdError::NonFinitePose { .. } => ErrorCode::NonFinite,
+            SdError::Solver { .. } => ErrorCode::Internal,
+        }
+    }
+}
+
+impl Refusal for BarrierError {
+    fn code(&self) -> ErrorCode {
+        match self {
+            BarrierError::Model(e) => e.code(),
+            BarrierError::Param(e) => e.code(),
+            BarrierError::Sd(e) => e.code(),
+            // The server builds the movers and candidates itself: a bad one is its bug.
+            BarrierError::Mover { .. } | BarrierError::UnknownObstacle { .. } => {
+                ErrorCode::Internal
+            }
+        }
+    }
+
+    /// Parameter errors are about `params`, whatever `field` says.
+    fn refusal(&self, field: &str) -> ErrorBody {
+        match self {
+            BarrierError::Param(e) => e.refusal("params"),
+            BarrierError::Model(e) => e.refusal(field),
+            BarrierError::Sd(e) => e.refusal(field),
+            other => ErrorBody::new(other.code(), other.to_string()),
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -98,33 +132,5 @@ mod tests {
         assert_eq!(bad(f64::NAN).code, ErrorCode::NonFinite);
         let many = PolygonError::TooManyVertices { got: 300, max: 256 };
         assert_eq!(many.refusal("shape").code, ErrorCode::LimitExceeded);
-    }
-}
-
-impl Refusal for SdError {
-    fn code(&self) -> ErrorCode {
-        match self {
-            SdError::NonFinitePose { .. } => ErrorCode::NonFinite,
-            SdError::Solver { .. } => ErrorCode::Internal,
-        }
-    }
-}
-
-impl Refusal for BarrierError {
-    fn code(&self) -> ErrorCode {
-        match self {
-            BarrierError::Model(e) => e.code(),
-            BarrierError::Param(e) => e.code(),
-            BarrierError::Sd(e) => e.code(),
-        }
-    }
-
-    /// Parameter errors are about `params`, whatever `field` says.
-    fn refusal(&self, field: &str) -> ErrorBody {
-        match self {
-            BarrierError::Param(e) => e.refusal("params"),
-            BarrierError::Model(e) => e.refusal(field),
-            BarrierError::Sd(e) => e.refusal(field),
-        }
     }
 }

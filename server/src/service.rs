@@ -1,22 +1,44 @@
 //! What the service answers, independent of Zenoh: a route and a payload in, bytes out.
 
+use std::collections::{HashMap, HashSet};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use polycbf_core::controller::{safety_filter, FilterStatus};
+use nalgebra::Vector2;
+use polycbf_core::cbf::{obstacle_reach, Against, CbfOrder, CbfParams, Mover, MoverKind, Scene};
+use polycbf_core::controller::safety_filter_among;
+
+use polycbf_core::controller::FilterStatus;
 use polycbf_core::model::Model;
 use polycbf_core::ConvexPolygon;
 use polycbf_proto::{
-    BarrierKind, BarrierReply, BatchReply, BatchRequest, BatchResult, ErrorBody, ErrorCode,
-    FilterOutcome, FilterReply, FilterRequest, Format, Limits, MapUpdate, ShapeRef,
+    BarrierKind, BarrierReply, BatchItem, BatchReply, BatchRequest, BatchResult, ErrorBody,
+    ErrorCode, FilterOutcome, FilterReply, FilterRequest, Format, Limits, MapUpdate, ShapeRef,
 };
 
+use crate::fleet::{bounding_disc, drift_velocity, Fleet, Kind, MapFleet, Neighbour, RobotEntry};
 use crate::hedge;
 use crate::refusal::Refusal;
-use crate::store::{resolve_params, Map, MapStore};
+use crate::store::{resolve_params, FleetParams, Map, MapStore};
 
-/// One robot's filtered control against `map`.
-pub fn filter(map: &Map, request: &FilterRequest) -> Result<FilterReply, ErrorBody> {
+/// A robot of one request, resolved against its map: what its filter needs and what its
+/// fleet entry keeps.
+struct Robot {
+    id: Arc<str>,
+    state: Vec<f64>,
+    u_nom: Vec<f64>,
+    model: Model,
+    shape: Arc<ConvexPolygon>,
+    params: CbfParams,
+    fleet: FleetParams,
+    /// Its bounding circle in the world.
+    centre: Vector2<f64>,
+    radius: f64,
+    /// `|p'|max + r |θ'|max` under its bounds.
+    rate: f64,
+}
+
+fn resolve(map: &Map, id: &str, request: &FilterRequest) -> Result<Robot, ErrorBody> {
     let model = Model::from_name(&request.model).ok_or_else(|| {
         ErrorBody::new(
             ErrorCode::UnknownModel,
@@ -26,13 +48,9 @@ pub fn filter(map: &Map, request: &FilterRequest) -> Result<FilterReply, ErrorBo
             ),
         )
     })?;
-    let own;
-    let shape: &ConvexPolygon = match &request.shape {
-        ShapeRef::Vertices(v) => {
-            own = ConvexPolygon::new(v).map_err(|e| e.refusal("shape"))?;
-            &own
-        }
-        ShapeRef::Named(name) => map.shapes.get(name).ok_or_else(|| {
+    let shape = match &request.shape {
+        ShapeRef::Vertices(v) => Arc::new(ConvexPolygon::new(v).map_err(|e| e.refusal("shape"))?),
+        ShapeRef::Named(name) => map.shapes.get(name).cloned().ok_or_else(|| {
             ErrorBody::new(
                 ErrorCode::UnknownShape,
                 format!("shape: map {:?} has no shape {name:?}", map.state.map),
@@ -44,43 +62,179 @@ pub fn filter(map: &Map, request: &FilterRequest) -> Result<FilterReply, ErrorBo
         None => map.state.defaults.clone(),
     };
     let params = resolve_params(model, &patch);
-    let step = safety_filter(
+    let fleet = FleetParams::of(&patch, "params")?;
+    // The neighbour search needs the pose and the rates before the filter runs: the core's
+    // own checks, called early.
+    model
+        .check_state(&request.state)
+        .map_err(|e| e.refusal(""))?;
+    params.validate(model).map_err(|e| e.refusal("params"))?;
+    let (centre, radius) = bounding_disc(&shape, model.pose(&request.state));
+    let (lo, hi) = params.bounds(model);
+    let (p_rate, theta_rate) = model.pose_rate_bound(&request.state, lo, hi);
+    Ok(Robot {
+        id: Arc::from(id),
+        state: request.state.clone(),
+        u_nom: request.u_nom.clone(),
         model,
-        std::slice::from_ref(shape),
-        &map.obstacles,
-        &request.state,
-        &request.u_nom,
-        None,
-        &params,
-    )
-    .map_err(|e| e.refusal(""))?;
-    let (status, violation) = match step.status {
-        FilterStatus::Optimal => (FilterOutcome::Optimal, 0.0),
-        FilterStatus::Relaxed { violation } => (FilterOutcome::Relaxed, violation),
-        FilterStatus::Infeasible => (FilterOutcome::Infeasible, 0.0),
-    };
-    Ok(FilterReply {
-        u: step.u,
-        status,
-        violation,
-        map_version: map.state.version,
-        barriers: step
+        rate: p_rate + shape.radius() * theta_rate,
+        shape,
+        params,
+        fleet,
+        centre,
+        radius,
+    })
+}
+
+impl Robot {
+    /// How far (between bounding circles, past the robot margin and the neighbour's own
+    /// margin) a neighbour moving at `speed` may be before its pair provably cannot
+    /// constrain this robot's input this tick.
+    ///
+    /// First order: a peer's half-row holds for every input once
+    /// `½ γ (lb − c) > rate + ½ ε`, an agent's whole row once `γ (lb − c) > rate + ε + |v|`;
+    /// `(2 rate + ε + speed) / γ` covers both. High order, where the core never skips a
+    /// mover: twice the obstacle reach (which bounds the robot's own braking) plus what the
+    /// neighbour covers in `1/α1 + 1/α2` seconds — a bound of the same form as the
+    /// obstacles' far-pair test with the closing speed in place of the robot's, not a
+    /// proof of its own.
+    fn horizon(&self, speed: f64) -> f64 {
+        let p = &self.params;
+        let gap = match p.order {
+            CbfOrder::FirstOrder => (2.0 * self.rate + p.epsilon + speed) / p.gamma,
+            CbfOrder::HighOrder { alpha1, alpha2 } => {
+                let reach = obstacle_reach(self.model, &self.state, self.shape.radius(), p);
+                2.0 * reach + speed * (1.0 / alpha1 + 1.0 / alpha2)
+            }
+        };
+        self.radius + self.fleet.robot_d_safe + gap
+    }
+
+    /// The obstacles its pairs may need, by index, ascending (all when unbounded).
+    fn near_obstacles(&self, map: &Map) -> Vec<usize> {
+        let reach = obstacle_reach(self.model, &self.state, self.shape.radius(), &self.params);
+        let mut near = Vec::new();
+        map.grid
+            .within(&self.centre, reach + self.radius, &mut near);
+        near
+    }
+
+    /// This robot as a neighbour of others in the same batch: current, no margin.
+    fn as_neighbour(&self) -> Neighbour {
+        Neighbour {
+            id: self.id.clone(),
+            kind: Kind::Robot,
+            shape: self.shape.clone(),
+            pose: self.model.pose(&self.state),
+            velocity: drift_velocity(self.model, &self.state),
+            margin: 0.0,
+            speed: self.rate,
+        }
+    }
+
+    /// Its filtered control among `neighbours`, and the fleet entry it leaves.
+    fn filter(
+        &self,
+        map: &Map,
+        neighbours: &[Neighbour],
+        now: Instant,
+    ) -> Result<(FilterReply, RobotEntry), ErrorBody> {
+        let near = self.near_obstacles(map);
+        let movers: Vec<Mover<'_>> = neighbours
+            .iter()
+            .map(|n| Mover {
+                shape: &n.shape,
+                pose: n.pose,
+                velocity: n.velocity,
+                clearance: self.fleet.robot_d_safe + n.margin,
+                kind: match n.kind {
+                    Kind::Robot => MoverKind::Peer,
+                    Kind::Agent => MoverKind::Agent,
+                },
+            })
+            .collect();
+        let scene = Scene {
+            obstacles: &map.obstacles,
+            near: Some(&near),
+            movers: &movers,
+        };
+        let step = safety_filter_among(
+            self.model,
+            std::slice::from_ref(&*self.shape),
+            &scene,
+            &self.state,
+            &self.u_nom,
+            None,
+            &self.params,
+        )
+        .map_err(|e| e.refusal(""))?;
+        let (status, violation) = match step.status {
+            FilterStatus::Optimal => (FilterOutcome::Optimal, 0.0),
+            FilterStatus::Relaxed { violation } => (FilterOutcome::Relaxed, violation),
+            FilterStatus::Infeasible => (FilterOutcome::Infeasible, 0.0),
+        };
+        let name = |against: Against| match against {
+            Against::Obstacle(k) => (BarrierKind::Obstacle, map.state.obstacles[k].id.clone()),
+            Against::Peer(k) => (BarrierKind::Peer, neighbours[k].id.to_string()),
+            Against::Agent(k) => (BarrierKind::Agent, neighbours[k].id.to_string()),
+        };
+        let barriers = step
             .barriers
             .iter()
             .filter(|b| b.support.is_none())
-            .map(|b| BarrierReply {
-                kind: BarrierKind::Obstacle,
-                id: map.state.obstacles[b.obstacle].id.clone(),
-                h: b.h,
-                sd: b.sd,
-                grad: b.grad.iter().copied().collect(),
-                lf_h: b.lf_h,
-                lg_h: b.lg_h.iter().copied().collect(),
-                z: [b.z_star.x, b.z_star.y],
+            .map(|b| {
+                let (kind, id) = name(b.against);
+                BarrierReply {
+                    kind,
+                    id,
+                    h: b.h,
+                    sd: b.sd,
+                    grad: b.grad.iter().copied().collect(),
+                    lf_h: b.lf_h,
+                    lg_h: b.lg_h.iter().copied().collect(),
+                    z: [b.z_star.x, b.z_star.y],
+                }
             })
-            .collect(),
-        compute_us: step.total_us,
-    })
+            .collect();
+        let entry = RobotEntry {
+            shape: self.shape.clone(),
+            model: self.model,
+            state: self.state.clone(),
+            u: step.u.clone(),
+            rate: self.rate,
+            at: now,
+            ttl: self.fleet.ttl,
+        };
+        let reply = FilterReply {
+            u: step.u,
+            status,
+            violation,
+            map_version: map.state.version,
+            barriers,
+            compute_us: step.total_us,
+        };
+        Ok((reply, entry))
+    }
+}
+
+/// One robot's filtered control against `map` and the other robots and agents of `fleet`
+/// (unless its parameters say `peers: false`); its entry is stored once it is answered.
+pub fn filter(
+    map: &Map,
+    fleet: &MapFleet,
+    robot: &str,
+    request: &FilterRequest,
+) -> Result<FilterReply, ErrorBody> {
+    let now = Instant::now();
+    let r = resolve(map, robot, request)?;
+    let neighbours = if r.fleet.peers {
+        fleet.near(&r.centre, |speed| r.horizon(speed), now, |id| id == robot)
+    } else {
+        Vec::new()
+    };
+    let (reply, entry) = r.filter(map, &neighbours, now)?;
+    fleet.put_robot(robot, entry);
+    Ok(reply)
 }
 
 fn unknown_map(name: &str) -> ErrorBody {
@@ -90,23 +244,156 @@ fn unknown_map(name: &str) -> ErrorBody {
 /// `filter/{map}/{robot}`.
 pub fn handle_filter(
     store: &MapStore,
+    fleet: &Fleet,
     map: &str,
+    robot: &str,
     format: Format,
     payload: &[u8],
 ) -> Result<Vec<u8>, ErrorBody> {
     let request: FilterRequest = format.decode(payload)?;
-    let map = store.get(map).ok_or_else(|| unknown_map(map))?;
-    Ok(format.encode(&filter(&map, &request)?))
+    let m = store.get(map).ok_or_else(|| unknown_map(map))?;
+    Ok(format.encode(&filter(&m, &fleet.map(map), robot, &request)?))
+}
+
+/// `fleet/{map}`: the robots and agents the service takes into account there.
+pub fn handle_fleet(
+    store: &MapStore,
+    fleet: &Fleet,
+    map: &str,
+    format: Format,
+) -> Result<Vec<u8>, ErrorBody> {
+    store.get(map).ok_or_else(|| unknown_map(map))?;
+    Ok(format.encode(&fleet.map(map).table(map, Instant::now())))
 }
 
 /// Robots a batch hands to one thread at a time.
 const BATCH_CHUNK: usize = 16;
 
+/// A batch's own robots on a grid of cells, to find each one's neighbours among them.
+struct BatchGrid {
+    cell: f64,
+    cells: HashMap<(i64, i64), Vec<usize>>,
+    max_speed: f64,
+    max_radius: f64,
+}
+
+impl BatchGrid {
+    fn new(robots: &[Result<Robot, ErrorBody>]) -> Self {
+        let cell = 2.0;
+        let mut grid = BatchGrid {
+            cell,
+            cells: HashMap::new(),
+            max_speed: 0.0,
+            max_radius: 0.0,
+        };
+        for (k, r) in robots.iter().enumerate() {
+            if let Ok(r) = r {
+                grid.cells
+                    .entry(grid.cell_of(&r.centre))
+                    .or_default()
+                    .push(k);
+                grid.max_speed = grid.max_speed.max(r.rate);
+                grid.max_radius = grid.max_radius.max(r.radius);
+            }
+        }
+        grid
+    }
+
+    fn cell_of(&self, p: &Vector2<f64>) -> (i64, i64) {
+        (
+            (p.x / self.cell).floor() as i64,
+            (p.y / self.cell).floor() as i64,
+        )
+    }
+
+    /// The batch's robots (other than `k`) within reach of robot `k`.
+    fn near(&self, robots: &[Result<Robot, ErrorBody>], k: usize) -> Vec<Neighbour> {
+        let Ok(me) = &robots[k] else {
+            return Vec::new();
+        };
+        let reach = me.horizon(self.max_speed) + self.max_radius;
+        let (x0, y0) = self.cell_of(&(me.centre - Vector2::repeat(reach)));
+        let (x1, y1) = self.cell_of(&(me.centre + Vector2::repeat(reach)));
+        let mut out = Vec::new();
+        let mut visit = |j: usize| {
+            if let Some(other) = robots[j].as_ref().ok().filter(|_| j != k) {
+                let gap = (other.centre - me.centre).norm() - other.radius;
+                if gap <= me.horizon(other.rate) {
+                    out.push(other.as_neighbour());
+                }
+            }
+        };
+        if !reach.is_finite() || (x1 - x0 + 1).saturating_mul(y1 - y0 + 1) > 1024 {
+            (0..robots.len()).for_each(visit);
+        } else {
+            for cy in y0..=y1 {
+                for cx in x0..=x1 {
+                    for &j in self.cells.get(&(cx, cy)).into_iter().flatten() {
+                        visit(j);
+                    }
+                }
+            }
+        }
+        out
+    }
+}
+
+/// A batch at one instant: its robots resolved, on a grid, and the fleet they meet.
+struct BatchSnapshot {
+    map: Arc<Map>,
+    table: Arc<MapFleet>,
+    robots: Vec<Result<Robot, ErrorBody>>,
+    names: HashSet<Arc<str>>,
+    grid: BatchGrid,
+    now: Instant,
+}
+
+impl BatchSnapshot {
+    fn new(map: Arc<Map>, table: Arc<MapFleet>, items: &[BatchItem], now: Instant) -> Self {
+        let robots: Vec<_> = items
+            .iter()
+            .map(|item| {
+                item.check_limits()
+                    .and_then(|()| resolve(&map, &item.robot, &item.request))
+            })
+            .collect();
+        let names = items.iter().map(|i| Arc::from(i.robot.as_str())).collect();
+        let grid = BatchGrid::new(&robots);
+        Self {
+            map,
+            table,
+            robots,
+            names,
+            grid,
+            now,
+        }
+    }
+
+    /// Robot `k`'s control among the map, the batch's other robots and the fleet's.
+    fn filter(&self, k: usize) -> Result<(FilterReply, RobotEntry), ErrorBody> {
+        let r = self.robots[k].as_ref().map_err(Clone::clone)?;
+        let mut neighbours = Vec::new();
+        if r.fleet.peers {
+            neighbours = self.grid.near(&self.robots, k);
+            neighbours.extend(self.table.near(
+                &r.centre,
+                |speed| r.horizon(speed),
+                self.now,
+                |id| self.names.contains(id),
+            ));
+        }
+        r.filter(&self.map, &neighbours, self.now)
+    }
+}
+
 /// `batch/{map}`: one result per robot, in order, computed on `pool`; a bad robot fails
-/// alone. Robots not reached within the batch's `deadline_ms` of `received` are refused
-/// unanswered.
+/// alone. The batch is filtered at one snapshot: each robot against the map, the batch's
+/// other robots (peers, current states) and the fleet's other entries and agents; then
+/// every answered robot's entry is stored. Robots not reached within the batch's
+/// `deadline_ms` of `received` are refused unanswered.
 pub fn handle_batch(
     store: &MapStore,
+    fleet: &Fleet,
     pool: &rayon::ThreadPool,
     map: &str,
     format: Format,
@@ -114,39 +401,44 @@ pub fn handle_batch(
     received: Instant,
 ) -> Result<Vec<u8>, ErrorBody> {
     let request: BatchRequest = format.decode(payload)?;
-    let map = store.get(map).ok_or_else(|| unknown_map(map))?;
+    let m = store.get(map).ok_or_else(|| unknown_map(map))?;
+    // Validated on decode: finite, positive and at most a minute.
     let budget = request
         .deadline_ms
-        .map(|ms| Duration::from_secs_f64(ms / 1000.0));
-    let map_version = map.state.version;
-    let robots = Arc::new(request.robots);
-    let items = Arc::clone(&robots);
+        .and_then(|ms| Duration::try_from_secs_f64(ms / 1000.0).ok());
+    let map_version = m.state.version;
+    let now = Instant::now();
+    let snapshot = Arc::new(BatchSnapshot::new(m, fleet.map(map), &request.robots, now));
+    let shared = Arc::clone(&snapshot);
     // A fleet's tick is spread over the pool, hedged against a descheduled thread; the
     // clock is read once a chunk.
-    let results = hedge::map_chunks(pool, robots.len(), BATCH_CHUNK, move |range| {
+    let results = hedge::map_chunks(pool, request.robots.len(), BATCH_CHUNK, move |range| {
         let late = budget.is_some_and(|b| received.elapsed() > b);
-        items[range]
-            .iter()
-            .map(|item| {
-                let outcome = match budget {
-                    Some(b) if late => Err(ErrorBody::new(
-                        ErrorCode::DeadlineExceeded,
-                        format!("not reached within the batch's deadline_ms of {b:?}"),
-                    )),
-                    _ => item
-                        .check_limits()
-                        .and_then(|()| filter(&map, &item.request)),
-                };
-                BatchResult {
-                    robot: item.robot.clone(),
-                    outcome,
-                }
+        range
+            .map(|k| match budget {
+                Some(b) if late => Err(ErrorBody::new(
+                    ErrorCode::DeadlineExceeded,
+                    format!("not reached within the batch's deadline_ms of {b:?}"),
+                )),
+                _ => shared.filter(k),
             })
             .collect()
     });
+    let table = &snapshot.table;
+    let mut out = Vec::with_capacity(results.len());
+    for (item, outcome) in request.robots.into_iter().zip(results) {
+        let outcome = outcome.map(|(reply, entry)| {
+            table.put_robot(&item.robot, entry);
+            reply
+        });
+        out.push(BatchResult {
+            robot: item.robot,
+            outcome,
+        });
+    }
     Ok(format.encode(&BatchReply {
         map_version,
-        results,
+        results: out,
     }))
 }
 
