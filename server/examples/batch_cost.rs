@@ -2,18 +2,23 @@
 //! (`kinematic_unicycle`) at random free poses in the demo warehouse, decoded, filtered
 //! on every core and encoded.
 //!
-//! `cargo run --release -p polycbf-server --example batch_cost -- [ROBOTS] [THREADS]`
-//! (defaults 1000, and the server's twice the cores)
+//! `cargo run --release -p polycbf-server --example batch_cost -- [ROBOTS] [THREADS] [peers|no-peers] [TILES]`
+//! (defaults 1000, the server's twice the cores, peers on, 1: the demo warehouse; TILES
+//! = 2 or 4 lays out TILES × TILES copies of it side by side, with TILES² times the
+//! robots at the same density)
 
 #[global_allocator]
 static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
+use std::collections::HashMap;
 use std::time::Instant;
 
 use polycbf_core::model::Model;
 use polycbf_core::nominal::{go_to_goal, GoToGoal};
 use polycbf_core::{signed_distance, Pose, SdOptions};
-use polycbf_proto::{BatchItem, BatchRequest, FilterRequest, Format, ShapeRef};
+use polycbf_proto::{
+    BatchItem, BatchRequest, FilterRequest, Format, MapUpdate, ObstacleSpec, ParamsPatch, ShapeRef,
+};
 use polycbf_server::service::handle_batch;
 use polycbf_server::store::{Map, MapStore};
 use rand::{rngs::StdRng, Rng, SeedableRng};
@@ -49,26 +54,87 @@ fn free_point(map: &Map, shape: &str, clearance: f64, rng: &mut StdRng) -> [f64;
     }
 }
 
+/// The demo warehouse laid out `tiles × tiles` times side by side, as one map.
+fn tiled_warehouse(tiles: usize) -> anyhow::Result<MapUpdate> {
+    let mut map: MapUpdate = serde_json::from_str(polycbf_server::DEMO_MAP)?;
+    let one = map.obstacles.take().unwrap_or_default();
+    let (w, h) = one
+        .iter()
+        .flat_map(|o| &o.vertices)
+        .fold((0.0f64, 0.0f64), |(w, h), v| (w.max(v[0]), h.max(v[1])));
+    let mut obstacles = Vec::new();
+    for ty in 0..tiles {
+        for tx in 0..tiles {
+            let (dx, dy) = (tx as f64 * (w + 1.0), ty as f64 * (h + 1.0));
+            obstacles.extend(one.iter().map(|o| ObstacleSpec {
+                id: format!("{}@{tx}.{ty}", o.id),
+                vertices: o.vertices.iter().map(|v| [v[0] + dx, v[1] + dy]).collect(),
+            }));
+        }
+    }
+    map.obstacles = Some(obstacles);
+    Ok(map)
+}
+
 fn main() -> anyhow::Result<()> {
-    let robots: usize = std::env::args().nth(1).map_or(Ok(1000), |a| a.parse())?;
+    let arg = |k: usize| std::env::args().nth(k);
+    let per_tile: usize = arg(1).map_or(Ok(1000), |a| a.parse())?;
     let defaults = polycbf_server::ServerConfig::new(Default::default(), Default::default());
-    let threads: usize = std::env::args()
-        .nth(2)
-        .map_or(Ok(defaults.batch_threads), |a| a.parse())?;
+    let threads: usize = arg(2).map_or(Ok(defaults.batch_threads), |a| a.parse())?;
+    let peers = match arg(3).as_deref() {
+        None | Some("peers") => true,
+        Some("no-peers") => false,
+        Some(other) => anyhow::bail!("the third argument is peers or no-peers, not {other:?}"),
+    };
+    let tiles: usize = arg(4).map_or(Ok(1), |a| a.parse())?;
+    anyhow::ensure!((1..=8).contains(&tiles), "TILES is 1 to 8");
+    let robots = per_tile * tiles * tiles;
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()?;
     let dir = tempfile::tempdir()?;
     let store = MapStore::open(dir.path())?;
-    polycbf_server::seed_demo(&store)?;
-    let map = store.get("warehouse").expect("the demo map is stored");
+    store
+        .apply("warehouse", tiled_warehouse(tiles)?)
+        .map_err(|e| anyhow::anyhow!("{}", e.message))?;
+    let map = store.get("warehouse").expect("the map is stored");
     let model = Model::KinematicUnicycle;
     let (lo, hi) = model.default_bounds();
     let mut rng = StdRng::seed_from_u64(7);
+    // Start poses apart from each other, as a fleet's are: a grid of cells of one robot
+    // diameter plus a margin holds the ones placed so far.
+    let spacing = 2.0 * map.shapes["amr"].radius() + 0.1;
+    let mut placed: HashMap<(i64, i64), Vec<[f64; 2]>> = HashMap::new();
+    let cell = |p: [f64; 2]| {
+        (
+            (p[0] / spacing).floor() as i64,
+            (p[1] / spacing).floor() as i64,
+        )
+    };
+    let mut start = |rng: &mut StdRng| loop {
+        let p = free_point(&map, "amr", 0.05, rng);
+        let (cx, cy) = cell(p);
+        let clear = (cx - 1..=cx + 1).all(|x| {
+            (cy - 1..=cy + 1).all(|y| {
+                placed.get(&(x, y)).is_none_or(|ps| {
+                    ps.iter()
+                        .all(|q| (q[0] - p[0]).hypot(q[1] - p[1]) > spacing)
+                })
+            })
+        });
+        if clear {
+            placed.entry((cx, cy)).or_default().push(p);
+            return p;
+        }
+    };
+    let params = (!peers).then(|| ParamsPatch {
+        peers: Some(false),
+        ..ParamsPatch::default()
+    });
     let batch = BatchRequest {
         robots: (0..robots)
             .map(|k| {
-                let p = free_point(&map, "amr", 0.05, &mut rng);
+                let p = start(&mut rng);
                 let goal = free_point(&map, "amr", 0.3, &mut rng);
                 let x = vec![
                     p[0],
@@ -82,7 +148,7 @@ fn main() -> anyhow::Result<()> {
                         model: model.name().into(),
                         u_nom: go_to_goal(model, &x, goal, &GoToGoal::default(), &lo, &hi),
                         state: x,
-                        params: None,
+                        params: params.clone(),
                     },
                 }
             })
@@ -94,7 +160,7 @@ fn main() -> anyhow::Result<()> {
     // their entries between rounds, as a server's does between ticks.
     let fleet = polycbf_server::fleet::Fleet::default();
     // Ten rounds to warm up (allocator, caches, the thread pool), then the measured ones.
-    let rounds = 500;
+    let rounds = (500_000 / robots).clamp(20, 500);
     let mut times = Vec::with_capacity(rounds);
     let mut reply = 0;
     for round in 0..rounds + 10 {
@@ -117,13 +183,15 @@ fn main() -> anyhow::Result<()> {
     times.sort_by(f64::total_cmp);
     let at = |q: f64| times[((rounds as f64 * q) as usize).min(rounds - 1)];
     println!(
-        "{robots} robots on {threads} threads: request {} B, reply {reply} B; per batch p50 {:.2} ms, p90 {:.2} ms, p95 {:.2} ms, p99 {:.2} ms, max {:.2} ms",
+        "{robots} robots ({tiles}x{tiles} tiles, peers {}) on {threads} threads: request {} B, reply {reply} B; per batch p50 {:.2} ms, p90 {:.2} ms, p95 {:.2} ms, p99 {:.2} ms, max {:.2} ms; per robot p50 {:.2} µs",
+        if peers { "on" } else { "off" },
         payload.len(),
         at(0.5),
         at(0.9),
         at(0.95),
         at(0.99),
-        times[rounds - 1]
+        times[rounds - 1],
+        at(0.5) * 1e3 / robots as f64
     );
     Ok(())
 }
