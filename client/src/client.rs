@@ -28,8 +28,9 @@
 use std::time::Duration;
 
 use polycbf_proto::{
-    check_name, version_attachment, BatchReply, BatchRequest, ConnectArgs, ErrorCode, ErrorReply,
-    FilterReply, FilterRequest, Format, Keys, MapAck, MapState, MapUpdate, StatusReply,
+    check_name, version_attachment, AgentSample, BatchReply, BatchRequest, ConnectArgs, ErrorCode,
+    ErrorReply, FilterReply, FilterRequest, FleetReply, Format, Keys, MapAck, MapState, MapUpdate,
+    StatusReply,
 };
 use serde::de::DeserializeOwned;
 use serde::Serialize;
@@ -217,6 +218,31 @@ impl Client {
         name("map", map)?;
         self.call(&self.keys.batch(map), Some(request), timeout)
             .await
+    }
+
+    /// The robots and agents the service takes into account on `map` now.
+    pub async fn fleet(&self, map: &str) -> Result<FleetReply, ClientError> {
+        name("map", map)?;
+        self.call::<(), _>(&self.keys.fleet(map), None, self.timeout)
+            .await
+    }
+
+    /// Publishes agent `agent`'s latest sample on `map` (a put: there is no reply; the
+    /// server counts a sample it refuses in [`StatusReply::bad_agent_samples`]).
+    pub async fn put_agent(
+        &self,
+        map: &str,
+        agent: &str,
+        sample: &AgentSample,
+    ) -> Result<(), ClientError> {
+        name("map", map)?;
+        name("agent", agent)?;
+        self.session
+            .put(self.keys.agent(map, agent), self.format.encode(sample))
+            .encoding(Encoding::from(self.format.encoding()))
+            .attachment(version_attachment())
+            .await
+            .map_err(|e| ClientError::Zenoh(e.to_string()))
     }
 
     /// The server's health.

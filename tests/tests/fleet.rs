@@ -1,0 +1,421 @@
+//! Robots that see each other, through a real server on loopback: closed loops of a few
+//! robots filtered every tick (per robot and batched), checked by parry's contact query
+//! (not polycbf's signed distance); agents; entries that expire; rejected states.
+
+use std::time::Duration;
+
+use parry2d_f64::math::{Pose as ParryPose, Vector};
+use parry2d_f64::query;
+use parry2d_f64::shape::ConvexPolygon as ParryPolygon;
+use polycbf_client::Client;
+use polycbf_core::model::Model;
+use polycbf_core::nominal::{go_to_goal, GoToGoal};
+use polycbf_core::sim::step;
+use polycbf_proto::*;
+use polycbf_tests::*;
+
+/// A robot, body frame: a 0.5 × 0.4 m box.
+const ROBOT: [[f64; 2]; 4] = [[0.25, 0.2], [-0.25, 0.2], [-0.25, -0.2], [0.25, -0.2]];
+/// Control period of the closed loops, s.
+const DT: f64 = 0.02;
+
+async fn serve(obstacles: Vec<ObstacleSpec>, ttl_s: f64) -> (RunningServerGuard, Client) {
+    let dir = tempfile::tempdir().unwrap();
+    let port = free_port();
+    let server = start_server(dir.path(), port).await;
+    let client = Client::connect(&ConnectArgs::connect_to(&format!("tcp/127.0.0.1:{port}")))
+        .await
+        .unwrap();
+    client.wait_ready(TIMEOUT).await.unwrap();
+    let map = MapUpdate {
+        obstacles: Some(obstacles),
+        shapes: Some([("box".to_string(), ROBOT.to_vec())].into()),
+        defaults: Some(ParamsPatch {
+            gamma: Some(2.0),
+            fleet_ttl_s: Some(ttl_s),
+            ..ParamsPatch::default()
+        }),
+        ..MapUpdate::default()
+    };
+    client.put_map("hall", &map).await.unwrap();
+    (RunningServerGuard(Some(server), dir), client)
+}
+
+/// The server and its data directory, kept until the test stops it.
+struct RunningServerGuard(
+    Option<polycbf_server::RunningServer>,
+    #[allow(dead_code)] tempfile::TempDir,
+);
+
+impl RunningServerGuard {
+    async fn stop(mut self) {
+        if let Some(s) = self.0.take() {
+            s.stop().await.unwrap();
+        }
+    }
+}
+
+fn parry_shape(vertices: &[[f64; 2]]) -> ParryPolygon {
+    ParryPolygon::from_convex_polyline(vertices.iter().map(|v| Vector::new(v[0], v[1])).collect())
+        .unwrap()
+}
+
+fn parry_pose(model: Model, x: &[f64]) -> ParryPose {
+    let p = model.pose(x);
+    ParryPose::new(Vector::new(p.x, p.y), p.theta)
+}
+
+/// The least distance between two of the robots, or a robot and `fixed` (world-frame
+/// polygons), by parry; negative when they overlap.
+fn least_gap(model: Model, states: &[Vec<f64>], fixed: &[ParryPolygon]) -> f64 {
+    let robot = parry_shape(&ROBOT);
+    let mut least = f64::INFINITY;
+    for (i, a) in states.iter().enumerate() {
+        for b in &states[i + 1..] {
+            let c = query::contact(
+                &parry_pose(model, a),
+                &robot,
+                &parry_pose(model, b),
+                &robot,
+                10.0,
+            )
+            .unwrap();
+            least = least.min(c.map_or(10.0, |c| c.dist));
+        }
+        for o in fixed {
+            let c = query::contact(
+                &parry_pose(model, a),
+                &robot,
+                &ParryPose::identity(),
+                o,
+                10.0,
+            )
+            .unwrap();
+            least = least.min(c.map_or(10.0, |c| c.dist));
+        }
+    }
+    least
+}
+
+fn request(model: Model, x: &[f64], goal: [f64; 2]) -> FilterRequest {
+    let (lo, hi) = model.default_bounds();
+    // A small right-hand bias, as fleets drive: two robots meeting head on pass left to left.
+    let mut u_nom = go_to_goal(model, x, goal, &GoToGoal::default(), &lo, &hi);
+    if model == Model::SingleIntegrator {
+        let (vx, vy) = (u_nom[0], u_nom[1]);
+        u_nom = vec![vx + 0.15 * vy, vy - 0.15 * vx];
+    }
+    let (p_rate, theta_rate) = model.pose_rate_bound(x, &lo, &hi);
+    // The sampling margin: what one held input can take h down in a tick (gamma 2).
+    let epsilon = 2.0 * (p_rate + 0.33 * theta_rate) * DT;
+    FilterRequest {
+        shape: ShapeRef::Named("box".into()),
+        model: model.name().into(),
+        state: x.to_vec(),
+        u_nom,
+        params: Some(ParamsPatch {
+            epsilon: Some(epsilon),
+            ..ParamsPatch::default()
+        }),
+    }
+}
+
+/// Runs robots from `starts` to `goals` for `seconds`, one query per robot and tick or one
+/// batch a tick; returns the least gap seen and the robots' final distances to their goals.
+async fn drive(
+    client: &Client,
+    model: Model,
+    starts: &[Vec<f64>],
+    goals: &[[f64; 2]],
+    seconds: f64,
+    batch: bool,
+    fixed: &[ParryPolygon],
+) -> (f64, Vec<f64>) {
+    let mut x: Vec<Vec<f64>> = starts.to_vec();
+    let mut least = least_gap(model, &x, fixed);
+    let ticks = (seconds / DT) as usize;
+    for _ in 0..ticks {
+        let requests: Vec<FilterRequest> = x
+            .iter()
+            .zip(goals)
+            .map(|(x, g)| request(model, x, *g))
+            .collect();
+        let controls: Vec<Vec<f64>> = if batch {
+            let batch = BatchRequest {
+                robots: requests
+                    .iter()
+                    .enumerate()
+                    .map(|(k, r)| BatchItem {
+                        robot: format!("r{k}"),
+                        request: r.clone(),
+                    })
+                    .collect(),
+                deadline_ms: None,
+            };
+            let reply = client.filter_batch("hall", &batch).await.unwrap();
+            reply
+                .results
+                .iter()
+                .map(|r| r.ok().expect("every robot is answered").u.clone())
+                .collect()
+        } else {
+            let mut u = Vec::new();
+            for (k, r) in requests.iter().enumerate() {
+                u.push(client.filter("hall", &format!("r{k}"), r).await.unwrap().u);
+            }
+            u
+        };
+        for (x, u) in x.iter_mut().zip(&controls) {
+            *x = step(model, x, u, DT, 4);
+        }
+        least = least.min(least_gap(model, &x, fixed));
+    }
+    let left = x
+        .iter()
+        .zip(goals)
+        .map(|(x, g)| (x[0] - g[0]).hypot(x[1] - g[1]))
+        .collect();
+    (least, left)
+}
+
+fn state(model: Model, p: [f64; 2], heading: f64) -> Vec<f64> {
+    match model {
+        Model::SingleIntegrator => vec![p[0], p[1]],
+        Model::KinematicUnicycle => vec![p[0], p[1], heading],
+        Model::Unicycle => vec![p[0], p[1], heading, 0.0],
+    }
+}
+
+/// Two robots head on, for every model, per robot and batched: they never touch.
+#[tokio::test(flavor = "multi_thread")]
+async fn two_robots_head_on_never_touch() {
+    let (server, client) = serve(Vec::new(), 0.5).await;
+    for model in Model::ALL {
+        for batch in [false, true] {
+            // A fresh map each time: the previous loop's entries are gone.
+            client
+                .put_map(
+                    "hall",
+                    &MapUpdate {
+                        obstacles: Some(Vec::new()),
+                        shapes: Some([("box".to_string(), ROBOT.to_vec())].into()),
+                        defaults: Some(ParamsPatch {
+                            gamma: Some(2.0),
+                            ..ParamsPatch::default()
+                        }),
+                        ..MapUpdate::default()
+                    },
+                )
+                .await
+                .unwrap();
+            let starts = [
+                state(model, [-2.5, 0.02], 0.0),
+                state(model, [2.5, -0.02], std::f64::consts::PI),
+            ];
+            let goals = [[2.5, 0.0], [-2.5, 0.0]];
+            let (least, left) = drive(&client, model, &starts, &goals, 5.0, batch, &[]).await;
+            assert!(least > 0.0, "{model:?} batch {batch}: least gap {least}");
+            // Both moved: they did not just freeze where they started (5 m apart).
+            assert!(
+                left.iter().all(|d| *d < 4.9),
+                "{model:?} batch {batch}: left {left:?}"
+            );
+        }
+    }
+    server.stop().await;
+}
+
+/// Eight robots swapping antipodal points around a pillar, per robot and batched: no
+/// contact, robot–robot or robot–pillar.
+#[tokio::test(flavor = "multi_thread")]
+async fn eight_robots_swap_round_a_pillar_without_contact() {
+    let pillar: Vec<[f64; 2]> = (0..8)
+        .map(|k| {
+            let a = k as f64 * std::f64::consts::TAU / 8.0;
+            [0.4 * a.cos(), 0.4 * a.sin()]
+        })
+        .collect();
+    let (server, client) = serve(
+        vec![ObstacleSpec {
+            id: "pillar".into(),
+            vertices: pillar.clone(),
+        }],
+        0.5,
+    )
+    .await;
+    let model = Model::KinematicUnicycle;
+    let at = |k: usize, r: f64| {
+        let a = k as f64 * std::f64::consts::TAU / 8.0;
+        [r * a.cos(), r * a.sin()]
+    };
+    let starts: Vec<Vec<f64>> = (0..8)
+        .map(|k| {
+            let p = at(k, 2.6);
+            state(model, p, (-p[1]).atan2(-p[0]))
+        })
+        .collect();
+    let goals: Vec<[f64; 2]> = (0..8).map(|k| at(k + 4, 2.6)).collect();
+    for batch in [false, true] {
+        let (least, _) = drive(
+            &client,
+            model,
+            &starts,
+            &goals,
+            6.0,
+            batch,
+            &[parry_shape(&pillar)],
+        )
+        .await;
+        assert!(least > 0.0, "batch {batch}: least gap {least}");
+    }
+    server.stop().await;
+}
+
+/// An agent walks across a robot's path: the robot's replies name it, and they never touch.
+#[tokio::test(flavor = "multi_thread")]
+async fn an_agent_crossing_is_avoided() {
+    let (server, client) = serve(Vec::new(), 0.5).await;
+    let model = Model::SingleIntegrator;
+    let person: Vec<[f64; 2]> = vec![[0.2, 0.15], [-0.2, 0.15], [-0.2, -0.15], [0.2, -0.15]];
+    let mut x = state(model, [-2.5, 0.0], 0.0);
+    let goal = [2.5, 0.0];
+    let mut agent = [0.0, -2.0];
+    let velocity = [0.0, 0.8];
+    let mut named = false;
+    let mut least = f64::INFINITY;
+    for _ in 0..(5.0 / DT) as usize {
+        let sample = AgentSample {
+            shape: person.clone(),
+            pose: [agent[0], agent[1], 0.0],
+            velocity,
+            max_speed: Some(1.0),
+            ttl_s: None,
+        };
+        client.put_agent("hall", "p1", &sample).await.unwrap();
+        // A put and a query travel apart: give the put its moment, as a tracker's stream
+        // runs ahead of the robots it guards.
+        tokio::time::sleep(Duration::from_millis(2)).await;
+        let reply = client
+            .filter("hall", "r0", &request(model, &x, goal))
+            .await
+            .unwrap();
+        named |= reply
+            .barriers
+            .iter()
+            .any(|b| b.kind == BarrierKind::Agent && b.id == "p1");
+        x = step(model, &x, &reply.u, DT, 4);
+        agent = [agent[0] + velocity[0] * DT, agent[1] + velocity[1] * DT];
+        let placed: Vec<[f64; 2]> = person
+            .iter()
+            .map(|v| [v[0] + agent[0], v[1] + agent[1]])
+            .collect();
+        least = least.min(least_gap(
+            model,
+            std::slice::from_ref(&x),
+            &[parry_shape(&placed)],
+        ));
+    }
+    assert!(named, "no reply named the agent");
+    assert!(least > 0.0, "least gap {least}");
+    server.stop().await;
+}
+
+/// Replies name a peer by its id; a peer that stops asking drops out after the TTL; a
+/// robot whose state is refused is nobody's peer.
+#[tokio::test(flavor = "multi_thread")]
+async fn peers_are_named_expire_and_a_refused_state_poisons_nobody() {
+    let (server, client) = serve(Vec::new(), 0.3).await;
+    let model = Model::SingleIntegrator;
+    let a = request(model, &[0.0, 0.0], [5.0, 0.0]);
+    client.filter("hall", "a", &a).await.unwrap();
+    let b = request(model, &[0.8, 0.0], [5.0, 0.0]);
+    let reply = client.filter("hall", "b", &b).await.unwrap();
+    assert!(
+        reply
+            .barriers
+            .iter()
+            .any(|x| x.kind == BarrierKind::Peer && x.id == "a"),
+        "{:?}",
+        reply.barriers
+    );
+    let mut bad = request(model, &[0.4, 0.3], [5.0, 0.0]);
+    bad.state[1] = f64::NAN;
+    let e = client.filter("hall", "bad", &bad).await.unwrap_err();
+    assert_eq!(e.code(), Some(ErrorCode::NonFinite), "{e}");
+    let table = client.fleet("hall").await.unwrap();
+    let ids: Vec<&str> = table.robots.iter().map(|r| r.id.as_str()).collect();
+    assert_eq!(ids, ["a", "b"]);
+    // A batch with a bad robot: the good one is answered, the bad one is in no table.
+    let batch = BatchRequest {
+        robots: vec![
+            BatchItem {
+                robot: "c".into(),
+                request: request(model, &[0.0, 1.0], [5.0, 1.0]),
+            },
+            BatchItem {
+                robot: "bad2".into(),
+                request: FilterRequest {
+                    state: vec![0.0],
+                    ..request(model, &[0.0, 1.5], [5.0, 1.5])
+                },
+            },
+        ],
+        deadline_ms: None,
+    };
+    let results = client.filter_batch("hall", &batch).await.unwrap().results;
+    assert!(results[0].ok().is_some() && results[1].error().is_some());
+    let ids: Vec<String> = client
+        .fleet("hall")
+        .await
+        .unwrap()
+        .robots
+        .into_iter()
+        .map(|r| r.id)
+        .collect();
+    assert_eq!(ids, ["a", "b", "c"]);
+    // Past the map's 0.3 s TTL, `a` is gone from `b`'s replies and from the table.
+    tokio::time::sleep(Duration::from_millis(400)).await;
+    let reply = client.filter("hall", "b", &b).await.unwrap();
+    assert!(
+        reply.barriers.iter().all(|x| x.kind != BarrierKind::Peer),
+        "{:?}",
+        reply.barriers
+    );
+    let ids: Vec<String> = client
+        .fleet("hall")
+        .await
+        .unwrap()
+        .robots
+        .into_iter()
+        .map(|r| r.id)
+        .collect();
+    assert_eq!(ids, ["b"]);
+    // With peers off, no peer barrier even right next to another robot.
+    client.filter("hall", "a", &a).await.unwrap();
+    let mut alone = b.clone();
+    alone.params.as_mut().unwrap().peers = Some(false);
+    let reply = client.filter("hall", "b", &alone).await.unwrap();
+    assert!(reply
+        .barriers
+        .iter()
+        .all(|x| x.kind == BarrierKind::Obstacle));
+    // A malformed agent sample is counted.
+    let before = client.status().await.unwrap().bad_agent_samples;
+    let wrong = AgentSample {
+        shape: vec![[0.0, 0.0], [1.0, 1.0]],
+        pose: [0.0, 0.0, 0.0],
+        velocity: [0.0, 0.0],
+        max_speed: None,
+        ttl_s: None,
+    };
+    client.put_agent("hall", "p9", &wrong).await.unwrap();
+    let deadline = tokio::time::Instant::now() + TIMEOUT;
+    while client.status().await.unwrap().bad_agent_samples == before {
+        assert!(
+            tokio::time::Instant::now() < deadline,
+            "the bad sample was not counted"
+        );
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    server.stop().await;
+}
