@@ -57,18 +57,14 @@ impl Format {
         }
     }
 
-    /// The format of a request from its encoding: JSON for `application/json` (any
-    /// schema), postcard for `application/postcard`; an unlabelled payload (`zenoh/bytes`,
-    /// `text/plain`, ...) is JSON if it starts with `{`, postcard otherwise.
-    pub fn of(encoding: &str, payload: &[u8]) -> Format {
-        if encoding.starts_with("application/json") {
-            Format::Json
-        } else if encoding.starts_with("application/postcard") {
+    /// The format of a request from its encoding: postcard only when it says
+    /// `application/postcard`; JSON otherwise, unlabelled requests included (`zenoh/bytes`,
+    /// `text/plain`, none at all), so that a quick `z_get` or script is answered in text.
+    pub fn of(encoding: &str) -> Format {
+        if encoding.starts_with("application/postcard") {
             Format::Postcard
-        } else if payload.iter().find(|b| !b.is_ascii_whitespace()) == Some(&b'{') {
-            Format::Json
         } else {
-            Format::Postcard
+            Format::Json
         }
     }
 
@@ -99,9 +95,18 @@ impl Format {
         let message: T = match self {
             Format::Json => serde_json::from_slice(payload)
                 .map_err(|e| ErrorBody::new(ErrorCode::BadRequest, format!("invalid JSON: {e}")))?,
-            Format::Postcard => postcard::from_bytes(payload).map_err(|e| {
-                ErrorBody::new(ErrorCode::BadRequest, format!("invalid postcard: {e}"))
-            })?,
+            Format::Postcard => {
+                let (message, rest) = postcard::take_from_bytes(payload).map_err(|e| {
+                    ErrorBody::new(ErrorCode::BadRequest, format!("invalid postcard: {e}"))
+                })?;
+                if !rest.is_empty() {
+                    return Err(ErrorBody::new(
+                        ErrorCode::BadRequest,
+                        format!("invalid postcard: {} byte(s) after the message", rest.len()),
+                    ));
+                }
+                message
+            }
         };
         message.check_limits()?;
         Ok(message)
@@ -176,11 +181,24 @@ mod tests {
     }
 
     #[test]
-    fn format_follows_the_encoding_then_the_payload() {
-        assert_eq!(Format::of("application/json", b"\x01"), Format::Json);
-        assert_eq!(Format::of("application/postcard", b"{"), Format::Postcard);
-        assert_eq!(Format::of("zenoh/bytes", b"  {\"a\":1}"), Format::Json);
-        assert_eq!(Format::of("zenoh/bytes", b"\x00\x03"), Format::Postcard);
+    fn postcard_only_when_the_request_says_so() {
+        assert_eq!(Format::of("application/json"), Format::Json);
+        assert_eq!(Format::of("application/postcard"), Format::Postcard);
+        assert_eq!(Format::of("zenoh/bytes"), Format::Json);
+        assert_eq!(Format::of(""), Format::Json);
+    }
+
+    /// A valid postcard message followed by anything more is not that message.
+    #[test]
+    fn trailing_bytes_after_postcard_are_refused() {
+        let mut bytes = Format::Postcard.encode(&request());
+        assert!(Format::Postcard.decode::<FilterRequest>(&bytes).is_ok());
+        bytes.push(0);
+        let e = Format::Postcard
+            .decode::<FilterRequest>(&bytes)
+            .unwrap_err();
+        assert_eq!(e.code, ErrorCode::BadRequest);
+        assert!(e.message.contains("1 byte"), "{}", e.message);
     }
 
     #[test]

@@ -162,15 +162,12 @@ impl Shared {
     }
 
     /// The format of `query`: its encoding, compared with the two this server sends
-    /// before any string is made, else sniffed from the payload (see [`Format::of`]).
+    /// before any string is made (see [`Format::of`]).
     fn format_of(&self, query: &Query) -> Format {
         match query.encoding() {
             Some(e) if *e == self.postcard => Format::Postcard,
             Some(e) if *e == self.json => Format::Json,
-            e => {
-                let payload = query.payload().map(|p| p.to_bytes()).unwrap_or_default();
-                Format::of(&e.map(|e| e.to_string()).unwrap_or_default(), &payload)
-            }
+            e => Format::of(&e.map(|e| e.to_string()).unwrap_or_default()),
         }
     }
 
@@ -308,7 +305,7 @@ pub async fn start(config: ServerConfig) -> anyhow::Result<RunningServer> {
             .declare_subscriber(key.as_str())
             .callback(move |sample| {
                 let payload = sample.payload().to_bytes();
-                let format = Format::of(&sample.encoding().to_string(), &payload);
+                let format = Format::of(&sample.encoding().to_string());
                 agents::take_or_count(
                     &shared.store,
                     &shared.fleet,
@@ -359,6 +356,19 @@ fn enqueue(query: Query, sender: &Sender<Job>, shared: &Shared, keys: &Keys) {
             return;
         }
     };
+    if route == Route::Status {
+        // Health answers from Zenoh's thread, never from behind a full queue.
+        serve(
+            Job {
+                query,
+                route,
+                received,
+            },
+            shared,
+            keys,
+        );
+        return;
+    }
     let job = Job {
         query,
         route,
@@ -412,33 +422,41 @@ fn serve(job: Job, shared: &Shared, keys: &Keys) {
             ),
         ))
     } else {
-        check_version(attachment.as_deref()).and_then(|()| {
-            let body = payload.as_deref().unwrap_or_default();
-            match &route {
-                Route::Map { map } => {
-                    let reply = service::handle_map(&shared.store, map, format, payload.as_deref());
-                    if shared.store.get(map).is_none() {
-                        shared.fleet.drop_map(map);
+        guarded(|| {
+            check_version(attachment.as_deref()).and_then(|()| {
+                let body = payload.as_deref().unwrap_or_default();
+                match &route {
+                    Route::Map { map } => {
+                        let reply =
+                            service::handle_map(&shared.store, map, format, payload.as_deref());
+                        if shared.store.get(map).is_none() {
+                            shared.fleet.drop_map(map);
+                        }
+                        reply
                     }
-                    reply
+                    Route::Filter { map, robot } => service::handle_filter(
+                        &shared.store,
+                        &shared.fleet,
+                        map,
+                        robot,
+                        format,
+                        body,
+                    ),
+                    Route::Batch { map } => service::handle_batch(
+                        &shared.store,
+                        &shared.fleet,
+                        &shared.batch_pool,
+                        map,
+                        format,
+                        body,
+                        received,
+                    ),
+                    Route::Fleet { map } => {
+                        service::handle_fleet(&shared.store, &shared.fleet, map, format)
+                    }
+                    Route::Status => Ok(format.encode(&status(shared))),
                 }
-                Route::Filter { map, robot } => {
-                    service::handle_filter(&shared.store, &shared.fleet, map, robot, format, body)
-                }
-                Route::Batch { map } => service::handle_batch(
-                    &shared.store,
-                    &shared.fleet,
-                    &shared.batch_pool,
-                    map,
-                    format,
-                    body,
-                    received,
-                ),
-                Route::Fleet { map } => {
-                    service::handle_fleet(&shared.store, &shared.fleet, map, format)
-                }
-                Route::Status => Ok(format.encode(&status(shared))),
-            }
+            })
         })
     };
     shared.stats.record(received, result.is_ok());
@@ -460,6 +478,23 @@ fn serve(job: Job, shared: &Shared, keys: &Keys) {
     }
 }
 
+/// `job()`, with a panic in it answered as an `internal` error: the worker that ran it
+/// stays alive for the next query.
+fn guarded(job: impl FnOnce() -> Result<Vec<u8>, ErrorBody>) -> Result<Vec<u8>, ErrorBody> {
+    std::panic::catch_unwind(std::panic::AssertUnwindSafe(job)).unwrap_or_else(|payload| {
+        let what = payload
+            .downcast_ref::<&str>()
+            .map(|s| s.to_string())
+            .or_else(|| payload.downcast_ref::<String>().cloned())
+            .unwrap_or_else(|| "a panic".into());
+        tracing::error!("a request panicked: {what}");
+        Err(ErrorBody::new(
+            ErrorCode::Internal,
+            "the server failed on this request; it was logged",
+        ))
+    })
+}
+
 fn status(shared: &Shared) -> StatusReply {
     let s = &shared.stats;
     StatusReply {
@@ -471,5 +506,23 @@ fn status(shared: &Shared) -> StatusReply {
         refused: s.refused.load(Ordering::Relaxed),
         bad_agent_samples: shared.fleet.bad_agent_samples.load(Ordering::Relaxed),
         latency_us: s.summary(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A job that panics is answered `internal`, and the thread goes on to the next.
+    #[test]
+    fn a_panicking_job_is_an_internal_error_and_the_worker_lives() {
+        let worker = std::thread::spawn(|| {
+            let first = guarded(|| panic!("injected"));
+            let second = guarded(|| Ok(b"next".to_vec()));
+            (first, second)
+        });
+        let (first, second) = worker.join().expect("the worker thread survived");
+        assert_eq!(first.unwrap_err().code, ErrorCode::Internal);
+        assert_eq!(second.unwrap(), b"next");
     }
 }
