@@ -259,7 +259,23 @@ async fn a_bad_robot_fails_alone_in_a_batch() {
             reply.results[0].ok().unwrap(),
             reply.results[2].ok().unwrap(),
         );
-        assert_eq!((&a.u, &a.barriers), (&b.u, &b.barriers));
+        // The two good robots stand at one pose: each sees the other as its peer, and
+        // otherwise their answers are the same.
+        fn peers(r: &FilterReply) -> Vec<&str> {
+            let peer = |b: &&BarrierReply| b.kind == BarrierKind::Peer;
+            r.barriers
+                .iter()
+                .filter(peer)
+                .map(|b| b.id.as_str())
+                .collect()
+        }
+        assert_eq!((peers(a), peers(b)), (vec!["r3"], vec!["r1"]));
+        let unnamed = |r: &FilterReply| {
+            let mut r = r.clone();
+            r.barriers.iter_mut().for_each(|b| b.id.clear());
+            (r.u, r.barriers)
+        };
+        assert_eq!(unnamed(a), unnamed(b));
     }
     server.stop().await.unwrap();
 }
