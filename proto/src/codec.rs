@@ -188,6 +188,21 @@ mod tests {
         assert_eq!(Format::of(""), Format::Json);
     }
 
+    #[test]
+    fn a_tiled_map_repeats_every_obstacle_side_by_side() {
+        let one = MapUpdate {
+            obstacles: Some(vec![ObstacleSpec {
+                id: "s".into(),
+                vertices: vec![[0.0, 0.0], [2.0, 0.0], [2.0, 1.0]],
+            }]),
+            ..MapUpdate::default()
+        };
+        let four = one.tiled(2).obstacles.unwrap();
+        let ids: Vec<&str> = four.iter().map(|o| o.id.as_str()).collect();
+        assert_eq!(ids, ["s@0.0", "s@1.0", "s@0.1", "s@1.1"]);
+        assert_eq!(four[3].vertices[1], [5.0, 2.0]);
+    }
+
     /// A valid postcard message followed by anything more is not that message.
     #[test]
     fn trailing_bytes_after_postcard_are_refused() {

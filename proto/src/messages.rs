@@ -117,6 +117,49 @@ pub struct MapUpdate {
     pub delete: bool,
 }
 
+impl MapUpdate {
+    /// A replace-all update laying this one's obstacles out `tiles × tiles` times side by
+    /// side, one metre apart, each copy's ids suffixed `@x.y` (the tiled warehouses the
+    /// load generator and `batch_cost` drive in). Defaults and shapes are kept.
+    pub fn tiled(mut self, tiles: usize) -> MapUpdate {
+        let one = self.obstacles.take().unwrap_or_default();
+        let (lo, hi) = one.iter().flat_map(|o| &o.vertices).fold(
+            ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]),
+            |(lo, hi), v| {
+                (
+                    [lo[0].min(v[0]), lo[1].min(v[1])],
+                    [hi[0].max(v[0]), hi[1].max(v[1])],
+                )
+            },
+        );
+        let (w, h) = ((hi[0] - lo[0]).max(0.0), (hi[1] - lo[1]).max(0.0));
+        let mut obstacles = Vec::with_capacity(one.len() * tiles * tiles);
+        for ty in 0..tiles {
+            for tx in 0..tiles {
+                let (dx, dy) = (tx as f64 * (w + 1.0), ty as f64 * (h + 1.0));
+                obstacles.extend(one.iter().map(|o| ObstacleSpec {
+                    id: format!("{}@{tx}.{ty}", o.id),
+                    vertices: o.vertices.iter().map(|v| [v[0] + dx, v[1] + dy]).collect(),
+                }));
+            }
+        }
+        self.obstacles = Some(obstacles);
+        self
+    }
+}
+
+impl From<MapState> for MapUpdate {
+    /// The replace-all update that recreates `state`.
+    fn from(state: MapState) -> Self {
+        MapUpdate {
+            obstacles: Some(state.obstacles),
+            defaults: Some(state.defaults),
+            shapes: Some(state.shapes),
+            ..MapUpdate::default()
+        }
+    }
+}
+
 /// A map as stored, returned by a get on `maps/{map}` without payload.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct MapState {

@@ -17,7 +17,7 @@ use polycbf_core::model::Model;
 use polycbf_core::nominal::{go_to_goal, GoToGoal};
 use polycbf_core::{signed_distance, Pose, SdOptions};
 use polycbf_proto::{
-    BatchItem, BatchRequest, FilterRequest, Format, MapUpdate, ObstacleSpec, ParamsPatch, ShapeRef,
+    BatchItem, BatchRequest, FilterRequest, Format, MapUpdate, ParamsPatch, ShapeRef,
 };
 use polycbf_server::service::handle_batch;
 use polycbf_server::store::{Map, MapStore};
@@ -54,28 +54,6 @@ fn free_point(map: &Map, shape: &str, clearance: f64, rng: &mut StdRng) -> [f64;
     }
 }
 
-/// The demo warehouse laid out `tiles × tiles` times side by side, as one map.
-fn tiled_warehouse(tiles: usize) -> anyhow::Result<MapUpdate> {
-    let mut map: MapUpdate = serde_json::from_str(polycbf_server::DEMO_MAP)?;
-    let one = map.obstacles.take().unwrap_or_default();
-    let (w, h) = one
-        .iter()
-        .flat_map(|o| &o.vertices)
-        .fold((0.0f64, 0.0f64), |(w, h), v| (w.max(v[0]), h.max(v[1])));
-    let mut obstacles = Vec::new();
-    for ty in 0..tiles {
-        for tx in 0..tiles {
-            let (dx, dy) = (tx as f64 * (w + 1.0), ty as f64 * (h + 1.0));
-            obstacles.extend(one.iter().map(|o| ObstacleSpec {
-                id: format!("{}@{tx}.{ty}", o.id),
-                vertices: o.vertices.iter().map(|v| [v[0] + dx, v[1] + dy]).collect(),
-            }));
-        }
-    }
-    map.obstacles = Some(obstacles);
-    Ok(map)
-}
-
 fn main() -> anyhow::Result<()> {
     let arg = |k: usize| std::env::args().nth(k);
     let per_tile: usize = arg(1).map_or(Ok(1000), |a| a.parse())?;
@@ -95,7 +73,10 @@ fn main() -> anyhow::Result<()> {
     let dir = tempfile::tempdir()?;
     let store = MapStore::open(dir.path())?;
     store
-        .apply("warehouse", tiled_warehouse(tiles)?)
+        .apply(
+            "warehouse",
+            serde_json::from_str::<MapUpdate>(polycbf_server::DEMO_MAP)?.tiled(tiles),
+        )
         .map_err(|e| anyhow::anyhow!("{}", e.message))?;
     let map = store.get("warehouse").expect("the map is stored");
     let model = Model::KinematicUnicycle;
