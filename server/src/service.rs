@@ -21,6 +21,12 @@ use crate::hedge;
 use crate::refusal::Refusal;
 use crate::store::{resolve_params, FleetParams, Map, MapStore};
 
+/// The most robots and agents one robot is filtered against: the nearest, so that a
+/// crowd (or a batch of robots stacked on one spot) costs each robot a bounded amount of
+/// work. Past this many within reach a robot is in a jam, and the ones left out are
+/// behind the nearest.
+pub const MAX_NEIGHBOURS: usize = 24;
+
 /// A robot of one request, resolved against its map: what its filter needs and what its
 /// fleet entry keeps.
 struct Robot {
@@ -132,6 +138,20 @@ impl Robot {
         }
     }
 
+    /// Keeps the [`MAX_NEIGHBOURS`] nearest of `neighbours` (by the gap between bounding
+    /// circles, less their margins).
+    fn nearest(&self, neighbours: &mut Vec<Neighbour>) {
+        if neighbours.len() <= MAX_NEIGHBOURS {
+            return;
+        }
+        let gap = |n: &Neighbour| {
+            let (c, r) = bounding_disc(&n.shape, n.pose);
+            (c - self.centre).norm() - r - n.margin
+        };
+        neighbours.sort_by(|a, b| gap(a).total_cmp(&gap(b)));
+        neighbours.truncate(MAX_NEIGHBOURS);
+    }
+
     /// Its filtered control among `neighbours`, and the fleet entry it leaves.
     fn filter(
         &self,
@@ -227,11 +247,12 @@ pub fn filter(
 ) -> Result<FilterReply, ErrorBody> {
     let now = Instant::now();
     let r = resolve(map, robot, request)?;
-    let neighbours = if r.fleet.peers {
+    let mut neighbours = if r.fleet.peers {
         fleet.near(&r.centre, |speed| r.horizon(speed), now, |id| id == robot)
     } else {
         Vec::new()
     };
+    r.nearest(&mut neighbours);
     let (reply, entry) = r.filter(map, &neighbours, now)?;
     fleet.put_robot(robot, entry);
     Ok(reply)
@@ -381,6 +402,7 @@ impl BatchSnapshot {
                 self.now,
                 |id| self.names.contains(id),
             ));
+            r.nearest(&mut neighbours);
         }
         r.filter(&self.map, &neighbours, self.now)
     }
