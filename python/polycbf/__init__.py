@@ -3,8 +3,9 @@
 A polycbf server holds obstacle maps (convex polygons in the world frame) and answers,
 per robot, the safety-filtered control ``u``, the control-barrier-function values
 ``h = sd − d_safe`` (``sd`` the exact signed distance between the robot's polygon and each
-obstacle's) and their gradients. This package speaks the JSON encoding of the protocol
-over Zenoh (see the README's "Wire protocol")::
+obstacle's) and their gradients. Robots filtered on the same map are kept off each other,
+and off the moving agents published with :meth:`Client.put_agent`. This package speaks the
+JSON encoding of the protocol over Zenoh (see the README's "Wire protocol")::
 
     from polycbf import Client
 
@@ -12,7 +13,7 @@ over Zenoh (see the README's "Wire protocol")::
         c.put_map("hall", [("box", [[1, 1], [2, 1], [2, 2], [1, 2]])])
         reply = c.filter("hall", "r1", shape=[[0.3, 0], [-0.2, 0.2], [-0.2, -0.2]],
                          model="single_integrator", state=[0, 0], u_nom=[1, 1])
-        print(reply.u, [b.h for b in reply.barriers])
+        print(reply.u, [(b.kind, b.id, b.h) for b in reply.barriers])
 
 Requests the server refuses raise :class:`PolycbfError` with its code
 (``"unknown_map"``, ``"bad_polygon"``, ...); a request nobody answers raises
@@ -23,10 +24,15 @@ from .client import DEFAULT_CONNECT, PROTOCOL_ATTACHMENT, Client
 from .errors import NoReplyError, PolycbfError
 from .keys import DEFAULT_PREFIX, Keys, check_name
 from .types import (
+    AgentSample,
     Barrier,
+    BarrierKind,
     BatchResult,
     FilterReply,
     FilterRequest,
+    Fleet,
+    FleetAgent,
+    FleetRobot,
     Latency,
     MapAck,
     MapState,
@@ -47,10 +53,15 @@ __all__ = [
     "check_name",
     "PolycbfError",
     "NoReplyError",
+    "AgentSample",
     "Barrier",
+    "BarrierKind",
     "BatchResult",
     "FilterReply",
     "FilterRequest",
+    "Fleet",
+    "FleetAgent",
+    "FleetRobot",
     "Latency",
     "MapAck",
     "MapState",

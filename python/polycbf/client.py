@@ -11,9 +11,11 @@ import zenoh
 from .errors import NoReplyError, PolycbfError
 from .keys import DEFAULT_PREFIX, Keys
 from .types import (
+    AgentSample,
     BatchResult,
     FilterReply,
     FilterRequest,
+    Fleet,
     MapAck,
     MapState,
     Obstacle,
@@ -28,7 +30,7 @@ from .types import (
 __all__ = ["Client", "PROTOCOL_ATTACHMENT", "DEFAULT_CONNECT"]
 
 #: The protocol version, sent as the attachment of every request.
-PROTOCOL_ATTACHMENT = b"polycbf/1"
+PROTOCOL_ATTACHMENT = b"polycbf/2"
 #: Where the server listens by default.
 DEFAULT_CONNECT = "tcp/127.0.0.1:7447"
 
@@ -108,12 +110,17 @@ class Client:
         return f"Client(connect={list(self.endpoints)!r}, prefix={self.keys.prefix!r}, {state})"
 
     def _wait_for_service(self) -> None:
-        # The session is up once open() returns, but the server's queryables may become
-        # visible a moment later; a query sent before gets no reply.
+        # The session is up once open() returns, but the server's queryables and its
+        # agents subscriber may become visible a moment later; a query sent before gets no
+        # reply, and a put is dropped.
         deadline = time.monotonic() + self.timeout
-        with self._live().declare_querier(self.keys.status()) as querier:
-            while not querier.matching_status.matching and time.monotonic() < deadline:
-                time.sleep(0.01)
+        session = self._live()
+        with session.declare_querier(self.keys.status()) as querier:
+            with session.declare_publisher(self.keys.agents()) as agents:
+                while time.monotonic() < deadline and not (
+                    querier.matching_status.matching and agents.matching_status.matching
+                ):
+                    time.sleep(0.01)
 
     def _live(self) -> zenoh.Session:
         if self._session is None:
@@ -230,10 +237,49 @@ class Client:
             for robot, q in prepared
         ]
 
+    # --- fleet and agents -------------------------------------------------------------
+
+    def fleet(self, map: str) -> Fleet:
+        """The robots and agents the server currently takes into account on ``map``:
+        every robot it filtered there and every agent put there, while their entries are
+        younger than their TTL."""
+        return self._call(self.keys.fleet(map), None, Fleet.from_json)
+
+    def put_agent(
+        self,
+        map: str,
+        agent_id: str,
+        shape: VerticesLike,
+        pose: Iterable[float],
+        velocity: Iterable[float],
+        max_speed: Optional[float] = None,
+        ttl_s: Optional[float] = None,
+    ) -> None:
+        """Publishes agent ``agent_id``'s latest sample on ``map`` (a Zenoh put): robots
+        filtered there are kept off it, ``robot_d_safe`` away, for ``ttl_s`` (default the
+        map's ``fleet_ttl_s``). ``shape`` is its outline in its own frame, ``pose``
+        ``(x, y, θ)`` and ``velocity`` ``(vx, vy)`` in the world; see :class:`AgentSample`.
+
+        A put has no reply: this returns once the sample is sent. Names and numbers are
+        checked here as for any request (``bad_key``, ``non_finite``); a sample the server
+        refuses (unknown map, a non-convex shape, ``max_speed`` below the speed, a TTL out
+        of range) is dropped, logged and counted in :attr:`Status.bad_agent_samples`, and
+        :meth:`fleet` shows the samples it took.
+        """
+        key = self.keys.agent(map, agent_id)
+        sample = AgentSample(shape, pose, velocity, max_speed, ttl_s)
+        self._live().put(
+            key,
+            json.dumps(sample.to_json(), allow_nan=False, separators=(",", ":")),
+            encoding=zenoh.Encoding.APPLICATION_JSON,
+            attachment=PROTOCOL_ATTACHMENT,
+        )
+
     # --- status ------------------------------------------------------------------------
 
     def status(self) -> Status:
-        """The server's health: protocol, uptime, maps, request counts, latency."""
+        """The server's health: protocol, uptime, maps, request counts, refused agent
+        samples, latency."""
         return self._call(self.keys.status(), None, Status.from_json)
 
     # --- one query ---------------------------------------------------------------------

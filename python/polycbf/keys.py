@@ -5,6 +5,8 @@
 | ``{prefix}/maps/{map}`` | get a map; with a payload, update it |
 | ``{prefix}/filter/{map}/{robot}`` | one robot's filter request |
 | ``{prefix}/batch/{map}`` | many robots in one request |
+| ``{prefix}/fleet/{map}`` | the robots and agents the service sees on a map |
+| ``{prefix}/agents/{map}/{agent}`` | put: a moving agent's latest sample |
 | ``{prefix}/status`` | server health |
 """
 
@@ -19,7 +21,7 @@ __all__ = ["DEFAULT_PREFIX", "MAX_NAME_LEN", "Keys", "check_name"]
 
 #: The server's default prefix.
 DEFAULT_PREFIX = "polycbf"
-#: Characters in a map or robot name.
+#: Characters in a map, robot or agent name.
 MAX_NAME_LEN = 128
 
 _NAME = re.compile(r"[A-Za-z0-9_.\-]{1,%d}" % MAX_NAME_LEN)
@@ -28,7 +30,7 @@ _NAME = re.compile(r"[A-Za-z0-9_.\-]{1,%d}" % MAX_NAME_LEN)
 def check_name(what: str, name: str) -> str:
     """``name`` if it can be one key chunk, else ``PolycbfError("bad_key", ...)``.
 
-    A map or robot name is 1 to 128 characters from ``[A-Za-z0-9_.-]``; anything else
+    A map, robot or agent name is 1 to 128 characters from ``[A-Za-z0-9_.-]``; anything else
     (a ``/``, a wildcard, a space) would address another key or none, so it is refused
     before sending, with the server's message.
     """
@@ -61,6 +63,18 @@ class Keys:
     def batch(self, map: str) -> str:
         """``{prefix}/batch/{map}``."""
         return f"{self.prefix}/batch/{check_name('map', map)}"
+
+    def fleet(self, map: str) -> str:
+        """``{prefix}/fleet/{map}``."""
+        return f"{self.prefix}/fleet/{check_name('map', map)}"
+
+    def agent(self, map: str, agent: str) -> str:
+        """``{prefix}/agents/{map}/{agent}``: where an agent's samples are put."""
+        return f"{self.prefix}/agents/{check_name('map', map)}/{check_name('agent', agent)}"
+
+    def agents(self) -> str:
+        """``{prefix}/agents/*/*``: every agent sample, the key the server subscribes to."""
+        return f"{self.prefix}/agents/*/*"
 
     def status(self) -> str:
         """``{prefix}/status``."""

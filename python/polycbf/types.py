@@ -25,6 +25,7 @@ __all__ = [
     "Params",
     "FilterRequest",
     "Barrier",
+    "BarrierKind",
     "FilterReply",
     "BatchResult",
     "MapAck",
@@ -32,6 +33,10 @@ __all__ = [
     "MapSummary",
     "Latency",
     "Status",
+    "AgentSample",
+    "FleetRobot",
+    "FleetAgent",
+    "Fleet",
 ]
 
 #: A point ``(x, y)``.
@@ -146,14 +151,21 @@ ObstacleLike = Union[Obstacle, Mapping[str, Any], Tuple[str, VerticesLike]]
 class Params:
     """Barrier parameters; a field left ``None`` falls back to the map's defaults, then to
     the server's (gamma 1, d_safe 0, epsilon 0, the model's input bounds, first order
-    except for ``unicycle``: high order with alpha1 1, alpha2 2).
+    except for ``unicycle``: high order with alpha1 1, alpha2 2; robot_d_safe 0.05, peers
+    true, fleet_ttl_s 0.5).
 
     - ``gamma``: class-K gain ``γ > 0`` of ``L_f h + L_g h u + γ h >= ε``;
     - ``d_safe``: safety margin ``>= 0``, metres (``h = sd − d_safe``);
     - ``epsilon``: right-hand side ``ε >= 0``;
     - ``u_min``, ``u_max``: input bounds, one entry per input;
     - ``order``: ``"first"``, or ``{"high": {"alpha1": a1, "alpha2": a2}}`` for
-      ``ψ1 = L_f h + α1 h``, ``L_f ψ1 + L_g ψ1 u + α2 ψ1 >= ε``.
+      ``ψ1 = L_f h + α1 h``, ``L_f ψ1 + L_g ψ1 u + α2 ψ1 >= ε``;
+    - ``robot_d_safe``: margin ``>= 0`` kept between this robot and another robot or an
+      agent, metres;
+    - ``peers``: whether the robot is kept off the other robots the server filters on the
+      map and off its agents (``False``: obstacles only; the others still see it);
+    - ``fleet_ttl_s``: how long another robot's or an agent's latest entry counts,
+      seconds, ``> 0`` and at most 60.
     """
 
     gamma: Optional[float] = None
@@ -162,6 +174,9 @@ class Params:
     u_min: Optional[Tuple[float, ...]] = None
     u_max: Optional[Tuple[float, ...]] = None
     order: Optional[Union[str, Mapping[str, Any]]] = None
+    robot_d_safe: Optional[float] = None
+    peers: Optional[bool] = None
+    fleet_ttl_s: Optional[float] = None
 
     def __post_init__(self) -> None:
         if self.order is not None and self.order != "first":
@@ -172,10 +187,12 @@ class Params:
                 )
             gains = {k: _number(f"params.order.high.{k}", high[k]) for k in ("alpha1", "alpha2")}
             object.__setattr__(self, "order", {"high": gains})
-        for name in ("gamma", "d_safe", "epsilon"):
+        for name in _SCALAR_PARAMS:
             v = getattr(self, name)
             if v is not None:
                 object.__setattr__(self, name, _number(f"params.{name}", v))
+        if self.peers is not None and not isinstance(self.peers, bool):
+            raise TypeError(f"params.peers must be True or False, got {self.peers!r}")
         for name in ("u_min", "u_max"):
             v = getattr(self, name)
             if v is not None:
@@ -203,13 +220,17 @@ class Params:
     def from_json(cls, d: Mapping[str, Any]) -> "Params":
         """Parses the JSON form, as received."""
         # Every field is optional; an unset one is absent or null.
-        scalar = {k: d.get(k) for k in ("gamma", "d_safe", "epsilon")}
+        scalar = {k: d.get(k) for k in _SCALAR_PARAMS}
         vector = {k: d.get(k) for k in ("u_min", "u_max")}
         return cls(
             **{k: None if v is None else _float(v) for k, v in scalar.items()},
             **{k: None if v is None else _floats(v) for k, v in vector.items()},
             order=d.get("order"),
+            peers=d.get("peers"),
         )
+
+
+_SCALAR_PARAMS = ("gamma", "d_safe", "epsilon", "robot_d_safe", "fleet_ttl_s")
 
 
 @dataclass(frozen=True)
@@ -257,17 +278,28 @@ class FilterRequest:
         return out
 
 
+#: What a barrier keeps the robot off: ``"obstacle"`` (a part of the map), ``"peer"``
+#: (another robot the server filters; the pair's constraint is shared half and half) or
+#: ``"agent"`` (a moving body put on ``agents/{map}/{agent}``; the robot takes the whole
+#: constraint).
+BarrierKind = str
+
+
 @dataclass(frozen=True)
 class Barrier:
-    """One evaluated (robot, obstacle part) pair.
+    """One evaluated pair: the robot against an obstacle part, a peer robot or an agent.
 
-    ``h = sd − d_safe``; ``sd`` the signed distance (``> 0`` disjoint, ``< 0`` minus the
-    penetration depth); ``grad = ∂h/∂x``, one entry per state; ``lf_h = L_f h``;
-    ``lg_h = L_g h``, one entry per input; ``z`` the critical point ``z*`` in M_D-space
-    (``witness_obstacle − witness_robot``).
+    ``kind`` is ``"obstacle"``, ``"peer"`` or ``"agent"`` (see :data:`BarrierKind`) and
+    ``id`` the obstacle's, the peer robot's or the agent's name. ``h = sd − d_safe``
+    (for a peer or an agent, ``robot_d_safe`` plus how far the other may have strayed
+    from its prediction since its entry); ``sd`` the signed distance (``> 0``
+    disjoint, ``< 0`` minus the penetration depth); ``grad = ∂h/∂x``, one entry per state;
+    ``lf_h = L_f h``; ``lg_h = L_g h``, one entry per input; ``z`` the critical point
+    ``z*`` in M_D-space (``witness_other − witness_robot``).
     """
 
-    obstacle: str
+    kind: BarrierKind
+    id: str
     h: float
     sd: float
     grad: Tuple[float, ...]
@@ -280,7 +312,8 @@ class Barrier:
         """Parses the JSON form, as received."""
         zx, zy = d["z"]
         return cls(
-            obstacle=d["obstacle"],
+            kind=d["kind"],
+            id=d["id"],
             h=_float(d["h"]),
             sd=_float(d["sd"]),
             grad=_floats(d["grad"]),
@@ -438,7 +471,9 @@ class Latency:
 @dataclass(frozen=True)
 class Status:
     """Server health: protocol version, uptime, maps held, requests answered (``errors``
-    of them with an error), ``refused`` (queue full or deadline passed), latency."""
+    of them with an error), ``refused`` (queue full or deadline passed),
+    ``bad_agent_samples`` (agent samples put but refused: a put has no reply, so this
+    count is where a refusal shows), latency."""
 
     protocol: int
     uptime_s: float
@@ -446,6 +481,7 @@ class Status:
     requests: int
     errors: int
     refused: int
+    bad_agent_samples: int
     latency_us: Latency
 
     @classmethod
@@ -458,7 +494,117 @@ class Status:
             requests=int(d["requests"]),
             errors=int(d["errors"]),
             refused=int(d["refused"]),
+            bad_agent_samples=int(d["bad_agent_samples"]),
             latency_us=Latency.from_json(d["latency_us"]),
+        )
+
+
+@dataclass(frozen=True)
+class AgentSample:
+    """A moving body's latest sample, put on ``agents/{map}/{agent}`` by whoever tracks it
+    (a person, a manual forklift, another vendor's robot). The server keeps its robots off
+    it for ``ttl_s``, predicting it forward at ``velocity``.
+
+    - ``shape``: its outline, one convex polygon in its own frame;
+    - ``pose``: where its frame is, ``(x, y, θ)``, world;
+    - ``velocity``: ``(vx, vy)``, world, m/s;
+    - ``max_speed``: the most it can move, m/s, ``>= |velocity|``: how far it may stray
+      from the prediction while the sample ages (``None``: ``|velocity|``);
+    - ``ttl_s``: how long the sample counts, seconds, at most 60 (``None``: the map's
+      ``fleet_ttl_s``).
+    """
+
+    shape: Tuple[Tuple[float, ...], ...]
+    pose: Tuple[float, ...]
+    velocity: Tuple[float, ...]
+    max_speed: Optional[float] = None
+    ttl_s: Optional[float] = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "shape", _vertices("shape", self.shape))
+        object.__setattr__(self, "pose", _vector("pose", self.pose))
+        object.__setattr__(self, "velocity", _vector("velocity", self.velocity))
+        for name in ("max_speed", "ttl_s"):
+            v = getattr(self, name)
+            if v is not None:
+                object.__setattr__(self, name, _number(name, v))
+
+    def to_json(self) -> Dict[str, Any]:
+        """The JSON form, as sent."""
+        out: Dict[str, Any] = {
+            "shape": [list(v) for v in self.shape],
+            "pose": list(self.pose),
+            "velocity": list(self.velocity),
+        }
+        for name in ("max_speed", "ttl_s"):
+            v = getattr(self, name)
+            if v is not None:
+                out[name] = v
+        return out
+
+
+@dataclass(frozen=True)
+class FleetRobot:
+    """A robot the server filtered on the map: its ``model``, its ``state`` when it last
+    asked, the control ``u`` it was given, and ``age_s``, seconds since."""
+
+    id: str
+    model: str
+    state: Tuple[float, ...]
+    u: Tuple[float, ...]
+    age_s: float
+
+    @classmethod
+    def from_json(cls, d: Mapping[str, Any]) -> "FleetRobot":
+        """Parses the JSON form, as received."""
+        return cls(
+            id=d["id"],
+            model=d["model"],
+            state=_floats(d["state"]),
+            u=_floats(d["u"]),
+            age_s=_float(d["age_s"]),
+        )
+
+
+@dataclass(frozen=True)
+class FleetAgent:
+    """An agent put on the map: its ``pose`` ``(x, y, θ)`` and ``velocity`` ``(vx, vy)``
+    when sampled (world frame), and ``age_s``, seconds since."""
+
+    id: str
+    pose: Tuple[float, float, float]
+    velocity: Tuple[float, float]
+    age_s: float
+
+    @classmethod
+    def from_json(cls, d: Mapping[str, Any]) -> "FleetAgent":
+        """Parses the JSON form, as received."""
+        x, y, theta = d["pose"]
+        vx, vy = d["velocity"]
+        return cls(
+            id=d["id"],
+            pose=(_float(x), _float(y), _float(theta)),
+            velocity=(_float(vx), _float(vy)),
+            age_s=_float(d["age_s"]),
+        )
+
+
+@dataclass(frozen=True)
+class Fleet:
+    """Every robot and agent the server currently takes into account on ``map`` (entries
+    younger than their TTL), each by name."""
+
+    map: str
+    robots: Tuple[FleetRobot, ...]
+    agents: Tuple[FleetAgent, ...]
+
+    @classmethod
+    def from_json(cls, d: Mapping[str, Any]) -> "Fleet":
+        """Parses the JSON form, as received."""
+        return cls(
+            map=d["map"],
+            robots=tuple(FleetRobot.from_json(r) for r in d["robots"]),
+            agents=tuple(FleetAgent.from_json(a) for a in d["agents"]),
         )
 
 

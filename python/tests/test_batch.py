@@ -18,13 +18,21 @@ def hall(client):
     return "batch-hall"
 
 
-GOOD = dict(shape="tri", model="unicycle", state=[0.0, 0.0, 0.2, 0.8], u_nom=[0.1, 0.5])
+# Peers off: a robot of a batch sees the batch's others as they are, alone it sees their
+# entries predicted to that moment; against the obstacles alone both answers are the same.
+GOOD = dict(
+    shape="tri",
+    model="unicycle",
+    state=[0.0, 0.0, 0.2, 0.8],
+    u_nom=[0.1, 0.5],
+    params={"peers": False},
+)
 OTHER = dict(
     shape=TRIANGLE,
     model="single_integrator",
     state=[0.2, 0.9],
     u_nom=[1.0, 1.0],
-    params={"gamma": 0.5},
+    params={"gamma": 0.5, "peers": False},
 )
 
 

@@ -39,7 +39,7 @@ def test_the_readme_example_runs(server):
     assert run.returncode == 0, run.stderr
     lines = run.stdout.splitlines()
     u = re.fullmatch(r"u = \((\S+), (\S+)\) optimal", lines[0])
-    h = re.fullmatch(r"box h = (\S+) grad = \((\S+), (\S+)\)", lines[1])
+    h = re.fullmatch(r"obstacle box h = (\S+) grad = \((\S+), (\S+)\)", lines[1])
     assert u and h and len(lines) == 2, lines
     # The box's face is 0.4 m ahead (h = 0.3 with d_safe 0.1); gamma 2 holds vx to 0.6.
     # 1e-9: the service's values are exact to a few ulps.

@@ -176,7 +176,7 @@ RAW = [
         "filter/errors-hall/r1",
         b'{"shape": ',
         "application/json",
-        b"polycbf/1",
+        b"polycbf/2",
         "bad_request",
     ),
     (
@@ -184,7 +184,7 @@ RAW = [
         "filter/errors-hall/r1",
         json.dumps(dict(GOOD, speed=1)).encode(),
         "application/json",
-        b"polycbf/1",
+        b"polycbf/2",
         "bad_request",
     ),
     (
@@ -192,7 +192,7 @@ RAW = [
         "filter/errors-hall/r1",
         b'{"shape":"tri","model":"unicycle","state":[0,NaN,0,0],"u_nom":[0,0]}',
         "application/json",
-        b"polycbf/1",
+        b"polycbf/2",
         "bad_request",
     ),
     (
@@ -200,7 +200,7 @@ RAW = [
         "filter/errors-hall/r1",
         b'{"shape":"tri","model":"unicycle","state":[0,1e400,0,0],"u_nom":[0,0]}',
         "application/json",
-        b"polycbf/1",
+        b"polycbf/2",
         "bad_request",
     ),
     (
@@ -208,7 +208,7 @@ RAW = [
         "filter/errors-hall/r1",
         b"\xff\xff\xff",
         "application/postcard",
-        b"polycbf/1",
+        b"polycbf/2",
         "bad_request",
     ),
     (
@@ -216,7 +216,7 @@ RAW = [
         "maps/errors-hall",
         b" " * (4 * 1024 * 1024 + 1),
         "application/json",
-        b"polycbf/1",
+        b"polycbf/2",
         "limit_exceeded",
     ),
     (
@@ -227,23 +227,24 @@ RAW = [
         b"polycbf/0",
         "version_mismatch",
     ),
-    ("version on a status", "status", None, "application/json", b"polycbf/2", "version_mismatch"),
-    ("a space in a map name", "maps/bad name", None, "application/json", b"polycbf/1", "bad_key"),
+    ("version 1 on a status", "status", None, "application/json", b"polycbf/1", "version_mismatch"),
+    ("version 3 on a status", "status", None, "application/json", b"polycbf/3", "version_mismatch"),
+    ("a space in a map name", "maps/bad name", None, "application/json", b"polycbf/2", "bad_key"),
     (
         "map name of 129 characters",
         "maps/" + "m" * 129,
         None,
         "application/json",
-        b"polycbf/1",
+        b"polycbf/2",
         "bad_key",
     ),
-    ("wildcard map", "maps/*", None, "application/json", b"polycbf/1", "bad_key"),
+    ("wildcard map", "maps/*", None, "application/json", b"polycbf/2", "bad_key"),
     (
         "wildcard robot",
         "filter/errors-hall/*",
         json.dumps(GOOD).encode(),
         "application/json",
-        b"polycbf/1",
+        b"polycbf/2",
         "bad_key",
     ),
 ]

@@ -27,8 +27,9 @@ OBSTACLES = [
     ("tilted", [[4.0, 3.0], [5.0, 4.0], [4.3, 4.7], [3.3, 3.7]]),
 ]
 # gamma this small makes the skipping horizon (|p'|max + r |θ'|max + ε) / γ thousands of
-# metres: every obstacle is evaluated, so every barrier can be compared.
-PARAMS = {"gamma": 1e-3, "d_safe": 0.1}
+# metres: every obstacle is evaluated, so every barrier can be compared. The robots of these
+# tests share the map; peers off keeps each one's barriers to the obstacles (see test_fleet).
+PARAMS = {"gamma": 1e-3, "d_safe": 0.1, "peers": False}
 
 # (model, state dimension, how a pose (x, y, θ) and a speed make a state)
 MODELS = {
@@ -84,7 +85,8 @@ def test_barriers_equal_polycbf_sdf(client, obstacle_map, model, shape):
             theta = 0.0  # pure translation at heading 0
         state = MODELS[model](x, y, theta, speed)
         reply = client.filter(obstacle_map, "r1", shape, model, state, [0.0, 0.0], PARAMS)
-        assert [b.obstacle for b in reply.barriers] == [o for o, _ in OBSTACLES], "none skipped"
+        kinds_ids = [(b.kind, b.id) for b in reply.barriers]
+        assert kinds_ids == [("obstacle", o) for o, _ in OBSTACLES], "none skipped"
         replies.append((state, reply))
         cases += [{"robot": robot, "pose": [x, y, theta], "obstacle": v} for _, v in OBSTACLES]
     answers = iter(sdf(cases))
@@ -123,6 +125,7 @@ def test_the_filter_meets_every_constraint_within_the_bounds(client, obstacle_ma
         "u_min": [-1.0, -1.5],
         "u_max": [1.0, 1.5],
         "order": "first",
+        "peers": False,
     }
     rng = random.Random(7)
     statuses = set()
@@ -172,7 +175,7 @@ def test_map_defaults_apply_and_request_params_override_them(client, name):
 def test_numpy_input_gives_the_same_reply_as_lists(client, obstacle_map):
     np = pytest.importorskip("numpy")
     kwargs = dict(model="unicycle", state=[0.9, 0.8, 0.3, 0.5], u_nom=[0.5, -1.0])
-    params = {"gamma": 0.5, "u_min": [-2.0, -3.0], "u_max": [2.0, 3.0]}
+    params = {"gamma": 0.5, "u_min": [-2.0, -3.0], "u_max": [2.0, 3.0], "peers": False}
     want = client.filter(obstacle_map, "r", TRIANGLE, params=params, **kwargs)
     got = client.filter(
         obstacle_map,
@@ -181,7 +184,12 @@ def test_numpy_input_gives_the_same_reply_as_lists(client, obstacle_map):
         "unicycle",
         np.array(kwargs["state"]),
         np.array(kwargs["u_nom"], dtype=np.float32).astype(np.float64),
-        Params(gamma=np.float64(0.5), u_min=np.array([-2.0, -3.0]), u_max=np.array([2, 3])),
+        Params(
+            gamma=np.float64(0.5),
+            u_min=np.array([-2.0, -3.0]),
+            u_max=np.array([2, 3]),
+            peers=False,
+        ),
     )
     assert (got.u, got.barriers) == (want.u, want.barriers)
     # numpy vertices for maps and shapes too.

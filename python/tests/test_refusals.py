@@ -34,8 +34,9 @@ def test_a_full_queue_refuses_at_once_with_overloaded(own_server):
     obstacles = [(f"o{k}", square(k % 8, k // 8, 0.3)) for k in range(64)]
     robot = dict(shape=TRIANGLE, model="unicycle", state=[3.5, 3.5, 0.0, 1.0], u_nom=[0.0, 0.0])
     # gamma this small keeps every obstacle in: 100 robots x 64 pairs occupy the one worker
-    # (about 0.3 s in a debug build).
-    robot["params"] = {"gamma": 1e-3}
+    # (about 0.3 s in a debug build). Peers off: 100 robots on one spot would add 100 x 99
+    # overlapping peer pairs and take the batch past the timeout.
+    robot["params"] = {"gamma": 1e-3, "peers": False}
     heavy = json.dumps({"robots": [{"robot": f"r{k}", "request": robot} for k in range(100)]})
     with Client(srv.endpoint, timeout=REQUEST_S) as c:
         c.put_map("crowd", obstacles)
@@ -90,4 +91,4 @@ def test_a_write_the_disk_refuses_is_storage_and_changes_nothing(client, server,
     with pytest.raises(PolycbfError) as e:
         client.get_map(name)
     assert e.value.code == "unknown_map"
-    assert client.status().protocol == 1
+    assert client.status().protocol == 2

@@ -8,15 +8,20 @@ import pickle
 import pytest
 
 from polycbf import (
+    AgentSample,
     BatchResult,
     FilterReply,
     FilterRequest,
+    Fleet,
+    FleetAgent,
+    FleetRobot,
     Keys,
     MapState,
     NoReplyError,
     Obstacle,
     Params,
     PolycbfError,
+    Status,
     check_name,
 )
 
@@ -28,6 +33,9 @@ from polycbf import (
         (Keys(), lambda k: k.filter("warehouse", "r-17"), "polycbf/filter/warehouse/r-17"),
         (Keys(), lambda k: k.batch("w.2"), "polycbf/batch/w.2"),
         (Keys(), lambda k: k.status(), "polycbf/status"),
+        (Keys(), lambda k: k.fleet("warehouse"), "polycbf/fleet/warehouse"),
+        (Keys("site"), lambda k: k.agent("hall", "person-3"), "site/agents/hall/person-3"),
+        (Keys("site"), lambda k: k.agents(), "site/agents/*/*"),
         (Keys("site/a/"), lambda k: k.map("m"), "site/a/maps/m"),
     ],
 )
@@ -41,6 +49,15 @@ def test_names_that_cannot_be_one_key_chunk_are_bad_keys(bad):
         check_name("map", bad)
     assert e.value.code == "bad_key"
     assert e.value.message.startswith("map name ")
+
+
+def test_an_agent_name_is_checked_as_robot_names_are():
+    with pytest.raises(PolycbfError) as e:
+        Keys().agent("hall", "person 3")
+    assert (e.value.code, e.value.message) == (
+        "bad_key",
+        'agent name "person 3" must be 1 to 128 characters from [A-Za-z0-9_.-]',
+    )
 
 
 def test_good_names_pass():
@@ -75,6 +92,32 @@ def test_numpy_inputs_convert():
     assert r.shape == ((1.0, 0.0), (0.0, 1.0), (-1.0, -1.0)) and r.u_nom == (1.0, 2.0)
     assert all(type(x) is float for x in r.u_nom)
     assert Obstacle("o", np.eye(3)[:, :2]).vertices == ((1.0, 0.0), (0.0, 1.0), (0.0, 0.0))
+
+
+def test_fleet_params_are_typed_and_sent_only_when_set():
+    p = Params(robot_d_safe=0, peers=False, fleet_ttl_s=2)
+    assert p.to_json() == {"robot_d_safe": 0.0, "peers": False, "fleet_ttl_s": 2.0}
+    assert type(p.robot_d_safe) is float and type(p.fleet_ttl_s) is float
+    assert Params.from_json(p.to_json()) == p
+    assert Params.of({"peers": True}).to_json() == {"peers": True}
+    with pytest.raises(TypeError):
+        Params(peers=1)
+    with pytest.raises(TypeError):
+        Params(peers="false")
+
+
+def test_an_agent_sample_converts_like_a_request():
+    np = pytest.importorskip("numpy")
+    sample = AgentSample(np.array([[0, 0], [1, 0], [0, 1]]), (1, 2, 0.5), np.zeros(2), 1, None)
+    assert sample.to_json() == {
+        "shape": [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]],
+        "pose": [1.0, 2.0, 0.5],
+        "velocity": [0.0, 0.0],
+        "max_speed": 1.0,
+    }
+    with pytest.raises(PolycbfError) as e:
+        AgentSample([[0, 0], [1, 0], [0, 1]], [0, 0, 0], [math.inf, 0])
+    assert (e.value.code, e.value.message) == ("non_finite", "velocity[0] is not finite")
 
 
 def test_nan_and_infinity_are_refused_before_sending():
@@ -120,7 +163,8 @@ def test_replies_parse_and_null_is_nan():
             "map_version": 3,
             "barriers": [
                 {
-                    "obstacle": "a",
+                    "kind": "obstacle",
+                    "id": "a",
                     "h": None,
                     "sd": 0.1,
                     "grad": [1, 0],
@@ -129,7 +173,8 @@ def test_replies_parse_and_null_is_nan():
                     "z": [0.1, 0],
                 },
                 {
-                    "obstacle": "b",
+                    "kind": "peer",
+                    "id": "b",
                     "h": -0.2,
                     "sd": -0.2,
                     "grad": [0, 1],
@@ -144,6 +189,7 @@ def test_replies_parse_and_null_is_nan():
     )
     assert reply.u == (0.5, 0.0) and reply.map_version == 3 and math.isnan(reply.barriers[0].h)
     assert reply.barriers[1].z == (0.0, -0.2)
+    assert [(b.kind, b.id) for b in reply.barriers] == [("obstacle", "a"), ("peer", "b")]
     state = MapState.from_json(
         {
             "map": "m",
@@ -154,6 +200,42 @@ def test_replies_parse_and_null_is_nan():
         }
     )
     assert state.defaults == Params(gamma=2.0) and state.obstacles[0].vertices[1] == (1.0, 0.0)
+
+
+def test_fleet_and_status_replies_parse():
+    fleet = Fleet.from_json(
+        {
+            "map": "m",
+            "robots": [
+                {
+                    "id": "r1",
+                    "model": "single_integrator",
+                    "state": [1, 2],
+                    "u": [0, 0.5],
+                    "age_s": 0.01,
+                }
+            ],
+            "agents": [{"id": "p", "pose": [1, 1, 0], "velocity": [0.5, 0], "age_s": 0.2}],
+        }
+    )
+    assert fleet == Fleet(
+        "m",
+        (FleetRobot("r1", "single_integrator", (1.0, 2.0), (0.0, 0.5), 0.01),),
+        (FleetAgent("p", (1.0, 1.0, 0.0), (0.5, 0.0), 0.2),),
+    )
+    status = Status.from_json(
+        {
+            "protocol": 2,
+            "uptime_s": 1.5,
+            "maps": [],
+            "requests": 4,
+            "errors": 1,
+            "refused": 0,
+            "bad_agent_samples": 3,
+            "latency_us": {"count": 4, "p50": 1, "p90": 2, "p99": 3, "max": 4},
+        }
+    )
+    assert (status.protocol, status.bad_agent_samples) == (2, 3)
 
 
 def test_a_batch_result_is_one_of_reply_and_error():
@@ -177,7 +259,7 @@ def test_a_closed_client_refuses_requests(server):
     from polycbf import Client
 
     c = Client(server.endpoint, timeout=2.0)
-    assert c.status().protocol == 1
+    assert c.status().protocol == 2
     c.close()
     c.close()  # idempotent
     with pytest.raises(RuntimeError):
