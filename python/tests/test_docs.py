@@ -13,12 +13,17 @@ EXAMPLE = REPO / "python" / "examples" / "paper_case1.py"
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 
 
-def readme_python_block() -> str:
-    """The first ```python block after `## Python`."""
+def readme_python_blocks() -> list:
+    """The ```python blocks of `## Python`."""
     text = README.read_text()
     section = text[text.index("\n## Python\n") :]
-    assert section.index("```python") < section.index("\n## ", 1), "the block is in the section"
-    return re.search(r"```python\n(.*?)```", section, re.S).group(1)
+    section = section[: section.index("\n## ", 1)]
+    return re.findall(r"```python\n(.*?)```", section, re.S)
+
+
+def readme_python_block() -> str:
+    """The first ```python block after `## Python`."""
+    return readme_python_blocks()[0]
 
 
 def run_python(args, timeout=60):
@@ -45,6 +50,19 @@ def test_the_readme_example_runs(server):
     # 1e-9: the service's values are exact to a few ulps.
     got = [float(v) for v in (*u.groups(), *h.groups())]
     assert all(abs(a - b) <= 1e-9 for a, b in zip(got, [0.6, 0.0, 0.3, -1.0, 0.0])), got
+
+
+def test_the_readme_agent_example_runs_after_the_first(server):
+    first, agent = readme_python_blocks()
+    assert DEFAULT_ENDPOINT in agent
+    for code in (first, agent):
+        run = run_python(["-c", code.replace(DEFAULT_ENDPOINT, server.endpoint)])
+        assert run.returncode == 0, run.stderr
+    lines = run.stdout.splitlines()
+    assert lines == [
+        "[('agent', 'person-3'), ('obstacle', 'box')]",
+        "['r1'] ['person-3']",
+    ], lines
 
 
 def check_case1_output(run) -> None:
