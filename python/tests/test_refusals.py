@@ -47,10 +47,11 @@ def test_a_full_queue_refuses_at_once_with_overloaded(own_server):
             attachment=PROTOCOL_ATTACHMENT,
             timeout=REQUEST_S,
         )
-        # Sent without waiting: the heavy batch takes the worker, one status the queue's
-        # only slot, and the rest find it full.
+        # Sent without waiting: the heavy batch takes the worker, one map read the queue's
+        # only slot, and the rest find it full. (Map reads, not statuses: a server may
+        # answer its status without the queue.)
         pending = [session.get("polycbf/batch/crowd", payload=heavy, **options)]
-        pending += [session.get("polycbf/status", **options) for _ in range(10)]
+        pending += [session.get("polycbf/maps/crowd", **options) for _ in range(10)]
         outcomes = []
         for replies in pending:
             (reply,) = list(replies)
@@ -62,7 +63,7 @@ def test_a_full_queue_refuses_at_once_with_overloaded(own_server):
     finally:
         session.close()
     assert outcomes[0] == "ok"
-    # The status that got the slot may also have waited past the 1 s deadline on a slow day.
+    # The read that got the slot may also have waited past the 1 s deadline on a slow day.
     assert set(outcomes[1:]) <= {"ok", "overloaded", "deadline_exceeded"}, outcomes
     assert outcomes.count("overloaded") >= 8, outcomes
     refused = outcomes.count("overloaded") + outcomes.count("deadline_exceeded")
