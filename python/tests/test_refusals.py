@@ -34,8 +34,9 @@ def test_a_full_queue_refuses_at_once_with_overloaded(own_server):
     obstacles = [(f"o{k}", square(k % 8, k // 8, 0.3)) for k in range(64)]
     robot = dict(shape=TRIANGLE, model="unicycle", state=[3.5, 3.5, 0.0, 1.0], u_nom=[0.0, 0.0])
     # gamma this small keeps every obstacle in: 100 robots x 64 pairs occupy the one worker
-    # (about 0.3 s in a debug build).
-    robot["params"] = {"gamma": 1e-3}
+    # (about 0.3 s in a debug build). Peers off: 100 robots on one spot would add 100 x 99
+    # overlapping peer pairs and take the batch past the timeout.
+    robot["params"] = {"gamma": 1e-3, "peers": False}
     heavy = json.dumps({"robots": [{"robot": f"r{k}", "request": robot} for k in range(100)]})
     with Client(srv.endpoint, timeout=REQUEST_S) as c:
         c.put_map("crowd", obstacles)
@@ -46,10 +47,11 @@ def test_a_full_queue_refuses_at_once_with_overloaded(own_server):
             attachment=PROTOCOL_ATTACHMENT,
             timeout=REQUEST_S,
         )
-        # Sent without waiting: the heavy batch takes the worker, one status the queue's
-        # only slot, and the rest find it full.
+        # Sent without waiting: the heavy batch takes the worker, one map read the queue's
+        # only slot, and the rest find it full. (Map reads, not statuses: a server may
+        # answer its status without the queue.)
         pending = [session.get("polycbf/batch/crowd", payload=heavy, **options)]
-        pending += [session.get("polycbf/status", **options) for _ in range(10)]
+        pending += [session.get("polycbf/maps/crowd", **options) for _ in range(10)]
         outcomes = []
         for replies in pending:
             (reply,) = list(replies)
@@ -61,7 +63,7 @@ def test_a_full_queue_refuses_at_once_with_overloaded(own_server):
     finally:
         session.close()
     assert outcomes[0] == "ok"
-    # The status that got the slot may also have waited past the 1 s deadline on a slow day.
+    # The read that got the slot may also have waited past the 1 s deadline on a slow day.
     assert set(outcomes[1:]) <= {"ok", "overloaded", "deadline_exceeded"}, outcomes
     assert outcomes.count("overloaded") >= 8, outcomes
     refused = outcomes.count("overloaded") + outcomes.count("deadline_exceeded")
@@ -90,4 +92,4 @@ def test_a_write_the_disk_refuses_is_storage_and_changes_nothing(client, server,
     with pytest.raises(PolycbfError) as e:
         client.get_map(name)
     assert e.value.code == "unknown_map"
-    assert client.status().protocol == 1
+    assert client.status().protocol == 2
