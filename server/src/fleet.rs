@@ -18,6 +18,7 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use dashmap::DashMap;
+use rustc_hash::FxBuildHasher;
 use nalgebra::Vector2;
 use polycbf_core::model::Model;
 use polycbf_core::pose::rotate;
@@ -26,7 +27,7 @@ use polycbf_core::{ConvexPolygon, Pose};
 use polycbf_proto::{FleetAgent, FleetReply, FleetRobot};
 
 /// Side of a cell, metres: about a robot's reach at a metre a second.
-const CELL: f64 = 2.0;
+const CELL: f64 = 4.0;
 /// Above this many cells a neighbour search scans every entry instead.
 const MAX_CELLS_SEARCHED: i64 = 1024;
 /// The longest a prediction integrates in one RK4 step, seconds.
@@ -112,11 +113,13 @@ pub fn bounding_disc(shape: &ConvexPolygon, pose: Pose) -> (Vector2<f64>, f64) {
 }
 
 /// One map's robots and agents.
+/// Keys are hashed with FxHash: names and cells come from the service's own checks, and
+/// SipHash over a neighbour search's cells was a tenth of a request's time.
 #[derive(Debug, Default)]
 pub struct MapFleet {
-    robots: DashMap<Arc<str>, (RobotEntry, Cell)>,
-    agents: DashMap<Arc<str>, (AgentEntry, Cell)>,
-    cells: DashMap<Cell, Vec<(Arc<str>, Kind)>>,
+    robots: DashMap<Arc<str>, (RobotEntry, Cell), FxBuildHasher>,
+    agents: DashMap<Arc<str>, (AgentEntry, Cell), FxBuildHasher>,
+    cells: DashMap<Cell, Vec<(Arc<str>, Kind)>, FxBuildHasher>,
     /// The largest `radius + speed · ttl` of any entry so far (f64 bits): how far from
     /// its cell an entry's body may reach while it counts.
     reach: AtomicU64,
@@ -149,9 +152,7 @@ impl MapFleet {
             return;
         }
         if let Some(from) = from {
-            if let Some(mut members) = self.cells.get_mut(&from) {
-                members.retain(|(m, k)| !(k == &kind && m == id));
-            }
+            self.leave(from, id, kind);
         }
         self.cells.entry(to).or_default().push((id.clone(), kind));
     }
@@ -201,9 +202,20 @@ impl MapFleet {
         let (x1, y1) = cell_of(&(centre + Vector2::repeat(reach)));
         let mut members: Vec<(Arc<str>, Kind)> = Vec::new();
         let cells = (x1 - x0 + 1).saturating_mul(y1 - y0 + 1);
+        if self.cells.is_empty() {
+            return Vec::new();
+        }
         if !reach.is_finite() || cells > MAX_CELLS_SEARCHED {
             members.extend(self.robots.iter().map(|e| (e.key().clone(), Kind::Robot)));
             members.extend(self.agents.iter().map(|e| (e.key().clone(), Kind::Agent)));
+        } else if cells > self.cells.len() as i64 {
+            // Fewer occupied cells than cells in range: visit those.
+            for c in self.cells.iter() {
+                let (cx, cy) = *c.key();
+                if (x0..=x1).contains(&cx) && (y0..=y1).contains(&cy) {
+                    members.extend(c.value().iter().cloned());
+                }
+            }
         } else {
             for cy in y0..=y1 {
                 for cx in x0..=x1 {
@@ -253,10 +265,16 @@ impl MapFleet {
                 .map(|(_, (_, c))| c),
         };
         if let Some(c) = cell {
-            if let Some(mut members) = self.cells.get_mut(&c) {
-                members.retain(|(m, k)| !(k == &kind && m == id));
-            }
+            self.leave(c, id, kind);
         }
+    }
+
+    /// Takes `id` out of `cell`, and the cell out of the grid once it is empty.
+    fn leave(&self, cell: Cell, id: &Arc<str>, kind: Kind) {
+        if let Some(mut members) = self.cells.get_mut(&cell) {
+            members.retain(|(m, k)| !(k == &kind && m == id));
+        }
+        self.cells.remove_if(&cell, |_, members| members.is_empty());
     }
 
     /// The live table, for `fleet/{map}`: every entry that has not expired, by name.
@@ -348,7 +366,7 @@ fn predict_agent(id: &Arc<str>, e: &AgentEntry, now: Instant) -> Option<Neighbou
 /// Every map's fleet.
 #[derive(Debug, Default)]
 pub struct Fleet {
-    maps: DashMap<String, Arc<MapFleet>>,
+    maps: DashMap<String, Arc<MapFleet>, FxBuildHasher>,
     /// Agent samples refused (a put has no reply).
     pub bad_agent_samples: AtomicU64,
 }
@@ -430,7 +448,7 @@ mod tests {
             1
         );
         let members: usize = fleet.cells.iter().map(|c| c.len()).sum();
-        assert_eq!(members, 1);
+        assert_eq!((members, fleet.cells.len()), (1, 1), "the cell left is dropped");
     }
 
     #[test]
