@@ -117,7 +117,7 @@ impl<'a> ConfigurationObstacle<'a> {
     #[inline]
     pub fn vertex_point(&self, k: usize) -> Point2<f64> {
         let f = &self.facets[k].feature;
-        Point2::from(self.obstacle.vertices()[f.obstacle] - self.robot.vertices[f.robot])
+        Point2::from(self.obstacle.vertices()[f.obstacle] - self.robot.vertex(f.robot))
     }
 
     /// The vertices, counter-clockwise.
@@ -174,7 +174,7 @@ impl<'a> ConfigurationObstacle<'a> {
     pub fn witnesses_at_vertex(&self, k: usize) -> (Point2<f64>, Point2<f64>) {
         let v = self.vertex(k);
         (
-            self.robot.vertices()[v.robot_vertex],
+            self.robot.vertex(v.robot_vertex),
             self.obstacle.vertices()[v.obstacle_vertex],
         )
     }
@@ -316,7 +316,7 @@ pub(crate) fn wrap_around(
 fn vertex_of(robot: &PlacedRobot<'_>, obstacle: &ConvexPolygon, facet: &Facet) -> CoVertex {
     let (i, j) = (facet.feature.obstacle, facet.feature.robot);
     CoVertex {
-        point: Point2::from(obstacle.vertices()[i] - robot.vertices[j]),
+        point: Point2::from(obstacle.vertices()[i] - robot.vertex(j)),
         obstacle_vertex: i,
         robot_vertex: j,
     }
@@ -377,7 +377,7 @@ pub(crate) fn start_plane(
         -robot.normal(rj)
     };
     // Each facet passes through its start vertex c = o_i − w_j, so b = a · c.
-    (a, a.dot(&(obstacle.vertices()[oi] - robot.vertices[rj])))
+    (a, a.dot(&(obstacle.vertices()[oi] - robot.vertex(rj))))
 }
 
 /// World witness points `(on robot, on obstacle)` for a point `z` on the facet that runs
@@ -391,12 +391,12 @@ pub(crate) fn witnesses_on_facet(
     z: &Vector2<f64>,
 ) -> (Point2<f64>, Point2<f64>) {
     let o = obstacle.vertices();
-    let w = robot.vertices();
-    let p = o[start.0] - w[start.1];
-    let d = (o[end.0] - w[end.1]) - p;
+    let (ws, we) = (robot.vertex(start.1), robot.vertex(end.1));
+    let p = o[start.0] - ws;
+    let d = (o[end.0] - we) - p;
     let t = ((z - p).dot(&d) / d.norm_squared()).clamp(0.0, 1.0);
     let lerp = |p: &Point2<f64>, q: &Point2<f64>| p + (q - p) * t;
-    (lerp(&w[start.1], &w[end.1]), lerp(&o[start.0], &o[end.0]))
+    (lerp(&ws, &we), lerp(&o[start.0], &o[end.0]))
 }
 
 /// The plane `(a, b)` of the facet that `feature` makes, at the robot's current pose.
@@ -409,11 +409,11 @@ pub(crate) fn plane(
     match feature.kind {
         FeatureKind::ObstacleEdge | FeatureKind::ParallelEdges => {
             let n = obstacle.normals()[i];
-            (n, obstacle.offsets()[i] - n.dot(&robot.vertices[j].coords))
+            (n, obstacle.offsets()[i] - n.dot(&robot.vertex(j).coords))
         }
         FeatureKind::RobotEdge => {
             let m = robot.normal(j);
-            (-m, m.dot(&(robot.vertices[j] - obstacle.vertices()[i])))
+            (-m, m.dot(&(robot.vertex(j) - obstacle.vertices()[i])))
         }
     }
 }
@@ -436,7 +436,7 @@ pub(crate) fn facet_derivative(
             let a = -m;
             let mut da = Matrix2x3::zeros();
             da.set_column(2, &perp(&a));
-            let rel = robot.vertices[j] - obstacle.vertices()[i];
+            let rel = robot.vertex(j) - obstacle.vertices()[i];
             let db_dtheta = perp(&m).dot(&rel) + m.dot(&perp(&robot.arm(j)));
             (da, Vector3::new(m.x, m.y, db_dtheta))
         }

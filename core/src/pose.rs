@@ -1,5 +1,7 @@
 //! Robot poses in SE(2) and the robot shape placed at a pose.
 
+use std::sync::OnceLock;
+
 use nalgebra::{Point2, Vector2, Vector3};
 
 use crate::polygon::ConvexPolygon;
@@ -56,16 +58,22 @@ pub fn rotate((c, s): (f64, f64), v: &Vector2<f64>) -> Vector2<f64> {
     Vector2::new(c * v.x - s * v.y, s * v.x + c * v.y)
 }
 
-/// A robot shape placed at a pose: world vertices and normals, computed once per pose
-/// and shared by every obstacle.
+/// A robot shape placed at a pose, shared by every obstacle: the rotation, the merge's
+/// start, world vertices and normals.
+///
+/// The distance code finds each world vertex where it uses it ([`vertex`](Self::vertex),
+/// the same arithmetic every time), so it needs no vertex list; [`PlacedRobot::new`] still
+/// makes the list [`vertices`](Self::vertices) up front (one allocation per placement, none
+/// per obstacle), and a one-off placement inside [`crate::signed_distance`] skips it.
 #[derive(Debug, Clone)]
 pub struct PlacedRobot<'a> {
     /// The robot's shape in its body frame.
     pub shape: &'a ConvexPolygon,
     /// The pose it is placed at.
     pub pose: Pose,
-    /// World vertices `w_j = p + Rot(theta) v_j`.
-    pub(crate) vertices: Vec<Point2<f64>>,
+    /// World vertices `w_j = p + Rot(theta) v_j`: made by `new`, on the first call to
+    /// `vertices` after `unlisted`.
+    vertices: OnceLock<Vec<Point2<f64>>>,
     /// `(cos θ, sin θ)`.
     pub(crate) cos_sin: (f64, f64),
     /// `θ + π` wrapped to [0, 2π): angle(−m_j) = angle(m_j^body) + turn (mod 2π).
@@ -75,27 +83,35 @@ pub struct PlacedRobot<'a> {
 }
 
 impl<'a> PlacedRobot<'a> {
-    /// Places `shape` (body frame) at `pose`.
+    /// Places `shape` (body frame) at `pose`, with its world vertex list.
     pub fn new(shape: &'a ConvexPolygon, pose: Pose) -> Self {
+        let mut placed = Self::unlisted(shape, pose);
+        let vertices: Vec<_> = (0..shape.len()).map(|j| placed.vertex(j)).collect();
+        placed.vertices = OnceLock::from(vertices);
+        placed
+    }
+
+    /// Places `shape` at `pose` without making the vertex list (no allocation), for a
+    /// placement that serves one query.
+    pub(crate) fn unlisted(shape: &'a ConvexPolygon, pose: Pose) -> Self {
         use std::f64::consts::{PI, TAU};
         let (s, c) = pose.theta.sin_cos();
-        let rot = |v: &Vector2<f64>| Vector2::new(c * v.x - s * v.y, s * v.x + c * v.y);
-        let p = pose.position();
-        let vertices = shape
-            .vertices()
-            .iter()
-            .map(|v| Point2::from(p + rot(&v.coords)))
-            .collect();
-        let turn = (pose.theta + PI).rem_euclid(TAU);
+        let turn = wrap_turn(pose.theta + PI);
         // The body's normal angles increase from its first edge; adding `turn`, the world
         // sequence starts where the sum first passes 2π (or at the body's first edge).
         let m = shape.len();
         let wrapped = shape.merge_angles().partition_point(|&t| t + turn < TAU);
-        let first_edge = (shape.first_edge() + wrapped % m) % m;
+        let wrapped = if wrapped == m { 0 } else { wrapped };
+        let first_edge = shape.first_edge() + wrapped;
+        let first_edge = if first_edge >= m {
+            first_edge - m
+        } else {
+            first_edge
+        };
         Self {
             shape,
             pose,
-            vertices,
+            vertices: OnceLock::new(),
             cos_sin: (c, s),
             turn,
             first_edge,
@@ -122,9 +138,16 @@ impl<'a> PlacedRobot<'a> {
         Vector2::new(c * v.x - s * v.y, s * v.x + c * v.y)
     }
 
-    /// World vertices, counter-clockwise.
+    /// World vertices, counter-clockwise (made, and allocated, on the first call).
     pub fn vertices(&self) -> &[Point2<f64>] {
-        &self.vertices
+        self.vertices
+            .get_or_init(|| (0..self.shape.len()).map(|j| self.vertex(j)).collect())
+    }
+
+    /// World vertex `w_j = p + Rot(θ) v_j`.
+    #[inline]
+    pub fn vertex(&self, j: usize) -> Point2<f64> {
+        Point2::from(self.pose.position() + self.arm(j))
     }
 
     /// `Rot(θ) v_j`: vertex `j` relative to the body origin, in world axes.
@@ -133,6 +156,23 @@ impl<'a> PlacedRobot<'a> {
         let (c, s) = self.cos_sin;
         let v = self.shape.vertices()[j];
         Vector2::new(c * v.x - s * v.y, s * v.x + c * v.y)
+    }
+}
+
+/// `t.rem_euclid(2π)`, bit for bit, without the float remainder for `t` within a turn
+/// of [0, 2π) (every heading in (−3π, 3π)): there the remainder is `t` or `t ± 2π`, the
+/// subtraction exact (Sterbenz) and the addition the one `rem_euclid` makes.
+#[inline]
+fn wrap_turn(t: f64) -> f64 {
+    use std::f64::consts::TAU;
+    if (0.0..TAU).contains(&t) {
+        t
+    } else if (TAU..2.0 * TAU).contains(&t) {
+        t - TAU
+    } else if t > -TAU && t < 0.0 {
+        t + TAU
+    } else {
+        t.rem_euclid(TAU)
     }
 }
 

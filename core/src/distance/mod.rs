@@ -142,7 +142,7 @@ pub fn signed_distance(
             theta: pose.theta,
         });
     }
-    let placed = PlacedRobot::new(robot, pose);
+    let placed = PlacedRobot::unlisted(robot, pose);
     signed_distance_placed(&placed, obstacle, options)
 }
 
@@ -252,7 +252,7 @@ fn finish(
             let v = after.feature;
             (
                 normal,
-                (robot.vertices()[v.robot], obstacle.vertices()[v.obstacle]),
+                (robot.vertex(v.robot), obstacle.vertices()[v.obstacle]),
                 ActiveSet::Vertex(before.feature, after.feature),
             )
         }

@@ -226,7 +226,7 @@ impl<'a> Walk<'a> {
     /// The CO vertex at `s`, where its facet starts, in M_D-space.
     fn point(&self, s: State) -> Vector2<f64> {
         let (oi, rj) = self.vertex(s);
-        self.obstacle.vertices()[oi] - self.robot.vertices()[rj]
+        self.obstacle.vertices()[oi] - self.robot.vertex(rj)
     }
 }
 
