@@ -192,6 +192,8 @@ pub(crate) struct Merge<'a> {
     /// The current edge (= start vertex) of each.
     oi: usize,
     rj: usize,
+    /// World robot vertex `rj`: found once per robot edge, not once per facet.
+    w: Point2<f64>,
 }
 
 impl<'a> Merge<'a> {
@@ -204,6 +206,7 @@ impl<'a> Merge<'a> {
             j: 0,
             oi: obstacle.first_edge(),
             rj: robot.first_edge,
+            w: robot.vertex(robot.first_edge),
         }
     }
 
@@ -235,6 +238,7 @@ impl<'a> Merge<'a> {
         let step = Step {
             oi: self.oi,
             rj: self.rj,
+            w: self.w,
             take_o,
             take_r,
         };
@@ -246,6 +250,7 @@ impl<'a> Merge<'a> {
         if take_r {
             self.j += 1;
             self.rj = next(self.rj, m);
+            self.w = self.robot.vertex(self.rj);
         }
         Some(step)
     }
@@ -257,14 +262,7 @@ impl Iterator for Merge<'_> {
     #[inline]
     fn next(&mut self) -> Option<Facet> {
         let s = self.step()?;
-        Some(make_facet(
-            self.robot,
-            self.obstacle,
-            s.oi,
-            s.rj,
-            s.take_o,
-            s.take_r,
-        ))
+        Some(s.facet(self.robot, self.obstacle))
     }
 }
 
@@ -274,8 +272,25 @@ impl Iterator for Merge<'_> {
 pub(crate) struct Step {
     pub oi: usize,
     pub rj: usize,
+    /// World robot vertex `rj`.
+    pub w: Point2<f64>,
     pub take_o: bool,
     pub take_r: bool,
+}
+
+impl Step {
+    /// The facet, from the robot vertex already found.
+    #[inline(always)]
+    pub(crate) fn facet(&self, robot: &PlacedRobot<'_>, obstacle: &ConvexPolygon) -> Facet {
+        let start = obstacle.vertices()[self.oi] - self.w;
+        make_facet(
+            robot,
+            obstacle,
+            (self.oi, self.rj),
+            &start,
+            (self.take_o, self.take_r),
+        )
+    }
 }
 
 /// The merge starts at the least normal angle of each polygon. When a normal of one lies
@@ -334,17 +349,21 @@ pub(crate) fn merge_step(obstacle_angle: f64, robot_angle: f64) -> (bool, bool) 
 }
 
 /// The facet the merge makes from obstacle edge (or vertex) `oi` and robot vertex (or
-/// edge) `rj`, given which edges it takes.
-#[inline]
+/// edge) `rj`, given which edges it takes and its start vertex `start = o_oi − w_rj`
+/// (found by the caller, who needs it too or keeps `w_rj` from step to step).
+#[inline(always)]
 pub(crate) fn make_facet(
     robot: &PlacedRobot<'_>,
     obstacle: &ConvexPolygon,
-    oi: usize,
-    rj: usize,
-    take_o: bool,
-    take_r: bool,
+    (oi, rj): (usize, usize),
+    start: &Vector2<f64>,
+    (take_o, take_r): (bool, bool),
 ) -> Facet {
-    let (a, b) = start_plane(robot, obstacle, oi, rj, take_o);
+    let a = if take_o {
+        obstacle.normals()[oi]
+    } else {
+        -robot.normal(rj)
+    };
     let kind = match (take_o, take_r) {
         (true, false) => FeatureKind::ObstacleEdge,
         (false, _) => FeatureKind::RobotEdge,
@@ -352,32 +371,14 @@ pub(crate) fn make_facet(
     };
     Facet {
         a,
-        b,
+        // Each facet passes through its start vertex, so b = a · start.
+        b: a.dot(start),
         feature: Feature {
             kind,
             obstacle: oi,
             robot: rj,
         },
     }
-}
-
-/// The plane `(a, b)` of the facet that starts at CO vertex `o_oi − w_rj`, along obstacle
-/// edge `oi` if `take_o`, else along robot edge `rj` (mirrored).
-#[inline(always)]
-pub(crate) fn start_plane(
-    robot: &PlacedRobot<'_>,
-    obstacle: &ConvexPolygon,
-    oi: usize,
-    rj: usize,
-    take_o: bool,
-) -> (Vector2<f64>, f64) {
-    let a = if take_o {
-        obstacle.normals()[oi]
-    } else {
-        -robot.normal(rj)
-    };
-    // Each facet passes through its start vertex c = o_i − w_j, so b = a · c.
-    (a, a.dot(&(obstacle.vertices()[oi] - robot.vertex(rj))))
 }
 
 /// World witness points `(on robot, on obstacle)` for a point `z` on the facet that runs

@@ -11,7 +11,7 @@
 //! [`exact::critical_point`]: super::exact::critical_point
 
 use super::{Active, Critical};
-use crate::configuration_obstacle::{make_facet, start_plane, wrap_around, Merge, Step};
+use crate::configuration_obstacle::{wrap_around, Merge, Step};
 use crate::polygon::ConvexPolygon;
 use crate::pose::PlacedRobot;
 
@@ -28,7 +28,7 @@ pub(crate) fn critical_point(
     let (mut least, mut deepest, mut end) = (f64::INFINITY, Step::default(), merge.start());
     let (mut count, mut ends, mut last) = (0, [Step::default(); 2], Step::default());
     while let Some(s) = merge.step() {
-        let (_, b) = start_plane(robot, obstacle, s.oi, s.rj, s.take_o);
+        let b = s.facet(robot, obstacle).b;
         if b < 0.0 {
             // The origin is outside this facet, so outside the CO.
             return None;
@@ -46,7 +46,7 @@ pub(crate) fn critical_point(
     if count < 3 {
         return None;
     }
-    let facet = |s: &Step| make_facet(robot, obstacle, s.oi, s.rj, s.take_o, s.take_r);
+    let facet = |s: &Step| s.facet(robot, obstacle);
     if wrap_around(
         robot,
         obstacle,

@@ -54,20 +54,21 @@ fn walk(robot: &PlacedRobot<'_>, obstacle: &ConvexPolygon) -> Option<Critical> {
         return None;
     }
     let mut state = walk.start(rough_angle(&towards));
+    // The facet at `state`, the place after it and the CO vertex where it starts, carried
+    // from step to step so that each step makes one new facet.
+    let (mut facet, mut next, mut start) = walk.facet(state);
     // +1 walking forwards, -1 backwards: a walk that turns back has lost its way.
     let mut heading = 0;
     for _ in 0..obstacle.len() + robot.shape.len() {
-        let (facet, next) = walk.facet(state);
         if facet.b >= 0.0 {
             return None;
         }
-        let (start, end) = (walk.point(state), walk.point(next));
+        let end = walk.point(next);
         match foot(&start, &end) {
             Foot::Before => {
                 // Its start vertex, if the origin is past the end of the facet before.
-                let prev = walk.prev(state)?;
-                let (before, _) = walk.facet(prev);
-                if foot(&walk.point(prev), &start) == Foot::Past {
+                let (prev, before, prev_start) = walk.prev(state)?;
+                if foot(&prev_start, &start) == Foot::Past {
                     let active = Active::Vertex {
                         before,
                         after: facet,
@@ -77,11 +78,12 @@ fn walk(robot: &PlacedRobot<'_>, obstacle: &ConvexPolygon) -> Option<Critical> {
                 if heading > 0 {
                     return None;
                 }
-                (heading, state) = (-1, prev);
+                heading = -1;
+                (state, facet, next, start) = (prev, before, state, prev_start);
             }
             Foot::Past => {
                 // Its end vertex, if the origin is before the start of the next facet.
-                let (after, after_next) = walk.facet(next);
+                let (after, after_next, _) = walk.facet(next);
                 if foot(&end, &walk.point(after_next)) == Foot::Before {
                     let active = Active::Vertex {
                         before: facet,
@@ -92,7 +94,8 @@ fn walk(robot: &PlacedRobot<'_>, obstacle: &ConvexPolygon) -> Option<Critical> {
                 if heading < 0 {
                     return None;
                 }
-                (heading, state) = (1, next);
+                heading = 1;
+                (state, facet, next, start) = (next, after, after_next, end);
             }
             Foot::On => {
                 // On the facet's line: exact from its plane rather than from the vertices.
@@ -190,29 +193,38 @@ impl<'a> Walk<'a> {
         (index, angle)
     }
 
-    /// The facet at `s` and the place after it.
-    fn facet(&self, s: State) -> (Facet, State) {
+    /// The facet at `s`, the place after it, and the CO vertex where it starts (the
+    /// point [`point`](Self::point) gives, from the same subtraction).
+    fn facet(&self, s: State) -> (Facet, State, Vector2<f64>) {
         let ((oi, ao), (rj, ar)) = (self.obstacle_edge(s.i), self.robot_edge(s.j));
         let (take_o, take_r) = merge_step(ao, ar);
-        let facet = make_facet(self.robot, self.obstacle, oi, rj, take_o, take_r);
+        let start = self.obstacle.vertices()[oi] - self.robot.vertex(rj);
+        let facet = make_facet(
+            self.robot,
+            self.obstacle,
+            (oi, rj),
+            &start,
+            (take_o, take_r),
+        );
         let next = State {
             i: s.i + take_o as isize,
             j: s.j + take_r as isize,
         };
-        (facet, next)
+        (facet, next, start)
     }
 
-    /// The place before `s`: the later of the two edges before it was taken last, both
-    /// when they are parallel. `None` if stepping forward from there would not return to
-    /// `s` (rounding at a parallel pair).
-    fn prev(&self, s: State) -> Option<State> {
+    /// The place before `s`, with its facet and start vertex: the later of the two edges
+    /// before it was taken last, both when they are parallel. `None` if stepping forward
+    /// from there would not return to `s` (rounding at a parallel pair).
+    fn prev(&self, s: State) -> Option<(State, Facet, Vector2<f64>)> {
         let ((_, ao), (_, ar)) = (self.obstacle_edge(s.i - 1), self.robot_edge(s.j - 1));
         let (robot_later, obstacle_later) = merge_step(ao, ar);
         let prev = State {
             i: s.i - obstacle_later as isize,
             j: s.j - robot_later as isize,
         };
-        (self.facet(prev).1 == s).then_some(prev)
+        let (facet, next, start) = self.facet(prev);
+        (next == s).then_some((prev, facet, start))
     }
 
     /// The CO vertex at `s` as `(obstacle vertex, robot vertex)`.
