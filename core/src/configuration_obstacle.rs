@@ -28,7 +28,7 @@
 use nalgebra::{Matrix2x3, Point2, Vector2, Vector3};
 
 use crate::polygon::{cross, ConvexPolygon};
-use crate::pose::{perp, PlacedRobot};
+use crate::pose::{perp, rotate, PlacedRobot};
 
 /// Two edges whose normal angles differ by less than this (radians) are treated as
 /// parallel and merged into one facet.
@@ -182,10 +182,23 @@ impl<'a> ConfigurationObstacle<'a> {
 
 /// The facets of the CO in order, by the O(n + m) merge of edges sorted by angle
 /// (Lemma 2), before [`wrap_around`]. Both edge sequences start at their least normal angle.
+///
+/// It holds the slices it reads, not the polygons, so that a pass over the merge loads
+/// nothing but the entries it steps over.
 #[derive(Debug, Clone)]
 pub(crate) struct Merge<'a> {
-    robot: &'a PlacedRobot<'a>,
-    obstacle: &'a ConvexPolygon,
+    /// The obstacle's normal angles, normals and vertices.
+    ko: &'a [f64],
+    no: &'a [Vector2<f64>],
+    vo: &'a [Point2<f64>],
+    /// The robot's body-frame normal angles, normals and vertices.
+    kr: &'a [f64],
+    nr: &'a [Vector2<f64>],
+    vr: &'a [Point2<f64>],
+    /// The robot's pose: position, `(cos θ, sin θ)`, and `turn` (see [`PlacedRobot`]).
+    p: Vector2<f64>,
+    cos_sin: (f64, f64),
+    turn: f64,
     /// Edges taken so far, of the obstacle and of the robot.
     i: usize,
     j: usize,
@@ -199,9 +212,17 @@ pub(crate) struct Merge<'a> {
 impl<'a> Merge<'a> {
     #[inline]
     pub(crate) fn new(robot: &'a PlacedRobot<'a>, obstacle: &'a ConvexPolygon) -> Self {
+        let shape = robot.shape;
         Self {
-            robot,
-            obstacle,
+            ko: obstacle.normal_angles(),
+            no: obstacle.normals(),
+            vo: obstacle.vertices(),
+            kr: shape.normal_angles(),
+            nr: shape.normals(),
+            vr: shape.vertices(),
+            p: robot.pose.position(),
+            cos_sin: robot.cos_sin,
+            turn: robot.turn,
             i: 0,
             j: 0,
             oi: obstacle.first_edge(),
@@ -217,28 +238,45 @@ impl<'a> Merge<'a> {
         (self.oi, self.rj)
     }
 
-    /// The next facet, by what makes it.
+    /// The next facet, by what makes it, and its plane. The merge key of robot edge `j` is
+    /// the angle of `−m_j` in [0, 2π), `angle(m_j^body) + turn` wrapped once; normals and
+    /// vertices are [`PlacedRobot::normal`] and [`PlacedRobot::vertex`]'s arithmetic on the
+    /// slices held.
     #[inline(always)]
     pub(crate) fn step(&mut self) -> Option<Step> {
-        let (n, m) = (self.obstacle.len(), self.robot.shape.len());
+        use std::f64::consts::TAU;
+        let (n, m) = (self.ko.len(), self.kr.len());
         if self.i >= n && self.j >= m {
             return None;
         }
         let ao = if self.i < n {
-            self.obstacle.normal_angles()[self.oi]
+            self.ko[self.oi]
         } else {
             f64::INFINITY
         };
         let ar = if self.j < m {
-            self.robot.mirror_angle(self.rj)
+            let t = self.kr[self.rj] + self.turn;
+            if t >= TAU {
+                t - TAU
+            } else {
+                t
+            }
         } else {
             f64::INFINITY
         };
         let (take_o, take_r) = merge_step(ao, ar);
+        let a = if take_o {
+            self.no[self.oi]
+        } else {
+            -rotate(self.cos_sin, &self.nr[self.rj])
+        };
+        // Each facet passes through its start vertex c = o_i − w_j, so b = a · c.
+        let b = a.dot(&(self.vo[self.oi] - self.w));
         let step = Step {
             oi: self.oi,
             rj: self.rj,
-            w: self.w,
+            a,
+            b,
             take_o,
             take_r,
         };
@@ -250,7 +288,7 @@ impl<'a> Merge<'a> {
         if take_r {
             self.j += 1;
             self.rj = next(self.rj, m);
-            self.w = self.robot.vertex(self.rj);
+            self.w = Point2::from(self.p + rotate(self.cos_sin, &self.vr[self.rj].coords));
         }
         Some(step)
     }
@@ -261,35 +299,35 @@ impl Iterator for Merge<'_> {
 
     #[inline]
     fn next(&mut self) -> Option<Facet> {
-        let s = self.step()?;
-        Some(s.facet(self.robot, self.obstacle))
+        Some(self.step()?.facet())
     }
 }
 
-/// A facet of the merge by what makes it: its start vertex `(oi, rj)` (obstacle, robot)
-/// and which edges the merge takes there.
+/// A facet of the merge by what makes it: its start vertex `(oi, rj)` (obstacle, robot),
+/// which edges the merge takes there, and its plane.
 #[derive(Debug, Clone, Copy, Default)]
 pub(crate) struct Step {
     pub oi: usize,
     pub rj: usize,
-    /// World robot vertex `rj`.
-    pub w: Point2<f64>,
+    pub a: Vector2<f64>,
+    pub b: f64,
     pub take_o: bool,
     pub take_r: bool,
 }
 
 impl Step {
-    /// The facet, from the robot vertex already found.
-    #[inline(always)]
-    pub(crate) fn facet(&self, robot: &PlacedRobot<'_>, obstacle: &ConvexPolygon) -> Facet {
-        let start = obstacle.vertices()[self.oi] - self.w;
-        make_facet(
-            robot,
-            obstacle,
-            (self.oi, self.rj),
-            &start,
-            (self.take_o, self.take_r),
-        )
+    /// The facet.
+    #[inline]
+    pub(crate) fn facet(&self) -> Facet {
+        Facet {
+            a: self.a,
+            b: self.b,
+            feature: Feature {
+                kind: kind(self.take_o, self.take_r),
+                obstacle: self.oi,
+                robot: self.rj,
+            },
+        }
     }
 }
 
@@ -364,20 +402,25 @@ pub(crate) fn make_facet(
     } else {
         -robot.normal(rj)
     };
-    let kind = match (take_o, take_r) {
-        (true, false) => FeatureKind::ObstacleEdge,
-        (false, _) => FeatureKind::RobotEdge,
-        (true, true) => FeatureKind::ParallelEdges,
-    };
     Facet {
         a,
         // Each facet passes through its start vertex, so b = a · start.
         b: a.dot(start),
         feature: Feature {
-            kind,
+            kind: kind(take_o, take_r),
             obstacle: oi,
             robot: rj,
         },
+    }
+}
+
+/// The kind of facet the merge makes when it takes the obstacle's edge, the robot's, or both.
+#[inline]
+fn kind(take_o: bool, take_r: bool) -> FeatureKind {
+    match (take_o, take_r) {
+        (true, false) => FeatureKind::ObstacleEdge,
+        (false, _) => FeatureKind::RobotEdge,
+        (true, true) => FeatureKind::ParallelEdges,
     }
 }
 

@@ -118,18 +118,6 @@ impl<'a> PlacedRobot<'a> {
         }
     }
 
-    /// Merge key of edge `j` of `−R`: the angle of `−m_j` in [0, 2π).
-    #[inline]
-    pub(crate) fn mirror_angle(&self, j: usize) -> f64 {
-        use std::f64::consts::TAU;
-        let t = self.shape.normal_angles()[j] + self.turn;
-        if t >= TAU {
-            t - TAU
-        } else {
-            t
-        }
-    }
-
     /// World unit outward normal `m_j = Rot(θ) m_j^body` of edge `j`.
     #[inline]
     pub fn normal(&self, j: usize) -> Vector2<f64> {

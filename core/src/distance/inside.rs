@@ -28,7 +28,7 @@ pub(crate) fn critical_point(
     let (mut least, mut deepest, mut end) = (f64::INFINITY, Step::default(), merge.start());
     let (mut count, mut ends, mut last) = (0, [Step::default(); 2], Step::default());
     while let Some(s) = merge.step() {
-        let b = s.facet(robot, obstacle).b;
+        let b = s.b;
         if b < 0.0 {
             // The origin is outside this facet, so outside the CO.
             return None;
@@ -46,7 +46,7 @@ pub(crate) fn critical_point(
     if count < 3 {
         return None;
     }
-    let facet = |s: &Step| s.facet(robot, obstacle);
+    let facet = |s: &Step| s.facet();
     if wrap_around(
         robot,
         obstacle,
