@@ -379,7 +379,10 @@ fn vertex_of(robot: &PlacedRobot<'_>, obstacle: &ConvexPolygon, facet: &Facet) -
 /// when they are parallel.
 #[inline]
 pub(crate) fn merge_step(obstacle_angle: f64, robot_angle: f64) -> (bool, bool) {
-    let tol = PARALLEL_EPS * (1.0 + obstacle_angle.abs().min(robot_angle.abs()));
+    // `f64::min` without its NaN handling: with a NaN angle both comparisons below are
+    // false either way.
+    let (o, r) = (obstacle_angle.abs(), robot_angle.abs());
+    let tol = PARALLEL_EPS * (1.0 + if o < r { o } else { r });
     (
         obstacle_angle <= robot_angle + tol,
         robot_angle <= obstacle_angle + tol,

@@ -26,32 +26,39 @@ pub(crate) fn critical_point(
     // where that facet ends (the start of the one after it). Only offsets are found on the
     // way; the facets needed are made from their steps at the end.
     let (mut least, mut deepest, mut end) = (f64::INFINITY, Step::default(), merge.start());
-    let (mut count, mut ends, mut last) = (0, [Step::default(); 2], Step::default());
+    // False when the origin is outside the facet, so outside the CO.
+    let mut visit = |s: &Step, after: (usize, usize)| {
+        if s.b < least {
+            (least, deepest, end) = (s.b, *s, after);
+        }
+        s.b >= 0.0
+    };
+    // The first two facets and the last are kept for `wrap_around`; a CO has at least
+    // three facets.
+    let first = merge.step()?;
+    if !visit(&first, merge.start()) {
+        return None;
+    }
+    let second = merge.step()?;
+    if !visit(&second, merge.start()) {
+        return None;
+    }
+    let mut last = merge.step()?;
+    if !visit(&last, merge.start()) {
+        return None;
+    }
     while let Some(s) = merge.step() {
-        let b = s.b;
-        if b < 0.0 {
-            // The origin is outside this facet, so outside the CO.
+        if !visit(&s, merge.start()) {
             return None;
         }
-        if b < least {
-            (least, deepest, end) = (b, s, merge.start());
-        }
-        if count < 2 {
-            ends[count] = s;
-        }
-        count += 1;
         last = s;
-    }
-    // A CO has at least three facets.
-    if count < 3 {
-        return None;
     }
     let facet = |s: &Step| s.facet();
     if wrap_around(
         robot,
         obstacle,
-        &facet(&ends[0]),
-        &facet(&ends[1]),
+        &facet(&first),
+        &facet(&second),
         &facet(&last),
     )
     .is_some()
