@@ -28,7 +28,7 @@
 use nalgebra::{Matrix2x3, Point2, Vector2, Vector3};
 
 use crate::polygon::{cross, ConvexPolygon};
-use crate::pose::{perp, PlacedRobot};
+use crate::pose::{perp, rotate, PlacedRobot};
 
 /// Two edges whose normal angles differ by less than this (radians) are treated as
 /// parallel and merged into one facet.
@@ -117,7 +117,7 @@ impl<'a> ConfigurationObstacle<'a> {
     #[inline]
     pub fn vertex_point(&self, k: usize) -> Point2<f64> {
         let f = &self.facets[k].feature;
-        Point2::from(self.obstacle.vertices()[f.obstacle] - self.robot.vertices[f.robot])
+        Point2::from(self.obstacle.vertices()[f.obstacle] - self.robot.vertex(f.robot))
     }
 
     /// The vertices, counter-clockwise.
@@ -174,7 +174,7 @@ impl<'a> ConfigurationObstacle<'a> {
     pub fn witnesses_at_vertex(&self, k: usize) -> (Point2<f64>, Point2<f64>) {
         let v = self.vertex(k);
         (
-            self.robot.vertices()[v.robot_vertex],
+            self.robot.vertex(v.robot_vertex),
             self.obstacle.vertices()[v.obstacle_vertex],
         )
     }
@@ -182,28 +182,52 @@ impl<'a> ConfigurationObstacle<'a> {
 
 /// The facets of the CO in order, by the O(n + m) merge of edges sorted by angle
 /// (Lemma 2), before [`wrap_around`]. Both edge sequences start at their least normal angle.
+///
+/// It holds the slices it reads, not the polygons, so that a pass over the merge loads
+/// nothing but the entries it steps over.
 #[derive(Debug, Clone)]
 pub(crate) struct Merge<'a> {
-    robot: &'a PlacedRobot<'a>,
-    obstacle: &'a ConvexPolygon,
+    /// The obstacle's normal angles, normals and vertices.
+    ko: &'a [f64],
+    no: &'a [Vector2<f64>],
+    vo: &'a [Point2<f64>],
+    /// The robot's body-frame normal angles, normals and vertices.
+    kr: &'a [f64],
+    nr: &'a [Vector2<f64>],
+    vr: &'a [Point2<f64>],
+    /// The robot's pose: position, `(cos θ, sin θ)`, and `turn` (see [`PlacedRobot`]).
+    p: Vector2<f64>,
+    cos_sin: (f64, f64),
+    turn: f64,
     /// Edges taken so far, of the obstacle and of the robot.
     i: usize,
     j: usize,
     /// The current edge (= start vertex) of each.
     oi: usize,
     rj: usize,
+    /// World robot vertex `rj`: found once per robot edge, not once per facet.
+    w: Point2<f64>,
 }
 
 impl<'a> Merge<'a> {
     #[inline]
     pub(crate) fn new(robot: &'a PlacedRobot<'a>, obstacle: &'a ConvexPolygon) -> Self {
+        let shape = robot.shape;
         Self {
-            robot,
-            obstacle,
+            ko: obstacle.normal_angles(),
+            no: obstacle.normals(),
+            vo: obstacle.vertices(),
+            kr: shape.normal_angles(),
+            nr: shape.normals(),
+            vr: shape.vertices(),
+            p: robot.pose.position(),
+            cos_sin: robot.cos_sin,
+            turn: robot.turn,
             i: 0,
             j: 0,
             oi: obstacle.first_edge(),
             rj: robot.first_edge,
+            w: robot.vertex(robot.first_edge),
         }
     }
 
@@ -214,27 +238,45 @@ impl<'a> Merge<'a> {
         (self.oi, self.rj)
     }
 
-    /// The next facet, by what makes it.
+    /// The next facet, by what makes it, and its plane. The merge key of robot edge `j` is
+    /// the angle of `−m_j` in [0, 2π), `angle(m_j^body) + turn` wrapped once; normals and
+    /// vertices are [`PlacedRobot::normal`] and [`PlacedRobot::vertex`]'s arithmetic on the
+    /// slices held.
     #[inline(always)]
     pub(crate) fn step(&mut self) -> Option<Step> {
-        let (n, m) = (self.obstacle.len(), self.robot.shape.len());
+        use std::f64::consts::TAU;
+        let (n, m) = (self.ko.len(), self.kr.len());
         if self.i >= n && self.j >= m {
             return None;
         }
         let ao = if self.i < n {
-            self.obstacle.normal_angles()[self.oi]
+            self.ko[self.oi]
         } else {
             f64::INFINITY
         };
         let ar = if self.j < m {
-            self.robot.mirror_angle(self.rj)
+            let t = self.kr[self.rj] + self.turn;
+            if t >= TAU {
+                t - TAU
+            } else {
+                t
+            }
         } else {
             f64::INFINITY
         };
         let (take_o, take_r) = merge_step(ao, ar);
+        let a = if take_o {
+            self.no[self.oi]
+        } else {
+            -rotate(self.cos_sin, &self.nr[self.rj])
+        };
+        // Each facet passes through its start vertex c = o_i − w_j, so b = a · c.
+        let b = a.dot(&(self.vo[self.oi] - self.w));
         let step = Step {
             oi: self.oi,
             rj: self.rj,
+            a,
+            b,
             take_o,
             take_r,
         };
@@ -246,6 +288,7 @@ impl<'a> Merge<'a> {
         if take_r {
             self.j += 1;
             self.rj = next(self.rj, m);
+            self.w = Point2::from(self.p + rotate(self.cos_sin, &self.vr[self.rj].coords));
         }
         Some(step)
     }
@@ -256,26 +299,36 @@ impl Iterator for Merge<'_> {
 
     #[inline]
     fn next(&mut self) -> Option<Facet> {
-        let s = self.step()?;
-        Some(make_facet(
-            self.robot,
-            self.obstacle,
-            s.oi,
-            s.rj,
-            s.take_o,
-            s.take_r,
-        ))
+        Some(self.step()?.facet())
     }
 }
 
-/// A facet of the merge by what makes it: its start vertex `(oi, rj)` (obstacle, robot)
-/// and which edges the merge takes there.
+/// A facet of the merge by what makes it: its start vertex `(oi, rj)` (obstacle, robot),
+/// which edges the merge takes there, and its plane.
 #[derive(Debug, Clone, Copy, Default)]
 pub(crate) struct Step {
     pub oi: usize,
     pub rj: usize,
+    pub a: Vector2<f64>,
+    pub b: f64,
     pub take_o: bool,
     pub take_r: bool,
+}
+
+impl Step {
+    /// The facet.
+    #[inline]
+    pub(crate) fn facet(&self) -> Facet {
+        Facet {
+            a: self.a,
+            b: self.b,
+            feature: Feature {
+                kind: kind(self.take_o, self.take_r),
+                obstacle: self.oi,
+                robot: self.rj,
+            },
+        }
+    }
 }
 
 /// The merge starts at the least normal angle of each polygon. When a normal of one lies
@@ -316,7 +369,7 @@ pub(crate) fn wrap_around(
 fn vertex_of(robot: &PlacedRobot<'_>, obstacle: &ConvexPolygon, facet: &Facet) -> CoVertex {
     let (i, j) = (facet.feature.obstacle, facet.feature.robot);
     CoVertex {
-        point: Point2::from(obstacle.vertices()[i] - robot.vertices[j]),
+        point: Point2::from(obstacle.vertices()[i] - robot.vertex(j)),
         obstacle_vertex: i,
         robot_vertex: j,
     }
@@ -326,7 +379,10 @@ fn vertex_of(robot: &PlacedRobot<'_>, obstacle: &ConvexPolygon, facet: &Facet) -
 /// when they are parallel.
 #[inline]
 pub(crate) fn merge_step(obstacle_angle: f64, robot_angle: f64) -> (bool, bool) {
-    let tol = PARALLEL_EPS * (1.0 + obstacle_angle.abs().min(robot_angle.abs()));
+    // `f64::min` without its NaN handling: with a NaN angle both comparisons below are
+    // false either way.
+    let (o, r) = (obstacle_angle.abs(), robot_angle.abs());
+    let tol = PARALLEL_EPS * (1.0 + if o < r { o } else { r });
     (
         obstacle_angle <= robot_angle + tol,
         robot_angle <= obstacle_angle + tol,
@@ -334,50 +390,41 @@ pub(crate) fn merge_step(obstacle_angle: f64, robot_angle: f64) -> (bool, bool) 
 }
 
 /// The facet the merge makes from obstacle edge (or vertex) `oi` and robot vertex (or
-/// edge) `rj`, given which edges it takes.
-#[inline]
+/// edge) `rj`, given which edges it takes and its start vertex `start = o_oi − w_rj`
+/// (found by the caller, who needs it too or keeps `w_rj` from step to step).
+#[inline(always)]
 pub(crate) fn make_facet(
     robot: &PlacedRobot<'_>,
     obstacle: &ConvexPolygon,
-    oi: usize,
-    rj: usize,
-    take_o: bool,
-    take_r: bool,
+    (oi, rj): (usize, usize),
+    start: &Vector2<f64>,
+    (take_o, take_r): (bool, bool),
 ) -> Facet {
-    let (a, b) = start_plane(robot, obstacle, oi, rj, take_o);
-    let kind = match (take_o, take_r) {
-        (true, false) => FeatureKind::ObstacleEdge,
-        (false, _) => FeatureKind::RobotEdge,
-        (true, true) => FeatureKind::ParallelEdges,
+    let a = if take_o {
+        obstacle.normals()[oi]
+    } else {
+        -robot.normal(rj)
     };
     Facet {
         a,
-        b,
+        // Each facet passes through its start vertex, so b = a · start.
+        b: a.dot(start),
         feature: Feature {
-            kind,
+            kind: kind(take_o, take_r),
             obstacle: oi,
             robot: rj,
         },
     }
 }
 
-/// The plane `(a, b)` of the facet that starts at CO vertex `o_oi − w_rj`, along obstacle
-/// edge `oi` if `take_o`, else along robot edge `rj` (mirrored).
-#[inline(always)]
-pub(crate) fn start_plane(
-    robot: &PlacedRobot<'_>,
-    obstacle: &ConvexPolygon,
-    oi: usize,
-    rj: usize,
-    take_o: bool,
-) -> (Vector2<f64>, f64) {
-    let a = if take_o {
-        obstacle.normals()[oi]
-    } else {
-        -robot.normal(rj)
-    };
-    // Each facet passes through its start vertex c = o_i − w_j, so b = a · c.
-    (a, a.dot(&(obstacle.vertices()[oi] - robot.vertices[rj])))
+/// The kind of facet the merge makes when it takes the obstacle's edge, the robot's, or both.
+#[inline]
+fn kind(take_o: bool, take_r: bool) -> FeatureKind {
+    match (take_o, take_r) {
+        (true, false) => FeatureKind::ObstacleEdge,
+        (false, _) => FeatureKind::RobotEdge,
+        (true, true) => FeatureKind::ParallelEdges,
+    }
 }
 
 /// World witness points `(on robot, on obstacle)` for a point `z` on the facet that runs
@@ -391,12 +438,12 @@ pub(crate) fn witnesses_on_facet(
     z: &Vector2<f64>,
 ) -> (Point2<f64>, Point2<f64>) {
     let o = obstacle.vertices();
-    let w = robot.vertices();
-    let p = o[start.0] - w[start.1];
-    let d = (o[end.0] - w[end.1]) - p;
+    let (ws, we) = (robot.vertex(start.1), robot.vertex(end.1));
+    let p = o[start.0] - ws;
+    let d = (o[end.0] - we) - p;
     let t = ((z - p).dot(&d) / d.norm_squared()).clamp(0.0, 1.0);
     let lerp = |p: &Point2<f64>, q: &Point2<f64>| p + (q - p) * t;
-    (lerp(&w[start.1], &w[end.1]), lerp(&o[start.0], &o[end.0]))
+    (lerp(&ws, &we), lerp(&o[start.0], &o[end.0]))
 }
 
 /// The plane `(a, b)` of the facet that `feature` makes, at the robot's current pose.
@@ -409,11 +456,11 @@ pub(crate) fn plane(
     match feature.kind {
         FeatureKind::ObstacleEdge | FeatureKind::ParallelEdges => {
             let n = obstacle.normals()[i];
-            (n, obstacle.offsets()[i] - n.dot(&robot.vertices[j].coords))
+            (n, obstacle.offsets()[i] - n.dot(&robot.vertex(j).coords))
         }
         FeatureKind::RobotEdge => {
             let m = robot.normal(j);
-            (-m, m.dot(&(robot.vertices[j] - obstacle.vertices()[i])))
+            (-m, m.dot(&(robot.vertex(j) - obstacle.vertices()[i])))
         }
     }
 }
@@ -436,7 +483,7 @@ pub(crate) fn facet_derivative(
             let a = -m;
             let mut da = Matrix2x3::zeros();
             da.set_column(2, &perp(&a));
-            let rel = robot.vertices[j] - obstacle.vertices()[i];
+            let rel = robot.vertex(j) - obstacle.vertices()[i];
             let db_dtheta = perp(&m).dot(&rel) + m.dot(&perp(&robot.arm(j)));
             (da, Vector3::new(m.x, m.y, db_dtheta))
         }
