@@ -3,7 +3,7 @@
 //! on every core and encoded.
 //!
 //! `cargo run --release -p polycbf-server --example batch_cost -- [ROBOTS] [THREADS] [peers|no-peers] [TILES]`
-//! (defaults 1000, the server's twice the cores, peers on, 1: the demo warehouse; TILES
+//! (defaults 300 robots a tile, the server's twice the cores, peers on, 1: the demo warehouse; TILES
 //! = 2 or 4 lays out TILES × TILES copies of it side by side, with TILES² times the
 //! robots at the same density)
 
@@ -56,7 +56,7 @@ fn free_point(map: &Map, shape: &str, clearance: f64, rng: &mut StdRng) -> [f64;
 
 fn main() -> anyhow::Result<()> {
     let arg = |k: usize| std::env::args().nth(k);
-    let per_tile: usize = arg(1).map_or(Ok(1000), |a| a.parse())?;
+    let per_tile: usize = arg(1).map_or(Ok(300), |a| a.parse())?;
     let defaults = polycbf_server::ServerConfig::new(Default::default(), Default::default());
     let threads: usize = arg(2).map_or(Ok(defaults.batch_threads), |a| a.parse())?;
     let peers = match arg(3).as_deref() {
@@ -92,21 +92,24 @@ fn main() -> anyhow::Result<()> {
             (p[1] / spacing).floor() as i64,
         )
     };
-    let mut start = |rng: &mut StdRng| loop {
-        let p = free_point(&map, "amr", 0.05, rng);
-        let (cx, cy) = cell(p);
-        let clear = (cx - 1..=cx + 1).all(|x| {
-            (cy - 1..=cy + 1).all(|y| {
-                placed.get(&(x, y)).is_none_or(|ps| {
-                    ps.iter()
-                        .all(|q| (q[0] - p[0]).hypot(q[1] - p[1]) > spacing)
+    let mut start = |rng: &mut StdRng| -> anyhow::Result<[f64; 2]> {
+        for _ in 0..100_000 {
+            let p = free_point(&map, "amr", 0.05, rng);
+            let (cx, cy) = cell(p);
+            let clear = (cx - 1..=cx + 1).all(|x| {
+                (cy - 1..=cy + 1).all(|y| {
+                    placed.get(&(x, y)).is_none_or(|ps| {
+                        ps.iter()
+                            .all(|q| (q[0] - p[0]).hypot(q[1] - p[1]) > spacing)
+                    })
                 })
-            })
-        });
-        if clear {
-            placed.entry((cx, cy)).or_default().push(p);
-            return p;
+            });
+            if clear {
+                placed.entry((cx, cy)).or_default().push(p);
+                return Ok(p);
+            }
         }
+        anyhow::bail!("no room for another robot apart from the others: use fewer robots a tile")
     };
     let params = (!peers).then(|| ParamsPatch {
         peers: Some(false),
@@ -115,14 +118,14 @@ fn main() -> anyhow::Result<()> {
     let batch = BatchRequest {
         robots: (0..robots)
             .map(|k| {
-                let p = start(&mut rng);
+                let p = start(&mut rng)?;
                 let goal = free_point(&map, "amr", 0.3, &mut rng);
                 let x = vec![
                     p[0],
                     p[1],
                     rng.gen_range(-std::f64::consts::PI..std::f64::consts::PI),
                 ];
-                BatchItem {
+                Ok(BatchItem {
                     robot: format!("r{k}"),
                     request: FilterRequest {
                         shape: ShapeRef::Named("amr".into()),
@@ -131,9 +134,9 @@ fn main() -> anyhow::Result<()> {
                         state: x,
                         params: params.clone(),
                     },
-                }
+                })
             })
-            .collect(),
+            .collect::<anyhow::Result<_>>()?,
         deadline_ms: None,
     };
     let payload = Format::Postcard.encode(&batch);

@@ -18,13 +18,13 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use dashmap::DashMap;
-use rustc_hash::FxBuildHasher;
 use nalgebra::Vector2;
 use polycbf_core::model::Model;
 use polycbf_core::pose::rotate;
 use polycbf_core::sim::step;
 use polycbf_core::{ConvexPolygon, Pose};
 use polycbf_proto::{FleetAgent, FleetReply, FleetRobot};
+use rustc_hash::FxBuildHasher;
 
 /// Side of a cell, metres: about a robot's reach at a metre a second.
 const CELL: f64 = 4.0;
@@ -448,7 +448,11 @@ mod tests {
             1
         );
         let members: usize = fleet.cells.iter().map(|c| c.len()).sum();
-        assert_eq!((members, fleet.cells.len()), (1, 1), "the cell left is dropped");
+        assert_eq!(
+            (members, fleet.cells.len()),
+            (1, 1),
+            "the cell left is dropped"
+        );
     }
 
     #[test]
