@@ -40,6 +40,7 @@ pub(super) async fn batch_loop(
         if Instant::now() >= end {
             break;
         }
+        let work = Instant::now();
         let requests: Vec<FilterRequest> = robots
             .iter()
             .map(|r| r.request(&world, &config, &bounds, margin_gain))
@@ -61,6 +62,7 @@ pub(super) async fn batch_loop(
         let sent = Instant::now();
         let outcome = link.client.raw(&key, payload, deadline).await;
         let latency = sent.elapsed();
+        let answered = Instant::now();
         let missing = || (0..n).map(|_| Answer::Missing).collect();
         let answers: Vec<Answer> = match outcome {
             Ok(reply) if latency <= deadline => match link.target {
@@ -123,6 +125,7 @@ pub(super) async fn batch_loop(
             live.record_miss(missed);
         }
         live.collisions.fetch_add(collided, Ordering::Relaxed);
+        live.record_own_work((sent - work) + answered.elapsed());
         if config.rate_hz <= 0.0 {
             tokio::task::yield_now().await;
         }

@@ -38,6 +38,7 @@ pub struct Live {
     pub reply_bytes: AtomicU64,
     min_h: Mutex<f64>,
     pub(super) latency_us: Mutex<Histogram<u64>>,
+    pub(super) own_work_us: Mutex<Histogram<u64>>,
     pub(super) timeline: Mutex<Timeline>,
     pub(super) first_error: Mutex<Option<String>>,
 }
@@ -63,6 +64,7 @@ impl Live {
             reply_bytes: AtomicU64::new(0),
             min_h: Mutex::new(f64::INFINITY),
             latency_us: Mutex::new(report::histogram()),
+            own_work_us: Mutex::new(report::histogram()),
             timeline: Mutex::new(Timeline::default()),
             first_error: Mutex::new(None),
         }
@@ -107,6 +109,12 @@ impl Live {
             .lock()
             .expect("live lock")
             .add_ok(self.second());
+    }
+
+    /// The load generator's own work of one tick: everything but waiting for the reply.
+    pub(super) fn record_own_work(&self, work: Duration) {
+        let us = (work.as_micros() as u64).clamp(1, report::MAX_LATENCY_US);
+        let _ = self.own_work_us.lock().expect("live lock").record(us);
     }
 
     pub(super) fn record_miss(&self, robots: u64) {

@@ -39,6 +39,7 @@ pub(super) async fn robot_loop(
         if Instant::now() >= end {
             break;
         }
+        let work = Instant::now();
         let request = robot.request(&world, &config, &bounds, margin_gain);
         let payload = format.encode(&request);
         let bytes = payload.len();
@@ -46,6 +47,7 @@ pub(super) async fn robot_loop(
         let sent = Instant::now();
         let outcome = link.client.raw(&key, payload, deadline).await;
         let latency = sent.elapsed();
+        let answered = Instant::now();
         let answer = match outcome {
             Ok(reply) if latency <= deadline => match link.target {
                 Target::Echo => {
@@ -83,6 +85,7 @@ pub(super) async fn robot_loop(
         }
         live.collisions
             .fetch_add(collided as u64, Ordering::Relaxed);
+        live.record_own_work((sent - work) + answered.elapsed());
         if config.rate_hz <= 0.0 {
             tokio::task::yield_now().await;
         }

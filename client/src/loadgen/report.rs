@@ -61,6 +61,20 @@ pub struct Latency {
     pub max: f64,
 }
 
+impl Latency {
+    /// The percentiles of a histogram of µs.
+    fn of(h: &Histogram<u64>) -> Self {
+        let ms = |q: f64| h.value_at_quantile(q) as f64 / 1000.0;
+        Self {
+            p50: ms(0.5),
+            p90: ms(0.9),
+            p99: ms(0.99),
+            p999: ms(0.999),
+            max: h.max() as f64 / 1000.0,
+        }
+    }
+}
+
 /// Query counts.
 #[derive(Debug, Clone, Serialize, PartialEq)]
 pub struct Queries {
@@ -114,6 +128,10 @@ pub struct Report {
     pub robot_ticks_per_s: f64,
     /// Latency of the replies in time.
     pub latency_ms: Latency,
+    /// The load generator's own work a tick, ms: building and encoding the requests,
+    /// decoding the replies, integrating, the independent check (for a batch, the whole
+    /// fleet's tick; per robot, one robot's).
+    pub own_work_ms: Latency,
     /// Robot ticks without a control by the deadline: the robot braked.
     pub deadline_misses: u64,
     /// Robot ticks skipped because the load generator's own loop fell behind its rate.
@@ -159,7 +177,7 @@ impl Report {
         let get = |a: &std::sync::atomic::AtomicU64| a.load(Ordering::Relaxed);
         let ok = get(&live.ok);
         let h = live.latency_us.lock().expect("live lock").clone();
-        let ms = |q: f64| h.value_at_quantile(q) as f64 / 1000.0;
+        let own = live.own_work_us.lock().expect("live lock").clone();
         let per_query = if config.batch {
             robots.len() as f64
         } else {
@@ -187,13 +205,8 @@ impl Report {
             },
             queries_per_s: ok as f64 / seconds,
             robot_ticks_per_s: ok as f64 * per_query / seconds,
-            latency_ms: Latency {
-                p50: ms(0.5),
-                p90: ms(0.9),
-                p99: ms(0.99),
-                p999: ms(0.999),
-                max: h.max() as f64 / 1000.0,
-            },
+            latency_ms: Latency::of(&h),
+            own_work_ms: Latency::of(&own),
             deadline_misses: get(&live.deadline_misses),
             ticks_skipped: get(&live.skipped),
             goals_reached: robots.iter().map(|r| r.goals_reached).sum(),
@@ -270,6 +283,9 @@ impl LoadReport {
             format!("{:.2} / {:.2}", r.latency_ms.p99, r.latency_ms.p999)
         });
         row("latency max ms", &|r| format!("{:.1}", r.latency_ms.max));
+        row("own work a tick p50 / p99 ms", &|r| {
+            format!("{:.2} / {:.2}", r.own_work_ms.p50, r.own_work_ms.p99)
+        });
         row("deadline misses", &|r| {
             format!(
                 "{} (deadline {:.0} ms)",
