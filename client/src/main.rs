@@ -152,6 +152,7 @@ fn run(args: Args) -> anyhow::Result<ExitCode> {
                 embedded: true,
                 workers: None,
                 quiet: false,
+                fleet: cli::loadgen::FleetArgs::default(),
                 net: ConnectArgs::default(),
             };
             println!(
@@ -183,8 +184,12 @@ fn verdict(outcome: &Outcome) -> ExitCode {
     let r = &outcome.report.service;
     if r.collided() {
         eprintln!(
-            "polycbf: the independent check found {} collision ticks",
-            r.collisions
+            "polycbf: the independent check found robot ticks in collision: {} with obstacles, \
+             {} with other robots, {} with agents ({} more while the robot was at rest)",
+            r.obstacle_collisions,
+            r.robot_collisions,
+            r.agent_collisions - r.agent_caused,
+            r.agent_caused,
         );
         ExitCode::FAILURE
     } else if r.queries.ok == 0 {

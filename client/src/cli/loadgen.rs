@@ -62,6 +62,35 @@ pub enum Baseline {
     Echo,
 }
 
+/// Whether the robots see each other, on the command line.
+#[derive(Debug, Clone, Copy, ValueEnum, PartialEq, Eq)]
+pub enum PeersArg {
+    /// The service keeps each robot off the other robots and the agents.
+    On,
+    /// Every request says `peers: false`: the robots see the map only.
+    Off,
+}
+
+/// The fleet's options beyond the robots themselves.
+#[derive(Debug, Clone, Args)]
+pub struct FleetArgs {
+    /// Whether the service keeps each robot off the other robots and the agents.
+    #[arg(long, value_enum, default_value_t = PeersArg::On)]
+    pub peers: PeersArg,
+    /// Uncontrolled agents (person-sized, on random walks) put to the service every tick.
+    #[arg(long, default_value_t = 0)]
+    pub agents: usize,
+}
+
+impl Default for FleetArgs {
+    fn default() -> Self {
+        Self {
+            peers: PeersArg::On,
+            agents: 0,
+        }
+    }
+}
+
 /// Options of `polycbf loadgen`.
 #[derive(Debug, Args)]
 pub struct LoadgenArgs {
@@ -117,6 +146,9 @@ pub struct LoadgenArgs {
     /// No progress display.
     #[arg(long)]
     pub quiet: bool,
+    /// Peers and agents.
+    #[command(flatten)]
+    pub fleet: FleetArgs,
     /// How to reach the server (with --embedded, only --prefix applies).
     #[command(flatten)]
     pub net: ConnectArgs,
@@ -139,6 +171,8 @@ impl LoadgenArgs {
                 .map(|ms| Duration::from_secs_f64(ms.max(0.0) / 1000.0)),
             trace_hz: if self.svg.is_some() { 10.0 } else { 0.0 },
             epsilon: self.epsilon,
+            peers: self.fleet.peers == PeersArg::On,
+            agents: self.fleet.agents,
         }
     }
 
@@ -193,17 +227,23 @@ fn progress(live: Arc<Live>, seconds: f64, label: &'static str, quiet: bool) -> 
             last = (t, sent);
             let min_h = live.min_h();
             shown.set_position((t * 1000.0) as u64);
+            let get =
+                |a: &std::sync::atomic::AtomicU64| a.load(std::sync::atomic::Ordering::Relaxed);
             shown.set_message(format!(
-                "{rate:>7.0} q/s  p99 {:>6.2} ms  misses {}  min h {}  collisions {}",
+                "{rate:>7.0} q/s  p99 {:>6.2} ms  misses {}  min h {}  collisions: robots {} obstacles {}{}",
                 live.latency_ms(0.99),
-                live.deadline_misses
-                    .load(std::sync::atomic::Ordering::Relaxed),
+                get(&live.deadline_misses),
                 if min_h.is_finite() {
                     format!("{min_h:.3}")
                 } else {
                     "-".into()
                 },
-                live.collisions.load(std::sync::atomic::Ordering::Relaxed),
+                get(&live.robot_collisions),
+                get(&live.obstacle_collisions),
+                match get(&live.agent_collisions) {
+                    0 => String::new(),
+                    n => format!(" agents {n}"),
+                },
             ));
             tokio::time::sleep(Duration::from_millis(250)).await;
         }
@@ -348,7 +388,7 @@ fn write_svg(
 ) -> anyhow::Result<()> {
     let r = &outcome.report.service;
     let title = format!(
-        "{} robots ({}) in {} for {:.0} s at {} Hz: {} goals, min h {}, {} collisions",
+        "{} robots ({}) in {} for {:.0} s at {} Hz: {} goals, min h {}, collision ticks: {} robot, {} obstacle",
         r.robots,
         r.model,
         r.map,
@@ -356,7 +396,8 @@ fn write_svg(
         r.rate_hz,
         r.goals_reached,
         r.min_h.map_or("-".into(), |h| format!("{h:.3} m")),
-        r.collisions
+        r.robot_collisions,
+        r.obstacle_collisions,
     );
     let tracks: Vec<plot::Track<'_>> = outcome
         .robots

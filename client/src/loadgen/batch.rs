@@ -8,21 +8,32 @@ use std::time::Duration;
 use polycbf_proto::{BatchItem, BatchReply, BatchRequest, FilterRequest};
 use tokio::time::Instant;
 
+use super::agents::Publishers;
 use super::clock::Clock;
 use super::live::Live;
-use super::robot::{Answer, Robot};
+use super::robot::{Answer, Contacts, Robot};
+use super::spawn::Start;
 use super::world::World;
 use super::{Link, LoadConfig, Target};
 use crate::client::ClientError;
 
-/// Drives `robots` for the run, one batch a tick.
+/// Drives the robots from `start` for the run, one batch a tick; walks the agents and
+/// puts their samples after every tick.
 pub(super) async fn batch_loop(
     link: Link,
     world: Arc<World>,
     config: LoadConfig,
-    mut robots: Vec<Robot>,
+    start: Start,
+    publishers: Publishers,
     live: Arc<Live>,
 ) -> Vec<Robot> {
+    let Start {
+        mut robots,
+        mut agents,
+        bodies,
+        mut grid,
+    } = start;
+    let model = config.model;
     let start = Instant::now();
     let end = start + Duration::from_secs_f64(config.seconds);
     let deadline = config.tick_deadline();
@@ -115,16 +126,31 @@ pub(super) async fn batch_loop(
         };
         ticks += 1;
         let t = ticks as f64 * config.dt();
-        let (mut missed, mut collided) = (0, 0);
+        let mut missed = 0;
         for (robot, answer) in robots.iter_mut().zip(answers) {
-            let (miss, hit) = robot.drive(answer, &world, &config, &live, t);
-            missed += miss as u64;
-            collided += hit as u64;
+            missed += robot.drive(answer, &world, &config, &live, t) as u64;
         }
         if missed > 0 {
             live.record_miss(missed);
         }
-        live.collisions.fetch_add(collided, Ordering::Relaxed);
+        if !agents.is_empty() {
+            agents.step(&world, config.dt());
+            let sent = publishers.publish(&agents).await;
+            live.agent_samples.fetch_add(sent, Ordering::Relaxed);
+        }
+        for (k, robot) in robots.iter().enumerate() {
+            grid.place(k, robot.pose(model));
+        }
+        for (k, agent) in agents.list.iter().enumerate() {
+            grid.place(n + k, agent.pose);
+        }
+        let travel: Vec<[f64; 2]> = robots.iter().map(|r| r.travel(model)).collect();
+        let met = bodies.check_all(&grid, &travel);
+        let mut contacts = Contacts::default();
+        for (robot, met) in robots.iter_mut().zip(&met) {
+            contacts += robot.end_tick(met);
+        }
+        live.record_contacts(&contacts);
         live.record_own_work((sent - work) + answered.elapsed());
         if config.rate_hz <= 0.0 {
             tokio::task::yield_now().await;

@@ -44,6 +44,11 @@ pub struct LoadConfig {
     /// the most the robot's pose can move h in one tick at the input bounds, so that h
     /// settles where one held input cannot take it below zero.
     pub epsilon: Option<f64>,
+    /// Whether the service keeps each robot off the other robots and the agents (the
+    /// request's `peers`; false sends `peers: false` with every request).
+    pub peers: bool,
+    /// Agents walking through the map, put to the service every tick.
+    pub agents: usize,
 }
 
 impl Default for LoadConfig {
@@ -60,6 +65,8 @@ impl Default for LoadConfig {
             deadline: None,
             trace_hz: 0.0,
             epsilon: None,
+            peers: true,
+            agents: 0,
         }
     }
 }

@@ -10,6 +10,7 @@ use polycbf_proto::{FilterOutcome, FilterReply};
 use tokio::time::Instant;
 
 use super::report::{self, Timeline};
+use super::robot::Contacts;
 use crate::client::ClientError;
 
 /// A run's live counters.
@@ -26,8 +27,18 @@ pub struct Live {
     pub timeouts: AtomicU64,
     /// Robot ticks without a control by the deadline (no reply, error, or late).
     pub deadline_misses: AtomicU64,
-    /// Robot ticks in collision.
+    /// Robot ticks in contact with anything.
     pub collisions: AtomicU64,
+    /// Robot ticks in contact with an obstacle.
+    pub obstacle_collisions: AtomicU64,
+    /// Robot ticks in contact with another robot.
+    pub robot_collisions: AtomicU64,
+    /// Robot ticks in contact with an agent.
+    pub agent_collisions: AtomicU64,
+    /// Of those, ticks the robot was at rest.
+    pub agent_caused: AtomicU64,
+    /// Agent samples put.
+    pub agent_samples: AtomicU64,
     /// Robot ticks skipped because the loop itself fell behind its rate.
     pub skipped: AtomicU64,
     /// Filter statuses, in [`FilterOutcome::ALL`]'s order.
@@ -58,6 +69,11 @@ impl Live {
             timeouts: AtomicU64::new(0),
             deadline_misses: AtomicU64::new(0),
             collisions: AtomicU64::new(0),
+            obstacle_collisions: AtomicU64::new(0),
+            robot_collisions: AtomicU64::new(0),
+            agent_collisions: AtomicU64::new(0),
+            agent_caused: AtomicU64::new(0),
+            agent_samples: AtomicU64::new(0),
             skipped: AtomicU64::new(0),
             statuses: Default::default(),
             request_bytes: AtomicU64::new(0),
@@ -115,6 +131,20 @@ impl Live {
     pub(super) fn record_own_work(&self, work: Duration) {
         let us = (work.as_micros() as u64).clamp(1, report::MAX_LATENCY_US);
         let _ = self.own_work_us.lock().expect("live lock").record(us);
+    }
+
+    pub(super) fn record_contacts(&self, c: &Contacts) {
+        for (counter, n) in [
+            (&self.collisions, c.any),
+            (&self.obstacle_collisions, c.obstacle),
+            (&self.robot_collisions, c.robot),
+            (&self.agent_collisions, c.agent),
+            (&self.agent_caused, c.agent_caused),
+        ] {
+            if n > 0 {
+                counter.fetch_add(n, Ordering::Relaxed);
+            }
+        }
     }
 
     pub(super) fn record_miss(&self, robots: u64) {

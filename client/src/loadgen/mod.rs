@@ -4,18 +4,26 @@
 //! proposes `u_nom`, the service returns the filtered `u` (one query per robot,
 //! [`per_robot`], or one batch per tick for the whole fleet, [`batch`]), and the robot
 //! integrates its dynamics with it ([`robot`]). A robot whose reply misses the tick
-//! deadline brakes ([`robot::brake`]) and the tick counts as a deadline miss. Every pose
-//! is checked against the map by the load generator itself ([`world::World::clearance`],
-//! parry's contact query).
+//! deadline brakes ([`robot::brake`]) and the tick counts as a deadline miss. Robots start
+//! apart ([`spawn`]) and steer right of a robot close ahead ([`keep_right`]); agents walk
+//! through the map and are put to the service every tick ([`agents`]). Every pose is
+//! checked by the load generator itself, with parry's contact query: against the map
+//! ([`world::World::clearance`]) and against the other robots and the agents
+//! ([`contacts`], over a grid of the latest poses).
 
+pub mod agents;
 pub mod batch;
 mod clock;
 pub mod config;
+pub mod contacts;
 pub mod echo;
+mod grid;
+pub mod keep_right;
 pub mod live;
 pub mod per_robot;
 pub mod report;
 pub mod robot;
+pub mod spawn;
 pub mod world;
 
 use std::sync::Arc;
@@ -74,18 +82,42 @@ pub async fn run_in(
     live: Arc<Live>,
 ) -> anyhow::Result<(Report, Vec<Robot>)> {
     config.check()?;
-    let robots = (0..config.robots)
-        .map(|k| Robot::spawn(k, &world, config))
-        .collect::<anyhow::Result<Vec<_>>>()?;
+    let start = spawn::start(&world, config)?;
+    let publishers = agents::Publishers::declare(client, &config.map, &start.agents).await?;
     let link = Link {
         client: client.clone(),
         target,
     };
     let started = Instant::now();
     let robots = if config.batch {
-        batch::batch_loop(link, world.clone(), config.clone(), robots, live.clone()).await
+        batch::batch_loop(
+            link,
+            world.clone(),
+            config.clone(),
+            start,
+            publishers,
+            live.clone(),
+        )
+        .await
     } else {
+        let spawn::Start {
+            robots,
+            agents,
+            bodies,
+            grid,
+        } = start;
         let n = robots.len();
+        let shared = Arc::new(per_robot::Shared::new(bodies, grid));
+        let walk = (!agents.is_empty()).then(|| {
+            tokio::spawn(per_robot::agents_loop(
+                world.clone(),
+                config.clone(),
+                agents,
+                publishers,
+                shared.clone(),
+                live.clone(),
+            ))
+        });
         let tasks: Vec<_> = robots
             .into_iter()
             .enumerate()
@@ -94,8 +126,9 @@ pub async fn run_in(
                     link.clone(),
                     world.clone(),
                     config.clone(),
-                    robot,
+                    (k, robot),
                     k as f64 / n as f64,
+                    shared.clone(),
                     live.clone(),
                 ))
             })
@@ -103,6 +136,9 @@ pub async fn run_in(
         let mut out = Vec::with_capacity(n);
         for t in tasks {
             out.push(t.await?);
+        }
+        if let Some(walk) = walk {
+            walk.await?;
         }
         out
     };

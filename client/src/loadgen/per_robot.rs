@@ -1,29 +1,57 @@
 //! The per-robot loop: every robot its own task, one filter query a tick, ticks of
-//! different robots spread evenly over the period.
+//! different robots spread evenly over the period; the agents walk in a task of their
+//! own at the same rate.
+//!
+//! The tasks share the grid of every body's latest pose ([`Shared`]). A robot that has
+//! moved puts its pose there and copies out its neighbours under the lock, then checks
+//! itself against them outside it: the lock is held for a few hundred nanoseconds a tick.
 
 use std::sync::atomic::Ordering;
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use polycbf_proto::FilterReply;
 use tokio::time::Instant;
 
+use super::agents::{Agents, Publishers};
 use super::clock::Clock;
+use super::contacts::{Bodies, Pairs};
+use super::grid::Grid;
 use super::live::Live;
 use super::robot::{Answer, Robot};
 use super::world::World;
 use super::{Link, LoadConfig, Target};
 use crate::client::ClientError;
 
-/// Drives `robot` for the run; `offset` (0..1) is where in the period its ticks fall.
+/// What the tasks of a run share: the bodies' shapes and the grid of their latest poses.
+#[derive(Debug)]
+pub(super) struct Shared {
+    bodies: Bodies,
+    grid: Mutex<Grid>,
+}
+
+impl Shared {
+    /// Shares `grid`, which holds every body's start.
+    pub(super) fn new(bodies: Bodies, grid: Grid) -> Self {
+        Self {
+            bodies,
+            grid: Mutex::new(grid),
+        }
+    }
+}
+
+/// Drives robot `k` for the run; `offset` (0..1) is where in the period its ticks fall.
 pub(super) async fn robot_loop(
     link: Link,
     world: Arc<World>,
     config: LoadConfig,
-    mut robot: Robot,
+    (k, mut robot): (usize, Robot),
     offset: f64,
+    shared: Arc<Shared>,
     live: Arc<Live>,
 ) -> Robot {
+    let model = config.model;
+    let mut near = Vec::new();
     let start = Instant::now();
     let end = start + Duration::from_secs_f64(config.seconds);
     let deadline = config.tick_deadline();
@@ -78,17 +106,59 @@ pub(super) async fn robot_loop(
             }
         };
         ticks += 1;
-        let (missed, collided) =
-            robot.drive(answer, &world, &config, &live, ticks as f64 * config.dt());
+        let missed = robot.drive(answer, &world, &config, &live, ticks as f64 * config.dt());
         if missed {
             live.record_miss(1);
         }
-        live.collisions
-            .fetch_add(collided as u64, Ordering::Relaxed);
+        let pose = robot.pose(model);
+        {
+            let mut grid = shared.grid.lock().expect("grid lock");
+            grid.place(k, pose);
+            shared.bodies.neighbours(&grid, k, pose, &mut near);
+        }
+        let met = shared
+            .bodies
+            .check(k, pose, robot.travel(model), &near, Pairs::All, |_, _| {});
+        live.record_contacts(&robot.end_tick(&met));
         live.record_own_work((sent - work) + answered.elapsed());
         if config.rate_hz <= 0.0 {
             tokio::task::yield_now().await;
         }
     }
     robot
+}
+
+/// Walks `agents` for the run at the robots' rate (100 Hz when they run back to back),
+/// putting their poses in the shared grid and their samples to the service every tick.
+pub(super) async fn agents_loop(
+    world: Arc<World>,
+    config: LoadConfig,
+    mut agents: Agents,
+    publishers: Publishers,
+    shared: Arc<Shared>,
+    live: Arc<Live>,
+) {
+    let start = Instant::now();
+    let end = start + Duration::from_secs_f64(config.seconds);
+    let mut paced = config;
+    if paced.rate_hz <= 0.0 {
+        paced.rate_hz = 100.0;
+    }
+    let mut clock = Clock::new(&paced, start, 0.0);
+    let first = shared.bodies.robots();
+    loop {
+        clock.tick().await;
+        if Instant::now() >= end {
+            break;
+        }
+        agents.step(&world, paced.dt());
+        {
+            let mut grid = shared.grid.lock().expect("grid lock");
+            for (k, a) in agents.list.iter().enumerate() {
+                grid.place(first + k, a.pose);
+            }
+        }
+        let sent = publishers.publish(&agents).await;
+        live.agent_samples.fetch_add(sent, Ordering::Relaxed);
+    }
 }

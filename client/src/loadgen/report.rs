@@ -7,6 +7,7 @@ use hdrhistogram::Histogram;
 use polycbf_proto::FilterOutcome;
 use serde::Serialize;
 
+use super::contacts::ROBOT_PREDICTION;
 use super::world::{World, COLLISION_TOLERANCE};
 use super::{Live, LoadConfig, Robot, Target};
 
@@ -114,6 +115,12 @@ pub struct Report {
     pub model: &'static str,
     /// How many robots.
     pub robots: usize,
+    /// Whether the service was asked to keep the robots off each other and the agents.
+    pub peers: bool,
+    /// How many agents walked through the map.
+    pub agents: usize,
+    /// Agent samples put to the service.
+    pub agent_samples: u64,
     /// Loop rate, Hz (0: back to back).
     pub rate_hz: f64,
     /// The reply deadline, ms.
@@ -145,8 +152,19 @@ pub struct Report {
     /// Smallest robot-to-obstacle signed distance by the load generator's own check, m
     /// (capped at 1 m).
     pub min_clearance: f64,
-    /// Robot ticks in collision by that check (sd < −1e-6).
+    /// Smallest robot-to-robot signed distance by that check, m (capped at 0.25 m).
+    pub min_robot_clearance: f64,
+    /// Robot ticks in contact with anything by that check (sd < −1e-6).
     pub collisions: u64,
+    /// Robot ticks in contact with an obstacle.
+    pub obstacle_collisions: u64,
+    /// Robot ticks in contact with another robot.
+    pub robot_collisions: u64,
+    /// Robot ticks in contact with an agent, `agent_caused` included.
+    pub agent_collisions: u64,
+    /// Robot ticks in contact with an agent while the robot was at rest: the agent walked
+    /// into it.
+    pub agent_caused: u64,
     /// Robots that collided at least once.
     pub robots_in_collision: usize,
     /// Robots that moved more than 0.1 m.
@@ -194,6 +212,9 @@ impl Report {
             map_version: world.version,
             model: config.model.name(),
             robots: robots.len(),
+            peers: config.peers,
+            agents: config.agents,
+            agent_samples: get(&live.agent_samples),
             rate_hz: config.rate_hz,
             deadline_ms: config.tick_deadline().as_secs_f64() * 1000.0,
             seconds,
@@ -218,7 +239,15 @@ impl Report {
                 .iter()
                 .map(|r| r.min_clearance)
                 .fold(f64::INFINITY, f64::min),
+            min_robot_clearance: robots
+                .iter()
+                .map(|r| r.min_robot_clearance)
+                .fold(ROBOT_PREDICTION, f64::min),
             collisions: robots.iter().map(|r| r.collisions).sum(),
+            obstacle_collisions: robots.iter().map(|r| r.obstacle_collisions).sum(),
+            robot_collisions: robots.iter().map(|r| r.robot_collisions).sum(),
+            agent_collisions: robots.iter().map(|r| r.agent_collisions).sum(),
+            agent_caused: robots.iter().map(|r| r.agent_caused).sum(),
             robots_in_collision: robots.iter().filter(|r| r.collisions > 0).count(),
             robots_moved: robots.iter().filter(|r| r.travelled > 0.1).count(),
             min_travelled: robots
@@ -237,9 +266,15 @@ impl Report {
         }
     }
 
-    /// Whether the independent check found a collision.
+    /// Whether the independent check found a collision the service should have
+    /// prevented: with an obstacle; with another robot or, unless the robot was at rest,
+    /// an agent, when the service was asked to keep the robots off them (`peers`).
     pub fn collided(&self) -> bool {
-        self.collisions > 0 || self.min_clearance < -COLLISION_TOLERANCE
+        let obstacles = self.obstacle_collisions > 0 || self.min_clearance < -COLLISION_TOLERANCE;
+        let others = self.robot_collisions > 0
+            || self.min_robot_clearance < -COLLISION_TOLERANCE
+            || self.agent_collisions > self.agent_caused;
+        obstacles || (self.peers && others)
     }
 }
 
@@ -300,8 +335,14 @@ impl LoadReport {
         row("min h (replies)", &|r| {
             r.min_h.map_or("-".into(), |h| format!("{h:.4} m"))
         });
+        row("peers / agents", &|r| {
+            format!("{} / {}", if r.peers { "on" } else { "off" }, r.agents)
+        });
         row("min clearance (own check)", &|r| {
             format!("{:.4} m", r.min_clearance)
+        });
+        row("min robot clearance (own check)", &|r| {
+            format!("{:.4} m", r.min_robot_clearance)
         });
         row("collisions (own check)", &|r| {
             format!(
@@ -309,6 +350,12 @@ impl LoadReport {
                 n(r.collisions),
                 r.robots_in_collision
             )
+        });
+        row("  obstacle / robot ticks", &|r| {
+            format!("{} / {}", n(r.obstacle_collisions), n(r.robot_collisions))
+        });
+        row("  agent ticks (agent's fault)", &|r| {
+            format!("{} ({})", n(r.agent_collisions), n(r.agent_caused))
         });
         row("relaxed / infeasible", &|r| {
             format!("{} / {}", n(r.statuses.relaxed), n(r.statuses.infeasible))

@@ -2,13 +2,14 @@
 //! with the control it gets — the service's, or its own brake when there is none.
 
 use polycbf_core::model::Model;
-use polycbf_core::nominal::{go_to_goal, GoToGoal};
 use polycbf_core::sim::step;
 use polycbf_proto::{FilterOutcome, FilterReply, FilterRequest, ParamsPatch};
 use rand::rngs::StdRng;
-use rand::{Rng, SeedableRng};
 
+use super::contacts::{Encounter, ROBOT_PREDICTION};
+use super::keep_right;
 use super::live::Live;
+use super::spawn::SPAWN_CLEARANCE;
 use super::world::{World, COLLISION_TOLERANCE};
 use super::LoadConfig;
 
@@ -18,8 +19,9 @@ pub const GOAL_TOLERANCE: f64 = 0.3;
 const PROGRESS: f64 = 0.25;
 /// ... within this many seconds gives the goal up and takes another.
 const PATIENCE_S: f64 = 5.0;
-/// Start poses and goals keep this much free space around the robot's bounding circle, m.
-const SPAWN_CLEARANCE: f64 = 0.3;
+/// Below this speed, m/s (and turn rate, rad/s), with a control that holds it there, a
+/// robot is at rest: an agent that walks into it is at fault.
+const AT_REST: f64 = 1e-3;
 /// Integration sub-steps per tick.
 const SUBSTEPS: usize = 1;
 
@@ -40,10 +42,27 @@ pub struct Robot {
     pub goals_reached: u64,
     /// Goals given up for lack of progress.
     pub goals_abandoned: u64,
-    /// Ticks spent in collision (independent check).
+    /// Ticks in contact with anything (independent check).
     pub collisions: u64,
-    /// Smallest clearance seen by the independent check, m.
+    /// Ticks in contact with an obstacle.
+    pub obstacle_collisions: u64,
+    /// Ticks in contact with another robot.
+    pub robot_collisions: u64,
+    /// Ticks in contact with an agent.
+    pub agent_collisions: u64,
+    /// Of those, ticks the robot was at rest: the agent walked into it.
+    pub agent_caused: u64,
+    /// Smallest clearance to an obstacle seen by the independent check, m.
     pub min_clearance: f64,
+    /// Smallest clearance to another robot seen by the independent check, m (capped at
+    /// the look-ahead, [`ROBOT_PREDICTION`]).
+    pub min_robot_clearance: f64,
+    /// The gap to the closest robot ahead when last checked, for the keep-right rule.
+    pub(super) ahead: Option<f64>,
+    /// Whether this tick's pose touches an obstacle.
+    on_obstacle: bool,
+    /// Whether the robot was at rest over this tick.
+    at_rest: bool,
     best: f64,
     since_best: f64,
     rng: StdRng,
@@ -61,30 +80,10 @@ pub(super) enum Answer {
 }
 
 impl Robot {
-    pub(super) fn spawn(k: usize, world: &World, config: &LoadConfig) -> anyhow::Result<Self> {
-        let mut rng =
-            StdRng::seed_from_u64(config.seed.wrapping_mul(0x9E37_79B9).wrapping_add(k as u64));
-        let no_room = || {
-            anyhow::anyhow!(
-                "map {:?} has no free space for the robot (bounding radius {:.2} m)",
-                world.map,
-                world.robot.radius()
-            )
-        };
-        let p = world
-            .free_point(&mut rng, SPAWN_CLEARANCE)
-            .ok_or_else(no_room)?;
-        let goal = world
-            .goal_from(&mut rng, p, SPAWN_CLEARANCE)
-            .ok_or_else(no_room)?;
-        let heading = rng.gen_range(-std::f64::consts::PI..std::f64::consts::PI);
-        let x = match config.model {
-            Model::SingleIntegrator => vec![p[0], p[1]],
-            Model::KinematicUnicycle => vec![p[0], p[1], heading],
-            Model::Unicycle => vec![p[0], p[1], heading, 0.0],
-        };
+    /// Robot `k` at state `x` heading for `goal`, drawing later goals from `rng`.
+    pub(super) fn new(k: usize, x: Vec<f64>, goal: [f64; 2], rng: StdRng) -> Self {
         let best = dist(&x, goal);
-        Ok(Self {
+        Self {
             name: format!("r{k}"),
             x,
             goal,
@@ -93,11 +92,30 @@ impl Robot {
             goals_reached: 0,
             goals_abandoned: 0,
             collisions: 0,
+            obstacle_collisions: 0,
+            robot_collisions: 0,
+            agent_collisions: 0,
+            agent_caused: 0,
             min_clearance: f64::INFINITY,
+            min_robot_clearance: ROBOT_PREDICTION,
+            ahead: None,
+            on_obstacle: false,
+            at_rest: false,
             best,
             since_best: 0.0,
             rng,
-        })
+        }
+    }
+
+    /// The unit vector along which it travels (see [`keep_right::travel`]).
+    pub(super) fn travel(&self, model: Model) -> [f64; 2] {
+        keep_right::travel(model, &self.x, self.goal)
+    }
+
+    /// Its pose `[x, y, θ]`.
+    pub(super) fn pose(&self, model: Model) -> [f64; 3] {
+        let p = model.pose(&self.x);
+        [p.x, p.y, p.theta]
     }
 
     /// This tick's request; `margin_gain` is [`World::margin_gain`] for the run's model.
@@ -109,14 +127,8 @@ impl Robot {
         margin_gain: f64,
     ) -> FilterRequest {
         let model = config.model;
-        let u_nom = go_to_goal(
-            model,
-            &self.x,
-            self.goal,
-            &GoToGoal::default(),
-            &bounds.0,
-            &bounds.1,
-        );
+        let u_nom =
+            keep_right::nominal(model, &self.x, self.goal, self.ahead, &bounds.0, &bounds.1);
         let epsilon = config.epsilon.unwrap_or_else(|| {
             // Where h settles, put the most h can fall in one tick of held input.
             let (p_rate, theta_rate) = model.pose_rate_bound(&self.x, &bounds.0, &bounds.1);
@@ -128,17 +140,14 @@ impl Robot {
             model: model.name().to_string(),
             state: self.x.clone(),
             u_nom,
-            params: (epsilon > 0.0).then(|| ParamsPatch {
-                epsilon: Some(epsilon),
-                ..ParamsPatch::default()
-            }),
+            params: params(epsilon, config.peers),
         }
     }
 
     /// Drives one tick on `answer` at time `t`: the filtered `u` unless the filter gave up
     /// (`infeasible`) or nothing came, in which case the robot brakes and the tick counts
-    /// as a deadline miss. Returns `(missed, collided)`: whether the tick was a miss, and
-    /// whether the new pose is in collision.
+    /// as a deadline miss. Returns whether the tick was a miss; what the new pose touches
+    /// is known once the other bodies have moved too ([`Robot::end_tick`]).
     pub(super) fn drive(
         &mut self,
         answer: Answer,
@@ -146,7 +155,7 @@ impl Robot {
         config: &LoadConfig,
         live: &Live,
         t: f64,
-    ) -> (bool, bool) {
+    ) -> bool {
         let u = match answer {
             Answer::Filtered(reply) => {
                 live.record_reply(&reply);
@@ -157,9 +166,34 @@ impl Robot {
         };
         let missed = u.is_none();
         let u = u.unwrap_or_else(|| brake(config.model, &self.x, config.dt()));
-        let before = self.collisions;
         self.advance(&u, world, config, t);
-        (missed, self.collisions > before)
+        self.at_rest = at_rest(config.model, &self.x, &u, config.dt());
+        missed
+    }
+
+    /// Closes the tick with what the independent check found among the other bodies
+    /// (`met`), and returns what this robot touched.
+    pub(super) fn end_tick(&mut self, met: &Encounter) -> Contacts {
+        self.ahead = met.ahead;
+        self.min_robot_clearance = self.min_robot_clearance.min(met.robot_sd);
+        let agent = met.agent_sd < -COLLISION_TOLERANCE;
+        let touched = Contacts {
+            any: 0,
+            obstacle: u64::from(self.on_obstacle),
+            robot: u64::from(met.robot_sd < -COLLISION_TOLERANCE),
+            agent: u64::from(agent),
+            agent_caused: u64::from(agent && self.at_rest),
+        };
+        let touched = Contacts {
+            any: u64::from(touched.obstacle + touched.robot + touched.agent > 0),
+            ..touched
+        };
+        self.collisions += touched.any;
+        self.obstacle_collisions += touched.obstacle;
+        self.robot_collisions += touched.robot;
+        self.agent_collisions += touched.agent;
+        self.agent_caused += touched.agent_caused;
+        touched
     }
 
     /// Applies `u` for one tick, checks the new pose, moves the goal when reached or
@@ -171,9 +205,7 @@ impl Robot {
         self.travelled += (self.x[0] - before[0]).hypot(self.x[1] - before[1]);
         let clearance = world.clearance(config.model, &self.x);
         self.min_clearance = self.min_clearance.min(clearance);
-        if clearance < -COLLISION_TOLERANCE {
-            self.collisions += 1;
-        }
+        self.on_obstacle = clearance < -COLLISION_TOLERANCE;
         if config.trace_hz > 0.0 {
             let every = 1.0 / config.trace_hz;
             let last = self.trace.last().map_or(f64::NEG_INFINITY, |r| r[0]);
@@ -206,6 +238,56 @@ impl Robot {
     }
 }
 
+/// Robot ticks in contact, by what they touched (for one robot and tick, each 0 or 1).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub(super) struct Contacts {
+    /// With anything.
+    pub any: u64,
+    /// With an obstacle.
+    pub obstacle: u64,
+    /// With another robot.
+    pub robot: u64,
+    /// With an agent.
+    pub agent: u64,
+    /// With an agent while at rest.
+    pub agent_caused: u64,
+}
+
+impl std::ops::AddAssign for Contacts {
+    fn add_assign(&mut self, o: Self) {
+        self.any += o.any;
+        self.obstacle += o.obstacle;
+        self.robot += o.robot;
+        self.agent += o.agent;
+        self.agent_caused += o.agent_caused;
+    }
+}
+
+/// A request's parameters: the margin `epsilon` when positive, and `peers: false` when
+/// the robots are not to see each other; none when neither.
+fn params(epsilon: f64, peers: bool) -> Option<ParamsPatch> {
+    let epsilon = (epsilon > 0.0).then_some(epsilon);
+    let peers = (!peers).then_some(false);
+    (epsilon.is_some() || peers.is_some()).then(|| ParamsPatch {
+        epsilon,
+        peers,
+        ..ParamsPatch::default()
+    })
+}
+
+/// Whether a robot that ends a tick at state `x` under control `u` is at rest: it
+/// neither moves nor turns faster than [`AT_REST`], and `u` holds it so (the unicycle:
+/// no turn, and no acceleration that would take it past the bound within a tick).
+fn at_rest(model: Model, x: &[f64], u: &[f64], dt: f64) -> bool {
+    match model {
+        Model::SingleIntegrator => u[0].hypot(u[1]) < AT_REST,
+        Model::KinematicUnicycle => u[0].abs() < AT_REST && u[1].abs() < AT_REST,
+        Model::Unicycle => {
+            x[3].abs() < AT_REST && u[0].abs() < AT_REST && (x[3] + u[1] * dt).abs() < AT_REST
+        }
+    }
+}
+
 fn dist(x: &[f64], goal: [f64; 2]) -> f64 {
     (goal[0] - x[0]).hypot(goal[1] - x[1])
 }
@@ -220,5 +302,86 @@ pub fn brake(model: Model, x: &[f64], dt: f64) -> Vec<f64> {
             let (lo, hi) = model.bound_slices();
             vec![0.0, (-x[3] / dt).clamp(lo[1], hi[1])]
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The request's parameters as before robots saw each other (the margin alone), and
+    /// `peers: false` with every request when asked, margin or not.
+    #[test]
+    fn params_carry_the_margin_and_peers_off() {
+        assert_eq!(params(0.0, true), None);
+        assert_eq!(
+            params(0.02, true),
+            Some(ParamsPatch {
+                epsilon: Some(0.02),
+                ..ParamsPatch::default()
+            })
+        );
+        assert_eq!(
+            params(0.02, false),
+            Some(ParamsPatch {
+                epsilon: Some(0.02),
+                peers: Some(false),
+                ..ParamsPatch::default()
+            })
+        );
+        assert_eq!(
+            params(0.0, false),
+            Some(ParamsPatch {
+                peers: Some(false),
+                ..ParamsPatch::default()
+            })
+        );
+    }
+
+    #[test]
+    fn at_rest_is_still_and_held_still() {
+        let dt = 0.01;
+        assert!(at_rest(
+            Model::SingleIntegrator,
+            &[1.0, 1.0],
+            &[0.0, 0.0],
+            dt
+        ));
+        assert!(!at_rest(
+            Model::SingleIntegrator,
+            &[1.0, 1.0],
+            &[0.01, 0.0],
+            dt
+        ));
+        assert!(at_rest(
+            Model::KinematicUnicycle,
+            &[0.0, 0.0, 1.0],
+            &[0.0, 0.0],
+            dt
+        ));
+        assert!(!at_rest(
+            Model::KinematicUnicycle,
+            &[0.0, 0.0, 1.0],
+            &[0.0, 0.5],
+            dt
+        ));
+        assert!(at_rest(
+            Model::Unicycle,
+            &[0.0, 0.0, 1.0, 0.0],
+            &[0.0, 0.0],
+            dt
+        ));
+        assert!(!at_rest(
+            Model::Unicycle,
+            &[0.0, 0.0, 1.0, 0.0],
+            &[0.0, 1.0],
+            dt
+        ));
+        assert!(!at_rest(
+            Model::Unicycle,
+            &[0.0, 0.0, 1.0, 0.2],
+            &[0.0, 0.0],
+            dt
+        ));
     }
 }

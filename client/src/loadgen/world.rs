@@ -172,7 +172,17 @@ impl World {
 
     /// A point where a disk around the robot, `clearance` wider than it, touches nothing.
     pub fn free_point(&self, rng: &mut impl Rng, clearance: f64) -> Option<[f64; 2]> {
-        let ball = Ball::new(self.robot_radius + clearance);
+        self.free_point_for(rng, self.robot_radius, clearance)
+    }
+
+    /// A point where a disk of `radius + clearance` touches nothing, inside the map.
+    pub(super) fn free_point_for(
+        &self,
+        rng: &mut impl Rng,
+        radius: f64,
+        clearance: f64,
+    ) -> Option<[f64; 2]> {
+        let ball = Ball::new(radius + clearance);
         (0..10_000).find_map(|_| {
             let p = [
                 rng.gen_range(self.lo[0]..self.hi[0]),
@@ -195,6 +205,18 @@ impl World {
         from: [f64; 2],
         clearance: f64,
     ) -> Option<[f64; 2]> {
+        self.goal_where(rng, from, clearance, |_| true)
+    }
+
+    /// [`World::goal_from`] among the points `keep` accepts; the fallbacks are a free
+    /// point it accepts, then any.
+    pub(super) fn goal_where(
+        &self,
+        rng: &mut impl Rng,
+        from: [f64; 2],
+        clearance: f64,
+        keep: impl Fn([f64; 2]) -> bool,
+    ) -> Option<[f64; 2]> {
         let visible = |p: [f64; 2]| {
             let segment = Segment::new(Point2::new(from[0], from[1]), Point2::new(p[0], p[1]));
             self.obstacles.iter().all(|o| {
@@ -209,13 +231,18 @@ impl World {
         };
         (0..100)
             .filter_map(|_| self.free_point(rng, clearance))
-            .find(|&p| visible(p))
+            .find(|&p| keep(p) && visible(p))
+            .or_else(|| {
+                (0..100)
+                    .filter_map(|_| self.free_point(rng, clearance))
+                    .find(|&p| keep(p))
+            })
             .or_else(|| self.free_point(rng, clearance))
     }
 
     /// Whether `p` is enclosed by the map, not just within its bounding box: a ray to
     /// each side meets an obstacle (the walls).
-    fn inside(&self, p: [f64; 2]) -> bool {
+    pub(super) fn inside(&self, p: [f64; 2]) -> bool {
         if self.obstacles.len() < 4 {
             return true;
         }
@@ -240,24 +267,55 @@ impl World {
     pub fn clearance(&self, model: Model, x: &[f64]) -> f64 {
         let pose = model.pose(x);
         let at = Isometry2::new(Vector2::new(pose.x, pose.y), pose.theta);
-        let center = Point2::new(pose.x, pose.y);
-        let mut min = PREDICTION;
+        self.nearest_obstacle(&self.robot_parry, self.robot_radius, &at)
+            .map_or(PREDICTION, |c| c.dist.min(PREDICTION))
+    }
+
+    /// The contact of `shape` at `at` with its nearest obstacle within the look-ahead of
+    /// 1 m (`dist` its signed distance, `normal1` the world unit vector from the shape
+    /// towards the obstacle); `radius` bounds the shape about its frame's origin.
+    pub(super) fn nearest_obstacle(
+        &self,
+        shape: &ParryPolygon,
+        radius: f64,
+        at: &Isometry2<f64>,
+    ) -> Option<query::Contact> {
+        let center = Point2::new(at.translation.x, at.translation.y);
+        let mut nearest: Option<query::Contact> = None;
         for o in &self.obstacles {
-            if o.distance_bound(&center) > self.robot_radius + PREDICTION {
+            if o.distance_bound(&center) > radius + PREDICTION {
                 continue;
             }
-            if let Ok(Some(c)) = query::contact(
-                &at,
-                &self.robot_parry,
-                &Isometry2::identity(),
-                &o.shape,
-                PREDICTION,
-            ) {
-                min = min.min(c.dist);
+            if let Ok(Some(c)) =
+                query::contact(at, shape, &Isometry2::identity(), &o.shape, PREDICTION)
+            {
+                if nearest.is_none_or(|n| c.dist < n.dist) {
+                    nearest = Some(c);
+                }
             }
         }
-        min
+        nearest
     }
+
+    /// The robot's shape as parry sees it, and its radius about the frame's origin.
+    pub(super) fn robot_parry(&self) -> (&ParryPolygon, f64) {
+        (&self.robot_parry, self.robot_radius)
+    }
+}
+
+/// The demo's warehouse, as the embedded server serves it.
+#[cfg(test)]
+pub(super) fn warehouse() -> World {
+    let update: polycbf_proto::MapUpdate =
+        serde_json::from_str(include_str!("../../../scenarios/maps/warehouse.json")).unwrap();
+    let map = MapState {
+        map: "warehouse".into(),
+        version: 1,
+        obstacles: update.obstacles.unwrap(),
+        defaults: update.defaults.unwrap_or_default(),
+        shapes: update.shapes.unwrap_or_default(),
+    };
+    World::new(&map, None).unwrap()
 }
 
 #[cfg(test)]
