@@ -183,13 +183,19 @@ fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
 fn verdict(outcome: &Outcome) -> ExitCode {
     let r = &outcome.report.service;
     if r.collided() {
+        let others = if r.peers {
+            format!(
+                ", {} with other robots, {} with agents ({} more while the robot was at rest)",
+                r.robot_collisions,
+                r.agent_collisions - r.agent_caused,
+                r.agent_caused,
+            )
+        } else {
+            String::new()
+        };
         eprintln!(
-            "polycbf: the independent check found robot ticks in collision: {} with obstacles, \
-             {} with other robots, {} with agents ({} more while the robot was at rest)",
+            "polycbf: the independent check found robot ticks in collision: {} with obstacles{others}",
             r.obstacle_collisions,
-            r.robot_collisions,
-            r.agent_collisions - r.agent_caused,
-            r.agent_caused,
         );
         ExitCode::FAILURE
     } else if r.queries.ok == 0 {

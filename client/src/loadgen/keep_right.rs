@@ -13,17 +13,18 @@ use polycbf_core::model::Model;
 use polycbf_core::nominal::{go_to_goal, GoToGoal};
 
 /// The rule acts while the gap between the two bounding circles is below this, m.
-pub const CLOSE: f64 = 1.0;
+pub const CLOSE: f64 = 0.5;
 /// Another robot is ahead when its centre is within 60° of the direction of travel.
 const AHEAD_COS: f64 = 0.5;
 /// Turn rate added to the right at contact (scaled down linearly to 0 at [`CLOSE`]),
-/// rad/s: half of the kinematic unicycle's bound.
-const TURN: f64 = 1.0;
+/// rad/s: a quarter of the kinematic unicycle's bound, a sixth of the rate go-to-goal
+/// turns at for a heading error of 1 rad.
+const TURN: f64 = 0.5;
 /// Sideways speed to the right at contact, for the single integrator, as a fraction of
 /// the cruise speed.
 const SIDESTEP: f64 = 0.5;
 /// Share of the forward speed given up at contact.
-const SLOW: f64 = 0.5;
+const SLOW: f64 = 0.25;
 
 /// Whether a body at offset `d` (world) from a robot travelling along the unit vector
 /// `travel` is ahead of it.
@@ -141,8 +142,8 @@ mod tests {
                     Model::Unicycle => -u[0],
                 }
             };
-            assert!(right(0.5) > 0.0, "{model:?}");
-            assert!(right(0.0) > right(0.5), "{model:?}");
+            assert!(right(CLOSE / 2.0) > 0.0, "{model:?}");
+            assert!(right(0.0) > right(CLOSE / 2.0), "{model:?}");
         }
     }
 

@@ -334,27 +334,39 @@ mod tests {
         );
     }
 
+    /// First goals keep off the other robots' starts far more often than goals drawn
+    /// with no regard to them, from the same streams.
     #[test]
     fn first_goals_keep_off_the_other_starts() {
         let world = warehouse();
-        let start = start(&world, &config(200, 0, 3)).unwrap();
+        // 100 robots: a spread lattice. A fleet that fills its lattice leaves few points
+        // off every start, and a goal in sight counts for more (see World::goal_where).
+        let start = start(&world, &config(100, 0, 3)).unwrap();
         let ball = Ball::new(world.robot.radius());
-        let mut on_a_start = 0;
-        for (k, r) in start.robots.iter().enumerate() {
-            let at = Isometry2::translation(r.goal[0], r.goal[1]);
-            for (j, other) in start.robots.iter().enumerate() {
+        let on_a_start = |k: usize, goal: [f64; 2]| {
+            let at = Isometry2::translation(goal[0], goal[1]);
+            start.robots.iter().enumerate().any(|(j, other)| {
                 let pose = Model::KinematicUnicycle.pose(&other.x);
                 let there = isometry([pose.x, pose.y, pose.theta]);
                 let (shape, _) = start.bodies.shape(j);
-                if j != k && query::distance(&at, &ball, &there, shape).unwrap() <= 0.0 {
-                    on_a_start += 1;
-                }
-            }
-        }
-        // The last fallback (no such goal in two hundred tries) may still put one there.
+                j != k && query::distance(&at, &ball, &there, shape).unwrap() <= 0.0
+            })
+        };
+        let kept = (0..100)
+            .filter(|&k| on_a_start(k, start.robots[k].goal))
+            .count();
+        let blind = (0..100)
+            .filter(|&k| {
+                let mut rng = robot_rng(3, k);
+                let _facing = rng.gen_bool(0.5);
+                let x = &start.robots[k].x;
+                let goal = world.goal_from(&mut rng, [x[0], x[1]], SPAWN_CLEARANCE);
+                on_a_start(k, goal.unwrap())
+            })
+            .count();
         assert!(
-            on_a_start <= 2,
-            "{on_a_start} goals on another robot's start"
+            kept * 4 <= blind,
+            "{kept} goals on another robot's start, {blind} blind"
         );
     }
 }

@@ -208,8 +208,9 @@ impl World {
         self.goal_where(rng, from, clearance, |_| true)
     }
 
-    /// [`World::goal_from`] among the points `keep` accepts; the fallbacks are a free
-    /// point it accepts, then any.
+    /// [`World::goal_from`] among the points `keep` accepts; failing that, the first
+    /// visible point tried, then any free point (a goal out of sight strands a robot
+    /// behind a shelf until it gives up: sight matters more than `keep`).
     pub(super) fn goal_where(
         &self,
         rng: &mut impl Rng,
@@ -229,14 +230,19 @@ impl World {
                 .is_ok_and(|d| d > self.robot_radius)
             })
         };
+        let mut seen = None;
         (0..100)
             .filter_map(|_| self.free_point(rng, clearance))
-            .find(|&p| keep(p) && visible(p))
-            .or_else(|| {
-                (0..100)
-                    .filter_map(|_| self.free_point(rng, clearance))
-                    .find(|&p| keep(p))
+            .find(|&p| {
+                if keep(p) {
+                    return visible(p);
+                }
+                if seen.is_none() && visible(p) {
+                    seen = Some(p);
+                }
+                false
             })
+            .or(seen)
             .or_else(|| self.free_point(rng, clearance))
     }
 
