@@ -2,7 +2,7 @@
 
 use std::time::{Duration, Instant};
 
-use polycbf_client::cli::loadgen::{connect, execute, FormatArg, LoadgenArgs, ModelArg};
+use polycbf_client::cli::loadgen::{connect, execute, FleetArgs, FormatArg, LoadgenArgs, ModelArg};
 use polycbf_client::loadgen::{self, LoadConfig, Target};
 use polycbf_client::{Client, ClientError};
 use polycbf_core::model::Model;
@@ -43,6 +43,7 @@ fn args(robots: usize, rate: f64, seconds: f64) -> LoadgenArgs {
         embedded: true,
         workers: None,
         quiet: true,
+        fleet: FleetArgs::default(),
         net: ConnectArgs::default(),
     }
 }

@@ -62,6 +62,40 @@ pub enum Baseline {
     Echo,
 }
 
+/// Whether the robots see each other, on the command line.
+#[derive(Debug, Clone, Copy, ValueEnum, PartialEq, Eq)]
+pub enum PeersArg {
+    /// The service keeps each robot off the other robots and the agents.
+    On,
+    /// Every request says `peers: false`: the robots see the map only.
+    Off,
+}
+
+/// The fleet's options beyond the robots themselves.
+#[derive(Debug, Clone, Args)]
+pub struct FleetArgs {
+    /// Whether the service keeps each robot off the other robots and the agents.
+    #[arg(long, value_enum, default_value_t = PeersArg::On)]
+    pub peers: PeersArg,
+    /// Uncontrolled agents (person-sized, on random walks) put to the service every tick.
+    #[arg(long, default_value_t = 0)]
+    pub agents: usize,
+    /// Drive in the map laid out N × N times side by side (stored on the server as
+    /// `{map}-NxN` before the run): the tiled warehouses of the README's figures.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..=8))]
+    pub tiles: u16,
+}
+
+impl Default for FleetArgs {
+    fn default() -> Self {
+        Self {
+            peers: PeersArg::On,
+            agents: 0,
+            tiles: 1,
+        }
+    }
+}
+
 /// Options of `polycbf loadgen`.
 #[derive(Debug, Args)]
 pub struct LoadgenArgs {
@@ -117,6 +151,9 @@ pub struct LoadgenArgs {
     /// No progress display.
     #[arg(long)]
     pub quiet: bool,
+    /// Peers and agents.
+    #[command(flatten)]
+    pub fleet: FleetArgs,
     /// How to reach the server (with --embedded, only --prefix applies).
     #[command(flatten)]
     pub net: ConnectArgs,
@@ -139,6 +176,8 @@ impl LoadgenArgs {
                 .map(|ms| Duration::from_secs_f64(ms.max(0.0) / 1000.0)),
             trace_hz: if self.svg.is_some() { 10.0 } else { 0.0 },
             epsilon: self.epsilon,
+            peers: self.fleet.peers == PeersArg::On,
+            agents: self.fleet.agents,
         }
     }
 
@@ -193,17 +232,23 @@ fn progress(live: Arc<Live>, seconds: f64, label: &'static str, quiet: bool) -> 
             last = (t, sent);
             let min_h = live.min_h();
             shown.set_position((t * 1000.0) as u64);
+            let get =
+                |a: &std::sync::atomic::AtomicU64| a.load(std::sync::atomic::Ordering::Relaxed);
             shown.set_message(format!(
-                "{rate:>7.0} q/s  p99 {:>6.2} ms  misses {}  min h {}  collisions {}",
+                "{rate:>7.0} q/s  p99 {:>6.2} ms  misses {}  min h {}  collisions: robots {} obstacles {}{}",
                 live.latency_ms(0.99),
-                live.deadline_misses
-                    .load(std::sync::atomic::Ordering::Relaxed),
+                get(&live.deadline_misses),
                 if min_h.is_finite() {
                     format!("{min_h:.3}")
                 } else {
                     "-".into()
                 },
-                live.collisions.load(std::sync::atomic::Ordering::Relaxed),
+                get(&live.robot_collisions),
+                get(&live.obstacle_collisions),
+                match get(&live.agent_collisions) {
+                    0 => String::new(),
+                    n => format!(" agents {n}"),
+                },
             ));
             tokio::time::sleep(Duration::from_millis(250)).await;
         }
@@ -295,7 +340,10 @@ pub async fn execute(args: &LoadgenArgs) -> anyhow::Result<Outcome> {
         None => args.net.clone(),
     };
     let client = connect(&net).await?.with_format(args.format());
-    let config = args.config();
+    let mut config = args.config();
+    if args.fleet.tiles > 1 {
+        config.map = tile(&client, &args.map, args.fleet.tiles.into()).await?;
+    }
     let world = Arc::new(World::read(&client, &config).await?);
     let (service, robots) = run_once(&world, &client, Target::Service, &config, args.quiet).await?;
     let echo = match args.baseline {
@@ -341,6 +389,20 @@ pub async fn execute(args: &LoadgenArgs) -> anyhow::Result<Outcome> {
     Ok(outcome)
 }
 
+/// Stores `map` laid out `tiles × tiles` times as `{map}-{tiles}x{tiles}`; its name.
+async fn tile(client: &Client, map: &str, tiles: usize) -> anyhow::Result<String> {
+    let name = format!("{map}-{tiles}x{tiles}");
+    let one = client
+        .get_map(map)
+        .await
+        .with_context(|| format!("reading map {map:?} to tile it"))?;
+    client
+        .put_map(&name, &polycbf_proto::MapUpdate::from(one).tiled(tiles))
+        .await
+        .with_context(|| format!("storing the tiled map {name:?}"))?;
+    Ok(name)
+}
+
 fn write_svg(
     path: &Path,
     outcome: &Outcome,
@@ -348,7 +410,7 @@ fn write_svg(
 ) -> anyhow::Result<()> {
     let r = &outcome.report.service;
     let title = format!(
-        "{} robots ({}) in {} for {:.0} s at {} Hz: {} goals, min h {}, {} collisions",
+        "{} robots ({}) in {} for {:.0} s at {} Hz: {} goals, min h {}, collision ticks: {} robot, {} obstacle",
         r.robots,
         r.model,
         r.map,
@@ -356,7 +418,8 @@ fn write_svg(
         r.rate_hz,
         r.goals_reached,
         r.min_h.map_or("-".into(), |h| format!("{h:.3} m")),
-        r.collisions
+        r.robot_collisions,
+        r.obstacle_collisions,
     );
     let tracks: Vec<plot::Track<'_>> = outcome
         .robots
