@@ -3,7 +3,7 @@
 //! on every core and encoded.
 //!
 //! `cargo run --release -p polycbf-server --example batch_cost -- [ROBOTS] [THREADS] [peers|no-peers] [TILES]`
-//! (defaults 300 robots a tile, the server's twice the cores, peers on, 1: the demo warehouse; TILES
+//! (defaults 150 robots a tile, the server's twice the cores, peers on, 1: the demo warehouse; TILES
 //! = 2 or 4 lays out TILES × TILES copies of it side by side, with TILES² times the
 //! robots at the same density)
 
@@ -56,7 +56,7 @@ fn free_point(map: &Map, shape: &str, clearance: f64, rng: &mut StdRng) -> [f64;
 
 fn main() -> anyhow::Result<()> {
     let arg = |k: usize| std::env::args().nth(k);
-    let per_tile: usize = arg(1).map_or(Ok(300), |a| a.parse())?;
+    let per_tile: usize = arg(1).map_or(Ok(150), |a| a.parse())?;
     let defaults = polycbf_server::ServerConfig::new(Default::default(), Default::default());
     let threads: usize = arg(2).map_or(Ok(defaults.batch_threads), |a| a.parse())?;
     let peers = match arg(3).as_deref() {
