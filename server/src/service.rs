@@ -25,7 +25,7 @@ use crate::store::{resolve_params, FleetParams, Map, MapStore};
 /// crowd (or a batch of robots stacked on one spot) costs each robot a bounded amount of
 /// work. Past this many within reach a robot is in a jam, and the ones left out are
 /// behind the nearest.
-pub const MAX_NEIGHBOURS: usize = 24;
+pub const MAX_NEIGHBOURS: usize = 12;
 
 /// A robot of one request, resolved against its map: what its filter needs and what its
 /// fleet entry keeps.
@@ -42,6 +42,8 @@ struct Robot {
     radius: f64,
     /// `|p'|max + r |θ'|max` under its bounds.
     rate: f64,
+    /// [`obstacle_reach`] at its state.
+    reach: f64,
 }
 
 fn resolve(map: &Map, id: &str, request: &FilterRequest) -> Result<Robot, ErrorBody> {
@@ -78,7 +80,9 @@ fn resolve(map: &Map, id: &str, request: &FilterRequest) -> Result<Robot, ErrorB
     let (centre, radius) = bounding_disc(&shape, model.pose(&request.state));
     let (lo, hi) = params.bounds(model);
     let (p_rate, theta_rate) = model.pose_rate_bound(&request.state, lo, hi);
+    let reach = obstacle_reach(model, &request.state, shape.radius(), &params);
     Ok(Robot {
+        reach,
         id: Arc::from(id),
         state: request.state.clone(),
         u_nom: request.u_nom.clone(),
@@ -109,8 +113,7 @@ impl Robot {
         let gap = match p.order {
             CbfOrder::FirstOrder => (2.0 * self.rate + p.epsilon + speed) / p.gamma,
             CbfOrder::HighOrder { alpha1, alpha2 } => {
-                let reach = obstacle_reach(self.model, &self.state, self.shape.radius(), p);
-                2.0 * reach + speed * (1.0 / alpha1 + 1.0 / alpha2)
+                2.0 * self.reach + speed * (1.0 / alpha1 + 1.0 / alpha2)
             }
         };
         self.radius + self.fleet.robot_d_safe + gap
