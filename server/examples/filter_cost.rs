@@ -1,7 +1,9 @@
 //! What one filter request costs on the server, without Zenoh: decode, filter, encode,
 //! for a kinematic unicycle (`amr`) at poses in the demo warehouse's free space.
 //!
-//! `cargo run --release -p polycbf-server --example filter_cost`
+//! `cargo run --release -p polycbf-server --example filter_cost -- [ROBOTS]`: with
+//! ROBOTS > 1 (default 1) the poses are asked for by that many robot names in turn, so
+//! that each request meets the others' fleet entries as peers.
 
 #[global_allocator]
 static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
@@ -31,14 +33,17 @@ fn main() -> anyhow::Result<()> {
             })
         })
         .collect();
-    // One robot name: its own entry is skipped, so the fleet stays empty as before.
+    // One robot name: its own entry is skipped, so it meets no peers.
+    let robots: usize = std::env::args().nth(1).map_or(Ok(1), |a| a.parse())?;
+    let names: Vec<String> = (0..robots.max(1)).map(|k| format!("r{k}")).collect();
     let fleet = polycbf_server::fleet::Fleet::default();
     let rounds = 200;
     let mut failed = 0;
     let start = Instant::now();
     for _ in 0..rounds {
-        for p in &payloads {
-            if handle_filter(&store, &fleet, "warehouse", "bench", Format::Postcard, p).is_err() {
+        for (k, p) in payloads.iter().enumerate() {
+            let name = &names[k % names.len()];
+            if handle_filter(&store, &fleet, "warehouse", name, Format::Postcard, p).is_err() {
                 failed += 1;
             }
         }

@@ -30,8 +30,6 @@ use rustc_hash::FxBuildHasher;
 const CELL: f64 = 4.0;
 /// Above this many cells a neighbour search scans every entry instead.
 const MAX_CELLS_SEARCHED: i64 = 1024;
-/// The longest a prediction integrates in one RK4 step, seconds.
-const PREDICTION_STEP: f64 = 0.01;
 
 type Cell = (i64, i64);
 
@@ -328,9 +326,10 @@ fn predict_robot(id: &Arc<str>, e: &RobotEntry, now: Instant) -> Option<Neighbou
         return None;
     }
     let dt = age.as_secs_f64();
-    let steps = (dt / PREDICTION_STEP).ceil().max(1.0) as usize;
+    // One RK4 step over the age: its position moves at most `rate · dt` from the entry's
+    // (every stage's velocity is within the rate), which is all the margin relies on.
     let state = if dt > 0.0 {
-        step(e.model, &e.state, &e.u, dt, steps)
+        step(e.model, &e.state, &e.u, dt, 1)
     } else {
         e.state.clone()
     };
