@@ -158,7 +158,8 @@ fn run(args: Args) -> anyhow::Result<ExitCode> {
             println!(
                 "polycbf demo: an embedded safety server with the warehouse map; {robots} \
                  robots drive to random goals for {seconds} s, and {rate} times a second \
-                 each gets from the server a control that keeps it off the shelves."
+                 each gets from the server a control that keeps it off the shelves and \
+                 the other robots."
             );
             let outcome = runtime()?.block_on(cli::loadgen::execute(&args))?;
             print!("{}", outcome.report.table());
