@@ -17,3 +17,6 @@ pub const MAX_NAME_LEN: usize = 128;
 pub const MAX_VECTOR: usize = 16;
 /// The longest a batch's `deadline_ms` may be, milliseconds (a minute).
 pub const MAX_DEADLINE_MS: f64 = 60_000.0;
+/// The fastest a robot's input bounds (or an agent's `max_speed`) may let any point of it
+/// move, m/s: what a fleet entry's margin is built from, so it stays finite.
+pub const MAX_SPEED: f64 = 1000.0;

@@ -7,6 +7,7 @@ use std::time::{Duration, Instant};
 
 use nalgebra::Vector2;
 use polycbf_core::{ConvexPolygon, Pose};
+use polycbf_proto::limits::MAX_SPEED;
 use polycbf_proto::{AgentSample, ErrorBody, ErrorCode, Format, Keys, Limits};
 
 use crate::fleet::{AgentEntry, Fleet};
@@ -46,9 +47,9 @@ pub fn take(
     }
     let velocity = Vector2::new(sample.velocity[0], sample.velocity[1]);
     let max_speed = sample.max_speed.unwrap_or(velocity.norm());
-    if !(max_speed.is_finite() && max_speed >= velocity.norm()) {
+    if !(max_speed >= velocity.norm() && max_speed <= MAX_SPEED) {
         return Err(bad(format!(
-            "max_speed = {max_speed} must be finite and at least |velocity| = {}",
+            "max_speed = {max_speed} must be at least |velocity| = {} and at most {MAX_SPEED}",
             velocity.norm()
         )));
     }

@@ -11,6 +11,7 @@ use polycbf_core::controller::safety_filter_among;
 use polycbf_core::controller::FilterStatus;
 use polycbf_core::model::Model;
 use polycbf_core::ConvexPolygon;
+use polycbf_proto::limits::MAX_SPEED;
 use polycbf_proto::{
     BarrierKind, BarrierReply, BatchItem, BatchReply, BatchRequest, BatchResult, ErrorBody,
     ErrorCode, FilterOutcome, FilterReply, FilterRequest, Format, Limits, MapUpdate, ShapeRef,
@@ -80,6 +81,16 @@ fn resolve(map: &Map, id: &str, request: &FilterRequest) -> Result<Robot, ErrorB
     let (centre, radius) = bounding_disc(&shape, model.pose(&request.state));
     let (lo, hi) = params.bounds(model);
     let (p_rate, theta_rate) = model.pose_rate_bound(&request.state, lo, hi);
+    let rate = p_rate + shape.radius() * theta_rate;
+    if !(rate <= MAX_SPEED) {
+        return Err(ErrorBody::new(
+            ErrorCode::LimitExceeded,
+            format!(
+                "params: the input bounds let the robot move at {rate:e} m/s, over the limit \
+                 of {MAX_SPEED}"
+            ),
+        ));
+    }
     let reach = obstacle_reach(model, &request.state, shape.radius(), &params);
     Ok(Robot {
         reach,
@@ -87,7 +98,7 @@ fn resolve(map: &Map, id: &str, request: &FilterRequest) -> Result<Robot, ErrorB
         state: request.state.clone(),
         u_nom: request.u_nom.clone(),
         model,
-        rate: p_rate + shape.radius() * theta_rate,
+        rate,
         shape,
         params,
         fleet,

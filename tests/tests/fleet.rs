@@ -409,13 +409,29 @@ async fn peers_are_named_expire_and_a_refused_state_poisons_nobody() {
         ttl_s: None,
     };
     client.put_agent("hall", "p9", &wrong).await.unwrap();
+    // So is one fast enough to make every neighbour's margin overflow.
+    let fast = AgentSample {
+        shape: vec![[0.2, 0.15], [-0.2, 0.15], [-0.2, -0.15], [0.2, -0.15]],
+        pose: [0.5, 0.0, 0.0],
+        velocity: [1e300, 0.0],
+        max_speed: None,
+        ttl_s: None,
+    };
+    client.put_agent("hall", "p10", &fast).await.unwrap();
     let deadline = tokio::time::Instant::now() + TIMEOUT;
-    while client.status().await.unwrap().bad_agent_samples == before {
+    while client.status().await.unwrap().bad_agent_samples < before + 2 {
         assert!(
             tokio::time::Instant::now() < deadline,
-            "the bad sample was not counted"
+            "the bad samples were not counted"
         );
         tokio::time::sleep(Duration::from_millis(20)).await;
     }
+    assert!(client.fleet("hall").await.unwrap().agents.is_empty());
+    // A robot whose bounds would let it move at 1e300 m/s is refused, and poisons nobody.
+    let mut wild = request(model, &[0.3, 0.0], [5.0, 0.0]);
+    wild.params.as_mut().unwrap().u_max = Some(vec![1e300, 1e300]);
+    let e = client.filter("hall", "wild", &wild).await.unwrap_err();
+    assert_eq!(e.code(), Some(ErrorCode::LimitExceeded), "{e}");
+    assert!(client.filter("hall", "b", &b).await.is_ok());
     server.stop().await;
 }
