@@ -82,7 +82,7 @@ fn resolve(map: &Map, id: &str, request: &FilterRequest) -> Result<Robot, ErrorB
     let (lo, hi) = params.bounds(model);
     let (p_rate, theta_rate) = model.pose_rate_bound(&request.state, lo, hi);
     let rate = p_rate + shape.radius() * theta_rate;
-    if !(rate <= MAX_SPEED) {
+    if rate.is_nan() || rate > MAX_SPEED {
         return Err(ErrorBody::new(
             ErrorCode::LimitExceeded,
             format!(
