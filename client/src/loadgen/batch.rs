@@ -69,10 +69,7 @@ pub(super) async fn batch_loop(
         };
         let payload = format.encode(&batch);
         let bytes = payload.len();
-        live.sent.fetch_add(1, Ordering::Relaxed);
-        let sent = Instant::now();
-        let outcome = link.client.raw(&key, payload, deadline).await;
-        let latency = sent.elapsed();
+        let (outcome, latency) = link.ask(&key, payload, deadline, &live).await;
         let answered = Instant::now();
         let missing = || (0..n).map(|_| Answer::Missing).collect();
         let answers: Vec<Answer> = match outcome {
@@ -151,7 +148,7 @@ pub(super) async fn batch_loop(
             contacts += robot.end_tick(met);
         }
         live.record_contacts(&contacts);
-        live.record_own_work((sent - work) + answered.elapsed());
+        live.record_own_work((answered - work).saturating_sub(latency) + answered.elapsed());
         if config.rate_hz <= 0.0 {
             tokio::task::yield_now().await;
         }

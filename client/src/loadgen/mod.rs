@@ -52,6 +52,24 @@ impl Link {
         }
     }
 
+    /// Sends `payload` to `key` within `deadline`, counted as sent in `live`: the outcome
+    /// and how long it took.
+    async fn ask(
+        &self,
+        key: &str,
+        payload: Vec<u8>,
+        deadline: std::time::Duration,
+        live: &Live,
+    ) -> (
+        Result<Vec<u8>, crate::client::ClientError>,
+        std::time::Duration,
+    ) {
+        live.sent.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        let sent = Instant::now();
+        let outcome = self.client.raw(key, payload, deadline).await;
+        (outcome, sent.elapsed())
+    }
+
     fn batch_key(&self, map: &str) -> String {
         match self.target {
             Target::Service => self.client.keys().batch(map),

@@ -71,10 +71,7 @@ pub(super) async fn robot_loop(
         let request = robot.request(&world, &config, &bounds, margin_gain);
         let payload = format.encode(&request);
         let bytes = payload.len();
-        live.sent.fetch_add(1, Ordering::Relaxed);
-        let sent = Instant::now();
-        let outcome = link.client.raw(&key, payload, deadline).await;
-        let latency = sent.elapsed();
+        let (outcome, latency) = link.ask(&key, payload, deadline, &live).await;
         let answered = Instant::now();
         let answer = match outcome {
             Ok(reply) if latency <= deadline => match link.target {
@@ -120,7 +117,7 @@ pub(super) async fn robot_loop(
             .bodies
             .check(k, pose, robot.travel(model), &near, Pairs::All, |_, _| {});
         live.record_contacts(&robot.end_tick(&met));
-        live.record_own_work((sent - work) + answered.elapsed());
+        live.record_own_work((answered - work).saturating_sub(latency) + answered.elapsed());
         if config.rate_hz <= 0.0 {
             tokio::task::yield_now().await;
         }
