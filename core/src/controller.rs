@@ -1,23 +1,25 @@
 //! The two CBF controllers: a minimum-deviation safety filter and the paper's
-//! CLF-CBF-QP (eq. 18). Both are QPs in the input, solved by the dual active-set method
-//! (Goldfarb–Idnani, [`DenseQp::solve`]), with Clarabel as its fallback.
+//! CLF-CBF-QP (eq. 18). Both are QPs in the input, solved exactly ([`DenseQp::solve`]:
+//! Seidel's method for the filter's two variables, the dual active-set method with the
+//! CLF slacks), with Clarabel as the fallback.
 //!
 //! How a solve ends is a [`FilterStatus`], never an error: `Optimal` when every CBF
 //! constraint and the input bounds can be met; otherwise the fallback minimises the CBF
 //! violations (their sum of squares, weighted far above the distance to the nominal input)
-//! subject to the input bounds (the CLF is dropped) and reports `Relaxed` with the total
+//! subject to the input bounds (the CLF is dropped; [`planar::least_violation`] over `u`
+//! alone, [`least_violation_problem`] if that does not settle) and reports `Relaxed` with the total
 //! violation `Σ max(0, rhs_i − lhs_i · u)`; `Infeasible` only if the fallback
 //! itself fails, with `u` the nominal input clamped to the bounds. A NaN state or a wrong
 //! dimension is a [`BarrierError`].
 
 use std::time::Instant;
 
-use nalgebra::Vector2;
+use nalgebra::{DVector, Vector2};
 
 use crate::cbf::{barriers, barriers_among, Barrier, BarrierError, CbfParams, Scene};
 use crate::model::Model;
 use crate::polygon::ConvexPolygon;
-use crate::qp::{DenseQp, QpStatus};
+use crate::qp::{planar, DenseQp, QpSolution, QpStatus};
 
 /// How a control step ended.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -288,8 +290,23 @@ fn solve_with_fallback(
     let (u, status) = match first.status {
         QpStatus::Solved => (clamp(&first.x.as_slice()[..m]), FilterStatus::Optimal),
         _ => {
-            let fallback = least_violation(m, &barriers, u_min, u_max, u_ref);
-            let sol = fallback.solve();
+            let relaxed = Instant::now();
+            let rows: Vec<_> = barriers.iter().flat_map(Barrier::rows).collect();
+            let planar = planar::least_violation(
+                &rows,
+                LEAST_VIOLATION_WEIGHT,
+                Vector2::from_column_slice(u_ref),
+                Vector2::from_column_slice(u_min),
+                Vector2::from_column_slice(u_max),
+            );
+            let sol = match planar {
+                Some(u) => QpSolution {
+                    x: DVector::from_column_slice(u.as_slice()),
+                    status: QpStatus::Solved,
+                    solve_us: relaxed.elapsed().as_secs_f64() * 1e6,
+                },
+                None => least_violation_problem(m, &barriers, u_min, u_max, u_ref).solve(),
+            };
             qp_us += sol.solve_us;
             if sol.status == QpStatus::Solved {
                 let u = clamp(&sol.x.as_slice()[..m]);
@@ -309,18 +326,22 @@ fn solve_with_fallback(
     }
 }
 
+/// The weight `M` of the squared violations in the least-violation problem.
+const LEAST_VIOLATION_WEIGHT: f64 = 1e4;
+
 /// `min M Σ σ_i² + |u − u_ref|²` s.t. `lhs_i · u + σ_i >= rhs_i`, `σ >= 0`, bounds, with
-/// `M = 1e4`: the violations are driven as low as the bounds allow (in the least-squares
-/// sense), and among those inputs the one nearest `u_ref` is taken. Strictly convex and
-/// well scaled, so the dual active-set method solves it exactly.
-fn least_violation(
+/// `M` = [`LEAST_VIOLATION_WEIGHT`]: the violations are driven as low as the bounds allow
+/// (in the least-squares sense), and among those inputs the one nearest `u_ref` is taken.
+/// [`planar::least_violation`] solves the same problem over `u` alone, with `σ`
+/// eliminated; this form, one variable per row, is for when that does not settle.
+pub fn least_violation_problem(
     m: usize,
     barriers: &[Barrier],
     u_min: &[f64],
     u_max: &[f64],
     u_ref: &[f64],
 ) -> DenseQp {
-    const M: f64 = 1e4;
+    const M: f64 = LEAST_VIOLATION_WEIGHT;
     let k = cbf_row_count(barriers);
     let n = m + k;
     let mut qp = DenseQp::new(n);
