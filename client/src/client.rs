@@ -161,10 +161,11 @@ impl Client {
         self.timeout
     }
 
-    /// Writes a map update; the ack carries the new version once it is on disk.
+    /// Writes a map update (on `admin/maps/{map}`); the ack carries the new version once
+    /// it is on disk.
     pub async fn put_map(&self, map: &str, update: &MapUpdate) -> Result<MapAck, ClientError> {
         name("map", map)?;
-        self.call(&self.keys.map(map), Some(update), self.timeout)
+        self.call(&self.keys.map_write(map), Some(update), self.timeout)
             .await
     }
 

@@ -7,36 +7,55 @@ use crate::error::{ErrorBody, ErrorCode};
 use crate::limits::MAX_PAYLOAD_BYTES;
 use crate::messages::Limits;
 
-/// The protocol version. It travels as the attachment `polycbf/2` on every request and
+/// The protocol version. It travels as the attachment `polycbf/3` on every request and
 /// reply; a request without an attachment is taken to speak this version.
 ///
 /// Version 2 added robots that see each other: barriers say what they guard against
 /// (`kind` and `id` instead of `obstacle`), parameters `robot_d_safe`, `peers` and
-/// `fleet_ttl_s`, the `fleet/{map}` key and agent samples. A version 1 request is refused
-/// with `version_mismatch`, whose message names both versions.
-pub const PROTOCOL_VERSION: u16 = 2;
+/// `fleet_ttl_s`, the `fleet/{map}` key and agent samples. Version 3 moved map writes from
+/// `maps/{map}` to `admin/maps/{map}`, so that access control can tell them from reads;
+/// nothing else changed.
+///
+/// A version 2 request is still answered, in version 2 (its reply carries `polycbf/2`),
+/// except a map write on the old key: that is refused with `bad_request`, whose message
+/// names the new key, whatever the version. A version 1 request, or any other, is refused
+/// with `version_mismatch`, whose message names the versions this server speaks.
+pub const PROTOCOL_VERSION: u16 = 3;
+
+/// The oldest version still answered (see [`PROTOCOL_VERSION`]).
+pub const OLDEST_PROTOCOL_VERSION: u16 = 2;
 
 /// The attachment that carries [`PROTOCOL_VERSION`].
 pub fn version_attachment() -> Vec<u8> {
-    format!("polycbf/{PROTOCOL_VERSION}").into_bytes()
+    attachment_of(PROTOCOL_VERSION)
 }
 
-/// Checks a request's attachment.
-pub fn check_version(attachment: Option<&[u8]>) -> Result<(), ErrorBody> {
+/// The attachment that carries `version`: `polycbf/{version}`.
+pub fn attachment_of(version: u16) -> Vec<u8> {
+    format!("polycbf/{version}").into_bytes()
+}
+
+/// Checks a request's attachment: the version it speaks, which its reply speaks too.
+pub fn check_version(attachment: Option<&[u8]>) -> Result<u16, ErrorBody> {
     let Some(bytes) = attachment else {
-        return Ok(());
+        return Ok(PROTOCOL_VERSION);
     };
-    if bytes == version_attachment().as_slice() {
-        return Ok(());
+    let spoken = std::str::from_utf8(bytes)
+        .ok()
+        .and_then(|s| s.strip_prefix("polycbf/"))
+        .and_then(|v| v.parse::<u16>().ok());
+    match spoken {
+        Some(v) if (OLDEST_PROTOCOL_VERSION..=PROTOCOL_VERSION).contains(&v) => Ok(v),
+        _ => Err(ErrorBody::new(
+            ErrorCode::VersionMismatch,
+            format!(
+                "the request speaks {:?}, this server speaks polycbf/{OLDEST_PROTOCOL_VERSION} \
+                 to polycbf/{PROTOCOL_VERSION} (version 2 names each barrier's kind and id, \
+                 version 3 writes maps on admin/maps/{{map}}; upgrade the client)",
+                String::from_utf8_lossy(bytes)
+            ),
+        )),
     }
-    Err(ErrorBody::new(
-        ErrorCode::VersionMismatch,
-        format!(
-            "the request speaks {:?}, this server speaks polycbf/{PROTOCOL_VERSION} (version 2 \
-             names each barrier's kind and id; upgrade the client)",
-            String::from_utf8_lossy(bytes)
-        ),
-    ))
 }
 
 /// A wire encoding.
@@ -320,10 +339,13 @@ mod tests {
 
     #[test]
     fn version_is_checked() {
-        assert!(check_version(None).is_ok());
-        assert!(check_version(Some(&version_attachment())).is_ok());
-        let e = check_version(Some(b"polycbf/0")).unwrap_err();
-        assert_eq!(e.code, ErrorCode::VersionMismatch);
-        assert!(e.message.contains("polycbf/0"));
+        assert_eq!(check_version(None), Ok(PROTOCOL_VERSION));
+        assert_eq!(check_version(Some(&version_attachment())), Ok(3));
+        assert_eq!(check_version(Some(b"polycbf/2")), Ok(2));
+        for old in [&b"polycbf/1"[..], b"polycbf/0", b"polycbf/4", b"polycbf/", b"x", b"\xff"] {
+            let e = check_version(Some(old)).unwrap_err();
+            assert_eq!(e.code, ErrorCode::VersionMismatch);
+            assert!(e.message.contains("polycbf/2 to polycbf/3"), "{}", e.message);
+        }
     }
 }

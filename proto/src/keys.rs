@@ -2,12 +2,16 @@
 //!
 //! | key | what |
 //! |---|---|
-//! | `{prefix}/maps/{map}` | get a map; with a payload, update it |
+//! | `{prefix}/maps/{map}` | get a map |
+//! | `{prefix}/admin/maps/{map}` | update a map (the payload says how) |
 //! | `{prefix}/filter/{map}/{robot}` | one robot's filter request |
 //! | `{prefix}/batch/{map}` | many robots in one request |
 //! | `{prefix}/fleet/{map}` | the robots and agents the service sees on a map |
 //! | `{prefix}/agents/{map}/{agent}` | put: a moving agent's latest sample |
 //! | `{prefix}/status` | server health |
+//!
+//! Reads and writes of a map have keys of their own so that Zenoh's access control can
+//! let robots read maps and only operators write them: a rule on `{prefix}/admin/**`.
 
 use crate::limits::MAX_NAME_LEN;
 
@@ -17,8 +21,13 @@ pub const DEFAULT_PREFIX: &str = "polycbf";
 /// A key the service answers, parsed.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum Route {
-    /// `maps/{map}`.
+    /// `maps/{map}`: a read.
     Map {
+        /// Map name.
+        map: String,
+    },
+    /// `admin/maps/{map}`: a write.
+    MapWrite {
         /// Map name.
         map: String,
     },
@@ -101,9 +110,14 @@ impl Keys {
         &self.prefix
     }
 
-    /// `{prefix}/maps/{map}`.
+    /// `{prefix}/maps/{map}`: where a map is read.
     pub fn map(&self, map: &str) -> String {
         format!("{}/maps/{map}", self.prefix)
+    }
+
+    /// `{prefix}/admin/maps/{map}`: where a map is written.
+    pub fn map_write(&self, map: &str) -> String {
+        format!("{}/admin/maps/{map}", self.prefix)
     }
 
     /// `{prefix}/filter/{map}/{robot}`.
@@ -137,9 +151,10 @@ impl Keys {
     }
 
     /// The key expressions a server declares queryables on.
-    pub fn queryables(&self) -> [String; 5] {
+    pub fn queryables(&self) -> [String; 6] {
         [
             format!("{}/maps/*", self.prefix),
+            format!("{}/admin/maps/*", self.prefix),
             format!("{}/filter/*/*", self.prefix),
             format!("{}/batch/*", self.prefix),
             format!("{}/fleet/*", self.prefix),
@@ -177,6 +192,12 @@ impl Keys {
             ["maps", map] => {
                 check_name("map", map)?;
                 Ok(Route::Map {
+                    map: map.to_string(),
+                })
+            }
+            ["admin", "maps", map] => {
+                check_name("map", map)?;
+                Ok(Route::MapWrite {
                     map: map.to_string(),
                 })
             }
@@ -245,11 +266,19 @@ mod tests {
                 "site/a/maps/m",
                 Route::Map { map: "m".into() },
             ),
+            (
+                Keys::default(),
+                "polycbf/admin/maps/warehouse",
+                Route::MapWrite {
+                    map: "warehouse".into(),
+                },
+            ),
         ];
         for (keys, key, route) in table {
             assert_eq!(keys.parse(key), Ok(route.clone()), "{key}");
             let built = match &route {
                 Route::Map { map } => keys.map(map),
+                Route::MapWrite { map } => keys.map_write(map),
                 Route::Filter { map, robot } => keys.filter(map, robot),
                 Route::Batch { map } => keys.batch(map),
                 Route::Fleet { map } => keys.fleet(map),
@@ -267,6 +296,9 @@ mod tests {
             "polycbf",
             "polycbf/maps",
             "polycbf/maps/a/b",
+            "polycbf/admin/maps",
+            "polycbf/admin/m",
+            "polycbf/admin/maps/a/b",
             "polycbf/filter/m",
             "polycbf/statusx",
             "polycbfx/status",
@@ -312,6 +344,7 @@ mod tests {
             keys.queryables(),
             [
                 "polycbf/maps/*",
+                "polycbf/admin/maps/*",
                 "polycbf/filter/*/*",
                 "polycbf/batch/*",
                 "polycbf/fleet/*",

@@ -23,7 +23,10 @@ pub mod limits;
 pub mod messages;
 pub mod net;
 
-pub use codec::{check_version, version_attachment, Format, PROTOCOL_VERSION};
+pub use codec::{
+    attachment_of, check_version, version_attachment, Format, OLDEST_PROTOCOL_VERSION,
+    PROTOCOL_VERSION,
+};
 pub use error::{ErrorBody, ErrorCode, ErrorReply};
 pub use keys::{check_name, KeyError, Keys, Route, DEFAULT_PREFIX};
 pub use messages::*;

@@ -20,6 +20,15 @@ pub enum ConfigError {
         /// Zenoh's message.
         message: String,
     },
+    /// A setting that needs a Zenoh feature this build lacks: refused rather than
+    /// ignored, since Zenoh would ignore a login section or fail late on an endpoint.
+    #[error("Zenoh config {key}: {what}, which this build does not have (it has {BUILT})")]
+    Unsupported {
+        /// The config key.
+        key: &'static str,
+        /// What it asks for.
+        what: String,
+    },
     /// A setting Zenoh refused.
     #[error("Zenoh config {key} = {value}: {message}")]
     Setting {
@@ -30,6 +39,54 @@ pub enum ConfigError {
         /// Zenoh's message.
         message: String,
     },
+}
+
+/// What this build's Zenoh can do, for [`ConfigError::Unsupported`].
+const BUILT: &str = "the tcp and tls transports and usrpwd login";
+
+/// The link protocols this build's Zenoh speaks.
+const TRANSPORTS: [&str; 2] = ["tcp", "tls"];
+
+/// Refuses a config that asks for what this build's Zenoh lacks: an endpoint of another
+/// transport, or public-key login (`auth_pubkey` is not built).
+pub fn check_supported(c: &zenoh::Config) -> Result<(), ConfigError> {
+    for key in ["listen/endpoints", "connect/endpoints"] {
+        let json = c.get_json(key).unwrap_or_default();
+        let value: serde_json::Value = serde_json::from_str(&json).unwrap_or_default();
+        let mut endpoints = Vec::new();
+        strings(&value, &mut endpoints);
+        for endpoint in endpoints {
+            let protocol = endpoint.split('/').next().unwrap_or_default();
+            if !TRANSPORTS.contains(&protocol) {
+                return Err(ConfigError::Unsupported {
+                    key,
+                    what: format!("endpoint {endpoint:?} needs the {protocol} transport"),
+                });
+            }
+        }
+    }
+    let pubkey = c.get_json("transport/auth/pubkey").unwrap_or_default();
+    let pubkey: serde_json::Value = serde_json::from_str(&pubkey).unwrap_or_default();
+    let set = pubkey
+        .as_object()
+        .is_some_and(|fields| fields.values().any(|v| !v.is_null()));
+    if set {
+        return Err(ConfigError::Unsupported {
+            key: "transport/auth/pubkey",
+            what: "public-key login".into(),
+        });
+    }
+    Ok(())
+}
+
+/// Every string in `value`, depth first.
+fn strings<'a>(value: &'a serde_json::Value, out: &mut Vec<&'a str>) {
+    match value {
+        serde_json::Value::String(s) => out.push(s),
+        serde_json::Value::Array(items) => items.iter().for_each(|v| strings(v, out)),
+        serde_json::Value::Object(fields) => fields.values().for_each(|v| strings(v, out)),
+        _ => {}
+    }
 }
 
 /// Where to listen, whom to connect to, and under which key prefix the service lives.
@@ -113,6 +170,7 @@ impl ConnectArgs {
             "false"
         };
         set(&mut c, "scouting/multicast/enabled", on.into())?;
+        check_supported(&c)?;
         Ok(c)
     }
 }
@@ -141,6 +199,49 @@ mod tests {
         assert_eq!(json("scouting/multicast/enabled"), "false");
         assert_eq!(json("mode"), r#""peer""#);
         assert_eq!(args.prefix, DEFAULT_PREFIX);
+    }
+
+    #[test]
+    fn what_the_build_lacks_is_refused_by_name() {
+        for endpoint in ["quic/127.0.0.1:7447", "udp/127.0.0.1:7447", "ws/127.0.0.1:80"] {
+            let e = ConnectArgs::listen_on(endpoint).to_config().unwrap_err();
+            assert!(matches!(e, ConfigError::Unsupported { .. }), "{e}");
+            assert!(e.to_string().contains(endpoint), "{e}");
+        }
+        assert!(ConnectArgs::listen_on("tls/127.0.0.1:7447").to_config().is_ok());
+        let dir = tempfile_dir();
+        let path = dir.join("pubkey.json5");
+        std::fs::write(
+            &path,
+            r#"{ mode: "peer", transport: { auth: { pubkey: { known_keys_file: "keys" } } } }"#,
+        )
+        .unwrap();
+        let args = ConnectArgs {
+            config: Some(path),
+            ..ConnectArgs::default()
+        };
+        let e = args.to_config().unwrap_err().to_string();
+        assert!(e.contains("public-key login"), "{e}");
+        // Per-mode endpoint lists are read too.
+        let path = dir.join("modes.json5");
+        std::fs::write(
+            &path,
+            r#"{ mode: "peer", connect: { endpoints: { peer: ["quic/10.0.0.1:7447"] } } }"#,
+        )
+        .unwrap();
+        let args = ConnectArgs {
+            config: Some(path),
+            ..ConnectArgs::default()
+        };
+        let e = args.to_config().unwrap_err().to_string();
+        assert!(e.contains("quic/10.0.0.1:7447"), "{e}");
+    }
+
+    /// A fresh directory under the system's temporary one.
+    fn tempfile_dir() -> std::path::PathBuf {
+        let dir = std::env::temp_dir().join(format!("polycbf-net-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        dir
     }
 
     #[test]

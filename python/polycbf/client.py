@@ -30,7 +30,7 @@ from .types import (
 __all__ = ["Client", "PROTOCOL_ATTACHMENT", "DEFAULT_CONNECT"]
 
 #: The protocol version, sent as the attachment of every request.
-PROTOCOL_ATTACHMENT = b"polycbf/2"
+PROTOCOL_ATTACHMENT = b"polycbf/3"
 #: Where the server listens by default.
 DEFAULT_CONNECT = "tcp/127.0.0.1:7447"
 
@@ -151,7 +151,7 @@ class Client:
         message: dict = {"obstacles": [Obstacle.of(o).to_json() for o in obstacles]}
         message["defaults"] = (Params.of(defaults) or Params()).to_json()
         message["shapes"] = _shapes(shapes or {})
-        return self._call(self.keys.map(name), message, MapAck.from_json)
+        return self._call(self.keys.map_write(name), message, MapAck.from_json)
 
     def update_map(
         self,
@@ -168,11 +168,11 @@ class Client:
             message["upsert"] = [Obstacle.of(o).to_json() for o in upsert]
         if remove is not None:
             message["remove"] = list(_ids("remove", remove))
-        return self._call(self.keys.map(name), message, MapAck.from_json)
+        return self._call(self.keys.map_write(name), message, MapAck.from_json)
 
     def delete_map(self, name: str) -> MapAck:
         """Deletes map ``name`` (its ack has version 0); ``unknown_map`` if there is none."""
-        return self._call(self.keys.map(name), {"delete": True}, MapAck.from_json)
+        return self._call(self.keys.map_write(name), {"delete": True}, MapAck.from_json)
 
     def get_map(self, name: str) -> MapState:
         """Map ``name`` as stored, with its version."""

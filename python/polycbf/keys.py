@@ -2,7 +2,8 @@
 
 | key | what |
 |---|---|
-| ``{prefix}/maps/{map}`` | get a map; with a payload, update it |
+| ``{prefix}/maps/{map}`` | get a map |
+| ``{prefix}/admin/maps/{map}`` | update a map (the payload says how) |
 | ``{prefix}/filter/{map}/{robot}`` | one robot's filter request |
 | ``{prefix}/batch/{map}`` | many robots in one request |
 | ``{prefix}/fleet/{map}`` | the robots and agents the service sees on a map |
@@ -53,8 +54,12 @@ class Keys:
         self.prefix = prefix.rstrip("/")
 
     def map(self, map: str) -> str:
-        """``{prefix}/maps/{map}``."""
+        """``{prefix}/maps/{map}``: where a map is read."""
         return f"{self.prefix}/maps/{check_name('map', map)}"
+
+    def map_write(self, map: str) -> str:
+        """``{prefix}/admin/maps/{map}``: where a map is written."""
+        return f"{self.prefix}/admin/maps/{check_name('map', map)}"
 
     def filter(self, map: str, robot: str) -> str:
         """``{prefix}/filter/{map}/{robot}``."""

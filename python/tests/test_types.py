@@ -30,6 +30,7 @@ from polycbf import (
     "keys, built, key",
     [
         (Keys(), lambda k: k.map("warehouse"), "polycbf/maps/warehouse"),
+        (Keys(), lambda k: k.map_write("warehouse"), "polycbf/admin/maps/warehouse"),
         (Keys(), lambda k: k.filter("warehouse", "r-17"), "polycbf/filter/warehouse/r-17"),
         (Keys(), lambda k: k.batch("w.2"), "polycbf/batch/w.2"),
         (Keys(), lambda k: k.status(), "polycbf/status"),

@@ -29,8 +29,8 @@ use anyhow::Context;
 use crossbeam_channel::{bounded, Receiver, Sender, TrySendError};
 use hdrhistogram::Histogram;
 use polycbf_proto::{
-    check_version, version_attachment, ErrorBody, ErrorCode, ErrorReply, Format, Keys,
-    LatencySummary, MapUpdate, Route, StatusReply, PROTOCOL_VERSION,
+    attachment_of, check_version, ErrorBody, ErrorCode, ErrorReply, Format, Keys,
+    LatencySummary, MapUpdate, Route, StatusReply, OLDEST_PROTOCOL_VERSION, PROTOCOL_VERSION,
 };
 use zenoh::bytes::{Encoding, ZBytes};
 use zenoh::pubsub::Subscriber;
@@ -144,8 +144,9 @@ struct Shared {
     fleet: fleet::Fleet,
     stats: Stats,
     deadline: Duration,
-    /// The protocol-version attachment every reply carries, built once.
-    version: ZBytes,
+    /// The protocol-version attachments of replies, built once: index 0 for
+    /// [`OLDEST_PROTOCOL_VERSION`], on to [`PROTOCOL_VERSION`].
+    versions: Vec<ZBytes>,
     /// Reply encodings, built once.
     json: Encoding,
     postcard: Encoding,
@@ -262,7 +263,9 @@ pub async fn start(config: ServerConfig) -> anyhow::Result<RunningServer> {
         fleet: fleet::Fleet::default(),
         stats: Stats::new(),
         deadline: config.deadline,
-        version: ZBytes::from(version_attachment()),
+        versions: (OLDEST_PROTOCOL_VERSION..=PROTOCOL_VERSION)
+            .map(|v| ZBytes::from(attachment_of(v)))
+            .collect(),
         json: Encoding::from(Format::Json.encoding()),
         postcard: Encoding::from(Format::Postcard.encoding()),
         batch_pool: rayon::ThreadPoolBuilder::new()
@@ -411,6 +414,8 @@ fn serve(job: Job, shared: &Shared, keys: &Keys) {
         .filter(|p| !p.is_empty());
     let format = shared.format_of(&query);
     let attachment = query.attachment().map(|a| a.to_bytes());
+    // The version the reply speaks: the request's, once it is known.
+    let mut version = PROTOCOL_VERSION;
     let result = if received.elapsed() > shared.deadline {
         shared.stats.refused.fetch_add(1, Ordering::Relaxed);
         Err(ErrorBody::new(
@@ -422,13 +427,25 @@ fn serve(job: Job, shared: &Shared, keys: &Keys) {
             ),
         ))
     } else {
-        guarded(|| {
-            check_version(attachment.as_deref()).and_then(|()| {
+        check_version(attachment.as_deref()).and_then(|v| {
+            version = v;
+            guarded(|| {
                 let body = payload.as_deref().unwrap_or_default();
                 match &route {
-                    Route::Map { map } => {
-                        let reply =
-                            service::handle_map(&shared.store, map, format, payload.as_deref());
+                    Route::Map { map } => service::handle_map_read(
+                        &shared.store,
+                        keys,
+                        map,
+                        format,
+                        payload.as_deref(),
+                    ),
+                    Route::MapWrite { map } => {
+                        let reply = service::handle_map_write(
+                            &shared.store,
+                            map,
+                            format,
+                            payload.as_deref(),
+                        );
                         if shared.store.get(map).is_none() {
                             shared.fleet.drop_map(map);
                         }
@@ -465,7 +482,7 @@ fn serve(job: Job, shared: &Shared, keys: &Keys) {
             let sent = query
                 .reply(query.key_expr().clone(), bytes)
                 .encoding(shared.encoding(format))
-                .attachment(shared.version.clone())
+                .attachment(shared.versions[usize::from(version - OLDEST_PROTOCOL_VERSION)].clone())
                 .wait();
             if let Err(e) = sent {
                 tracing::debug!("reply not sent: {e}");

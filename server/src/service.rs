@@ -14,7 +14,7 @@ use polycbf_core::ConvexPolygon;
 use polycbf_proto::limits::MAX_SPEED;
 use polycbf_proto::{
     BarrierKind, BarrierReply, BatchItem, BatchReply, BatchRequest, BatchResult, ErrorBody,
-    ErrorCode, FilterOutcome, FilterReply, FilterRequest, Format, Limits, MapUpdate, ShapeRef,
+    ErrorCode, FilterOutcome, FilterReply, FilterRequest, Format, Keys, Limits, MapUpdate, ShapeRef,
 };
 
 use crate::fleet::{bounding_disc, drift_velocity, Fleet, Kind, MapFleet, Neighbour, RobotEntry};
@@ -478,21 +478,42 @@ pub fn handle_batch(
     }))
 }
 
-/// `maps/{map}`: without payload, the map; with one, an update.
-pub fn handle_map(
+/// A read of map `map` (`maps/{map}`). A payload there is a map write sent to the key
+/// protocol version 2 used: refused, naming the key writes go to now.
+pub fn handle_map_read(
+    store: &MapStore,
+    keys: &Keys,
+    map: &str,
+    format: Format,
+    payload: Option<&[u8]>,
+) -> Result<Vec<u8>, ErrorBody> {
+    if payload.is_some() {
+        return Err(ErrorBody::new(
+            ErrorCode::BadRequest,
+            format!(
+                "{} is read-only since protocol version 3: send map updates to {}",
+                keys.map(map),
+                keys.map_write(map)
+            ),
+        ));
+    }
+    let m = store.get(map).ok_or_else(|| unknown_map(map))?;
+    Ok(format.encode(&m.state))
+}
+
+/// A write of map `map` (`admin/maps/{map}`): the payload is the [`MapUpdate`].
+pub fn handle_map_write(
     store: &MapStore,
     map: &str,
     format: Format,
     payload: Option<&[u8]>,
 ) -> Result<Vec<u8>, ErrorBody> {
-    match payload {
-        None => {
-            let m = store.get(map).ok_or_else(|| unknown_map(map))?;
-            Ok(format.encode(&m.state))
-        }
-        Some(bytes) => {
-            let update: MapUpdate = format.decode(bytes)?;
-            Ok(format.encode(&store.apply(map, update)?))
-        }
-    }
+    let bytes = payload.ok_or_else(|| {
+        ErrorBody::new(
+            ErrorCode::BadRequest,
+            "a map write needs a map update as its payload; maps are read on maps/{map}",
+        )
+    })?;
+    let update: MapUpdate = format.decode(bytes)?;
+    Ok(format.encode(&store.apply(map, update)?))
 }

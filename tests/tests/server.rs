@@ -58,11 +58,71 @@ async fn put(
 ) -> Result<MapAck, ErrorReply> {
     get(
         session,
-        &Keys::default().map(map),
+        &Keys::default().map_write(map),
         Some(update),
         Format::Json,
     )
     .await
+}
+
+/// Version 3 writes maps on `admin/maps/{map}` only: a payload on the read key is refused
+/// naming the write key, in version 2 and 3 alike, and a version 2 read is answered in
+/// version 2.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn map_writes_have_their_own_key() {
+    let dir = tempfile::tempdir().unwrap();
+    let port = free_port();
+    let server = start_server(dir.path(), port).await;
+    let s = client(port).await;
+    put(&s, "hall", &replace_all()).await.unwrap();
+    let write = Format::Json.encode(&MapUpdate {
+        delete: true,
+        ..MapUpdate::default()
+    });
+    for version in [2, 3] {
+        let outcome = raw_get(
+            &s,
+            "polycbf/maps/hall",
+            Some(write.clone()),
+            Format::Json,
+            Some(attachment_of(version)),
+        )
+        .await
+        .expect("a reply");
+        let err: ErrorReply = Format::Json.decode_reply(&outcome.unwrap_err()).unwrap();
+        assert_eq!(err.error.code, ErrorCode::BadRequest);
+        assert!(
+            err.error.message.contains("polycbf/admin/maps/hall"),
+            "{}",
+            err.error.message
+        );
+    }
+    // The map is still there, and a read without an update on the write key is refused.
+    let state: MapState = get::<(), _>(&s, "polycbf/maps/hall", None, Format::Json)
+        .await
+        .unwrap();
+    assert_eq!(state.version, 1);
+    let err = get::<(), MapState>(&s, "polycbf/admin/maps/hall", None, Format::Json)
+        .await
+        .unwrap_err();
+    assert_eq!(err.error.code, ErrorCode::BadRequest);
+
+    // Each reply speaks the request's version.
+    for version in [2u16, 3] {
+        let replies = s
+            .get("polycbf/maps/hall")
+            .attachment(attachment_of(version))
+            .timeout(std::time::Duration::from_secs(5))
+            .await
+            .unwrap();
+        let reply = tokio::time::timeout(TIMEOUT, replies.recv_async())
+            .await
+            .unwrap()
+            .unwrap();
+        let attachment = reply.result().unwrap().attachment().unwrap().to_bytes();
+        assert_eq!(attachment.as_ref(), attachment_of(version).as_slice());
+    }
+    server.stop().await.unwrap();
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
