@@ -27,7 +27,7 @@
 
 use nalgebra::{Matrix2x3, Point2, Vector2, Vector3};
 
-use crate::polygon::{cross, ConvexPolygon};
+use crate::polygon::{cross, ConvexPolygon, MergeEdge};
 use crate::pose::{perp, rotate, PlacedRobot};
 
 /// Two edges whose normal angles differ by less than this (radians) are treated as
@@ -97,7 +97,13 @@ impl<'a> ConfigurationObstacle<'a> {
         let mut facets = Vec::with_capacity(obstacle.len() + robot.shape.len());
         facets.extend(Merge::new(robot, obstacle));
         let n = facets.len();
-        if let Some(merged) = wrap_around(robot, obstacle, &facets[0], &facets[1], &facets[n - 1]) {
+        if let Some(merged) = wrap_around(
+            robot,
+            obstacle,
+            &facets[0],
+            start(&facets[1]),
+            &facets[n - 1],
+        ) {
             facets.pop();
             facets[0] = merged;
         }
@@ -183,51 +189,60 @@ impl<'a> ConfigurationObstacle<'a> {
 /// The facets of the CO in order, by the O(n + m) merge of edges sorted by angle
 /// (Lemma 2), before [`wrap_around`]. Both edge sequences start at their least normal angle.
 ///
-/// It holds the slices it reads, not the polygons, so that a pass over the merge loads
-/// nothing but the entries it steps over.
+/// It reads each polygon's [`merge_edges`](ConvexPolygon::merge_edges) in order and holds
+/// what it needs of the current edge of each, so a step loads nothing but the edge it
+/// moves to.
 #[derive(Debug, Clone)]
 pub(crate) struct Merge<'a> {
-    /// The obstacle's normal angles, normals and vertices.
-    ko: &'a [f64],
-    no: &'a [Vector2<f64>],
-    vo: &'a [Point2<f64>],
-    /// The robot's body-frame normal angles, normals and vertices.
-    kr: &'a [f64],
-    nr: &'a [Vector2<f64>],
-    vr: &'a [Point2<f64>],
+    /// The obstacle's edges and the robot's body-frame edges, in merge order.
+    o: &'a [MergeEdge],
+    r: &'a [MergeEdge],
     /// The robot's pose: position, `(cos θ, sin θ)`, and `turn` (see [`PlacedRobot`]).
     p: Vector2<f64>,
     cos_sin: (f64, f64),
     turn: f64,
-    /// Edges taken so far, of the obstacle and of the robot.
+    /// Obstacle edges taken: the current one is `o[i]`, and `o[0]` once all are.
     i: usize,
+    /// Robot edges taken, and the place of the current one in `r`.
     j: usize,
-    /// The current edge (= start vertex) of each.
+    rk: usize,
+    /// The merge keys of the current edges, `+∞` once all of a polygon's edges are taken.
+    ao: f64,
+    ar: f64,
+    /// The current edge (= start vertex) of each, by index.
     oi: usize,
     rj: usize,
-    /// World robot vertex `rj`: found once per robot edge, not once per facet.
+    /// The current obstacle edge's normal and start vertex.
+    no: Vector2<f64>,
+    vo: Point2<f64>,
+    /// The current robot edge's body-frame normal, and its world start vertex `w_rj`
+    /// (found once per robot edge, not once per facet).
+    nr: Vector2<f64>,
     w: Point2<f64>,
 }
 
 impl<'a> Merge<'a> {
     #[inline]
     pub(crate) fn new(robot: &'a PlacedRobot<'a>, obstacle: &'a ConvexPolygon) -> Self {
-        let shape = robot.shape;
+        let (o, r) = (obstacle.merge_edges(), robot.shape.merge_edges());
+        let (eo, er) = (&o[0], &r[robot.merge_start]);
         Self {
-            ko: obstacle.normal_angles(),
-            no: obstacle.normals(),
-            vo: obstacle.vertices(),
-            kr: shape.normal_angles(),
-            nr: shape.normals(),
-            vr: shape.vertices(),
+            o,
+            r,
             p: robot.pose.position(),
             cos_sin: robot.cos_sin,
             turn: robot.turn,
             i: 0,
             j: 0,
-            oi: obstacle.first_edge(),
-            rj: robot.first_edge,
-            w: robot.vertex(robot.first_edge),
+            rk: robot.merge_start,
+            ao: eo.angle,
+            ar: robot_key(er.angle, robot.turn),
+            oi: eo.index,
+            rj: er.index,
+            no: eo.normal,
+            vo: eo.start,
+            nr: er.normal,
+            w: robot.vertex(er.index),
         }
     }
 
@@ -238,40 +253,22 @@ impl<'a> Merge<'a> {
         (self.oi, self.rj)
     }
 
-    /// The next facet, by what makes it, and its plane. The merge key of robot edge `j` is
-    /// the angle of `−m_j` in [0, 2π), `angle(m_j^body) + turn` wrapped once; normals and
-    /// vertices are [`PlacedRobot::normal`] and [`PlacedRobot::vertex`]'s arithmetic on the
-    /// slices held.
+    /// The next facet, by what makes it, and its plane. Normals and vertices are
+    /// [`PlacedRobot::normal`] and [`PlacedRobot::vertex`]'s arithmetic on the edges held.
     #[inline(always)]
     pub(crate) fn step(&mut self) -> Option<Step> {
-        use std::f64::consts::TAU;
-        let (n, m) = (self.ko.len(), self.kr.len());
-        if self.i >= n && self.j >= m {
+        let (n, m) = (self.o.len(), self.r.len());
+        if self.i == n && self.j == m {
             return None;
         }
-        let ao = if self.i < n {
-            self.ko[self.oi]
-        } else {
-            f64::INFINITY
-        };
-        let ar = if self.j < m {
-            let t = self.kr[self.rj] + self.turn;
-            if t >= TAU {
-                t - TAU
-            } else {
-                t
-            }
-        } else {
-            f64::INFINITY
-        };
-        let (take_o, take_r) = merge_step(ao, ar);
+        let (take_o, take_r) = merge_step(self.ao, self.ar);
         let a = if take_o {
-            self.no[self.oi]
+            self.no
         } else {
-            -rotate(self.cos_sin, &self.nr[self.rj])
+            -rotate(self.cos_sin, &self.nr)
         };
         // Each facet passes through its start vertex c = o_i − w_j, so b = a · c.
-        let b = a.dot(&(self.vo[self.oi] - self.w));
+        let b = a.dot(&(self.vo - self.w));
         let step = Step {
             oi: self.oi,
             rj: self.rj,
@@ -280,17 +277,46 @@ impl<'a> Merge<'a> {
             take_o,
             take_r,
         };
-        let next = |k: usize, len: usize| if k + 1 == len { 0 } else { k + 1 };
         if take_o {
             self.i += 1;
-            self.oi = next(self.oi, n);
+            let e = match self.o.get(self.i) {
+                Some(e) => {
+                    self.ao = e.angle;
+                    e
+                }
+                None => {
+                    self.ao = f64::INFINITY;
+                    &self.o[0]
+                }
+            };
+            (self.oi, self.no, self.vo) = (e.index, e.normal, e.start);
         }
         if take_r {
             self.j += 1;
-            self.rj = next(self.rj, m);
-            self.w = Point2::from(self.p + rotate(self.cos_sin, &self.vr[self.rj].coords));
+            self.rk = if self.rk + 1 == m { 0 } else { self.rk + 1 };
+            let e = &self.r[self.rk];
+            self.ar = if self.j < m {
+                robot_key(e.angle, self.turn)
+            } else {
+                f64::INFINITY
+            };
+            (self.rj, self.nr) = (e.index, e.normal);
+            self.w = Point2::from(self.p + rotate(self.cos_sin, &e.start.coords));
         }
         Some(step)
+    }
+}
+
+/// The merge key of a robot edge: the angle of `−m_j` in [0, 2π), `angle(m_j^body) + turn`
+/// wrapped once.
+#[inline(always)]
+fn robot_key(body_angle: f64, turn: f64) -> f64 {
+    use std::f64::consts::TAU;
+    let t = body_angle + turn;
+    if t >= TAU {
+        t - TAU
+    } else {
+        t
     }
 }
 
@@ -335,12 +361,13 @@ impl Step {
 /// within rounding of angle 0, it may sort last in one polygon while its parallel partner
 /// sorts first in the other; the two then sit at the two ends of the facet list as
 /// collinear facets. Returns the one facet they merge into, as the merge does everywhere
-/// else; it replaces `first` and `last` is dropped.
+/// else; it replaces `first` and `last` is dropped. `second` is where the second facet
+/// starts, `(obstacle vertex, robot vertex)`.
 pub(crate) fn wrap_around(
     robot: &PlacedRobot<'_>,
     obstacle: &ConvexPolygon,
     first: &Facet,
-    second: &Facet,
+    second: (usize, usize),
     last: &Facet,
 ) -> Option<Facet> {
     let (f, l) = (first.feature, last.feature);
@@ -354,9 +381,9 @@ pub(crate) fn wrap_around(
         obstacle: o_edge,
         robot: r_edge,
     };
-    let point = |facet: &Facet| vertex_of(robot, obstacle, facet).point;
-    let d_last = point(first) - point(last);
-    let d_first = point(second) - point(first);
+    let point = |(i, j): (usize, usize)| obstacle.vertices()[i] - robot.vertex(j);
+    let d_last = point(start(first)) - point(start(last));
+    let d_first = point(second) - point(start(first));
     let c = cross(&d_last, &d_first);
     if c.abs() > PARALLEL_EPS * d_last.norm() * d_first.norm() || d_last.dot(&d_first) <= 0.0 {
         return None;
@@ -364,6 +391,12 @@ pub(crate) fn wrap_around(
     // The merged facet starts where the last one did: (o_edge, r_edge) is that vertex.
     let (a, b) = plane(robot, obstacle, feature);
     Some(Facet { a, b, feature })
+}
+
+/// Where a facet starts, `(obstacle vertex, robot vertex)`.
+#[inline]
+fn start(facet: &Facet) -> (usize, usize) {
+    (facet.feature.obstacle, facet.feature.robot)
 }
 
 fn vertex_of(robot: &PlacedRobot<'_>, obstacle: &ConvexPolygon, facet: &Facet) -> CoVertex {
@@ -389,22 +422,16 @@ pub(crate) fn merge_step(obstacle_angle: f64, robot_angle: f64) -> (bool, bool) 
     )
 }
 
-/// The facet the merge makes from obstacle edge (or vertex) `oi` and robot vertex (or
-/// edge) `rj`, given which edges it takes and its start vertex `start = o_oi − w_rj`
-/// (found by the caller, who needs it too or keeps `w_rj` from step to step).
+/// The facet with normal `a` that starts at CO vertex `start = o_oi − w_rj`, made by
+/// obstacle edge (or vertex) `oi` and robot vertex (or edge) `rj` when the merge takes the
+/// edges `take` says.
 #[inline(always)]
 pub(crate) fn make_facet(
-    robot: &PlacedRobot<'_>,
-    obstacle: &ConvexPolygon,
-    (oi, rj): (usize, usize),
+    a: Vector2<f64>,
     start: &Vector2<f64>,
+    (oi, rj): (usize, usize),
     (take_o, take_r): (bool, bool),
 ) -> Facet {
-    let a = if take_o {
-        obstacle.normals()[oi]
-    } else {
-        -robot.normal(rj)
-    };
     Facet {
         a,
         // Each facet passes through its start vertex, so b = a · start.

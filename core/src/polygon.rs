@@ -74,6 +74,20 @@ pub enum PolygonError {
     },
 }
 
+/// One edge as the CO merge reads it: its normal angle, normal and start vertex side by
+/// side, so that a pass in merge order walks one array.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct MergeEdge {
+    /// Angle of the outward normal, radians in [0, 2π).
+    pub angle: f64,
+    /// Unit outward normal.
+    pub normal: Vector2<f64>,
+    /// The vertex where the edge starts.
+    pub start: Point2<f64>,
+    /// Index of the edge (and of its start vertex).
+    pub index: usize,
+}
+
 /// A convex polygon with nonempty interior.
 ///
 /// Vertices are stored counter-clockwise (CCW). Edge `k` runs from vertex `k` to
@@ -90,8 +104,8 @@ pub struct ConvexPolygon {
     normal_angles: Vec<f64>,
     /// Index of the edge whose normal angle is least: where the CO merge starts.
     first_edge: usize,
-    /// The normal angles in merge order (ascending), from `first_edge` on.
-    merge_angles: Vec<f64>,
+    /// The edges in merge order (ascending normal angle), from `first_edge` on.
+    merge_edges: Vec<MergeEdge>,
     radius: f64,
     /// Centroid and the distance from it to the farthest vertex.
     circle: (Point2<f64>, f64),
@@ -212,8 +226,16 @@ impl ConvexPolygon {
         }
         let normal_angles: Vec<f64> = normals.iter().map(normal_angle).collect();
         let first_edge = first_edge(&normal_angles);
-        let merge_angles = (0..n)
-            .map(|i| normal_angles[(first_edge + i) % n])
+        let merge_edges = (0..n)
+            .map(|i| {
+                let index = (first_edge + i) % n;
+                MergeEdge {
+                    angle: normal_angles[index],
+                    normal: normals[index],
+                    start: vertices[index],
+                    index,
+                }
+            })
             .collect();
         let radius = vertices.iter().map(|v| v.coords.norm()).fold(0.0, f64::max);
         let c = area_centroid(&vertices);
@@ -227,7 +249,7 @@ impl ConvexPolygon {
             offsets,
             normal_angles,
             first_edge,
-            merge_angles,
+            merge_edges,
             radius,
             circle,
         }
@@ -285,9 +307,9 @@ impl ConvexPolygon {
         self.first_edge
     }
 
-    /// The normal angles from [`first_edge`](Self::first_edge) on, ascending.
-    pub(crate) fn merge_angles(&self) -> &[f64] {
-        &self.merge_angles
+    /// The edges from [`first_edge`](Self::first_edge) on, by ascending normal angle.
+    pub(crate) fn merge_edges(&self) -> &[MergeEdge] {
+        &self.merge_edges
     }
 
     /// Distance from the frame's origin to the farthest vertex.

@@ -78,8 +78,9 @@ pub struct PlacedRobot<'a> {
     pub(crate) cos_sin: (f64, f64),
     /// `θ + π` wrapped to [0, 2π): angle(−m_j) = angle(m_j^body) + turn (mod 2π).
     pub(crate) turn: f64,
-    /// The edge of `−R` whose normal angle is least: where the CO merge starts.
-    pub(crate) first_edge: usize,
+    /// The edge of `−R` whose normal angle is least, where the CO merge starts, by its
+    /// place in the shape's [`merge_edges`](ConvexPolygon::merge_edges).
+    pub(crate) merge_start: usize,
 }
 
 impl<'a> PlacedRobot<'a> {
@@ -99,14 +100,13 @@ impl<'a> PlacedRobot<'a> {
         let turn = wrap_turn(pose.theta + PI);
         // The body's normal angles increase from its first edge; adding `turn`, the world
         // sequence starts where the sum first passes 2π (or at the body's first edge).
-        let m = shape.len();
-        let wrapped = shape.merge_angles().partition_point(|&t| t + turn < TAU);
-        let wrapped = if wrapped == m { 0 } else { wrapped };
-        let first_edge = shape.first_edge() + wrapped;
-        let first_edge = if first_edge >= m {
-            first_edge - m
+        let merge_start = shape
+            .merge_edges()
+            .partition_point(|e| e.angle + turn < TAU);
+        let merge_start = if merge_start == shape.len() {
+            0
         } else {
-            first_edge
+            merge_start
         };
         Self {
             shape,
@@ -114,7 +114,7 @@ impl<'a> PlacedRobot<'a> {
             vertices: OnceLock::new(),
             cos_sin: (c, s),
             turn,
-            first_edge,
+            merge_start,
         }
     }
 

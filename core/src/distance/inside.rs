@@ -25,47 +25,26 @@ pub(crate) fn critical_point(
     // The least offset, ties to the first, as `exact::critical_point` folds them, and
     // where that facet ends (the start of the one after it). Only offsets are found on the
     // way; the facets needed are made from their steps at the end.
-    let (mut least, mut deepest, mut end) = (f64::INFINITY, Step::default(), merge.start());
-    // False when the origin is outside the facet, so outside the CO.
-    let mut visit = |s: &Step, after: (usize, usize)| {
-        if s.b < least {
-            (least, deepest, end) = (s.b, *s, after);
-        }
-        s.b >= 0.0
-    };
-    // The first two facets and the last are kept for `wrap_around`; a CO has at least
-    // three facets.
     let first = merge.step()?;
-    if !visit(&first, merge.start()) {
+    if !holds_origin(&first) {
         return None;
     }
-    let second = merge.step()?;
-    if !visit(&second, merge.start()) {
-        return None;
-    }
-    let mut last = merge.step()?;
-    if !visit(&last, merge.start()) {
-        return None;
-    }
+    // The first facet, the start of the second and the last are kept for `wrap_around`.
+    let second = merge.start();
+    let (mut deepest, mut end, mut last) = (first, second, first);
     while let Some(s) = merge.step() {
-        if !visit(&s, merge.start()) {
+        if !holds_origin(&s) {
             return None;
+        }
+        if s.b < deepest.b {
+            (deepest, end) = (s, merge.start());
         }
         last = s;
     }
-    let facet = |s: &Step| s.facet();
-    if wrap_around(
-        robot,
-        obstacle,
-        &facet(&first),
-        &facet(&second),
-        &facet(&last),
-    )
-    .is_some()
-    {
+    if wrap_around(robot, obstacle, &first.facet(), second, &last.facet()).is_some() {
         return None;
     }
-    let facet = facet(&deepest);
+    let (facet, least) = (deepest.facet(), deepest.b);
     // -0.0 for an origin on the boundary would print as "-0": report +0.
     let sd = if least == 0.0 { 0.0 } else { -least };
     Some(Critical {
@@ -74,6 +53,13 @@ pub(crate) fn critical_point(
         active: Active::Facet { facet, end },
         inside: true,
     })
+}
+
+/// True when the origin is on the inner side of the facet, `b >= 0` (false for a NaN
+/// offset). The origin is inside the CO when this holds of every facet.
+#[inline(always)]
+fn holds_origin(s: &Step) -> bool {
+    s.b >= 0.0
 }
 
 #[cfg(test)]

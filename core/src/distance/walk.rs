@@ -14,8 +14,9 @@
 //! `None` and the caller builds the whole CO.
 //!
 //! The merge is walked as two infinite periodic sequences of normal angles: obstacle edge
-//! `i` (any integer) has angle `ko[i mod n] + 2π ⌊i / n⌋`, and likewise for the robot, so a
-//! walk may cross angle 0 in either direction without a special case.
+//! `i` (any integer) is edge `i mod n` of the obstacle's merge order, at its angle plus
+//! `2π ⌊i / n⌋`, and likewise for the robot, so a walk may cross angle 0 in either direction
+//! without a special case.
 
 use std::f64::consts::TAU;
 
@@ -24,7 +25,7 @@ use nalgebra::Vector2;
 use super::exact::{foot, Foot};
 use super::{Active, Critical};
 use crate::configuration_obstacle::{make_facet, merge_step, Facet};
-use crate::polygon::ConvexPolygon;
+use crate::polygon::{ConvexPolygon, MergeEdge};
 use crate::pose::PlacedRobot;
 
 /// Below this many CO facets the whole merge is as fast as the walk.
@@ -53,58 +54,65 @@ fn walk(robot: &PlacedRobot<'_>, obstacle: &ConvexPolygon) -> Option<Critical> {
     if towards == Vector2::zeros() {
         return None;
     }
-    let mut state = walk.start(rough_angle(&towards));
-    // The facet at `state`, the place after it and the CO vertex where it starts, carried
-    // from step to step so that each step makes one new facet.
-    let (mut facet, mut next, mut start) = walk.facet(state);
-    // +1 walking forwards, -1 backwards: a walk that turns back has lost its way.
-    let mut heading = 0;
-    for _ in 0..obstacle.len() + robot.shape.len() {
-        if facet.b >= 0.0 {
-            return None;
+    walk.run(walk.start(rough_angle(&towards)))
+}
+
+impl Walk<'_> {
+    /// The walk from the facet at `state` to the projection.
+    #[inline(always)]
+    fn run(&self, mut state: State) -> Option<Critical> {
+        // The facet at `state`, the place after it and the CO vertex where it starts,
+        // carried from step to step so that each step makes one new facet.
+        let (mut facet, mut next, mut start) = self.facet(state);
+        // +1 walking forwards, -1 backwards: a walk that turns back has lost its way.
+        let mut heading = 0;
+        for _ in 0..self.o.len() + self.r.len() {
+            if facet.b >= 0.0 {
+                return None;
+            }
+            let end = self.point(next);
+            match foot(&start, &end) {
+                Foot::Before => {
+                    // Its start vertex, if the origin is past the end of the facet before.
+                    let (prev, before, prev_start) = self.prev(state)?;
+                    if foot(&prev_start, &start) == Foot::Past {
+                        let active = Active::Vertex {
+                            before,
+                            after: facet,
+                        };
+                        return Some(outside(start, active));
+                    }
+                    if heading > 0 {
+                        return None;
+                    }
+                    heading = -1;
+                    (state, facet, next, start) = (prev, before, state, prev_start);
+                }
+                Foot::Past => {
+                    // Its end vertex, if the origin is before the start of the next facet.
+                    let (after, after_next, _) = self.facet(next);
+                    if foot(&end, &self.point(after_next)) == Foot::Before {
+                        let active = Active::Vertex {
+                            before: facet,
+                            after,
+                        };
+                        return Some(outside(end, active));
+                    }
+                    if heading < 0 {
+                        return None;
+                    }
+                    heading = 1;
+                    (state, facet, next, start) = (next, after, after_next, end);
+                }
+                Foot::On => {
+                    // On the facet's line: exact from its plane rather than from the vertices.
+                    let end = self.vertex(next).0;
+                    return Some(outside(facet.a * facet.b, Active::Facet { facet, end }));
+                }
+            }
         }
-        let end = walk.point(next);
-        match foot(&start, &end) {
-            Foot::Before => {
-                // Its start vertex, if the origin is past the end of the facet before.
-                let (prev, before, prev_start) = walk.prev(state)?;
-                if foot(&prev_start, &start) == Foot::Past {
-                    let active = Active::Vertex {
-                        before,
-                        after: facet,
-                    };
-                    return Some(outside(start, active));
-                }
-                if heading > 0 {
-                    return None;
-                }
-                heading = -1;
-                (state, facet, next, start) = (prev, before, state, prev_start);
-            }
-            Foot::Past => {
-                // Its end vertex, if the origin is before the start of the next facet.
-                let (after, after_next, _) = walk.facet(next);
-                if foot(&end, &walk.point(after_next)) == Foot::Before {
-                    let active = Active::Vertex {
-                        before: facet,
-                        after,
-                    };
-                    return Some(outside(end, active));
-                }
-                if heading < 0 {
-                    return None;
-                }
-                heading = 1;
-                (state, facet, next, start) = (next, after, after_next, end);
-            }
-            Foot::On => {
-                // On the facet's line: exact from its plane rather than from the vertices.
-                let end = walk.vertex(next);
-                return Some(outside(facet.a * facet.b, Active::Facet { facet, end }));
-            }
-        }
+        None
     }
-    None
 }
 
 /// The angle of `v` in [0, 2π), to 4e-6 rad: where the walk starts matters only for
@@ -151,61 +159,63 @@ struct State {
 
 struct Walk<'a> {
     robot: &'a PlacedRobot<'a>,
-    obstacle: &'a ConvexPolygon,
-    /// The obstacle's normal angles in merge order.
-    ko: &'a [f64],
-    /// The robot's body-frame normal angles in merge order; `−R`'s are these plus `turn`.
-    kr: &'a [f64],
+    /// The obstacle's edges in merge order.
+    o: &'a [MergeEdge],
+    /// The robot's body-frame edges in merge order; `−R`'s normal angles are theirs plus
+    /// `turn`.
+    r: &'a [MergeEdge],
 }
 
 impl<'a> Walk<'a> {
     fn new(robot: &'a PlacedRobot<'a>, obstacle: &'a ConvexPolygon) -> Self {
         Self {
             robot,
-            obstacle,
-            ko: obstacle.merge_angles(),
-            kr: robot.shape.merge_angles(),
+            o: obstacle.merge_edges(),
+            r: robot.shape.merge_edges(),
         }
     }
 
     /// The place of the first facet whose normal angle is at least `phi` (in [0, 2π)).
     fn start(&self, phi: f64) -> State {
-        let i = self.ko.partition_point(|&a| a < phi) as isize;
+        let i = self.o.partition_point(|e| e.angle < phi) as isize;
         let psi = phi - self.robot.turn;
         let j = if psi >= 0.0 {
-            self.kr.partition_point(|&a| a < psi) as isize
+            self.r.partition_point(|e| e.angle < psi) as isize
         } else {
-            self.kr.partition_point(|&a| a < psi + TAU) as isize - self.kr.len() as isize
+            self.r.partition_point(|e| e.angle < psi + TAU) as isize - self.r.len() as isize
         };
         State { i, j }
     }
 
-    /// Obstacle edge `i` of the merge: its index and its unwrapped normal angle.
-    fn obstacle_edge(&self, i: isize) -> (usize, f64) {
-        let (index, turns) = cyclic(i, self.ko.len(), self.obstacle.first_edge());
-        (index, self.ko[local(i, self.ko.len())] + TAU * turns)
+    /// Obstacle edge `i` of the merge: the edge, and its unwrapped normal angle.
+    #[inline(always)]
+    fn obstacle_edge(&self, i: isize) -> (&MergeEdge, f64) {
+        let (k, turns) = wrap(i, self.o.len());
+        let e = &self.o[k];
+        (e, e.angle + TAU * turns as f64)
     }
 
-    /// Robot edge `j` of the merge: its index and the unwrapped normal angle of `−m_j`.
-    fn robot_edge(&self, j: isize) -> (usize, f64) {
-        let (index, turns) = cyclic(j, self.kr.len(), self.robot.shape.first_edge());
-        let angle = self.kr[local(j, self.kr.len())] + self.robot.turn + TAU * turns;
-        (index, angle)
+    /// Robot edge `j` of the merge: the edge, and the unwrapped normal angle of `−m_j`.
+    #[inline(always)]
+    fn robot_edge(&self, j: isize) -> (&MergeEdge, f64) {
+        let (k, turns) = wrap(j, self.r.len());
+        let e = &self.r[k];
+        (e, e.angle + self.robot.turn + TAU * turns as f64)
     }
 
     /// The facet at `s`, the place after it, and the CO vertex where it starts (the
     /// point [`point`](Self::point) gives, from the same subtraction).
+    #[inline(always)]
     fn facet(&self, s: State) -> (Facet, State, Vector2<f64>) {
-        let ((oi, ao), (rj, ar)) = (self.obstacle_edge(s.i), self.robot_edge(s.j));
+        let ((eo, ao), (er, ar)) = (self.obstacle_edge(s.i), self.robot_edge(s.j));
         let (take_o, take_r) = merge_step(ao, ar);
-        let start = self.obstacle.vertices()[oi] - self.robot.vertex(rj);
-        let facet = make_facet(
-            self.robot,
-            self.obstacle,
-            (oi, rj),
-            &start,
-            (take_o, take_r),
-        );
+        let start = eo.start - self.robot.vertex(er.index);
+        let a = if take_o {
+            eo.normal
+        } else {
+            -self.robot.rotate(&er.normal)
+        };
+        let facet = make_facet(a, &start, (eo.index, er.index), (take_o, take_r));
         let next = State {
             i: s.i + take_o as isize,
             j: s.j + take_r as isize,
@@ -227,18 +237,21 @@ impl<'a> Walk<'a> {
         (next == s).then_some((prev, facet, start))
     }
 
-    /// The CO vertex at `s` as `(obstacle vertex, robot vertex)`.
-    fn vertex(&self, s: State) -> (usize, usize) {
-        (
-            cyclic(s.i, self.ko.len(), self.obstacle.first_edge()).0,
-            cyclic(s.j, self.kr.len(), self.robot.shape.first_edge()).0,
-        )
+    /// The CO vertex at `s` as `(obstacle vertex, robot vertex)`, and its position in
+    /// M_D-space.
+    #[inline(always)]
+    fn vertex(&self, s: State) -> ((usize, usize), Vector2<f64>) {
+        let (eo, er) = (
+            &self.o[wrap(s.i, self.o.len()).0],
+            &self.r[wrap(s.j, self.r.len()).0],
+        );
+        ((eo.index, er.index), eo.start - self.robot.vertex(er.index))
     }
 
     /// The CO vertex at `s`, where its facet starts, in M_D-space.
+    #[inline(always)]
     fn point(&self, s: State) -> Vector2<f64> {
-        let (oi, rj) = self.vertex(s);
-        self.obstacle.vertices()[oi] - self.robot.vertex(rj)
+        self.vertex(s).1
     }
 }
 
@@ -256,22 +269,6 @@ fn wrap(k: isize, len: usize) -> (usize, isize) {
     } else {
         (k.rem_euclid(l) as usize, k.div_euclid(l))
     }
-}
-
-/// `k mod len`.
-#[inline]
-fn local(k: isize, len: usize) -> usize {
-    wrap(k, len).0
-}
-
-/// Element `k` (any integer) of a cyclic sequence of `len` that starts at index `first`:
-/// its index, and how many whole turns lie before it.
-#[inline]
-fn cyclic(k: isize, len: usize, first: usize) -> (usize, f64) {
-    let (local, turns) = wrap(k, len);
-    let index = first + local;
-    let index = if index >= len { index - len } else { index };
-    (index, turns as f64)
 }
 
 #[cfg(test)]
