@@ -109,6 +109,9 @@ pub struct ConvexPolygon {
     radius: f64,
     /// Centroid and the distance from it to the farthest vertex.
     circle: (Point2<f64>, f64),
+    /// The distance from the centroid to the nearest edge line: the disc of this radius
+    /// about the centroid lies inside.
+    inradius: f64,
 }
 
 impl ConvexPolygon {
@@ -243,6 +246,9 @@ impl ConvexPolygon {
             c,
             vertices.iter().map(|v| (v - c).norm()).fold(0.0, f64::max),
         );
+        let inradius = (normals.iter().zip(&offsets))
+            .map(|(a, b)| b - a.dot(&c.coords))
+            .fold(f64::INFINITY, f64::min);
         Self {
             vertices,
             normals,
@@ -252,6 +258,7 @@ impl ConvexPolygon {
             merge_edges,
             radius,
             circle,
+            inradius,
         }
     }
 
@@ -325,6 +332,11 @@ impl ConvexPolygon {
     /// The circle about the centroid through the farthest vertex: `(centre, radius)`.
     pub fn bounding_circle(&self) -> (Point2<f64>, f64) {
         self.circle
+    }
+
+    /// The distance from the [`centroid`](Self::centroid) to the nearest edge line.
+    pub(crate) fn inradius(&self) -> f64 {
+        self.inradius
     }
 
     /// The area.

@@ -154,9 +154,20 @@ pub fn signed_distance_placed(
     options: &SdOptions,
 ) -> Result<SignedDistance, SdError> {
     let critical = match options.method {
-        SdMethod::Exact => walk::critical_point(robot, obstacle)
-            .or_else(|| inside::critical_point(robot, obstacle))
-            .unwrap_or_else(|| exact::critical_point(&ConfigurationObstacle::new(robot, obstacle))),
+        SdMethod::Exact => {
+            // The walk answers only when the origin is outside, the pass only when it is
+            // inside, so their order changes nothing but the time taken.
+            let walk = || walk::critical_point(robot, obstacle);
+            let pass = || inside::critical_point(robot, obstacle);
+            let found = if walk::surely_inside(robot, obstacle) {
+                pass().or_else(walk)
+            } else {
+                walk().or_else(pass)
+            };
+            found.unwrap_or_else(|| {
+                exact::critical_point(&ConfigurationObstacle::new(robot, obstacle))
+            })
+        }
         SdMethod::Clarabel => {
             clarabel::critical_point(&ConfigurationObstacle::new(robot, obstacle))?
         }

@@ -11,7 +11,8 @@
 //! origin (`b < 0`) and holds the foot of the perpendicular from it, or a CO vertex whose
 //! normal cone holds the origin. Where the walk cannot produce one — the origin inside,
 //! a start facet that does not face the origin, rounding at a parallel pair — it returns
-//! `None` and the caller builds the whole CO.
+//! `None`, and the caller turns to the pass over the merge (which answers inside) and then
+//! to the whole CO.
 //!
 //! The merge is walked as two infinite periodic sequences of normal angles: obstacle edge
 //! `i` (any integer) is edge `i mod n` of the obstacle's merge order, at its angle plus
@@ -46,11 +47,7 @@ pub(crate) fn critical_point(
 #[inline(never)]
 fn walk(robot: &PlacedRobot<'_>, obstacle: &ConvexPolygon) -> Option<Critical> {
     let walk = Walk::new(robot, obstacle);
-    let (c, s) = robot.cos_sin;
-    let centre = robot.shape.bounding_circle().0;
-    let robot_centre = robot.pose.position()
-        + Vector2::new(c * centre.x - s * centre.y, s * centre.x + c * centre.y);
-    let towards = robot_centre - obstacle.bounding_circle().0.coords;
+    let towards = towards(robot, obstacle);
     if towards == Vector2::zeros() {
         return None;
     }
@@ -113,6 +110,24 @@ impl Walk<'_> {
         }
         None
     }
+}
+
+/// From the obstacle's centroid to the robot's, world frame.
+#[inline(always)]
+fn towards(robot: &PlacedRobot<'_>, obstacle: &ConvexPolygon) -> Vector2<f64> {
+    let (c, s) = robot.cos_sin;
+    let centre = robot.shape.centroid();
+    let robot_centre = robot.pose.position()
+        + Vector2::new(c * centre.x - s * centre.y, s * centre.x + c * centre.y);
+    robot_centre - obstacle.centroid().coords
+}
+
+/// True when the discs inscribed about the two centroids overlap. Then so do the shapes:
+/// the origin is inside the CO, and the walk would only find that out.
+#[inline]
+pub(crate) fn surely_inside(robot: &PlacedRobot<'_>, obstacle: &ConvexPolygon) -> bool {
+    let r = robot.shape.inradius() + obstacle.inradius();
+    towards(robot, obstacle).norm_squared() < r * r
 }
 
 /// The angle of `v` in [0, 2π), to 4e-6 rad: where the walk starts matters only for
