@@ -135,7 +135,13 @@ impl<'a> PlacedRobot<'a> {
     /// World vertex `w_j = p + Rot(θ) v_j`.
     #[inline]
     pub fn vertex(&self, j: usize) -> Point2<f64> {
-        Point2::from(self.pose.position() + self.arm(j))
+        self.world(&self.shape.vertices()[j])
+    }
+
+    /// `p + Rot(θ) v`: a body-frame point in the world.
+    #[inline]
+    pub(crate) fn world(&self, v: &Point2<f64>) -> Point2<f64> {
+        Point2::from(self.pose.position() + self.rotate(&v.coords))
     }
 
     /// `Rot(θ) v_j`: vertex `j` relative to the body origin, in world axes.

@@ -67,7 +67,7 @@ impl Walk<'_> {
             if facet.b >= 0.0 {
                 return None;
             }
-            let end = self.point(next);
+            let (end_vertex, end) = self.vertex(next);
             match foot(&start, &end) {
                 Foot::Before => {
                     // Its start vertex, if the origin is past the end of the facet before.
@@ -103,8 +103,11 @@ impl Walk<'_> {
                 }
                 Foot::On => {
                     // On the facet's line: exact from its plane rather than from the vertices.
-                    let end = self.vertex(next).0;
-                    return Some(outside(facet.a * facet.b, Active::Facet { facet, end }));
+                    let active = Active::Facet {
+                        facet,
+                        end: end_vertex,
+                    };
+                    return Some(outside(facet.a * facet.b, active));
                 }
             }
         }
@@ -224,7 +227,7 @@ impl<'a> Walk<'a> {
     fn facet(&self, s: State) -> (Facet, State, Vector2<f64>) {
         let ((eo, ao), (er, ar)) = (self.obstacle_edge(s.i), self.robot_edge(s.j));
         let (take_o, take_r) = merge_step(ao, ar);
-        let start = eo.start - self.robot.vertex(er.index);
+        let start = eo.start - self.robot.world(&er.start);
         let a = if take_o {
             eo.normal
         } else {
@@ -260,7 +263,7 @@ impl<'a> Walk<'a> {
             &self.o[wrap(s.i, self.o.len()).0],
             &self.r[wrap(s.j, self.r.len()).0],
         );
-        ((eo.index, er.index), eo.start - self.robot.vertex(er.index))
+        ((eo.index, er.index), eo.start - self.robot.world(&er.start))
     }
 
     /// The CO vertex at `s`, where its facet starts, in M_D-space.
