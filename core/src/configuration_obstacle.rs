@@ -261,7 +261,9 @@ impl<'a> Merge<'a> {
         if self.i == n && self.j == m {
             return None;
         }
-        let (take_o, take_r) = merge_step(self.ao, self.ar);
+        // Both keys are in [0, 2π] or +∞, their own magnitudes (a −0.0 makes the same
+        // tolerance as +0.0).
+        let (take_o, take_r) = merge_step_positive(self.ao, self.ar, self.ao, self.ar);
         let a = if take_o {
             self.no
         } else {
@@ -412,9 +414,20 @@ fn vertex_of(robot: &PlacedRobot<'_>, obstacle: &ConvexPolygon, facet: &Facet) -
 /// when they are parallel.
 #[inline]
 pub(crate) fn merge_step(obstacle_angle: f64, robot_angle: f64) -> (bool, bool) {
+    merge_step_positive(
+        obstacle_angle.abs(),
+        robot_angle.abs(),
+        obstacle_angle,
+        robot_angle,
+    )
+}
+
+/// [`merge_step`] of `(obstacle_angle, robot_angle)` given their magnitudes `(o, r)`, so
+/// that angles known to be `>= 0`, as the [`Merge`]'s are, need no `abs`.
+#[inline(always)]
+fn merge_step_positive(o: f64, r: f64, obstacle_angle: f64, robot_angle: f64) -> (bool, bool) {
     // `f64::min` without its NaN handling: with a NaN angle both comparisons below are
     // false either way.
-    let (o, r) = (obstacle_angle.abs(), robot_angle.abs());
     let tol = PARALLEL_EPS * (1.0 + if o < r { o } else { r });
     (
         obstacle_angle <= robot_angle + tol,
