@@ -225,7 +225,8 @@ impl<'a> Merge<'a> {
     #[inline]
     pub(crate) fn new(robot: &'a PlacedRobot<'a>, obstacle: &'a ConvexPolygon) -> Self {
         let (o, r) = (obstacle.merge_edges(), robot.shape.merge_edges());
-        let (eo, er) = (&o[0], &r[robot.merge_start]);
+        let rk = robot.merge_start();
+        let (eo, er) = (&o[0], &r[rk]);
         Self {
             o,
             r,
@@ -234,7 +235,7 @@ impl<'a> Merge<'a> {
             turn: robot.turn,
             i: 0,
             j: 0,
-            rk: robot.merge_start,
+            rk,
             ao: eo.angle,
             ar: robot_key(er.angle, robot.turn),
             oi: eo.index,

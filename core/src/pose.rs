@@ -58,8 +58,8 @@ pub fn rotate((c, s): (f64, f64), v: &Vector2<f64>) -> Vector2<f64> {
     Vector2::new(c * v.x - s * v.y, s * v.x + c * v.y)
 }
 
-/// A robot shape placed at a pose, shared by every obstacle: the rotation, the merge's
-/// start, world vertices and normals.
+/// A robot shape placed at a pose, shared by every obstacle: the rotation, world vertices
+/// and normals.
 ///
 /// The distance code finds each world vertex where it uses it ([`vertex`](Self::vertex),
 /// the same arithmetic every time), so it needs no vertex list; [`PlacedRobot::new`] still
@@ -78,9 +78,6 @@ pub struct PlacedRobot<'a> {
     pub(crate) cos_sin: (f64, f64),
     /// `θ + π` wrapped to [0, 2π): angle(−m_j) = angle(m_j^body) + turn (mod 2π).
     pub(crate) turn: f64,
-    /// The edge of `−R` whose normal angle is least, where the CO merge starts, by its
-    /// place in the shape's [`merge_edges`](ConvexPolygon::merge_edges).
-    pub(crate) merge_start: usize,
 }
 
 impl<'a> PlacedRobot<'a> {
@@ -95,26 +92,34 @@ impl<'a> PlacedRobot<'a> {
     /// Places `shape` at `pose` without making the vertex list (no allocation), for a
     /// placement that serves one query.
     pub(crate) fn unlisted(shape: &'a ConvexPolygon, pose: Pose) -> Self {
-        use std::f64::consts::{PI, TAU};
+        use std::f64::consts::PI;
         let (s, c) = pose.theta.sin_cos();
         let turn = wrap_turn(pose.theta + PI);
-        // The body's normal angles increase from its first edge; adding `turn`, the world
-        // sequence starts where the sum first passes 2π (or at the body's first edge).
-        let merge_start = shape
-            .merge_edges()
-            .partition_point(|e| e.angle + turn < TAU);
-        let merge_start = if merge_start == shape.len() {
-            0
-        } else {
-            merge_start
-        };
         Self {
             shape,
             pose,
             vertices: OnceLock::new(),
             cos_sin: (c, s),
             turn,
-            merge_start,
+        }
+    }
+
+    /// The edge of `−R` whose normal angle is least, where the CO merge starts, by its
+    /// place in the shape's [`merge_edges`](ConvexPolygon::merge_edges).
+    #[inline]
+    pub(crate) fn merge_start(&self) -> usize {
+        use std::f64::consts::TAU;
+        // The body's normal angles increase from its first edge; adding `turn`, the world
+        // sequence starts where the sum first passes 2π (or at the body's first edge).
+        let turn = self.turn;
+        let k = self
+            .shape
+            .merge_edges()
+            .partition_point(|e| e.angle + turn < TAU);
+        if k == self.shape.len() {
+            0
+        } else {
+            k
         }
     }
 

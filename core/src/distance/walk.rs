@@ -41,13 +41,18 @@ pub(crate) fn critical_point(
     if obstacle.len() + robot.shape.len() < MIN_FACETS {
         return None;
     }
-    walk(robot, obstacle)
+    walk(robot, obstacle, towards(robot, obstacle))
 }
 
+/// The walk from the facet that faces `towards` (from the obstacle's centroid to the
+/// robot's).
 #[inline(never)]
-fn walk(robot: &PlacedRobot<'_>, obstacle: &ConvexPolygon) -> Option<Critical> {
+fn walk(
+    robot: &PlacedRobot<'_>,
+    obstacle: &ConvexPolygon,
+    towards: Vector2<f64>,
+) -> Option<Critical> {
     let walk = Walk::new(robot, obstacle);
-    let towards = towards(robot, obstacle);
     if towards == Vector2::zeros() {
         return None;
     }
