@@ -28,7 +28,11 @@
 use nalgebra::{Matrix2x3, Point2, Vector2, Vector3};
 
 use crate::polygon::{cross, ConvexPolygon};
-use crate::pose::{perp, rotate, PlacedRobot};
+use crate::pose::{perp, PlacedRobot};
+
+mod merge;
+
+pub(crate) use merge::{make_facet, merge_step, Merge, Step};
 
 /// Two edges whose normal angles differ by less than this (radians) are treated as
 /// parallel and merged into one facet.
@@ -97,7 +101,13 @@ impl<'a> ConfigurationObstacle<'a> {
         let mut facets = Vec::with_capacity(obstacle.len() + robot.shape.len());
         facets.extend(Merge::new(robot, obstacle));
         let n = facets.len();
-        if let Some(merged) = wrap_around(robot, obstacle, &facets[0], &facets[1], &facets[n - 1]) {
+        if let Some(merged) = wrap_around(
+            robot,
+            obstacle,
+            &facets[0],
+            start(&facets[1]),
+            &facets[n - 1],
+        ) {
             facets.pop();
             facets[0] = merged;
         }
@@ -180,167 +190,17 @@ impl<'a> ConfigurationObstacle<'a> {
     }
 }
 
-/// The facets of the CO in order, by the O(n + m) merge of edges sorted by angle
-/// (Lemma 2), before [`wrap_around`]. Both edge sequences start at their least normal angle.
-///
-/// It holds the slices it reads, not the polygons, so that a pass over the merge loads
-/// nothing but the entries it steps over.
-#[derive(Debug, Clone)]
-pub(crate) struct Merge<'a> {
-    /// The obstacle's normal angles, normals and vertices.
-    ko: &'a [f64],
-    no: &'a [Vector2<f64>],
-    vo: &'a [Point2<f64>],
-    /// The robot's body-frame normal angles, normals and vertices.
-    kr: &'a [f64],
-    nr: &'a [Vector2<f64>],
-    vr: &'a [Point2<f64>],
-    /// The robot's pose: position, `(cos θ, sin θ)`, and `turn` (see [`PlacedRobot`]).
-    p: Vector2<f64>,
-    cos_sin: (f64, f64),
-    turn: f64,
-    /// Edges taken so far, of the obstacle and of the robot.
-    i: usize,
-    j: usize,
-    /// The current edge (= start vertex) of each.
-    oi: usize,
-    rj: usize,
-    /// World robot vertex `rj`: found once per robot edge, not once per facet.
-    w: Point2<f64>,
-}
-
-impl<'a> Merge<'a> {
-    #[inline]
-    pub(crate) fn new(robot: &'a PlacedRobot<'a>, obstacle: &'a ConvexPolygon) -> Self {
-        let shape = robot.shape;
-        Self {
-            ko: obstacle.normal_angles(),
-            no: obstacle.normals(),
-            vo: obstacle.vertices(),
-            kr: shape.normal_angles(),
-            nr: shape.normals(),
-            vr: shape.vertices(),
-            p: robot.pose.position(),
-            cos_sin: robot.cos_sin,
-            turn: robot.turn,
-            i: 0,
-            j: 0,
-            oi: obstacle.first_edge(),
-            rj: robot.first_edge,
-            w: robot.vertex(robot.first_edge),
-        }
-    }
-
-    /// Where the next facet starts, `(obstacle vertex, robot vertex)`: after the last
-    /// facet, where the first one started.
-    #[inline]
-    pub(crate) fn start(&self) -> (usize, usize) {
-        (self.oi, self.rj)
-    }
-
-    /// The next facet, by what makes it, and its plane. The merge key of robot edge `j` is
-    /// the angle of `−m_j` in [0, 2π), `angle(m_j^body) + turn` wrapped once; normals and
-    /// vertices are [`PlacedRobot::normal`] and [`PlacedRobot::vertex`]'s arithmetic on the
-    /// slices held.
-    #[inline(always)]
-    pub(crate) fn step(&mut self) -> Option<Step> {
-        use std::f64::consts::TAU;
-        let (n, m) = (self.ko.len(), self.kr.len());
-        if self.i >= n && self.j >= m {
-            return None;
-        }
-        let ao = if self.i < n {
-            self.ko[self.oi]
-        } else {
-            f64::INFINITY
-        };
-        let ar = if self.j < m {
-            let t = self.kr[self.rj] + self.turn;
-            if t >= TAU {
-                t - TAU
-            } else {
-                t
-            }
-        } else {
-            f64::INFINITY
-        };
-        let (take_o, take_r) = merge_step(ao, ar);
-        let a = if take_o {
-            self.no[self.oi]
-        } else {
-            -rotate(self.cos_sin, &self.nr[self.rj])
-        };
-        // Each facet passes through its start vertex c = o_i − w_j, so b = a · c.
-        let b = a.dot(&(self.vo[self.oi] - self.w));
-        let step = Step {
-            oi: self.oi,
-            rj: self.rj,
-            a,
-            b,
-            take_o,
-            take_r,
-        };
-        let next = |k: usize, len: usize| if k + 1 == len { 0 } else { k + 1 };
-        if take_o {
-            self.i += 1;
-            self.oi = next(self.oi, n);
-        }
-        if take_r {
-            self.j += 1;
-            self.rj = next(self.rj, m);
-            self.w = Point2::from(self.p + rotate(self.cos_sin, &self.vr[self.rj].coords));
-        }
-        Some(step)
-    }
-}
-
-impl Iterator for Merge<'_> {
-    type Item = Facet;
-
-    #[inline]
-    fn next(&mut self) -> Option<Facet> {
-        Some(self.step()?.facet())
-    }
-}
-
-/// A facet of the merge by what makes it: its start vertex `(oi, rj)` (obstacle, robot),
-/// which edges the merge takes there, and its plane.
-#[derive(Debug, Clone, Copy, Default)]
-pub(crate) struct Step {
-    pub oi: usize,
-    pub rj: usize,
-    pub a: Vector2<f64>,
-    pub b: f64,
-    pub take_o: bool,
-    pub take_r: bool,
-}
-
-impl Step {
-    /// The facet.
-    #[inline]
-    pub(crate) fn facet(&self) -> Facet {
-        Facet {
-            a: self.a,
-            b: self.b,
-            feature: Feature {
-                kind: kind(self.take_o, self.take_r),
-                obstacle: self.oi,
-                robot: self.rj,
-            },
-        }
-    }
-}
-
 /// The merge starts at the least normal angle of each polygon. When a normal of one lies
 /// within rounding of angle 0, it may sort last in one polygon while its parallel partner
 /// sorts first in the other; the two then sit at the two ends of the facet list as
 /// collinear facets. Returns the one facet they merge into, as the merge does everywhere
-/// else; it replaces `first` and `last` is dropped.
+/// else; it replaces `first` and `last` is dropped. `second` is where the second facet
+/// starts, `(obstacle vertex, robot vertex)`.
 pub(crate) fn wrap_around(
     robot: &PlacedRobot<'_>,
     obstacle: &ConvexPolygon,
     first: &Facet,
-    second: &Facet,
+    second: (usize, usize),
     last: &Facet,
 ) -> Option<Facet> {
     let (f, l) = (first.feature, last.feature);
@@ -354,9 +214,9 @@ pub(crate) fn wrap_around(
         obstacle: o_edge,
         robot: r_edge,
     };
-    let point = |facet: &Facet| vertex_of(robot, obstacle, facet).point;
-    let d_last = point(first) - point(last);
-    let d_first = point(second) - point(first);
+    let point = |(i, j): (usize, usize)| obstacle.vertices()[i] - robot.vertex(j);
+    let d_last = point(start(first)) - point(start(last));
+    let d_first = point(second) - point(start(first));
     let c = cross(&d_last, &d_first);
     if c.abs() > PARALLEL_EPS * d_last.norm() * d_first.norm() || d_last.dot(&d_first) <= 0.0 {
         return None;
@@ -366,64 +226,18 @@ pub(crate) fn wrap_around(
     Some(Facet { a, b, feature })
 }
 
+/// Where a facet starts, `(obstacle vertex, robot vertex)`.
+#[inline]
+fn start(facet: &Facet) -> (usize, usize) {
+    (facet.feature.obstacle, facet.feature.robot)
+}
+
 fn vertex_of(robot: &PlacedRobot<'_>, obstacle: &ConvexPolygon, facet: &Facet) -> CoVertex {
     let (i, j) = (facet.feature.obstacle, facet.feature.robot);
     CoVertex {
         point: Point2::from(obstacle.vertices()[i] - robot.vertex(j)),
         obstacle_vertex: i,
         robot_vertex: j,
-    }
-}
-
-/// Which edge the merge takes next, by normal angle: the obstacle's, the robot's, or both
-/// when they are parallel.
-#[inline]
-pub(crate) fn merge_step(obstacle_angle: f64, robot_angle: f64) -> (bool, bool) {
-    // `f64::min` without its NaN handling: with a NaN angle both comparisons below are
-    // false either way.
-    let (o, r) = (obstacle_angle.abs(), robot_angle.abs());
-    let tol = PARALLEL_EPS * (1.0 + if o < r { o } else { r });
-    (
-        obstacle_angle <= robot_angle + tol,
-        robot_angle <= obstacle_angle + tol,
-    )
-}
-
-/// The facet the merge makes from obstacle edge (or vertex) `oi` and robot vertex (or
-/// edge) `rj`, given which edges it takes and its start vertex `start = o_oi − w_rj`
-/// (found by the caller, who needs it too or keeps `w_rj` from step to step).
-#[inline(always)]
-pub(crate) fn make_facet(
-    robot: &PlacedRobot<'_>,
-    obstacle: &ConvexPolygon,
-    (oi, rj): (usize, usize),
-    start: &Vector2<f64>,
-    (take_o, take_r): (bool, bool),
-) -> Facet {
-    let a = if take_o {
-        obstacle.normals()[oi]
-    } else {
-        -robot.normal(rj)
-    };
-    Facet {
-        a,
-        // Each facet passes through its start vertex, so b = a · start.
-        b: a.dot(start),
-        feature: Feature {
-            kind: kind(take_o, take_r),
-            obstacle: oi,
-            robot: rj,
-        },
-    }
-}
-
-/// The kind of facet the merge makes when it takes the obstacle's edge, the robot's, or both.
-#[inline]
-fn kind(take_o: bool, take_r: bool) -> FeatureKind {
-    match (take_o, take_r) {
-        (true, false) => FeatureKind::ObstacleEdge,
-        (false, _) => FeatureKind::RobotEdge,
-        (true, true) => FeatureKind::ParallelEdges,
     }
 }
 
