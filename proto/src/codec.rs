@@ -342,10 +342,21 @@ mod tests {
         assert_eq!(check_version(None), Ok(PROTOCOL_VERSION));
         assert_eq!(check_version(Some(&version_attachment())), Ok(3));
         assert_eq!(check_version(Some(b"polycbf/2")), Ok(2));
-        for old in [&b"polycbf/1"[..], b"polycbf/0", b"polycbf/4", b"polycbf/", b"x", b"\xff"] {
+        for old in [
+            &b"polycbf/1"[..],
+            b"polycbf/0",
+            b"polycbf/4",
+            b"polycbf/",
+            b"x",
+            b"\xff",
+        ] {
             let e = check_version(Some(old)).unwrap_err();
             assert_eq!(e.code, ErrorCode::VersionMismatch);
-            assert!(e.message.contains("polycbf/2 to polycbf/3"), "{}", e.message);
+            assert!(
+                e.message.contains("polycbf/2 to polycbf/3"),
+                "{}",
+                e.message
+            );
         }
     }
 }

@@ -9,6 +9,7 @@
 //! | `{prefix}/fleet/{map}` | the robots and agents the service sees on a map |
 //! | `{prefix}/agents/{map}/{agent}` | put: a moving agent's latest sample |
 //! | `{prefix}/status` | server health |
+//! | `{prefix}/servers/{zid}` | liveliness token: a server is up (see `status.other_servers`) |
 //!
 //! Reads and writes of a map have keys of their own so that Zenoh's access control can
 //! let robots read maps and only operators write them: a rule on `{prefix}/admin/**`.
@@ -148,6 +149,16 @@ impl Keys {
     /// The key expression a server subscribes to for agent samples.
     pub fn agents(&self) -> String {
         format!("{}/agents/*/*", self.prefix)
+    }
+
+    /// `{prefix}/servers/{zid}`: the liveliness token of the server with Zenoh id `zid`.
+    pub fn server(&self, zid: &str) -> String {
+        format!("{}/servers/{zid}", self.prefix)
+    }
+
+    /// `{prefix}/servers/*`: every server's liveliness token.
+    pub fn servers(&self) -> String {
+        format!("{}/servers/*", self.prefix)
     }
 
     /// The key expressions a server declares queryables on.

@@ -30,4 +30,4 @@ pub use codec::{
 pub use error::{ErrorBody, ErrorCode, ErrorReply};
 pub use keys::{check_name, KeyError, Keys, Route, DEFAULT_PREFIX};
 pub use messages::*;
-pub use net::{ConfigError, ConnectArgs, DEFAULT_ENDPOINT};
+pub use net::{check_supported, ConfigError, ConnectArgs, DEFAULT_ENDPOINT};

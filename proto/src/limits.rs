@@ -20,3 +20,9 @@ pub const MAX_DEADLINE_MS: f64 = 60_000.0;
 /// The fastest a robot's input bounds (or an agent's `max_speed`) may let any point of it
 /// move, m/s: what a fleet entry's margin is built from, so it stays finite.
 pub const MAX_SPEED: f64 = 1000.0;
+/// The most work one request (a filter, or a whole batch) may ask for, in vertex-pair
+/// evaluations: for each robot, its vertices plus the other polygon's, summed over every
+/// obstacle part within its reach, plus its neighbour slots (at most 12 robots or agents,
+/// each counted at twice the robot's own vertices). About 60 ms of one core at ~15 ns per
+/// vertex pair; a full batch of 4,096 robots in the demo warehouse asks for about a third.
+pub const MAX_REQUEST_WORK: usize = 4_000_000;

@@ -599,6 +599,45 @@ pub struct StatusReply {
     pub bad_agent_samples: u64,
     /// Latency from arrival to reply.
     pub latency_us: LatencySummary,
+    /// Zenoh ids of other servers alive on the same prefix (since version 3). Any is an
+    /// error: queries reach one server or the other, and their maps diverge.
+    pub other_servers: Vec<String>,
+}
+
+/// `status` as protocol version 2 has it: [`StatusReply`] without `other_servers`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StatusReplyV2 {
+    /// Protocol version the server speaks.
+    pub protocol: u16,
+    /// Seconds since start.
+    pub uptime_s: f64,
+    /// Maps held.
+    pub maps: Vec<MapSummary>,
+    /// Requests answered (successes and errors).
+    pub requests: u64,
+    /// Requests answered with an error.
+    pub errors: u64,
+    /// Requests refused because the queue was full or their deadline passed.
+    pub refused: u64,
+    /// Agent samples that were put but refused.
+    pub bad_agent_samples: u64,
+    /// Latency from arrival to reply.
+    pub latency_us: LatencySummary,
+}
+
+impl From<StatusReply> for StatusReplyV2 {
+    fn from(s: StatusReply) -> Self {
+        Self {
+            protocol: s.protocol,
+            uptime_s: s.uptime_s,
+            maps: s.maps,
+            requests: s.requests,
+            errors: s.errors,
+            refused: s.refused,
+            bad_agent_samples: s.bad_agent_samples,
+            latency_us: s.latency_us,
+        }
+    }
 }
 
 fn limit(what: &str, got: usize, max: usize) -> Result<(), ErrorBody> {

@@ -203,12 +203,18 @@ mod tests {
 
     #[test]
     fn what_the_build_lacks_is_refused_by_name() {
-        for endpoint in ["quic/127.0.0.1:7447", "udp/127.0.0.1:7447", "ws/127.0.0.1:80"] {
+        for endpoint in [
+            "quic/127.0.0.1:7447",
+            "udp/127.0.0.1:7447",
+            "ws/127.0.0.1:80",
+        ] {
             let e = ConnectArgs::listen_on(endpoint).to_config().unwrap_err();
             assert!(matches!(e, ConfigError::Unsupported { .. }), "{e}");
             assert!(e.to_string().contains(endpoint), "{e}");
         }
-        assert!(ConnectArgs::listen_on("tls/127.0.0.1:7447").to_config().is_ok());
+        assert!(ConnectArgs::listen_on("tls/127.0.0.1:7447")
+            .to_config()
+            .is_ok());
         let dir = tempfile_dir();
         let path = dir.join("pubkey.json5");
         std::fs::write(

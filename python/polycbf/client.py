@@ -38,10 +38,11 @@ RequestLike = Union[FilterRequest, Mapping[str, Any]]
 T = TypeVar("T")
 
 
-def session_config(endpoints: Sequence[str]) -> zenoh.Config:
+def session_config(endpoints: Sequence[str], base: Optional[zenoh.Config] = None) -> zenoh.Config:
     """A Zenoh peer config that connects to ``endpoints`` and nothing else: no listening
-    socket, multicast scouting and gossip off."""
-    conf = zenoh.Config()
+    socket, multicast scouting and gossip off; on top of ``base`` when given (where TLS
+    and login are set, with Zenoh's own keys)."""
+    conf = base if base is not None else zenoh.Config()
     settings = [
         ("mode", '"peer"'),
         ("connect/endpoints", json.dumps(list(endpoints))),
@@ -63,7 +64,9 @@ class Client:
     ``connect`` is the server's Zenoh endpoint (or a list of them), ``timeout`` the
     longest any request waits for its reply, in seconds, and ``prefix`` the server's key
     prefix. The session is a Zenoh peer that only connects out (it opens no listening
-    socket, and multicast scouting is off).
+    socket, and multicast scouting is off). ``config``, a ``zenoh.Config``, is where TLS
+    and login go, with Zenoh's keys, e.g. ``transport/link/tls/root_ca_certificate`` for
+    a ``tls/`` endpoint; the settings above are applied on top of it.
 
     The constructor waits, at most ``timeout``, until the service's queryables are
     visible; when they do not appear it still returns, and every request then raises
@@ -82,13 +85,16 @@ class Client:
         connect: Union[str, Sequence[str]] = DEFAULT_CONNECT,
         timeout: float = 5.0,
         prefix: str = DEFAULT_PREFIX,
+        config: Optional[zenoh.Config] = None,
     ) -> None:
         self.endpoints: Tuple[str, ...] = (connect,) if isinstance(connect, str) else tuple(connect)
         self.timeout = float(timeout)
         if not self.timeout > 0:
             raise ValueError(f"timeout must be > 0 seconds, got {timeout!r}")
         self.keys = Keys(prefix)
-        self._session: Optional[zenoh.Session] = zenoh.open(session_config(self.endpoints))
+        self._session: Optional[zenoh.Session] = zenoh.open(
+            session_config(self.endpoints, config)
+        )
         self._wait_for_service()
 
     # --- lifecycle ---------------------------------------------------------------------

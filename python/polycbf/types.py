@@ -483,6 +483,9 @@ class Status:
     refused: int
     bad_agent_samples: int
     latency_us: Latency
+    #: Zenoh ids of other servers alive on the same prefix: any is an error (queries
+    #: reach one or the other, and their maps diverge).
+    other_servers: Tuple[str, ...] = ()
 
     @classmethod
     def from_json(cls, d: Mapping[str, Any]) -> "Status":
@@ -496,6 +499,7 @@ class Status:
             refused=int(d["refused"]),
             bad_agent_samples=int(d["bad_agent_samples"]),
             latency_us=Latency.from_json(d["latency_us"]),
+            other_servers=tuple(str(z) for z in d.get("other_servers", ())),
         )
 
 

@@ -14,6 +14,7 @@
 pub mod agents;
 pub mod fleet;
 pub mod hedge;
+pub mod presence;
 pub mod refusal;
 pub mod service;
 pub mod store;
@@ -29,8 +30,8 @@ use anyhow::Context;
 use crossbeam_channel::{bounded, Receiver, Sender, TrySendError};
 use hdrhistogram::Histogram;
 use polycbf_proto::{
-    attachment_of, check_version, ErrorBody, ErrorCode, ErrorReply, Format, Keys,
-    LatencySummary, MapUpdate, Route, StatusReply, OLDEST_PROTOCOL_VERSION, PROTOCOL_VERSION,
+    attachment_of, check_version, ErrorBody, ErrorCode, ErrorReply, Format, Keys, LatencySummary,
+    MapUpdate, Route, StatusReply, StatusReplyV2, OLDEST_PROTOCOL_VERSION, PROTOCOL_VERSION,
 };
 use zenoh::bytes::{Encoding, ZBytes};
 use zenoh::pubsub::Subscriber;
@@ -152,6 +153,8 @@ struct Shared {
     postcard: Encoding,
     /// Where batches are computed.
     batch_pool: rayon::ThreadPool,
+    /// Other servers seen on the prefix.
+    presence: Arc<presence::Presence>,
 }
 
 impl Shared {
@@ -189,6 +192,7 @@ pub struct RunningServer {
     session: zenoh::Session,
     queryables: Vec<Queryable<()>>,
     agents: Option<Subscriber<()>>,
+    announcement: Option<presence::Announcement>,
     sender: Option<Sender<Job>>,
     workers: Vec<JoinHandle<()>>,
     shared: Arc<Shared>,
@@ -215,6 +219,16 @@ impl RunningServer {
         }
         if let Some(s) = self.agents.take() {
             s.undeclare().await.map_err(|e| anyhow::anyhow!("{e}"))?;
+        }
+        if let Some(a) = self.announcement.take() {
+            a.token
+                .undeclare()
+                .await
+                .map_err(|e| anyhow::anyhow!("{e}"))?;
+            a.watch
+                .undeclare()
+                .await
+                .map_err(|e| anyhow::anyhow!("{e}"))?;
         }
         drop(self.sender.take());
         let workers = std::mem::take(&mut self.workers);
@@ -258,7 +272,10 @@ pub async fn start(config: ServerConfig) -> anyhow::Result<RunningServer> {
     let session = zenoh::open(config.zenoh)
         .await
         .map_err(|e| anyhow::anyhow!("opening Zenoh: {e}"))?;
+    let keys = Keys::new(&config.prefix);
+    let (presence, announcement) = presence::Presence::announce(&session, &keys).await?;
     let shared = Arc::new(Shared {
+        presence,
         store,
         fleet: fleet::Fleet::default(),
         stats: Stats::new(),
@@ -274,7 +291,6 @@ pub async fn start(config: ServerConfig) -> anyhow::Result<RunningServer> {
             .build()
             .context("starting the batch threads")?,
     });
-    let keys = Keys::new(&config.prefix);
     let (sender, receiver) = bounded::<Job>(config.queue_capacity.max(1));
     let workers = (0..config.workers.max(1))
         .map(|k| {
@@ -330,6 +346,7 @@ pub async fn start(config: ServerConfig) -> anyhow::Result<RunningServer> {
         session,
         queryables,
         agents: Some(agents),
+        announcement: Some(announcement),
         sender: Some(sender),
         workers,
         shared,
@@ -471,6 +488,9 @@ fn serve(job: Job, shared: &Shared, keys: &Keys) {
                     Route::Fleet { map } => {
                         service::handle_fleet(&shared.store, &shared.fleet, map, format)
                     }
+                    Route::Status if v < 3 => {
+                        Ok(format.encode(&StatusReplyV2::from(status(shared))))
+                    }
                     Route::Status => Ok(format.encode(&status(shared))),
                 }
             })
@@ -523,6 +543,7 @@ fn status(shared: &Shared) -> StatusReply {
         refused: s.refused.load(Ordering::Relaxed),
         bad_agent_samples: shared.fleet.bad_agent_samples.load(Ordering::Relaxed),
         latency_us: s.summary(),
+        other_servers: shared.presence.others(),
     }
 }
 

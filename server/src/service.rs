@@ -11,10 +11,11 @@ use polycbf_core::controller::safety_filter_among;
 use polycbf_core::controller::FilterStatus;
 use polycbf_core::model::Model;
 use polycbf_core::ConvexPolygon;
-use polycbf_proto::limits::MAX_SPEED;
+use polycbf_proto::limits::{MAX_REQUEST_WORK, MAX_SPEED};
 use polycbf_proto::{
     BarrierKind, BarrierReply, BatchItem, BatchReply, BatchRequest, BatchResult, ErrorBody,
-    ErrorCode, FilterOutcome, FilterReply, FilterRequest, Format, Keys, Limits, MapUpdate, ShapeRef,
+    ErrorCode, FilterOutcome, FilterReply, FilterRequest, Format, Keys, Limits, MapUpdate,
+    ShapeRef,
 };
 
 use crate::fleet::{bounding_disc, drift_velocity, Fleet, Kind, MapFleet, Neighbour, RobotEntry};
@@ -45,6 +46,8 @@ struct Robot {
     rate: f64,
     /// [`obstacle_reach`] at its state.
     reach: f64,
+    /// The obstacles its pairs may need, by index, ascending.
+    near: Vec<usize>,
 }
 
 fn resolve(map: &Map, id: &str, request: &FilterRequest) -> Result<Robot, ErrorBody> {
@@ -92,8 +95,11 @@ fn resolve(map: &Map, id: &str, request: &FilterRequest) -> Result<Robot, ErrorB
         ));
     }
     let reach = obstacle_reach(model, &request.state, shape.radius(), &params);
+    let mut near = Vec::new();
+    map.grid.within(&centre, reach + radius, &mut near);
     Ok(Robot {
         reach,
+        near,
         id: Arc::from(id),
         state: request.state.clone(),
         u_nom: request.u_nom.clone(),
@@ -130,13 +136,20 @@ impl Robot {
         self.radius + self.fleet.robot_d_safe + gap
     }
 
-    /// The obstacles its pairs may need, by index, ascending (all when unbounded).
-    fn near_obstacles(&self, map: &Map) -> Vec<usize> {
-        let reach = obstacle_reach(self.model, &self.state, self.shape.radius(), &self.params);
-        let mut near = Vec::new();
-        map.grid
-            .within(&self.centre, reach + self.radius, &mut near);
-        near
+    /// What its filter may cost, in vertex-pair evaluations (see [`MAX_REQUEST_WORK`]).
+    fn work(&self, map: &Map) -> usize {
+        let own = self.shape.len();
+        let obstacles: usize = self
+            .near
+            .iter()
+            .map(|&i| own + map.obstacles[i].len())
+            .sum();
+        let neighbours = if self.fleet.peers {
+            MAX_NEIGHBOURS * 2 * own
+        } else {
+            0
+        };
+        obstacles + neighbours
     }
 
     /// This robot as a neighbour of others in the same batch: current, no margin.
@@ -173,7 +186,7 @@ impl Robot {
         neighbours: &[Neighbour],
         now: Instant,
     ) -> Result<(FilterReply, RobotEntry), ErrorBody> {
-        let near = self.near_obstacles(map);
+        let near = &self.near;
         let movers: Vec<Mover<'_>> = neighbours
             .iter()
             .map(|n| Mover {
@@ -189,7 +202,7 @@ impl Robot {
             .collect();
         let scene = Scene {
             obstacles: &map.obstacles,
-            near: Some(&near),
+            near: Some(near),
             movers: &movers,
         };
         let step = safety_filter_among(
@@ -261,6 +274,7 @@ pub fn filter(
 ) -> Result<FilterReply, ErrorBody> {
     let now = Instant::now();
     let r = resolve(map, robot, request)?;
+    within_budget("the request", r.work(map))?;
     let mut neighbours = if r.fleet.peers {
         fleet.near(&r.centre, |speed| r.horizon(speed), now, |id| id == robot)
     } else {
@@ -270,6 +284,21 @@ pub fn filter(
     let (reply, entry) = r.filter(map, &neighbours, now)?;
     fleet.put_robot(robot, entry);
     Ok(reply)
+}
+
+/// Refuses `work` over [`MAX_REQUEST_WORK`], naming both numbers.
+fn within_budget(what: &str, work: usize) -> Result<(), ErrorBody> {
+    if work <= MAX_REQUEST_WORK {
+        return Ok(());
+    }
+    Err(ErrorBody::new(
+        ErrorCode::LimitExceeded,
+        format!(
+            "{what} asks for {work} vertex-pair evaluations (robot parts times the obstacle \
+             parts within their reach, times vertices), over the limit of {MAX_REQUEST_WORK}: \
+             split it, or give the robots fewer or smaller obstacles nearby"
+        ),
+    ))
 }
 
 fn unknown_map(name: &str) -> ErrorBody {
@@ -445,6 +474,10 @@ pub fn handle_batch(
     let map_version = m.state.version;
     let now = Instant::now();
     let snapshot = Arc::new(BatchSnapshot::new(m, fleet.map(map), &request.robots, now));
+    let work = (snapshot.robots.iter().flatten())
+        .map(|r| r.work(&snapshot.map))
+        .fold(0usize, usize::saturating_add);
+    within_budget("the batch", work)?;
     let shared = Arc::clone(&snapshot);
     // A fleet's tick is spread over the pool, hedged against a descheduled thread; the
     // clock is read once a chunk.

@@ -540,3 +540,136 @@ async fn a_get_on_a_key_nobody_serves_gets_no_reply() {
     assert!(none.is_none());
     server.stop().await.unwrap();
 }
+
+/// Two servers on one prefix see each other's liveliness token: each lists the other in
+/// `status.other_servers` while it lives, and the survivor forgets it once it stops.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_second_server_on_the_prefix_is_reported() {
+    let (dir_a, dir_b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    let port = free_port();
+    let a = start_server(dir_a.path(), port).await;
+    let mut config = polycbf_server::ServerConfig::new(
+        ConnectArgs::connect_to(&format!("tcp/127.0.0.1:{port}"))
+            .to_config()
+            .unwrap(),
+        dir_b.path().to_path_buf(),
+    );
+    config.seed_demo = false;
+    let b = polycbf_server::start(config).await.unwrap();
+    let s = client(port).await;
+    let others = |status: &StatusReply| status.other_servers.clone();
+    let deadline = tokio::time::Instant::now() + TIMEOUT;
+    loop {
+        let status: StatusReply = get::<(), _>(&s, "polycbf/status", None, Format::Json)
+            .await
+            .unwrap();
+        if others(&status).len() == 1 {
+            break;
+        }
+        assert!(
+            tokio::time::Instant::now() < deadline,
+            "no server reported the other: {status:?}"
+        );
+        tokio::time::sleep(std::time::Duration::from_millis(100)).await;
+    }
+    b.stop().await.unwrap();
+    let deadline = tokio::time::Instant::now() + TIMEOUT;
+    loop {
+        let status: StatusReply = get::<(), _>(&s, "polycbf/status", None, Format::Json)
+            .await
+            .unwrap();
+        if others(&status).is_empty() {
+            break;
+        }
+        assert!(
+            tokio::time::Instant::now() < deadline,
+            "the stopped server is still listed: {status:?}"
+        );
+        tokio::time::sleep(std::time::Duration::from_millis(100)).await;
+    }
+    a.stop().await.unwrap();
+}
+
+/// The heavy batches a hostile client once used to block the server for 26 s: 384 robots
+/// each, on a map of 1,024 obstacles of 60 vertices, with a γ so small that every obstacle
+/// is within every robot's reach. They are refused `limit_exceeded` with the number, and a
+/// status probe sent beside them every 20 ms is answered within 100 ms every time.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn heavy_batches_are_refused_and_status_stays_answered() {
+    let dir = tempfile::tempdir().unwrap();
+    let port = free_port();
+    let server = start_server(dir.path(), port).await;
+    let s = client(port).await;
+    let gon = |cx: f64, cy: f64| -> Vec<[f64; 2]> {
+        (0..60)
+            .map(|k| {
+                let t = std::f64::consts::TAU * k as f64 / 60.0;
+                [cx + 0.2 * t.cos(), cy + 0.2 * t.sin()]
+            })
+            .collect()
+    };
+    let obstacles = (0..1024)
+        .map(|k| ObstacleSpec {
+            id: format!("o{k}"),
+            vertices: gon((k % 32) as f64, (k / 32) as f64),
+        })
+        .collect();
+    let mut update = replace_all();
+    update.obstacles = Some(obstacles);
+    put(&s, "dense", &update).await.unwrap();
+    let heavy = BatchRequest {
+        robots: (0..384)
+            .map(|k| BatchItem {
+                robot: format!("r{k}"),
+                request: FilterRequest {
+                    shape: ShapeRef::Named("tri".into()),
+                    model: "single_integrator".into(),
+                    state: vec![15.5 + 0.01 * k as f64, 15.5],
+                    u_nom: vec![1.0, 0.0],
+                    params: Some(ParamsPatch {
+                        gamma: Some(0.01),
+                        ..ParamsPatch::default()
+                    }),
+                },
+            })
+            .collect(),
+        deadline_ms: None,
+    };
+    let batch = |s: zenoh::Session, heavy: BatchRequest| async move {
+        get::<_, BatchReply>(
+            &s,
+            &Keys::default().batch("dense"),
+            Some(&heavy),
+            Format::Postcard,
+        )
+        .await
+    };
+    let first = tokio::spawn(batch(s.clone(), heavy.clone()));
+    let second = tokio::spawn(batch(s.clone(), heavy));
+    let mut slowest = std::time::Duration::ZERO;
+    let mut probes = 0;
+    while !(first.is_finished() && second.is_finished()) || probes < 10 {
+        let sent = std::time::Instant::now();
+        let status: StatusReply = get::<(), _>(&s, "polycbf/status", None, Format::Json)
+            .await
+            .unwrap();
+        assert!(status.uptime_s > 0.0);
+        slowest = slowest.max(sent.elapsed());
+        probes += 1;
+        tokio::time::sleep(std::time::Duration::from_millis(20)).await;
+    }
+    for outcome in [first.await.unwrap(), second.await.unwrap()] {
+        let err = outcome.unwrap_err();
+        assert_eq!(err.error.code, ErrorCode::LimitExceeded);
+        assert!(
+            err.error.message.contains("vertex-pair"),
+            "{}",
+            err.error.message
+        );
+    }
+    assert!(
+        slowest < std::time::Duration::from_millis(100),
+        "the slowest of {probes} status probes took {slowest:?}"
+    );
+    server.stop().await.unwrap();
+}
