@@ -321,6 +321,7 @@ pub async fn start(config: ServerConfig) -> anyhow::Result<RunningServer> {
     tracing::info!(
         prefix = keys.prefix(),
         maps = shared.store.summaries().len(),
+        quarantined = shared.store.quarantined().len(),
         "serving"
     );
     Ok(RunningServer {

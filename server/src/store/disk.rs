@@ -1,0 +1,346 @@
+//! The data directory: which file holds what, how a file is written, and what is set aside.
+//!
+//! A map `m` lives in `m.json` and its version record in `m.version`, both sealed
+//! ([`super::seal`]); each is written to `.m.json.tmp` / `.m.version.tmp`, fsynced, renamed
+//! into place and the directory fsynced. At start-up every entry is looked at without
+//! opening anything that could block (`symlink_metadata` first, then a non-blocking,
+//! no-follow open and a second check on the open file). What cannot be loaded as the file
+//! its name promises — a temporary file, a FIFO, directory or symlink, a damaged seal, a
+//! file naming another map — is moved into `quarantine/` under a name that overwrites
+//! nothing, and logged. Other files are left alone.
+
+use std::collections::BTreeMap;
+use std::fs::{self, File, OpenOptions};
+use std::io::{self, Read, Write};
+use std::path::{Path, PathBuf};
+use std::time::{SystemTime, UNIX_EPOCH};
+
+use polycbf_proto::{check_name, MapState};
+use serde::{Deserialize, Serialize};
+
+use super::seal::{seal, unseal};
+
+/// The folder inside the data directory that set-aside files are moved to.
+pub const QUARANTINE_DIR: &str = "quarantine";
+const MAP_SUFFIX: &str = ".json";
+const RECORD_SUFFIX: &str = ".version";
+
+/// A file set aside at start-up.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Quarantined {
+    /// Where it was.
+    pub from: PathBuf,
+    /// Where it is now.
+    pub to: PathBuf,
+    /// Why it was not loaded.
+    pub reason: String,
+}
+
+/// A map file that read and parsed, not yet validated as a map.
+#[derive(Debug)]
+pub struct FoundMap {
+    /// Its file name.
+    pub file: String,
+    /// Its content.
+    pub state: MapState,
+    /// Written before files were sealed: load it, and seal it.
+    pub unsealed: bool,
+}
+
+/// What a start-up scan found.
+#[derive(Debug, Default)]
+pub struct Scan {
+    /// Map files whose name and content agree.
+    pub maps: Vec<FoundMap>,
+    /// Version records: for each map, a version no acknowledged write of it is above.
+    pub ceilings: BTreeMap<String, u64>,
+    /// Files set aside.
+    pub quarantined: Vec<Quarantined>,
+}
+
+/// The version record: an upper bound on the versions a map has acknowledged.
+#[derive(Debug, Serialize, Deserialize)]
+struct Record {
+    map: String,
+    ceiling: u64,
+}
+
+/// What a directory entry's name says it is.
+#[derive(Debug, PartialEq, Eq)]
+enum Kind<'a> {
+    Map(&'a str),
+    Record(&'a str),
+    Temporary,
+    Other,
+}
+
+fn kind(file: &str) -> Kind<'_> {
+    if file.starts_with('.') && file.ends_with(".tmp") {
+        Kind::Temporary
+    } else if let Some(stem) = file.strip_suffix(MAP_SUFFIX) {
+        Kind::Map(stem)
+    } else if let Some(stem) = file.strip_suffix(RECORD_SUFFIX) {
+        Kind::Record(stem)
+    } else {
+        Kind::Other
+    }
+}
+
+/// The data directory.
+#[derive(Debug)]
+pub struct DataDir {
+    dir: PathBuf,
+}
+
+impl DataDir {
+    /// `dir`, created if missing.
+    pub fn open(dir: &Path) -> io::Result<Self> {
+        fs::create_dir_all(dir)?;
+        Ok(Self {
+            dir: dir.to_path_buf(),
+        })
+    }
+
+    /// Reads every map file and version record, setting aside what does not load.
+    pub fn scan(&self) -> io::Result<Scan> {
+        let mut files = Vec::new();
+        for entry in fs::read_dir(&self.dir)? {
+            // A name that is not UTF-8 is no file of ours.
+            if let Ok(name) = entry?.file_name().into_string() {
+                files.push(name);
+            }
+        }
+        files.sort();
+        let mut scan = Scan::default();
+        for file in &files {
+            let stem = match kind(file) {
+                Kind::Other => continue,
+                Kind::Temporary => {
+                    let why = "a temporary file left by an interrupted write";
+                    scan.quarantined.push(self.quarantine(file, why)?);
+                    continue;
+                }
+                Kind::Map(stem) | Kind::Record(stem) => stem,
+            };
+            let loaded = check_name("map", stem)
+                .map_err(|_| format!("{stem:?} is not a map name"))
+                .and_then(|()| self.read_regular(file));
+            let loaded = loaded.and_then(|bytes| match kind(file) {
+                Kind::Map(_) => read_map(stem, &bytes).map(|(state, unsealed)| {
+                    scan.maps.push(FoundMap {
+                        file: file.clone(),
+                        state,
+                        unsealed,
+                    })
+                }),
+                _ => read_record(stem, &bytes).map(|ceiling| {
+                    scan.ceilings.insert(stem.to_string(), ceiling);
+                }),
+            });
+            if let Err(why) = loaded {
+                scan.quarantined.push(self.quarantine(file, &why)?);
+            }
+        }
+        Ok(scan)
+    }
+
+    /// The bytes of `file` if it is a regular file; never blocks on a FIFO or device.
+    fn read_regular(&self, file: &str) -> Result<Vec<u8>, String> {
+        let path = self.dir.join(file);
+        let meta = fs::symlink_metadata(&path).map_err(|e| format!("unreadable: {e}"))?;
+        if !meta.file_type().is_file() {
+            return Err(format!("not a regular file ({})", describe(&meta)));
+        }
+        let mut f = open_no_block(&path).map_err(|e| format!("unreadable: {e}"))?;
+        let meta = f.metadata().map_err(|e| format!("unreadable: {e}"))?;
+        if !meta.file_type().is_file() {
+            return Err(format!("not a regular file ({})", describe(&meta)));
+        }
+        let mut bytes = Vec::with_capacity(meta.len() as usize);
+        f.read_to_end(&mut bytes)
+            .map_err(|e| format!("unreadable: {e}"))?;
+        Ok(bytes)
+    }
+
+    /// Moves `file` into the quarantine folder, under its name and a suffix no other
+    /// file there has, and logs it.
+    pub fn quarantine(&self, file: &str, reason: &str) -> io::Result<Quarantined> {
+        let folder = self.dir.join(QUARANTINE_DIR);
+        fs::create_dir_all(&folder)?;
+        let secs = SystemTime::now()
+            .duration_since(UNIX_EPOCH)
+            .map_or(0, |d| d.as_secs());
+        let mut n = 0u32;
+        let to = loop {
+            let to = folder.join(format!("{file}.{secs}.{n}"));
+            match fs::symlink_metadata(&to) {
+                Err(e) if e.kind() == io::ErrorKind::NotFound => break to,
+                Err(e) => return Err(e),
+                Ok(_) => n += 1,
+            }
+        };
+        let from = self.dir.join(file);
+        fs::rename(&from, &to)?;
+        sync_dir(&folder)?;
+        sync_dir(&self.dir)?;
+        tracing::warn!(
+            file = %from.display(),
+            to = %to.display(),
+            "set aside, not loaded: {reason}"
+        );
+        Ok(Quarantined {
+            from,
+            to,
+            reason: reason.to_string(),
+        })
+    }
+
+    /// Writes `state` to its map file, durably.
+    pub fn write_map(&self, state: &MapState) -> io::Result<()> {
+        let body = serde_json::to_vec_pretty(state).expect("maps serialize");
+        self.write_sealed(&state.map, MAP_SUFFIX, "map", &body)
+    }
+
+    /// Records, durably, that `map` acknowledges no version above `ceiling`.
+    pub fn write_record(&self, map: &str, ceiling: u64) -> io::Result<()> {
+        let record = Record {
+            map: map.to_string(),
+            ceiling,
+        };
+        let body = serde_json::to_vec(&record).expect("records serialize");
+        self.write_sealed(map, RECORD_SUFFIX, "record", &body)
+    }
+
+    /// Removes `map`'s file, then its record.
+    pub fn remove(&self, map: &str) -> io::Result<()> {
+        fs::remove_file(self.path(map, MAP_SUFFIX))?;
+        match fs::remove_file(self.path(map, RECORD_SUFFIX)) {
+            Err(e) if e.kind() != io::ErrorKind::NotFound => return Err(e),
+            _ => {}
+        }
+        sync_dir(&self.dir)
+    }
+
+    /// Where `map`'s file is.
+    pub fn map_path(&self, map: &str) -> PathBuf {
+        self.path(map, MAP_SUFFIX)
+    }
+
+    fn path(&self, map: &str, suffix: &str) -> PathBuf {
+        self.dir.join(format!("{map}{suffix}"))
+    }
+
+    fn write_sealed(&self, map: &str, suffix: &str, field: &str, body: &[u8]) -> io::Result<()> {
+        let tmp = self.dir.join(format!(".{map}{suffix}.tmp"));
+        let mut f = File::create(&tmp)?;
+        f.write_all(&seal(field, body))?;
+        f.sync_all()?;
+        drop(f);
+        fs::rename(&tmp, self.path(map, suffix))?;
+        sync_dir(&self.dir)
+    }
+}
+
+/// A map file's state, and whether it was unsealed; the error says why it is no map `stem`.
+fn read_map(stem: &str, bytes: &[u8]) -> Result<(MapState, bool), String> {
+    let (body, unsealed) = match unseal("map", bytes) {
+        Ok(Some(body)) => (body, false),
+        Ok(None) => (bytes, true),
+        Err(e) => return Err(e.to_string()),
+    };
+    let state: MapState =
+        serde_json::from_slice(body).map_err(|e| format!("not a map file: {e}"))?;
+    if state.map != stem {
+        return Err(format!(
+            "it holds map {:?}, and map {stem:?}'s file is {stem}{MAP_SUFFIX}",
+            state.map
+        ));
+    }
+    Ok((state, unsealed))
+}
+
+fn read_record(stem: &str, bytes: &[u8]) -> Result<u64, String> {
+    let body = unseal("record", bytes)
+        .map_err(|e| e.to_string())?
+        .ok_or("not a sealed version record")?;
+    let record: Record =
+        serde_json::from_slice(body).map_err(|e| format!("not a version record: {e}"))?;
+    if record.map != stem {
+        return Err(format!(
+            "it records map {:?}, and map {stem:?}'s record is {stem}{RECORD_SUFFIX}",
+            record.map
+        ));
+    }
+    Ok(record.ceiling)
+}
+
+fn describe(meta: &fs::Metadata) -> &'static str {
+    let t = meta.file_type();
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::FileTypeExt;
+        if t.is_fifo() {
+            return "a FIFO";
+        }
+        if t.is_socket() {
+            return "a socket";
+        }
+        if t.is_block_device() || t.is_char_device() {
+            return "a device";
+        }
+    }
+    if t.is_symlink() {
+        "a symbolic link"
+    } else if t.is_dir() {
+        "a directory"
+    } else {
+        "not a file"
+    }
+}
+
+/// Opens for reading without following a symlink or waiting on a FIFO's writer, should
+/// the entry have changed since it was looked at.
+fn open_no_block(path: &Path) -> io::Result<File> {
+    let mut options = OpenOptions::new();
+    options.read(true);
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::OpenOptionsExt;
+        options.custom_flags(libc::O_NONBLOCK | libc::O_NOFOLLOW);
+    }
+    options.open(path)
+}
+
+fn sync_dir(dir: &Path) -> io::Result<()> {
+    File::open(dir)?.sync_all()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_say_what_a_file_is() {
+        assert_eq!(kind("warehouse.json"), Kind::Map("warehouse"));
+        assert_eq!(kind("warehouse.bak.json"), Kind::Map("warehouse.bak"));
+        assert_eq!(kind("warehouse.version"), Kind::Record("warehouse"));
+        assert_eq!(kind(".warehouse.json.tmp"), Kind::Temporary);
+        assert_eq!(kind(".warehouse.version.tmp"), Kind::Temporary);
+        assert_eq!(kind("README"), Kind::Other);
+        assert_eq!(kind(QUARANTINE_DIR), Kind::Other);
+    }
+
+    #[test]
+    fn quarantine_overwrites_nothing() {
+        let dir = tempfile::tempdir().unwrap();
+        let data = DataDir::open(dir.path()).unwrap();
+        let mut moved = Vec::new();
+        for k in 0..3 {
+            fs::write(dir.path().join("x.json"), format!("{k}")).unwrap();
+            moved.push(data.quarantine("x.json", "test").unwrap().to);
+        }
+        for (k, to) in moved.iter().enumerate() {
+            assert_eq!(fs::read_to_string(to).unwrap(), format!("{k}"));
+        }
+    }
+}

@@ -1,0 +1,230 @@
+//! The map store: every map in memory for the filter, every acknowledged write on disk.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::sync::{Arc, Mutex, RwLock};
+
+use polycbf_proto::{
+    check_name, ErrorBody, ErrorCode, MapAck, MapState, MapSummary, MapUpdate, ObstacleSpec,
+};
+
+use super::disk::{DataDir, Quarantined};
+use super::map::{polygon, Map};
+
+/// Versions a version record covers ahead of the map: a write records a new ceiling only
+/// when its version passes the old one, so one write in this many pays for a second
+/// file. After a lost map file, versions go on from the ceiling: they skip, never repeat.
+pub const VERSION_LEASE: u64 = 1024;
+
+/// All maps, in memory and in a data directory.
+#[derive(Debug)]
+pub struct MapStore {
+    disk: DataDir,
+    maps: RwLock<BTreeMap<String, Arc<Map>>>,
+    /// Held by every write: writes are serialised. Each map's version ceiling.
+    writes: Mutex<BTreeMap<String, u64>>,
+    quarantined: Vec<Quarantined>,
+}
+
+/// The ceiling recorded when `version` passes the old one.
+fn lease(version: u64) -> u64 {
+    version + VERSION_LEASE - 1
+}
+
+fn storage(what: String) -> impl FnOnce(std::io::Error) -> ErrorBody {
+    move |e| ErrorBody::new(ErrorCode::Storage, format!("{what}: {e}"))
+}
+
+impl MapStore {
+    /// Opens `dir` (created if missing) and loads every map in it. Files that do not
+    /// load as the map their name says are set aside ([`MapStore::quarantined`]); they do
+    /// not stop the server. Maps written before files were sealed are loaded and sealed.
+    pub fn open(dir: &Path) -> anyhow::Result<Self> {
+        let disk = DataDir::open(dir)?;
+        let scan = disk.scan()?;
+        let mut quarantined = scan.quarantined;
+        let mut ceilings = scan.ceilings;
+        let mut maps = BTreeMap::new();
+        for found in scan.maps {
+            let map = match Map::build(found.state) {
+                Ok(map) => map,
+                Err(e) => {
+                    let why = format!("not a valid map: {e}");
+                    quarantined.push(disk.quarantine(&found.file, &why)?);
+                    continue;
+                }
+            };
+            let (name, version) = (map.state.map.clone(), map.state.version);
+            if found.unsealed {
+                tracing::warn!(map = %name, "map file has no checksum: loaded, and rewritten with one");
+                disk.write_map(&map.state)?;
+            }
+            if ceilings.get(&name).is_none_or(|&c| c < version) {
+                disk.write_record(&name, lease(version))?;
+                ceilings.insert(name.clone(), lease(version));
+            }
+            tracing::info!(map = %name, version, "loaded map");
+            maps.insert(name, Arc::new(map));
+        }
+        for (name, ceiling) in &ceilings {
+            if !maps.contains_key(name) {
+                tracing::warn!(
+                    map = %name,
+                    "map has a version record but no file; if written again it starts at version {}",
+                    ceiling + 1
+                );
+            }
+        }
+        Ok(Self {
+            disk,
+            maps: RwLock::new(maps),
+            writes: Mutex::new(ceilings),
+            quarantined,
+        })
+    }
+
+    /// Files set aside when the store was opened.
+    pub fn quarantined(&self) -> &[Quarantined] {
+        &self.quarantined
+    }
+
+    /// A snapshot of one map.
+    pub fn get(&self, name: &str) -> Option<Arc<Map>> {
+        self.maps.read().expect("map lock").get(name).cloned()
+    }
+
+    /// Summaries of every map.
+    pub fn summaries(&self) -> Vec<MapSummary> {
+        self.maps
+            .read()
+            .expect("map lock")
+            .values()
+            .map(|m| m.summary())
+            .collect()
+    }
+
+    /// True when no map is held.
+    pub fn is_empty(&self) -> bool {
+        self.maps.read().expect("map lock").is_empty()
+    }
+
+    /// Applies an update: validates it whole, writes it to disk, then publishes it.
+    /// Nothing changes if any part is invalid or the write fails.
+    pub fn apply(&self, name: &str, update: MapUpdate) -> Result<MapAck, ErrorBody> {
+        check_name("map", name).map_err(|e| ErrorBody::new(ErrorCode::BadKey, e.to_string()))?;
+        let replace =
+            update.obstacles.is_some() || update.defaults.is_some() || update.shapes.is_some();
+        let edit = update.upsert.is_some() || update.remove.is_some();
+        if [replace, edit, update.delete]
+            .iter()
+            .filter(|&&k| k)
+            .count()
+            != 1
+        {
+            return Err(ErrorBody::new(
+                ErrorCode::BadRequest,
+                "an update is one of: {\"obstacles\": [...]} (with optional defaults and shapes), \
+                 {\"upsert\": [...]} and/or {\"remove\": [...]}, or {\"delete\": true}",
+            ));
+        }
+        let mut ceilings = self.writes.lock().expect("write lock");
+        let current = self.get(name);
+        if update.delete {
+            if current.is_none() {
+                return Err(ErrorBody::new(
+                    ErrorCode::UnknownMap,
+                    format!("no map {name:?}"),
+                ));
+            }
+            let path = self.disk.map_path(name);
+            self.disk
+                .remove(name)
+                .map_err(storage(format!("deleting {}", path.display())))?;
+            ceilings.remove(name);
+            self.maps.write().expect("map lock").remove(name);
+            tracing::info!(map = name, "deleted map");
+            return Ok(MapAck {
+                map: name.to_string(),
+                version: 0,
+                obstacles: 0,
+            });
+        }
+        let ceiling = ceilings.get(name).copied().unwrap_or(0);
+        let mut state = current
+            .as_ref()
+            .map(|m| m.state.clone())
+            .unwrap_or_else(|| MapState {
+                map: name.to_string(),
+                // A map whose file was lost goes on above every version it acknowledged.
+                version: ceiling,
+                ..MapState::default()
+            });
+        if replace {
+            if current.is_some() && update.obstacles.is_none() {
+                // Defaults or shapes alone leave the obstacles as they are.
+            } else {
+                state.obstacles = update.obstacles.unwrap_or_default();
+            }
+            if let Some(d) = update.defaults {
+                state.defaults = d;
+            }
+            if let Some(s) = update.shapes {
+                state.shapes = s;
+            }
+        } else {
+            if current.is_none() {
+                return Err(ErrorBody::new(
+                    ErrorCode::UnknownMap,
+                    format!("no map {name:?} to edit; create it with {{\"obstacles\": [...]}}"),
+                ));
+            }
+            let remove: Vec<String> = update.remove.unwrap_or_default();
+            let upsert: Vec<ObstacleSpec> = update.upsert.unwrap_or_default();
+            // Named as the writer wrote them, before they join the map.
+            for (k, o) in upsert.iter().enumerate() {
+                polygon(&format!("upsert[{k}] ({})", o.id), &o.vertices)?;
+            }
+            state
+                .obstacles
+                .retain(|o| !remove.contains(&o.id) && !upsert.iter().any(|u| u.id == o.id));
+            state.obstacles.extend(upsert);
+        }
+        if state.obstacles.len() > polycbf_proto::limits::MAX_OBSTACLES {
+            return Err(ErrorBody::new(
+                ErrorCode::LimitExceeded,
+                format!(
+                    "obstacles: the map would hold {}, over the limit",
+                    state.obstacles.len()
+                ),
+            ));
+        }
+        state.version += 1;
+        let map = Map::build(state)?;
+        let version = map.state.version;
+        if version > ceiling {
+            self.disk
+                .write_record(name, lease(version))
+                .map_err(storage(format!("writing map {name:?}'s version record")))?;
+            ceilings.insert(name.to_string(), lease(version));
+        }
+        self.disk
+            .write_map(&map.state)
+            .map_err(storage(format!("writing map {name:?}")))?;
+        let ack = MapAck {
+            map: name.to_string(),
+            version,
+            obstacles: map.state.obstacles.len(),
+        };
+        self.maps
+            .write()
+            .expect("map lock")
+            .insert(name.to_string(), Arc::new(map));
+        tracing::info!(
+            map = name,
+            version = ack.version,
+            obstacles = ack.obstacles,
+            "stored map"
+        );
+        Ok(ack)
+    }
+}

@@ -1,0 +1,256 @@
+//! The map store across restarts: what it loads, what it sets aside, and that versions
+//! never go back (issue #15).
+
+use std::fs;
+use std::path::Path;
+use std::sync::mpsc;
+use std::time::Duration;
+
+use polycbf_proto::{MapState, MapUpdate};
+use polycbf_server::store::{MapStore, QUARANTINE_DIR};
+
+/// A replace-all write whose one obstacle is named `tag`.
+fn write(store: &MapStore, map: &str, tag: &str) -> u64 {
+    let update: MapUpdate = serde_json::from_str(&format!(
+        r#"{{"obstacles": [{{"id": "{tag}", "vertices": [[0, 0], [1, 0], [0, 1]]}}]}}"#
+    ))
+    .unwrap();
+    store.apply(map, update).unwrap().version
+}
+
+fn tag(store: &MapStore, map: &str) -> String {
+    store.get(map).expect("the map is held").state.obstacles[0]
+        .id
+        .clone()
+}
+
+/// The names in the quarantine folder.
+fn quarantine(dir: &Path) -> Vec<String> {
+    let Ok(entries) = fs::read_dir(dir.join(QUARANTINE_DIR)) else {
+        return Vec::new();
+    };
+    let mut names: Vec<String> = entries
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .collect();
+    names.sort();
+    names
+}
+
+/// Opens the store on another thread, so that a start-up that hangs fails the test.
+fn open_within_10s(dir: &Path) -> MapStore {
+    let (tx, rx) = mpsc::channel();
+    let dir = dir.to_path_buf();
+    std::thread::spawn(move || tx.send(MapStore::open(&dir).unwrap()));
+    rx.recv_timeout(Duration::from_secs(10))
+        .expect("opening the store hung")
+}
+
+#[test]
+fn maps_reload_with_their_version_and_go_on_one_at_a_time() {
+    let dir = tempfile::tempdir().unwrap();
+    let store = MapStore::open(dir.path()).unwrap();
+    for k in 1..=3 {
+        assert_eq!(write(&store, "a", &format!("w{k}")), k);
+    }
+    drop(store);
+    let store = MapStore::open(dir.path()).unwrap();
+    assert_eq!(tag(&store, "a"), "w3");
+    assert_eq!(write(&store, "a", "w4"), 4);
+    assert!(store.quarantined().is_empty());
+}
+
+/// `cp warehouse.json warehouse.bak.json` at v3, then v4 acknowledged: v4 comes back,
+/// whatever order the directory lists the files in.
+#[test]
+fn a_stale_copy_under_another_name_is_set_aside() {
+    let dir = tempfile::tempdir().unwrap();
+    let store = MapStore::open(dir.path()).unwrap();
+    for k in 1..=3 {
+        write(&store, "warehouse", &format!("w{k}"));
+    }
+    let file = dir.path().join("warehouse.json");
+    fs::copy(&file, dir.path().join("warehouse.bak.json")).unwrap();
+    fs::copy(&file, dir.path().join("0warehouse.json")).unwrap();
+    assert_eq!(write(&store, "warehouse", "w4"), 4);
+    drop(store);
+
+    let store = MapStore::open(dir.path()).unwrap();
+    let map = store.get("warehouse").unwrap();
+    assert_eq!(
+        (map.state.version, tag(&store, "warehouse").as_str()),
+        (4, "w4")
+    );
+    assert!(store.get("warehouse.bak").is_none());
+    assert_eq!(store.quarantined().len(), 2);
+    let q = quarantine(dir.path());
+    assert!(q[0].starts_with("0warehouse.json."), "{q:?}");
+    assert!(q[1].starts_with("warehouse.bak.json."), "{q:?}");
+    assert!(store.quarantined()[1]
+        .reason
+        .contains("holds map \"warehouse\""));
+}
+
+/// A map's file renamed to another map's name: neither map is loaded from it, and the
+/// map it holds goes on above its last version when written again.
+#[test]
+fn a_file_naming_another_map_is_set_aside_and_versions_go_on() {
+    let dir = tempfile::tempdir().unwrap();
+    let store = MapStore::open(dir.path()).unwrap();
+    for k in 1..=5 {
+        write(&store, "a", &format!("w{k}"));
+    }
+    drop(store);
+    fs::rename(dir.path().join("a.json"), dir.path().join("b.json")).unwrap();
+
+    let store = MapStore::open(dir.path()).unwrap();
+    assert!(store.is_empty());
+    assert_eq!(store.quarantined().len(), 1);
+    assert!(write(&store, "a", "again") > 5);
+}
+
+#[test]
+fn a_fifo_a_directory_and_a_symlink_are_set_aside_without_blocking() {
+    let dir = tempfile::tempdir().unwrap();
+    let store = MapStore::open(dir.path()).unwrap();
+    write(&store, "real", "w1");
+    drop(store);
+    let made = std::process::Command::new("mkfifo")
+        .arg(dir.path().join("x.json"))
+        .status()
+        .unwrap();
+    assert!(made.success());
+    fs::create_dir(dir.path().join("d.json")).unwrap();
+    std::os::unix::fs::symlink(dir.path().join("real.json"), dir.path().join("s.json")).unwrap();
+
+    let store = open_within_10s(dir.path());
+    let mut reasons: Vec<&str> = store
+        .quarantined()
+        .iter()
+        .map(|q| q.reason.as_str())
+        .collect();
+    reasons.sort();
+    assert_eq!(
+        reasons,
+        [
+            "not a regular file (a FIFO)",
+            "not a regular file (a directory)",
+            "not a regular file (a symbolic link)",
+        ]
+    );
+    assert_eq!(tag(&store, "real"), "w1");
+    assert_eq!(quarantine(dir.path()).len(), 3);
+}
+
+/// What a kill -9 between create and rename leaves behind.
+#[test]
+fn leftover_temporary_files_are_set_aside() {
+    let dir = tempfile::tempdir().unwrap();
+    let store = MapStore::open(dir.path()).unwrap();
+    write(&store, "a", "w1");
+    drop(store);
+    fs::write(dir.path().join(".a.json.tmp"), "{\"checksum\":\"crc3").unwrap();
+    fs::write(dir.path().join(".a.version.tmp"), "").unwrap();
+
+    let store = MapStore::open(dir.path()).unwrap();
+    assert_eq!(tag(&store, "a"), "w1");
+    assert_eq!(store.quarantined().len(), 2);
+    assert!(!dir.path().join(".a.json.tmp").exists());
+    assert_eq!(MapStore::open(dir.path()).unwrap().quarantined().len(), 0);
+}
+
+/// One digit of a vertex changed: the file still parses, and is not loaded.
+#[test]
+fn a_flipped_digit_is_caught_by_the_checksum() {
+    let dir = tempfile::tempdir().unwrap();
+    let store = MapStore::open(dir.path()).unwrap();
+    write(&store, "a", "w1");
+    drop(store);
+    let file = dir.path().join("a.json");
+    let text = fs::read_to_string(&file).unwrap();
+    let flipped = text.replacen("1.0", "7.0", 1);
+    assert_ne!(text, flipped);
+    fs::write(&file, flipped).unwrap();
+
+    let store = MapStore::open(dir.path()).unwrap();
+    assert!(store.get("a").is_none());
+    assert!(store.quarantined()[0].reason.contains("checksum mismatch"));
+}
+
+/// The hostile tester's case: a corrupt file, then a replace-all, recreated the map at
+/// version 1.
+#[test]
+fn after_a_corrupt_file_the_next_write_is_above_every_acknowledged_version() {
+    let dir = tempfile::tempdir().unwrap();
+    let store = MapStore::open(dir.path()).unwrap();
+    for k in 1..=4 {
+        write(&store, "a", &format!("w{k}"));
+    }
+    drop(store);
+    let file = dir.path().join("a.json");
+    let bytes = fs::read(&file).unwrap();
+    fs::write(&file, &bytes[..bytes.len() / 2]).unwrap();
+
+    let store = MapStore::open(dir.path()).unwrap();
+    assert!(store.get("a").is_none());
+    let v = write(&store, "a", "after");
+    assert!(v > 4, "version {v} is not above the acknowledged 4");
+    drop(store);
+    // And it stays so after another restart, the record having moved on with it.
+    let store = MapStore::open(dir.path()).unwrap();
+    assert_eq!(store.get("a").unwrap().state.version, v);
+    assert_eq!(write(&store, "a", "next"), v + 1);
+}
+
+/// A file written before files were sealed is loaded, with a warning, and sealed.
+#[test]
+fn an_unsealed_map_file_is_loaded_and_rewritten_sealed() {
+    let dir = tempfile::tempdir().unwrap();
+    let state: MapState = serde_json::from_str(
+        r#"{"map": "old", "version": 7, "obstacles": [{"id": "o", "vertices": [[0, 0], [1, 0], [0, 1]]}],
+            "defaults": {}, "shapes": {}}"#,
+    )
+    .unwrap();
+    fs::write(
+        dir.path().join("old.json"),
+        serde_json::to_vec(&state).unwrap(),
+    )
+    .unwrap();
+
+    let store = MapStore::open(dir.path()).unwrap();
+    assert_eq!(store.get("old").unwrap().state, state);
+    let text = fs::read_to_string(dir.path().join("old.json")).unwrap();
+    assert!(text.starts_with("{\"checksum\":\"crc32:"), "{text}");
+    assert_eq!(write(&store, "old", "w8"), 8);
+}
+
+/// A map file whose content fails validation (here a non-convex obstacle) is set aside.
+#[test]
+fn an_invalid_map_is_set_aside() {
+    let dir = tempfile::tempdir().unwrap();
+    let state: MapState = serde_json::from_str(
+        r#"{"map": "bad", "version": 2, "obstacles": [{"id": "o", "vertices": [[0, 0], [2, 0], [1, 0.1], [1, 2]]}],
+            "defaults": {}, "shapes": {}}"#,
+    )
+    .unwrap();
+    fs::write(
+        dir.path().join("bad.json"),
+        serde_json::to_vec(&state).unwrap(),
+    )
+    .unwrap();
+    let store = MapStore::open(dir.path()).unwrap();
+    assert!(store.is_empty());
+    assert!(store.quarantined()[0].reason.starts_with("not a valid map"));
+}
+
+/// A deleted map is gone with its record: written again, it starts at 1 as before.
+#[test]
+fn a_deleted_map_starts_again_at_version_1() {
+    let dir = tempfile::tempdir().unwrap();
+    let store = MapStore::open(dir.path()).unwrap();
+    write(&store, "a", "w1");
+    write(&store, "a", "w2");
+    let delete: MapUpdate = serde_json::from_str(r#"{"delete": true}"#).unwrap();
+    store.apply("a", delete).unwrap();
+    assert!(!dir.path().join("a.version").exists());
+    assert_eq!(write(&store, "a", "new"), 1);
+}
