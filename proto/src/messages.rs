@@ -602,6 +602,9 @@ pub struct StatusReply {
     /// Zenoh ids of other servers alive on the same prefix (since version 3). Any is an
     /// error: queries reach one server or the other, and their maps diverge.
     pub other_servers: Vec<String>,
+    /// Files the map store set aside into its quarantine folder at start-up (since version
+    /// 3): copies under another name, bad checksums, leftovers; the log says which.
+    pub quarantined_files: u64,
 }
 
 /// `status` as protocol version 2 has it: [`StatusReply`] without `other_servers`.

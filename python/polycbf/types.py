@@ -486,6 +486,8 @@ class Status:
     #: Zenoh ids of other servers alive on the same prefix: any is an error (queries
     #: reach one or the other, and their maps diverge).
     other_servers: Tuple[str, ...] = ()
+    #: Files the server's map store set aside at start-up (its log says which and why).
+    quarantined_files: int = 0
 
     @classmethod
     def from_json(cls, d: Mapping[str, Any]) -> "Status":
@@ -500,6 +502,7 @@ class Status:
             bad_agent_samples=int(d["bad_agent_samples"]),
             latency_us=Latency.from_json(d["latency_us"]),
             other_servers=tuple(str(z) for z in d.get("other_servers", ())),
+            quarantined_files=int(d.get("quarantined_files", 0)),
         )
 
 

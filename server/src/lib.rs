@@ -545,6 +545,7 @@ fn status(shared: &Shared) -> StatusReply {
         bad_agent_samples: shared.fleet.bad_agent_samples.load(Ordering::Relaxed),
         latency_us: s.summary(),
         other_servers: shared.presence.others(),
+        quarantined_files: shared.store.quarantined().len() as u64,
     }
 }
 

@@ -156,7 +156,7 @@ async fn acknowledged_writes_survive_kill_9() {
             let k = known.get_mut(map).unwrap();
             let reply = ask(
                 &session,
-                &keys.map(map),
+                &keys.map_write(map),
                 Some(update(seq)),
                 Duration::from_secs(1),
             )
