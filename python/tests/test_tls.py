@@ -124,19 +124,22 @@ def _trusting(ca: Path) -> zenoh.Config:
     return conf
 
 
-def test_the_client_reaches_a_tls_server(tls_server):
-    port, certs = tls_server
-    endpoint = f"tls/127.0.0.1:{port}"
+def _served_status(endpoint: str, certs: Path):
+    """The server's status, to a client that trusts it, once the server is up."""
     deadline = time.monotonic() + STARTUP_S
     while True:
         with Client(endpoint, timeout=1.0, config=_trusting(certs / "ca.pem")) as client:
             try:
-                status = client.status()
-                break
+                return client.status()
             except NoReplyError:
                 assert time.monotonic() < deadline, (certs / "server.log").read_text()
-    assert status.protocol == 3
-    # The demo map is there, and a filter request through TLS is answered.
+
+
+def test_the_client_reaches_a_tls_server(tls_server):
+    port, certs = tls_server
+    endpoint = f"tls/127.0.0.1:{port}"
+    assert _served_status(endpoint, certs).protocol == 3
+    # The demo map is there, read through TLS.
     with Client(endpoint, timeout=5.0, config=_trusting(certs / "ca.pem")) as client:
         assert client.get_map("warehouse").version >= 1
 
@@ -144,15 +147,8 @@ def test_the_client_reaches_a_tls_server(tls_server):
 def test_a_client_that_does_not_trust_the_server_gets_no_reply(tls_server):
     port, certs = tls_server
     endpoint = f"tls/127.0.0.1:{port}"
-    # Wait until the server serves a client that trusts it, then try one that does not.
-    deadline = time.monotonic() + STARTUP_S
-    while True:
-        with Client(endpoint, timeout=1.0, config=_trusting(certs / "ca.pem")) as client:
-            try:
-                client.status()
-                break
-            except NoReplyError:
-                assert time.monotonic() < deadline
+    # Once the server serves a client that trusts it, one that does not is not served.
+    _served_status(endpoint, certs)
     with Client(endpoint, timeout=1.0) as stranger:
         with pytest.raises(NoReplyError):
             stranger.status()
