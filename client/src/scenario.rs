@@ -14,7 +14,10 @@
 //! several convex parts lists each as its own entry under the same `id`. Optional:
 //! `goal_tolerance` (0.1 m), `dt` (0.01 s), `substeps` (10), `stop_at_goal` (true),
 //! `cbf.order` (`"first"` or `{"high": {"alpha1": .., "alpha2": ..}}`), `cbf.geometry`
-//! (`"polygons"` or `"circles"`), and `expect`, the outcome the tests check.
+//! (`"polygons"` or `"circles"`), and `expect`, the outcome the tests check
+//! (`reached_goal`, `starts_unsafe`, `collision_free`, `relaxed`, and
+//! `binds: {"obstacles": 2, "within": 0.12}`: exactly that many obstacles come within
+//! `within` of `d_safe`, each at its own time).
 
 use std::path::Path;
 
@@ -146,6 +149,21 @@ pub struct Expect {
     pub starts_unsafe: bool,
     /// Collision-free after the first safe time.
     pub collision_free: Option<bool>,
+    /// Some tick ended `relaxed` (a CBF constraint could not be met).
+    pub relaxed: Option<bool>,
+    /// Which obstacles the robot comes close to.
+    pub binds: Option<Binds>,
+}
+
+/// Obstacles that bind: their least `h` over the run is at most `within` metres, so the
+/// robot came within `d_safe + within` of them.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Binds {
+    /// How many obstacles (counted by `id`, parts together) come that close, exactly.
+    pub obstacles: usize,
+    /// The margin above `d_safe`, metres.
+    pub within: f64,
 }
 
 /// A scenario file.
