@@ -1,6 +1,8 @@
 //! Every scenario file runs to the outcome its `expect` block states: the paper's three
-//! cases, the narrow passage (exact polygons pass, bounding circles do not), and the
-//! unicycle at a wall (first order collides, high order brakes).
+//! cases, Case II.2's passage (first order goes around, high order binds two obstacles,
+//! bounding circles stall), an L-shaped obstacle in two parts, the narrow passage (exact
+//! polygons pass, bounding circles do not), and the unicycle at a wall (first order
+//! collides, high order brakes).
 
 use std::path::{Path, PathBuf};
 
@@ -70,6 +72,61 @@ fn check(path: &Path) {
         Some(false) => assert!(s.collisions > 0, "{name}: expected a collision"),
         None => {}
     }
+    if let Some(relaxed) = expect.relaxed {
+        assert_eq!(
+            s.relaxed > 0,
+            relaxed,
+            "{name}: {} relaxed ticks",
+            s.relaxed
+        );
+    }
+    if let Some(binds) = expect.binds {
+        let closest = closest_approaches(&run);
+        let near: Vec<_> = closest
+            .iter()
+            .filter(|(_, h, _)| *h <= binds.within)
+            .collect();
+        assert_eq!(
+            near.len(),
+            binds.obstacles,
+            "{name}: obstacles within {} m of d_safe, of {closest:?}",
+            binds.within
+        );
+        for (k, a) in near.iter().enumerate() {
+            for b in &near[..k] {
+                assert!(
+                    (a.2 - b.2).abs() >= BIND_APART,
+                    "{name}: {} and {} closest at the same time",
+                    a.0,
+                    b.0
+                );
+            }
+        }
+    }
+}
+
+/// Two obstacles bind "at different times" when their closest approaches are at least
+/// this far apart, seconds: more than the time the robot takes to pass a corner.
+const BIND_APART: f64 = 1.0;
+
+/// Each obstacle's least h over the run and when, its parts (entries sharing an `id`)
+/// taken together.
+fn closest_approaches(run: &polycbf_client::cli::sim::Run) -> Vec<(String, f64, f64)> {
+    let mut out: Vec<(String, f64, f64)> = Vec::new();
+    for (k, o) in run.scenario.obstacles.iter().enumerate() {
+        let (h, t) = run
+            .result
+            .trace
+            .iter()
+            .map(|r| (r.h[k], r.t))
+            .fold((f64::INFINITY, 0.0), |a, b| if b.0 < a.0 { b } else { a });
+        match out.iter_mut().find(|(id, _, _)| *id == o.id) {
+            Some(entry) if h < entry.1 => *entry = (o.id.clone(), h, t),
+            Some(_) => {}
+            None => out.push((o.id.clone(), h, t)),
+        }
+    }
+    out
 }
 
 macro_rules! scenario_test {
@@ -91,8 +148,28 @@ scenario_test!(
     "paper/case2_1_start_in_collision.json"
 );
 scenario_test!(
+    paper_case_2_1_facing_away_recovers_later,
+    "paper/case2_1_facing_away.json"
+);
+scenario_test!(
     paper_case_2_2_four_obstacles,
     "paper/case2_2_four_obstacles.json"
+);
+scenario_test!(
+    paper_case_2_2_passage_first_order_goes_around,
+    "paper/case2_2_passage.json"
+);
+scenario_test!(
+    paper_case_2_2_passage_high_order_binds_two_obstacles,
+    "paper/case2_2_passage_hocbf.json"
+);
+scenario_test!(
+    paper_case_2_2_passage_bounding_circles_stall,
+    "paper/case2_2_passage_circles.json"
+);
+scenario_test!(
+    l_shaped_obstacle_in_two_convex_parts,
+    "paper/l_shaped_obstacle.json"
 );
 scenario_test!(
     narrow_passage_exact_polygons_pass,
@@ -136,4 +213,16 @@ fn case_2_1_is_resolved_within_three_seconds() {
     .unwrap();
     let t = run.result.summary.first_safe_time.unwrap();
     assert!(t > 0.0 && t < 3.0, "first safe at {t}");
+}
+
+/// Facing away from the goal, the robot turns about before it drives out: resolved near
+/// the paper's 2.15 s, later than the 0.88 s of the start that faces the goal.
+#[test]
+fn case_2_1_facing_away_is_resolved_near_the_papers_time() {
+    let run = run_file(
+        &Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/paper/case2_1_facing_away.json"),
+    )
+    .unwrap();
+    let t = run.result.summary.first_safe_time.unwrap();
+    assert!(t > 1.5 && t < 3.0, "first safe at {t}");
 }
