@@ -38,6 +38,13 @@ fn cell_of(p: &Vector2<f64>) -> Cell {
     ((p.x / CELL).floor() as i64, (p.y / CELL).floor() as i64)
 }
 
+/// How many cells the box from cell `lo` to cell `hi` spans, saturating: a huge but
+/// finite reach spans more cells than an `i64` counts.
+pub(crate) fn cells_between(lo: Cell, hi: Cell) -> i64 {
+    let span = |a: i64, b: i64| b.saturating_sub(a).saturating_add(1);
+    span(lo.0, hi.0).saturating_mul(span(lo.1, hi.1))
+}
+
 /// What an entry is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Kind {
@@ -199,7 +206,7 @@ impl MapFleet {
         let (x0, y0) = cell_of(&(centre - Vector2::repeat(reach)));
         let (x1, y1) = cell_of(&(centre + Vector2::repeat(reach)));
         let mut members: Vec<(Arc<str>, Kind)> = Vec::new();
-        let cells = (x1 - x0 + 1).saturating_mul(y1 - y0 + 1);
+        let cells = cells_between((x0, y0), (x1, y1));
         if self.cells.is_empty() {
             return Vec::new();
         }

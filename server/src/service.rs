@@ -14,10 +14,13 @@ use polycbf_core::ConvexPolygon;
 use polycbf_proto::limits::MAX_SPEED;
 use polycbf_proto::{
     BarrierKind, BarrierReply, BatchItem, BatchReply, BatchRequest, BatchResult, ErrorBody,
-    ErrorCode, FilterOutcome, FilterReply, FilterRequest, Format, Keys, Limits, MapUpdate, ShapeRef,
+    ErrorCode, FilterOutcome, FilterReply, FilterRequest, Format, Keys, Limits, MapUpdate,
+    ShapeRef,
 };
 
-use crate::fleet::{bounding_disc, drift_velocity, Fleet, Kind, MapFleet, Neighbour, RobotEntry};
+use crate::fleet::{
+    bounding_disc, cells_between, drift_velocity, Fleet, Kind, MapFleet, Neighbour, RobotEntry,
+};
 use crate::hedge;
 use crate::refusal::Refusal;
 use crate::store::{resolve_params, FleetParams, Map, MapStore};
@@ -358,7 +361,7 @@ impl BatchGrid {
                 }
             }
         };
-        if !reach.is_finite() || (x1 - x0 + 1).saturating_mul(y1 - y0 + 1) > 1024 {
+        if !reach.is_finite() || cells_between((x0, y0), (x1, y1)) > 1024 {
             (0..robots.len()).for_each(visit);
         } else {
             for cy in y0..=y1 {
