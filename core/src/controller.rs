@@ -285,10 +285,17 @@ fn solve_with_fallback(
             .collect()
     };
 
+    // A solution with a NaN or infinity in `u` (a nominal input near `f64::MAX` overflows
+    // the objective) is no answer.
+    let answered = |sol: &QpSolution| {
+        sol.status == QpStatus::Solved && sol.x.iter().take(m).all(|v| v.is_finite())
+    };
     let first = qp.solve();
     let mut qp_us = first.solve_us;
     let (u, status) = match first.status {
-        QpStatus::Solved => (clamp(&first.x.as_slice()[..m]), FilterStatus::Optimal),
+        QpStatus::Solved if answered(&first) => {
+            (clamp(&first.x.as_slice()[..m]), FilterStatus::Optimal)
+        }
         _ => {
             let relaxed = Instant::now();
             let rows: Vec<_> = barriers.iter().flat_map(Barrier::rows).collect();
@@ -308,7 +315,7 @@ fn solve_with_fallback(
                 None => least_violation_problem(m, &barriers, u_min, u_max, u_ref).solve(),
             };
             qp_us += sol.solve_us;
-            if sol.status == QpStatus::Solved {
+            if answered(&sol) {
                 let u = clamp(&sol.x.as_slice()[..m]);
                 let violation = barriers.iter().map(|b| b.violation(&u)).sum();
                 (u, FilterStatus::Relaxed { violation })
