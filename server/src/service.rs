@@ -18,7 +18,9 @@ use polycbf_proto::{
     ShapeRef,
 };
 
-use crate::fleet::{bounding_disc, drift_velocity, Fleet, Kind, MapFleet, Neighbour, RobotEntry};
+use crate::fleet::{
+    bounding_disc, cells_between, drift_velocity, Fleet, Kind, MapFleet, Neighbour, RobotEntry,
+};
 use crate::hedge;
 use crate::refusal::Refusal;
 use crate::store::{resolve_params, FleetParams, Map, MapStore};
@@ -387,7 +389,7 @@ impl BatchGrid {
                 }
             }
         };
-        if !reach.is_finite() || (x1 - x0 + 1).saturating_mul(y1 - y0 + 1) > 1024 {
+        if !reach.is_finite() || cells_between((x0, y0), (x1, y1)) > 1024 {
             (0..robots.len()).for_each(visit);
         } else {
             for cy in y0..=y1 {
