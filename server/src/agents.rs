@@ -6,6 +6,7 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use nalgebra::Vector2;
+use polycbf_core::polygon::MAX_COORDINATE;
 use polycbf_core::{ConvexPolygon, Pose};
 use polycbf_proto::limits::MAX_SPEED;
 use polycbf_proto::{AgentSample, ErrorBody, ErrorCode, Format, Keys, Limits};
@@ -45,6 +46,7 @@ pub fn take(
             "pose and velocity must be finite",
         ));
     }
+    within_world("pose", sample.pose[0], sample.pose[1])?;
     let velocity = Vector2::new(sample.velocity[0], sample.velocity[1]);
     let max_speed = sample.max_speed.unwrap_or(velocity.norm());
     if !(max_speed >= velocity.norm() && max_speed <= MAX_SPEED) {
@@ -93,4 +95,16 @@ pub fn take_or_count(
             e.message
         );
     }
+}
+
+/// Refuses a position further than [`MAX_COORDINATE`] from the origin on either axis, as
+/// polygons are: past it, distances between shapes overflow or lose every digit.
+pub(crate) fn within_world(what: &str, x: f64, y: f64) -> Result<(), ErrorBody> {
+    if x.abs().max(y.abs()) <= MAX_COORDINATE {
+        return Ok(());
+    }
+    Err(ErrorBody::new(
+        ErrorCode::LimitExceeded,
+        format!("{what}: position ({x:e}, {y:e}) is beyond the limit of {MAX_COORDINATE:e} m"),
+    ))
 }

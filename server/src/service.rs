@@ -83,6 +83,7 @@ fn resolve(map: &Map, id: &str, request: &FilterRequest) -> Result<Robot, ErrorB
         .check_state(&request.state)
         .map_err(|e| e.refusal(""))?;
     params.validate(model).map_err(|e| e.refusal("params"))?;
+    crate::agents::within_world("state", request.state[0], request.state[1])?;
     let (centre, radius) = bounding_disc(&shape, model.pose(&request.state));
     let (lo, hi) = params.bounds(model);
     let (p_rate, theta_rate) = model.pose_rate_bound(&request.state, lo, hi);

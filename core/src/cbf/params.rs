@@ -129,6 +129,14 @@ impl CbfParams {
         Ok(())
     }
 
+    /// The largest class-K gain (`gamma`, `alpha1`, `alpha2`): far above any that makes
+    /// sense for a robot (the paper's is 0.3), and low enough that `γ h` and its products
+    /// stay finite for every h a polygon within `MAX_COORDINATE` can give.
+    pub const MAX_GAIN: f64 = 1e6;
+
+    /// The largest `d_safe` and `epsilon`, by the same reasoning.
+    pub const MAX_MARGIN: f64 = 1e6;
+
     /// Checks what does not depend on the model: the gains, margins and orders, and that
     /// the bounds given are finite (their lengths are the model's business, see
     /// [`validate`](Self::validate)). For defaults that robots of any model will use.
@@ -140,12 +148,39 @@ impl CbfParams {
                 Err(ParamError::OutOfRange { field, value, rule })
             }
         };
-        check("gamma", self.gamma, self.gamma > 0.0, "must be > 0")?;
-        check("d_safe", self.d_safe, self.d_safe >= 0.0, "must be >= 0")?;
-        check("epsilon", self.epsilon, self.epsilon >= 0.0, "must be >= 0")?;
+        let gain = |v: f64| v > 0.0 && v <= Self::MAX_GAIN;
+        let margin = |v: f64| (0.0..=Self::MAX_MARGIN).contains(&v);
+        check(
+            "gamma",
+            self.gamma,
+            gain(self.gamma),
+            "must be > 0 and at most 1e6",
+        )?;
+        check(
+            "d_safe",
+            self.d_safe,
+            margin(self.d_safe),
+            "must be >= 0 and at most 1e6",
+        )?;
+        check(
+            "epsilon",
+            self.epsilon,
+            margin(self.epsilon),
+            "must be >= 0 and at most 1e6",
+        )?;
         if let CbfOrder::HighOrder { alpha1, alpha2 } = self.order {
-            check("alpha1", alpha1, alpha1 > 0.0, "must be > 0")?;
-            check("alpha2", alpha2, alpha2 > 0.0, "must be > 0")?;
+            check(
+                "alpha1",
+                alpha1,
+                gain(alpha1),
+                "must be > 0 and at most 1e6",
+            )?;
+            check(
+                "alpha2",
+                alpha2,
+                gain(alpha2),
+                "must be > 0 and at most 1e6",
+            )?;
         }
         for (what, bound) in [("u_min", &self.u_min), ("u_max", &self.u_max)] {
             let bound = bound.as_deref().unwrap_or_default();

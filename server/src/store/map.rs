@@ -57,8 +57,12 @@ impl FleetParams {
                 format!("{field}.{name} = {v} is out of range: {rule}"),
             )
         };
-        if !(robot_d_safe.is_finite() && robot_d_safe >= 0.0) {
-            return Err(bad("robot_d_safe", robot_d_safe, "must be >= 0"));
+        if !(robot_d_safe.is_finite() && (0.0..=CbfParams::MAX_MARGIN).contains(&robot_d_safe)) {
+            return Err(bad(
+                "robot_d_safe",
+                robot_d_safe,
+                "must be >= 0 and at most 1e6",
+            ));
         }
         if !(ttl.is_finite() && ttl > 0.0 && ttl <= MAX_FLEET_TTL_S) {
             return Err(bad(

@@ -382,7 +382,6 @@ proptest! {
 
     /// Filter requests with broken fields, mutated on the wire.
     #[test]
-    #[ignore = "fails: robot states near ±f64::MAX are accepted and give sd = inf against peers (unfixed)"]
     fn filter_requests_are_answered(
         request in request(),
         format in format(),
@@ -401,7 +400,6 @@ proptest! {
 
     /// Batches of broken requests, odd and repeated robot names, wild deadlines.
     #[test]
-    #[ignore = "fails: robot states near ±f64::MAX are accepted and give sd = inf against peers (unfixed)"]
     fn batches_are_answered(
         items in prop::collection::vec((robot_name(), request()), 0..10),
         deadline in prop_oneof![3 => Just(None), 1 => (1.0..1000.0f64).prop_map(Some), 1 => wild().prop_map(Some)],
@@ -463,7 +461,6 @@ proptest! {
     /// Map writes with broken polygons and defaults, then robots filtered on what was
     /// stored.
     #[test]
-    #[ignore = "fails: robot states near ±f64::MAX are accepted and give sd = inf against peers (unfixed)"]
     fn map_writes_are_answered_and_filtered_on(
         update in map_update(),
         format in format(),
@@ -484,7 +481,6 @@ proptest! {
     /// Agent samples with broken shapes and numbers on odd keys, then robots filtered
     /// among the agents taken.
     #[test]
-    #[ignore = "fails: robot states near ±f64::MAX are accepted and give sd = inf against peers (unfixed)"]
     fn agent_samples_are_taken_or_counted(
         shape in vertices([0.0, 0.0], 0.1..0.8),
         pose in [or_wild(0.0..24.0, 6), or_wild(0.0..16.0, 6), or_wild(-4.0..4.0, 6)],
