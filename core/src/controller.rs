@@ -6,8 +6,10 @@
 //! How a solve ends is a [`FilterStatus`], never an error: `Optimal` when every CBF
 //! constraint and the input bounds can be met; otherwise the fallback minimises the CBF
 //! violations (their sum of squares, weighted far above the distance to the nominal input)
-//! subject to the input bounds (the CLF is dropped; [`planar::least_violation`] over `u`
-//! alone, [`least_violation_problem`] if that does not settle) and reports `Relaxed` with the total
+//! subject to the input bounds (the CLF is dropped), keeping the obstacles' and peers'
+//! rows exact when only agents' rows conflict, then the obstacles' alone, then none
+//! ([`planar::least_violation_within`] over `u` alone, [`least_violation_problem`] if
+//! that does not settle), and reports `Relaxed` with the total
 //! violation `Σ max(0, rhs_i − lhs_i · u)`; `Infeasible` only if the fallback
 //! itself fails, with `u` the nominal input clamped to the bounds. A NaN state or a wrong
 //! dimension is a [`BarrierError`].
@@ -16,7 +18,7 @@ use std::time::Instant;
 
 use nalgebra::{DVector, Vector2};
 
-use crate::cbf::{barriers, barriers_among, Barrier, BarrierError, CbfParams, Scene};
+use crate::cbf::{barriers, barriers_among, Against, Barrier, BarrierError, CbfParams, Scene};
 use crate::model::Model;
 use crate::polygon::ConvexPolygon;
 use crate::qp::{planar, DenseQp, QpSolution, QpStatus};
@@ -298,14 +300,7 @@ fn solve_with_fallback(
         }
         _ => {
             let relaxed = Instant::now();
-            let rows: Vec<_> = barriers.iter().flat_map(Barrier::rows).collect();
-            let planar = planar::least_violation(
-                &rows,
-                LEAST_VIOLATION_WEIGHT,
-                Vector2::from_column_slice(u_ref),
-                Vector2::from_column_slice(u_min),
-                Vector2::from_column_slice(u_max),
-            );
+            let planar = relaxed_planar(&barriers, u_ref, u_min, u_max);
             let sol = match planar {
                 Some(u) => QpSolution {
                     x: DVector::from_column_slice(u.as_slice()),
@@ -331,6 +326,56 @@ fn solve_with_fallback(
         qp_us,
         total_us: start.elapsed().as_secs_f64() * 1e6,
     }
+}
+
+/// The relaxed input over `u` alone, keeping as many kinds of barrier exact as can be
+/// kept: the obstacles and peers with only the agents' rows relaxed, then the obstacles
+/// with the movers' rows relaxed, then every row relaxed ([`planar::least_violation`]).
+///
+/// A shelf does not move and a peer yields its own half, while an agent is driven by
+/// someone else and may close faster than the robot can get away: when an agent makes
+/// the constraints conflict, the robot gives way to it as far as the shelves and its
+/// peers allow, rather than trading a contact with the agent for one with them. With
+/// every `h >= 0` and standstill in the bounds, `u = 0` holds every obstacle row of a
+/// first-order filter and the robot's half of every peer row, so the first tier is
+/// feasible unless an age margin or a high-order row takes standstill away.
+fn relaxed_planar(
+    barriers: &[Barrier],
+    u_ref: &[f64],
+    u_min: &[f64],
+    u_max: &[f64],
+) -> Option<Vector2<f64>> {
+    let kept_first: [fn(Against) -> bool; 2] = [
+        |a| !matches!(a, Against::Agent(_)),
+        |a| matches!(a, Against::Obstacle(_)),
+    ];
+    let (u_ref, lo, hi) = (
+        Vector2::from_column_slice(u_ref),
+        Vector2::from_column_slice(u_min),
+        Vector2::from_column_slice(u_max),
+    );
+    let mut tried_soft = usize::MAX;
+    for keep in kept_first {
+        let (hard, soft): (Vec<_>, Vec<_>) = barriers.iter().partition(|b| keep(b.against));
+        if soft.is_empty() || hard.is_empty() || soft.len() == tried_soft {
+            continue;
+        }
+        tried_soft = soft.len();
+        let rows = |bs: &[&Barrier]| -> Vec<_> { bs.iter().flat_map(|b| b.rows()).collect() };
+        let u = planar::least_violation_within(
+            &rows(&hard),
+            &rows(&soft),
+            LEAST_VIOLATION_WEIGHT,
+            u_ref,
+            lo,
+            hi,
+        );
+        if u.is_some() {
+            return u;
+        }
+    }
+    let rows: Vec<_> = barriers.iter().flat_map(Barrier::rows).collect();
+    planar::least_violation(&rows, LEAST_VIOLATION_WEIGHT, u_ref, lo, hi)
 }
 
 /// The weight `M` of the squared violations in the least-violation problem.

@@ -379,3 +379,66 @@ fn an_agent_crossing_a_single_integrator_is_avoided() {
 fn an_agent_crossing_a_kinematic_unicycle_is_avoided() {
     crossing(Model::KinematicUnicycle);
 }
+
+/// An agent walks head on at a kinematic unicycle that has a wall 0.3 m behind it. The
+/// robot backs away until the wall stops it, and from then on the agent's row and the
+/// wall's conflict: the relaxed filter keeps the wall's row exactly and lets the agent's
+/// go, so the robot never touches the wall (oracle sd >= -1e-6, the zero-order hold's
+/// error), though the agent, which does not avoid anyone, walks into it.
+#[test]
+fn an_agent_pressing_a_robot_against_a_wall_gives_way_to_the_wall() {
+    let model = Model::KinematicUnicycle;
+    let params = CbfParams {
+        gamma: 2.0,
+        ..CbfParams::default()
+    };
+    let shape = robot_shape();
+    let wall = ConvexPolygon::new(&[[-0.8, -2.0], [-0.5, -2.0], [-0.5, 2.0], [-0.8, 2.0]]).unwrap();
+    let obstacles = [wall];
+    let agent = Agent {
+        shape: ConvexPolygon::rectangle(0.6, 0.6).unwrap(),
+        start: Pose::new(3.0, 0.0, 0.0),
+        velocity: Vector2::new(-1.0, 0.0),
+        clearance: 0.1,
+    };
+    let mut x = at_rest(model, 0.0, 0.0, 0.0);
+    let (mut wall_sd, mut agent_sd, mut relaxed) = (f64::INFINITY, f64::INFINITY, 0);
+    for tick in 0..300 {
+        let t = tick as f64 * DT;
+        let movers = [Mover {
+            shape: &agent.shape,
+            pose: agent.pose(t),
+            velocity: agent.velocity,
+            clearance: agent.clearance,
+            kind: MoverKind::Agent,
+        }];
+        let scene = Scene {
+            obstacles: &obstacles,
+            near: None,
+            movers: &movers,
+        };
+        let u_nom = [0.0, 0.0];
+        let out = safety_filter_among(
+            model,
+            std::slice::from_ref(&shape),
+            &scene,
+            &x,
+            &u_nom,
+            None,
+            &params,
+        )
+        .unwrap();
+        relaxed += usize::from(matches!(out.status, FilterStatus::Relaxed { .. }));
+        x = step(model, &x, &out.u, DT, 4);
+        let p = model.pose(&x);
+        wall_sd = wall_sd.min(oracle_sd_posed(&shape, p, &obstacles[0], Pose::default()));
+        agent_sd = agent_sd.min(oracle_sd_posed(&shape, p, &agent.shape, agent.pose(t + DT)));
+    }
+    eprintln!("wall sd {wall_sd}, agent sd {agent_sd}, {relaxed} relaxed ticks");
+    assert!(relaxed > 0, "the rows never conflicted");
+    assert!(
+        agent_sd < 0.0,
+        "the agent never reached the robot: {agent_sd}"
+    );
+    assert!(wall_sd >= -1e-6, "pushed into the wall: {wall_sd}");
+}

@@ -340,6 +340,60 @@ proptest! {
         prop_assert!(f <= g + 1e-9 * (1.0 + g), "planar {f} worse than clarabel {g}");
         prop_assert!((f - g).abs() < 1e-6 * (1.0 + g), "planar {f} clarabel {g}");
     }
+
+    /// The least violation of soft rows among inputs that hold hard rows exactly, against
+    /// the slack form with slacks on the soft rows only, solved by Clarabel. The hard rows
+    /// pass through the origin's side (`rhs <= 0`, as a peer's or an obstacle's row at
+    /// standstill does), so they always leave the origin feasible: every hard row held to
+    /// 1e-9, and the same value as Clarabel's to 1e-6 relative.
+    #[test]
+    fn least_violation_keeps_the_hard_rows(
+        hard in prop::collection::vec(((0.0..std::f64::consts::TAU), 0.1..3.0f64, -2.0..0.0f64), 1..6),
+        soft in prop::collection::vec(((0.0..std::f64::consts::TAU), 0.1..3.0f64, -2.0..2.0f64), 1..8),
+        u_ref in prop::collection::vec(-3.0..3.0f64, 2),
+    ) {
+        const M: f64 = 1e4;
+        let to_rows = |rows: Vec<(f64, f64, f64)>| -> Vec<(Vector2<f64>, f64)> {
+            rows.into_iter()
+                .map(|(theta, len, rhs)| (Vector2::new(theta.cos(), theta.sin()) * len, rhs))
+                .collect()
+        };
+        let (hard, soft) = (to_rows(hard), to_rows(soft));
+        let u_ref = Vector2::new(u_ref[0], u_ref[1]);
+        let (lo, hi) = (Vector2::new(-1.0, -1.5), Vector2::new(1.0, 1.5));
+        let u = planar::least_violation_within(&hard, &soft, M, u_ref, lo, hi).expect("settles");
+        prop_assert!(u.x >= lo.x && u.x <= hi.x && u.y >= lo.y && u.y <= hi.y, "{u}");
+        for (l, r) in &hard {
+            prop_assert!(l.dot(&u) >= r - 1e-9, "hard row {l} >= {r} broken at {u}");
+        }
+
+        let k = soft.len();
+        let mut qp = DenseQp::new(2 + k);
+        qp.p[(0, 0)] = 2.0;
+        qp.p[(1, 1)] = 2.0;
+        qp.q[0] = -2.0 * u_ref.x;
+        qp.q[1] = -2.0 * u_ref.y;
+        for (l, r) in &hard {
+            let row = qp.rows.push_zeroed(-r);
+            row[0] = -l.x;
+            row[1] = -l.y;
+        }
+        for (i, (l, r)) in soft.iter().enumerate() {
+            qp.p[(2 + i, 2 + i)] = 2.0 * M;
+            qp.lo[2 + i] = 0.0;
+            let row = qp.rows.push_zeroed(-r);
+            row[0] = -l.x;
+            row[1] = -l.y;
+            row[2 + i] = -1.0;
+        }
+        qp.lo[..2].copy_from_slice(lo.as_slice());
+        qp.hi[..2].copy_from_slice(hi.as_slice());
+        let reference = qp.solve_clarabel();
+        prop_assume!(reference.status == QpStatus::Solved);
+        let f = violation_objective(&soft, M, u_ref, u.as_slice());
+        let g = violation_objective(&soft, M, u_ref, &reference.x.as_slice()[..2]);
+        prop_assert!((f - g).abs() < 1e-6 * (1.0 + g), "planar {f} clarabel {g}");
+    }
 }
 
 proptest! {

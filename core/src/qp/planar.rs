@@ -149,15 +149,7 @@ fn project(c: Vector2<f64>, planes: &[HalfPlane]) -> Option<Vector2<f64>> {
 /// The input nearest `u_ref` among those that leave the least squared violation:
 /// `min |u − u_ref|² + weight Σ_i max(0, rhs_i − lhs_i · u)²` over `lo <= u <= hi`, for
 /// rows `lhs_i · u >= rhs_i` in two variables. `None` if the rows or bounds are not finite
-/// or the iteration does not settle.
-///
-/// The objective is convex, piecewise quadratic and continuously differentiable. Each
-/// step takes the rows violated at the current `u`, minimises the quadratic in which
-/// exactly those count, over the box (a two-variable QP, solved exactly), and moves
-/// towards that minimiser as far as the true objective keeps falling (an exact line
-/// search: the derivative along the step is piecewise linear). The step is a descent
-/// direction whenever `u` is not optimal, and it is zero exactly when `u` satisfies the
-/// optimality conditions, which is when the iteration stops.
+/// or the iteration does not settle. [`least_violation_within`] keeps some rows exactly.
 pub fn least_violation(
     rows: &[(Vector2<f64>, f64)],
     weight: f64,
@@ -165,17 +157,57 @@ pub fn least_violation(
     lo: Vector2<f64>,
     hi: Vector2<f64>,
 ) -> Option<Vector2<f64>> {
+    least_violation_within(&[], rows, weight, u_ref, lo, hi)
+}
+
+/// [`least_violation`] of the `soft` rows over the inputs that hold every `hard` row
+/// (`lhs · u >= rhs`) as well as the bounds. `None` also when no input in the box holds
+/// the hard rows.
+///
+/// The objective is convex, piecewise quadratic and continuously differentiable. Each
+/// step takes the soft rows violated at the current `u`, minimises the quadratic in which
+/// exactly those count, over the box and the hard rows (a two-variable QP, solved
+/// exactly), and moves towards that minimiser as far as the true objective keeps falling
+/// (an exact line search: the derivative along the step is piecewise linear). The set of
+/// inputs holding the hard rows is convex and both ends of a step lie in it, so every
+/// iterate does. The step is a descent direction whenever `u` is not optimal, and it is
+/// zero exactly when `u` satisfies the optimality conditions, which is when the iteration
+/// stops. It starts from the input nearest `u_ref` that holds the hard rows.
+pub fn least_violation_within(
+    hard: &[(Vector2<f64>, f64)],
+    soft: &[(Vector2<f64>, f64)],
+    weight: f64,
+    u_ref: Vector2<f64>,
+    lo: Vector2<f64>,
+    hi: Vector2<f64>,
+) -> Option<Vector2<f64>> {
+    let rows = soft;
     let finite = |v: &Vector2<f64>| v.iter().all(|x| x.is_finite());
-    if !rows.iter().all(|(l, r)| finite(l) && r.is_finite()) || !finite(&u_ref) {
+    let all_finite =
+        |rows: &[(Vector2<f64>, f64)]| rows.iter().all(|(l, r)| finite(l) && r.is_finite());
+    if !all_finite(hard) || !all_finite(soft) || !finite(&u_ref) {
         return None;
     }
     let shortfall = |u: Vector2<f64>, (l, r): &(Vector2<f64>, f64)| r - l.dot(&u);
     let clamp = |v: Vector2<f64>| v.zip_zip_map(&lo, &hi, |v, lo, hi| v.clamp(lo, hi));
-    let mut u = clamp(u_ref);
-    let mut breaks = Vec::with_capacity(rows.len());
     let mut box_qp = DenseQp::new(2);
     box_qp.lo = lo.as_slice().to_vec();
     box_qp.hi = hi.as_slice().to_vec();
+    box_qp.rows.reserve(hard.len());
+    for (l, r) in hard {
+        box_qp.rows.push((-l, -r));
+    }
+    let mut u = if hard.is_empty() {
+        clamp(u_ref)
+    } else {
+        box_qp.p = nalgebra::DMatrix::identity(2, 2) * 2.0;
+        box_qp.q.copy_from(&(-2.0 * u_ref));
+        match box_qp.solve_planar()? {
+            (x, QpStatus::Solved) => clamp(Vector2::new(x[0], x[1])),
+            _ => return None,
+        }
+    };
+    let mut breaks = Vec::with_capacity(rows.len());
     for _ in 0..60 {
         // The quadratic model in which the rows violated at u count.
         let mut p = Matrix2::identity() * 2.0;
@@ -186,7 +218,9 @@ pub fn least_violation(
         }
         box_qp.p.copy_from(&p);
         box_qp.q.copy_from(&q);
-        let (target, _) = box_qp.solve_planar()?;
+        let (target, QpStatus::Solved) = box_qp.solve_planar()? else {
+            return None;
+        };
         // Within the box exactly, not only to the solve's tolerance.
         let d = clamp(Vector2::new(target[0], target[1])) - u;
         if d.amax() <= 1e-13 * (1.0 + u.amax()) {
