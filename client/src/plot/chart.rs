@@ -2,10 +2,12 @@
 //! helpers that may carry a legend key, and the legend drawn when the plot is done.
 
 use std::path::Path;
+use std::sync::OnceLock;
 
 use anyhow::anyhow;
 use plotters::chart::SeriesAnno;
 use plotters::coord::types::RangedCoordf64;
+use plotters::coord::Shift;
 use plotters::element::{Drawable, PointCollection};
 use plotters::prelude::*;
 
@@ -18,6 +20,19 @@ const FRAME: (u32, u32) = (80, 100);
 
 /// Font of text drawn among the series.
 const TEXT: (&str, u32) = ("sans-serif", 14);
+
+/// Registers DejaVu Sans, which the `dejavu` crate carries, as the `sans-serif` every
+/// chart names: the bitmap backend draws text with it, and the SVG's legend boxes are sized
+/// by its glyph widths. No system font is read. Once per process; call before any text.
+pub(super) fn register_font() -> anyhow::Result<()> {
+    static REGISTERED: OnceLock<bool> = OnceLock::new();
+    let ok = *REGISTERED.get_or_init(|| {
+        plotters::style::register_font("sans-serif", FontStyle::Normal, dejavu::sans::regular())
+            .is_ok()
+    });
+    ok.then_some(())
+        .ok_or_else(|| anyhow!("plotting: the embedded DejaVu Sans did not parse"))
+}
 
 /// Every plotting error, with where it came from.
 pub(super) fn err<E: std::fmt::Display>(e: E) -> anyhow::Error {
@@ -74,7 +89,8 @@ fn closed(points: &[(f64, f64)]) -> Vec<(f64, f64)> {
     v
 }
 
-/// What a chart shows: caption, axes, size; [`Chart::render`] draws it into an SVG.
+/// What a chart shows: caption, axes, size; [`Chart::render`] draws it into an SVG,
+/// [`Chart::draw_on`] onto an area of any backend.
 #[derive(Debug, Clone)]
 pub(super) struct Chart {
     caption: String,
@@ -147,16 +163,29 @@ impl Chart {
     pub(super) fn render(
         self,
         path: &Path,
-        draw: impl FnOnce(&mut Plot<'_, '_>) -> anyhow::Result<()>,
+        draw: impl FnOnce(&mut Plot<'_, SVGBackend<'_>>) -> anyhow::Result<()>,
     ) -> anyhow::Result<()> {
         let root = SVGBackend::new(path, self.size).into_drawing_area();
         root.fill(&WHITE).map_err(err)?;
+        self.draw_on(&root, draw)?;
+        root.present().map_err(err)
+    }
+
+    /// Draws the chart on `area`, a whole image or one panel of a figure, of any backend;
+    /// [`Chart::equal_aspect`] fills the area's size, not the chart's.
+    pub(super) fn draw_on<DB: DrawingBackend>(
+        self,
+        area: &DrawingArea<DB, Shift>,
+        draw: impl FnOnce(&mut Plot<'_, DB>) -> anyhow::Result<()>,
+    ) -> anyhow::Result<()> {
+        register_font()?;
+        let size = area.dim_in_pixel();
         let ((x0, x1), (y0, y1)) = if self.equal_aspect {
-            equal_aspect(self.x, self.y, self.size)
+            equal_aspect(self.x, self.y, size)
         } else {
             (self.x, self.y)
         };
-        let mut chart = ChartBuilder::on(&root)
+        let mut chart = ChartBuilder::on(area)
             .caption(&self.caption, ("sans-serif", 20))
             .margin(15)
             .x_label_area_size(40)
@@ -182,7 +211,7 @@ impl Chart {
                 .draw()
                 .map_err(err)?;
         }
-        root.present().map_err(err)
+        Ok(())
     }
 }
 
@@ -197,47 +226,45 @@ pub(super) enum Key {
     Cross(ShapeStyle),
 }
 
-impl Key {
-    /// The glyph with its left end at `(x, y)`, pixels.
-    fn glyph<DB: DrawingBackend>(self, (x, y): (i32, i32)) -> DynElement<'static, DB, (i32, i32)> {
-        match self {
-            Key::Swatch(color) => {
-                Rectangle::new([(x, y - 5), (x + 14, y + 5)], color.filled()).into_dyn()
-            }
-            Key::Line(style) => PathElement::new(vec![(x, y), (x + 14, y)], style).into_dyn(),
-            Key::Cross(style) => Cross::new((x + 7, y), 5, style).into_dyn(),
-        }
-    }
-}
-
 /// The plane being drawn on, in the axes' units.
-pub(super) struct Plot<'a, 'b: 'a> {
-    chart: ChartContext<'a, SVGBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>,
+pub(super) struct Plot<'a, DB: DrawingBackend + 'a> {
+    chart: ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>,
     /// Whether any series has a legend key.
     keyed: bool,
 }
 
 /// A series just drawn; [`Series::key`] gives it a line in the legend.
-pub(super) struct Series<'p, 'a, 'b: 'a> {
-    anno: &'p mut SeriesAnno<'a, SVGBackend<'b>>,
+pub(super) struct Series<'p, 'a, DB: DrawingBackend + 'a> {
+    anno: &'p mut SeriesAnno<'a, DB>,
     keyed: &'p mut bool,
 }
 
-impl<'a, 'b: 'a> Series<'_, 'a, 'b> {
+impl<'a, DB: DrawingBackend + 'a> Series<'_, 'a, DB> {
     /// Lists the series in the legend as `label`, beside `key`.
     pub(super) fn key(self, label: impl Into<String>, key: Key) {
-        self.anno.label(label).legend(move |at| key.glyph(at));
+        // Each glyph with its left end at `(x, y)`, pixels. (A glyph boxed as one
+        // `DynElement` would have to be `'static`, and so would the backend.)
+        let anno = self.anno.label(label);
+        match key {
+            Key::Swatch(color) => anno.legend(move |(x, y)| {
+                Rectangle::new([(x, y - 5), (x + 14, y + 5)], color.filled())
+            }),
+            Key::Line(style) => {
+                anno.legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 14, y)], style))
+            }
+            Key::Cross(style) => anno.legend(move |(x, y)| Cross::new((x + 7, y), 5, style)),
+        };
         *self.keyed = true;
     }
 }
 
-impl<'a, 'b: 'a> Plot<'a, 'b> {
+impl<'a, DB: DrawingBackend + 'a> Plot<'a, DB> {
     /// Draws the elements as one series.
-    fn series<S, E>(&mut self, elements: S) -> anyhow::Result<Series<'_, 'a, 'b>>
+    fn series<S, E>(&mut self, elements: S) -> anyhow::Result<Series<'_, 'a, DB>>
     where
         S: IntoIterator<Item = E>,
         for<'e> &'e E: PointCollection<'e, (f64, f64)>,
-        E: Drawable<SVGBackend<'b>>,
+        E: Drawable<DB>,
     {
         let anno = self.chart.draw_series(elements).map_err(err)?;
         Ok(Series {
@@ -251,7 +278,7 @@ impl<'a, 'b: 'a> Plot<'a, 'b> {
         &mut self,
         points: &[(f64, f64)],
         style: impl Into<ShapeStyle>,
-    ) -> anyhow::Result<Series<'_, 'a, 'b>> {
+    ) -> anyhow::Result<Series<'_, 'a, DB>> {
         self.series(std::iter::once(Polygon::new(points.to_vec(), style)))
     }
 
@@ -260,7 +287,7 @@ impl<'a, 'b: 'a> Plot<'a, 'b> {
         &mut self,
         points: &[(f64, f64)],
         style: impl Into<ShapeStyle>,
-    ) -> anyhow::Result<Series<'_, 'a, 'b>> {
+    ) -> anyhow::Result<Series<'_, 'a, DB>> {
         self.series(std::iter::once(PathElement::new(closed(points), style)))
     }
 
@@ -269,7 +296,7 @@ impl<'a, 'b: 'a> Plot<'a, 'b> {
         &mut self,
         points: impl IntoIterator<Item = (f64, f64)>,
         style: impl Into<ShapeStyle>,
-    ) -> anyhow::Result<Series<'_, 'a, 'b>> {
+    ) -> anyhow::Result<Series<'_, 'a, DB>> {
         let points: Vec<_> = points.into_iter().collect();
         self.series(std::iter::once(PathElement::new(points, style)))
     }
@@ -279,7 +306,7 @@ impl<'a, 'b: 'a> Plot<'a, 'b> {
         &mut self,
         points: impl IntoIterator<Item = (f64, f64)>,
         style: impl Into<ShapeStyle>,
-    ) -> anyhow::Result<Series<'_, 'a, 'b>> {
+    ) -> anyhow::Result<Series<'_, 'a, DB>> {
         let points: Vec<_> = points.into_iter().collect();
         self.series(DashedLineSeries::new(points, 6, 4, style.into()))
     }
@@ -289,7 +316,7 @@ impl<'a, 'b: 'a> Plot<'a, 'b> {
         &mut self,
         at: (f64, f64),
         style: impl Into<ShapeStyle>,
-    ) -> anyhow::Result<Series<'_, 'a, 'b>> {
+    ) -> anyhow::Result<Series<'_, 'a, DB>> {
         self.series(std::iter::once(Cross::new(at, 8, style)))
     }
 

@@ -1,8 +1,9 @@
-//! SVG plots (plotters): a simulation run's four and the load generator's fleet, all
-//! drawn with one chart builder (`chart.rs`).
+//! SVG plots (plotters): a simulation run's four, its figure in the paper's arrangement,
+//! and the load generator's fleet, all drawn with one chart builder (`chart.rs`).
 
 mod chart;
 mod fleet;
+mod paper;
 mod run;
 
 pub use fleet::{fleet, Track};

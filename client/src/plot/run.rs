@@ -8,7 +8,12 @@ use polycbf_core::{ConfigurationObstacle, ConvexPolygon, PlacedRobot};
 
 use super::chart::{bounds, Chart, Key};
 
-fn world_polygon(shape: &ConvexPolygon, x: &[f64], config: &SimConfig) -> Vec<(f64, f64)> {
+/// A robot part's vertices in the world frame at state `x`.
+pub(super) fn world_polygon(
+    shape: &ConvexPolygon,
+    x: &[f64],
+    config: &SimConfig,
+) -> Vec<(f64, f64)> {
     let pose = config.model.pose(x);
     PlacedRobot::new(shape, pose)
         .vertices()
@@ -32,15 +37,15 @@ fn snapshot_rows(result: &SimResult, count: usize) -> Vec<usize> {
 }
 
 /// The scenario's name for obstacle `k`, or `O{k+1}` where it has none.
-fn obstacle_name(names: &[String], k: usize) -> String {
+pub(super) fn obstacle_name(names: &[String], k: usize) -> String {
     names
         .get(k)
         .cloned()
         .unwrap_or_else(|| format!("O{}", k + 1))
 }
 
-/// Writes `workspace.svg`, `md_space.svg`, `barriers.svg` and `inputs.svg` into `dir`;
-/// returns their paths.
+/// Writes `workspace.svg`, `md_space.svg`, `barriers.svg`, `inputs.svg` and the paper's
+/// combined figure (`paper.svg`, see [`super::paper`]) into `dir`; returns their paths.
 pub fn plot_run(
     config: &SimConfig,
     names: &[String],
@@ -58,7 +63,9 @@ pub fn plot_run(
     md_space(config, title, result, &files[1])?;
     barriers(config, names, title, result, &files[2])?;
     inputs(config, title, result, &files[3])?;
-    Ok(files.to_vec())
+    let mut files = files.to_vec();
+    files.extend(super::paper::write(config, names, title, result, dir)?);
+    Ok(files)
 }
 
 /// The obstacles, robot snapshots, trajectory and goal in the plane.
