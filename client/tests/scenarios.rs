@@ -1,8 +1,9 @@
 //! Every scenario file runs to the outcome its `expect` block states: the paper's three
 //! cases, Case II.2's passage (first order goes around, high order binds two obstacles,
 //! bounding circles stall), an L-shaped obstacle in two parts, the narrow passage (exact
-//! polygons pass, bounding circles do not), and the unicycle at a wall (first order
-//! collides, high order brakes).
+//! polygons pass, bounding circles do not), a unicycle through a gap narrower than its
+//! bounding circle (high order passes, circles stall), and the unicycle at a wall (first
+//! order collides, high order brakes).
 
 use std::path::{Path, PathBuf};
 
@@ -178,6 +179,14 @@ scenario_test!(
 scenario_test!(
     narrow_passage_bounding_circles_stall,
     "paper/narrow_passage_circles.json"
+);
+scenario_test!(
+    shape_tight_passage_high_order_fits_a_gap_below_the_bounding_circle,
+    "paper/shape_tight_passage.json"
+);
+scenario_test!(
+    shape_tight_passage_bounding_circles_stall,
+    "paper/shape_tight_passage_circles.json"
 );
 scenario_test!(
     first_order_cbf_cannot_brake_a_unicycle,
