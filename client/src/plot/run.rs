@@ -44,8 +44,8 @@ pub(super) fn obstacle_name(names: &[String], k: usize) -> String {
         .unwrap_or_else(|| format!("O{}", k + 1))
 }
 
-/// Writes `workspace.svg`, `md_space.svg`, `barriers.svg`, `inputs.svg` and the paper's
-/// combined figure (`paper.svg`, see [`super::paper`]) into `dir`; returns their paths.
+/// Writes `workspace.svg`, `md_space.svg`, `barriers.svg`, `inputs.svg` and the run in the
+/// paper's arrangement, `paper.svg` and `paper.png`, into `dir`; returns their paths.
 pub fn plot_run(
     config: &SimConfig,
     names: &[String],
