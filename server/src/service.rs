@@ -17,6 +17,7 @@ use polycbf_proto::{
     ErrorCode, FilterOutcome, FilterReply, FilterRequest, Format, Keys, Limits, MapUpdate,
     ShapeRef,
 };
+use rustc_hash::FxBuildHasher;
 
 use crate::fleet::{
     bounding_disc, cells_between, drift_velocity, Fleet, Kind, MapFleet, Neighbour, RobotEntry,
@@ -169,7 +170,8 @@ impl Robot {
     }
 
     /// Keeps the [`MAX_NEIGHBOURS`] nearest of `neighbours` (by the gap between bounding
-    /// circles, less their margins).
+    /// circles, less their margins), nearest first, ties in their given order. Each gap
+    /// is computed once: the sort compares cached keys.
     fn nearest(&self, neighbours: &mut Vec<Neighbour>) {
         if neighbours.len() <= MAX_NEIGHBOURS {
             return;
@@ -178,8 +180,13 @@ impl Robot {
             let (c, r) = bounding_disc(&n.shape, n.pose);
             (c - self.centre).norm() - r - n.margin
         };
-        neighbours.sort_by(|a, b| gap(a).total_cmp(&gap(b)));
-        neighbours.truncate(MAX_NEIGHBOURS);
+        let mut keyed: Vec<(f64, usize)> = neighbours.iter().map(gap).zip(0..).collect();
+        let order = |a: &(f64, usize), b: &(f64, usize)| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1));
+        keyed.select_nth_unstable_by(MAX_NEIGHBOURS - 1, order);
+        keyed.truncate(MAX_NEIGHBOURS);
+        keyed.sort_unstable_by(order);
+        let mut all: Vec<Option<Neighbour>> = neighbours.drain(..).map(Some).collect();
+        neighbours.extend(keyed.iter().filter_map(|&(_, k)| all[k].take()));
     }
 
     /// Its filtered control among `neighbours`, and the fleet entry it leaves.
@@ -339,7 +346,9 @@ const BATCH_CHUNK: usize = 16;
 /// A batch's own robots on a grid of cells, to find each one's neighbours among them.
 struct BatchGrid {
     cell: f64,
-    cells: HashMap<(i64, i64), Vec<usize>>,
+    cells: HashMap<(i64, i64), Vec<usize>, FxBuildHasher>,
+    /// Each robot as the others' neighbour, made once for the batch.
+    as_neighbour: Vec<Option<Neighbour>>,
     max_speed: f64,
     max_radius: f64,
 }
@@ -349,7 +358,11 @@ impl BatchGrid {
         let cell = 2.0;
         let mut grid = BatchGrid {
             cell,
-            cells: HashMap::new(),
+            cells: HashMap::default(),
+            as_neighbour: robots
+                .iter()
+                .map(|r| r.as_ref().ok().map(Robot::as_neighbour))
+                .collect(),
             max_speed: 0.0,
             max_radius: 0.0,
         };
@@ -386,7 +399,7 @@ impl BatchGrid {
             if let Some(other) = robots[j].as_ref().ok().filter(|_| j != k) {
                 let gap = (other.centre - me.centre).norm() - other.radius;
                 if gap <= me.horizon(other.rate) {
-                    out.push(other.as_neighbour());
+                    out.extend(self.as_neighbour[j].clone());
                 }
             }
         };
@@ -410,7 +423,7 @@ struct BatchSnapshot {
     map: Arc<Map>,
     table: Arc<MapFleet>,
     robots: Vec<Result<Robot, ErrorBody>>,
-    names: HashSet<Arc<str>>,
+    names: HashSet<Arc<str>, FxBuildHasher>,
     grid: BatchGrid,
     now: Instant,
 }
