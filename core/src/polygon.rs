@@ -106,6 +106,9 @@ pub struct ConvexPolygon {
     first_edge: usize,
     /// The edges in merge order (ascending normal angle), from `first_edge` on.
     merge_edges: Vec<MergeEdge>,
+    /// Their normal angles alone, for binary search: packed, so that a search reads a
+    /// cache line or two rather than one per step.
+    merge_angles: Vec<f64>,
     radius: f64,
     /// Centroid and the distance from it to the farthest vertex.
     circle: (Point2<f64>, f64),
@@ -229,7 +232,7 @@ impl ConvexPolygon {
         }
         let normal_angles: Vec<f64> = normals.iter().map(normal_angle).collect();
         let first_edge = first_edge(&normal_angles);
-        let merge_edges = (0..n)
+        let merge_edges: Vec<MergeEdge> = (0..n)
             .map(|i| {
                 let index = (first_edge + i) % n;
                 MergeEdge {
@@ -240,6 +243,7 @@ impl ConvexPolygon {
                 }
             })
             .collect();
+        let merge_angles = merge_edges.iter().map(|e| e.angle).collect();
         let radius = vertices.iter().map(|v| v.coords.norm()).fold(0.0, f64::max);
         let c = area_centroid(&vertices);
         let circle = (
@@ -256,6 +260,7 @@ impl ConvexPolygon {
             normal_angles,
             first_edge,
             merge_edges,
+            merge_angles,
             radius,
             circle,
             inradius,
@@ -317,6 +322,11 @@ impl ConvexPolygon {
     /// The edges from [`first_edge`](Self::first_edge) on, by ascending normal angle.
     pub(crate) fn merge_edges(&self) -> &[MergeEdge] {
         &self.merge_edges
+    }
+
+    /// The normal angles of [`merge_edges`](Self::merge_edges), ascending.
+    pub(crate) fn merge_angles(&self) -> &[f64] {
+        &self.merge_angles
     }
 
     /// Distance from the frame's origin to the farthest vertex.

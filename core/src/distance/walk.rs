@@ -187,6 +187,9 @@ struct Walk<'a> {
     /// The robot's body-frame edges in merge order; `−R`'s normal angles are theirs plus
     /// `turn`.
     r: &'a [MergeEdge],
+    /// Their normal angles, packed for the binary search of [`start`](Self::start).
+    oa: &'a [f64],
+    ra: &'a [f64],
 }
 
 impl<'a> Walk<'a> {
@@ -195,17 +198,19 @@ impl<'a> Walk<'a> {
             robot,
             o: obstacle.merge_edges(),
             r: robot.shape.merge_edges(),
+            oa: obstacle.merge_angles(),
+            ra: robot.shape.merge_angles(),
         }
     }
 
     /// The place of the first facet whose normal angle is at least `phi` (in [0, 2π)).
     fn start(&self, phi: f64) -> State {
-        let i = self.o.partition_point(|e| e.angle < phi) as isize;
+        let i = self.oa.partition_point(|&a| a < phi) as isize;
         let psi = phi - self.robot.turn;
         let j = if psi >= 0.0 {
-            self.r.partition_point(|e| e.angle < psi) as isize
+            self.ra.partition_point(|&a| a < psi) as isize
         } else {
-            self.r.partition_point(|e| e.angle < psi + TAU) as isize - self.r.len() as isize
+            self.ra.partition_point(|&a| a < psi + TAU) as isize - self.r.len() as isize
         };
         State { i, j }
     }
