@@ -78,6 +78,9 @@ pub struct PlacedRobot<'a> {
     pub(crate) cos_sin: (f64, f64),
     /// `θ + π` wrapped to [0, 2π): angle(−m_j) = angle(m_j^body) + turn (mod 2π).
     pub(crate) turn: f64,
+    /// `(cos θ, sin θ)` to 4e-5 (see [`rough_cos_sin`]), ready before `sin_cos` returns:
+    /// for guesses that only decide how much work is done, never what is found.
+    pub(crate) rough_cos_sin: (f64, f64),
 }
 
 impl<'a> PlacedRobot<'a> {
@@ -93,14 +96,16 @@ impl<'a> PlacedRobot<'a> {
     /// placement that serves one query.
     pub(crate) fn unlisted(shape: &'a ConvexPolygon, pose: Pose) -> Self {
         use std::f64::consts::PI;
-        let (s, c) = pose.theta.sin_cos();
         let turn = wrap_turn(pose.theta + PI);
+        let rough_cos_sin = rough_cos_sin(turn);
+        let (s, c) = pose.theta.sin_cos();
         Self {
             shape,
             pose,
             vertices: OnceLock::new(),
             cos_sin: (c, s),
             turn,
+            rough_cos_sin,
         }
     }
 
@@ -175,10 +180,60 @@ fn wrap_turn(t: f64) -> f64 {
     }
 }
 
+/// `(cos θ, sin θ)` to 4e-5 in each, from `turn = θ + π` in [0, 2π] and a few
+/// multiplications, no call.
+///
+/// With `q` the nearest whole number of quarter turns in `turn`, `r = turn − q π/2` lies in
+/// [−π/4, π/4], where Taylor polynomials give `sin r` to `r⁷/7! < 3.7e-5` and `cos r` to
+/// `r⁸/8! < 3.6e-6`. `θ = turn − π` is `q + 2` quarter turns plus `r`: `k = (q + 2) mod 4`
+/// swaps the two for odd `k` and sets the signs.
+#[inline(always)]
+fn rough_cos_sin(turn: f64) -> (f64, f64) {
+    use std::f64::consts::{FRAC_2_PI, FRAC_PI_2};
+    // Adding 1.5 · 2^52 rounds `turn / (π/2)` (in [0, 4]) to a whole number, which the
+    // sum's low mantissa bits then hold.
+    const ROUND: f64 = 6_755_399_441_055_744.0;
+    let big = turn * FRAC_2_PI + ROUND;
+    let q = big.to_bits();
+    let r = turn - (big - ROUND) * FRAC_PI_2;
+    let r2 = r * r;
+    let sin_r = r * (1.0 - r2 * (1.0 / 6.0 - r2 * (1.0 / 120.0)));
+    let cos_r = 1.0 - r2 * (0.5 - r2 * (1.0 / 24.0 - r2 * (1.0 / 720.0)));
+    let k = (q + 2) & 3;
+    // Odd `k` swaps the two; cos θ < 0 for k = 1, 2 (cos θ = −sin r at k = 1), sin θ < 0
+    // for k = 2, 3. Bit masks rather than branches: `k` is as likely one as another.
+    let swap = 0u64.wrapping_sub(k & 1);
+    let (cb, sb) = (cos_r.to_bits(), sin_r.to_bits());
+    let (c, s) = ((cb & !swap) | (sb & swap), (sb & !swap) | (cb & swap));
+    (
+        f64::from_bits(c ^ ((((k + 1) >> 1) & 1) << 63)),
+        f64::from_bits(s ^ ((k >> 1) << 63)),
+    )
+}
+
 impl PlacedRobot<'_> {
     /// `Rot(θ) v`: a body-frame vector in world axes, at this pose.
     #[inline]
     pub fn rotate(&self, v: &Vector2<f64>) -> Vector2<f64> {
         rotate(self.cos_sin, v)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The rough rotation is within its stated 4e-5 of `sin_cos` at every heading,
+    /// whole turns away included.
+    #[test]
+    fn rough_cos_sin_follows_sin_cos() {
+        let shape = ConvexPolygon::regular(3, 1.0).unwrap();
+        for k in -20_000..20_000 {
+            let theta = k as f64 * 1e-3;
+            let placed = PlacedRobot::unlisted(&shape, Pose::new(0.0, 0.0, theta));
+            let (c, s) = placed.cos_sin;
+            let (rc, rs) = placed.rough_cos_sin;
+            assert!((rc - c).abs() < 4e-5 && (rs - s).abs() < 4e-5, "{theta}");
+        }
     }
 }

@@ -120,10 +120,12 @@ impl Walk<'_> {
     }
 }
 
-/// From the obstacle's centroid to the robot's, world frame.
+/// From the obstacle's centroid to the robot's, world frame, by the rough rotation (to
+/// 1e-4 of the robot centroid's distance from its body origin): it only picks where the
+/// walk starts, and needs no wait for `sin_cos`.
 #[inline(always)]
 fn towards(robot: &PlacedRobot<'_>, obstacle: &ConvexPolygon) -> Vector2<f64> {
-    let (c, s) = robot.cos_sin;
+    let (c, s) = robot.rough_cos_sin;
     let centre = robot.shape.centroid();
     let robot_centre = robot.pose.position()
         + Vector2::new(c * centre.x - s * centre.y, s * centre.x + c * centre.y);
@@ -131,11 +133,15 @@ fn towards(robot: &PlacedRobot<'_>, obstacle: &ConvexPolygon) -> Vector2<f64> {
 }
 
 /// True when the discs inscribed about the two centroids overlap. Then so do the shapes:
-/// the origin is inside the CO, and the walk would only find that out.
+/// the origin is inside the CO, and the walk would only find that out. The discs are
+/// shrunk by the rough rotation's error in [`towards`] (each entry of the rough rotation is
+/// within 4e-5, so the centroid moves by less than `1e-4 (|c_x| + |c_y|)`).
 #[inline]
 pub(crate) fn surely_inside(robot: &PlacedRobot<'_>, obstacle: &ConvexPolygon) -> bool {
-    let r = robot.shape.inradius() + obstacle.inradius();
-    towards(robot, obstacle).norm_squared() < r * r
+    let centre = robot.shape.centroid();
+    let slack = 1e-4 * (centre.x.abs() + centre.y.abs());
+    let r = robot.shape.inradius() + obstacle.inradius() - slack;
+    r > 0.0 && towards(robot, obstacle).norm_squared() < r * r
 }
 
 /// The angle of `v` in [0, 2π), to 4e-6 rad: where the walk starts matters only for
