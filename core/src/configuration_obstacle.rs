@@ -244,6 +244,7 @@ fn vertex_of(robot: &PlacedRobot<'_>, obstacle: &ConvexPolygon, facet: &Facet) -
 /// World witness points `(on robot, on obstacle)` for a point `z` on the facet that runs
 /// from CO vertex `start` to CO vertex `end`, each given as `(obstacle vertex, robot
 /// vertex)`.
+#[inline]
 pub(crate) fn witnesses_on_facet(
     robot: &PlacedRobot<'_>,
     obstacle: &ConvexPolygon,
@@ -280,6 +281,7 @@ pub(crate) fn plane(
 }
 
 /// Analytic `(∂a/∂q, ∂b/∂q)` of one facet; see the module docs for the derivation.
+#[inline]
 pub(crate) fn facet_derivative(
     robot: &PlacedRobot<'_>,
     obstacle: &ConvexPolygon,

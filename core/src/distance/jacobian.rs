@@ -46,6 +46,7 @@ type FacetDerivative = (Matrix2x3<f64>, Vector3<f64>);
 /// On one active facet `n` is its normal `a`, so `∂n/∂q = ∂a/∂q`. At a CO vertex outside,
 /// `n = −z*/|z*|`, so `∂n/∂q = −(I − n nᵀ) ∂z*/∂q / |z*|`: the normal turns as the
 /// projection slides round the vertex, the faster the nearer it is.
+#[inline]
 pub(crate) fn critical_point_jacobian(
     robot: &PlacedRobot<'_>,
     obstacle: &ConvexPolygon,

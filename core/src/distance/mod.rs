@@ -236,6 +236,7 @@ impl Critical {
 }
 
 /// Normal, witnesses and gradient from the critical point, common to every method.
+#[inline]
 fn finish(
     robot: &PlacedRobot<'_>,
     obstacle: &ConvexPolygon,
