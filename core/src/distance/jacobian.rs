@@ -74,7 +74,7 @@ pub(crate) fn critical_point_jacobian(
             let dn = if c.inside || distance == 0.0 {
                 d_after.0
             } else {
-                -(Matrix2::identity() - normal * normal.transpose()) * dz / distance
+                -(Matrix2::identity() - normal * normal.transpose()) * dz * (1.0 / distance)
             };
             (dz, dn)
         }
@@ -86,14 +86,16 @@ pub(crate) fn critical_point_jacobian(
 /// `∂λ = (a · r − 2s) / |a|²` and `∂z = (r − a ∂λ) / 2`.
 fn single(f: &Facet, (da, db): FacetDerivative, z: &Vector2<f64>) -> Matrix2x3<f64> {
     let a = f.a;
-    let a2 = a.norm_squared();
-    let lambda = -2.0 * a.dot(z) / a2;
+    // One division, shared: the divider is the slow unit here, and each quotient has the
+    // rounding of one more product.
+    let inv_a2 = 1.0 / a.norm_squared();
+    let lambda = -2.0 * a.dot(z) * inv_a2;
     let mut dz = Matrix2x3::zeros();
     for c in 0..3 {
         let dac = Vector2::new(da[(0, c)], da[(1, c)]);
         let r = dac * -lambda;
         let s = db[c] - dac.dot(z);
-        let dlambda = (a.dot(&r) - 2.0 * s) / a2;
+        let dlambda = (a.dot(&r) - 2.0 * s) * inv_a2;
         dz.set_column(c, &((r - a * dlambda) * 0.5));
     }
     dz
@@ -114,12 +116,13 @@ fn pair(
     if det == 0.0 {
         return None;
     }
+    let inv_det = 1.0 / det;
     let mut dz = Matrix2x3::zeros();
     for c in 0..3 {
         let sf = db_f[c] - (da_f[(0, c)] * z.x + da_f[(1, c)] * z.y);
         let sg = db_g[c] - (da_g[(0, c)] * z.x + da_g[(1, c)] * z.y);
-        dz[(0, c)] = (g.a.y * sf - f.a.y * sg) / det;
-        dz[(1, c)] = (f.a.x * sg - g.a.x * sf) / det;
+        dz[(0, c)] = (g.a.y * sf - f.a.y * sg) * inv_det;
+        dz[(1, c)] = (f.a.x * sg - g.a.x * sf) * inv_det;
     }
     Some(dz)
 }
