@@ -120,10 +120,12 @@ impl Walk<'_> {
     }
 }
 
-/// From the obstacle's centroid to the robot's, world frame.
+/// From the obstacle's centroid to the robot's, world frame, by the rough rotation (to
+/// 1e-4 of the robot centroid's distance from its body origin): it only picks where the
+/// walk starts, and needs no wait for `sin_cos`.
 #[inline(always)]
 fn towards(robot: &PlacedRobot<'_>, obstacle: &ConvexPolygon) -> Vector2<f64> {
-    let (c, s) = robot.cos_sin;
+    let (c, s) = robot.rough_cos_sin;
     let centre = robot.shape.centroid();
     let robot_centre = robot.pose.position()
         + Vector2::new(c * centre.x - s * centre.y, s * centre.x + c * centre.y);
@@ -131,11 +133,15 @@ fn towards(robot: &PlacedRobot<'_>, obstacle: &ConvexPolygon) -> Vector2<f64> {
 }
 
 /// True when the discs inscribed about the two centroids overlap. Then so do the shapes:
-/// the origin is inside the CO, and the walk would only find that out.
+/// the origin is inside the CO, and the walk would only find that out. The discs are
+/// shrunk by the rough rotation's error in [`towards`] (each entry of the rough rotation is
+/// within 4e-5, so the centroid moves by less than `1e-4 (|c_x| + |c_y|)`).
 #[inline]
 pub(crate) fn surely_inside(robot: &PlacedRobot<'_>, obstacle: &ConvexPolygon) -> bool {
-    let r = robot.shape.inradius() + obstacle.inradius();
-    towards(robot, obstacle).norm_squared() < r * r
+    let centre = robot.shape.centroid();
+    let slack = 1e-4 * (centre.x.abs() + centre.y.abs());
+    let r = robot.shape.inradius() + obstacle.inradius() - slack;
+    r > 0.0 && towards(robot, obstacle).norm_squared() < r * r
 }
 
 /// The angle of `v` in [0, 2π), to 4e-6 rad: where the walk starts matters only for
@@ -187,6 +193,9 @@ struct Walk<'a> {
     /// The robot's body-frame edges in merge order; `−R`'s normal angles are theirs plus
     /// `turn`.
     r: &'a [MergeEdge],
+    /// Their normal angles, packed for the binary search of [`start`](Self::start).
+    oa: &'a [f64],
+    ra: &'a [f64],
 }
 
 impl<'a> Walk<'a> {
@@ -195,17 +204,19 @@ impl<'a> Walk<'a> {
             robot,
             o: obstacle.merge_edges(),
             r: robot.shape.merge_edges(),
+            oa: obstacle.merge_angles(),
+            ra: robot.shape.merge_angles(),
         }
     }
 
     /// The place of the first facet whose normal angle is at least `phi` (in [0, 2π)).
     fn start(&self, phi: f64) -> State {
-        let i = self.o.partition_point(|e| e.angle < phi) as isize;
+        let i = self.oa.partition_point(|&a| a < phi) as isize;
         let psi = phi - self.robot.turn;
         let j = if psi >= 0.0 {
-            self.r.partition_point(|e| e.angle < psi) as isize
+            self.ra.partition_point(|&a| a < psi) as isize
         } else {
-            self.r.partition_point(|e| e.angle < psi + TAU) as isize - self.r.len() as isize
+            self.ra.partition_point(|&a| a < psi + TAU) as isize - self.r.len() as isize
         };
         State { i, j }
     }
