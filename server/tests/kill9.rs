@@ -56,7 +56,13 @@ async fn ask(
         .ok()?;
     Some(match reply.result() {
         Ok(s) => Ok(s.payload().to_bytes().into_owned()),
-        Err(e) => Err(e.payload().to_bytes().into_owned()),
+        Err(e) => {
+            let bytes = e.payload().to_bytes().into_owned();
+            // A query whose server died under it ends in Zenoh's own error ("Timeout"),
+            // not the service's JSON: that is no answer.
+            serde_json::from_slice::<ErrorReply>(&bytes).ok()?;
+            Err(bytes)
+        }
     })
 }
 
