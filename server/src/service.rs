@@ -1,30 +1,26 @@
 //! What the service answers, independent of Zenoh: a route and a payload in, bytes out.
 
-use std::collections::{HashMap, HashSet};
 use std::sync::Arc;
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 use nalgebra::Vector2;
 use polycbf_core::cbf::{obstacle_reach, Against, CbfOrder, CbfParams, Mover, MoverKind, Scene};
-use polycbf_core::controller::safety_filter_among;
-
-use polycbf_core::controller::FilterStatus;
+use polycbf_core::controller::{safety_filter_among, FilterStatus};
 use polycbf_core::model::Model;
 use polycbf_core::ConvexPolygon;
 use polycbf_proto::limits::{MAX_REQUEST_WORK, MAX_SPEED};
 use polycbf_proto::{
-    BarrierKind, BarrierReply, BatchItem, BatchReply, BatchRequest, BatchResult, ErrorBody,
-    ErrorCode, FilterOutcome, FilterReply, FilterRequest, Format, Keys, Limits, MapUpdate,
-    ShapeRef,
+    BarrierKind, BarrierReply, ErrorBody, ErrorCode, FilterOutcome, FilterReply, FilterRequest,
+    Format, Keys, MapUpdate, ShapeRef,
 };
-use rustc_hash::FxBuildHasher;
 
-use crate::fleet::{
-    bounding_disc, cells_between, drift_velocity, Fleet, Kind, MapFleet, Neighbour, RobotEntry,
-};
-use crate::hedge;
+use crate::fleet::{bounding_disc, drift_velocity, Fleet, Kind, MapFleet, Neighbour, RobotEntry};
 use crate::refusal::Refusal;
 use crate::store::{resolve_params, FleetParams, Map, MapStore};
+
+mod batch;
+
+pub use batch::handle_batch;
 
 /// The most robots and agents one robot is filtered against: the nearest, so that a
 /// crowd (or a batch of robots stacked on one spot) costs each robot a bounded amount of
@@ -338,193 +334,6 @@ pub fn handle_fleet(
 ) -> Result<Vec<u8>, ErrorBody> {
     store.get(map).ok_or_else(|| unknown_map(map))?;
     Ok(format.encode(&fleet.map(map).table(map, Instant::now())))
-}
-
-/// Robots a batch hands to one thread at a time.
-const BATCH_CHUNK: usize = 16;
-
-/// A batch's own robots on a grid of cells, to find each one's neighbours among them.
-struct BatchGrid {
-    cell: f64,
-    cells: HashMap<(i64, i64), Vec<usize>, FxBuildHasher>,
-    /// Each robot as the others' neighbour, made once for the batch.
-    as_neighbour: Vec<Option<Neighbour>>,
-    max_speed: f64,
-    max_radius: f64,
-}
-
-impl BatchGrid {
-    fn new(robots: &[Result<Robot, ErrorBody>]) -> Self {
-        let cell = 2.0;
-        let mut grid = BatchGrid {
-            cell,
-            cells: HashMap::default(),
-            as_neighbour: robots
-                .iter()
-                .map(|r| r.as_ref().ok().map(Robot::as_neighbour))
-                .collect(),
-            max_speed: 0.0,
-            max_radius: 0.0,
-        };
-        for (k, r) in robots.iter().enumerate() {
-            if let Ok(r) = r {
-                grid.cells
-                    .entry(grid.cell_of(&r.centre))
-                    .or_default()
-                    .push(k);
-                grid.max_speed = grid.max_speed.max(r.rate);
-                grid.max_radius = grid.max_radius.max(r.radius);
-            }
-        }
-        grid
-    }
-
-    fn cell_of(&self, p: &Vector2<f64>) -> (i64, i64) {
-        (
-            (p.x / self.cell).floor() as i64,
-            (p.y / self.cell).floor() as i64,
-        )
-    }
-
-    /// The batch's robots (other than `k`) within reach of robot `k`.
-    fn near(&self, robots: &[Result<Robot, ErrorBody>], k: usize) -> Vec<Neighbour> {
-        let Ok(me) = &robots[k] else {
-            return Vec::new();
-        };
-        let reach = me.horizon(self.max_speed) + self.max_radius;
-        let (x0, y0) = self.cell_of(&(me.centre - Vector2::repeat(reach)));
-        let (x1, y1) = self.cell_of(&(me.centre + Vector2::repeat(reach)));
-        let mut out = Vec::new();
-        let mut visit = |j: usize| {
-            if let Some(other) = robots[j].as_ref().ok().filter(|_| j != k) {
-                let gap = (other.centre - me.centre).norm() - other.radius;
-                if gap <= me.horizon(other.rate) {
-                    out.extend(self.as_neighbour[j].clone());
-                }
-            }
-        };
-        if !reach.is_finite() || cells_between((x0, y0), (x1, y1)) > 1024 {
-            (0..robots.len()).for_each(visit);
-        } else {
-            for cy in y0..=y1 {
-                for cx in x0..=x1 {
-                    for &j in self.cells.get(&(cx, cy)).into_iter().flatten() {
-                        visit(j);
-                    }
-                }
-            }
-        }
-        out
-    }
-}
-
-/// A batch at one instant: its robots resolved, on a grid, and the fleet they meet.
-struct BatchSnapshot {
-    map: Arc<Map>,
-    table: Arc<MapFleet>,
-    robots: Vec<Result<Robot, ErrorBody>>,
-    names: HashSet<Arc<str>, FxBuildHasher>,
-    grid: BatchGrid,
-    now: Instant,
-}
-
-impl BatchSnapshot {
-    fn new(map: Arc<Map>, table: Arc<MapFleet>, items: &[BatchItem], now: Instant) -> Self {
-        let robots: Vec<_> = items
-            .iter()
-            .map(|item| {
-                item.check_limits()
-                    .and_then(|()| resolve(&map, &item.robot, &item.request))
-            })
-            .collect();
-        let names = items.iter().map(|i| Arc::from(i.robot.as_str())).collect();
-        let grid = BatchGrid::new(&robots);
-        Self {
-            map,
-            table,
-            robots,
-            names,
-            grid,
-            now,
-        }
-    }
-
-    /// Robot `k`'s control among the map, the batch's other robots and the fleet's.
-    fn filter(&self, k: usize) -> Result<(FilterReply, RobotEntry), ErrorBody> {
-        let r = self.robots[k].as_ref().map_err(Clone::clone)?;
-        let mut neighbours = Vec::new();
-        if r.fleet.peers {
-            neighbours = self.grid.near(&self.robots, k);
-            neighbours.extend(self.table.near(
-                &r.centre,
-                |speed| r.horizon(speed),
-                self.now,
-                |id| self.names.contains(id),
-            ));
-            r.nearest(&mut neighbours);
-        }
-        r.filter(&self.map, &neighbours, self.now)
-    }
-}
-
-/// `batch/{map}`: one result per robot, in order, computed on `pool`; a bad robot fails
-/// alone. The batch is filtered at one snapshot: each robot against the map, the batch's
-/// other robots (peers, current states) and the fleet's other entries and agents; then
-/// every answered robot's entry is stored. Robots not reached within the batch's
-/// `deadline_ms` of `received` are refused unanswered.
-pub fn handle_batch(
-    store: &MapStore,
-    fleet: &Fleet,
-    pool: &rayon::ThreadPool,
-    map: &str,
-    format: Format,
-    payload: &[u8],
-    received: Instant,
-) -> Result<Vec<u8>, ErrorBody> {
-    let request: BatchRequest = format.decode(payload)?;
-    let m = store.get(map).ok_or_else(|| unknown_map(map))?;
-    // Validated on decode: finite, positive and at most a minute.
-    let budget = request
-        .deadline_ms
-        .and_then(|ms| Duration::try_from_secs_f64(ms / 1000.0).ok());
-    let map_version = m.state.version;
-    let now = Instant::now();
-    let snapshot = Arc::new(BatchSnapshot::new(m, fleet.map(map), &request.robots, now));
-    let work = (snapshot.robots.iter().flatten())
-        .map(|r| r.work(&snapshot.map))
-        .fold(0usize, usize::saturating_add);
-    within_budget("the batch", work)?;
-    let shared = Arc::clone(&snapshot);
-    // A fleet's tick is spread over the pool, hedged against a descheduled thread; the
-    // clock is read once a chunk.
-    let results = hedge::map_chunks(pool, request.robots.len(), BATCH_CHUNK, move |range| {
-        let late = budget.is_some_and(|b| received.elapsed() > b);
-        range
-            .map(|k| match budget {
-                Some(b) if late => Err(ErrorBody::new(
-                    ErrorCode::DeadlineExceeded,
-                    format!("not reached within the batch's deadline_ms of {b:?}"),
-                )),
-                _ => shared.filter(k),
-            })
-            .collect()
-    });
-    let table = &snapshot.table;
-    let mut out = Vec::with_capacity(results.len());
-    for (item, outcome) in request.robots.into_iter().zip(results) {
-        let outcome = outcome.map(|(reply, entry)| {
-            table.put_robot(&item.robot, entry);
-            reply
-        });
-        out.push(BatchResult {
-            robot: item.robot,
-            outcome,
-        });
-    }
-    Ok(format.encode(&BatchReply {
-        map_version,
-        results: out,
-    }))
 }
 
 /// A read of map `map` (`maps/{map}`). A payload there is a map write sent to the key

@@ -1,0 +1,132 @@
+//! The protocol's limits, applied to each message before any work is done on it.
+
+use super::{
+    AgentSample, BatchItem, BatchRequest, FilterRequest, MapUpdate, ObstacleSpec, ParamsPatch,
+    ShapeRef,
+};
+use crate::error::{ErrorBody, ErrorCode};
+use crate::limits::*;
+
+fn limit(what: &str, got: usize, max: usize) -> Result<(), ErrorBody> {
+    if got > max {
+        Err(ErrorBody::new(
+            ErrorCode::LimitExceeded,
+            format!("{what}: {got} is over the limit of {max}"),
+        ))
+    } else {
+        Ok(())
+    }
+}
+
+fn name_limit(what: &str, name: &str) -> Result<(), ErrorBody> {
+    if name.is_empty() || name.len() > MAX_NAME_LEN {
+        Err(ErrorBody::new(
+            ErrorCode::BadRequest,
+            format!("{what}: a name must have 1 to {MAX_NAME_LEN} characters"),
+        ))
+    } else {
+        Ok(())
+    }
+}
+
+fn obstacles_limit(what: &str, obstacles: &[ObstacleSpec]) -> Result<(), ErrorBody> {
+    limit(what, obstacles.len(), MAX_OBSTACLES)?;
+    for (k, o) in obstacles.iter().enumerate() {
+        name_limit(&format!("{what}[{k}].id"), &o.id)?;
+        limit(
+            &format!("{what}[{k}].vertices"),
+            o.vertices.len(),
+            MAX_VERTICES,
+        )?;
+    }
+    Ok(())
+}
+
+/// Counts checked right after decoding, before any work.
+pub trait Limits {
+    /// `Err` naming the field over its limit.
+    fn check_limits(&self) -> Result<(), ErrorBody>;
+}
+
+impl Limits for MapUpdate {
+    fn check_limits(&self) -> Result<(), ErrorBody> {
+        if let Some(o) = &self.obstacles {
+            obstacles_limit("obstacles", o)?;
+        }
+        if let Some(o) = &self.upsert {
+            obstacles_limit("upsert", o)?;
+        }
+        if let Some(r) = &self.remove {
+            limit("remove", r.len(), MAX_OBSTACLES)?;
+        }
+        if let Some(shapes) = &self.shapes {
+            limit("shapes", shapes.len(), MAX_SHAPES)?;
+            for (name, v) in shapes {
+                name_limit("shapes", name)?;
+                limit(&format!("shapes.{name}"), v.len(), MAX_VERTICES)?;
+            }
+        }
+        if let Some(d) = &self.defaults {
+            d.check_limits()?;
+        }
+        Ok(())
+    }
+}
+
+impl Limits for AgentSample {
+    fn check_limits(&self) -> Result<(), ErrorBody> {
+        limit("shape", self.shape.len(), MAX_VERTICES)
+    }
+}
+
+impl Limits for ParamsPatch {
+    fn check_limits(&self) -> Result<(), ErrorBody> {
+        for (what, v) in [("params.u_min", &self.u_min), ("params.u_max", &self.u_max)] {
+            if let Some(v) = v {
+                limit(what, v.len(), MAX_VECTOR)?;
+            }
+        }
+        Ok(())
+    }
+}
+
+impl Limits for FilterRequest {
+    fn check_limits(&self) -> Result<(), ErrorBody> {
+        match &self.shape {
+            ShapeRef::Vertices(v) => limit("shape", v.len(), MAX_VERTICES)?,
+            ShapeRef::Named(n) => name_limit("shape", n)?,
+        }
+        limit("state", self.state.len(), MAX_VECTOR)?;
+        limit("u_nom", self.u_nom.len(), MAX_VECTOR)?;
+        if let Some(p) = &self.params {
+            p.check_limits()?;
+        }
+        Ok(())
+    }
+}
+
+impl Limits for BatchRequest {
+    fn check_limits(&self) -> Result<(), ErrorBody> {
+        limit("robots", self.robots.len(), MAX_BATCH)?;
+        if let Some(ms) = self.deadline_ms {
+            if !(ms.is_finite() && ms > 0.0 && ms <= MAX_DEADLINE_MS) {
+                return Err(ErrorBody::new(
+                    ErrorCode::BadParams,
+                    format!(
+                        "deadline_ms: {ms} must be a positive number of milliseconds, at most \
+                         {MAX_DEADLINE_MS}"
+                    ),
+                ));
+            }
+        }
+        // Each robot's own limits are its own error (see `BatchItem`), not the batch's.
+        Ok(())
+    }
+}
+
+impl Limits for BatchItem {
+    fn check_limits(&self) -> Result<(), ErrorBody> {
+        name_limit("robot", &self.robot)?;
+        self.request.check_limits()
+    }
+}

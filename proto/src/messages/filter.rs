@@ -1,0 +1,209 @@
+//! One robot's filter: the request (state, nominal input, shape, parameters) and the
+//! reply (the filtered input and each barrier, named by what it guards against).
+
+use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+use super::map::ParamsPatch;
+
+/// The robot's shape: vertices in its body frame, or the name of a shape in the map.
+/// JSON: `[[x, y], ...]` or `"name"`.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ShapeRef {
+    /// Vertices `[x, y]`, body frame.
+    Vertices(Vec<[f64; 2]>),
+    /// A shape stored in the map.
+    Named(String),
+}
+
+#[derive(Serialize, Deserialize)]
+enum ShapeTagged {
+    Vertices(Vec<[f64; 2]>),
+    Named(String),
+}
+
+#[derive(Deserialize)]
+#[serde(untagged, expecting = "a shape name, or a list of [x, y] vertices")]
+enum ShapeUntagged {
+    Vertices(Vec<[f64; 2]>),
+    Named(String),
+}
+
+impl Serialize for ShapeRef {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        match (self, s.is_human_readable()) {
+            (ShapeRef::Vertices(v), true) => v.serialize(s),
+            (ShapeRef::Named(n), true) => n.serialize(s),
+            (ShapeRef::Vertices(v), false) => ShapeTagged::Vertices(v.clone()).serialize(s),
+            (ShapeRef::Named(n), false) => ShapeTagged::Named(n.clone()).serialize(s),
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for ShapeRef {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        if d.is_human_readable() {
+            Ok(match ShapeUntagged::deserialize(d)? {
+                ShapeUntagged::Vertices(v) => ShapeRef::Vertices(v),
+                ShapeUntagged::Named(n) => ShapeRef::Named(n),
+            })
+        } else {
+            Ok(match ShapeTagged::deserialize(d)? {
+                ShapeTagged::Vertices(v) => ShapeRef::Vertices(v),
+                ShapeTagged::Named(n) => ShapeRef::Named(n),
+            })
+        }
+    }
+}
+
+/// One robot's request on `filter/{map}/{robot}`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FilterRequest {
+    /// The robot's shape.
+    pub shape: ShapeRef,
+    /// `single_integrator`, `unicycle` or `kinematic_unicycle`.
+    pub model: String,
+    /// State, as the model defines it.
+    pub state: Vec<f64>,
+    /// Nominal input.
+    pub u_nom: Vec<f64>,
+    /// Parameters overriding the map's defaults.
+    #[serde(default)]
+    pub params: Option<ParamsPatch>,
+}
+
+/// What a barrier keeps the robot off: `"obstacle"` (a part of the map), `"peer"` (another
+/// robot the service filters; the pair's constraint is shared half and half) or `"agent"`
+/// (a moving body the service does not filter; the robot takes the whole constraint). The
+/// same string in JSON and postcard.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum BarrierKind {
+    /// A part of the map.
+    Obstacle,
+    /// Another robot the service filters.
+    Peer,
+    /// A moving body published to the service.
+    Agent,
+}
+
+impl BarrierKind {
+    /// Every kind.
+    pub const ALL: [BarrierKind; 3] =
+        [BarrierKind::Obstacle, BarrierKind::Peer, BarrierKind::Agent];
+
+    /// The wire name.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            BarrierKind::Obstacle => "obstacle",
+            BarrierKind::Peer => "peer",
+            BarrierKind::Agent => "agent",
+        }
+    }
+}
+
+/// A unit enum that travels as its name in both encodings.
+macro_rules! named_on_the_wire {
+    ($ty:ty, $what:literal) => {
+        impl std::fmt::Display for $ty {
+            fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                f.write_str(self.as_str())
+            }
+        }
+
+        impl Serialize for $ty {
+            fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+                s.serialize_str(self.as_str())
+            }
+        }
+
+        impl<'de> Deserialize<'de> for $ty {
+            fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+                let name = std::borrow::Cow::<'de, str>::deserialize(d)?;
+                <$ty>::ALL
+                    .into_iter()
+                    .find(|o| o.as_str() == name)
+                    .ok_or_else(|| {
+                        let names: Vec<&str> = <$ty>::ALL.iter().map(|o| o.as_str()).collect();
+                        serde::de::Error::custom(format!(
+                            "{} {name:?} is not one of {}",
+                            $what,
+                            names.join(", ")
+                        ))
+                    })
+            }
+        }
+    };
+}
+
+named_on_the_wire!(BarrierKind, "barrier kind");
+
+/// One barrier in a reply.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BarrierReply {
+    /// What the barrier keeps the robot off.
+    pub kind: BarrierKind,
+    /// Its id: the obstacle's, the peer robot's or the agent's.
+    pub id: String,
+    /// `h = sd − d_safe`.
+    pub h: f64,
+    /// Signed distance.
+    pub sd: f64,
+    /// `∂h/∂x`, one entry per state.
+    pub grad: Vec<f64>,
+    /// `L_f h`.
+    pub lf_h: f64,
+    /// `L_g h`, one entry per input.
+    pub lg_h: Vec<f64>,
+    /// Critical point `z*`.
+    pub z: [f64; 2],
+}
+
+/// How a filter's QP ended: `"optimal"` (every constraint met), `"relaxed"` (the
+/// constraints conflict; `u` minimises their violation) or `"infeasible"` (no answer; `u`
+/// is the nominal input clamped to the bounds). The same string in JSON and postcard.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum FilterOutcome {
+    /// Every CBF constraint and bound met.
+    Optimal,
+    /// The constraints conflict; `violation` says by how much `u` misses them.
+    Relaxed,
+    /// The solver gave no answer.
+    Infeasible,
+}
+
+impl FilterOutcome {
+    /// Every outcome.
+    pub const ALL: [FilterOutcome; 3] = [
+        FilterOutcome::Optimal,
+        FilterOutcome::Relaxed,
+        FilterOutcome::Infeasible,
+    ];
+
+    /// The wire name.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            FilterOutcome::Optimal => "optimal",
+            FilterOutcome::Relaxed => "relaxed",
+            FilterOutcome::Infeasible => "infeasible",
+        }
+    }
+}
+
+named_on_the_wire!(FilterOutcome, "status");
+
+/// The filtered control.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FilterReply {
+    /// Input to apply, within the bounds.
+    pub u: Vec<f64>,
+    /// How the filter's QP ended.
+    pub status: FilterOutcome,
+    /// Total CBF violation when `relaxed`, else 0.
+    pub violation: f64,
+    /// Version of the map used.
+    pub map_version: u64,
+    /// The barriers that were evaluated (far obstacles that cannot matter are skipped).
+    pub barriers: Vec<BarrierReply>,
+    /// Server compute time, microseconds.
+    pub compute_us: f64,
+}

@@ -1,0 +1,155 @@
+//! What the service tells of the fleet and of itself: agents' samples, the live table of
+//! robots and agents, and `status` (with its protocol-2 layout).
+
+use serde::{Deserialize, Serialize};
+
+/// A moving body's latest sample, put on `agents/{map}/{agent}` by whoever tracks it: a
+/// person, a manual forklift, another vendor's robot. The service keeps its robots off it
+/// for `ttl_s` (default the map's `fleet_ttl_s`), predicting it forward at `velocity`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AgentSample {
+    /// Its outline, a convex polygon in its own frame.
+    pub shape: Vec<[f64; 2]>,
+    /// Where its frame is: `[x, y, θ]`, world.
+    pub pose: [f64; 3],
+    /// Its velocity `[vx, vy]`, world, m/s.
+    pub velocity: [f64; 2],
+    /// The most it can move, m/s: how far it may stray from the prediction while its
+    /// sample ages (default: `|velocity|`).
+    #[serde(default)]
+    pub max_speed: Option<f64>,
+    /// How long the sample counts, seconds (default the map's `fleet_ttl_s`).
+    #[serde(default)]
+    pub ttl_s: Option<f64>,
+}
+
+/// A robot in the fleet table.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FleetRobot {
+    /// Its name.
+    pub id: String,
+    /// Its model.
+    pub model: String,
+    /// Its state when it last asked.
+    pub state: Vec<f64>,
+    /// The control it was given.
+    pub u: Vec<f64>,
+    /// Seconds since.
+    pub age_s: f64,
+}
+
+/// An agent in the fleet table.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FleetAgent {
+    /// Its name.
+    pub id: String,
+    /// Its pose when sampled.
+    pub pose: [f64; 3],
+    /// Its velocity when sampled.
+    pub velocity: [f64; 2],
+    /// Seconds since.
+    pub age_s: f64,
+}
+
+/// The reply to `fleet/{map}`: every robot and agent the service currently takes into
+/// account on the map.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FleetReply {
+    /// Map name.
+    pub map: String,
+    /// Robots, by name.
+    pub robots: Vec<FleetRobot>,
+    /// Agents, by name.
+    pub agents: Vec<FleetAgent>,
+}
+
+/// One map in the status.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MapSummary {
+    /// Name.
+    pub map: String,
+    /// Version.
+    pub version: u64,
+    /// Obstacle count.
+    pub obstacles: usize,
+}
+
+/// Latency of served requests, microseconds, since start.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct LatencySummary {
+    /// Requests measured.
+    pub count: u64,
+    /// Median.
+    pub p50: f64,
+    /// 90th percentile.
+    pub p90: f64,
+    /// 99th percentile.
+    pub p99: f64,
+    /// Largest.
+    pub max: f64,
+}
+
+/// `status`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StatusReply {
+    /// Protocol version the server speaks.
+    pub protocol: u16,
+    /// Seconds since start.
+    pub uptime_s: f64,
+    /// Maps held.
+    pub maps: Vec<MapSummary>,
+    /// Requests answered (successes and errors).
+    pub requests: u64,
+    /// Requests answered with an error.
+    pub errors: u64,
+    /// Requests refused because the queue was full or their deadline passed.
+    pub refused: u64,
+    /// Agent samples that were put but refused (malformed, unknown map, bad numbers): a
+    /// put has no reply, so they are counted here and logged.
+    pub bad_agent_samples: u64,
+    /// Latency from arrival to reply.
+    pub latency_us: LatencySummary,
+    /// Zenoh ids of other servers alive on the same prefix (since version 3). Any is an
+    /// error: queries reach one server or the other, and their maps diverge.
+    pub other_servers: Vec<String>,
+    /// Files the map store set aside into its quarantine folder at start-up (since version
+    /// 3): copies under another name, bad checksums, leftovers; the log says which.
+    pub quarantined_files: u64,
+}
+
+/// `status` as protocol version 2 has it: [`StatusReply`] without `other_servers`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StatusReplyV2 {
+    /// Protocol version the server speaks.
+    pub protocol: u16,
+    /// Seconds since start.
+    pub uptime_s: f64,
+    /// Maps held.
+    pub maps: Vec<MapSummary>,
+    /// Requests answered (successes and errors).
+    pub requests: u64,
+    /// Requests answered with an error.
+    pub errors: u64,
+    /// Requests refused because the queue was full or their deadline passed.
+    pub refused: u64,
+    /// Agent samples that were put but refused.
+    pub bad_agent_samples: u64,
+    /// Latency from arrival to reply.
+    pub latency_us: LatencySummary,
+}
+
+impl From<StatusReply> for StatusReplyV2 {
+    fn from(s: StatusReply) -> Self {
+        Self {
+            protocol: s.protocol,
+            uptime_s: s.uptime_s,
+            maps: s.maps,
+            requests: s.requests,
+            errors: s.errors,
+            refused: s.refused,
+            bad_agent_samples: s.bad_agent_samples,
+            latency_us: s.latency_us,
+        }
+    }
+}

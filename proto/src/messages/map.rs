@@ -1,0 +1,184 @@
+//! Maps: obstacles, shapes and parameter defaults as written and as read back, and the
+//! protocol's defaults for the CBF and fleet parameters.
+
+use std::collections::BTreeMap;
+
+use serde::{Deserialize, Serialize};
+
+/// An obstacle: one convex polygon, world frame, either winding. A non-convex obstacle is
+/// several entries with the same `id`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ObstacleSpec {
+    /// Name, reported with each barrier.
+    pub id: String,
+    /// Vertices `[x, y]`.
+    pub vertices: Vec<[f64; 2]>,
+}
+
+/// `gamma` when neither the request nor the map sets it.
+pub const DEFAULT_GAMMA: f64 = 1.0;
+/// `d_safe` when neither the request nor the map sets it, metres.
+pub const DEFAULT_D_SAFE: f64 = 0.0;
+/// `epsilon` when neither the request nor the map sets it.
+pub const DEFAULT_EPSILON: f64 = 0.0;
+/// `robot_d_safe`, the margin kept between two robots or a robot and an agent, when
+/// neither the request nor the map sets it, metres.
+pub const DEFAULT_ROBOT_D_SAFE: f64 = 0.05;
+/// `fleet_ttl_s`, how long a robot's or an agent's latest entry is taken into account,
+/// when neither the request nor the map sets it, seconds.
+pub const DEFAULT_FLEET_TTL_S: f64 = 0.5;
+/// The longest `fleet_ttl_s` (and agent `ttl_s`) accepted, seconds.
+pub const MAX_FLEET_TTL_S: f64 = 60.0;
+
+/// Barrier parameters; every field is optional and falls back to the map's defaults, then
+/// to the protocol's ([`DEFAULT_GAMMA`] 1, [`DEFAULT_D_SAFE`] 0, [`DEFAULT_EPSILON`] 0, the
+/// model's input bounds, first order except for `unicycle`: high order with alpha1 1,
+/// alpha2 2).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ParamsPatch {
+    /// Class-K gain `γ > 0`.
+    pub gamma: Option<f64>,
+    /// Safety margin `d_safe >= 0`, metres.
+    pub d_safe: Option<f64>,
+    /// CBF right-hand side `ε >= 0`.
+    pub epsilon: Option<f64>,
+    /// Lower input bounds.
+    pub u_min: Option<Vec<f64>>,
+    /// Upper input bounds.
+    pub u_max: Option<Vec<f64>>,
+    /// The CBF's order (default: first order, high order for `unicycle`).
+    pub order: Option<Order>,
+    /// Margin between this robot and another robot or an agent, metres (default
+    /// [`DEFAULT_ROBOT_D_SAFE`]).
+    pub robot_d_safe: Option<f64>,
+    /// Whether the robot is kept off the other robots and agents on the map (default true).
+    pub peers: Option<bool>,
+    /// How long another robot's or an agent's latest entry counts, seconds (default
+    /// [`DEFAULT_FLEET_TTL_S`], at most [`MAX_FLEET_TTL_S`]).
+    pub fleet_ttl_s: Option<f64>,
+}
+
+/// The order of the CBF constraint.
+///
+/// JSON: `"first"`, or `{"high": {"alpha1": 1.0, "alpha2": 2.0}}`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum Order {
+    /// The paper's `L_f h + L_g h u + γ h >= ε`.
+    First,
+    /// `ψ1 = L_f h + α1 h`, imposed as `L_f ψ1 + L_g ψ1 u + α2 ψ1 >= ε`.
+    High {
+        /// `α1 > 0`.
+        alpha1: f64,
+        /// `α2 > 0`.
+        alpha2: f64,
+    },
+}
+
+impl ParamsPatch {
+    /// `self` with the fields it leaves unset taken from `base`.
+    pub fn or(&self, base: &ParamsPatch) -> ParamsPatch {
+        ParamsPatch {
+            gamma: self.gamma.or(base.gamma),
+            d_safe: self.d_safe.or(base.d_safe),
+            epsilon: self.epsilon.or(base.epsilon),
+            u_min: self.u_min.clone().or_else(|| base.u_min.clone()),
+            u_max: self.u_max.clone().or_else(|| base.u_max.clone()),
+            order: self.order.or(base.order),
+            robot_d_safe: self.robot_d_safe.or(base.robot_d_safe),
+            peers: self.peers.or(base.peers),
+            fleet_ttl_s: self.fleet_ttl_s.or(base.fleet_ttl_s),
+        }
+    }
+}
+
+/// A write to `maps/{map}`. Exactly one kind per message:
+/// - replace all: `obstacles` (optionally with `defaults` and `shapes`);
+/// - edit: `upsert` (obstacles replacing every part with the same id) and/or `remove` (ids);
+/// - `delete: true` removes the map.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct MapUpdate {
+    /// Replace every obstacle.
+    pub obstacles: Option<Vec<ObstacleSpec>>,
+    /// Replace the default parameters.
+    pub defaults: Option<ParamsPatch>,
+    /// Replace the named robot shapes (one convex polygon each, body frame).
+    pub shapes: Option<BTreeMap<String, Vec<[f64; 2]>>>,
+    /// Insert or replace obstacles by id.
+    pub upsert: Option<Vec<ObstacleSpec>>,
+    /// Remove obstacles by id.
+    pub remove: Option<Vec<String>>,
+    /// Delete the map.
+    pub delete: bool,
+}
+
+impl MapUpdate {
+    /// A replace-all update laying this one's obstacles out `tiles × tiles` times side by
+    /// side, one metre apart, each copy's ids suffixed `@x.y` (the tiled warehouses the
+    /// load generator and `batch_cost` drive in). Defaults and shapes are kept.
+    pub fn tiled(mut self, tiles: usize) -> MapUpdate {
+        let one = self.obstacles.take().unwrap_or_default();
+        let (lo, hi) = one.iter().flat_map(|o| &o.vertices).fold(
+            ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]),
+            |(lo, hi), v| {
+                (
+                    [lo[0].min(v[0]), lo[1].min(v[1])],
+                    [hi[0].max(v[0]), hi[1].max(v[1])],
+                )
+            },
+        );
+        let (w, h) = ((hi[0] - lo[0]).max(0.0), (hi[1] - lo[1]).max(0.0));
+        let mut obstacles = Vec::with_capacity(one.len() * tiles * tiles);
+        for ty in 0..tiles {
+            for tx in 0..tiles {
+                let (dx, dy) = (tx as f64 * (w + 1.0), ty as f64 * (h + 1.0));
+                obstacles.extend(one.iter().map(|o| ObstacleSpec {
+                    id: format!("{}@{tx}.{ty}", o.id),
+                    vertices: o.vertices.iter().map(|v| [v[0] + dx, v[1] + dy]).collect(),
+                }));
+            }
+        }
+        self.obstacles = Some(obstacles);
+        self
+    }
+}
+
+impl From<MapState> for MapUpdate {
+    /// The replace-all update that recreates `state`.
+    fn from(state: MapState) -> Self {
+        MapUpdate {
+            obstacles: Some(state.obstacles),
+            defaults: Some(state.defaults),
+            shapes: Some(state.shapes),
+            ..MapUpdate::default()
+        }
+    }
+}
+
+/// A map as stored, returned by a get on `maps/{map}` without payload.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct MapState {
+    /// Map name.
+    pub map: String,
+    /// Bumped by every acknowledged write, starting at 1.
+    pub version: u64,
+    /// Obstacles.
+    pub obstacles: Vec<ObstacleSpec>,
+    /// Default parameters.
+    pub defaults: ParamsPatch,
+    /// Named robot shapes.
+    pub shapes: BTreeMap<String, Vec<[f64; 2]>>,
+}
+
+/// The reply to a map write: the write is on disk.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MapAck {
+    /// Map name.
+    pub map: String,
+    /// Its version after the write (0 once deleted).
+    pub version: u64,
+    /// Obstacles it now holds.
+    pub obstacles: usize,
+}

@@ -1,0 +1,14 @@
+//! Every message of the protocol. JSON field names are the serde names below; postcard
+//! carries the same fields in the same order.
+
+mod batch;
+mod checks;
+mod filter;
+mod fleet;
+mod map;
+
+pub use batch::*;
+pub use checks::*;
+pub use filter::*;
+pub use fleet::*;
+pub use map::*;
