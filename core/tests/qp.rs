@@ -68,6 +68,39 @@ fn problem_in(dims: std::ops::RangeInclusive<usize>) -> impl Strategy<Value = (D
     })
 }
 
+/// The least-violation problem with one slack per soft row: `min |u − u_ref|² + weight Σ σ²`
+/// s.t. `lhs · u >= rhs` for the hard rows, `lhs · u + σ >= rhs`, `σ >= 0` for the soft
+/// ones, and `lo <= u <= hi`; variables `[u; σ]`.
+fn slack_form(
+    hard: &[(Vector2<f64>, f64)],
+    soft: &[(Vector2<f64>, f64)],
+    weight: f64,
+    u_ref: Vector2<f64>,
+    (lo, hi): (Vector2<f64>, Vector2<f64>),
+) -> DenseQp {
+    let mut qp = DenseQp::new(2 + soft.len());
+    qp.p[(0, 0)] = 2.0;
+    qp.p[(1, 1)] = 2.0;
+    qp.q[0] = -2.0 * u_ref.x;
+    qp.q[1] = -2.0 * u_ref.y;
+    for (l, r) in hard {
+        let row = qp.rows.push_zeroed(-r);
+        row[0] = -l.x;
+        row[1] = -l.y;
+    }
+    for (i, (l, r)) in soft.iter().enumerate() {
+        qp.p[(2 + i, 2 + i)] = 2.0 * weight;
+        qp.lo[2 + i] = 0.0;
+        let row = qp.rows.push_zeroed(-r);
+        row[0] = -l.x;
+        row[1] = -l.y;
+        row[2 + i] = -1.0;
+    }
+    qp.lo[..2].copy_from_slice(lo.as_slice());
+    qp.hi[..2].copy_from_slice(hi.as_slice());
+    qp
+}
+
 proptest! {
     #![proptest_config(ProptestConfig { cases: 2000, ..ProptestConfig::default() })]
 
@@ -314,23 +347,7 @@ proptest! {
         let u = planar::least_violation(&rows, M, u_ref, lo, hi).expect("settles");
         prop_assert!(u.x >= lo.x && u.x <= hi.x && u.y >= lo.y && u.y <= hi.y, "{u}");
 
-        let k = rows.len();
-        let mut qp = DenseQp::new(2 + k);
-        qp.p[(0, 0)] = 2.0;
-        qp.p[(1, 1)] = 2.0;
-        qp.q[0] = -2.0 * u_ref.x;
-        qp.q[1] = -2.0 * u_ref.y;
-        for (i, (l, r)) in rows.iter().enumerate() {
-            qp.p[(2 + i, 2 + i)] = 2.0 * M;
-            qp.lo[2 + i] = 0.0;
-            let row = qp.rows.push_zeroed(-r);
-            row[0] = -l.x;
-            row[1] = -l.y;
-            row[2 + i] = -1.0;
-        }
-        qp.lo[..2].copy_from_slice(lo.as_slice());
-        qp.hi[..2].copy_from_slice(hi.as_slice());
-        let reference = qp.solve_clarabel();
+        let reference = slack_form(&[], &rows, M, u_ref, (lo, hi)).solve_clarabel();
         prop_assume!(reference.status == QpStatus::Solved);
         let f = violation_objective(&rows, M, u_ref, u.as_slice());
         // Clarabel's u may lie past a bound by its tolerance, where the weighted rows make
@@ -367,28 +384,7 @@ proptest! {
             prop_assert!(l.dot(&u) >= r - 1e-9, "hard row {l} >= {r} broken at {u}");
         }
 
-        let k = soft.len();
-        let mut qp = DenseQp::new(2 + k);
-        qp.p[(0, 0)] = 2.0;
-        qp.p[(1, 1)] = 2.0;
-        qp.q[0] = -2.0 * u_ref.x;
-        qp.q[1] = -2.0 * u_ref.y;
-        for (l, r) in &hard {
-            let row = qp.rows.push_zeroed(-r);
-            row[0] = -l.x;
-            row[1] = -l.y;
-        }
-        for (i, (l, r)) in soft.iter().enumerate() {
-            qp.p[(2 + i, 2 + i)] = 2.0 * M;
-            qp.lo[2 + i] = 0.0;
-            let row = qp.rows.push_zeroed(-r);
-            row[0] = -l.x;
-            row[1] = -l.y;
-            row[2 + i] = -1.0;
-        }
-        qp.lo[..2].copy_from_slice(lo.as_slice());
-        qp.hi[..2].copy_from_slice(hi.as_slice());
-        let reference = qp.solve_clarabel();
+        let reference = slack_form(&hard, &soft, M, u_ref, (lo, hi)).solve_clarabel();
         prop_assume!(reference.status == QpStatus::Solved);
         let f = violation_objective(&soft, M, u_ref, u.as_slice());
         let g = violation_objective(&soft, M, u_ref, &reference.x.as_slice()[..2]);
