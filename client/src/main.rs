@@ -52,12 +52,16 @@ enum Command {
     /// makes the robot brake (a deadline miss). Every pose is checked against the map by
     /// an independent collision check. Exit status 1 if it found a collision.
     Loadgen(Box<LoadgenArgs>),
-    /// The one-command demo: an embedded server with the warehouse map, a few hundred
-    /// robots for 15 s, the report, and an SVG of every trajectory.
+    /// The one-command demo: an embedded server with the warehouse map (laid out 2 × 2),
+    /// a few hundred robots for 15 s, the report, and an SVG of every trajectory.
     Demo {
         /// Robots.
         #[arg(long, default_value_t = 300)]
         robots: usize,
+        /// The warehouse laid out N × N times side by side: 300 robots in one warehouse
+        /// fill its aisles and jam.
+        #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u16).range(1..=8))]
+        tiles: u16,
         /// Duration, s.
         #[arg(long, default_value_t = 15.0)]
         seconds: f64,
@@ -129,6 +133,7 @@ fn run(args: Args) -> anyhow::Result<ExitCode> {
         }
         Command::Demo {
             robots,
+            tiles,
             seconds,
             rate,
             per_robot,
@@ -152,14 +157,17 @@ fn run(args: Args) -> anyhow::Result<ExitCode> {
                 embedded: true,
                 workers: None,
                 quiet: false,
-                fleet: cli::loadgen::FleetArgs::default(),
+                fleet: cli::loadgen::FleetArgs {
+                    tiles,
+                    ..cli::loadgen::FleetArgs::default()
+                },
                 net: ConnectArgs::default(),
             };
             println!(
-                "polycbf demo: an embedded safety server with the warehouse map; {robots} \
-                 robots drive to random goals for {seconds} s, and {rate} times a second \
-                 each gets from the server a control that keeps it off the shelves and \
-                 the other robots."
+                "polycbf demo: an embedded safety server with the warehouse map laid out \
+                 {tiles} × {tiles}; {robots} robots drive to random goals for {seconds} s, \
+                 and {rate} times a second each gets from the server a control that keeps \
+                 it off the shelves and the other robots."
             );
             let outcome = runtime()?.block_on(cli::loadgen::execute(&args))?;
             print!("{}", outcome.report.table());
