@@ -354,6 +354,7 @@ fn relaxed_planar(
         Vector2::from_column_slice(u_min),
         Vector2::from_column_slice(u_max),
     );
+    // Each tier relaxes a superset of the one before: one as large relaxes the same rows.
     let mut tried_soft = usize::MAX;
     for keep in kept_first {
         let (hard, soft): (Vec<_>, Vec<_>) = barriers.iter().partition(|b| keep(b.against));

@@ -181,7 +181,6 @@ pub fn least_violation_within(
     lo: Vector2<f64>,
     hi: Vector2<f64>,
 ) -> Option<Vector2<f64>> {
-    let rows = soft;
     let finite = |v: &Vector2<f64>| v.iter().all(|x| x.is_finite());
     let all_finite =
         |rows: &[(Vector2<f64>, f64)]| rows.iter().all(|(l, r)| finite(l) && r.is_finite());
@@ -207,12 +206,12 @@ pub fn least_violation_within(
             _ => return None,
         }
     };
-    let mut breaks = Vec::with_capacity(rows.len());
+    let mut breaks = Vec::with_capacity(soft.len());
     for _ in 0..60 {
-        // The quadratic model in which the rows violated at u count.
+        // The quadratic model in which the soft rows violated at u count.
         let mut p = Matrix2::identity() * 2.0;
         let mut q = -2.0 * u_ref;
-        for row in rows.iter().filter(|row| shortfall(u, row) > 0.0) {
+        for row in soft.iter().filter(|row| shortfall(u, row) > 0.0) {
             p += row.0 * row.0.transpose() * (2.0 * weight);
             q -= row.0 * (2.0 * weight * row.1);
         }
@@ -229,14 +228,14 @@ pub fn least_violation_within(
         // φ'(t) for φ(t) = objective at u + t d, t in [0, 1].
         let slope = |t: f64| {
             let w = u + d * t;
-            let rows_part: f64 = rows
+            let rows_part: f64 = soft
                 .iter()
                 .map(|row| shortfall(w, row).max(0.0) * row.0.dot(&d))
                 .sum();
             2.0 * (w - u_ref).dot(&d) - 2.0 * weight * rows_part
         };
         breaks.clear();
-        breaks.extend(rows.iter().filter_map(|row| {
+        breaks.extend(soft.iter().filter_map(|row| {
             let t = shortfall(u, row) / row.0.dot(&d);
             (t > 0.0 && t < 1.0).then_some(t)
         }));
