@@ -5,7 +5,7 @@ use serde::Serialize;
 
 use crate::error::{ErrorBody, ErrorCode};
 use crate::limits::MAX_PAYLOAD_BYTES;
-use crate::messages::Limits;
+use crate::messages::{BatchResult, Limits};
 
 /// The protocol version. It travels as the attachment `polycbf/3` on every request and
 /// reply; a request without an attachment is taken to speak this version.
@@ -98,6 +98,58 @@ impl Format {
                 postcard::to_extend(message, Vec::with_capacity(size)).expect("messages serialize")
             }
         }
+    }
+
+    /// Appends `results` to `out` as one run of a [`BatchReply`]'s results, for
+    /// [`Format::batch_reply`] to join: a batch's results can be encoded apart, on the
+    /// threads that computed them.
+    pub fn encode_results(self, out: &mut Vec<u8>, results: &[BatchResult]) {
+        for (k, result) in results.iter().enumerate() {
+            match self {
+                Format::Json => {
+                    if k > 0 {
+                        out.push(b',');
+                    }
+                    serde_json::to_writer(&mut *out, result).expect("messages serialize");
+                }
+                Format::Postcard => {
+                    let taken = std::mem::take(out);
+                    *out = postcard::to_extend(result, taken).expect("messages serialize");
+                }
+            }
+        }
+    }
+
+    /// The [`BatchReply`] of `count` results given as runs from
+    /// [`Format::encode_results`], in order, empty runs allowed: the same bytes as
+    /// encoding the whole reply at once.
+    pub fn batch_reply(self, map_version: u64, count: usize, runs: &[Vec<u8>]) -> Vec<u8> {
+        let body: usize = runs.iter().map(Vec::len).sum();
+        let mut out = Vec::with_capacity(body + runs.len() + 64);
+        match self {
+            Format::Json => {
+                out.extend_from_slice(
+                    format!("{{\"map_version\":{map_version},\"results\":[").as_bytes(),
+                );
+                let mut first = true;
+                for run in runs.iter().filter(|r| !r.is_empty()) {
+                    if !first {
+                        out.push(b',');
+                    }
+                    first = false;
+                    out.extend_from_slice(run);
+                }
+                out.extend_from_slice(b"]}");
+            }
+            Format::Postcard => {
+                // A struct is its fields in order; a sequence its varint length, then
+                // its items.
+                out = postcard::to_extend(&map_version, out).expect("messages serialize");
+                out = postcard::to_extend(&(count as u64), out).expect("messages serialize");
+                runs.iter().for_each(|run| out.extend_from_slice(run));
+            }
+        }
+        out
     }
 
     /// Decodes a message and checks its limits; the error names what is wrong.
@@ -298,6 +350,49 @@ mod tests {
             "{}",
             e.message
         );
+    }
+
+    /// A batch reply joined from runs encoded apart is byte for byte the reply encoded
+    /// whole, empty runs and an empty batch included.
+    #[test]
+    fn a_batch_reply_joined_from_runs_is_the_whole_reply() {
+        let result = |k: usize| BatchResult {
+            robot: format!("r{k}"),
+            outcome: if k % 3 == 2 {
+                Err(ErrorBody::new(ErrorCode::BadDimension, "state"))
+            } else {
+                Ok(FilterReply {
+                    violation: k as f64,
+                    ..reply()
+                })
+            },
+        };
+        for n in [0, 1, 5, 200] {
+            let results: Vec<BatchResult> = (0..n).map(result).collect();
+            let whole = BatchReply {
+                map_version: 300,
+                results: results.clone(),
+            };
+            for format in [Format::Json, Format::Postcard] {
+                for chunk in [1, 3, 16] {
+                    let mut runs: Vec<Vec<u8>> = results
+                        .chunks(chunk)
+                        .map(|c| {
+                            let mut run = Vec::new();
+                            format.encode_results(&mut run, c);
+                            run
+                        })
+                        .collect();
+                    runs.insert(0, Vec::new());
+                    runs.push(Vec::new());
+                    assert_eq!(
+                        format.batch_reply(300, n, &runs),
+                        format.encode(&whole),
+                        "{format:?}, {n} results in runs of {chunk}"
+                    );
+                }
+            }
+        }
     }
 
     /// A batch result is `{"robot", "ok", "error"}` on the wire with exactly one of the two.

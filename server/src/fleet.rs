@@ -101,6 +101,9 @@ pub struct Neighbour {
     pub shape: Arc<ConvexPolygon>,
     /// Its predicted pose.
     pub pose: Pose,
+    /// Its shape placed at `pose`, when made once for the many robots that meet it (a
+    /// batch's own robots); `None` leaves it to the filter.
+    pub world: Option<Arc<ConvexPolygon>>,
     /// The rate of its position under its drift (a robot's model drift, an agent's
     /// velocity).
     pub velocity: Vector2<f64>,
@@ -205,27 +208,34 @@ impl MapFleet {
         let reach = radius(self.max_speed()) + self.reach();
         let (x0, y0) = cell_of(&(centre - Vector2::repeat(reach)));
         let (x1, y1) = cell_of(&(centre + Vector2::repeat(reach)));
-        let mut members: Vec<(Arc<str>, Kind)> = Vec::new();
         let cells = cells_between((x0, y0), (x1, y1));
         if self.cells.is_empty() {
             return Vec::new();
         }
+        // The robots `skip` names are left out before anything is cloned or looked up:
+        // in a batch they are most of what is near.
+        let mut members: Vec<(Arc<str>, Kind)> = Vec::new();
+        let mut take = |id: &Arc<str>, kind: Kind| {
+            if kind == Kind::Agent || !skip(id) {
+                members.push((id.clone(), kind));
+            }
+        };
         if !reach.is_finite() || cells > MAX_CELLS_SEARCHED {
-            members.extend(self.robots.iter().map(|e| (e.key().clone(), Kind::Robot)));
-            members.extend(self.agents.iter().map(|e| (e.key().clone(), Kind::Agent)));
+            self.robots.iter().for_each(|e| take(e.key(), Kind::Robot));
+            self.agents.iter().for_each(|e| take(e.key(), Kind::Agent));
         } else if cells > self.cells.len() as i64 {
             // Fewer occupied cells than cells in range: visit those.
             for c in self.cells.iter() {
                 let (cx, cy) = *c.key();
                 if (x0..=x1).contains(&cx) && (y0..=y1).contains(&cy) {
-                    members.extend(c.value().iter().cloned());
+                    c.value().iter().for_each(|(id, kind)| take(id, *kind));
                 }
             }
         } else {
             for cy in y0..=y1 {
                 for cx in x0..=x1 {
                     if let Some(m) = self.cells.get(&(cx, cy)) {
-                        members.extend(m.iter().cloned());
+                        m.iter().for_each(|(id, kind)| take(id, *kind));
                     }
                 }
             }
@@ -233,9 +243,6 @@ impl MapFleet {
         let mut out = Vec::new();
         let mut expired = Vec::new();
         for (id, kind) in members {
-            if kind == Kind::Robot && skip(&id) {
-                continue;
-            }
             let found = match kind {
                 Kind::Robot => self.robots.get(&id).map(|e| predict_robot(&id, &e.0, now)),
                 Kind::Agent => self.agents.get(&id).map(|e| predict_agent(&id, &e.0, now)),
@@ -345,6 +352,7 @@ fn predict_robot(id: &Arc<str>, e: &RobotEntry, now: Instant) -> Option<Neighbou
         kind: Kind::Robot,
         shape: e.shape.clone(),
         pose: e.model.pose(&state),
+        world: None,
         velocity: drift_velocity(e.model, &state),
         margin: 2.0 * e.rate * dt,
         speed: e.rate,
@@ -363,6 +371,7 @@ fn predict_agent(id: &Arc<str>, e: &AgentEntry, now: Instant) -> Option<Neighbou
         kind: Kind::Agent,
         shape: e.shape.clone(),
         pose: Pose::new(p.x, p.y, e.pose.theta),
+        world: None,
         velocity: e.velocity,
         margin: (e.max_speed + e.velocity.norm()) * dt,
         speed: e.max_speed,

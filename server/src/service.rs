@@ -7,7 +7,7 @@ use nalgebra::Vector2;
 use polycbf_core::cbf::{obstacle_reach, Against, CbfOrder, CbfParams, Mover, MoverKind, Scene};
 use polycbf_core::controller::{safety_filter_among, FilterStatus};
 use polycbf_core::model::Model;
-use polycbf_core::ConvexPolygon;
+use polycbf_core::{ConvexPolygon, Pose};
 use polycbf_proto::limits::{MAX_REQUEST_WORK, MAX_SPEED};
 use polycbf_proto::{
     BarrierKind, BarrierReply, ErrorBody, ErrorCode, FilterOutcome, FilterReply, FilterRequest,
@@ -152,13 +152,18 @@ impl Robot {
         obstacles + neighbours
     }
 
-    /// This robot as a neighbour of others in the same batch: current, no margin.
+    /// This robot as a neighbour of others in the same batch: current, no margin, placed
+    /// once for all of them.
     fn as_neighbour(&self) -> Neighbour {
+        let pose = self.model.pose(&self.state);
         Neighbour {
             id: self.id.clone(),
             kind: Kind::Robot,
             shape: self.shape.clone(),
-            pose: self.model.pose(&self.state),
+            pose,
+            world: Some(Arc::new(
+                self.shape.transformed(pose.position(), pose.theta),
+            )),
             velocity: drift_velocity(self.model, &self.state),
             margin: 0.0,
             speed: self.rate,
@@ -168,11 +173,11 @@ impl Robot {
     /// Keeps the [`MAX_NEIGHBOURS`] nearest of `neighbours` (by the gap between bounding
     /// circles, less their margins), nearest first, ties in their given order. Each gap
     /// is computed once: the sort compares cached keys.
-    fn nearest(&self, neighbours: &mut Vec<Neighbour>) {
+    fn nearest(&self, neighbours: &mut Vec<&Neighbour>) {
         if neighbours.len() <= MAX_NEIGHBOURS {
             return;
         }
-        let gap = |n: &Neighbour| {
+        let gap = |n: &&Neighbour| {
             let (c, r) = bounding_disc(&n.shape, n.pose);
             (c - self.centre).norm() - r - n.margin
         };
@@ -181,23 +186,27 @@ impl Robot {
         keyed.select_nth_unstable_by(MAX_NEIGHBOURS - 1, order);
         keyed.truncate(MAX_NEIGHBOURS);
         keyed.sort_unstable_by(order);
-        let mut all: Vec<Option<Neighbour>> = neighbours.drain(..).map(Some).collect();
-        neighbours.extend(keyed.iter().filter_map(|&(_, k)| all[k].take()));
+        *neighbours = keyed.iter().map(|&(_, k)| neighbours[k]).collect();
     }
 
     /// Its filtered control among `neighbours`, and the fleet entry it leaves.
     fn filter(
         &self,
         map: &Map,
-        neighbours: &[Neighbour],
+        neighbours: &[&Neighbour],
         now: Instant,
     ) -> Result<(FilterReply, RobotEntry), ErrorBody> {
         let near = &self.near;
+        // A neighbour placed already goes as a world-frame shape at the identity pose.
         let movers: Vec<Mover<'_>> = neighbours
             .iter()
             .map(|n| Mover {
-                shape: &n.shape,
-                pose: n.pose,
+                shape: n.world.as_deref().unwrap_or(&n.shape),
+                pose: if n.world.is_some() {
+                    Pose::default()
+                } else {
+                    n.pose
+                },
                 velocity: n.velocity,
                 clearance: self.fleet.robot_d_safe + n.margin,
                 kind: match n.kind {
@@ -281,11 +290,12 @@ pub fn filter(
     let now = Instant::now();
     let r = resolve(map, robot, request)?;
     within_budget("the request", r.work(map))?;
-    let mut neighbours = if r.fleet.peers {
+    let found = if r.fleet.peers {
         fleet.near(&r.centre, |speed| r.horizon(speed), now, |id| id == robot)
     } else {
         Vec::new()
     };
+    let mut neighbours: Vec<&Neighbour> = found.iter().collect();
     r.nearest(&mut neighbours);
     let (reply, entry) = r.filter(map, &neighbours, now)?;
     fleet.put_robot(robot, entry);

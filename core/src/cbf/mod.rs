@@ -79,7 +79,7 @@ pub fn barriers_among(
     let (u_min, u_max) = params.bounds(model);
     let (p_rate, theta_rate) = model.pose_rate_bound(x, u_min, u_max);
     let at = StateTerms::new(model, x);
-    let world: Vec<ConvexPolygon> = scene.movers.iter().map(Mover::placed).collect();
+    let world: Vec<_> = scene.movers.iter().map(Mover::placed).collect();
     let (obstacles, candidates) = (scene.obstacles, scene.candidate_count());
     let mut out = Vec::with_capacity(robot.len() * (candidates + scene.movers.len()));
     for (part, shape) in robot.iter().enumerate() {

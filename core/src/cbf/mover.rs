@@ -56,6 +56,8 @@
 //! as for obstacles, with the same split or whole rows, and are left out only where their
 //! rows hold for every input in the bounds.
 
+use std::borrow::Cow;
+
 use nalgebra::Vector2;
 
 use super::barrier::{Against, Other, StateTerms};
@@ -81,7 +83,7 @@ pub enum MoverKind {
 /// part.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Mover<'a> {
-    /// Its shape, body frame.
+    /// Its shape, body frame (or already in the world, with the identity pose).
     pub shape: &'a ConvexPolygon,
     /// Its current (predicted) pose.
     pub pose: Pose,
@@ -95,7 +97,7 @@ pub struct Mover<'a> {
     pub kind: MoverKind,
 }
 
-impl Mover<'_> {
+impl<'a> Mover<'a> {
     /// Checks that every number is finite and the clearance is not negative.
     pub(crate) fn check(&self, index: usize) -> Result<(), BarrierError> {
         let bad = |field, value, rule| BarrierError::Mover {
@@ -125,10 +127,15 @@ impl Mover<'_> {
         Ok(())
     }
 
-    /// Its shape in the world, at its pose.
-    pub(crate) fn placed(&self) -> ConvexPolygon {
-        self.shape
-            .transformed(self.pose.position(), self.pose.theta)
+    /// Its shape in the world, at its pose: the shape itself when the pose is the
+    /// identity (a caller that meets one mover from many robots places it once and passes
+    /// it so).
+    pub(crate) fn placed(&self) -> Cow<'a, ConvexPolygon> {
+        let Pose { x, y, theta } = self.pose;
+        if x == 0.0 && y == 0.0 && theta == 0.0 {
+            return Cow::Borrowed(self.shape);
+        }
+        Cow::Owned(self.shape.transformed(self.pose.position(), theta))
     }
 
     fn other(&self, index: usize) -> Other {
@@ -216,7 +223,7 @@ pub(crate) fn push_mover_barriers(
     params: &CbfParams,
     (part, placed): (usize, &PlacedRobot<'_>),
     movers: &[Mover<'_>],
-    world: &[ConvexPolygon],
+    world: &[Cow<'_, ConvexPolygon>],
 ) -> Result<(), BarrierError> {
     let model = at.model;
     let (u_min, u_max) = params.bounds(model);

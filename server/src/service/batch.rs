@@ -8,8 +8,7 @@ use std::time::{Duration, Instant};
 
 use nalgebra::Vector2;
 use polycbf_proto::{
-    BatchItem, BatchReply, BatchRequest, BatchResult, ErrorBody, ErrorCode, FilterReply, Format,
-    Limits,
+    BatchItem, BatchRequest, BatchResult, ErrorBody, ErrorCode, FilterReply, Format, Limits,
 };
 use rustc_hash::FxBuildHasher;
 
@@ -32,15 +31,13 @@ struct BatchGrid {
 }
 
 impl BatchGrid {
-    fn new(robots: &[Result<Robot, ErrorBody>]) -> Self {
+    /// The grid of `robots`, `as_neighbour` each one's [`Robot::as_neighbour`].
+    fn new(robots: &[Result<Robot, ErrorBody>], as_neighbour: Vec<Option<Neighbour>>) -> Self {
         let cell = 2.0;
         let mut grid = BatchGrid {
             cell,
             cells: HashMap::default(),
-            as_neighbour: robots
-                .iter()
-                .map(|r| r.as_ref().ok().map(Robot::as_neighbour))
-                .collect(),
+            as_neighbour,
             max_speed: 0.0,
             max_radius: 0.0,
         };
@@ -65,7 +62,7 @@ impl BatchGrid {
     }
 
     /// The batch's robots (other than `k`) within reach of robot `k`.
-    fn near(&self, robots: &[Result<Robot, ErrorBody>], k: usize) -> Vec<Neighbour> {
+    fn near(&self, robots: &[Result<Robot, ErrorBody>], k: usize) -> Vec<&Neighbour> {
         let Ok(me) = &robots[k] else {
             return Vec::new();
         };
@@ -77,7 +74,7 @@ impl BatchGrid {
             if let Some(other) = robots[j].as_ref().ok().filter(|_| j != k) {
                 let gap = (other.centre - me.centre).norm() - other.radius;
                 if gap <= me.horizon(other.rate) {
-                    out.extend(self.as_neighbour[j].clone());
+                    out.extend(self.as_neighbour[j].as_ref());
                 }
             }
         };
@@ -107,16 +104,23 @@ struct BatchSnapshot {
 }
 
 impl BatchSnapshot {
-    fn new(map: Arc<Map>, table: Arc<MapFleet>, items: &[BatchItem], now: Instant) -> Self {
-        let robots: Vec<_> = items
-            .iter()
-            .map(|item| {
-                item.check_limits()
-                    .and_then(|()| resolve(&map, &item.robot, &item.request))
+    /// The snapshot of `items`, each resolved (with its neighbour form) in `resolved`.
+    fn new(
+        map: Arc<Map>,
+        table: Arc<MapFleet>,
+        items: &[BatchItem],
+        resolved: Vec<Result<(Robot, Neighbour), ErrorBody>>,
+        now: Instant,
+    ) -> Self {
+        let (robots, as_neighbour): (Vec<_>, Vec<_>) = resolved
+            .into_iter()
+            .map(|r| match r {
+                Ok((robot, neighbour)) => (Ok(robot), Some(neighbour)),
+                Err(e) => (Err(e), None),
             })
-            .collect();
+            .unzip();
         let names = items.iter().map(|i| Arc::from(i.robot.as_str())).collect();
-        let grid = BatchGrid::new(&robots);
+        let grid = BatchGrid::new(&robots, as_neighbour);
         Self {
             map,
             table,
@@ -130,26 +134,28 @@ impl BatchSnapshot {
     /// Robot `k`'s control among the map, the batch's other robots and the fleet's.
     fn filter(&self, k: usize) -> Result<(FilterReply, RobotEntry), ErrorBody> {
         let r = self.robots[k].as_ref().map_err(Clone::clone)?;
-        let mut neighbours = Vec::new();
-        if r.fleet.peers {
-            neighbours = self.grid.near(&self.robots, k);
-            neighbours.extend(self.table.near(
-                &r.centre,
-                |speed| r.horizon(speed),
-                self.now,
-                |id| self.names.contains(id),
-            ));
-            r.nearest(&mut neighbours);
+        if !r.fleet.peers {
+            return r.filter(&self.map, &[], self.now);
         }
+        let found = self.table.near(
+            &r.centre,
+            |speed| r.horizon(speed),
+            self.now,
+            |id| self.names.contains(id),
+        );
+        let mut neighbours = self.grid.near(&self.robots, k);
+        neighbours.extend(found.iter());
+        r.nearest(&mut neighbours);
         r.filter(&self.map, &neighbours, self.now)
     }
 }
 
 /// `batch/{map}`: one result per robot, in order, computed on `pool`; a bad robot fails
 /// alone. The batch is filtered at one snapshot: each robot against the map, the batch's
-/// other robots (peers, current states) and the fleet's other entries and agents; then
-/// every answered robot's entry is stored. Robots not reached within the batch's
-/// `deadline_ms` of `received` are refused unanswered.
+/// other robots (peers, current states) and the fleet's other entries and agents; each
+/// answered robot's entry is stored. Robots not reached within the batch's `deadline_ms`
+/// of `received` are refused unanswered. The reply is encoded chunk by chunk, on the
+/// pool, and joined.
 pub fn handle_batch(
     store: &MapStore,
     fleet: &Fleet,
@@ -167,40 +173,58 @@ pub fn handle_batch(
         .and_then(|ms| Duration::try_from_secs_f64(ms / 1000.0).ok());
     let map_version = m.state.version;
     let now = Instant::now();
-    let snapshot = Arc::new(BatchSnapshot::new(m, fleet.map(map), &request.robots, now));
+    let count = request.robots.len();
+    let items = Arc::new(request.robots);
+    // Every step that is per robot runs on the pool: resolving each robot and placing it
+    // for its neighbours, then filtering, storing and encoding it.
+    let resolved = {
+        let (items, m) = (Arc::clone(&items), Arc::clone(&m));
+        hedge::map_chunks(pool, count, BATCH_CHUNK, move |range| {
+            range
+                .map(|k| {
+                    let item = &items[k];
+                    item.check_limits()
+                        .and_then(|()| resolve(&m, &item.robot, &item.request))
+                        .map(|r| {
+                            let neighbour = r.as_neighbour();
+                            (r, neighbour)
+                        })
+                })
+                .collect()
+        })
+    };
+    let snapshot = BatchSnapshot::new(m, fleet.map(map), &items, resolved, now);
     let work = (snapshot.robots.iter().flatten())
         .map(|r| r.work(&snapshot.map))
         .fold(0usize, usize::saturating_add);
     within_budget("the batch", work)?;
-    let shared = Arc::clone(&snapshot);
+    let snapshot = Arc::new(snapshot);
     // A fleet's tick is spread over the pool, hedged against a descheduled thread; the
-    // clock is read once a chunk.
-    let results = hedge::map_chunks(pool, request.robots.len(), BATCH_CHUNK, move |range| {
+    // clock is read once a chunk. A robot's entry is stored as soon as it is answered:
+    // the batch's other robots skip the batch's names in the table, so none of them sees
+    // it. A hedged chunk stores the same entries twice.
+    let runs = hedge::map_chunks(pool, count, BATCH_CHUNK, move |range| {
         let late = budget.is_some_and(|b| received.elapsed() > b);
-        range
-            .map(|k| match budget {
-                Some(b) if late => Err(ErrorBody::new(
-                    ErrorCode::DeadlineExceeded,
-                    format!("not reached within the batch's deadline_ms of {b:?}"),
-                )),
-                _ => shared.filter(k),
+        let results: Vec<BatchResult> = range
+            .map(|k| {
+                let outcome = match budget {
+                    Some(b) if late => Err(ErrorBody::new(
+                        ErrorCode::DeadlineExceeded,
+                        format!("not reached within the batch's deadline_ms of {b:?}"),
+                    )),
+                    _ => snapshot.filter(k),
+                };
+                let robot = items[k].robot.clone();
+                let outcome = outcome.map(|(reply, entry)| {
+                    snapshot.table.put_robot(&robot, entry);
+                    reply
+                });
+                BatchResult { robot, outcome }
             })
-            .collect()
+            .collect();
+        let mut run = Vec::new();
+        format.encode_results(&mut run, &results);
+        vec![run]
     });
-    let table = &snapshot.table;
-    let mut out = Vec::with_capacity(results.len());
-    for (item, outcome) in request.robots.into_iter().zip(results) {
-        let outcome = outcome.map(|(reply, entry)| {
-            table.put_robot(&item.robot, entry);
-            reply
-        });
-        out.push(BatchResult {
-            robot: item.robot,
-            outcome,
-        });
-    }
-    Ok(format.encode(&BatchReply {
-        map_version,
-        results: out,
-    }))
+    Ok(format.batch_reply(map_version, count, &runs))
 }
