@@ -242,12 +242,36 @@ impl MapFleet {
         }
         let mut out = Vec::new();
         let mut expired = Vec::new();
+        // An entry is predicted only when its stored pose is near enough. Its predicted
+        // bounding circle (centre `c`, radius `r`) lies within `|c_b| + r` of its
+        // predicted origin (`c_b` the circle's centre in the body frame), and that origin
+        // within `rate · age` of the stored one; so the exact test below, with its margin
+        // of `2 rate · age`, can pass only if this one does (for an agent, its velocity
+        // and margin in place of the rate).
+        let may_reach = |origin: Vector2<f64>, shape: &ConvexPolygon, spread: f64, speed| {
+            let (cb, r) = shape.bounding_circle();
+            (origin - centre).norm() - cb.coords.norm() - r - spread <= radius(speed)
+        };
         for (id, kind) in members {
             let found = match kind {
-                Kind::Robot => self.robots.get(&id).map(|e| predict_robot(&id, &e.0, now)),
-                Kind::Agent => self.agents.get(&id).map(|e| predict_agent(&id, &e.0, now)),
+                Kind::Robot => self.robots.get(&id).map(|e| {
+                    let e = &e.0;
+                    let dt = now.saturating_duration_since(e.at).as_secs_f64();
+                    let origin = e.model.pose(&e.state).position();
+                    (dt > e.ttl.as_secs_f64()
+                        || may_reach(origin, &e.shape, 3.0 * e.rate * dt, e.rate))
+                    .then(|| predict_robot(&id, e, now))
+                }),
+                Kind::Agent => self.agents.get(&id).map(|e| {
+                    let e = &e.0;
+                    let dt = now.saturating_duration_since(e.at).as_secs_f64();
+                    let spread = (e.max_speed + 2.0 * e.velocity.norm()) * dt;
+                    (dt > e.ttl.as_secs_f64()
+                        || may_reach(e.pose.position(), &e.shape, spread, e.max_speed))
+                    .then(|| predict_agent(&id, e, now))
+                }),
             };
-            match found {
+            match found.flatten() {
                 Some(Some(n)) => {
                     let (c, r) = bounding_disc(&n.shape, n.pose);
                     if (c - centre).norm() - r - n.margin <= radius(n.speed) {
@@ -494,5 +518,79 @@ mod tests {
         assert_eq!(n.len(), 1, "agents are not skipped as robots are");
         assert!((n[0].pose.y - 0.2).abs() < 1e-12);
         assert!((n[0].margin - 0.5).abs() < 1e-12);
+    }
+
+    /// The cheap test on stored poses leaves out only entries the exact test on predicted
+    /// poses would: over random robots (some turning, a shape off its origin) and agents
+    /// of random ages, `near` finds exactly the entries that predicting every one finds.
+    #[test]
+    fn entries_left_unpredicted_are_all_out_of_reach() {
+        use rand::{rngs::StdRng, Rng, SeedableRng};
+        let mut rng = StdRng::seed_from_u64(11);
+        // A triangle whose bounding circle is centred far from its origin.
+        let off = Arc::new(
+            ConvexPolygon::new(
+                &[[0.0, 0.9], [-0.87, -0.5], [0.87, -0.5]].map(|[x, y]| [x, y - 0.85]),
+            )
+            .unwrap(),
+        );
+        for round in 0..300 {
+            let fleet = MapFleet::default();
+            let t0 = Instant::now();
+            let now = t0 + Duration::from_millis(400);
+            let mut entries = Vec::new();
+            for k in 0..60 {
+                let at = t0 + Duration::from_millis(rng.gen_range(0..400));
+                let (x, y) = (rng.gen_range(-6.0..6.0), rng.gen_range(-6.0..6.0));
+                let shape = if k % 2 == 0 { off.clone() } else { square() };
+                if k % 3 == 0 {
+                    let e = AgentEntry {
+                        shape,
+                        pose: Pose::new(x, y, rng.gen_range(-3.0..3.0)),
+                        velocity: Vector2::new(rng.gen_range(-1.5..1.5), rng.gen_range(-1.5..1.5)),
+                        max_speed: rng.gen_range(0.0..2.0),
+                        at,
+                        ttl: Duration::from_secs(1),
+                    };
+                    fleet.put_agent(&format!("a{k}"), e.clone());
+                    entries.push(predict_agent(&Arc::from(format!("a{k}")), &e, now));
+                } else {
+                    let e = RobotEntry {
+                        shape,
+                        model: Model::KinematicUnicycle,
+                        state: vec![x, y, rng.gen_range(-3.0..3.0)],
+                        u: vec![rng.gen_range(-1.0..1.0), rng.gen_range(-2.0..2.0)],
+                        rate: 1.0 + 2.0 * 1.3,
+                        at,
+                        ttl: Duration::from_secs(1),
+                    };
+                    fleet.put_robot(&format!("r{k}"), e.clone());
+                    entries.push(predict_robot(&Arc::from(format!("r{k}")), &e, now));
+                }
+            }
+            let centre = Vector2::new(rng.gen_range(-2.0..2.0), rng.gen_range(-2.0..2.0));
+            let radius = |speed: f64| 0.5 + 0.2 * speed;
+            let mut want: Vec<String> = entries
+                .into_iter()
+                .flatten()
+                .filter(|n| {
+                    let (c, r) = bounding_disc(&n.shape, n.pose);
+                    (c - centre).norm() - r - n.margin <= radius(n.speed)
+                })
+                .map(|n| n.id.to_string())
+                .collect();
+            let mut got: Vec<String> = fleet
+                .near(&centre, radius, now, |_| false)
+                .into_iter()
+                .map(|n| n.id.to_string())
+                .collect();
+            want.sort();
+            got.sort();
+            assert!(
+                !want.is_empty() || round > 0,
+                "the test reaches some entries"
+            );
+            assert_eq!(got, want, "round {round}");
+        }
     }
 }
