@@ -5,11 +5,13 @@ use std::sync::atomic::Ordering;
 use std::sync::Arc;
 use std::time::Duration;
 
-use polycbf_proto::{BatchItem, BatchReply, BatchRequest, FilterRequest};
+use polycbf_proto::{BatchItem, BatchRequest, FilterRequest};
+use rayon::prelude::*;
 use tokio::time::Instant;
 
 use super::agents::Publishers;
 use super::clock::Clock;
+use super::lean::LeanBatchReply;
 use super::live::Live;
 use super::robot::{Answer, Contacts, Robot};
 use super::spawn::Start;
@@ -52,8 +54,10 @@ pub(super) async fn batch_loop(
             break;
         }
         let work = Instant::now();
+        // The per-robot work of a tick (nominal controls, driving with the obstacle check,
+        // the check between bodies) is spread over rayon's pool.
         let requests: Vec<FilterRequest> = robots
-            .iter()
+            .par_iter()
             .map(|r| r.request(&world, &config, &bounds, margin_gain))
             .collect();
         let batch = BatchRequest {
@@ -81,17 +85,20 @@ pub(super) async fn batch_loop(
                         .map(|q| Answer::Echoed(q.u_nom))
                         .collect()
                 }
-                Target::Service => match format.decode_reply::<BatchReply>(&reply) {
+                Target::Service => match format.decode_reply::<LeanBatchReply>(&reply) {
                     Ok(r) if r.results.len() == n => {
                         live.record_ok(latency, bytes, reply.len());
                         r.results
                             .into_iter()
-                            .map(|item| match item.outcome {
-                                Ok(reply) => Answer::Filtered(reply),
-                                Err(e) => {
-                                    live.errors.fetch_add(1, Ordering::Relaxed);
-                                    live.note_error(format!("{}: {e}", item.robot));
-                                    Answer::Missing
+                            .map(|item| {
+                                let robot = item.robot.clone();
+                                match item.outcome() {
+                                    Ok(reply) => Answer::Filtered(reply),
+                                    Err(e) => {
+                                        live.errors.fetch_add(1, Ordering::Relaxed);
+                                        live.note_error(format!("{robot}: {e}"));
+                                        Answer::Missing
+                                    }
                                 }
                             })
                             .collect()
@@ -123,10 +130,11 @@ pub(super) async fn batch_loop(
         };
         ticks += 1;
         let t = ticks as f64 * config.dt();
-        let mut missed = 0;
-        for (robot, answer) in robots.iter_mut().zip(answers) {
-            missed += robot.drive(answer, &world, &config, &live, t) as u64;
-        }
+        let missed: u64 = robots
+            .par_iter_mut()
+            .zip(answers)
+            .map(|(robot, answer)| u64::from(robot.drive(answer, &world, &config, &live, t)))
+            .sum();
         if missed > 0 {
             live.record_miss(missed);
         }

@@ -11,6 +11,7 @@
 use parry2d_f64::math::{Pose, Vector};
 use parry2d_f64::query;
 use parry2d_f64::shape::ConvexPolygon as ParryPolygon;
+use rayon::prelude::*;
 
 use super::grid::Grid;
 use super::keep_right;
@@ -195,23 +196,33 @@ impl Bodies {
 
     /// [`Bodies::check`] for every robot of the batch loop, each pair once: the robots'
     /// poses and those of the agents are already in `grid`; `travel[k]` is robot `k`'s
-    /// direction of travel.
+    /// direction of travel. Runs in chunks of robots on rayon's pool; what a chunk finds
+    /// for robots after its own is folded in once every chunk is done (the least sd, so
+    /// the order does not matter).
     pub(super) fn check_all(&self, grid: &Grid, travel: &[[f64; 2]]) -> Vec<Encounter> {
-        let mut met = vec![Encounter::default(); self.robots];
-        let mut near = Vec::new();
-        let mut later = Vec::new();
-        for k in 0..self.robots {
-            let pose = grid.pose(k);
-            self.neighbours(grid, k, pose, &mut near);
-            later.clear();
-            let own = self.check(k, pose, travel[k], &near, Pairs::Later, |j, sd| {
-                later.push((j, sd))
-            });
-            let robot_sd = met[k].robot_sd.min(own.robot_sd);
-            met[k] = Encounter { robot_sd, ..own };
-            for &(j, sd) in &later {
-                met[j].met_robot(sd);
-            }
+        const CHUNK: usize = 64;
+        let n = self.robots;
+        // A chunk's own robots' encounters, and the (later robot, sd) pairs it found.
+        type Found = (Vec<Encounter>, Vec<(usize, f64)>);
+        let chunks: Vec<Found> = (0..n.div_ceil(CHUNK))
+            .into_par_iter()
+            .map(|c| {
+                let (mut near, mut later) = (Vec::new(), Vec::new());
+                let own = (c * CHUNK..((c + 1) * CHUNK).min(n))
+                    .map(|k| {
+                        let pose = grid.pose(k);
+                        self.neighbours(grid, k, pose, &mut near);
+                        self.check(k, pose, travel[k], &near, Pairs::Later, |j, sd| {
+                            later.push((j, sd))
+                        })
+                    })
+                    .collect();
+                (own, later)
+            })
+            .collect();
+        let mut met: Vec<Encounter> = chunks.iter().flat_map(|(own, _)| own.clone()).collect();
+        for (j, sd) in chunks.iter().flat_map(|(_, later)| later.iter().copied()) {
+            met[j].met_robot(sd);
         }
         met
     }

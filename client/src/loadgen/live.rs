@@ -6,7 +6,9 @@ use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use hdrhistogram::Histogram;
-use polycbf_proto::{FilterOutcome, FilterReply};
+use polycbf_proto::FilterOutcome;
+
+use super::lean::Summary;
 use tokio::time::Instant;
 
 use super::report::{self, Timeline};
@@ -173,9 +175,9 @@ impl Live {
             .get_or_insert(message);
     }
 
-    pub(super) fn record_reply(&self, reply: &FilterReply) {
+    pub(super) fn record_reply(&self, reply: &Summary) {
         self.statuses[reply.status as usize].fetch_add(1, Ordering::Relaxed);
-        if let Some(h) = reply.barriers.iter().map(|b| b.h).reduce(f64::min) {
+        if let Some(h) = reply.min_h {
             let mut min = self.min_h.lock().expect("live lock");
             *min = min.min(h);
         }

@@ -17,6 +17,7 @@ use super::agents::{Agents, Publishers};
 use super::clock::Clock;
 use super::contacts::{Bodies, Pairs};
 use super::grid::Grid;
+use super::lean::Summary;
 use super::live::Live;
 use super::robot::{Answer, Robot};
 use super::world::World;
@@ -82,7 +83,7 @@ pub(super) async fn robot_loop(
                 Target::Service => match format.decode_reply::<FilterReply>(&reply) {
                     Ok(r) => {
                         live.record_ok(latency, bytes, reply.len());
-                        Answer::Filtered(r)
+                        Answer::Filtered(Summary::from(&r))
                     }
                     Err(e) => {
                         live.record_failure(&ClientError::Decode {

@@ -3,7 +3,9 @@
 
 use polycbf_core::model::Model;
 use polycbf_core::sim::step;
-use polycbf_proto::{FilterOutcome, FilterReply, FilterRequest, ParamsPatch};
+use polycbf_proto::{FilterOutcome, FilterRequest, ParamsPatch};
+
+use super::lean::Summary;
 use rand::rngs::StdRng;
 
 use super::contacts::{Encounter, ROBOT_PREDICTION};
@@ -71,8 +73,8 @@ pub struct Robot {
 /// What came back for one robot this tick.
 #[derive(Debug)]
 pub(super) enum Answer {
-    /// The service's reply.
-    Filtered(FilterReply),
+    /// The service's reply, as much as the load generator reads.
+    Filtered(Summary),
     /// The echo's: the robot drives its own `u_nom`.
     Echoed(Vec<f64>),
     /// No control: no reply in time, an error, or an undecodable reply (already counted).
