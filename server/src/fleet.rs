@@ -13,6 +13,8 @@
 //! `2 (|p'|max + r |θ'|max) age` for a robot (both the real and the predicted pose move at
 //! most that fast from the same start), `(max_speed + |v|) age` for an agent.
 
+use std::collections::hash_map::RandomState;
+use std::hash::{BuildHasher, Hash, Hasher};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -32,6 +34,25 @@ const CELL: f64 = 4.0;
 const MAX_CELLS_SEARCHED: i64 = 1024;
 
 type Cell = (i64, i64);
+
+/// Which batch an entry came from: a keyed hash of the batch's robot names in order
+/// ([`Fleet::batch_tag`], never 0), or [`NO_TAG`] for a per-robot request. Two batches of
+/// the same names have the same tag, so a batch leaves out its own robots' entries on the
+/// tag alone; the keys are drawn when the service starts and no client knows them, so two
+/// different name lists share a tag with odds of 2⁻¹²⁷.
+pub type Tag = u128;
+
+/// The tag of an entry that no batch stored.
+pub const NO_TAG: Tag = 0;
+
+/// An entry as its cell lists it.
+#[derive(Debug, Clone)]
+struct Member {
+    id: Arc<str>,
+    kind: Kind,
+    /// The tag it was stored with (agents: [`NO_TAG`]).
+    tag: Tag,
+}
 
 fn cell_of(p: &Vector2<f64>) -> Cell {
     // Saturating casts: a far-off (but finite) position lands in an edge cell.
@@ -125,9 +146,9 @@ pub fn bounding_disc(shape: &ConvexPolygon, pose: Pose) -> (Vector2<f64>, f64) {
 /// SipHash over a neighbour search's cells was a tenth of a request's time.
 #[derive(Debug, Default)]
 pub struct MapFleet {
-    robots: DashMap<Arc<str>, (RobotEntry, Cell), FxBuildHasher>,
+    robots: DashMap<Arc<str>, (RobotEntry, Cell, Tag), FxBuildHasher>,
     agents: DashMap<Arc<str>, (AgentEntry, Cell), FxBuildHasher>,
-    cells: DashMap<Cell, Vec<(Arc<str>, Kind)>, FxBuildHasher>,
+    cells: DashMap<Cell, Vec<Member>, FxBuildHasher>,
     /// The largest `radius + speed · ttl` of any entry so far (f64 bits): how far from
     /// its cell an entry's body may reach while it counts.
     reach: AtomicU64,
@@ -155,18 +176,40 @@ impl MapFleet {
         grow(&self.max_speed, speed);
     }
 
-    fn move_member(&self, id: &Arc<str>, kind: Kind, from: Option<Cell>, to: Cell) {
-        if from == Some(to) {
-            return;
+    /// Lists `id` in cell `to` with `tag`, out of cell `from` (where it was listed with
+    /// `was`, if anywhere).
+    fn move_member(
+        &self,
+        id: &Arc<str>,
+        kind: Kind,
+        tag: Tag,
+        from: Option<(Cell, Tag)>,
+        to: Cell,
+    ) {
+        match from {
+            Some((from, was)) if from == to => {
+                if was != tag {
+                    if let Some(mut members) = self.cells.get_mut(&to) {
+                        let found = members.iter_mut().find(|m| m.kind == kind && m.id == *id);
+                        found.into_iter().for_each(|m| m.tag = tag);
+                    }
+                }
+                return;
+            }
+            Some((from, _)) => self.leave(from, id, kind),
+            None => {}
         }
-        if let Some(from) = from {
-            self.leave(from, id, kind);
-        }
-        self.cells.entry(to).or_default().push((id.clone(), kind));
+        let member = Member {
+            id: id.clone(),
+            kind,
+            tag,
+        };
+        self.cells.entry(to).or_default().push(member);
     }
 
-    /// Stores robot `id`'s latest entry.
-    pub fn put_robot(&self, id: &str, entry: RobotEntry) {
+    /// Stores robot `id`'s latest entry, from the batch tagged `tag` or from a request of
+    /// its own ([`NO_TAG`]).
+    pub fn put_robot(&self, id: &str, entry: RobotEntry, tag: Tag) {
         let pose = entry.model.pose(&entry.state);
         let (centre, radius) = bounding_disc(&entry.shape, pose);
         let cell = cell_of(&centre);
@@ -174,9 +217,9 @@ impl MapFleet {
         let id: Arc<str> = Arc::from(id);
         let from = self
             .robots
-            .insert(id.clone(), (entry, cell))
-            .map(|(_, c)| c);
-        self.move_member(&id, Kind::Robot, from, cell);
+            .insert(id.clone(), (entry, cell, tag))
+            .map(|(_, c, was)| (c, was));
+        self.move_member(&id, Kind::Robot, tag, from, cell);
     }
 
     /// Stores agent `id`'s latest sample.
@@ -191,19 +234,20 @@ impl MapFleet {
         let from = self
             .agents
             .insert(id.clone(), (entry, cell))
-            .map(|(_, c)| c);
-        self.move_member(&id, Kind::Agent, from, cell);
+            .map(|(_, c)| (c, NO_TAG));
+        self.move_member(&id, Kind::Agent, NO_TAG, from, cell);
     }
 
     /// The robots and agents whose bodies may lie within `radius(speed)` of `centre` at
     /// `now` (`speed` the neighbour's; `radius` must grow with it), predicted to `now`,
-    /// leaving out the robots `skip` names. Expired entries are dropped on the way.
+    /// leaving out the robots `skip(name, tag)` names. Expired entries are dropped on the
+    /// way.
     pub fn near(
         &self,
         centre: &Vector2<f64>,
         radius: impl Fn(f64) -> f64,
         now: Instant,
-        skip: impl Fn(&str) -> bool,
+        skip: impl Fn(&str, Tag) -> bool,
     ) -> Vec<Neighbour> {
         let reach = radius(self.max_speed()) + self.reach();
         let (x0, y0) = cell_of(&(centre - Vector2::repeat(reach)));
@@ -215,27 +259,31 @@ impl MapFleet {
         // The robots `skip` names are left out before anything is cloned or looked up:
         // in a batch they are most of what is near.
         let mut members: Vec<(Arc<str>, Kind)> = Vec::new();
-        let mut take = |id: &Arc<str>, kind: Kind| {
-            if kind == Kind::Agent || !skip(id) {
+        let mut take = |id: &Arc<str>, kind: Kind, tag: Tag| {
+            if kind == Kind::Agent || !skip(id, tag) {
                 members.push((id.clone(), kind));
             }
         };
         if !reach.is_finite() || cells > MAX_CELLS_SEARCHED {
-            self.robots.iter().for_each(|e| take(e.key(), Kind::Robot));
-            self.agents.iter().for_each(|e| take(e.key(), Kind::Agent));
+            self.robots
+                .iter()
+                .for_each(|e| take(e.key(), Kind::Robot, e.2));
+            self.agents
+                .iter()
+                .for_each(|e| take(e.key(), Kind::Agent, NO_TAG));
         } else if cells > self.cells.len() as i64 {
             // Fewer occupied cells than cells in range: visit those.
             for c in self.cells.iter() {
                 let (cx, cy) = *c.key();
                 if (x0..=x1).contains(&cx) && (y0..=y1).contains(&cy) {
-                    c.value().iter().for_each(|(id, kind)| take(id, *kind));
+                    c.value().iter().for_each(|m| take(&m.id, m.kind, m.tag));
                 }
             }
         } else {
             for cy in y0..=y1 {
                 for cx in x0..=x1 {
                     if let Some(m) = self.cells.get(&(cx, cy)) {
-                        m.iter().for_each(|(id, kind)| take(id, *kind));
+                        m.iter().for_each(|m| take(&m.id, m.kind, m.tag));
                     }
                 }
             }
@@ -293,8 +341,10 @@ impl MapFleet {
         let cell = match kind {
             Kind::Robot => self
                 .robots
-                .remove_if(id, |_, (e, _)| now.saturating_duration_since(e.at) > e.ttl)
-                .map(|(_, (_, c))| c),
+                .remove_if(id, |_, (e, _, _)| {
+                    now.saturating_duration_since(e.at) > e.ttl
+                })
+                .map(|(_, (_, c, _))| c),
             Kind::Agent => self
                 .agents
                 .remove_if(id, |_, (e, _)| now.saturating_duration_since(e.at) > e.ttl)
@@ -308,7 +358,7 @@ impl MapFleet {
     /// Takes `id` out of `cell`, and the cell out of the grid once it is empty.
     fn leave(&self, cell: Cell, id: &Arc<str>, kind: Kind) {
         if let Some(mut members) = self.cells.get_mut(&cell) {
-            members.retain(|(m, k)| !(k == &kind && m == id));
+            members.retain(|m| !(m.kind == kind && m.id == *id));
         }
         self.cells.remove_if(&cell, |_, members| members.is_empty());
     }
@@ -406,6 +456,8 @@ fn predict_agent(id: &Arc<str>, e: &AgentEntry, now: Instant) -> Option<Neighbou
 #[derive(Debug, Default)]
 pub struct Fleet {
     maps: DashMap<String, Arc<MapFleet>, FxBuildHasher>,
+    /// The keys of [`Fleet::batch_tag`], drawn at start.
+    tag_keys: [RandomState; 2],
     /// Agent samples refused (a put has no reply).
     pub bad_agent_samples: AtomicU64,
 }
@@ -417,6 +469,18 @@ impl Fleet {
             return m.clone();
         }
         self.maps.entry(map.to_string()).or_default().clone()
+    }
+
+    /// The [`Tag`] of a batch of robots `names`, in order: SipHash under two secret keys,
+    /// never [`NO_TAG`].
+    pub fn batch_tag<'a>(&self, names: impl Iterator<Item = &'a str> + Clone) -> Tag {
+        let half = |keys: &RandomState| {
+            let mut h = keys.build_hasher();
+            names.clone().for_each(|n| n.hash(&mut h));
+            h.finish()
+        };
+        let tag = (u128::from(half(&self.tag_keys[0])) << 64) | u128::from(half(&self.tag_keys[1]));
+        tag | 1
     }
 
     /// Forgets a map's fleet (the map was deleted).
@@ -449,10 +513,10 @@ mod tests {
     fn neighbours_are_found_predicted_and_expire() {
         let fleet = MapFleet::default();
         let t0 = Instant::now();
-        fleet.put_robot("a", robot(0.0, 0.0, 1.0, t0));
-        fleet.put_robot("far", robot(40.0, 0.0, 0.0, t0));
+        fleet.put_robot("a", robot(0.0, 0.0, 1.0, t0), NO_TAG);
+        fleet.put_robot("far", robot(40.0, 0.0, 0.0, t0), NO_TAG);
         let now = t0 + Duration::from_millis(100);
-        let near = fleet.near(&Vector2::new(1.0, 0.0), |_| 1.0, now, |id| id == "me");
+        let near = fleet.near(&Vector2::new(1.0, 0.0), |_| 1.0, now, |id, _| id == "me");
         assert_eq!(near.len(), 1);
         let a = &near[0];
         assert_eq!(&*a.id, "a");
@@ -460,13 +524,13 @@ mod tests {
         assert!((a.pose.x - 0.1).abs() < 1e-12, "{}", a.pose.x);
         assert!((a.margin - 0.2).abs() < 1e-12);
         assert!(fleet
-            .near(&Vector2::new(1.0, 0.0), |_| 1.0, now, |id| id == "a")
+            .near(&Vector2::new(1.0, 0.0), |_| 1.0, now, |id, _| id == "a")
             .is_empty());
         assert_eq!(fleet.table("m", now).robots.len(), 2);
         // Past the TTL it is gone, from the table too.
         let later = t0 + Duration::from_millis(600);
         assert!(fleet
-            .near(&Vector2::new(1.0, 0.0), |_| 1.0, later, |_| false)
+            .near(&Vector2::new(1.0, 0.0), |_| 1.0, later, |_, _| false)
             .is_empty());
         assert!(fleet.table("m", later).robots.is_empty());
     }
@@ -475,14 +539,14 @@ mod tests {
     fn a_robot_that_moves_changes_cells() {
         let fleet = MapFleet::default();
         let t0 = Instant::now();
-        fleet.put_robot("a", robot(0.0, 0.0, 0.0, t0));
-        fleet.put_robot("a", robot(30.0, 0.0, 0.0, t0));
+        fleet.put_robot("a", robot(0.0, 0.0, 0.0, t0), NO_TAG);
+        fleet.put_robot("a", robot(30.0, 0.0, 0.0, t0), NO_TAG);
         assert!(fleet
-            .near(&Vector2::zeros(), |_| 1.0, t0, |_| false)
+            .near(&Vector2::zeros(), |_| 1.0, t0, |_, _| false)
             .is_empty());
         assert_eq!(
             fleet
-                .near(&Vector2::new(30.0, 0.0), |_| 1.0, t0, |_| false)
+                .near(&Vector2::new(30.0, 0.0), |_| 1.0, t0, |_, _| false)
                 .len(),
             1
         );
@@ -513,7 +577,7 @@ mod tests {
             &Vector2::new(0.0, 0.5),
             |_| 0.5,
             t0 + Duration::from_millis(200),
-            |_| true,
+            |_, _| true,
         );
         assert_eq!(n.len(), 1, "agents are not skipped as robots are");
         assert!((n[0].pose.y - 0.2).abs() < 1e-12);
@@ -564,7 +628,7 @@ mod tests {
                         at,
                         ttl: Duration::from_secs(1),
                     };
-                    fleet.put_robot(&format!("r{k}"), e.clone());
+                    fleet.put_robot(&format!("r{k}"), e.clone(), NO_TAG);
                     entries.push(predict_robot(&Arc::from(format!("r{k}")), &e, now));
                 }
             }
@@ -580,7 +644,7 @@ mod tests {
                 .map(|n| n.id.to_string())
                 .collect();
             let mut got: Vec<String> = fleet
-                .near(&centre, radius, now, |_| false)
+                .near(&centre, radius, now, |_, _| false)
                 .into_iter()
                 .map(|n| n.id.to_string())
                 .collect();
@@ -592,5 +656,40 @@ mod tests {
             );
             assert_eq!(got, want, "round {round}");
         }
+    }
+
+    /// A batch's tag is its names in order; entries keep the tag of their latest put, so
+    /// a robot stored by a request of its own after a batch is no longer skipped as the
+    /// batch's.
+    #[test]
+    fn entries_carry_the_tag_of_their_latest_put() {
+        let fleet = Fleet::default();
+        let tag = fleet.batch_tag(["a", "b"].into_iter());
+        assert_eq!(tag, fleet.batch_tag(["a", "b"].into_iter()));
+        assert_ne!(tag, fleet.batch_tag(["b", "a"].into_iter()));
+        assert_ne!(tag, fleet.batch_tag(["ab"].into_iter()));
+        assert_ne!(tag, NO_TAG);
+        let table = MapFleet::default();
+        let t0 = Instant::now();
+        table.put_robot("a", robot(0.0, 0.0, 0.0, t0), tag);
+        table.put_robot("c", robot(0.5, 0.0, 0.0, t0), NO_TAG);
+        let seen = |table: &MapFleet| {
+            let mut ids: Vec<String> = table
+                .near(&Vector2::zeros(), |_| 2.0, t0, |_, t| t == tag)
+                .iter()
+                .map(|n| n.id.to_string())
+                .collect();
+            ids.sort();
+            ids
+        };
+        assert_eq!(seen(&table), ["c"]);
+        table.put_robot("a", robot(0.1, 0.0, 0.0, t0), NO_TAG);
+        assert_eq!(
+            seen(&table),
+            ["a", "c"],
+            "re-put in the same cell, untagged"
+        );
+        table.put_robot("a", robot(0.1, 0.0, 0.0, t0), tag);
+        assert_eq!(seen(&table), ["c"]);
     }
 }

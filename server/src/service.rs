@@ -14,7 +14,9 @@ use polycbf_proto::{
     Format, Keys, MapUpdate, ShapeRef,
 };
 
-use crate::fleet::{bounding_disc, drift_velocity, Fleet, Kind, MapFleet, Neighbour, RobotEntry};
+use crate::fleet::{
+    bounding_disc, drift_velocity, Fleet, Kind, MapFleet, Neighbour, RobotEntry, NO_TAG,
+};
 use crate::refusal::Refusal;
 use crate::store::{resolve_params, FleetParams, Map, MapStore};
 
@@ -291,14 +293,19 @@ pub fn filter(
     let r = resolve(map, robot, request)?;
     within_budget("the request", r.work(map))?;
     let found = if r.fleet.peers {
-        fleet.near(&r.centre, |speed| r.horizon(speed), now, |id| id == robot)
+        fleet.near(
+            &r.centre,
+            |speed| r.horizon(speed),
+            now,
+            |id, _| id == robot,
+        )
     } else {
         Vec::new()
     };
     let mut neighbours: Vec<&Neighbour> = found.iter().collect();
     r.nearest(&mut neighbours);
     let (reply, entry) = r.filter(map, &neighbours, now)?;
-    fleet.put_robot(robot, entry);
+    fleet.put_robot(robot, entry, NO_TAG);
     Ok(reply)
 }
 

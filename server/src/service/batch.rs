@@ -13,7 +13,7 @@ use polycbf_proto::{
 use rustc_hash::FxBuildHasher;
 
 use super::{resolve, unknown_map, within_budget, Robot};
-use crate::fleet::{cells_between, Fleet, MapFleet, Neighbour, RobotEntry};
+use crate::fleet::{cells_between, Fleet, MapFleet, Neighbour, RobotEntry, Tag};
 use crate::hedge;
 use crate::store::{Map, MapStore};
 
@@ -74,7 +74,9 @@ impl BatchGrid {
             if let Some(other) = robots[j].as_ref().ok().filter(|_| j != k) {
                 let gap = (other.centre - me.centre).norm() - other.radius;
                 if gap <= me.horizon(other.rate) {
-                    out.extend(self.as_neighbour[j].as_ref());
+                    if let Some(n) = &self.as_neighbour[j] {
+                        out.push(n);
+                    }
                 }
             }
         };
@@ -99,6 +101,8 @@ struct BatchSnapshot {
     table: Arc<MapFleet>,
     robots: Vec<Result<Robot, ErrorBody>>,
     names: HashSet<Arc<str>, FxBuildHasher>,
+    /// The batch's [`Tag`]: its entries from earlier ticks are skipped on it.
+    tag: Tag,
     grid: BatchGrid,
     now: Instant,
 }
@@ -108,6 +112,7 @@ impl BatchSnapshot {
     fn new(
         map: Arc<Map>,
         table: Arc<MapFleet>,
+        tag: Tag,
         items: &[BatchItem],
         resolved: Vec<Result<(Robot, Neighbour), ErrorBody>>,
         now: Instant,
@@ -126,6 +131,7 @@ impl BatchSnapshot {
             table,
             robots,
             names,
+            tag,
             grid,
             now,
         }
@@ -141,7 +147,7 @@ impl BatchSnapshot {
             &r.centre,
             |speed| r.horizon(speed),
             self.now,
-            |id| self.names.contains(id),
+            |id, tag| tag == self.tag || self.names.contains(id),
         );
         let mut neighbours = self.grid.near(&self.robots, k);
         neighbours.extend(found.iter());
@@ -193,7 +199,8 @@ pub fn handle_batch(
                 .collect()
         })
     };
-    let snapshot = BatchSnapshot::new(m, fleet.map(map), &items, resolved, now);
+    let tag = fleet.batch_tag(items.iter().map(|i| i.robot.as_str()));
+    let snapshot = BatchSnapshot::new(m, fleet.map(map), tag, &items, resolved, now);
     let work = (snapshot.robots.iter().flatten())
         .map(|r| r.work(&snapshot.map))
         .fold(0usize, usize::saturating_add);
@@ -216,7 +223,7 @@ pub fn handle_batch(
                 };
                 let robot = items[k].robot.clone();
                 let outcome = outcome.map(|(reply, entry)| {
-                    snapshot.table.put_robot(&robot, entry);
+                    snapshot.table.put_robot(&robot, entry, snapshot.tag);
                     reply
                 });
                 BatchResult { robot, outcome }
