@@ -156,11 +156,14 @@ pub fn signed_distance_placed(
     let critical = match options.method {
         SdMethod::Exact => {
             // The walk answers only when the origin is outside, the pass only when it is
-            // inside, so their order changes nothing but the time taken.
+            // inside, so their order changes nothing but the time taken; nor does leaving
+            // out the pass where the bounding circles are apart.
             let walk = || walk::critical_point(robot, obstacle);
             let pass = || inside::critical_point(robot, obstacle);
             let found = if walk::surely_inside(robot, obstacle) {
                 pass().or_else(walk)
+            } else if walk::surely_outside(robot, obstacle) {
+                walk()
             } else {
                 walk().or_else(pass)
             };

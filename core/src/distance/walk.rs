@@ -144,6 +144,16 @@ pub(crate) fn surely_inside(robot: &PlacedRobot<'_>, obstacle: &ConvexPolygon) -
     r > 0.0 && towards(robot, obstacle).norm_squared() < r * r
 }
 
+/// True when the bounding circles are apart. Then so are the shapes: the origin is
+/// outside the CO, and the inside pass would only find that out.
+#[inline]
+pub(crate) fn surely_outside(robot: &PlacedRobot<'_>, obstacle: &ConvexPolygon) -> bool {
+    let (cb, rb) = robot.shape.bounding_circle();
+    let (co, ro) = obstacle.bounding_circle();
+    let centre = robot.pose.position() + robot.rotate(&cb.coords);
+    (centre - co.coords).norm_squared() > (rb + ro) * (rb + ro)
+}
+
 /// The angle of `v` in [0, 2π), to 4e-6 rad: where the walk starts matters only for
 /// how far it walks, so `atan2` itself is not needed.
 #[inline]
