@@ -162,10 +162,12 @@ pub fn signed_distance_placed(
             let pass = || inside::critical_point(robot, obstacle);
             let found = if walk::surely_inside(robot, obstacle) {
                 pass().or_else(walk)
-            } else if walk::surely_outside(robot, obstacle) {
-                walk()
             } else {
-                walk().or_else(pass)
+                walk().or_else(|| {
+                    (!walk::surely_outside(robot, obstacle))
+                        .then(pass)
+                        .flatten()
+                })
             };
             found.unwrap_or_else(|| {
                 exact::critical_point(&ConfigurationObstacle::new(robot, obstacle))
