@@ -235,3 +235,33 @@ fn case_2_1_facing_away_is_resolved_near_the_papers_time() {
     let t = run.result.summary.first_safe_time.unwrap();
     assert!(t > 1.5 && t < 3.0, "first safe at {t}");
 }
+
+/// `polycbf sim` whose reader goes away before the run ends (`| head -1`) still writes
+/// every file and exits 0, instead of panicking on the broken pipe.
+#[test]
+fn sim_outlives_a_reader_that_stops_early() {
+    use std::process::{Command, Stdio};
+    let out = tempfile::tempdir().unwrap();
+    let scenario = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/paper/case1.json");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_polycbf"))
+        .arg("sim")
+        .arg(&scenario)
+        .arg("--out")
+        .arg(out.path())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // The reader closes before the first line is written.
+    drop(child.stdout.take());
+    let done = child.wait_with_output().unwrap();
+    assert!(
+        done.status.success(),
+        "{:?}: {}",
+        done.status,
+        String::from_utf8_lossy(&done.stderr)
+    );
+    for file in ["trace.csv", "summary.json", "paper.svg"] {
+        assert!(out.path().join(file).is_file(), "{file} written");
+    }
+}

@@ -154,7 +154,9 @@ pub fn summary_text(s: &SummaryJson) -> String {
 pub fn run(path: &Path, out: &Path) -> anyhow::Result<Vec<PathBuf>> {
     let run = run_file(path)?;
     let summary = SummaryJson::new(&run.scenario.name, &run.result.summary);
-    print!("{}", summary_text(&summary));
+    // A reader that stops early (`| head`) closes the pipe: the files are still written.
+    let mut stdout = Stdout::default();
+    stdout.say(&summary_text(&summary))?;
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let mut files = vec![out.join("trace.csv"), out.join("summary.json")];
     std::fs::write(&files[0], trace_csv(&run))?;
@@ -173,7 +175,31 @@ pub fn run(path: &Path, out: &Path) -> anyhow::Result<Vec<PathBuf>> {
         out,
     )?);
     for f in &files {
-        println!("  wrote {}", f.display());
+        stdout.say(&format!("  wrote {}\n", f.display()))?;
     }
     Ok(files)
+}
+
+/// Standard output that falls silent once its reader has gone (a broken pipe), instead
+/// of failing the run; other write errors are errors.
+#[derive(Debug, Default)]
+struct Stdout {
+    closed: bool,
+}
+
+impl Stdout {
+    fn say(&mut self, text: &str) -> anyhow::Result<()> {
+        use std::io::Write;
+        if self.closed {
+            return Ok(());
+        }
+        let mut out = std::io::stdout().lock();
+        match out.write_all(text.as_bytes()).and_then(|()| out.flush()) {
+            Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => {
+                self.closed = true;
+                Ok(())
+            }
+            other => Ok(other.context("writing to stdout")?),
+        }
+    }
 }

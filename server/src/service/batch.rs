@@ -209,7 +209,9 @@ pub fn handle_batch(
     // A fleet's tick is spread over the pool, hedged against a descheduled thread; the
     // clock is read once a chunk. A robot's entry is stored as soon as it is answered:
     // the batch's other robots skip the batch's names in the table, so none of them sees
-    // it. A hedged chunk stores the same entries twice.
+    // it. A hedged chunk stores the same entries twice, and a copy whose results are
+    // dropped (its twin finished first, or past the deadline) may have stored some: an
+    // entry's margin covers any input within the robot's bounds, not only the one stored.
     let runs = hedge::map_chunks(pool, count, BATCH_CHUNK, move |range| {
         let late = budget.is_some_and(|b| received.elapsed() > b);
         let results: Vec<BatchResult> = range
