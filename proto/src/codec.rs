@@ -5,7 +5,7 @@ use serde::Serialize;
 
 use crate::error::{ErrorBody, ErrorCode};
 use crate::limits::MAX_PAYLOAD_BYTES;
-use crate::messages::{BatchResult, Limits};
+use crate::messages::Limits;
 
 /// The protocol version. It travels as the attachment `polycbf/3` on every request and
 /// reply; a request without an attachment is taken to speak this version.
@@ -100,14 +100,17 @@ impl Format {
         }
     }
 
-    /// Appends `results` to `out` as one run of a [`BatchReply`]'s results, for
+    /// Appends `results` to `out` (empty, or holding earlier results of the same run) as
+    /// one run of a [`BatchReply`](crate::BatchReply)'s results, for
     /// [`Format::batch_reply`] to join: a batch's results can be encoded apart, on the
     /// threads that computed them.
-    pub fn encode_results(self, out: &mut Vec<u8>, results: &[BatchResult]) {
-        for (k, result) in results.iter().enumerate() {
+    /// `results` are [`BatchResult`](crate::BatchResult)s or
+    /// [`BatchResultView`](crate::BatchResultView)s.
+    pub fn encode_results<T: Serialize>(self, out: &mut Vec<u8>, results: &[T]) {
+        for result in results {
             match self {
                 Format::Json => {
-                    if k > 0 {
+                    if !out.is_empty() {
                         out.push(b',');
                     }
                     serde_json::to_writer(&mut *out, result).expect("messages serialize");
@@ -120,7 +123,7 @@ impl Format {
         }
     }
 
-    /// The [`BatchReply`] of `count` results given as runs from
+    /// The [`BatchReply`](crate::BatchReply) of `count` results given as runs from
     /// [`Format::encode_results`], in order, empty runs allowed: the same bytes as
     /// encoding the whole reply at once.
     pub fn batch_reply(self, map_version: u64, count: usize, runs: &[Vec<u8>]) -> Vec<u8> {
@@ -391,6 +394,60 @@ mod tests {
                         "{format:?}, {n} results in runs of {chunk}"
                     );
                 }
+            }
+        }
+    }
+
+    /// A reply and a batch result encoded from their borrowed views are byte for byte
+    /// the owned ones, in both encodings.
+    #[test]
+    fn views_encode_as_the_owned_messages() {
+        let grad = [0.5, -0.25, 0.125];
+        let lg_h = [1.0, -2.0];
+        let barriers: Vec<BarrierReplyView<'_>> = [
+            ("wall \"é\"", BarrierKind::Obstacle),
+            ("r7", BarrierKind::Peer),
+        ]
+        .iter()
+        .map(|&(id, kind)| BarrierReplyView {
+            kind,
+            id,
+            h: 0.25,
+            sd: 0.3,
+            grad: &grad,
+            lf_h: -0.5,
+            lg_h: &lg_h,
+            z: [0.1, -0.2],
+        })
+        .collect();
+        let u = [0.5, -0.25];
+        let view = FilterReplyView {
+            u: &u,
+            status: FilterOutcome::Relaxed,
+            violation: 0.125,
+            map_version: 3,
+            barriers,
+            compute_us: 4.5,
+        };
+        let owned = view.to_owned();
+        assert_eq!(owned.barriers[0].id, "wall \"é\"");
+        let error = ErrorBody::new(ErrorCode::BadDimension, "state");
+        for format in [Format::Json, Format::Postcard] {
+            assert_eq!(format.encode(&view), format.encode(&owned), "{format:?}");
+            for (ok, err) in [(Some(&view), None), (None, Some(&error))] {
+                let result = BatchResult {
+                    robot: "r1".into(),
+                    outcome: ok.map(FilterReplyView::to_owned).ok_or(error.clone()),
+                };
+                let borrowed = BatchResultView {
+                    robot: "r1",
+                    ok,
+                    error: err,
+                };
+                let (mut a, mut b) = (Vec::new(), Vec::new());
+                format.encode_results(&mut a, &[borrowed]);
+                format.encode_results(&mut b, &[result]);
+                assert_eq!(a, b, "{format:?}");
             }
         }
     }

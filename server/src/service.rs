@@ -10,8 +10,8 @@ use polycbf_core::model::Model;
 use polycbf_core::{ConvexPolygon, Pose};
 use polycbf_proto::limits::{MAX_REQUEST_WORK, MAX_SPEED};
 use polycbf_proto::{
-    BarrierKind, BarrierReply, ErrorBody, ErrorCode, FilterOutcome, FilterReply, FilterRequest,
-    Format, Keys, MapUpdate, ShapeRef,
+    BarrierKind, BarrierReplyView, ErrorBody, ErrorCode, FilterOutcome, FilterReply,
+    FilterReplyView, FilterRequest, Format, Keys, MapUpdate, ShapeRef,
 };
 
 use crate::fleet::{
@@ -192,12 +192,16 @@ impl Robot {
     }
 
     /// Its filtered control among `neighbours`, and the fleet entry it leaves.
-    fn filter(
+    /// Its filtered control among `neighbours`, handed to `reply` as a view borrowed from
+    /// the filter's own barriers (to encode it without copying them), and the fleet entry
+    /// it leaves.
+    fn filter<R>(
         &self,
         map: &Map,
         neighbours: &[&Neighbour],
         now: Instant,
-    ) -> Result<(FilterReply, RobotEntry), ErrorBody> {
+        reply: impl FnOnce(&FilterReplyView<'_>) -> R,
+    ) -> Result<(R, RobotEntry), ErrorBody> {
         let near = &self.near;
         // A neighbour placed already goes as a world-frame shape at the identity pose.
         let movers: Vec<Mover<'_>> = neighbours
@@ -238,9 +242,9 @@ impl Robot {
             FilterStatus::Infeasible => (FilterOutcome::Infeasible, 0.0),
         };
         let name = |against: Against| match against {
-            Against::Obstacle(k) => (BarrierKind::Obstacle, map.state.obstacles[k].id.clone()),
-            Against::Peer(k) => (BarrierKind::Peer, neighbours[k].id.to_string()),
-            Against::Agent(k) => (BarrierKind::Agent, neighbours[k].id.to_string()),
+            Against::Obstacle(k) => (BarrierKind::Obstacle, &*map.state.obstacles[k].id),
+            Against::Peer(k) => (BarrierKind::Peer, &*neighbours[k].id),
+            Against::Agent(k) => (BarrierKind::Agent, &*neighbours[k].id),
         };
         let barriers = step
             .barriers
@@ -248,14 +252,14 @@ impl Robot {
             .filter(|b| b.support.is_none())
             .map(|b| {
                 let (kind, id) = name(b.against);
-                BarrierReply {
+                BarrierReplyView {
                     kind,
                     id,
                     h: b.h,
                     sd: b.sd,
-                    grad: b.grad.iter().copied().collect(),
+                    grad: b.grad.as_slice(),
                     lf_h: b.lf_h,
-                    lg_h: b.lg_h.iter().copied().collect(),
+                    lg_h: b.lg_h.as_slice(),
                     z: [b.z_star.x, b.z_star.y],
                 }
             })
@@ -269,15 +273,15 @@ impl Robot {
             at: now,
             ttl: self.fleet.ttl,
         };
-        let reply = FilterReply {
-            u: step.u,
+        let view = FilterReplyView {
+            u: &step.u,
             status,
             violation,
             map_version: map.state.version,
             barriers,
             compute_us: step.total_us,
         };
-        Ok((reply, entry))
+        Ok((reply(&view), entry))
     }
 }
 
@@ -289,6 +293,18 @@ pub fn filter(
     robot: &str,
     request: &FilterRequest,
 ) -> Result<FilterReply, ErrorBody> {
+    filter_with(map, fleet, robot, request, |view| view.to_owned())
+}
+
+/// [`filter`], its reply handed to `reply` as a borrowed view (to encode without
+/// copying).
+pub fn filter_with<R>(
+    map: &Map,
+    fleet: &MapFleet,
+    robot: &str,
+    request: &FilterRequest,
+    reply: impl FnOnce(&FilterReplyView<'_>) -> R,
+) -> Result<R, ErrorBody> {
     let now = Instant::now();
     let r = resolve(map, robot, request)?;
     within_budget("the request", r.work(map))?;
@@ -304,7 +320,7 @@ pub fn filter(
     };
     let mut neighbours: Vec<&Neighbour> = found.iter().collect();
     r.nearest(&mut neighbours);
-    let (reply, entry) = r.filter(map, &neighbours, now)?;
+    let (reply, entry) = r.filter(map, &neighbours, now, reply)?;
     fleet.put_robot(robot, entry, NO_TAG);
     Ok(reply)
 }
@@ -339,7 +355,9 @@ pub fn handle_filter(
 ) -> Result<Vec<u8>, ErrorBody> {
     let request: FilterRequest = format.decode(payload)?;
     let m = store.get(map).ok_or_else(|| unknown_map(map))?;
-    Ok(format.encode(&filter(&m, &fleet.map(map), robot, &request)?))
+    filter_with(&m, &fleet.map(map), robot, &request, |view| {
+        format.encode(view)
+    })
 }
 
 /// `fleet/{map}`: the robots and agents the service takes into account there.

@@ -54,6 +54,18 @@ impl BatchResult {
     }
 }
 
+/// A [`BatchResult`] borrowed: the same bytes on the wire, the reply a [`FilterReply`] or a
+/// [`FilterReplyView`](super::FilterReplyView).
+#[derive(Debug, Serialize)]
+pub struct BatchResultView<'a, R> {
+    /// Robot name.
+    pub robot: &'a str,
+    /// Its reply.
+    pub ok: Option<&'a R>,
+    /// Or why it has none.
+    pub error: Option<&'a ErrorBody>,
+}
+
 #[derive(Serialize)]
 struct BatchResultOut<'a> {
     robot: &'a str,

@@ -158,6 +158,73 @@ pub struct BarrierReply {
     pub z: [f64; 2],
 }
 
+/// A [`FilterReply`] borrowed from where it was computed, to encode without copying
+/// every barrier into owned strings and vectors first: the same bytes on the wire, in
+/// either encoding.
+#[derive(Debug, Clone, Serialize)]
+pub struct FilterReplyView<'a> {
+    /// Input to apply, within the bounds.
+    pub u: &'a [f64],
+    /// How the filter's QP ended.
+    pub status: FilterOutcome,
+    /// Total CBF violation when `relaxed`, else 0.
+    pub violation: f64,
+    /// Version of the map used.
+    pub map_version: u64,
+    /// The barriers that were evaluated.
+    pub barriers: Vec<BarrierReplyView<'a>>,
+    /// Server compute time, microseconds.
+    pub compute_us: f64,
+}
+
+/// A [`BarrierReply`], borrowed.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct BarrierReplyView<'a> {
+    /// What the barrier keeps the robot off.
+    pub kind: BarrierKind,
+    /// Its id.
+    pub id: &'a str,
+    /// `h = sd − d_safe`.
+    pub h: f64,
+    /// Signed distance.
+    pub sd: f64,
+    /// `∂h/∂x`.
+    pub grad: &'a [f64],
+    /// `L_f h`.
+    pub lf_h: f64,
+    /// `L_g h`.
+    pub lg_h: &'a [f64],
+    /// Critical point `z*`.
+    pub z: [f64; 2],
+}
+
+impl FilterReplyView<'_> {
+    /// The owned reply.
+    pub fn to_owned(&self) -> FilterReply {
+        FilterReply {
+            u: self.u.to_vec(),
+            status: self.status,
+            violation: self.violation,
+            map_version: self.map_version,
+            barriers: self
+                .barriers
+                .iter()
+                .map(|b| BarrierReply {
+                    kind: b.kind,
+                    id: b.id.to_string(),
+                    h: b.h,
+                    sd: b.sd,
+                    grad: b.grad.to_vec(),
+                    lf_h: b.lf_h,
+                    lg_h: b.lg_h.to_vec(),
+                    z: b.z,
+                })
+                .collect(),
+            compute_us: self.compute_us,
+        }
+    }
+}
+
 /// How a filter's QP ended: `"optimal"` (every constraint met), `"relaxed"` (the
 /// constraints conflict; `u` minimises their violation) or `"infeasible"` (no answer; `u`
 /// is the nominal input clamped to the bounds). The same string in JSON and postcard.

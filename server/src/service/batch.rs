@@ -8,7 +8,7 @@ use std::time::{Duration, Instant};
 
 use nalgebra::Vector2;
 use polycbf_proto::{
-    BatchItem, BatchRequest, BatchResult, ErrorBody, ErrorCode, FilterReply, Format, Limits,
+    BatchItem, BatchRequest, BatchResultView, ErrorBody, ErrorCode, FilterReplyView, Format, Limits,
 };
 use rustc_hash::FxBuildHasher;
 
@@ -23,11 +23,27 @@ const BATCH_CHUNK: usize = 16;
 /// A batch's own robots on a grid of cells, to find each one's neighbours among them.
 struct BatchGrid {
     cell: f64,
-    cells: HashMap<(i64, i64), Vec<usize>, FxBuildHasher>,
+    /// Each cell's robots, what the search reads of them kept together: a robot's own
+    /// record is large, and reading it for every candidate missed the cache.
+    cells: HashMap<(i64, i64), Vec<Dot>, FxBuildHasher>,
+    /// Every robot's dot, for a search too wide for the cells.
+    dots: Vec<Dot>,
     /// Each robot as the others' neighbour, made once for the batch.
     as_neighbour: Vec<Option<Neighbour>>,
     max_speed: f64,
     max_radius: f64,
+}
+
+/// A robot as the neighbour search sees it.
+#[derive(Debug, Clone, Copy)]
+struct Dot {
+    /// Its index in the batch.
+    index: usize,
+    /// Its bounding circle in the world.
+    centre: Vector2<f64>,
+    radius: f64,
+    /// `|p'|max + r |θ'|max`.
+    rate: f64,
 }
 
 impl BatchGrid {
@@ -37,16 +53,24 @@ impl BatchGrid {
         let mut grid = BatchGrid {
             cell,
             cells: HashMap::default(),
+            dots: Vec::with_capacity(robots.len()),
             as_neighbour,
             max_speed: 0.0,
             max_radius: 0.0,
         };
-        for (k, r) in robots.iter().enumerate() {
+        for (index, r) in robots.iter().enumerate() {
             if let Ok(r) = r {
+                let dot = Dot {
+                    index,
+                    centre: r.centre,
+                    radius: r.radius,
+                    rate: r.rate,
+                };
                 grid.cells
                     .entry(grid.cell_of(&r.centre))
                     .or_default()
-                    .push(k);
+                    .push(dot);
+                grid.dots.push(dot);
                 grid.max_speed = grid.max_speed.max(r.rate);
                 grid.max_radius = grid.max_radius.max(r.radius);
             }
@@ -70,24 +94,24 @@ impl BatchGrid {
         let (x0, y0) = self.cell_of(&(me.centre - Vector2::repeat(reach)));
         let (x1, y1) = self.cell_of(&(me.centre + Vector2::repeat(reach)));
         let mut out = Vec::new();
-        let mut visit = |j: usize| {
-            if let Some(other) = robots[j].as_ref().ok().filter(|_| j != k) {
-                let gap = (other.centre - me.centre).norm() - other.radius;
-                if gap <= me.horizon(other.rate) {
-                    if let Some(n) = &self.as_neighbour[j] {
-                        out.push(n);
-                    }
+        let mut visit = |dot: &Dot| {
+            let gap = (dot.centre - me.centre).norm() - dot.radius;
+            if dot.index != k && gap <= me.horizon(dot.rate) {
+                if let Some(n) = &self.as_neighbour[dot.index] {
+                    out.push(n);
                 }
             }
         };
         if !reach.is_finite() || cells_between((x0, y0), (x1, y1)) > 1024 {
-            (0..robots.len()).for_each(visit);
+            self.dots.iter().for_each(visit);
         } else {
             for cy in y0..=y1 {
                 for cx in x0..=x1 {
-                    for &j in self.cells.get(&(cx, cy)).into_iter().flatten() {
-                        visit(j);
-                    }
+                    self.cells
+                        .get(&(cx, cy))
+                        .into_iter()
+                        .flatten()
+                        .for_each(&mut visit);
                 }
             }
         }
@@ -137,11 +161,16 @@ impl BatchSnapshot {
         }
     }
 
-    /// Robot `k`'s control among the map, the batch's other robots and the fleet's.
-    fn filter(&self, k: usize) -> Result<(FilterReply, RobotEntry), ErrorBody> {
+    /// Robot `k`'s control among the map, the batch's other robots and the fleet's,
+    /// handed to `reply` as a view.
+    fn filter<R>(
+        &self,
+        k: usize,
+        reply: impl FnOnce(&FilterReplyView<'_>) -> R,
+    ) -> Result<(R, RobotEntry), ErrorBody> {
         let r = self.robots[k].as_ref().map_err(Clone::clone)?;
         if !r.fleet.peers {
-            return r.filter(&self.map, &[], self.now);
+            return r.filter(&self.map, &[], self.now, reply);
         }
         let found = self.table.near(
             &r.centre,
@@ -152,7 +181,7 @@ impl BatchSnapshot {
         let mut neighbours = self.grid.near(&self.robots, k);
         neighbours.extend(found.iter());
         r.nearest(&mut neighbours);
-        r.filter(&self.map, &neighbours, self.now)
+        r.filter(&self.map, &neighbours, self.now, reply)
     }
 }
 
@@ -214,25 +243,37 @@ pub fn handle_batch(
     // entry's margin covers any input within the robot's bounds, not only the one stored.
     let runs = hedge::map_chunks(pool, count, BATCH_CHUNK, move |range| {
         let late = budget.is_some_and(|b| received.elapsed() > b);
-        let results: Vec<BatchResult> = range
-            .map(|k| {
-                let outcome = match budget {
-                    Some(b) if late => Err(ErrorBody::new(
-                        ErrorCode::DeadlineExceeded,
-                        format!("not reached within the batch's deadline_ms of {b:?}"),
-                    )),
-                    _ => snapshot.filter(k),
-                };
-                let robot = items[k].robot.clone();
-                let outcome = outcome.map(|(reply, entry)| {
-                    snapshot.table.put_robot(&robot, entry, snapshot.tag);
-                    reply
-                });
-                BatchResult { robot, outcome }
-            })
-            .collect();
         let mut run = Vec::new();
-        format.encode_results(&mut run, &results);
+        for k in range {
+            let robot = items[k].robot.as_str();
+            // An answered robot's result is encoded from the filter's own barriers.
+            let encode = |run: &mut Vec<u8>, view: &FilterReplyView<'_>| {
+                let result = BatchResultView {
+                    robot,
+                    ok: Some(view),
+                    error: None,
+                };
+                format.encode_results(run, &[result]);
+            };
+            let outcome = match budget {
+                Some(b) if late => Err(ErrorBody::new(
+                    ErrorCode::DeadlineExceeded,
+                    format!("not reached within the batch's deadline_ms of {b:?}"),
+                )),
+                _ => snapshot.filter(k, |view| encode(&mut run, view)),
+            };
+            match outcome {
+                Ok(((), entry)) => snapshot.table.put_robot(robot, entry, snapshot.tag),
+                Err(e) => {
+                    let result = BatchResultView::<FilterReplyView<'_>> {
+                        robot,
+                        ok: None,
+                        error: Some(&e),
+                    };
+                    format.encode_results(&mut run, &[result]);
+                }
+            }
+        }
         vec![run]
     });
     Ok(format.batch_reply(map_version, count, &runs))
