@@ -66,13 +66,6 @@ pub struct BatchResultView<'a, R> {
     pub error: Option<&'a ErrorBody>,
 }
 
-#[derive(Serialize)]
-struct BatchResultOut<'a> {
-    robot: &'a str,
-    ok: Option<&'a FilterReply>,
-    error: Option<&'a ErrorBody>,
-}
-
 #[derive(Deserialize)]
 struct BatchResultIn {
     robot: String,
@@ -82,7 +75,7 @@ struct BatchResultIn {
 
 impl Serialize for BatchResult {
     fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
-        BatchResultOut {
+        BatchResultView {
             robot: &self.robot,
             ok: self.ok(),
             error: self.error(),
