@@ -2,8 +2,8 @@
 
 use std::time::{Duration, Instant};
 
-use polycbf_client::cli::loadgen::{connect, execute, FleetArgs, FormatArg, LoadgenArgs, ModelArg};
-use polycbf_client::loadgen::{self, LoadConfig, Target};
+use polycbf_cli::cli::loadgen::{connect, execute, FleetArgs, FormatArg, LoadgenArgs, ModelArg};
+use polycbf_cli::loadgen::{self, LoadConfig, Target};
 use polycbf_client::{Client, ClientError};
 use polycbf_core::model::Model;
 use polycbf_proto::ConnectArgs;
@@ -219,7 +219,7 @@ async fn batched_run_with_json_report_and_plot() {
 #[tokio::test(flavor = "multi_thread")]
 async fn echo_baseline_reports_a_ratio() {
     let mut a = args(8, 0.0, 1.0);
-    a.baseline = Some(polycbf_client::cli::loadgen::Baseline::Echo);
+    a.baseline = Some(polycbf_cli::cli::loadgen::Baseline::Echo);
     let outcome = tokio::time::timeout(Duration::from_secs(60), execute(&a))
         .await
         .expect("the run ends")

@@ -137,7 +137,7 @@ fn cargo_run(words: &[&str], scratch: &Path) {
         return;
     }
     match package {
-        "polycbf-client" => polycbf(&args, scratch),
+        "polycbf-cli" => polycbf(&args, scratch),
         "polycbf-server" => {
             // The server runs until stopped; its binary is built beside `polycbf`.
             let bin = Path::new(env!("CARGO_BIN_EXE_polycbf")).with_file_name("polycbf-server");

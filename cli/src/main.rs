@@ -9,8 +9,8 @@ use std::process::ExitCode;
 
 use anyhow::Context;
 use clap::{Parser, Subcommand, ValueEnum};
-use polycbf_client::cli;
-use polycbf_client::cli::loadgen::{LoadgenArgs, Outcome};
+use polycbf_cli::cli;
+use polycbf_cli::cli::loadgen::{LoadgenArgs, Outcome};
 use polycbf_core::SdMethod;
 use polycbf_proto::ConnectArgs;
 
@@ -140,7 +140,7 @@ fn run(args: Args) -> anyhow::Result<ExitCode> {
             out,
         } => {
             let args = LoadgenArgs {
-                map: polycbf_client::loadgen::DEFAULT_MAP.to_string(),
+                map: polycbf_cli::loadgen::DEFAULT_MAP.to_string(),
                 robots,
                 rate,
                 seconds,

@@ -211,7 +211,7 @@ pub(super) struct Publishers {
 impl Publishers {
     /// Declares a publisher on `keys.agent(map, name)` for every agent.
     pub(super) async fn declare(
-        client: &crate::Client,
+        client: &polycbf_client::Client,
         map: &str,
         agents: &Agents,
     ) -> anyhow::Result<Self> {

@@ -17,7 +17,7 @@ use super::robot::{Answer, Contacts, Robot};
 use super::spawn::Start;
 use super::world::World;
 use super::{Link, LoadConfig, Target};
-use crate::client::ClientError;
+use polycbf_client::ClientError;
 
 /// Drives the robots from `start` for the run, one batch a tick; walks the agents and
 /// puts their samples after every tick.

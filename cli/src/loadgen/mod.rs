@@ -31,9 +31,9 @@ use std::sync::Arc;
 
 use tokio::time::Instant;
 
-use crate::client::Client;
 pub use config::{LoadConfig, Target, DEFAULT_MAP};
 pub use live::{live, Live};
+use polycbf_client::Client;
 pub use report::{Report, Timeline};
 pub use robot::{Robot, GOAL_TOLERANCE};
 use world::World;
@@ -62,7 +62,7 @@ impl Link {
         deadline: std::time::Duration,
         live: &Live,
     ) -> (
-        Result<Vec<u8>, crate::client::ClientError>,
+        Result<Vec<u8>, polycbf_client::ClientError>,
         std::time::Duration,
     ) {
         live.sent.fetch_add(1, std::sync::atomic::Ordering::Relaxed);

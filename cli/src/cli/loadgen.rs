@@ -10,13 +10,13 @@ use indicatif::{ProgressBar, ProgressStyle};
 use polycbf_core::model::Model;
 use polycbf_proto::{ConnectArgs, Format, DEFAULT_ENDPOINT};
 
-use crate::client::{Client, ClientError};
 use crate::embedded::Embedded;
 use crate::loadgen::echo::{self, Echo};
 use crate::loadgen::report::LoadReport;
 use crate::loadgen::world::World;
 use crate::loadgen::{self, Live, LoadConfig, Robot, Target};
 use crate::plot;
+use polycbf_client::{Client, ClientError};
 
 /// How long the load generator waits for a server to answer before giving up.
 pub const CONNECT_TIMEOUT: Duration = Duration::from_secs(5);

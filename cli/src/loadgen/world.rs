@@ -160,7 +160,10 @@ impl World {
     }
 
     /// The map `config` names, read from the server, with the robot shape it asks for.
-    pub async fn read(client: &crate::Client, config: &super::LoadConfig) -> anyhow::Result<Self> {
+    pub async fn read(
+        client: &polycbf_client::Client,
+        config: &super::LoadConfig,
+    ) -> anyhow::Result<Self> {
         let map = client.get_map(&config.map).await?;
         Self::new(&map, config.shape.as_deref())
     }

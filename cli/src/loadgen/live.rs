@@ -13,7 +13,7 @@ use tokio::time::Instant;
 
 use super::report::{self, Timeline};
 use super::robot::Contacts;
-use crate::client::ClientError;
+use polycbf_client::ClientError;
 
 /// A run's live counters.
 #[derive(Debug)]

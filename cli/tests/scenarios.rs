@@ -7,7 +7,7 @@
 
 use std::path::{Path, PathBuf};
 
-use polycbf_client::cli::sim::run_file;
+use polycbf_cli::cli::sim::run_file;
 
 /// After the first safe tick, h may dip below 0 only by the zero-order hold's O(dt^2)
 /// error: 1e-6 m.
@@ -112,7 +112,7 @@ const BIND_APART: f64 = 1.0;
 
 /// Each obstacle's least h over the run and when, its parts (entries sharing an `id`)
 /// taken together.
-fn closest_approaches(run: &polycbf_client::cli::sim::Run) -> Vec<(String, f64, f64)> {
+fn closest_approaches(run: &polycbf_cli::cli::sim::Run) -> Vec<(String, f64, f64)> {
     let mut out: Vec<(String, f64, f64)> = Vec::new();
     for (k, o) in run.scenario.obstacles.iter().enumerate() {
         let (h, t) = run

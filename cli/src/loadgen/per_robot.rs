@@ -22,7 +22,7 @@ use super::live::Live;
 use super::robot::{Answer, Robot};
 use super::world::World;
 use super::{Link, LoadConfig, Target};
-use crate::client::ClientError;
+use polycbf_client::ClientError;
 
 /// What the tasks of a run share: the bodies' shapes and the grid of their latest poses.
 #[derive(Debug)]
