@@ -5,6 +5,7 @@ mod chart;
 mod fleet;
 mod paper;
 mod run;
+mod scene;
 
 pub use fleet::{fleet, Track};
 pub use run::plot_run;

@@ -19,7 +19,7 @@ use polycbf_core::sim::{SimConfig, SimResult};
 use polycbf_core::{ConfigurationObstacle, PlacedRobot};
 
 use super::chart::{bounds, err, register_font, Chart, Key};
-use super::run::{obstacle_name, world_polygon};
+use super::scene::{obstacle_name, world_polygon};
 
 /// Instants the figure shows, the first and the last tick of the run included.
 const INSTANTS: usize = 6;

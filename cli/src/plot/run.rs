@@ -4,23 +4,10 @@ use std::path::{Path, PathBuf};
 
 use plotters::prelude::*;
 use polycbf_core::sim::{SimConfig, SimResult};
-use polycbf_core::{ConfigurationObstacle, ConvexPolygon, PlacedRobot};
+use polycbf_core::{ConfigurationObstacle, PlacedRobot};
 
 use super::chart::{bounds, Chart, Key};
-
-/// A robot part's vertices in the world frame at state `x`.
-pub(super) fn world_polygon(
-    shape: &ConvexPolygon,
-    x: &[f64],
-    config: &SimConfig,
-) -> Vec<(f64, f64)> {
-    let pose = config.model.pose(x);
-    PlacedRobot::new(shape, pose)
-        .vertices()
-        .iter()
-        .map(|v| (v.x, v.y))
-        .collect()
-}
+use super::scene::{obstacle_name, world_polygon};
 
 /// Rows of the trace at which to draw snapshots: about `count`, first and last included.
 fn snapshot_rows(result: &SimResult, count: usize) -> Vec<usize> {
@@ -34,14 +21,6 @@ fn snapshot_rows(result: &SimResult, count: usize) -> Vec<usize> {
         rows.push(n - 1);
     }
     rows
-}
-
-/// The scenario's name for obstacle `k`, or `O{k+1}` where it has none.
-pub(super) fn obstacle_name(names: &[String], k: usize) -> String {
-    names
-        .get(k)
-        .cloned()
-        .unwrap_or_else(|| format!("O{}", k + 1))
 }
 
 /// Writes `workspace.svg`, `md_space.svg`, `barriers.svg`, `inputs.svg` and the run in the
