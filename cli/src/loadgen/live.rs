@@ -12,7 +12,6 @@ use super::lean::Summary;
 use tokio::time::Instant;
 
 use super::report::{self, Timeline};
-use super::robot::Contacts;
 use polycbf_client::ClientError;
 
 /// A run's live counters.
@@ -54,6 +53,31 @@ pub struct Live {
     pub(super) own_work_us: Mutex<Histogram<u64>>,
     pub(super) timeline: Mutex<Timeline>,
     pub(super) first_error: Mutex<Option<String>>,
+}
+
+/// Robot ticks in contact, by what they touched (for one robot and tick, each 0 or 1).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub(super) struct Contacts {
+    /// With anything.
+    pub any: u64,
+    /// With an obstacle.
+    pub obstacle: u64,
+    /// With another robot.
+    pub robot: u64,
+    /// With an agent.
+    pub agent: u64,
+    /// With an agent while at rest.
+    pub agent_caused: u64,
+}
+
+impl std::ops::AddAssign for Contacts {
+    fn add_assign(&mut self, o: Self) {
+        self.any += o.any;
+        self.obstacle += o.obstacle;
+        self.robot += o.robot;
+        self.agent += o.agent;
+        self.agent_caused += o.agent_caused;
+    }
 }
 
 /// Fresh counters for a run.

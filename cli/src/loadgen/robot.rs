@@ -10,9 +10,8 @@ use rand::rngs::StdRng;
 
 use super::contacts::{Encounter, ROBOT_PREDICTION};
 use super::keep_right;
-use super::live::Live;
-use super::spawn::SPAWN_CLEARANCE;
-use super::world::{World, COLLISION_TOLERANCE};
+use super::live::{Contacts, Live};
+use super::world::{World, COLLISION_TOLERANCE, SPAWN_CLEARANCE};
 use super::LoadConfig;
 
 /// A robot within this distance of its goal has reached it, m.
@@ -237,31 +236,6 @@ impl Robot {
             self.best = dist(&self.x, self.goal);
             self.since_best = 0.0;
         }
-    }
-}
-
-/// Robot ticks in contact, by what they touched (for one robot and tick, each 0 or 1).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
-pub(super) struct Contacts {
-    /// With anything.
-    pub any: u64,
-    /// With an obstacle.
-    pub obstacle: u64,
-    /// With another robot.
-    pub robot: u64,
-    /// With an agent.
-    pub agent: u64,
-    /// With an agent while at rest.
-    pub agent_caused: u64,
-}
-
-impl std::ops::AddAssign for Contacts {
-    fn add_assign(&mut self, o: Self) {
-        self.any += o.any;
-        self.obstacle += o.obstacle;
-        self.robot += o.robot;
-        self.agent += o.agent;
-        self.agent_caused += o.agent_caused;
     }
 }
 

@@ -30,12 +30,9 @@ use super::agents::{outline_parry, Agents};
 use super::contacts::Bodies;
 use super::grid::Grid;
 use super::robot::Robot;
-use super::world::World;
+use super::world::{World, SPAWN_CLEARANCE};
 use super::LoadConfig;
 
-/// Start poses and goals keep this much free space around the robot's bounding circle
-/// to the obstacles, m.
-pub const SPAWN_CLEARANCE: f64 = 0.3;
 /// Start poses keep at least this much between the outlines of two robots, or of a
 /// robot and an agent, m: three times the service's default `robot_d_safe`, so that every robot
 /// starts with its peers' barriers positive.

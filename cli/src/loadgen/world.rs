@@ -16,6 +16,10 @@ use rand::Rng;
 /// A signed distance below this is a collision.
 pub const COLLISION_TOLERANCE: f64 = 1e-6;
 
+/// Start poses and goals keep this much free space around the robot's bounding circle
+/// to the obstacles, m.
+pub const SPAWN_CLEARANCE: f64 = 0.3;
+
 /// Contacts are looked for this far out, so the check also measures clearance.
 const PREDICTION: f64 = 1.0;
 
