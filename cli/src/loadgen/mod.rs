@@ -126,7 +126,7 @@ pub async fn run_in(
             grid,
         } = start;
         let n = robots.len();
-        let shared = Arc::new(per_robot::Shared::new(bodies, grid));
+        let shared = Arc::new(per_robot::BodyGrid::new(bodies, grid));
         let walk = (!agents.is_empty()).then(|| {
             tokio::spawn(per_robot::agents_loop(
                 world.clone(),

@@ -2,7 +2,7 @@
 //! different robots spread evenly over the period; the agents walk in a task of their
 //! own at the same rate.
 //!
-//! The tasks share the grid of every body's latest pose ([`Shared`]). A robot that has
+//! The tasks share the grid of every body's latest pose ([`BodyGrid`]). A robot that has
 //! moved puts its pose there and copies out its neighbours under the lock, then checks
 //! itself against them outside it: the lock is held for a few hundred nanoseconds a tick.
 
@@ -24,14 +24,14 @@ use super::world::World;
 use super::{Link, LoadConfig, Target};
 use polycbf_client::ClientError;
 
-/// What the tasks of a run share: the bodies' shapes and the grid of their latest poses.
+/// The bodies' shapes and the grid of their latest poses, which the tasks of a run share.
 #[derive(Debug)]
-pub(super) struct Shared {
+pub(super) struct BodyGrid {
     bodies: Bodies,
     grid: Mutex<Grid>,
 }
 
-impl Shared {
+impl BodyGrid {
     /// Shares `grid`, which holds every body's start.
     pub(super) fn new(bodies: Bodies, grid: Grid) -> Self {
         Self {
@@ -48,7 +48,7 @@ pub(super) async fn robot_loop(
     config: LoadConfig,
     (k, mut robot): (usize, Robot),
     offset: f64,
-    shared: Arc<Shared>,
+    shared: Arc<BodyGrid>,
     live: Arc<Live>,
 ) -> Robot {
     let model = config.model;
@@ -133,7 +133,7 @@ pub(super) async fn agents_loop(
     config: LoadConfig,
     mut agents: Agents,
     publishers: Publishers,
-    shared: Arc<Shared>,
+    shared: Arc<BodyGrid>,
     live: Arc<Live>,
 ) {
     let start = Instant::now();
