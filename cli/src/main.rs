@@ -10,9 +10,8 @@ use std::process::ExitCode;
 use anyhow::Context;
 use clap::{Parser, Subcommand, ValueEnum};
 use polycbf_cli::cli;
-use polycbf_cli::cli::loadgen::{LoadgenArgs, Outcome};
+use polycbf_cli::cli::loadgen::{DemoArgs, LoadgenArgs, Outcome};
 use polycbf_core::SdMethod;
-use polycbf_proto::ConnectArgs;
 
 /// Safe navigation for polygonal robots: exact signed-distance control barrier functions.
 #[derive(Debug, Parser)]
@@ -54,27 +53,7 @@ enum Command {
     Loadgen(Box<LoadgenArgs>),
     /// The one-command demo: an embedded server with the warehouse map (laid out 2 × 2),
     /// a few hundred robots for 15 s, the report, and an SVG of every trajectory.
-    Demo {
-        /// Robots.
-        #[arg(long, default_value_t = 300)]
-        robots: usize,
-        /// The warehouse laid out N × N times side by side: 300 robots in one warehouse
-        /// fill its aisles and jam.
-        #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u16).range(1..=8))]
-        tiles: u16,
-        /// Duration, s.
-        #[arg(long, default_value_t = 15.0)]
-        seconds: f64,
-        /// Control loop rate, Hz.
-        #[arg(long, default_value_t = 50.0)]
-        rate: f64,
-        /// One query per robot and tick instead of one batch per tick.
-        #[arg(long)]
-        per_robot: bool,
-        /// Where to write trajectories.svg and report.json.
-        #[arg(long, default_value = "out/demo")]
-        out: PathBuf,
-    },
+    Demo(DemoArgs),
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -131,38 +110,16 @@ fn run(args: Args) -> anyhow::Result<ExitCode> {
             print!("{}", outcome.report.table());
             Ok(verdict(&outcome))
         }
-        Command::Demo {
-            robots,
-            tiles,
-            seconds,
-            rate,
-            per_robot,
-            out,
-        } => {
-            let args = LoadgenArgs {
-                map: polycbf_cli::loadgen::DEFAULT_MAP.to_string(),
+        Command::Demo(demo) => {
+            let args = demo.loadgen();
+            let DemoArgs {
                 robots,
-                rate,
+                tiles,
                 seconds,
-                model: cli::loadgen::ModelArg::KinematicUnicycle,
-                shape: None,
-                batch: !per_robot,
-                seed: 1,
-                deadline_ms: None,
-                epsilon: None,
-                format: cli::loadgen::FormatArg::Postcard,
-                baseline: None,
-                json: Some(out.join("report.json")),
-                svg: Some(out.join("trajectories.svg")),
-                embedded: true,
-                workers: None,
-                quiet: false,
-                fleet: cli::loadgen::FleetArgs {
-                    tiles,
-                    ..cli::loadgen::FleetArgs::default()
-                },
-                net: ConnectArgs::default(),
-            };
+                rate,
+                ref out,
+                ..
+            } = demo;
             println!(
                 "polycbf demo: an embedded safety server with the warehouse map laid out \
                  {tiles} × {tiles}; {robots} robots drive to random goals for {seconds} s, \

@@ -32,6 +32,7 @@ fn args(robots: usize, rate: f64, seconds: f64) -> LoadgenArgs {
         model: ModelArg::KinematicUnicycle,
         shape: None,
         batch: false,
+        per_robot: false,
         seed: 7,
         // Generous: these tests check behaviour, not latency, on a shared CI machine.
         deadline_ms: Some(1000.0),

@@ -117,9 +117,12 @@ pub struct LoadgenArgs {
     /// A robot shape named in the map (default: the map's first).
     #[arg(long)]
     pub shape: Option<String>,
-    /// One batch request per tick for all robots instead of one query per robot.
-    #[arg(long)]
+    /// One batch request per tick for all robots.
+    #[arg(long, conflicts_with = "per_robot")]
     pub batch: bool,
+    /// One query per robot and tick (the default).
+    #[arg(long)]
+    pub per_robot: bool,
     /// Seed of the start poses and goals.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
@@ -157,6 +160,65 @@ pub struct LoadgenArgs {
     /// How to reach the server (with --embedded, only --prefix applies).
     #[command(flatten)]
     pub net: ConnectArgs,
+}
+
+/// Options of `polycbf demo`: a fleet against an embedded server with the warehouse map.
+#[derive(Debug, Args)]
+pub struct DemoArgs {
+    /// Robots.
+    #[arg(long, default_value_t = 300)]
+    pub robots: usize,
+    /// The warehouse laid out N × N times side by side: 300 robots in one warehouse
+    /// fill its aisles and jam.
+    #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u16).range(1..=8))]
+    pub tiles: u16,
+    /// Duration, s.
+    #[arg(long, default_value_t = 15.0)]
+    pub seconds: f64,
+    /// Control loop rate, Hz.
+    #[arg(long, default_value_t = 50.0)]
+    pub rate: f64,
+    /// One batch request per tick for all robots (the default).
+    #[arg(long, conflicts_with = "per_robot")]
+    pub batch: bool,
+    /// One query per robot and tick.
+    #[arg(long)]
+    pub per_robot: bool,
+    /// Where to write trajectories.svg and report.json.
+    #[arg(long, default_value = "out/demo")]
+    pub out: PathBuf,
+}
+
+impl DemoArgs {
+    /// The load run the demo is: embedded, batched unless `--per-robot`, the report as
+    /// JSON and the trajectories as SVG in `out`.
+    pub fn loadgen(&self) -> LoadgenArgs {
+        LoadgenArgs {
+            map: loadgen::DEFAULT_MAP.to_string(),
+            robots: self.robots,
+            rate: self.rate,
+            seconds: self.seconds,
+            model: ModelArg::KinematicUnicycle,
+            shape: None,
+            batch: !self.per_robot,
+            per_robot: self.per_robot,
+            seed: 1,
+            deadline_ms: None,
+            epsilon: None,
+            format: FormatArg::Postcard,
+            baseline: None,
+            json: Some(self.out.join("report.json")),
+            svg: Some(self.out.join("trajectories.svg")),
+            embedded: true,
+            workers: None,
+            quiet: false,
+            fleet: FleetArgs {
+                tiles: self.tiles,
+                ..FleetArgs::default()
+            },
+            net: ConnectArgs::default(),
+        }
+    }
 }
 
 impl LoadgenArgs {
@@ -438,4 +500,75 @@ fn write_json(path: &Path, report: &LoadReport) -> anyhow::Result<()> {
     }
     let text = serde_json::to_string_pretty(report).expect("reports serialize");
     std::fs::write(path, text + "\n").with_context(|| format!("writing {}", path.display()))
+}
+
+#[cfg(test)]
+mod tests {
+    use clap::{CommandFactory, Parser};
+
+    use super::*;
+
+    /// `polycbf loadgen` and `polycbf demo` as the binary parses them.
+    #[derive(Debug, Parser)]
+    enum Cli {
+        Loadgen(LoadgenArgs),
+        Demo(DemoArgs),
+    }
+
+    /// Whether the run the command line asks for is batched.
+    fn batched(words: &[&str]) -> Result<bool, clap::Error> {
+        Ok(
+            match Cli::try_parse_from(std::iter::once("polycbf").chain(words.iter().copied()))? {
+                Cli::Loadgen(args) => args.config().batch,
+                Cli::Demo(args) => args.loadgen().config().batch,
+            },
+        )
+    }
+
+    /// Both commands take `--batch` and `--per-robot`, not both at once; `loadgen` defaults
+    /// to one query per robot, `demo` to one batch.
+    #[test]
+    fn batch_and_per_robot_are_one_choice_on_both_commands() {
+        assert!(!batched(&["loadgen"]).unwrap());
+        assert!(batched(&["loadgen", "--batch"]).unwrap());
+        assert!(!batched(&["loadgen", "--per-robot"]).unwrap());
+        assert!(batched(&["demo"]).unwrap());
+        assert!(batched(&["demo", "--batch"]).unwrap());
+        assert!(!batched(&["demo", "--per-robot"]).unwrap());
+        for command in ["loadgen", "demo"] {
+            let e = batched(&[command, "--batch", "--per-robot"]).unwrap_err();
+            assert_eq!(
+                e.kind(),
+                clap::error::ErrorKind::ArgumentConflict,
+                "{command}: {e}"
+            );
+        }
+    }
+
+    /// Each command's help says which of the two is its default.
+    #[test]
+    fn the_help_names_each_commands_default() {
+        let mut cli = Cli::command();
+        let help = |cli: &mut clap::Command, sub: &str| {
+            cli.find_subcommand_mut(sub)
+                .unwrap()
+                .render_help()
+                .to_string()
+        };
+        let line = |help: &str, flag: &str| {
+            help.lines()
+                .find(|l| l.trim_start().starts_with(flag))
+                .unwrap_or_else(|| panic!("no {flag} in {help}"))
+                .to_string()
+        };
+        let loadgen = help(&mut cli, "loadgen");
+        assert!(
+            line(&loadgen, "--per-robot").contains("(the default)"),
+            "{loadgen}"
+        );
+        assert!(!line(&loadgen, "--batch").contains("default"), "{loadgen}");
+        let demo = help(&mut cli, "demo");
+        assert!(line(&demo, "--batch").contains("(the default)"), "{demo}");
+        assert!(!line(&demo, "--per-robot").contains("default"), "{demo}");
+    }
 }
