@@ -3,25 +3,24 @@
 
 use std::io::{BufRead, Write};
 
-use anyhow::Context;
+use anyhow::{anyhow, bail, Context};
 use polycbf_core::{
     signed_distance, signed_distance_posed, ConvexPolygon, Pose, PosedSignedDistance, SdMethod,
     SdOptions, SignedDistance,
 };
-use serde::{Deserialize, Serialize};
+use serde::de::DeserializeOwned;
+use serde::Serialize;
 
 /// One input line: robot vertices in its body frame and its pose, against obstacle
 /// vertices in the world or another polygon's vertices in its body frame and its pose.
-#[derive(Debug, Deserialize)]
-#[serde(untagged)]
+#[derive(Debug)]
 enum Case {
     Obstacle(ObstacleCase),
     Posed(PosedCase),
 }
 
 /// A robot against an obstacle in the world.
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[derive(Debug)]
 struct ObstacleCase {
     robot: Vec<[f64; 2]>,
     pose: [f64; 3],
@@ -29,13 +28,89 @@ struct ObstacleCase {
 }
 
 /// A robot against another posed polygon (both in their body frames).
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[derive(Debug)]
 struct PosedCase {
     robot: Vec<[f64; 2]>,
     pose: [f64; 3],
     other: Vec<[f64; 2]>,
     other_pose: [f64; 3],
+}
+
+/// The fields of a case against an obstacle in the world.
+const OBSTACLE_FIELDS: [&str; 3] = ["robot", "pose", "obstacle"];
+/// The fields of a case against another posed polygon.
+const POSED_FIELDS: [&str; 4] = ["robot", "pose", "other", "other_pose"];
+/// What a field of vertices holds.
+const POINTS: &str = "a list of [x, y]";
+/// What a field of a pose holds.
+const POSE: &str = "[x, y, theta]";
+
+impl Case {
+    /// Reads one line. An error says what the line lacks or has wrong: it is not JSON or
+    /// not an object, a field is missing or unknown, or a field is not of its form.
+    fn read(line: &str) -> anyhow::Result<Self> {
+        let value: serde_json::Value = serde_json::from_str(line).context("not JSON")?;
+        let serde_json::Value::Object(fields) = value else {
+            bail!("a case is a JSON object, not {value}");
+        };
+        let posed = fields.contains_key("other") || fields.contains_key("other_pose");
+        let known: &[&str] = if posed {
+            &POSED_FIELDS
+        } else {
+            &OBSTACLE_FIELDS
+        };
+        let unknown = fields.keys().find(|k| !known.contains(&k.as_str()));
+        if unknown.is_some() || !(posed || fields.contains_key("obstacle")) {
+            let what = match unknown {
+                Some(name) => format!("unknown field `{name}`"),
+                None => "missing field `obstacle`".to_string(),
+            };
+            bail!(
+                "{what}: a case has {} (an obstacle in the world) or {} (another polygon and \
+                 its pose)",
+                listed(&OBSTACLE_FIELDS),
+                listed(&POSED_FIELDS),
+            );
+        }
+        let robot = field(&fields, "robot", POINTS)?;
+        let pose = field(&fields, "pose", POSE)?;
+        Ok(if posed {
+            Case::Posed(PosedCase {
+                robot,
+                pose,
+                other: field(&fields, "other", POINTS)?,
+                other_pose: field(&fields, "other_pose", POSE)?,
+            })
+        } else {
+            Case::Obstacle(ObstacleCase {
+                robot,
+                pose,
+                obstacle: field(&fields, "obstacle", POINTS)?,
+            })
+        })
+    }
+}
+
+/// Field `name` of a case, which should hold `form`.
+fn field<T: DeserializeOwned>(
+    fields: &serde_json::Map<String, serde_json::Value>,
+    name: &str,
+    form: &str,
+) -> anyhow::Result<T> {
+    let value = fields
+        .get(name)
+        .ok_or_else(|| anyhow!("missing field `{name}` ({form})"))?;
+    T::deserialize(value).with_context(|| format!("`{name}` is not {form}"))
+}
+
+/// "`a`, `b` and `c`".
+fn listed(fields: &[&str]) -> String {
+    let quoted: Vec<String> = fields.iter().map(|f| format!("`{f}`")).collect();
+    match quoted.split_last() {
+        Some((last, [])) => last.clone(),
+        Some((last, rest)) => format!("{} and {last}", rest.join(", ")),
+        None => String::new(),
+    }
 }
 
 /// One output line. `grad_other` (∂sd/∂q_other) only for a posed other polygon, whose
@@ -82,7 +157,7 @@ impl From<&PosedSignedDistance> for Answer {
 
 fn answer(line: &str, options: &SdOptions) -> anyhow::Result<Answer> {
     let pose = |[x, y, theta]: [f64; 3]| Pose::new(x, y, theta);
-    match serde_json::from_str(line)? {
+    match Case::read(line)? {
         Case::Obstacle(case) => {
             let robot = ConvexPolygon::new(&case.robot).context("robot")?;
             let obstacle = ConvexPolygon::new(&case.obstacle).context("obstacle")?;
@@ -154,6 +229,56 @@ mod tests {
         assert_eq!(lines[2]["line"], 4);
         assert!(lines[2]["error"].as_str().unwrap().contains("robot"));
         assert!(lines[3]["sd"].as_f64().unwrap() < 0.0);
+    }
+
+    /// A line the reader cannot take is answered with its number and what it lacks or
+    /// has wrong, by field name.
+    #[test]
+    fn a_bad_line_says_what_it_lacks_or_has_wrong() {
+        let sq = "[[-1,-1],[1,-1],[1,1],[-1,1]]";
+        let cases = [
+            (
+                format!(r#"{{"robot": {sq}, "obstacle": {sq}}}"#),
+                "missing field `pose`",
+            ),
+            (
+                format!(r#"{{"robot": [1, 2], "pose": [0,0,0], "obstacle": {sq}}}"#),
+                "`robot` is not a list of [x, y]",
+            ),
+            (
+                format!(r#"{{"robot": {sq}, "pose": [0,0], "obstacle": {sq}}}"#),
+                "`pose` is not [x, y, theta]",
+            ),
+            (
+                format!(r#"{{"robot": {sq}, "pose": [0,0,0], "obstacles": {sq}}}"#),
+                "unknown field `obstacles`",
+            ),
+            (
+                format!(r#"{{"robot": {sq}, "pose": [0,0,0]}}"#),
+                "missing field `obstacle`",
+            ),
+            (
+                format!(r#"{{"robot": {sq}, "pose": [0,0,0], "other": {sq}}}"#),
+                "missing field `other_pose`",
+            ),
+            (
+                format!(r#"{{"robot": {sq}, "pose": [0,0,0], "obstacle": {sq}, "other": {sq}}}"#),
+                "unknown field `obstacle`",
+            ),
+            ("[1, 2]".to_string(), "a case is a JSON object"),
+            (r#"{"robot": "#.to_string(), "not JSON"),
+        ];
+        let input: String = cases.iter().map(|(line, _)| format!("{line}\n")).collect();
+        let mut out = Vec::new();
+        let failed = run(input.as_bytes(), &mut out, SdMethod::Exact).unwrap();
+        assert_eq!(failed, cases.len());
+        let out = String::from_utf8(out).unwrap();
+        for (k, (answer, (_, says))) in out.lines().zip(&cases).enumerate() {
+            let answer: serde_json::Value = serde_json::from_str(answer).unwrap();
+            assert_eq!(answer["line"], k + 1);
+            let error = answer["error"].as_str().unwrap();
+            assert!(error.contains(says), "line {}: {error}", k + 1);
+        }
     }
 
     /// A posed other polygon: the same sd as the obstacle placed by hand, `grad_other`
