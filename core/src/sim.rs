@@ -72,6 +72,7 @@ pub struct TraceRow {
 
 /// Mean and percentiles of the controller's time per tick, microseconds.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
 pub struct LoopTime {
     /// Mean.
     pub mean: f64,
@@ -83,6 +84,7 @@ pub struct LoopTime {
 
 /// What a run achieved.
 #[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
 pub struct Summary {
     /// Whether the robot came within `goal_tolerance` of the goal.
     pub reached_goal: bool,

@@ -11,65 +11,15 @@ use serde::Serialize;
 use crate::plot::plot_run;
 use crate::scenario::Scenario;
 
-/// The summary as written to `summary.json`.
+/// `summary.json`: the scenario's name, then the core's [`Summary`] of the run, field by
+/// field.
 #[derive(Debug, Serialize)]
-pub struct SummaryJson {
+pub struct SummaryFile<'a> {
     /// Scenario name.
-    pub scenario: String,
-    /// Reached the goal.
-    pub reached_goal: bool,
-    /// When.
-    pub time_to_goal: Option<f64>,
-    /// Least h over obstacles and time.
-    pub min_h: f64,
-    /// First time all h >= 0.
-    pub first_safe_time: Option<f64>,
-    /// Ticks with sd < 0 after the first safe time.
-    pub collisions: usize,
-    /// Path length, metres.
-    pub path_length: f64,
-    /// Controller time per tick, microseconds.
-    pub loop_time_us: LoopTimeJson,
-    /// Ticks ending relaxed.
-    pub relaxed: usize,
-    /// Ticks ending infeasible.
-    pub infeasible: usize,
-    /// Ticks simulated.
-    pub ticks: usize,
-}
-
-/// Loop time statistics.
-#[derive(Debug, Serialize)]
-pub struct LoopTimeJson {
-    /// Mean.
-    pub mean: f64,
-    /// Median.
-    pub p50: f64,
-    /// 99th percentile.
-    pub p99: f64,
-}
-
-impl SummaryJson {
-    /// From the core's summary.
-    pub fn new(scenario: &str, s: &Summary) -> Self {
-        Self {
-            scenario: scenario.to_string(),
-            reached_goal: s.reached_goal,
-            time_to_goal: s.time_to_goal,
-            min_h: s.min_h,
-            first_safe_time: s.first_safe_time,
-            collisions: s.collisions,
-            path_length: s.path_length,
-            loop_time_us: LoopTimeJson {
-                mean: s.loop_time_us.mean,
-                p50: s.loop_time_us.p50,
-                p99: s.loop_time_us.p99,
-            },
-            relaxed: s.relaxed,
-            infeasible: s.infeasible,
-            ticks: s.ticks,
-        }
-    }
+    pub scenario: &'a str,
+    /// What the run achieved.
+    #[serde(flatten)]
+    pub summary: &'a Summary,
 }
 
 /// A scenario loaded and run.
@@ -130,11 +80,11 @@ pub fn trace_csv(run: &Run) -> String {
 }
 
 /// Human-readable summary lines.
-pub fn summary_text(s: &SummaryJson) -> String {
+pub fn summary_text(scenario: &str, s: &Summary) -> String {
     let opt = |v: Option<f64>| v.map_or("never".to_string(), |t| format!("{t:.2} s"));
     format!(
         "{}\n  reached goal     {} ({})\n  min h            {:.6} m\n  first safe time  {}\n  collisions       {} ticks\n  path length      {:.3} m\n  loop time        mean {:.1} µs, p50 {:.1} µs, p99 {:.1} µs\n  relaxed/infeas.  {}/{} of {} ticks\n",
-        s.scenario,
+        scenario,
         s.reached_goal,
         opt(s.time_to_goal),
         s.min_h,
@@ -153,10 +103,13 @@ pub fn summary_text(s: &SummaryJson) -> String {
 /// `polycbf sim FILE --out DIR`.
 pub fn run(path: &Path, out: &Path) -> anyhow::Result<Vec<PathBuf>> {
     let run = run_file(path)?;
-    let summary = SummaryJson::new(&run.scenario.name, &run.result.summary);
+    let summary = SummaryFile {
+        scenario: &run.scenario.name,
+        summary: &run.result.summary,
+    };
     // A reader that stops early (`| head`) closes the pipe: the files are still written.
     let mut stdout = Stdout::default();
-    stdout.say(&summary_text(&summary))?;
+    stdout.say(&summary_text(summary.scenario, summary.summary))?;
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let mut files = vec![out.join("trace.csv"), out.join("summary.json")];
     std::fs::write(&files[0], trace_csv(&run))?;
@@ -201,5 +154,56 @@ impl Stdout {
             }
             other => Ok(other.context("writing to stdout")?),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use polycbf_core::sim::LoopTime;
+
+    use super::*;
+
+    /// `summary.json`'s field names, order and number formats, which readers of the file
+    /// depend on.
+    #[test]
+    fn the_summary_file_keeps_its_fields() {
+        let summary = Summary {
+            reached_goal: true,
+            time_to_goal: Some(4.25),
+            min_h: -0.5,
+            first_safe_time: None,
+            collisions: 3,
+            path_length: 7.0,
+            loop_time_us: LoopTime {
+                mean: 12.5,
+                p50: 10.0,
+                p99: 40.75,
+            },
+            relaxed: 2,
+            infeasible: 1,
+            ticks: 500,
+        };
+        let file = SummaryFile {
+            scenario: "case1",
+            summary: &summary,
+        };
+        let expected = r#"{
+  "scenario": "case1",
+  "reached_goal": true,
+  "time_to_goal": 4.25,
+  "min_h": -0.5,
+  "first_safe_time": null,
+  "collisions": 3,
+  "path_length": 7.0,
+  "loop_time_us": {
+    "mean": 12.5,
+    "p50": 10.0,
+    "p99": 40.75
+  },
+  "relaxed": 2,
+  "infeasible": 1,
+  "ticks": 500
+}"#;
+        assert_eq!(serde_json::to_string_pretty(&file).unwrap(), expected);
     }
 }
