@@ -1,5 +1,6 @@
 //! An in-process safety server for `polycbf loadgen --embedded` and `polycbf demo`: the
-//! client's only use of `polycbf-server`, behind the `embedded` feature (on by default).
+//! command line's only use of `polycbf-server`, behind the `embedded` feature (on by
+//! default).
 
 use polycbf_proto::ConnectArgs;
 

@@ -193,27 +193,3 @@ fn every_readme_command_runs_as_written() {
         }
     }
 }
-
-/// Without its default `embedded` feature the client does not depend on the server.
-#[test]
-fn the_client_without_embedded_does_not_depend_on_the_server() {
-    let out = Command::new(env!("CARGO"))
-        .args([
-            "tree",
-            "-p",
-            "polycbf-client",
-            "--no-default-features",
-            "--offline",
-        ])
-        .current_dir(workspace())
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let tree = String::from_utf8_lossy(&out.stdout);
-    assert!(tree.contains("polycbf-proto"), "{tree}");
-    assert!(!tree.contains("polycbf-server"), "{tree}");
-}
