@@ -511,7 +511,7 @@ mod tests {
     /// `polycbf loadgen` and `polycbf demo` as the binary parses them.
     #[derive(Debug, Parser)]
     enum Cli {
-        Loadgen(LoadgenArgs),
+        Loadgen(Box<LoadgenArgs>),
         Demo(DemoArgs),
     }
 
