@@ -1,7 +1,7 @@
-//! Every command the README shows runs as written. `polycbf` commands run for real, cut
-//! short (`--seconds` at most 0.5, `--robots` at most 20, outputs in a temporary
-//! directory); a placeholder such as `N` or `T` becomes a small number. Server and
-//! example commands are checked as far as a test can without running them for minutes:
+//! Every command README.md and `docs/*.md` show runs as written. `polycbf` commands run
+//! for real, cut short (`--seconds` at most 0.5, `--robots` at most 20, outputs in a
+//! temporary directory); a placeholder such as `N` or `T` becomes a small number. Server
+//! and example commands are checked as far as a test can without running them for minutes:
 //! the binary answers `--help`, the example or bench exists in the package named, the
 //! script or file is there.
 
@@ -12,11 +12,37 @@ fn workspace() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
 }
 
-/// The commands in the README: lines of its `sh` blocks, and inline code that starts as
-/// a command does. A synopsis (`[--out DIR]`, `exact|clarabel`) is not a command, nor is
-/// a subcommand's bare name (`polycbf loadgen`).
+/// README.md, then every `docs/*.md` in name order.
+fn documents() -> Vec<PathBuf> {
+    let mut docs: Vec<PathBuf> = std::fs::read_dir(workspace().join("docs"))
+        .unwrap()
+        .map(|entry| entry.unwrap().path())
+        .filter(|path| path.extension().is_some_and(|e| e == "md"))
+        .collect();
+    docs.sort();
+    docs.insert(0, workspace().join("README.md"));
+    docs
+}
+
+/// The commands in every document: lines of their `sh` blocks, and inline code that
+/// starts as a command does. A synopsis (`[--out DIR]`, `exact|clarabel`) is not a
+/// command, nor is a subcommand's bare name (`polycbf loadgen`).
 fn readme_commands() -> Vec<String> {
-    let text = std::fs::read_to_string(workspace().join("README.md")).unwrap();
+    let mut commands: Vec<String> = Vec::new();
+    for doc in documents() {
+        let text = std::fs::read_to_string(&doc).unwrap();
+        for command in document_commands(&text) {
+            // A command shown twice (the demo, in the README and in the benchmarks) runs once.
+            if !commands.contains(&command) {
+                commands.push(command);
+            }
+        }
+    }
+    commands
+}
+
+/// The commands in one document's `text`.
+fn document_commands(text: &str) -> Vec<String> {
     let mut commands = Vec::new();
     let mut prose = String::new();
     let mut fence: Option<String> = None;
@@ -58,7 +84,7 @@ fn readme_commands() -> Vec<String> {
     commands
 }
 
-/// The placeholders the README's commands use, and what the test puts in their place.
+/// The placeholders the documented commands use, and what the test puts in their place.
 fn fill(word: &str) -> String {
     match word {
         "N" => "20".into(),
@@ -83,7 +109,7 @@ fn polycbf(args: &[String], scratch: &Path) {
             if sub == "loadgen" {
                 assert!(
                     args.contains(&"--embedded".to_string()),
-                    "a README loadgen command without --embedded needs a server: {args:?}"
+                    "a documented loadgen command without --embedded needs a server: {args:?}"
                 );
             }
             cap(&mut args, "--seconds", 0.5);
@@ -99,7 +125,7 @@ fn polycbf(args: &[String], scratch: &Path) {
                 args[k + 1] = scratch.join("sim").display().to_string();
             }
         }
-        other => panic!("the README runs `polycbf {other}`, which this test does not know"),
+        other => panic!("the docs run `polycbf {other}`, which this test does not know"),
     }
     let out = Command::new(env!("CARGO_BIN_EXE_polycbf"))
         .args(&args)
@@ -107,7 +133,7 @@ fn polycbf(args: &[String], scratch: &Path) {
         .output()
         .unwrap();
     // A load run that ends in its report ran as written, whatever it found: exit 1 is
-    // its verdict that the independent check saw a contact (the README shows such runs).
+    // its verdict that the independent check saw a contact (the benchmarks show such runs).
     let reported = matches!(sub.as_str(), "demo" | "loadgen")
         && out.status.code() == Some(1)
         && String::from_utf8_lossy(&out.stdout).contains("collisions (own check)");
@@ -137,7 +163,7 @@ fn cargo_run(words: &[&str], scratch: &Path) {
         return;
     }
     match package {
-        "polycbf-client" => polycbf(&args, scratch),
+        "polycbf-cli" => polycbf(&args, scratch),
         "polycbf-server" => {
             // The server runs until stopped; its binary is built beside `polycbf`.
             let bin = Path::new(env!("CARGO_BIN_EXE_polycbf")).with_file_name("polycbf-server");
@@ -189,7 +215,7 @@ fn every_readme_command_runs_as_written() {
                     "{path}"
                 )
             }
-            _ => panic!("the README shows `{command}`, which this test does not know"),
+            _ => panic!("the docs show `{command}`, which this test does not know"),
         }
     }
 }

@@ -5,7 +5,7 @@
 //! For every input, whatever the bytes:
 //! - no handler panics;
 //! - an error is `{"error": {"code", "message"}}` in the request's format, its code one of
-//!   those README.md lists, and never `internal` (the server's own failure);
+//!   those docs/protocol.md lists, and never `internal` (the server's own failure);
 //! - an ok filter reply has one finite `u` per input within the bounds in force (the
 //!   request's, else the map's, else the model's), finite barrier values, `h = sd − d_safe`
 //!   for obstacles, and a violation that is finite, non-negative and zero unless `relaxed`;
@@ -38,15 +38,15 @@ use polycbf_server::DEMO_MAP_NAME;
 /// rows (and a last-digit change through JSON) without letting a real violation by.
 pub const ROW_TOLERANCE: f64 = 1e-6;
 
-/// The error codes README.md documents, read from its error paragraph.
+/// The error codes docs/protocol.md documents, read from its errors section.
 fn documented_codes() -> &'static BTreeSet<String> {
     static CODES: OnceLock<BTreeSet<String>> = OnceLock::new();
     CODES.get_or_init(|| {
-        let readme = include_str!("../../../README.md");
-        let start = readme
+        let protocol = include_str!("../../../docs/protocol.md");
+        let start = protocol
             .find("Errors come back as Zenoh error replies")
-            .expect("README.md has the error paragraph");
-        let paragraph = &readme[start..];
+            .expect("docs/protocol.md has the errors section");
+        let paragraph = &protocol[start..];
         let paragraph = &paragraph[..paragraph.find("Limits (").expect("it ends at Limits")];
         let codes: BTreeSet<String> = paragraph
             .split('`')
@@ -55,7 +55,7 @@ fn documented_codes() -> &'static BTreeSet<String> {
             .filter(|s| s.bytes().all(|b| b.is_ascii_lowercase() || b == b'_'))
             .map(str::to_string)
             .collect();
-        assert!(codes.len() >= 15, "README error codes: {codes:?}");
+        assert!(codes.len() >= 15, "documented error codes: {codes:?}");
         codes
     })
 }
@@ -395,7 +395,7 @@ pub fn check_error(format: Format, e: &ErrorBody) {
     assert_eq!(code, e.code.as_str(), "the code's wire name");
     assert!(
         documented_codes().contains(&code),
-        "code {code:?} is not in README.md's list {:?}",
+        "code {code:?} is not in docs/protocol.md's list {:?}",
         documented_codes()
     );
     assert_ne!(
