@@ -15,7 +15,8 @@ prints the least ``h`` seen and the time to goal, saves a plot when matplotlib i
 importable, and exits non-zero if the goal was not reached or any ``h < -1e-6``.
 
 The paper's run (``polycbf sim``) uses the CLF-CBF-QP; this one the service's safety filter
-over a proportional nominal, so its time to goal and margin differ from the README's table.
+over a proportional nominal, so its time to goal and margin differ from the table in
+docs/benchmarks.md.
 
     python python/examples/paper_case1.py --connect tcp/127.0.0.1:7447
 """

@@ -5,7 +5,7 @@ per robot, the safety-filtered control ``u``, the control-barrier-function value
 ``h = sd − d_safe`` (``sd`` the exact signed distance between the robot's polygon and each
 obstacle's) and their gradients. Robots filtered on the same map are kept off each other,
 and off the moving agents published with :meth:`Client.put_agent`. This package speaks the
-JSON encoding of the protocol over Zenoh (see the README's "Wire protocol")::
+JSON encoding of the protocol over Zenoh (see docs/protocol.md)::
 
     from polycbf import Client
 

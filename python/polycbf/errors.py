@@ -23,7 +23,7 @@ __all__ = ["PolycbfError", "NoReplyError"]
 class PolycbfError(Exception):
     """A request the service refused, or a reply that never came or does not decode.
 
-    ``code`` is the server's code exactly as sent (see the README's wire protocol), or one
+    ``code`` is the server's code exactly as sent (see docs/protocol.md's errors), or one
     of the client's own (``no_reply``, ``bad_reply``); ``message`` says what and which
     field.
     """

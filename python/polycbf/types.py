@@ -6,7 +6,7 @@ dimensions, ranges) and names the offending field. The one check made here is
 finiteness, because JSON cannot carry a NaN or an infinity: such a number raises
 ``PolycbfError("non_finite", ...)`` before anything is sent.
 
-Conventions (see the README): robot vertices are in the body frame, obstacle vertices in
+Conventions (see docs/protocol.md): robot vertices are in the body frame, obstacle vertices in
 the world frame, either winding; ``sd > 0`` disjoint, ``sd < 0`` overlapping;
 ``h = sd - d_safe``; ``grad = dh/dx`` over the model's full state.
 """

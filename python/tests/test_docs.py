@@ -1,4 +1,4 @@
-"""The README's Python example and the paper's Case I example run against the server."""
+"""The README's Python examples and the paper's Case I example run against the server."""
 
 from __future__ import annotations
 

@@ -81,7 +81,7 @@ pub struct FleetArgs {
     #[arg(long, default_value_t = 0)]
     pub agents: usize,
     /// Drive in the map laid out N × N times side by side (stored on the server as
-    /// `{map}-NxN` before the run): the tiled warehouses of the README's figures.
+    /// `{map}-NxN` before the run): the tiled warehouses of docs/benchmarks.md.
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..=8))]
     pub tiles: u16,
 }
