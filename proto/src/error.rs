@@ -88,3 +88,40 @@ pub struct ErrorReply {
     /// The error.
     pub error: ErrorBody,
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A code travels as its name in JSON and as its index in postcard: the table of
+    /// docs/protocol.md, which clients in other languages decode by.
+    #[test]
+    fn codes_travel_as_the_protocol_tables_them() {
+        let table = [
+            ErrorCode::BadRequest,
+            ErrorCode::BadKey,
+            ErrorCode::VersionMismatch,
+            ErrorCode::UnknownMap,
+            ErrorCode::UnknownModel,
+            ErrorCode::UnknownShape,
+            ErrorCode::BadDimension,
+            ErrorCode::NonFinite,
+            ErrorCode::BadPolygon,
+            ErrorCode::BadParams,
+            ErrorCode::LimitExceeded,
+            ErrorCode::Overloaded,
+            ErrorCode::DeadlineExceeded,
+            ErrorCode::Storage,
+            ErrorCode::Internal,
+        ];
+        for (index, code) in table.into_iter().enumerate() {
+            assert_eq!(
+                postcard::to_allocvec(&code).unwrap(),
+                [index as u8],
+                "{code:?}"
+            );
+            let json = serde_json::to_string(&code).unwrap();
+            assert_eq!(json, format!("\"{}\"", code.as_str()));
+        }
+    }
+}
