@@ -1,13 +1,11 @@
-//! A uniform grid over axis-aligned boxes: the broad phase that hands a robot only the
+//! Static boxes in compressed rows: the broad phase that hands a robot only the
 //! obstacles within its reach ([`crate::cbf::obstacle_reach`]), so that its cost grows
 //! with its neighbours, not with the map.
 
 use nalgebra::Vector2;
 
+use super::lattice::{Lattice, MAX_CELLS};
 use crate::polygon::ConvexPolygon;
-
-/// The most cells a grid holds; a sparse map gets larger cells instead.
-const MAX_CELLS: usize = 1 << 16;
 
 /// An axis-aligned box `[min, max]`.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -44,8 +42,9 @@ impl Aabb {
 #[derive(Debug, Clone)]
 pub struct BoxGrid {
     boxes: Vec<Aabb>,
-    origin: Vector2<f64>,
-    cell: f64,
+    /// Cells from the boxes' lower corner; points beyond the boxes fall in the border
+    /// cells.
+    lattice: Lattice,
     dims: (usize, usize),
     /// `items[starts[c]..starts[c + 1]]` are the boxes overlapping cell `c`.
     starts: Vec<u32>,
@@ -54,7 +53,7 @@ pub struct BoxGrid {
 
 impl BoxGrid {
     /// A grid over `boxes` with cells of about `cell` metres (grown to keep the grid
-    /// within 65,536 cells). Indices are positions in `boxes`.
+    /// within [`MAX_CELLS`]). Indices are positions in `boxes`.
     pub fn new(boxes: Vec<Aabb>, cell: f64) -> Self {
         let mut lo = Vector2::repeat(f64::INFINITY);
         let mut hi = Vector2::repeat(f64::NEG_INFINITY);
@@ -78,8 +77,7 @@ impl BoxGrid {
         let dims = count(cell);
         let mut grid = BoxGrid {
             boxes,
-            origin: lo,
-            cell,
+            lattice: Lattice::new(lo, cell),
             dims,
             starts: Vec::new(),
             items: Vec::new(),
@@ -102,20 +100,11 @@ impl BoxGrid {
         grid
     }
 
-    /// The cell holding `p`, clamped to the grid.
+    /// The cell holding `p`, clamped to the grid (a NaN coordinate in column or row 0).
     fn cell_of(&self, p: &Vector2<f64>) -> (usize, usize) {
-        let at = |v: f64, o: f64, n: usize| {
-            let c = ((v - o) / self.cell).floor();
-            if c.is_nan() || c < 0.0 {
-                0
-            } else {
-                (c as usize).min(n - 1)
-            }
-        };
-        (
-            at(p.x, self.origin.x, self.dims.0),
-            at(p.y, self.origin.y, self.dims.1),
-        )
+        let (x, y) = self.lattice.cell_of(p);
+        let clamp = |c: i64, n: usize| c.clamp(0, n as i64 - 1) as usize;
+        (clamp(x, self.dims.0), clamp(y, self.dims.1))
     }
 
     /// How many boxes the grid holds.
