@@ -217,6 +217,26 @@ impl PlacedRobot<'_> {
     pub fn rotate(&self, v: &Vector2<f64>) -> Vector2<f64> {
         rotate(self.cos_sin, v)
     }
+
+    /// The shape's bounding circle in the world: `(centre, radius)`, the body-frame
+    /// circle about the centroid ([`ConvexPolygon::bounding_circle`]) moved with the body.
+    #[inline]
+    pub fn bounding_circle(&self) -> (Vector2<f64>, f64) {
+        placed_circle(self.shape, &self.pose.position(), self.cos_sin)
+    }
+}
+
+/// `shape`'s bounding circle, world frame, for the body at `position` turned by
+/// `(cos θ, sin θ)`: the one arithmetic behind [`PlacedRobot::bounding_circle`] and
+/// [`ConvexPolygon::bounding_circle_at`].
+#[inline]
+pub(crate) fn placed_circle(
+    shape: &ConvexPolygon,
+    position: &Vector2<f64>,
+    cos_sin: (f64, f64),
+) -> (Vector2<f64>, f64) {
+    let (cb, r) = shape.bounding_circle();
+    (position + rotate(cos_sin, &cb.coords), r)
 }
 
 #[cfg(test)]

@@ -136,8 +136,7 @@ mod tests {
                 ConvexPolygon::regular(5, 1.5).unwrap().translated([2.0, 3.0].into()),
             ];
             let placed = PlacedRobot::new(&robot, Pose::new(x, y, theta));
-            let (cb, rr) = robot.bounding_circle();
-            let centre = placed.pose.position() + placed.rotate(&cb.coords);
+            let (centre, rr) = placed.bounding_circle();
             for o in &obstacles {
                 let sd = least_sd(Model::KinematicUnicycle, std::slice::from_ref(&robot), o, &[x, y, theta]);
                 let lb = sd_lower_bound(&centre, rr, o);

@@ -86,8 +86,7 @@ pub fn barriers_among(
         let placed = PlacedRobot::new(shape, model.pose(x));
         let horizon = (p_rate + shape.radius() * theta_rate + params.epsilon) / params.gamma;
         // The robot part's bounding circle in the world, once for all obstacles.
-        let (cb, rr) = shape.bounding_circle();
-        let centre = placed.pose.position() + placed.rotate(&cb.coords);
+        let (centre, rr) = placed.bounding_circle();
         let skip = far_pair_test(model, x, (u_min, u_max), shape.radius(), horizon, params);
         for k in 0..candidates {
             let index = scene.candidate(k);

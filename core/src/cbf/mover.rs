@@ -229,8 +229,7 @@ pub(crate) fn push_mover_barriers(
     let (u_min, u_max) = params.bounds(model);
     let rates = model.pose_rate_bound(x, u_min, u_max);
     let shape = placed.shape;
-    let (cb, rr) = shape.bounding_circle();
-    let centre = placed.pose.position() + placed.rotate(&cb.coords);
+    let (centre, rr) = placed.bounding_circle();
     for (index, (mover, body)) in movers.iter().zip(world).enumerate() {
         let skip = mover_far_test(params, mover, rates, shape.radius());
         if params.skip_far && provably_far(&skip, &centre, rr, body) {

@@ -58,10 +58,11 @@ impl PairSd {
 
     /// Each polygon replaced by its bounding circle about its centroid.
     fn circles(robot: &PlacedRobot<'_>, obstacle: &ConvexPolygon) -> PairSd {
-        let (cb, rr) = robot.shape.bounding_circle();
+        let (centre, rr) = robot.bounding_circle();
         let (co, ro) = obstacle.bounding_circle();
-        let arm = robot.rotate(&cb.coords);
-        let d = robot.pose.position() + arm - co.coords;
+        // The world arm from the body origin to the circle's centre, for ∂d/∂θ.
+        let arm = robot.rotate(&robot.shape.centroid().coords);
+        let d = centre - co.coords;
         let dist = d.norm();
         let u = if dist > 0.0 { d / dist } else { Vector2::x() };
         let sd = dist - rr - ro;

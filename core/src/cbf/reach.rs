@@ -60,7 +60,6 @@ mod tests {
     #[test]
     fn beyond_the_reach_nothing_is_evaluated() {
         let robot = ConvexPolygon::new(&[[0.45, 0.0], [-0.3, 0.3], [-0.3, -0.3]]).unwrap();
-        let (cb, rr) = robot.bounding_circle();
         let cases = [
             (
                 Model::KinematicUnicycle,
@@ -94,9 +93,7 @@ mod tests {
                 "{model:?}: {reach}"
             );
             // A wall whose near face is `gap` beyond the robot's bounding circle.
-            let pose = model.pose(&x);
-            let centre = pose.position()
-                + crate::pose::rotate((pose.theta.cos(), pose.theta.sin()), &cb.coords);
+            let (centre, rr) = robot.bounding_circle_at(model.pose(&x));
             let wall = |gap: f64| {
                 let left = centre.x + rr + gap;
                 ConvexPolygon::new(&[

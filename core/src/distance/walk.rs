@@ -148,9 +148,8 @@ pub(crate) fn surely_inside(robot: &PlacedRobot<'_>, obstacle: &ConvexPolygon) -
 /// outside the CO, and the inside pass would only find that out.
 #[inline]
 pub(crate) fn surely_outside(robot: &PlacedRobot<'_>, obstacle: &ConvexPolygon) -> bool {
-    let (cb, rb) = robot.shape.bounding_circle();
+    let (centre, rb) = robot.bounding_circle();
     let (co, ro) = obstacle.bounding_circle();
-    let centre = robot.pose.position() + robot.rotate(&cb.coords);
     (centre - co.coords).norm_squared() > (rb + ro) * (rb + ro)
 }
 
