@@ -354,4 +354,26 @@ mod tests {
         assert!((dx[0]).abs() < 1e-15 && (dx[1] - 2.0).abs() < 1e-15);
         assert_eq!((dx[2], dx[3]), (0.5, 1.0));
     }
+
+    /// The position drift is the position part of `f(x)` exactly (the same arithmetic):
+    /// a unicycle's speed along its heading, zero for the kinematic models.
+    #[test]
+    fn position_drift_is_the_position_part_of_f() {
+        for m in Model::ALL {
+            let x: Vec<f64> = (0..m.state_dim()).map(|i| 0.7 - 0.4 * i as f64).collect();
+            let f = m.f(&x);
+            assert_eq!(
+                m.position_drift(&x),
+                nalgebra::Vector2::new(f[0], f[1]),
+                "{m:?}"
+            );
+        }
+        let x = [1.0, 2.0, 0.3, 1.5];
+        let want = nalgebra::Vector2::new(1.5 * 0.3f64.cos(), 1.5 * 0.3f64.sin());
+        assert_eq!(Model::Unicycle.position_drift(&x), want);
+        assert_eq!(
+            Model::KinematicUnicycle.position_drift(&x[..3]),
+            nalgebra::Vector2::zeros()
+        );
+    }
 }
