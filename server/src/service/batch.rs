@@ -2,18 +2,19 @@
 //! batch's other robots (found on a grid of the batch's own) and the fleet's entries,
 //! on the batch pool.
 
-use std::collections::{HashMap, HashSet};
+use std::collections::HashSet;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use nalgebra::Vector2;
+use polycbf_core::grid::{Lattice, Search, SparseGrid, CELL};
 use polycbf_proto::{
     BatchItem, BatchRequest, BatchResultView, ErrorBody, ErrorCode, FilterReplyView, Format, Limits,
 };
 use rustc_hash::FxBuildHasher;
 
 use super::{resolve, unknown_map, within_budget, Robot};
-use crate::fleet::{cells_between, Fleet, MapFleet, Neighbour, RobotEntry, Tag};
+use crate::fleet::{Fleet, MapFleet, Neighbour, RobotEntry, Tag};
 use crate::hedge;
 use crate::store::{Map, MapStore};
 
@@ -22,10 +23,9 @@ const BATCH_CHUNK: usize = 16;
 
 /// A batch's own robots on a grid of cells, to find each one's neighbours among them.
 struct BatchGrid {
-    cell: f64,
     /// Each cell's robots, what the search reads of them kept together: a robot's own
     /// record is large, and reading it for every candidate missed the cache.
-    cells: HashMap<(i64, i64), Vec<Dot>, FxBuildHasher>,
+    cells: SparseGrid<Dot, FxBuildHasher>,
     /// Every robot's dot, for a search too wide for the cells.
     dots: Vec<Dot>,
     /// Each robot as the others' neighbour, made once for the batch.
@@ -49,10 +49,8 @@ struct Dot {
 impl BatchGrid {
     /// The grid of `robots`, `as_neighbour` each one's [`Robot::as_neighbour`].
     fn new(robots: &[Result<Robot, ErrorBody>], as_neighbour: Vec<Option<Neighbour>>) -> Self {
-        let cell = 2.0;
         let mut grid = BatchGrid {
-            cell,
-            cells: HashMap::default(),
+            cells: SparseGrid::new(Lattice::at_zero(CELL)),
             dots: Vec::with_capacity(robots.len()),
             as_neighbour,
             max_speed: 0.0,
@@ -66,10 +64,7 @@ impl BatchGrid {
                     radius: r.radius,
                     rate: r.rate,
                 };
-                grid.cells
-                    .entry(grid.cell_of(&r.centre))
-                    .or_default()
-                    .push(dot);
+                grid.cells.insert(&r.centre, dot);
                 grid.dots.push(dot);
                 grid.max_speed = grid.max_speed.max(r.rate);
                 grid.max_radius = grid.max_radius.max(r.radius);
@@ -78,23 +73,14 @@ impl BatchGrid {
         grid
     }
 
-    fn cell_of(&self, p: &Vector2<f64>) -> (i64, i64) {
-        (
-            (p.x / self.cell).floor() as i64,
-            (p.y / self.cell).floor() as i64,
-        )
-    }
-
     /// The batch's robots (other than `k`) within reach of robot `k`.
     fn near(&self, robots: &[Result<Robot, ErrorBody>], k: usize) -> Vec<&Neighbour> {
         let Ok(me) = &robots[k] else {
             return Vec::new();
         };
         let reach = me.horizon(self.max_speed) + self.max_radius;
-        let (x0, y0) = self.cell_of(&(me.centre - Vector2::repeat(reach)));
-        let (x1, y1) = self.cell_of(&(me.centre + Vector2::repeat(reach)));
         let mut out = Vec::new();
-        let mut visit = |dot: &Dot| {
+        let visit = |dot: &Dot| {
             let gap = (dot.centre - me.centre).norm() - dot.radius;
             if dot.index != k && gap <= me.horizon(dot.rate) {
                 if let Some(n) = &self.as_neighbour[dot.index] {
@@ -102,18 +88,9 @@ impl BatchGrid {
                 }
             }
         };
-        if !reach.is_finite() || cells_between((x0, y0), (x1, y1)) > 1024 {
-            self.dots.iter().for_each(visit);
-        } else {
-            for cy in y0..=y1 {
-                for cx in x0..=x1 {
-                    self.cells
-                        .get(&(cx, cy))
-                        .into_iter()
-                        .flatten()
-                        .for_each(&mut visit);
-                }
-            }
+        match self.cells.lattice().search(&me.centre, reach) {
+            Search::Cells(range) => self.cells.visit(&range, visit),
+            Search::Everything => self.dots.iter().for_each(visit),
         }
         out
     }

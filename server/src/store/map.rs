@@ -5,7 +5,7 @@ use std::sync::Arc;
 
 use crate::refusal::Refusal;
 use polycbf_core::cbf::{CbfOrder, CbfParams};
-use polycbf_core::grid::{Aabb, BoxGrid};
+use polycbf_core::grid::{Aabb, BoxGrid, CELL};
 use polycbf_core::model::Model;
 use polycbf_core::ConvexPolygon;
 use polycbf_proto::{
@@ -25,9 +25,6 @@ pub struct Map {
     /// Named robot shapes.
     pub shapes: BTreeMap<String, Arc<ConvexPolygon>>,
 }
-
-/// Cells of the obstacle grid, metres: about a robot's reach at a metre a second.
-const GRID_CELL: f64 = 2.0;
 
 /// What the fleet parameters of a request or map say, checked.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -125,7 +122,7 @@ impl Map {
             .validate_gains()
             .map_err(|e| e.refusal("defaults"))?;
         FleetParams::of(&state.defaults, "defaults")?;
-        let grid = BoxGrid::new(obstacles.iter().map(Aabb::of).collect(), GRID_CELL);
+        let grid = BoxGrid::new(obstacles.iter().map(Aabb::of).collect(), CELL);
         Ok(Self {
             state,
             obstacles,
