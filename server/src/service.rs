@@ -14,9 +14,7 @@ use polycbf_proto::{
     FilterReplyView, FilterRequest, Format, Keys, MapUpdate, ShapeRef,
 };
 
-use crate::fleet::{
-    bounding_disc, drift_velocity, Fleet, Kind, MapFleet, Neighbour, RobotEntry, NO_TAG,
-};
+use crate::fleet::{EntryKind, Fleet, MapFleet, Neighbour, RobotEntry, NO_TAG};
 use crate::refusal::Refusal;
 use crate::store::{resolve_params, FleetParams, Map, MapStore};
 
@@ -83,7 +81,7 @@ fn resolve(map: &Map, id: &str, request: &FilterRequest) -> Result<Robot, ErrorB
         .map_err(|e| e.refusal(""))?;
     params.validate(model).map_err(|e| e.refusal("params"))?;
     crate::agents::within_world("state", request.state[0], request.state[1])?;
-    let (centre, radius) = bounding_disc(&shape, model.pose(&request.state));
+    let (centre, radius) = shape.bounding_circle_at(model.pose(&request.state));
     let (lo, hi) = params.bounds(model);
     let (p_rate, theta_rate) = model.pose_rate_bound(&request.state, lo, hi);
     let rate = p_rate + shape.radius() * theta_rate;
@@ -160,13 +158,13 @@ impl Robot {
         let pose = self.model.pose(&self.state);
         Neighbour {
             id: self.id.clone(),
-            kind: Kind::Robot,
+            kind: EntryKind::Robot,
             shape: self.shape.clone(),
             pose,
             world: Some(Arc::new(
                 self.shape.transformed(pose.position(), pose.theta),
             )),
-            velocity: drift_velocity(self.model, &self.state),
+            velocity: self.model.position_drift(&self.state),
             margin: 0.0,
             speed: self.rate,
         }
@@ -180,7 +178,7 @@ impl Robot {
             return;
         }
         let gap = |n: &&Neighbour| {
-            let (c, r) = bounding_disc(&n.shape, n.pose);
+            let (c, r) = n.shape.bounding_circle_at(n.pose);
             (c - self.centre).norm() - r - n.margin
         };
         let mut keyed: Vec<(f64, usize)> = neighbours.iter().map(gap).zip(0..).collect();
@@ -216,8 +214,8 @@ impl Robot {
                 velocity: n.velocity,
                 clearance: self.fleet.robot_d_safe + n.margin,
                 kind: match n.kind {
-                    Kind::Robot => MoverKind::Peer,
-                    Kind::Agent => MoverKind::Agent,
+                    EntryKind::Robot => MoverKind::Peer,
+                    EntryKind::Agent => MoverKind::Agent,
                 },
             })
             .collect();

@@ -24,7 +24,7 @@ use polycbf_proto::{
     ErrorReply, FilterOutcome, FilterReply, FilterRequest, FleetReply, Format, Keys, MapAck,
     MapState, MapUpdate, ParamsPatch,
 };
-use polycbf_server::fleet::{drift_velocity, Fleet};
+use polycbf_server::fleet::Fleet;
 use polycbf_server::service::{
     handle_batch, handle_filter, handle_fleet, handle_map_read, handle_map_write,
 };
@@ -343,7 +343,7 @@ fn rows(
             .map(|a| a.velocity),
         BarrierKind::Peer => table.robots.iter().find(|r| r.id == b.id).and_then(|r| {
             let model = Model::from_name(&r.model)?;
-            let v = drift_velocity(model, &r.state);
+            let v = model.position_drift(&r.state);
             (v.x == 0.0 && v.y == 0.0).then_some([0.0, 0.0])
         }),
     };
