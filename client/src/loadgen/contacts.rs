@@ -13,9 +13,9 @@ use parry2d_f64::query;
 use parry2d_f64::shape::ConvexPolygon as ParryPolygon;
 use rayon::prelude::*;
 
-use super::grid::Grid;
 use super::keep_right;
 use super::world::World;
+use super::Grid;
 
 /// Contacts between bodies are looked for this far out, so the check also measures the
 /// clearance between robots (reported capped at it), m.
@@ -114,8 +114,8 @@ impl Bodies {
     /// A grid over `world` for the robots and `agents` agents, cells [`Bodies::reach`]
     /// wide.
     pub(super) fn grid(&self, world: &World, agents: usize) -> Grid {
-        let (lo, hi) = world.extent();
-        Grid::new(lo, hi, self.reach(), self.robots + agents)
+        let (lo, _) = world.extent();
+        Grid::new(lo, self.reach(), self.robots + agents, [f64::NAN; 3])
     }
 
     /// The signed distance between bodies `a` and `b` at their poses, by parry; `None`

@@ -17,7 +17,6 @@ mod clock;
 pub mod config;
 pub mod contacts;
 pub mod echo;
-mod grid;
 pub mod keep_right;
 mod lean;
 pub mod live;
@@ -37,6 +36,10 @@ pub use live::{live, Live};
 pub use report::{Report, Timeline};
 pub use robot::{Robot, GOAL_TOLERANCE};
 use world::World;
+
+/// Bodies' latest poses `[x, y, θ]` (world), robots first, then agents: the broad phase
+/// of the robot–robot and robot–agent check, on core's grid.
+type Grid = polycbf_core::grid::BodyGrid<[f64; 3]>;
 
 /// Where a run's queries go: the service's keys, or the echo's.
 #[derive(Debug, Clone)]

@@ -16,11 +16,11 @@ use tokio::time::Instant;
 use super::agents::{Agents, Publishers};
 use super::clock::Clock;
 use super::contacts::{Bodies, Pairs};
-use super::grid::Grid;
 use super::lean::Summary;
 use super::live::Live;
 use super::robot::{Answer, Robot};
 use super::world::World;
+use super::Grid;
 use super::{Link, LoadConfig, Target};
 use crate::client::ClientError;
 

@@ -28,9 +28,9 @@ use rand::{Rng, SeedableRng};
 
 use super::agents::{outline_parry, Agents};
 use super::contacts::Bodies;
-use super::grid::Grid;
 use super::robot::Robot;
 use super::world::World;
+use super::Grid;
 use super::LoadConfig;
 
 /// Start poses and goals keep this much free space around the robot's bounding circle
