@@ -28,9 +28,9 @@ use rand::{Rng, SeedableRng};
 
 use super::agents::{outline_parry, Agents};
 use super::contacts::Bodies;
-use super::grid::Grid;
 use super::robot::Robot;
 use super::world::{World, SPAWN_CLEARANCE};
+use super::Grid;
 use super::LoadConfig;
 
 /// Start poses keep at least this much between the outlines of two robots, or of a
