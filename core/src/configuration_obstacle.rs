@@ -179,15 +179,6 @@ impl<'a> ConfigurationObstacle<'a> {
             z,
         )
     }
-
-    /// World witness points `(on robot, on obstacle)` of CO vertex `k`.
-    pub fn witnesses_at_vertex(&self, k: usize) -> (Point2<f64>, Point2<f64>) {
-        let v = self.vertex(k);
-        (
-            self.robot.vertex(v.robot_vertex),
-            self.obstacle.vertices()[v.obstacle_vertex],
-        )
-    }
 }
 
 /// The merge starts at the least normal angle of each polygon. When a normal of one lies

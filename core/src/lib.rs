@@ -30,7 +30,7 @@ pub use distance::{
     signed_distance, signed_distance_placed, signed_distance_posed, ActiveSet, JacobianMethod,
     PosedSignedDistance, SdError, SdMethod, SdOptions, SignedDistance,
 };
-pub use polygon::{ConvexPolygon, PolygonError, MAX_COORDINATE, MAX_VERTICES};
+pub use polygon::{ConvexPolygon, PolygonError, MAX_COORDINATE, MAX_POLYGON_VERTICES};
 pub use pose::{PlacedRobot, Pose};
 
 pub mod cbf;

@@ -2,11 +2,12 @@
 
 use nalgebra::{Point2, Vector2};
 
-/// The largest number of vertices a [`ConvexPolygon`] may have.
-///
-/// Every query is linear in the vertex count; the cap keeps a single request to a
-/// service bounded in time.
-pub const MAX_VERTICES: usize = 256;
+/// The most vertices a [`ConvexPolygon`] accepts, from any caller of the library (a
+/// simulation, a scenario file, a service). Every query is linear in the vertex count:
+/// the cap bounds one query's time whatever the caller checked. A service may hold its
+/// requests to a smaller limit of its own, before any polygon is built (the protocol's is
+/// 64 vertices); this one is the core's, and stays above it.
+pub const MAX_POLYGON_VERTICES: usize = 256;
 
 /// Largest coordinate magnitude accepted, metres (a million kilometres): far beyond any
 /// map, and far enough below `f64::MAX` that differences and squares stay finite.
@@ -22,12 +23,12 @@ pub enum PolygonError {
     /// Fewer than three distinct vertices remain after dropping duplicates.
     #[error("a polygon needs at least 3 distinct vertices, got {0}")]
     TooFewVertices(usize),
-    /// More vertices than [`MAX_VERTICES`].
+    /// More vertices than [`MAX_POLYGON_VERTICES`].
     #[error("a polygon may have at most {max} vertices, got {got}")]
     TooManyVertices {
         /// The number given.
         got: usize,
-        /// [`MAX_VERTICES`].
+        /// [`MAX_POLYGON_VERTICES`].
         max: usize,
     },
     /// A coordinate is NaN or infinite.
@@ -122,12 +123,12 @@ impl ConvexPolygon {
     ///
     /// Duplicate and collinear vertices are dropped. Fails on fewer than three
     /// distinct vertices, a non-finite coordinate, (near-)zero area, a boundary that
-    /// is not convex, or more than [`MAX_VERTICES`] vertices.
+    /// is not convex, or more than [`MAX_POLYGON_VERTICES`] vertices.
     pub fn new(vertices: &[[f64; 2]]) -> Result<Self, PolygonError> {
-        if vertices.len() > MAX_VERTICES {
+        if vertices.len() > MAX_POLYGON_VERTICES {
             return Err(PolygonError::TooManyVertices {
                 got: vertices.len(),
-                max: MAX_VERTICES,
+                max: MAX_POLYGON_VERTICES,
             });
         }
         for (vertex, v) in vertices.iter().enumerate() {
@@ -369,11 +370,6 @@ impl ConvexPolygon {
                 .collect(),
         )
     }
-
-    /// Vertices as plain coordinate pairs, counter-clockwise.
-    pub fn to_array(&self) -> Vec<[f64; 2]> {
-        self.vertices.iter().map(|v| [v.x, v.y]).collect()
-    }
 }
 
 fn area_centroid(vertices: &[Point2<f64>]) -> Point2<f64> {
@@ -482,10 +478,10 @@ mod tests {
 
     #[test]
     fn too_many_vertices() {
-        let many = vec![[0.0, 0.0]; MAX_VERTICES + 1];
+        let many = vec![[0.0, 0.0]; MAX_POLYGON_VERTICES + 1];
         assert!(matches!(
             ConvexPolygon::new(&many),
-            Err(PolygonError::TooManyVertices { got, .. }) if got == MAX_VERTICES + 1
+            Err(PolygonError::TooManyVertices { got, .. }) if got == MAX_POLYGON_VERTICES + 1
         ));
     }
 

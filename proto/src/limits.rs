@@ -3,7 +3,11 @@
 
 /// Largest request or update payload, bytes (4 MiB).
 pub const MAX_PAYLOAD_BYTES: usize = 4 << 20;
-/// Vertices per polygon on the wire.
+/// Vertices per polygon on the wire (obstacle, map shape, request shape, agent shape):
+/// the only vertex limit a request meets, checked on decode and on a map file's load.
+/// Far above the robot shapes and obstacle parts of a map (a dozen vertices or fewer), and
+/// below the core's own cap (`polycbf_core::MAX_POLYGON_VERTICES`, 256, which bounds any
+/// caller of the library), so a polygon that decodes is never refused there for its size.
 pub const MAX_VERTICES: usize = 64;
 /// Obstacles (convex parts) per map.
 pub const MAX_OBSTACLES: usize = 4096;
