@@ -18,8 +18,10 @@ use std::time::Instant;
 
 use nalgebra::{DVector, Vector2};
 
-use crate::cbf::{barriers, barriers_among, Against, Barrier, BarrierError, CbfParams, Scene};
-use crate::model::Model;
+use crate::cbf::{
+    barriers, barriers_at, Against, Barrier, BarrierError, CbfParams, CheckedParams, Scene,
+};
+use crate::model::{Input, Model, State};
 use crate::polygon::ConvexPolygon;
 use crate::qp::{planar, DenseQp, QpSolution, QpStatus};
 
@@ -181,12 +183,28 @@ pub fn safety_filter_among(
     weights: Option<&[f64]>,
     params: &CbfParams,
 ) -> Result<ControlStep, BarrierError> {
+    let u_nom = model.input("u_nom", u_nom)?;
+    let weights = weights.map(|w| model.input("weights", w)).transpose()?;
+    let state = model.state(x)?;
+    let params = params.clone().checked(model)?;
+    safety_filter_at(robot, scene, &state, &u_nom, weights.as_ref(), &params)
+}
+
+/// [`safety_filter_among`] at a state, nominal input, weights and parameters parsed
+/// already (for one model): only the scene is checked.
+pub fn safety_filter_at(
+    robot: &[ConvexPolygon],
+    scene: &Scene<'_>,
+    state: &State,
+    u_nom: &Input,
+    weights: Option<&Input>,
+    params: &CheckedParams,
+) -> Result<ControlStep, BarrierError> {
     let start = Instant::now();
-    model.check("u_nom", u_nom, model.input_dim())?;
+    let model = state.model();
     let m = model.input_dim();
-    let w = weights.unwrap_or(&[1.0; Model::INPUT_DIM]);
-    model.check("weights", w, m)?;
-    let barriers = barriers_among(model, robot, scene, x, params)?;
+    let w = weights.map_or(&[1.0; Model::INPUT_DIM][..], |w| w);
+    let barriers = barriers_at(robot, scene, state, params)?;
     let mut qp = DenseQp::new(m);
     for k in 0..m {
         qp.p[(k, k)] = 2.0 * w[k].max(1e-9);

@@ -53,6 +53,54 @@ impl Deref for StateVector {
     }
 }
 
+/// A state of a model, parsed: [`Model::state_dim`] finite entries. Only [`Model::state`]
+/// makes one, so what takes it checks nothing again. It reads as the slice of the state.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct State {
+    model: Model,
+    x: StateVector,
+}
+
+impl State {
+    /// The model it is a state of.
+    pub fn model(&self) -> Model {
+        self.model
+    }
+
+    /// The entries, one per state.
+    pub fn as_slice(&self) -> &[f64] {
+        self.x.as_slice()
+    }
+
+    /// The pose of the robot's body frame.
+    pub fn pose(&self) -> Pose {
+        self.model.pose(self.as_slice())
+    }
+}
+
+impl Deref for State {
+    type Target = [f64];
+
+    fn deref(&self) -> &[f64] {
+        self.as_slice()
+    }
+}
+
+/// An input of a model, parsed: [`Model::INPUT_DIM`] finite entries. Only
+/// [`Model::input`] makes one. It reads as the slice of the input.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Input {
+    u: [f64; Model::INPUT_DIM],
+}
+
+impl Deref for Input {
+    type Target = [f64];
+
+    fn deref(&self) -> &[f64] {
+        &self.u
+    }
+}
+
 /// The robot models the filter supports.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Model {
@@ -168,6 +216,27 @@ impl Model {
     /// Checks a state vector.
     pub fn check_state(self, x: &[f64]) -> Result<(), ModelError> {
         self.check("state", x, self.state_dim())
+    }
+
+    /// `x` as a state of this model, or the error naming what is wrong with it.
+    pub fn state(self, x: &[f64]) -> Result<State, ModelError> {
+        self.check_state(x)?;
+        let mut padded = PaddedState::zeros();
+        padded.as_mut_slice()[..x.len()].copy_from_slice(x);
+        Ok(State {
+            model: self,
+            x: StateVector::new(self, padded),
+        })
+    }
+
+    /// `u` as an input of this model; `what` names it in the error (`"u_nom"`, ...).
+    pub fn input(self, what: &'static str, u: &[f64]) -> Result<Input, ModelError> {
+        self.check(what, u, self.input_dim())?;
+        let mut input = Input {
+            u: [0.0; Self::INPUT_DIM],
+        };
+        input.u.copy_from_slice(u);
+        Ok(input)
     }
 
     /// The pose of the robot's body frame at state `x`.
@@ -331,6 +400,28 @@ mod tests {
             m.check_state(&[0.0, f64::NAN, 0.0, 0.0]),
             Err(ModelError::NonFinite {
                 what: "state",
+                index: 1
+            })
+        );
+    }
+
+    /// What parses is the checked vector, entry for entry; what does not is the error
+    /// [`Model::check`] gives.
+    #[test]
+    fn states_and_inputs_parse_or_name_the_entry() {
+        let m = Model::KinematicUnicycle;
+        let x = m.state(&[1.0, -2.0, 0.5]).unwrap();
+        assert_eq!((x.model(), x.as_slice()), (m, &[1.0, -2.0, 0.5][..]));
+        assert_eq!(x.pose(), m.pose(&[1.0, -2.0, 0.5]));
+        assert_eq!(
+            m.state(&[0.0; 4]),
+            Err(m.check_state(&[0.0; 4]).unwrap_err())
+        );
+        assert_eq!(&*m.input("u_nom", &[0.3, -0.1]).unwrap(), &[0.3, -0.1]);
+        assert_eq!(
+            m.input("u_nom", &[0.0, f64::INFINITY]),
+            Err(ModelError::NonFinite {
+                what: "u_nom",
                 index: 1
             })
         );

@@ -18,8 +18,8 @@ mod support;
 
 pub use barrier::{Against, Barrier, BarrierError};
 pub use mover::{Mover, MoverKind, Scene};
-pub use params::{CbfOrder, CbfParams, Geometry, ParamError};
-pub use reach::obstacle_reach;
+pub use params::{CbfOrder, CbfParams, CheckedParams, Geometry, ParamError};
+pub use reach::{obstacle_reach, obstacle_reach_at};
 
 use barrier::{Other, StateTerms};
 use cull::{far_pair_test, holds_in_box, provably_far};
@@ -27,7 +27,7 @@ use mover::push_mover_barriers;
 use pair::PairSd;
 use support::neighbouring_supports;
 
-use crate::model::Model;
+use crate::model::{Model, State};
 use crate::polygon::ConvexPolygon;
 use crate::pose::PlacedRobot;
 
@@ -73,8 +73,25 @@ pub fn barriers_among(
     x: &[f64],
     params: &CbfParams,
 ) -> Result<Vec<Barrier>, BarrierError> {
-    model.check_state(x)?;
-    params.validate(model)?;
+    let state = model.state(x)?;
+    let params = params.clone().checked(model)?;
+    barriers_at(robot, scene, &state, &params)
+}
+
+/// [`barriers_among`] at a state and with parameters parsed already (for the same
+/// model): only the scene is checked.
+pub fn barriers_at(
+    robot: &[ConvexPolygon],
+    scene: &Scene<'_>,
+    state: &State,
+    params: &CheckedParams,
+) -> Result<Vec<Barrier>, BarrierError> {
+    debug_assert_eq!(
+        state.model(),
+        params.model(),
+        "state and parameters of one model"
+    );
+    let (model, x, params): (_, &[f64], &CbfParams) = (state.model(), state, params);
     scene.check()?;
     let (u_min, u_max) = params.bounds(model);
     let (p_rate, theta_rate) = model.pose_rate_bound(x, u_min, u_max);

@@ -2,6 +2,9 @@
 //! gains and input bounds, and their validation (every field has a default, `validate`
 //! names the first bad one).
 
+use std::borrow::Cow;
+use std::ops::Deref;
+
 use crate::model::{Model, ModelError};
 
 /// Which safety constraint is imposed for each barrier.
@@ -97,7 +100,7 @@ pub enum ParamError {
         /// Its value.
         value: f64,
         /// What it must satisfy.
-        rule: &'static str,
+        rule: Cow<'static, str>,
     },
     /// A bound vector of the wrong size or with a NaN.
     #[error(transparent)]
@@ -114,7 +117,81 @@ pub enum ParamError {
     },
 }
 
+impl ParamError {
+    /// `Ok(value)` when `value` is finite and `ok`, else [`ParamError::OutOfRange`] naming
+    /// `field` and the `rule` it breaks: the one range check of every parameter, the
+    /// callers' own (a fleet's margins and lifetimes) included.
+    pub fn check(
+        field: &'static str,
+        value: f64,
+        ok: bool,
+        rule: impl Into<Cow<'static, str>>,
+    ) -> Result<f64, ParamError> {
+        if ok && value.is_finite() {
+            Ok(value)
+        } else {
+            Err(ParamError::OutOfRange {
+                field,
+                value,
+                rule: rule.into(),
+            })
+        }
+    }
+}
+
+/// [`CbfParams`] checked for one model by [`CbfParams::checked`]: every gain and margin
+/// in range, input bounds of the model's length, finite and not empty. What takes it
+/// checks nothing again. It reads as the [`CbfParams`] it holds.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CheckedParams {
+    model: Model,
+    params: CbfParams,
+}
+
+impl CheckedParams {
+    /// The model they were checked for.
+    pub fn model(&self) -> Model {
+        self.model
+    }
+
+    /// The input bounds in force (see [`CbfParams::bounds`]).
+    pub fn input_bounds(&self) -> (&[f64], &[f64]) {
+        self.params.bounds(self.model)
+    }
+}
+
+impl Deref for CheckedParams {
+    type Target = CbfParams;
+
+    fn deref(&self) -> &CbfParams {
+        &self.params
+    }
+}
+
 impl CbfParams {
+    /// These parameters checked for `model`, or the error naming the first bad field.
+    pub fn checked(self, model: Model) -> Result<CheckedParams, ParamError> {
+        self.validate(model)?;
+        Ok(CheckedParams {
+            model,
+            params: self,
+        })
+    }
+
+    /// A margin, metres (`d_safe`, or any clearance kept between two bodies): finite,
+    /// `0 <= value <=` [`MAX_MARGIN`](Self::MAX_MARGIN).
+    pub fn check_margin(field: &'static str, value: f64) -> Result<f64, ParamError> {
+        let ok = (0.0..=Self::MAX_MARGIN).contains(&value);
+        ParamError::check(field, value, ok, "must be >= 0 and at most 1e6")
+    }
+
+    /// A class-K gain (`gamma`, `alpha1`, `alpha2`): finite,
+    /// `0 < value <=` [`MAX_GAIN`](Self::MAX_GAIN).
+    pub fn check_gain(field: &'static str, value: f64) -> Result<f64, ParamError> {
+        let ok = value > 0.0 && value <= Self::MAX_GAIN;
+        ParamError::check(field, value, ok, "must be > 0 and at most 1e6")
+    }
+
     /// Checks every field, naming the first bad one.
     pub fn validate(&self, model: Model) -> Result<(), ParamError> {
         self.validate_gains()?;
@@ -141,46 +218,12 @@ impl CbfParams {
     /// the bounds given are finite (their lengths are the model's business, see
     /// [`validate`](Self::validate)). For defaults that robots of any model will use.
     pub fn validate_gains(&self) -> Result<(), ParamError> {
-        let check = |field, value: f64, ok: bool, rule| {
-            if ok && value.is_finite() {
-                Ok(())
-            } else {
-                Err(ParamError::OutOfRange { field, value, rule })
-            }
-        };
-        let gain = |v: f64| v > 0.0 && v <= Self::MAX_GAIN;
-        let margin = |v: f64| (0.0..=Self::MAX_MARGIN).contains(&v);
-        check(
-            "gamma",
-            self.gamma,
-            gain(self.gamma),
-            "must be > 0 and at most 1e6",
-        )?;
-        check(
-            "d_safe",
-            self.d_safe,
-            margin(self.d_safe),
-            "must be >= 0 and at most 1e6",
-        )?;
-        check(
-            "epsilon",
-            self.epsilon,
-            margin(self.epsilon),
-            "must be >= 0 and at most 1e6",
-        )?;
+        Self::check_gain("gamma", self.gamma)?;
+        Self::check_margin("d_safe", self.d_safe)?;
+        Self::check_margin("epsilon", self.epsilon)?;
         if let CbfOrder::HighOrder { alpha1, alpha2 } = self.order {
-            check(
-                "alpha1",
-                alpha1,
-                gain(alpha1),
-                "must be > 0 and at most 1e6",
-            )?;
-            check(
-                "alpha2",
-                alpha2,
-                gain(alpha2),
-                "must be > 0 and at most 1e6",
-            )?;
+            Self::check_gain("alpha1", alpha1)?;
+            Self::check_gain("alpha2", alpha2)?;
         }
         for (what, bound) in [("u_min", &self.u_min), ("u_max", &self.u_max)] {
             let bound = bound.as_deref().unwrap_or_default();
@@ -198,5 +241,69 @@ impl CbfParams {
             self.u_min.as_deref().unwrap_or(lo),
             self.u_max.as_deref().unwrap_or(hi),
         )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// What `validate` refuses `checked` refuses with the same error; what it accepts
+    /// comes back whole, for the model it was checked for.
+    #[test]
+    fn checked_params_are_the_validated_ones() {
+        let good = CbfParams {
+            gamma: 0.3,
+            u_min: Some(vec![-1.0, -2.0]),
+            u_max: Some(vec![1.0, 2.0]),
+            ..CbfParams::default()
+        };
+        let checked = good.clone().checked(Model::KinematicUnicycle).unwrap();
+        assert_eq!(*checked, good);
+        assert_eq!(checked.model(), Model::KinematicUnicycle);
+        assert_eq!(
+            checked.input_bounds(),
+            good.bounds(Model::KinematicUnicycle)
+        );
+        let bad = [
+            CbfParams {
+                epsilon: -1.0,
+                ..good.clone()
+            },
+            CbfParams {
+                u_min: Some(vec![-1.0]),
+                ..good.clone()
+            },
+            CbfParams {
+                u_min: Some(vec![3.0, -2.0]),
+                ..good.clone()
+            },
+            CbfParams {
+                order: CbfOrder::HighOrder {
+                    alpha1: 1.0,
+                    alpha2: f64::NAN,
+                },
+                ..good.clone()
+            },
+        ];
+        for p in bad {
+            let want = p.validate(Model::KinematicUnicycle).unwrap_err();
+            assert_eq!(p.checked(Model::KinematicUnicycle).unwrap_err(), want);
+        }
+    }
+
+    /// A range check names the field and keeps the value, NaN included.
+    #[test]
+    fn range_checks_name_the_field() {
+        assert_eq!(CbfParams::check_margin("robot_d_safe", 0.05), Ok(0.05));
+        assert_eq!(CbfParams::check_gain("gamma", CbfParams::MAX_GAIN), Ok(1e6));
+        let e = CbfParams::check_margin("robot_d_safe", f64::NAN).unwrap_err();
+        assert!(
+            matches!(e, ParamError::OutOfRange { field: "robot_d_safe", value, .. } if value.is_nan()),
+            "{e}"
+        );
+        assert!(CbfParams::check_gain("alpha1", 0.0).is_err());
+        let e = ParamError::check("ttl", 90.0, false, format!("at most {}", 60)).unwrap_err();
+        assert_eq!(e.to_string(), "ttl = 90 is out of range: at most 60");
     }
 }

@@ -3,8 +3,8 @@
 //! [`barriers`](super::barriers) would have skipped anyway.
 
 use super::cull::far_pair_test;
-use super::params::{CbfOrder, CbfParams};
-use crate::model::Model;
+use super::params::{CbfOrder, CbfParams, CheckedParams};
+use crate::model::{Model, State};
 
 /// Beyond this the skip test is not searched: the pair is taken to matter.
 const FARTHEST: f64 = 1e6;
@@ -20,7 +20,16 @@ const FARTHEST: f64 = 1e6;
 /// test grows with its bound, so the least passing distance is found by bisection to
 /// 1e-9 m relative, and `reach` is a distance where it passes.
 pub fn obstacle_reach(model: Model, x: &[f64], part_radius: f64, params: &CbfParams) -> f64 {
-    if !params.skip_far || model.check_state(x).is_err() || params.validate(model).is_err() {
+    match (model.state(x), params.clone().checked(model)) {
+        (Ok(state), Ok(params)) => obstacle_reach_at(&state, part_radius, &params),
+        _ => f64::INFINITY,
+    }
+}
+
+/// [`obstacle_reach`] at a state and with parameters parsed already (for one model).
+pub fn obstacle_reach_at(state: &State, part_radius: f64, params: &CheckedParams) -> f64 {
+    let (model, x, params): (_, &[f64], &CbfParams) = (state.model(), state, params);
+    if !params.skip_far {
         return f64::INFINITY;
     }
     let bounds = params.bounds(model);
