@@ -13,11 +13,16 @@ use polycbf_proto::{
 use zenoh::query::Query;
 use zenoh::Wait;
 
-use super::{Job, Shared};
+use super::{QueuedQuery, ServerState};
 use crate::service;
 
 /// Runs on Zenoh's thread: no work beyond parsing the key and a non-blocking send.
-pub(crate) fn enqueue(query: Query, sender: &Sender<Job>, shared: &Shared, keys: &Keys) {
+pub(crate) fn enqueue(
+    query: Query,
+    sender: &Sender<QueuedQuery>,
+    shared: &ServerState,
+    keys: &Keys,
+) {
     let received = Instant::now();
     let route = match keys.parse(query.key_expr().as_str()) {
         Ok(r) => r,
@@ -34,7 +39,7 @@ pub(crate) fn enqueue(query: Query, sender: &Sender<Job>, shared: &Shared, keys:
     if route == Route::Status {
         // Health answers from Zenoh's thread, never from behind a full queue.
         serve(
-            Job {
+            QueuedQuery {
                 query,
                 route,
                 received,
@@ -44,7 +49,7 @@ pub(crate) fn enqueue(query: Query, sender: &Sender<Job>, shared: &Shared, keys:
         );
         return;
     }
-    let job = Job {
+    let job = QueuedQuery {
         query,
         route,
         received,
@@ -66,15 +71,15 @@ pub(crate) fn enqueue(query: Query, sender: &Sender<Job>, shared: &Shared, keys:
     }
 }
 
-pub(crate) fn worker(receiver: &Receiver<Job>, shared: &Shared, keys: &Keys) {
+pub(crate) fn worker(receiver: &Receiver<QueuedQuery>, shared: &ServerState, keys: &Keys) {
     // Ends when every sender is gone and the queue is drained.
     for job in receiver.iter() {
         serve(job, shared, keys);
     }
 }
 
-fn serve(job: Job, shared: &Shared, keys: &Keys) {
-    let Job {
+fn serve(job: QueuedQuery, shared: &ServerState, keys: &Keys) {
+    let QueuedQuery {
         query,
         route,
         received,
@@ -187,7 +192,7 @@ fn guarded(job: impl FnOnce() -> Result<Vec<u8>, ErrorBody>) -> Result<Vec<u8>, 
     })
 }
 
-fn status(shared: &Shared) -> StatusReply {
+fn status(shared: &ServerState) -> StatusReply {
     let s = &shared.stats;
     StatusReply {
         protocol: PROTOCOL_VERSION,

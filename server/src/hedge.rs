@@ -21,7 +21,8 @@ use std::sync::{Arc, Condvar, Mutex, MutexGuard, PoisonError};
 /// One chunk's outcome: its results, or the payload of a panic.
 type Outcome<R> = std::thread::Result<Vec<R>>;
 
-struct Job<F, R> {
+/// One [`map_chunks`] call in flight: its chunks, who has started which, and their results.
+struct HedgedRun<F, R> {
     len: usize,
     chunk: usize,
     run: F,
@@ -37,7 +38,7 @@ struct Job<F, R> {
     finished: Condvar,
 }
 
-impl<F, R> Job<F, R>
+impl<F, R> HedgedRun<F, R>
 where
     F: Fn(Range<usize>) -> Vec<R>,
 {
@@ -105,7 +106,7 @@ where
     if chunks == 0 {
         return Vec::new();
     }
-    let job = Arc::new(Job {
+    let job = Arc::new(HedgedRun {
         len,
         chunk,
         run,

@@ -136,13 +136,16 @@ impl Stats {
     }
 }
 
-struct Job {
+/// A query waiting in the queue for a worker, with what was read of it on arrival.
+struct QueuedQuery {
     query: Query,
     route: Route,
     received: Instant,
 }
 
-struct Shared {
+/// What every worker and callback of a running server shares: the maps, the fleet, the
+/// statistics and the reply settings built once.
+struct ServerState {
     store: MapStore,
     fleet: fleet::Fleet,
     stats: Stats,
@@ -159,7 +162,7 @@ struct Shared {
     presence: Arc<presence::Presence>,
 }
 
-impl Shared {
+impl ServerState {
     fn encoding(&self, format: Format) -> Encoding {
         match format {
             Format::Json => self.json.clone(),
@@ -195,9 +198,9 @@ pub struct RunningServer {
     queryables: Vec<Queryable<()>>,
     agents: Option<Subscriber<()>>,
     announcement: Option<presence::Announcement>,
-    sender: Option<Sender<Job>>,
+    sender: Option<Sender<QueuedQuery>>,
     workers: Vec<JoinHandle<()>>,
-    shared: Arc<Shared>,
+    shared: Arc<ServerState>,
 }
 
 impl std::fmt::Debug for RunningServer {
@@ -276,7 +279,7 @@ pub async fn start(config: ServerConfig) -> anyhow::Result<RunningServer> {
         .map_err(|e| anyhow::anyhow!("opening Zenoh: {e}"))?;
     let keys = Keys::new(&config.prefix);
     let (presence, announcement) = presence::Presence::announce(&session, &keys).await?;
-    let shared = Arc::new(Shared {
+    let shared = Arc::new(ServerState {
         presence,
         store,
         fleet: fleet::Fleet::default(),
@@ -293,7 +296,7 @@ pub async fn start(config: ServerConfig) -> anyhow::Result<RunningServer> {
             .build()
             .context("starting the batch threads")?,
     });
-    let (sender, receiver) = bounded::<Job>(config.queue_capacity.max(1));
+    let (sender, receiver) = bounded::<QueuedQuery>(config.queue_capacity.max(1));
     let workers = (0..config.workers.max(1))
         .map(|k| {
             let receiver = receiver.clone();

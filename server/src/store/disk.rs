@@ -67,22 +67,22 @@ struct Record {
 
 /// What a directory entry's name says it is.
 #[derive(Debug, PartialEq, Eq)]
-enum Kind<'a> {
+enum FileRole<'a> {
     Map(&'a str),
     Record(&'a str),
     Temporary,
     Other,
 }
 
-fn kind(file: &str) -> Kind<'_> {
+fn role(file: &str) -> FileRole<'_> {
     if file.starts_with('.') && file.ends_with(".tmp") {
-        Kind::Temporary
+        FileRole::Temporary
     } else if let Some(stem) = file.strip_suffix(MAP_SUFFIX) {
-        Kind::Map(stem)
+        FileRole::Map(stem)
     } else if let Some(stem) = file.strip_suffix(RECORD_SUFFIX) {
-        Kind::Record(stem)
+        FileRole::Record(stem)
     } else {
-        Kind::Other
+        FileRole::Other
     }
 }
 
@@ -113,20 +113,20 @@ impl DataDir {
         files.sort();
         let mut scan = Scan::default();
         for file in &files {
-            let stem = match kind(file) {
-                Kind::Other => continue,
-                Kind::Temporary => {
+            let stem = match role(file) {
+                FileRole::Other => continue,
+                FileRole::Temporary => {
                     let why = "a temporary file left by an interrupted write";
                     scan.quarantined.push(self.quarantine(file, why)?);
                     continue;
                 }
-                Kind::Map(stem) | Kind::Record(stem) => stem,
+                FileRole::Map(stem) | FileRole::Record(stem) => stem,
             };
             let loaded = check_name("map", stem)
                 .map_err(|_| format!("{stem:?} is not a map name"))
                 .and_then(|()| self.read_regular(file));
-            let loaded = loaded.and_then(|bytes| match kind(file) {
-                Kind::Map(_) => read_map(stem, &bytes).map(|(state, unsealed)| {
+            let loaded = loaded.and_then(|bytes| match role(file) {
+                FileRole::Map(_) => read_map(stem, &bytes).map(|(state, unsealed)| {
                     scan.maps.push(FoundMap {
                         file: file.clone(),
                         state,
@@ -321,13 +321,13 @@ mod tests {
 
     #[test]
     fn names_say_what_a_file_is() {
-        assert_eq!(kind("warehouse.json"), Kind::Map("warehouse"));
-        assert_eq!(kind("warehouse.bak.json"), Kind::Map("warehouse.bak"));
-        assert_eq!(kind("warehouse.version"), Kind::Record("warehouse"));
-        assert_eq!(kind(".warehouse.json.tmp"), Kind::Temporary);
-        assert_eq!(kind(".warehouse.version.tmp"), Kind::Temporary);
-        assert_eq!(kind("README"), Kind::Other);
-        assert_eq!(kind(QUARANTINE_DIR), Kind::Other);
+        assert_eq!(role("warehouse.json"), FileRole::Map("warehouse"));
+        assert_eq!(role("warehouse.bak.json"), FileRole::Map("warehouse.bak"));
+        assert_eq!(role("warehouse.version"), FileRole::Record("warehouse"));
+        assert_eq!(role(".warehouse.json.tmp"), FileRole::Temporary);
+        assert_eq!(role(".warehouse.version.tmp"), FileRole::Temporary);
+        assert_eq!(role("README"), FileRole::Other);
+        assert_eq!(role(QUARANTINE_DIR), FileRole::Other);
     }
 
     #[test]
