@@ -6,18 +6,16 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use nalgebra::Vector2;
+use polycbf_core::cbf::ParamError;
+use polycbf_core::model::ModelError;
 use polycbf_core::polygon::MAX_COORDINATE;
 use polycbf_core::{ConvexPolygon, Pose};
 use polycbf_proto::limits::MAX_SPEED;
-use polycbf_proto::{AgentSample, ErrorBody, ErrorCode, Format, Keys, Limits};
+use polycbf_proto::{AgentSample, ErrorBody, ErrorCode, Format, Keys};
 
 use crate::fleet::{AgentEntry, Fleet};
 use crate::refusal::Refusal;
 use crate::store::{FleetParams, MapStore};
-
-fn bad(message: String) -> ErrorBody {
-    ErrorBody::new(ErrorCode::BadRequest, message)
-}
 
 /// Takes the sample put on `key`: an agent on a map the store holds, with a convex shape
 /// and finite numbers, `max_speed >= |velocity|` (default `|velocity|`) and a TTL within
@@ -30,39 +28,29 @@ pub fn take(
     format: Format,
     payload: &[u8],
 ) -> Result<(), ErrorBody> {
-    let (map, agent) = keys
-        .parse_agent(key)
-        .map_err(|e| ErrorBody::new(ErrorCode::BadKey, e.to_string()))?;
+    let (map, agent) = keys.parse_agent(key).map_err(|e| e.refusal(""))?;
     let m = store
         .get(&map)
         .ok_or_else(|| ErrorBody::new(ErrorCode::UnknownMap, format!("no map {map:?}")))?;
     let sample: AgentSample = format.decode(payload)?;
-    sample.check_limits()?;
     let shape = ConvexPolygon::new(&sample.shape).map_err(|e| e.refusal("shape"))?;
-    let numbers = sample.pose.iter().chain(&sample.velocity);
-    if numbers.clone().any(|v| !v.is_finite()) {
-        return Err(ErrorBody::new(
-            ErrorCode::NonFinite,
-            "pose and velocity must be finite",
-        ));
-    }
+    finite("pose", &sample.pose)?;
+    finite("velocity", &sample.velocity)?;
     within_world("pose", sample.pose[0], sample.pose[1])?;
     let velocity = Vector2::new(sample.velocity[0], sample.velocity[1]);
-    let max_speed = sample.max_speed.unwrap_or(velocity.norm());
-    if !(max_speed >= velocity.norm() && max_speed <= MAX_SPEED) {
-        return Err(bad(format!(
-            "max_speed = {max_speed} must be at least |velocity| = {} and at most {MAX_SPEED}",
-            velocity.norm()
-        )));
-    }
-    let mut ttl = FleetParams::of(&m.state.defaults, "defaults")?.ttl;
-    if let Some(s) = sample.ttl_s {
-        let patch = polycbf_proto::ParamsPatch {
-            fleet_ttl_s: Some(s),
-            ..Default::default()
-        };
-        ttl = FleetParams::of(&patch, "sample").map(|p| p.ttl)?;
-    }
+    let speed = velocity.norm();
+    let max_speed = sample.max_speed.unwrap_or(speed);
+    ParamError::check(
+        "max_speed",
+        max_speed,
+        max_speed >= speed && max_speed <= MAX_SPEED,
+        format!("must be at least |velocity| = {speed} and at most {MAX_SPEED}"),
+    )
+    .map_err(|e| e.refusal(""))?;
+    let ttl = match sample.ttl_s {
+        Some(s) => FleetParams::check_ttl("ttl_s", s).map_err(|e| e.refusal(""))?,
+        None => FleetParams::of(&m.state.defaults, "defaults")?.ttl,
+    };
     fleet.map(&map).put_agent(
         &agent,
         AgentEntry {
@@ -75,6 +63,14 @@ pub fn take(
         },
     );
     Ok(())
+}
+
+/// Refuses a NaN or infinite entry of `v`, naming it (`pose[2]`).
+fn finite(what: &'static str, v: &[f64]) -> Result<(), ErrorBody> {
+    match v.iter().position(|x| !x.is_finite()) {
+        Some(index) => Err(ModelError::NonFinite { what, index }.refusal("")),
+        None => Ok(()),
+    }
 }
 
 /// [`take`], counting and logging what it refuses.

@@ -14,6 +14,7 @@ use zenoh::query::Query;
 use zenoh::Wait;
 
 use super::{QueuedQuery, ServerState};
+use crate::refusal::Refusal;
 use crate::service;
 
 /// Runs on Zenoh's thread: no work beyond parsing the key and a non-blocking send.
@@ -28,11 +29,7 @@ pub(crate) fn enqueue(
         Ok(r) => r,
         Err(e) => {
             shared.stats.record(received, false);
-            shared.reply_error(
-                &query,
-                shared.format_of(&query),
-                ErrorBody::new(ErrorCode::BadKey, e.to_string()),
-            );
+            shared.reply_error(&query, shared.format_of(&query), e.refusal(""));
             return;
         }
     };
@@ -177,7 +174,9 @@ fn serve(job: QueuedQuery, shared: &ServerState, keys: &Keys) {
 
 /// `job()`, with a panic in it answered as an `internal` error: the worker that ran it
 /// stays alive for the next query.
-fn guarded(job: impl FnOnce() -> Result<Vec<u8>, ErrorBody>) -> Result<Vec<u8>, ErrorBody> {
+pub(crate) fn guarded(
+    job: impl FnOnce() -> Result<Vec<u8>, ErrorBody>,
+) -> Result<Vec<u8>, ErrorBody> {
     std::panic::catch_unwind(std::panic::AssertUnwindSafe(job)).unwrap_or_else(|payload| {
         let what = payload
             .downcast_ref::<&str>()

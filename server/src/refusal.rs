@@ -1,28 +1,31 @@
-//! Every error the core can raise on a request, as the error reply the service sends: one
-//! code per kind of error, decided here and nowhere else.
+//! Every error the core or the protocol's key parsing can raise on a request, as the
+//! error reply the service sends: one code per kind of error, decided here and nowhere
+//! else. A NaN or infinite number is `non_finite` whichever field holds it.
 //!
-//! | core error | code |
+//! | error | code |
 //! |---|---|
+//! | `KeyError` (a key, or a name in it) | `bad_key` |
 //! | `PolygonError::NonFinite` | `non_finite` |
 //! | `PolygonError::TooManyVertices` | `limit_exceeded` |
 //! | any other `PolygonError` | `bad_polygon` |
 //! | `ModelError::Dimension` | `bad_dimension` |
 //! | `ModelError::NonFinite` | `non_finite` |
-//! | `ParamError::OutOfRange` with a NaN or infinite value | `non_finite` |
+//! | `ParamError::OutOfRange` with a NaN or infinite value (the fleet's `robot_d_safe`,
+//!   `fleet_ttl_s` and an agent's `ttl_s` included) | `non_finite` |
 //! | any other `ParamError` | `bad_params` (its `Model` case: the model error's code) |
 //! | `SdError::NonFinitePose` | `non_finite` |
 //! | `SdError::Solver` | `internal` |
 //! | `BarrierError::Mover`, `BarrierError::UnknownObstacle` (built by the server) | `internal` |
 //!
-//! (The core's error types and `ErrorBody` both live outside this crate, so the mapping is
-//! a trait here rather than `From` impls.)
+//! (The core's and the protocol's error types and `ErrorBody` all live outside this crate,
+//! so the mapping is a trait here rather than `From` impls.)
 
 use std::fmt::Display;
 
 use polycbf_core::cbf::{BarrierError, ParamError};
 use polycbf_core::model::ModelError;
 use polycbf_core::{PolygonError, SdError};
-use polycbf_proto::{ErrorBody, ErrorCode};
+use polycbf_proto::{ErrorBody, ErrorCode, KeyError};
 
 /// A core error the service answers with an error reply.
 pub trait Refusal: Display {
@@ -37,6 +40,12 @@ pub trait Refusal: Display {
             format!("{field}: {self}")
         };
         ErrorBody::new(self.code(), message)
+    }
+}
+
+impl Refusal for KeyError {
+    fn code(&self) -> ErrorCode {
+        ErrorCode::BadKey
     }
 }
 
@@ -70,6 +79,9 @@ impl Refusal for ParamError {
 
     /// The message names the parameter inside `field`: `params.gamma = -1 ...`.
     fn refusal(&self, field: &str) -> ErrorBody {
+        if field.is_empty() {
+            return ErrorBody::new(self.code(), self.to_string());
+        }
         ErrorBody::new(self.code(), format!("{field}.{self}"))
     }
 }
@@ -107,6 +119,10 @@ impl Refusal for BarrierError {
     }
 }
 
+// A polygon within the protocol's limit is never refused by the core for its size: the
+// service's vertex limit is the protocol's alone.
+const _: () = assert!(polycbf_proto::limits::MAX_VERTICES <= polycbf_core::MAX_POLYGON_VERTICES);
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -130,7 +146,10 @@ mod tests {
             e.message
         );
         assert_eq!(bad(f64::NAN).code, ErrorCode::NonFinite);
-        let many = PolygonError::TooManyVertices { got: 300, max: 256 };
+        let many = PolygonError::TooManyVertices {
+            got: 300,
+            max: polycbf_core::MAX_POLYGON_VERTICES,
+        };
         assert_eq!(many.refusal("shape").code, ErrorCode::LimitExceeded);
     }
 }

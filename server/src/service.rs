@@ -4,9 +4,11 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use nalgebra::Vector2;
-use polycbf_core::cbf::{obstacle_reach, Against, CbfOrder, CbfParams, Mover, MoverKind, Scene};
-use polycbf_core::controller::{safety_filter_among, FilterStatus};
-use polycbf_core::model::Model;
+use polycbf_core::cbf::{
+    obstacle_reach_at, Against, CbfOrder, CheckedParams, Mover, MoverKind, Scene,
+};
+use polycbf_core::controller::{safety_filter_at, FilterStatus};
+use polycbf_core::model::{Input, Model, State};
 use polycbf_core::{ConvexPolygon, Pose};
 use polycbf_proto::limits::{MAX_REQUEST_WORK, MAX_SPEED};
 use polycbf_proto::{
@@ -34,23 +36,25 @@ pub const MAX_NEIGHBOURS: usize = 12;
 /// fleet entry keeps.
 struct Robot {
     id: Arc<str>,
-    state: Vec<f64>,
-    u_nom: Vec<f64>,
     model: Model,
+    state: State,
+    u_nom: Input,
     shape: Arc<ConvexPolygon>,
-    params: CbfParams,
+    params: CheckedParams,
     fleet: FleetParams,
     /// Its bounding circle in the world.
     centre: Vector2<f64>,
     radius: f64,
     /// `|p'|max + r |θ'|max` under its bounds.
     rate: f64,
-    /// [`obstacle_reach`] at its state.
+    /// [`obstacle_reach_at`] its state.
     reach: f64,
     /// The obstacles its pairs may need, by index, ascending.
     near: Vec<usize>,
 }
 
+/// Parses `request` against `map`: every number, vector, shape and parameter is checked
+/// here, once, into the core's checked types, and every error names its field.
 fn resolve(map: &Map, id: &str, request: &FilterRequest) -> Result<Robot, ErrorBody> {
     let model = Model::from_name(&request.model).ok_or_else(|| {
         ErrorBody::new(
@@ -74,18 +78,18 @@ fn resolve(map: &Map, id: &str, request: &FilterRequest) -> Result<Robot, ErrorB
         Some(p) => p.or(&map.state.defaults),
         None => map.state.defaults.clone(),
     };
-    let params = resolve_params(model, &patch);
     let fleet = FleetParams::of(&patch, "params")?;
-    // The neighbour search needs the pose and the rates before the filter runs: the core's
-    // own checks, called early.
-    model
-        .check_state(&request.state)
+    let state = model.state(&request.state).map_err(|e| e.refusal(""))?;
+    let u_nom = model
+        .input("u_nom", &request.u_nom)
         .map_err(|e| e.refusal(""))?;
-    params.validate(model).map_err(|e| e.refusal("params"))?;
-    crate::agents::within_world("state", request.state[0], request.state[1])?;
-    let (centre, radius) = bounding_disc(&shape, model.pose(&request.state));
-    let (lo, hi) = params.bounds(model);
-    let (p_rate, theta_rate) = model.pose_rate_bound(&request.state, lo, hi);
+    let params = resolve_params(model, &patch)
+        .checked(model)
+        .map_err(|e| e.refusal("params"))?;
+    crate::agents::within_world("state", state[0], state[1])?;
+    let (centre, radius) = bounding_disc(&shape, state.pose());
+    let (lo, hi) = params.input_bounds();
+    let (p_rate, theta_rate) = model.pose_rate_bound(&state, lo, hi);
     let rate = p_rate + shape.radius() * theta_rate;
     if rate.is_nan() || rate > MAX_SPEED {
         return Err(ErrorBody::new(
@@ -96,15 +100,15 @@ fn resolve(map: &Map, id: &str, request: &FilterRequest) -> Result<Robot, ErrorB
             ),
         ));
     }
-    let reach = obstacle_reach(model, &request.state, shape.radius(), &params);
+    let reach = obstacle_reach_at(&state, shape.radius(), &params);
     let mut near = Vec::new();
     map.grid.within(&centre, reach + radius, &mut near);
     Ok(Robot {
         reach,
         near,
         id: Arc::from(id),
-        state: request.state.clone(),
-        u_nom: request.u_nom.clone(),
+        state,
+        u_nom,
         model,
         rate,
         shape,
@@ -157,7 +161,7 @@ impl Robot {
     /// This robot as a neighbour of others in the same batch: current, no margin, placed
     /// once for all of them.
     fn as_neighbour(&self) -> Neighbour {
-        let pose = self.model.pose(&self.state);
+        let pose = self.state.pose();
         Neighbour {
             id: self.id.clone(),
             kind: Kind::Robot,
@@ -191,7 +195,6 @@ impl Robot {
         *neighbours = keyed.iter().map(|&(_, k)| neighbours[k]).collect();
     }
 
-    /// Its filtered control among `neighbours`, and the fleet entry it leaves.
     /// Its filtered control among `neighbours`, handed to `reply` as a view borrowed from
     /// the filter's own barriers (to encode it without copying them), and the fleet entry
     /// it leaves.
@@ -226,8 +229,7 @@ impl Robot {
             near: Some(near),
             movers: &movers,
         };
-        let step = safety_filter_among(
-            self.model,
+        let step = safety_filter_at(
             std::slice::from_ref(&*self.shape),
             &scene,
             &self.state,
@@ -267,7 +269,7 @@ impl Robot {
         let entry = RobotEntry {
             shape: self.shape.clone(),
             model: self.model,
-            state: self.state.clone(),
+            state: self.state.to_vec(),
             u: step.u.clone(),
             rate: self.rate,
             at: now,
@@ -409,4 +411,79 @@ pub fn handle_map_write(
     })?;
     let update: MapUpdate = format.decode(bytes)?;
     Ok(format.encode(&store.apply(map, update)?))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use polycbf_proto::{MapState, Order, ParamsPatch};
+
+    fn hall() -> Map {
+        Map::build(MapState {
+            map: "hall".into(),
+            version: 1,
+            ..MapState::default()
+        })
+        .unwrap()
+    }
+
+    fn request() -> FilterRequest {
+        FilterRequest {
+            shape: ShapeRef::Vertices(vec![[0.3, 0.0], [-0.2, 0.2], [-0.2, -0.2]]),
+            model: "unicycle".into(),
+            state: vec![0.0, 0.0, 0.0, 0.5],
+            u_nom: vec![0.0, 0.0],
+            params: None,
+        }
+    }
+
+    /// A NaN or an infinity in any numeric field of a filter request is `non_finite`, its
+    /// message naming the field, whichever check finds it.
+    #[test]
+    fn every_non_finite_field_is_non_finite() {
+        type Edit = fn(&mut FilterRequest, f64);
+        fn patch(r: &mut FilterRequest) -> &mut ParamsPatch {
+            r.params.get_or_insert_with(ParamsPatch::default)
+        }
+        let cases: [(&str, Edit); 13] = [
+            ("state[1]", |r, v| r.state[1] = v),
+            ("u_nom[0]", |r, v| r.u_nom[0] = v),
+            ("vertex 2", |r, v| {
+                r.shape = ShapeRef::Vertices(vec![[0.3, 0.0], [-0.2, 0.2], [v, -0.2]])
+            }),
+            ("params.gamma", |r, v| patch(r).gamma = Some(v)),
+            ("params.d_safe", |r, v| patch(r).d_safe = Some(v)),
+            ("params.epsilon", |r, v| patch(r).epsilon = Some(v)),
+            ("u_min[1]", |r, v| patch(r).u_min = Some(vec![-1.0, v])),
+            ("u_max[0]", |r, v| patch(r).u_max = Some(vec![v, 1.0])),
+            ("params.alpha1", |r, v| {
+                patch(r).order = Some(Order::High {
+                    alpha1: v,
+                    alpha2: 1.0,
+                })
+            }),
+            ("params.alpha2", |r, v| {
+                patch(r).order = Some(Order::High {
+                    alpha1: 1.0,
+                    alpha2: v,
+                })
+            }),
+            ("params.robot_d_safe", |r, v| {
+                patch(r).robot_d_safe = Some(v)
+            }),
+            ("params.fleet_ttl_s", |r, v| patch(r).fleet_ttl_s = Some(v)),
+            ("state[3]", |r, v| r.state[3] = v),
+        ];
+        let map = hall();
+        assert!(resolve(&map, "r1", &request()).is_ok());
+        for (field, edit) in cases {
+            for v in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+                let mut r = request();
+                edit(&mut r, v);
+                let e = resolve(&map, "r1", &r).err().expect(field);
+                assert_eq!(e.code, ErrorCode::NonFinite, "{field} = {v}: {e}");
+                assert!(e.message.contains(field), "{field} = {v}: {e}");
+            }
+        }
+    }
 }

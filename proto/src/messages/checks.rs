@@ -1,8 +1,10 @@
 //! The protocol's limits, applied to each message before any work is done on it.
 
+use std::collections::BTreeMap;
+
 use super::{
-    AgentSample, BatchItem, BatchRequest, FilterRequest, MapUpdate, ObstacleSpec, ParamsPatch,
-    ShapeRef,
+    AgentSample, BatchItem, BatchRequest, FilterRequest, MapState, MapUpdate, ObstacleSpec,
+    ParamsPatch, ShapeRef,
 };
 use crate::error::{ErrorBody, ErrorCode};
 use crate::limits::*;
@@ -42,6 +44,15 @@ fn obstacles_limit(what: &str, obstacles: &[ObstacleSpec]) -> Result<(), ErrorBo
     Ok(())
 }
 
+fn shapes_limit(shapes: &BTreeMap<String, Vec<[f64; 2]>>) -> Result<(), ErrorBody> {
+    limit("shapes", shapes.len(), MAX_SHAPES)?;
+    for (name, v) in shapes {
+        name_limit("shapes", name)?;
+        limit(&format!("shapes.{name}"), v.len(), MAX_VERTICES)?;
+    }
+    Ok(())
+}
+
 /// Counts checked right after decoding, before any work.
 pub trait Limits {
     /// `Err` naming the field over its limit.
@@ -60,16 +71,22 @@ impl Limits for MapUpdate {
             limit("remove", r.len(), MAX_OBSTACLES)?;
         }
         if let Some(shapes) = &self.shapes {
-            limit("shapes", shapes.len(), MAX_SHAPES)?;
-            for (name, v) in shapes {
-                name_limit("shapes", name)?;
-                limit(&format!("shapes.{name}"), v.len(), MAX_VERTICES)?;
-            }
+            shapes_limit(shapes)?;
         }
         if let Some(d) = &self.defaults {
             d.check_limits()?;
         }
         Ok(())
+    }
+}
+
+/// A map as stored: the limits its writes were held to, for a map read from a file.
+impl Limits for MapState {
+    fn check_limits(&self) -> Result<(), ErrorBody> {
+        name_limit("map", &self.map)?;
+        obstacles_limit("obstacles", &self.obstacles)?;
+        shapes_limit(&self.shapes)?;
+        self.defaults.check_limits()
     }
 }
 
@@ -109,7 +126,13 @@ impl Limits for BatchRequest {
     fn check_limits(&self) -> Result<(), ErrorBody> {
         limit("robots", self.robots.len(), MAX_BATCH)?;
         if let Some(ms) = self.deadline_ms {
-            if !(ms.is_finite() && ms > 0.0 && ms <= MAX_DEADLINE_MS) {
+            if !ms.is_finite() {
+                return Err(ErrorBody::new(
+                    ErrorCode::NonFinite,
+                    format!("deadline_ms: {ms} is not finite"),
+                ));
+            }
+            if !(ms > 0.0 && ms <= MAX_DEADLINE_MS) {
                 return Err(ErrorBody::new(
                     ErrorCode::BadParams,
                     format!(

@@ -2,15 +2,16 @@
 
 use std::collections::BTreeMap;
 use std::sync::Arc;
+use std::time::Duration;
 
 use crate::refusal::Refusal;
-use polycbf_core::cbf::{CbfOrder, CbfParams};
+use polycbf_core::cbf::{CbfOrder, CbfParams, ParamError};
 use polycbf_core::grid::{Aabb, BoxGrid};
 use polycbf_core::model::Model;
 use polycbf_core::ConvexPolygon;
 use polycbf_proto::{
-    ErrorBody, ErrorCode, MapState, MapSummary, Order, ParamsPatch, DEFAULT_D_SAFE,
-    DEFAULT_EPSILON, DEFAULT_FLEET_TTL_S, DEFAULT_GAMMA, DEFAULT_ROBOT_D_SAFE, MAX_FLEET_TTL_S,
+    ErrorBody, MapState, MapSummary, Order, ParamsPatch, DEFAULT_D_SAFE, DEFAULT_EPSILON,
+    DEFAULT_FLEET_TTL_S, DEFAULT_GAMMA, DEFAULT_ROBOT_D_SAFE, MAX_FLEET_TTL_S,
 };
 
 /// A map ready for the filter.
@@ -37,45 +38,45 @@ pub struct FleetParams {
     /// The margin between a robot and another robot or an agent, metres.
     pub robot_d_safe: f64,
     /// How long an entry counts.
-    pub ttl: std::time::Duration,
+    pub ttl: Duration,
 }
 
 impl FleetParams {
     /// The fleet parameters `patch` sets, the rest from the protocol's defaults;
     /// `field` names the patch in errors (`params`, `defaults`).
     pub fn of(patch: &ParamsPatch, field: &str) -> Result<Self, ErrorBody> {
-        let robot_d_safe = patch.robot_d_safe.unwrap_or(DEFAULT_ROBOT_D_SAFE);
-        let ttl = patch.fleet_ttl_s.unwrap_or(DEFAULT_FLEET_TTL_S);
-        let bad = |name: &str, v: f64, rule: &str| {
-            let code = if v.is_finite() {
-                ErrorCode::BadParams
-            } else {
-                ErrorCode::NonFinite
-            };
-            ErrorBody::new(
-                code,
-                format!("{field}.{name} = {v} is out of range: {rule}"),
-            )
-        };
-        if !(robot_d_safe.is_finite() && (0.0..=CbfParams::MAX_MARGIN).contains(&robot_d_safe)) {
-            return Err(bad(
-                "robot_d_safe",
-                robot_d_safe,
-                "must be >= 0 and at most 1e6",
-            ));
-        }
-        if !(ttl.is_finite() && ttl > 0.0 && ttl <= MAX_FLEET_TTL_S) {
-            return Err(bad(
-                "fleet_ttl_s",
-                ttl,
-                &format!("must be > 0 and at most {MAX_FLEET_TTL_S}"),
-            ));
-        }
+        Self::parse(patch).map_err(|e| e.refusal(field))
+    }
+
+    /// [`FleetParams::of`], its error the core's: `robot_d_safe` is a margin as the
+    /// core's are, `fleet_ttl_s` a lifetime of [`FleetParams::check_ttl`].
+    fn parse(patch: &ParamsPatch) -> Result<Self, ParamError> {
+        let robot_d_safe = CbfParams::check_margin(
+            "robot_d_safe",
+            patch.robot_d_safe.unwrap_or(DEFAULT_ROBOT_D_SAFE),
+        )?;
+        let ttl = Self::check_ttl(
+            "fleet_ttl_s",
+            patch.fleet_ttl_s.unwrap_or(DEFAULT_FLEET_TTL_S),
+        )?;
         Ok(Self {
             peers: patch.peers.unwrap_or(true),
             robot_d_safe,
-            ttl: std::time::Duration::from_secs_f64(ttl),
+            ttl,
         })
+    }
+
+    /// A fleet entry's lifetime, seconds, as `field` gives it: `0 < s <=`
+    /// [`MAX_FLEET_TTL_S`].
+    pub fn check_ttl(field: &'static str, s: f64) -> Result<Duration, ParamError> {
+        let ok = s > 0.0 && s <= MAX_FLEET_TTL_S;
+        ParamError::check(
+            field,
+            s,
+            ok,
+            format!("must be > 0 and at most {MAX_FLEET_TTL_S}"),
+        )
+        .map(Duration::from_secs_f64)
     }
 }
 

@@ -5,11 +5,12 @@ use std::path::Path;
 use std::sync::{Arc, Mutex, RwLock};
 
 use polycbf_proto::{
-    check_name, ErrorBody, ErrorCode, MapAck, MapState, MapSummary, MapUpdate, ObstacleSpec,
+    check_name, ErrorBody, ErrorCode, Limits, MapAck, MapState, MapSummary, MapUpdate, ObstacleSpec,
 };
 
 use super::disk::{DataDir, Quarantined};
 use super::map::{polygon, Map};
+use crate::refusal::Refusal;
 
 /// Versions a version record covers ahead of the map: a write records a new ceiling only
 /// when its version passes the old one, so one write in this many pays for a second
@@ -46,7 +47,12 @@ impl MapStore {
         let mut ceilings = scan.ceilings;
         let mut maps = BTreeMap::new();
         for found in scan.maps {
-            let map = match Map::build(found.state) {
+            // A file is held to the limits its writes were held to on decode.
+            let map = match found
+                .state
+                .check_limits()
+                .and_then(|()| Map::build(found.state))
+            {
                 Ok(map) => map,
                 Err(e) => {
                     let why = format!("not a valid map: {e}");
@@ -111,7 +117,7 @@ impl MapStore {
     /// Applies an update: validates it whole, writes it to disk, then publishes it.
     /// Nothing changes if any part is invalid or the write fails.
     pub fn apply(&self, name: &str, update: MapUpdate) -> Result<MapAck, ErrorBody> {
-        check_name("map", name).map_err(|e| ErrorBody::new(ErrorCode::BadKey, e.to_string()))?;
+        check_name("map", name).map_err(|e| e.refusal(""))?;
         let replace =
             update.obstacles.is_some() || update.defaults.is_some() || update.shapes.is_some();
         let edit = update.upsert.is_some() || update.remove.is_some();
