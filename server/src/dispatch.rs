@@ -13,28 +13,30 @@ use polycbf_proto::{
 use zenoh::query::Query;
 use zenoh::Wait;
 
-use super::{Job, Shared};
+use super::{QueuedQuery, ServerState};
+use crate::refusal::Refusal;
 use crate::service;
 
 /// Runs on Zenoh's thread: no work beyond parsing the key and a non-blocking send.
-pub(crate) fn enqueue(query: Query, sender: &Sender<Job>, shared: &Shared, keys: &Keys) {
+pub(crate) fn enqueue(
+    query: Query,
+    sender: &Sender<QueuedQuery>,
+    shared: &ServerState,
+    keys: &Keys,
+) {
     let received = Instant::now();
     let route = match keys.parse(query.key_expr().as_str()) {
         Ok(r) => r,
         Err(e) => {
             shared.stats.record(received, false);
-            shared.reply_error(
-                &query,
-                shared.format_of(&query),
-                ErrorBody::new(ErrorCode::BadKey, e.to_string()),
-            );
+            shared.reply_error(&query, shared.format_of(&query), e.refusal(""));
             return;
         }
     };
     if route == Route::Status {
         // Health answers from Zenoh's thread, never from behind a full queue.
         serve(
-            Job {
+            QueuedQuery {
                 query,
                 route,
                 received,
@@ -44,7 +46,7 @@ pub(crate) fn enqueue(query: Query, sender: &Sender<Job>, shared: &Shared, keys:
         );
         return;
     }
-    let job = Job {
+    let job = QueuedQuery {
         query,
         route,
         received,
@@ -66,15 +68,15 @@ pub(crate) fn enqueue(query: Query, sender: &Sender<Job>, shared: &Shared, keys:
     }
 }
 
-pub(crate) fn worker(receiver: &Receiver<Job>, shared: &Shared, keys: &Keys) {
+pub(crate) fn worker(receiver: &Receiver<QueuedQuery>, shared: &ServerState, keys: &Keys) {
     // Ends when every sender is gone and the queue is drained.
     for job in receiver.iter() {
         serve(job, shared, keys);
     }
 }
 
-fn serve(job: Job, shared: &Shared, keys: &Keys) {
-    let Job {
+fn serve(job: QueuedQuery, shared: &ServerState, keys: &Keys) {
+    let QueuedQuery {
         query,
         route,
         received,
@@ -172,7 +174,9 @@ fn serve(job: Job, shared: &Shared, keys: &Keys) {
 
 /// `job()`, with a panic in it answered as an `internal` error: the worker that ran it
 /// stays alive for the next query.
-fn guarded(job: impl FnOnce() -> Result<Vec<u8>, ErrorBody>) -> Result<Vec<u8>, ErrorBody> {
+pub(crate) fn guarded(
+    job: impl FnOnce() -> Result<Vec<u8>, ErrorBody>,
+) -> Result<Vec<u8>, ErrorBody> {
     std::panic::catch_unwind(std::panic::AssertUnwindSafe(job)).unwrap_or_else(|payload| {
         let what = payload
             .downcast_ref::<&str>()
@@ -187,7 +191,7 @@ fn guarded(job: impl FnOnce() -> Result<Vec<u8>, ErrorBody>) -> Result<Vec<u8>, 
     })
 }
 
-fn status(shared: &Shared) -> StatusReply {
+fn status(shared: &ServerState) -> StatusReply {
     let s = &shared.stats;
     StatusReply {
         protocol: PROTOCOL_VERSION,
