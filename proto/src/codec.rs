@@ -104,8 +104,8 @@ impl Format {
     /// one run of a [`BatchReply`](crate::BatchReply)'s results, for
     /// [`Format::batch_reply`] to join: a batch's results can be encoded apart, on the
     /// threads that computed them.
-    /// `results` are [`BatchResult`](crate::BatchResult)s or
-    /// [`BatchResultView`](crate::BatchResultView)s.
+    /// `results` are [`BatchResult`](crate::BatchResult)s, owned or
+    /// [`Borrowed`](crate::Borrowed).
     pub fn encode_results<T: Serialize>(self, out: &mut Vec<u8>, results: &[T]) {
         for result in results {
             match self {
@@ -126,6 +126,15 @@ impl Format {
     /// The [`BatchReply`](crate::BatchReply) of `count` results given as runs from
     /// [`Format::encode_results`], in order, empty runs allowed: the same bytes as
     /// encoding the whole reply at once.
+    ///
+    /// The frame (the fields before `results`, and the sequence around them) is written
+    /// here rather than derived from [`BatchReply`](crate::BatchReply)'s serde definition,
+    /// because serde has no way to hand an encoder bytes already encoded: postcard would
+    /// write a run as a length-prefixed byte string, and serde_json takes raw text only
+    /// through `RawValue`, which parses what it is given (a second parse of the whole
+    /// reply) and needs each result apart, where a run joins many. The test
+    /// `a_batch_reply_joined_from_runs_is_the_whole_reply` holds the frame to the derived
+    /// bytes in both encodings.
     pub fn batch_reply(self, map_version: u64, count: usize, runs: &[Vec<u8>]) -> Vec<u8> {
         let body: usize = runs.iter().map(Vec::len).sum();
         let mut out = Vec::with_capacity(body + runs.len() + 64);
@@ -404,45 +413,52 @@ mod tests {
     fn views_encode_as_the_owned_messages() {
         let grad = [0.5, -0.25, 0.125];
         let lg_h = [1.0, -2.0];
-        let barriers: Vec<BarrierReplyView<'_>> = [
+        let barriers: Vec<BarrierReply<Borrowed<'_>>> = [
             ("wall \"é\"", BarrierKind::Obstacle),
             ("r7", BarrierKind::Peer),
         ]
         .iter()
-        .map(|&(id, kind)| BarrierReplyView {
+        .map(|&(id, kind)| BarrierReply {
             kind,
             id,
             h: 0.25,
             sd: 0.3,
-            grad: &grad,
+            grad: &grad[..],
             lf_h: -0.5,
-            lg_h: &lg_h,
+            lg_h: &lg_h[..],
             z: [0.1, -0.2],
         })
         .collect();
         let u = [0.5, -0.25];
-        let view = FilterReplyView {
-            u: &u,
+        let view: FilterReply<Borrowed<'_>> = FilterReply {
+            u: &u[..],
             status: FilterOutcome::Relaxed,
             violation: 0.125,
             map_version: 3,
             barriers,
             compute_us: 4.5,
         };
-        let owned = view.to_owned();
+        let owned = FilterReply::from(&view);
         assert_eq!(owned.barriers[0].id, "wall \"é\"");
         let error = ErrorBody::new(ErrorCode::BadDimension, "state");
         for format in [Format::Json, Format::Postcard] {
             assert_eq!(format.encode(&view), format.encode(&owned), "{format:?}");
-            for (ok, err) in [(Some(&view), None), (None, Some(&error))] {
+            for ok in [true, false] {
                 let result = BatchResult {
-                    robot: "r1".into(),
-                    outcome: ok.map(FilterReplyView::to_owned).ok_or(error.clone()),
+                    robot: "r1".to_string(),
+                    outcome: if ok {
+                        Ok(owned.clone())
+                    } else {
+                        Err(error.clone())
+                    },
                 };
-                let borrowed = BatchResultView {
+                let borrowed = BatchResult {
                     robot: "r1",
-                    ok,
-                    error: err,
+                    outcome: if ok {
+                        Ok(view.clone())
+                    } else {
+                        Err(error.clone())
+                    },
                 };
                 let (mut a, mut b) = (Vec::new(), Vec::new());
                 format.encode_results(&mut a, &[borrowed]);

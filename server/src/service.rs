@@ -10,8 +10,8 @@ use polycbf_core::model::Model;
 use polycbf_core::{ConvexPolygon, Pose};
 use polycbf_proto::limits::{MAX_REQUEST_WORK, MAX_SPEED};
 use polycbf_proto::{
-    BarrierKind, BarrierReplyView, ErrorBody, ErrorCode, FilterOutcome, FilterReply,
-    FilterReplyView, FilterRequest, Format, Keys, MapUpdate, ShapeRef,
+    BarrierKind, BarrierReply, Borrowed, ErrorBody, ErrorCode, FilterOutcome, FilterReply,
+    FilterRequest, Format, Keys, MapUpdate, ShapeRef,
 };
 
 use crate::fleet::{
@@ -191,16 +191,15 @@ impl Robot {
         *neighbours = keyed.iter().map(|&(_, k)| neighbours[k]).collect();
     }
 
-    /// Its filtered control among `neighbours`, and the fleet entry it leaves.
-    /// Its filtered control among `neighbours`, handed to `reply` as a view borrowed from
-    /// the filter's own barriers (to encode it without copying them), and the fleet entry
-    /// it leaves.
+    /// Its filtered control among `neighbours`, handed to `reply` borrowed from the
+    /// filter's own barriers (to encode it without copying them), and the fleet entry it
+    /// leaves.
     fn filter<R>(
         &self,
         map: &Map,
         neighbours: &[&Neighbour],
         now: Instant,
-        reply: impl FnOnce(&FilterReplyView<'_>) -> R,
+        reply: impl FnOnce(FilterReply<Borrowed<'_>>) -> R,
     ) -> Result<(R, RobotEntry), ErrorBody> {
         let near = &self.near;
         // A neighbour placed already goes as a world-frame shape at the identity pose.
@@ -252,7 +251,7 @@ impl Robot {
             .filter(|b| b.support.is_none())
             .map(|b| {
                 let (kind, id) = name(b.against);
-                BarrierReplyView {
+                BarrierReply {
                     kind,
                     id,
                     h: b.h,
@@ -273,15 +272,15 @@ impl Robot {
             at: now,
             ttl: self.fleet.ttl,
         };
-        let view = FilterReplyView {
-            u: &step.u,
+        let view = FilterReply {
+            u: step.u.as_slice(),
             status,
             violation,
             map_version: map.state.version,
             barriers,
             compute_us: step.total_us,
         };
-        Ok((reply(&view), entry))
+        Ok((reply(view), entry))
     }
 }
 
@@ -293,17 +292,16 @@ pub fn filter(
     robot: &str,
     request: &FilterRequest,
 ) -> Result<FilterReply, ErrorBody> {
-    filter_with(map, fleet, robot, request, |view| view.to_owned())
+    filter_with(map, fleet, robot, request, |view| FilterReply::from(&view))
 }
 
-/// [`filter`], its reply handed to `reply` as a borrowed view (to encode without
-/// copying).
+/// [`filter`], its reply handed to `reply` borrowed (to encode without copying).
 pub fn filter_with<R>(
     map: &Map,
     fleet: &MapFleet,
     robot: &str,
     request: &FilterRequest,
-    reply: impl FnOnce(&FilterReplyView<'_>) -> R,
+    reply: impl FnOnce(FilterReply<Borrowed<'_>>) -> R,
 ) -> Result<R, ErrorBody> {
     let now = Instant::now();
     let r = resolve(map, robot, request)?;
@@ -356,7 +354,7 @@ pub fn handle_filter(
     let request: FilterRequest = format.decode(payload)?;
     let m = store.get(map).ok_or_else(|| unknown_map(map))?;
     filter_with(&m, &fleet.map(map), robot, &request, |view| {
-        format.encode(view)
+        format.encode(&view)
     })
 }
 

@@ -5,13 +5,12 @@ use std::sync::atomic::Ordering;
 use std::sync::Arc;
 use std::time::Duration;
 
-use polycbf_proto::{BatchItem, BatchRequest, FilterRequest};
+use polycbf_proto::{BatchItem, BatchReplySummary, BatchRequest, FilterRequest};
 use rayon::prelude::*;
 use tokio::time::Instant;
 
 use super::agents::Publishers;
 use super::clock::Clock;
-use super::lean::LeanBatchReply;
 use super::live::Live;
 use super::robot::{Answer, Contacts, Robot};
 use super::spawn::Start;
@@ -85,20 +84,17 @@ pub(super) async fn batch_loop(
                         .map(|q| Answer::Echoed(q.u_nom))
                         .collect()
                 }
-                Target::Service => match format.decode_reply::<LeanBatchReply>(&reply) {
+                Target::Service => match format.decode_reply::<BatchReplySummary>(&reply) {
                     Ok(r) if r.results.len() == n => {
                         live.record_ok(latency, bytes, reply.len());
                         r.results
                             .into_iter()
-                            .map(|item| {
-                                let robot = item.robot.clone();
-                                match item.outcome() {
-                                    Ok(reply) => Answer::Filtered(reply),
-                                    Err(e) => {
-                                        live.errors.fetch_add(1, Ordering::Relaxed);
-                                        live.note_error(format!("{robot}: {e}"));
-                                        Answer::Missing
-                                    }
+                            .map(|item| match item.outcome {
+                                Ok(reply) => Answer::Filtered(reply),
+                                Err(e) => {
+                                    live.errors.fetch_add(1, Ordering::Relaxed);
+                                    live.note_error(format!("{}: {e}", item.robot));
+                                    Answer::Missing
                                 }
                             })
                             .collect()

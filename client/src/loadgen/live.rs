@@ -8,7 +8,7 @@ use std::time::Duration;
 use hdrhistogram::Histogram;
 use polycbf_proto::FilterOutcome;
 
-use super::lean::Summary;
+use polycbf_proto::ReplySummary;
 use tokio::time::Instant;
 
 use super::report::{self, Timeline};
@@ -175,9 +175,9 @@ impl Live {
             .get_or_insert(message);
     }
 
-    pub(super) fn record_reply(&self, reply: &Summary) {
+    pub(super) fn record_reply(&self, reply: &ReplySummary) {
         self.statuses[reply.status as usize].fetch_add(1, Ordering::Relaxed);
-        if let Some(h) = reply.min_h {
+        if let Some(h) = reply.min_h() {
             let mut min = self.min_h.lock().expect("live lock");
             *min = min.min(h);
         }

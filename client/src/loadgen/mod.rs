@@ -19,7 +19,6 @@ pub mod contacts;
 pub mod echo;
 mod grid;
 pub mod keep_right;
-mod lean;
 pub mod live;
 pub mod per_robot;
 pub mod report;

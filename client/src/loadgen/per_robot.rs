@@ -10,14 +10,13 @@ use std::sync::atomic::Ordering;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use polycbf_proto::FilterReply;
+use polycbf_proto::ReplySummary;
 use tokio::time::Instant;
 
 use super::agents::{Agents, Publishers};
 use super::clock::Clock;
 use super::contacts::{Bodies, Pairs};
 use super::grid::Grid;
-use super::lean::Summary;
 use super::live::Live;
 use super::robot::{Answer, Robot};
 use super::world::World;
@@ -80,10 +79,10 @@ pub(super) async fn robot_loop(
                     live.record_ok(latency, bytes, reply.len());
                     Answer::Echoed(request.u_nom)
                 }
-                Target::Service => match format.decode_reply::<FilterReply>(&reply) {
+                Target::Service => match format.decode_reply::<ReplySummary>(&reply) {
                     Ok(r) => {
                         live.record_ok(latency, bytes, reply.len());
-                        Answer::Filtered(Summary::from(&r))
+                        Answer::Filtered(r)
                     }
                     Err(e) => {
                         live.record_failure(&ClientError::Decode {

@@ -5,7 +5,7 @@ use polycbf_core::model::Model;
 use polycbf_core::sim::step;
 use polycbf_proto::{FilterOutcome, FilterRequest, ParamsPatch};
 
-use super::lean::Summary;
+use polycbf_proto::ReplySummary;
 use rand::rngs::StdRng;
 
 use super::contacts::{Encounter, ROBOT_PREDICTION};
@@ -74,7 +74,7 @@ pub struct Robot {
 #[derive(Debug)]
 pub(super) enum Answer {
     /// The service's reply, as much as the load generator reads.
-    Filtered(Summary),
+    Filtered(ReplySummary),
     /// The echo's: the robot drives its own `u_nom`.
     Echoed(Vec<f64>),
     /// No control: no reply in time, an error, or an undecodable reply (already counted).

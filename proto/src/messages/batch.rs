@@ -1,9 +1,12 @@
 //! A batch: many robots filtered at one snapshot, one result per robot, each either a
 //! reply or an error.
 
+use std::fmt::Debug;
+
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
 use super::filter::{FilterReply, FilterRequest};
+use super::storage::{Owned, Storage};
 use crate::error::ErrorBody;
 
 /// One robot of a batch.
@@ -29,22 +32,24 @@ pub struct BatchRequest {
     pub deadline_ms: Option<f64>,
 }
 
-/// One robot's outcome in a batch: its reply or its error, never both, never neither.
+/// One robot's outcome in a batch: its reply or its error, never both, never neither; the
+/// reply held as `S` says (see [`FilterReply`]), the robot's name an `N` (a `&str` to
+/// encode a result borrowed).
 ///
 /// On the wire, `{"robot", "ok": reply or null, "error": error or null}` (postcard: the
 /// same three fields in order, `ok` and `error` as options); a message with both or
 /// neither is refused on decode.
 #[derive(Debug, Clone, PartialEq)]
-pub struct BatchResult {
+pub struct BatchResult<S: Storage = Owned, N = String> {
     /// Robot name.
-    pub robot: String,
+    pub robot: N,
     /// Its reply, or why it has none.
-    pub outcome: Result<FilterReply, ErrorBody>,
+    pub outcome: Result<FilterReply<S>, ErrorBody>,
 }
 
-impl BatchResult {
+impl<S: Storage, N> BatchResult<S, N> {
     /// The reply, when the robot succeeded.
-    pub fn ok(&self) -> Option<&FilterReply> {
+    pub fn ok(&self) -> Option<&FilterReply<S>> {
         self.outcome.as_ref().ok()
     }
 
@@ -54,28 +59,20 @@ impl BatchResult {
     }
 }
 
-/// A [`BatchResult`] borrowed: the same bytes on the wire, the reply a [`FilterReply`] or a
-/// [`FilterReplyView`](super::FilterReplyView).
-#[derive(Debug, Serialize)]
-pub struct BatchResultView<'a, R> {
-    /// Robot name.
-    pub robot: &'a str,
-    /// Its reply.
-    pub ok: Option<&'a R>,
-    /// Or why it has none.
-    pub error: Option<&'a ErrorBody>,
+/// A [`BatchResult`] as it travels: encoded from references, decoded into values.
+#[derive(Serialize, Deserialize)]
+struct OnTheWire<N, R, E> {
+    robot: N,
+    ok: Option<R>,
+    error: Option<E>,
 }
 
-#[derive(Deserialize)]
-struct BatchResultIn {
-    robot: String,
-    ok: Option<FilterReply>,
-    error: Option<ErrorBody>,
-}
-
-impl Serialize for BatchResult {
-    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
-        BatchResultView {
+impl<S: Storage, N: Serialize> Serialize for BatchResult<S, N>
+where
+    FilterReply<S>: Serialize,
+{
+    fn serialize<Ser: Serializer>(&self, s: Ser) -> Result<Ser::Ok, Ser::Error> {
+        OnTheWire {
             robot: &self.robot,
             ok: self.ok(),
             error: self.error(),
@@ -84,9 +81,12 @@ impl Serialize for BatchResult {
     }
 }
 
-impl<'de> Deserialize<'de> for BatchResult {
+impl<'de, S: Storage, N: Deserialize<'de> + Debug> Deserialize<'de> for BatchResult<S, N>
+where
+    FilterReply<S>: Deserialize<'de>,
+{
     fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
-        let r = BatchResultIn::deserialize(d)?;
+        let r = OnTheWire::<N, FilterReply<S>, ErrorBody>::deserialize(d)?;
         let outcome = match (r.ok, r.error) {
             (Some(ok), None) => Ok(ok),
             (None, Some(e)) => Err(e),
@@ -105,11 +105,16 @@ impl<'de> Deserialize<'de> for BatchResult {
     }
 }
 
-/// The reply to a batch: one result per robot, in request order.
+/// The reply to a batch: one result per robot, in request order, held as `S` says (see
+/// [`FilterReply`]).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct BatchReply {
+#[serde(bound(
+    serialize = "BatchResult<S>: Serialize",
+    deserialize = "BatchResult<S>: Deserialize<'de>"
+))]
+pub struct BatchReply<S: Storage = Owned> {
     /// Version of the map used.
     pub map_version: u64,
     /// Results.
-    pub results: Vec<BatchResult>,
+    pub results: Vec<BatchResult<S>>,
 }

@@ -4,6 +4,7 @@
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
 use super::map::ParamsPatch;
+use super::storage::{Borrowed, Owned, Storage};
 
 /// The robot's shape: vertices in its body frame, or the name of a shape in the map.
 /// JSON: `[[x, y], ...]` or `"name"`.
@@ -118,18 +119,29 @@ macro_rules! named_on_the_wire {
 
         impl<'de> Deserialize<'de> for $ty {
             fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
-                let name = std::borrow::Cow::<'de, str>::deserialize(d)?;
-                <$ty>::ALL
-                    .into_iter()
-                    .find(|o| o.as_str() == name)
-                    .ok_or_else(|| {
-                        let names: Vec<&str> = <$ty>::ALL.iter().map(|o| o.as_str()).collect();
-                        serde::de::Error::custom(format!(
-                            "{} {name:?} is not one of {}",
-                            $what,
-                            names.join(", ")
-                        ))
-                    })
+                // Read from the input in place: a reply carries one name per barrier.
+                struct Name;
+                impl serde::de::Visitor<'_> for Name {
+                    type Value = $ty;
+                    fn expecting(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                        f.write_str("a string")
+                    }
+                    fn visit_str<E: serde::de::Error>(self, name: &str) -> Result<$ty, E> {
+                        <$ty>::ALL
+                            .into_iter()
+                            .find(|o| o.as_str() == name)
+                            .ok_or_else(|| {
+                                let names: Vec<&str> =
+                                    <$ty>::ALL.iter().map(|o| o.as_str()).collect();
+                                E::custom(format!(
+                                    "{} {name:?} is not one of {}",
+                                    $what,
+                                    names.join(", ")
+                                ))
+                            })
+                    }
+                }
+                d.deserialize_str(Name)
             }
         }
     };
@@ -137,92 +149,26 @@ macro_rules! named_on_the_wire {
 
 named_on_the_wire!(BarrierKind, "barrier kind");
 
-/// One barrier in a reply.
+/// One barrier in a reply, its id and rows held as `S` says: [`Owned`] unless named,
+/// [`Borrowed`](super::Borrowed) to encode from where it was computed.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct BarrierReply {
+pub struct BarrierReply<S: Storage = Owned> {
     /// What the barrier keeps the robot off.
     pub kind: BarrierKind,
     /// Its id: the obstacle's, the peer robot's or the agent's.
-    pub id: String,
+    pub id: S::Id,
     /// `h = sd − d_safe`.
     pub h: f64,
     /// Signed distance.
     pub sd: f64,
     /// `∂h/∂x`, one entry per state.
-    pub grad: Vec<f64>,
+    pub grad: S::Row,
     /// `L_f h`.
     pub lf_h: f64,
     /// `L_g h`, one entry per input.
-    pub lg_h: Vec<f64>,
+    pub lg_h: S::Row,
     /// Critical point `z*`.
     pub z: [f64; 2],
-}
-
-/// A [`FilterReply`] borrowed from where it was computed, to encode without copying
-/// every barrier into owned strings and vectors first: the same bytes on the wire, in
-/// either encoding.
-#[derive(Debug, Clone, Serialize)]
-pub struct FilterReplyView<'a> {
-    /// Input to apply, within the bounds.
-    pub u: &'a [f64],
-    /// How the filter's QP ended.
-    pub status: FilterOutcome,
-    /// Total CBF violation when `relaxed`, else 0.
-    pub violation: f64,
-    /// Version of the map used.
-    pub map_version: u64,
-    /// The barriers that were evaluated.
-    pub barriers: Vec<BarrierReplyView<'a>>,
-    /// Server compute time, microseconds.
-    pub compute_us: f64,
-}
-
-/// A [`BarrierReply`], borrowed.
-#[derive(Debug, Clone, Copy, Serialize)]
-pub struct BarrierReplyView<'a> {
-    /// What the barrier keeps the robot off.
-    pub kind: BarrierKind,
-    /// Its id.
-    pub id: &'a str,
-    /// `h = sd − d_safe`.
-    pub h: f64,
-    /// Signed distance.
-    pub sd: f64,
-    /// `∂h/∂x`.
-    pub grad: &'a [f64],
-    /// `L_f h`.
-    pub lf_h: f64,
-    /// `L_g h`.
-    pub lg_h: &'a [f64],
-    /// Critical point `z*`.
-    pub z: [f64; 2],
-}
-
-impl FilterReplyView<'_> {
-    /// The owned reply.
-    pub fn to_owned(&self) -> FilterReply {
-        FilterReply {
-            u: self.u.to_vec(),
-            status: self.status,
-            violation: self.violation,
-            map_version: self.map_version,
-            barriers: self
-                .barriers
-                .iter()
-                .map(|b| BarrierReply {
-                    kind: b.kind,
-                    id: b.id.to_string(),
-                    h: b.h,
-                    sd: b.sd,
-                    grad: b.grad.to_vec(),
-                    lf_h: b.lf_h,
-                    lg_h: b.lg_h.to_vec(),
-                    z: b.z,
-                })
-                .collect(),
-            compute_us: self.compute_us,
-        }
-    }
 }
 
 /// How a filter's QP ended: `"optimal"` (every constraint met), `"relaxed"` (the
@@ -258,11 +204,14 @@ impl FilterOutcome {
 
 named_on_the_wire!(FilterOutcome, "status");
 
-/// The filtered control.
+/// The filtered control, its input and barriers held as `S` says: [`Owned`] unless
+/// named, [`Borrowed`] to encode from where it was computed (without copying every
+/// barrier into owned strings and vectors), [`Summarised`](super::Summarised) to read
+/// only its input, status and least `h` (see [`ReplySummary`](super::ReplySummary)).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct FilterReply {
+pub struct FilterReply<S: Storage = Owned> {
     /// Input to apply, within the bounds.
-    pub u: Vec<f64>,
+    pub u: S::Input,
     /// How the filter's QP ended.
     pub status: FilterOutcome,
     /// Total CBF violation when `relaxed`, else 0.
@@ -270,7 +219,42 @@ pub struct FilterReply {
     /// Version of the map used.
     pub map_version: u64,
     /// The barriers that were evaluated (far obstacles that cannot matter are skipped).
-    pub barriers: Vec<BarrierReply>,
+    pub barriers: S::Barriers,
     /// Server compute time, microseconds.
     pub compute_us: f64,
+}
+
+impl FilterReply {
+    /// The least `h` of its barriers, if it has any.
+    pub fn min_h(&self) -> Option<f64> {
+        self.barriers.iter().map(|b| b.h).reduce(f64::min)
+    }
+}
+
+impl From<&BarrierReply<Borrowed<'_>>> for BarrierReply {
+    fn from(b: &BarrierReply<Borrowed<'_>>) -> Self {
+        BarrierReply {
+            kind: b.kind,
+            id: b.id.to_string(),
+            h: b.h,
+            sd: b.sd,
+            grad: b.grad.to_vec(),
+            lf_h: b.lf_h,
+            lg_h: b.lg_h.to_vec(),
+            z: b.z,
+        }
+    }
+}
+
+impl From<&FilterReply<Borrowed<'_>>> for FilterReply {
+    fn from(r: &FilterReply<Borrowed<'_>>) -> Self {
+        FilterReply {
+            u: r.u.to_vec(),
+            status: r.status,
+            violation: r.violation,
+            map_version: r.map_version,
+            barriers: r.barriers.iter().map(BarrierReply::from).collect(),
+            compute_us: r.compute_us,
+        }
+    }
 }

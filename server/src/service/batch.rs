@@ -8,7 +8,8 @@ use std::time::{Duration, Instant};
 
 use nalgebra::Vector2;
 use polycbf_proto::{
-    BatchItem, BatchRequest, BatchResultView, ErrorBody, ErrorCode, FilterReplyView, Format, Limits,
+    BatchItem, BatchRequest, BatchResult, Borrowed, ErrorBody, ErrorCode, FilterReply, Format,
+    Limits,
 };
 use rustc_hash::FxBuildHasher;
 
@@ -162,11 +163,11 @@ impl BatchSnapshot {
     }
 
     /// Robot `k`'s control among the map, the batch's other robots and the fleet's,
-    /// handed to `reply` as a view.
+    /// handed to `reply` borrowed.
     fn filter<R>(
         &self,
         k: usize,
-        reply: impl FnOnce(&FilterReplyView<'_>) -> R,
+        reply: impl FnOnce(FilterReply<Borrowed<'_>>) -> R,
     ) -> Result<(R, RobotEntry), ErrorBody> {
         let r = self.robots[k].as_ref().map_err(Clone::clone)?;
         if !r.fleet.peers {
@@ -247,11 +248,10 @@ pub fn handle_batch(
         for k in range {
             let robot = items[k].robot.as_str();
             // An answered robot's result is encoded from the filter's own barriers.
-            let encode = |run: &mut Vec<u8>, view: &FilterReplyView<'_>| {
-                let result = BatchResultView {
+            let encode = |run: &mut Vec<u8>, reply: FilterReply<Borrowed<'_>>| {
+                let result = BatchResult {
                     robot,
-                    ok: Some(view),
-                    error: None,
+                    outcome: Ok(reply),
                 };
                 format.encode_results(run, &[result]);
             };
@@ -260,15 +260,14 @@ pub fn handle_batch(
                     ErrorCode::DeadlineExceeded,
                     format!("not reached within the batch's deadline_ms of {b:?}"),
                 )),
-                _ => snapshot.filter(k, |view| encode(&mut run, view)),
+                _ => snapshot.filter(k, |reply| encode(&mut run, reply)),
             };
             match outcome {
                 Ok(((), entry)) => snapshot.table.put_robot(robot, entry, snapshot.tag),
                 Err(e) => {
-                    let result = BatchResultView::<FilterReplyView<'_>> {
+                    let result = BatchResult::<Borrowed<'_>, _> {
                         robot,
-                        ok: None,
-                        error: Some(&e),
+                        outcome: Err(e),
                     };
                     format.encode_results(&mut run, &[result]);
                 }
