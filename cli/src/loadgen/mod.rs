@@ -18,7 +18,6 @@ pub mod config;
 pub mod contacts;
 pub mod echo;
 pub mod keep_right;
-mod lean;
 pub mod live;
 pub mod per_robot;
 pub mod report;
