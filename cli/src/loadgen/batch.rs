@@ -11,11 +11,12 @@ use tokio::time::Instant;
 
 use super::agents::Publishers;
 use super::clock::Clock;
+use super::config::{LoadConfig, Target};
+use super::link::Link;
 use super::live::{Contacts, Live};
 use super::robot::{Answer, Robot};
 use super::spawn::Start;
 use super::world::World;
-use super::{Link, LoadConfig, Target};
 use polycbf_client::ClientError;
 
 /// Drives the robots from `start` for the run, one batch a tick; walks the agents and

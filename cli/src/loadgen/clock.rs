@@ -5,7 +5,7 @@ use std::time::Duration;
 
 use tokio::time::Instant;
 
-use super::LoadConfig;
+use super::config::LoadConfig;
 
 /// Ticks at `rate_hz` (or none, back to back).
 pub(super) struct Clock {

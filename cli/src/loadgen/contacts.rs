@@ -15,7 +15,10 @@ use rayon::prelude::*;
 
 use super::keep_right;
 use super::world::World;
-use super::Grid;
+
+/// Bodies' latest poses `[x, y, θ]` (world), robots first, then agents: the broad phase
+/// of the robot–robot and robot–agent check, on core's grid.
+pub(super) type Grid = polycbf_core::grid::BodyGrid<[f64; 3]>;
 
 /// Contacts between bodies are looked for this far out, so the check also measures the
 /// clearance between robots (reported capped at it), m.

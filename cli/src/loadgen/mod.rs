@@ -18,6 +18,7 @@ pub mod config;
 pub mod contacts;
 pub mod echo;
 pub mod keep_right;
+mod link;
 pub mod live;
 pub mod per_robot;
 pub mod report;
@@ -30,56 +31,12 @@ use std::sync::Arc;
 use tokio::time::Instant;
 
 pub use config::{LoadConfig, Target, DEFAULT_MAP};
+use link::Link;
 pub use live::{live, Live};
 use polycbf_client::Client;
 pub use report::{Report, Timeline};
 pub use robot::{Robot, GOAL_TOLERANCE};
 use world::World;
-
-/// Bodies' latest poses `[x, y, θ]` (world), robots first, then agents: the broad phase
-/// of the robot–robot and robot–agent check, on core's grid.
-type Grid = polycbf_core::grid::BodyGrid<[f64; 3]>;
-
-/// Where a run's queries go: the service's keys, or the echo's.
-#[derive(Debug, Clone)]
-struct Link {
-    client: Client,
-    target: Target,
-}
-
-impl Link {
-    fn filter_key(&self, map: &str, robot: &str) -> String {
-        match self.target {
-            Target::Service => self.client.keys().filter(map, robot),
-            Target::Echo => echo::key(self.client.keys(), &format!("filter/{map}/{robot}")),
-        }
-    }
-
-    /// Sends `payload` to `key` within `deadline`, counted as sent in `live`: the outcome
-    /// and how long it took.
-    async fn ask(
-        &self,
-        key: &str,
-        payload: Vec<u8>,
-        deadline: std::time::Duration,
-        live: &Live,
-    ) -> (
-        Result<Vec<u8>, polycbf_client::ClientError>,
-        std::time::Duration,
-    ) {
-        live.sent.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-        let sent = Instant::now();
-        let outcome = self.client.raw(key, payload, deadline).await;
-        (outcome, sent.elapsed())
-    }
-
-    fn batch_key(&self, map: &str) -> String {
-        match self.target {
-            Target::Service => self.client.keys().batch(map),
-            Target::Echo => echo::key(self.client.keys(), &format!("batch/{map}")),
-        }
-    }
-}
 
 /// Reads `config.map` from the server and runs a load against `client`; `live` is
 /// updated as it goes (share it with a progress display). `target` says whether replies

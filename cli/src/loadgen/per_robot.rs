@@ -15,12 +15,13 @@ use tokio::time::Instant;
 
 use super::agents::{Agents, Publishers};
 use super::clock::Clock;
+use super::config::{LoadConfig, Target};
+use super::contacts::Grid;
 use super::contacts::{Bodies, Pairs};
+use super::link::Link;
 use super::live::Live;
 use super::robot::{Answer, Robot};
 use super::world::World;
-use super::Grid;
-use super::{Link, LoadConfig, Target};
 use polycbf_client::ClientError;
 
 /// The bodies' shapes and the grid of their latest poses, which the tasks of a run share.

@@ -7,9 +7,11 @@ use hdrhistogram::Histogram;
 use polycbf_proto::FilterOutcome;
 use serde::Serialize;
 
+use super::config::{LoadConfig, Target};
 use super::contacts::ROBOT_PREDICTION;
+use super::live::Live;
+use super::robot::Robot;
 use super::world::{World, COLLISION_TOLERANCE};
-use super::{Live, LoadConfig, Robot, Target};
 
 /// Latencies are recorded up to a minute, µs.
 pub const MAX_LATENCY_US: u64 = 60_000_000;

@@ -8,11 +8,11 @@ use polycbf_proto::{FilterOutcome, FilterRequest, ParamsPatch};
 use polycbf_proto::ReplySummary;
 use rand::rngs::StdRng;
 
+use super::config::LoadConfig;
 use super::contacts::{Encounter, ROBOT_PREDICTION};
 use super::keep_right;
 use super::live::{Contacts, Live};
 use super::world::{World, COLLISION_TOLERANCE, SPAWN_CLEARANCE};
-use super::LoadConfig;
 
 /// A robot within this distance of its goal has reached it, m.
 pub const GOAL_TOLERANCE: f64 = 0.3;

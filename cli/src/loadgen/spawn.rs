@@ -27,11 +27,11 @@ use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 
 use super::agents::{outline_parry, Agents};
+use super::config::LoadConfig;
 use super::contacts::Bodies;
+use super::contacts::Grid;
 use super::robot::Robot;
 use super::world::{World, SPAWN_CLEARANCE};
-use super::Grid;
-use super::LoadConfig;
 
 /// Start poses keep at least this much between the outlines of two robots, or of a
 /// robot and an agent, m: three times the service's default `robot_d_safe`, so that every robot
