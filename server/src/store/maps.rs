@@ -2,7 +2,7 @@
 
 use std::collections::BTreeMap;
 use std::path::Path;
-use std::sync::{Arc, Mutex, RwLock};
+use std::sync::{Arc, Mutex, MutexGuard, PoisonError, RwLock, RwLockReadGuard, RwLockWriteGuard};
 
 use polycbf_proto::{
     check_name, ErrorBody, ErrorCode, Limits, MapAck, MapState, MapSummary, MapUpdate, ObstacleSpec,
@@ -18,6 +18,13 @@ use crate::refusal::Refusal;
 pub const VERSION_LEASE: u64 = 1024;
 
 /// All maps, in memory and in a data directory.
+///
+/// A panic inside a write (a bug: the dispatcher answers it `internal`) leaves the store
+/// as a failed write does. What the locks guard changes only by single inserts and
+/// removals, each after the disk step it stands for is done: the ceilings never fall below
+/// a record on disk that a later write relies on, and a map is published whole, after
+/// its file. The locks are taken with their poison ignored, so every later write and read
+/// goes on.
 #[derive(Debug)]
 pub struct MapStore {
     disk: DataDir,
@@ -25,6 +32,28 @@ pub struct MapStore {
     /// Held by every write: writes are serialised. Each map's version ceiling.
     writes: Mutex<BTreeMap<String, u64>>,
     quarantined: Vec<Quarantined>,
+}
+
+/// `m`, locked, whether or not a panic poisoned it (see [`MapStore`]).
+fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(PoisonError::into_inner)
+}
+
+/// `m`, read-locked, poison ignored.
+fn read<T>(m: &RwLock<T>) -> RwLockReadGuard<'_, T> {
+    m.read().unwrap_or_else(PoisonError::into_inner)
+}
+
+/// `m`, write-locked, poison ignored.
+fn write<T>(m: &RwLock<T>) -> RwLockWriteGuard<'_, T> {
+    m.write().unwrap_or_else(PoisonError::into_inner)
+}
+
+#[cfg(test)]
+thread_local! {
+    /// Makes the next write on this thread panic once its files are on disk, before it is
+    /// published: the latest point a panic can leave a write half done.
+    static PANIC_BEFORE_PUBLISH: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
 }
 
 /// The ceiling recorded when `version` passes the old one.
@@ -96,22 +125,17 @@ impl MapStore {
 
     /// A snapshot of one map.
     pub fn get(&self, name: &str) -> Option<Arc<Map>> {
-        self.maps.read().expect("map lock").get(name).cloned()
+        read(&self.maps).get(name).cloned()
     }
 
     /// Summaries of every map.
     pub fn summaries(&self) -> Vec<MapSummary> {
-        self.maps
-            .read()
-            .expect("map lock")
-            .values()
-            .map(|m| m.summary())
-            .collect()
+        read(&self.maps).values().map(|m| m.summary()).collect()
     }
 
     /// True when no map is held.
     pub fn is_empty(&self) -> bool {
-        self.maps.read().expect("map lock").is_empty()
+        read(&self.maps).is_empty()
     }
 
     /// Applies an update: validates it whole, writes it to disk, then publishes it.
@@ -133,7 +157,7 @@ impl MapStore {
                  {\"upsert\": [...]} and/or {\"remove\": [...]}, or {\"delete\": true}",
             ));
         }
-        let mut ceilings = self.writes.lock().expect("write lock");
+        let mut ceilings = lock(&self.writes);
         let current = self.get(name);
         if update.delete {
             if current.is_none() {
@@ -147,7 +171,7 @@ impl MapStore {
                 .remove(name)
                 .map_err(storage(format!("deleting {}", path.display())))?;
             ceilings.remove(name);
-            self.maps.write().expect("map lock").remove(name);
+            write(&self.maps).remove(name);
             tracing::info!(map = name, "deleted map");
             return Ok(MapAck {
                 map: name.to_string(),
@@ -221,10 +245,11 @@ impl MapStore {
             version,
             obstacles: map.state.obstacles.len(),
         };
-        self.maps
-            .write()
-            .expect("map lock")
-            .insert(name.to_string(), Arc::new(map));
+        #[cfg(test)]
+        if PANIC_BEFORE_PUBLISH.with(|p| p.replace(false)) {
+            panic!("a panic while writing map {name:?}");
+        }
+        write(&self.maps).insert(name.to_string(), Arc::new(map));
         tracing::info!(
             map = name,
             version = ack.version,
@@ -232,5 +257,61 @@ impl MapStore {
             "stored map"
         );
         Ok(ack)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use polycbf_proto::Format;
+
+    /// A replace-all update of one unit square `id` at `(x, 0)`.
+    fn square(id: &str, x: f64) -> MapUpdate {
+        MapUpdate {
+            obstacles: Some(vec![ObstacleSpec {
+                id: id.to_string(),
+                vertices: vec![[x, 0.0], [x + 1.0, 0.0], [x + 1.0, 1.0], [x, 1.0]],
+            }]),
+            ..MapUpdate::default()
+        }
+    }
+
+    /// A write that panics with its file on disk is answered `internal` (as the dispatcher
+    /// answers it), leaves the map it would have replaced in place, and the next write is
+    /// stored, acknowledged and loaded again from disk.
+    #[test]
+    fn a_panicking_write_fails_alone() {
+        let dir = tempfile::tempdir().unwrap();
+        let store = MapStore::open(dir.path()).unwrap();
+        let write = |update: MapUpdate| {
+            let bytes = Format::Json.encode(&update);
+            crate::dispatch::guarded(|| {
+                crate::service::handle_map_write(&store, "hall", Format::Json, Some(&bytes))
+            })
+        };
+        write(square("a", 0.0)).unwrap();
+        PANIC_BEFORE_PUBLISH.with(|p| p.set(true));
+        let e = write(square("b", 5.0)).unwrap_err();
+        assert_eq!(e.code, ErrorCode::Internal, "{e}");
+        assert!(
+            store.writes.is_poisoned(),
+            "the panic unwound through the lock"
+        );
+        let held = store.get("hall").unwrap();
+        assert_eq!(
+            (held.state.version, held.state.obstacles[0].id.as_str()),
+            (1, "a")
+        );
+        // The unacknowledged version 2 is written again, as the next acknowledged one.
+        let ack = store.apply("hall", square("c", 9.0)).unwrap();
+        assert_eq!((ack.version, ack.obstacles), (2, 1));
+        assert_eq!(store.get("hall").unwrap().state.obstacles[0].id, "c");
+        drop(store);
+        let reopened = MapStore::open(dir.path()).unwrap();
+        let loaded = reopened.get("hall").unwrap();
+        assert_eq!(
+            (loaded.state.version, loaded.state.obstacles[0].id.as_str()),
+            (2, "c")
+        );
     }
 }
