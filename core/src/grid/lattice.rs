@@ -174,7 +174,7 @@ mod tests {
     #[test]
     fn a_range_holds_the_cells_of_its_square() {
         let lattice = Lattice::new(Vector2::new(1.0, -1.0), 2.0);
-        let range = lattice.range(&Vector2::new(2.0, 0.0), 1.5);
+        let range = lattice.range(&Vector2::new(2.0, -0.6), 1.5);
         assert_eq!(
             range,
             CellRange {
