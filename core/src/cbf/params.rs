@@ -287,8 +287,10 @@ mod tests {
             },
         ];
         for p in bad {
+            // Compared as text: an error that keeps a NaN value is not equal to itself.
             let want = p.validate(Model::KinematicUnicycle).unwrap_err();
-            assert_eq!(p.checked(Model::KinematicUnicycle).unwrap_err(), want);
+            let got = p.checked(Model::KinematicUnicycle).unwrap_err();
+            assert_eq!(format!("{got:?}"), format!("{want:?}"));
         }
     }
 
