@@ -10,7 +10,8 @@ use std::process::ExitCode;
 use anyhow::Context;
 use clap::{Parser, Subcommand, ValueEnum};
 use polycbf_cli::cli;
-use polycbf_cli::cli::loadgen::{DemoArgs, LoadgenArgs, Outcome};
+use polycbf_cli::cli::demo::DemoArgs;
+use polycbf_cli::cli::loadgen::{LoadgenArgs, Outcome};
 use polycbf_core::SdMethod;
 
 /// Safe navigation for polygonal robots: exact signed-distance control barrier functions.

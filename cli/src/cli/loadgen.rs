@@ -6,15 +6,15 @@ use std::time::Duration;
 
 use anyhow::Context;
 use clap::{Args, ValueEnum};
-use indicatif::{ProgressBar, ProgressStyle};
 use polycbf_core::model::Model;
 use polycbf_proto::{ConnectArgs, Format, DEFAULT_ENDPOINT};
 
+use super::progress::progress;
 use crate::embedded::Embedded;
 use crate::loadgen::echo::{self, Echo};
 use crate::loadgen::report::LoadReport;
 use crate::loadgen::world::World;
-use crate::loadgen::{self, Live, LoadConfig, Robot, Target};
+use crate::loadgen::{self, LoadConfig, Robot, Target};
 use crate::plot;
 use polycbf_client::{Client, ClientError};
 
@@ -162,65 +162,6 @@ pub struct LoadgenArgs {
     pub net: ConnectArgs,
 }
 
-/// Options of `polycbf demo`: a fleet against an embedded server with the warehouse map.
-#[derive(Debug, Args)]
-pub struct DemoArgs {
-    /// Robots.
-    #[arg(long, default_value_t = 300)]
-    pub robots: usize,
-    /// The warehouse laid out N × N times side by side: 300 robots in one warehouse
-    /// fill its aisles and jam.
-    #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u16).range(1..=8))]
-    pub tiles: u16,
-    /// Duration, s.
-    #[arg(long, default_value_t = 15.0)]
-    pub seconds: f64,
-    /// Control loop rate, Hz.
-    #[arg(long, default_value_t = 50.0)]
-    pub rate: f64,
-    /// One batch request per tick for all robots (the default).
-    #[arg(long, conflicts_with = "per_robot")]
-    pub batch: bool,
-    /// One query per robot and tick.
-    #[arg(long)]
-    pub per_robot: bool,
-    /// Where to write trajectories.svg and report.json.
-    #[arg(long, default_value = "out/demo")]
-    pub out: PathBuf,
-}
-
-impl DemoArgs {
-    /// The load run the demo is: embedded, batched unless `--per-robot`, the report as
-    /// JSON and the trajectories as SVG in `out`.
-    pub fn loadgen(&self) -> LoadgenArgs {
-        LoadgenArgs {
-            map: loadgen::DEFAULT_MAP.to_string(),
-            robots: self.robots,
-            rate: self.rate,
-            seconds: self.seconds,
-            model: ModelArg::KinematicUnicycle,
-            shape: None,
-            batch: !self.per_robot,
-            per_robot: self.per_robot,
-            seed: 1,
-            deadline_ms: None,
-            epsilon: None,
-            format: FormatArg::Postcard,
-            baseline: None,
-            json: Some(self.out.join("report.json")),
-            svg: Some(self.out.join("trajectories.svg")),
-            embedded: true,
-            workers: None,
-            quiet: false,
-            fleet: FleetArgs {
-                tiles: self.tiles,
-                ..FleetArgs::default()
-            },
-            net: ConnectArgs::default(),
-        }
-    }
-}
-
 impl LoadgenArgs {
     /// The run's configuration.
     pub fn config(&self) -> LoadConfig {
@@ -269,53 +210,6 @@ pub async fn connect(net: &ConnectArgs) -> anyhow::Result<Client> {
         ),
         Err(e) => Err(e.into()),
     }
-}
-
-/// Shows the live counters until `done` is set.
-fn progress(live: Arc<Live>, seconds: f64, label: &'static str, quiet: bool) -> ProgressBar {
-    let bar = if quiet {
-        ProgressBar::hidden()
-    } else {
-        ProgressBar::new((seconds * 1000.0) as u64)
-    };
-    bar.set_style(
-        ProgressStyle::with_template("{prefix:>7} {elapsed:>3} [{bar:24}] {msg}")
-            .expect("a valid template")
-            .progress_chars("=> "),
-    );
-    bar.set_prefix(label);
-    let shown = bar.clone();
-    tokio::spawn(async move {
-        let mut last = (0.0, 0u64);
-        while !shown.is_finished() {
-            let t = live.elapsed();
-            let sent = live.sent.load(std::sync::atomic::Ordering::Relaxed);
-            let rate = (sent - last.1) as f64 / (t - last.0).max(1e-3);
-            last = (t, sent);
-            let min_h = live.min_h();
-            shown.set_position((t * 1000.0) as u64);
-            let get =
-                |a: &std::sync::atomic::AtomicU64| a.load(std::sync::atomic::Ordering::Relaxed);
-            shown.set_message(format!(
-                "{rate:>7.0} q/s  p99 {:>6.2} ms  misses {}  min h {}  collisions: robots {} obstacles {}{}",
-                live.latency_ms(0.99),
-                get(&live.deadline_misses),
-                if min_h.is_finite() {
-                    format!("{min_h:.3}")
-                } else {
-                    "-".into()
-                },
-                get(&live.robot_collisions),
-                get(&live.obstacle_collisions),
-                match get(&live.agent_collisions) {
-                    0 => String::new(),
-                    n => format!(" agents {n}"),
-                },
-            ));
-            tokio::time::sleep(Duration::from_millis(250)).await;
-        }
-    });
-    bar
 }
 
 /// One run in `world` with its progress display.
@@ -507,6 +401,7 @@ mod tests {
     use clap::{CommandFactory, Parser};
 
     use super::*;
+    use crate::cli::demo::DemoArgs;
 
     /// `polycbf loadgen` and `polycbf demo` as the binary parses them.
     #[derive(Debug, Parser)]

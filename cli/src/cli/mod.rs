@@ -1,5 +1,7 @@
 //! The subcommands of the `polycbf` binary.
 
+pub mod demo;
 pub mod loadgen;
+mod progress;
 pub mod sdf;
 pub mod sim;
