@@ -345,15 +345,6 @@ impl ConvexPolygon {
         self.circle
     }
 
-    /// The [`bounding_circle`](Self::bounding_circle) of the shape placed at `pose`:
-    /// `(centre, radius)`, world frame. (The circle about the frame's origin instead has
-    /// radius [`radius`](Self::radius).)
-    #[inline]
-    pub fn bounding_circle_at(&self, pose: crate::pose::Pose) -> (Vector2<f64>, f64) {
-        let (s, c) = pose.theta.sin_cos();
-        crate::pose::placed_circle(self, &pose.position(), (c, s))
-    }
-
     /// The distance from the [`centroid`](Self::centroid) to the nearest edge line.
     pub(crate) fn inradius(&self) -> f64 {
         self.inradius

@@ -19,6 +19,15 @@ pub struct Pose {
 }
 
 impl Pose {
+    /// `shape`'s [`bounding_circle`](ConvexPolygon::bounding_circle) with the shape placed
+    /// at this pose: `(centre, radius)`, world frame. (The circle about the frame's origin
+    /// instead has radius [`ConvexPolygon::radius`].)
+    #[inline]
+    pub fn bounding_circle_of(&self, shape: &ConvexPolygon) -> (Vector2<f64>, f64) {
+        let (s, c) = self.theta.sin_cos();
+        placed_circle(shape, &self.position(), (c, s))
+    }
+
     /// A pose from its three coordinates.
     pub const fn new(x: f64, y: f64, theta: f64) -> Self {
         Self { x, y, theta }
@@ -228,7 +237,7 @@ impl PlacedRobot<'_> {
 
 /// `shape`'s bounding circle, world frame, for the body at `position` turned by
 /// `(cos θ, sin θ)`: the one arithmetic behind [`PlacedRobot::bounding_circle`] and
-/// [`ConvexPolygon::bounding_circle_at`].
+/// [`Pose::bounding_circle_of`].
 #[inline]
 pub(crate) fn placed_circle(
     shape: &ConvexPolygon,

@@ -85,7 +85,7 @@ fn resolve(map: &Map, id: &str, request: &FilterRequest) -> Result<Robot, ErrorB
         .checked(model)
         .map_err(|e| e.refusal("params"))?;
     crate::agents::within_world("state", state[0], state[1])?;
-    let (centre, radius) = shape.bounding_circle_at(state.pose());
+    let (centre, radius) = state.pose().bounding_circle_of(&shape);
     let (lo, hi) = params.input_bounds();
     let (p_rate, theta_rate) = model.pose_rate_bound(&state, lo, hi);
     let rate = p_rate + shape.radius() * theta_rate;
@@ -182,7 +182,7 @@ impl Robot {
             return;
         }
         let gap = |n: &&Neighbour| {
-            let (c, r) = n.shape.bounding_circle_at(n.pose);
+            let (c, r) = n.pose.bounding_circle_of(&n.shape);
             (c - self.centre).norm() - r - n.margin
         };
         let mut keyed: Vec<(f64, usize)> = neighbours.iter().map(gap).zip(0..).collect();

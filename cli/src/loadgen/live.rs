@@ -11,7 +11,7 @@ use polycbf_proto::FilterOutcome;
 use polycbf_proto::ReplySummary;
 use tokio::time::Instant;
 
-use super::report::{self, Timeline};
+use super::timeline::{self, Timeline};
 use polycbf_client::ClientError;
 
 /// A run's live counters.
@@ -105,8 +105,8 @@ impl Live {
             request_bytes: AtomicU64::new(0),
             reply_bytes: AtomicU64::new(0),
             min_h: Mutex::new(f64::INFINITY),
-            latency_us: Mutex::new(report::histogram()),
-            own_work_us: Mutex::new(report::histogram()),
+            latency_us: Mutex::new(timeline::histogram()),
+            own_work_us: Mutex::new(timeline::histogram()),
             timeline: Mutex::new(Timeline::default()),
             first_error: Mutex::new(None),
         }
@@ -145,7 +145,7 @@ impl Live {
         self.request_bytes
             .fetch_add(request as u64, Ordering::Relaxed);
         self.reply_bytes.fetch_add(reply as u64, Ordering::Relaxed);
-        let us = (latency.as_micros() as u64).clamp(1, report::MAX_LATENCY_US);
+        let us = (latency.as_micros() as u64).clamp(1, timeline::MAX_LATENCY_US);
         let _ = self.latency_us.lock().expect("live lock").record(us);
         self.timeline
             .lock()
@@ -155,7 +155,7 @@ impl Live {
 
     /// The load generator's own work of one tick: everything but waiting for the reply.
     pub(super) fn record_own_work(&self, work: Duration) {
-        let us = (work.as_micros() as u64).clamp(1, report::MAX_LATENCY_US);
+        let us = (work.as_micros() as u64).clamp(1, timeline::MAX_LATENCY_US);
         let _ = self.own_work_us.lock().expect("live lock").record(us);
     }
 

@@ -24,6 +24,7 @@ pub mod per_robot;
 pub mod report;
 pub mod robot;
 pub mod spawn;
+pub mod timeline;
 pub mod world;
 
 use std::sync::Arc;
@@ -34,8 +35,9 @@ pub use config::{LoadConfig, Target, DEFAULT_MAP};
 use link::Link;
 pub use live::{live, Live};
 use polycbf_client::Client;
-pub use report::{Report, Timeline};
+pub use report::Report;
 pub use robot::{Robot, GOAL_TOLERANCE};
+pub use timeline::Timeline;
 use world::World;
 
 /// Reads `config.map` from the server and runs a load against `client`; `live` is

@@ -166,7 +166,7 @@ impl World {
     /// The map `config` names, read from the server, with the robot shape it asks for.
     pub async fn read(
         client: &polycbf_client::Client,
-        config: &super::LoadConfig,
+        config: &super::config::LoadConfig,
     ) -> anyhow::Result<Self> {
         let map = client.get_map(&config.map).await?;
         Self::new(&map, config.shape.as_deref())

@@ -102,7 +102,7 @@ mod tests {
                 "{model:?}: {reach}"
             );
             // A wall whose near face is `gap` beyond the robot's bounding circle.
-            let (centre, rr) = robot.bounding_circle_at(model.pose(&x));
+            let (centre, rr) = model.pose(&x).bounding_circle_of(&robot);
             let wall = |gap: f64| {
                 let left = centre.x + rr + gap;
                 ConvexPolygon::new(&[

@@ -258,3 +258,19 @@ impl From<&FilterReply<Borrowed<'_>>> for FilterReply {
         }
     }
 }
+
+// The owned and borrowed storages, next to the barrier they hold (the trait and the
+// markers are in storage.rs).
+impl Storage for Owned {
+    type Id = String;
+    type Input = Vec<f64>;
+    type Row = Vec<f64>;
+    type Barriers = Vec<BarrierReply<Owned>>;
+}
+
+impl<'a> Storage for Borrowed<'a> {
+    type Id = &'a str;
+    type Input = &'a [f64];
+    type Row = &'a [f64];
+    type Barriers = Vec<BarrierReply<Borrowed<'a>>>;
+}

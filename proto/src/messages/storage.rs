@@ -8,13 +8,10 @@
 //! |----------------|----------------|------------|--------------------|-------------------------------|
 //! | [`Owned`]      | `String`       | `Vec<f64>` | `Vec<f64>`         | `Vec<BarrierReply>`           |
 //! | [`Borrowed`]   | `&str`         | `&[f64]`   | `&[f64]`           | `Vec<BarrierReply<Borrowed>>` |
-//! | [`Summarised`] | [`SkippedStr`] | `Vec<f64>` | [`SkippedNumbers`] | [`LeastH`]                    |
+//! | [`Summarised`] | [`SkippedStr`](super::SkippedStr) | `Vec<f64>` | [`SkippedNumbers`](super::SkippedNumbers) | [`LeastH`](super::LeastH)                    |
 
 use std::fmt::Debug;
 use std::marker::PhantomData;
-
-use super::filter::BarrierReply;
-use super::summary::{LeastH, SkippedNumbers, SkippedStr};
 
 /// How a reply holds its strings and lists; see the [module](self) for the three
 /// storages. A storage is a marker type, never a value.
@@ -33,34 +30,13 @@ pub trait Storage: Debug + Clone + PartialEq {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Owned;
 
-impl Storage for Owned {
-    type Id = String;
-    type Input = Vec<f64>;
-    type Row = Vec<f64>;
-    type Barriers = Vec<BarrierReply<Owned>>;
-}
-
 /// Every string and list borrowed from where it was computed: the form the server
 /// encodes, the same bytes as the owned one in either encoding.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Borrowed<'a>(PhantomData<&'a ()>);
-
-impl<'a> Storage for Borrowed<'a> {
-    type Id = &'a str;
-    type Input = &'a [f64];
-    type Row = &'a [f64];
-    type Barriers = Vec<BarrierReply<Borrowed<'a>>>;
-}
 
 /// A reply read for its input, status and least `h` only: a barrier's id and rows are
 /// read and dropped, and its barriers fold into their least `h`, so that decoding a reply
 /// allocates nothing per barrier (decode only, see [`ReplySummary`](super::ReplySummary)).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Summarised;
-
-impl Storage for Summarised {
-    type Id = SkippedStr;
-    type Input = Vec<f64>;
-    type Row = SkippedNumbers;
-    type Barriers = LeastH;
-}

@@ -12,7 +12,7 @@ use serde::Deserialize;
 
 use super::batch::BatchReply;
 use super::filter::{BarrierReply, FilterReply};
-use super::storage::Summarised;
+use super::storage::{Storage, Summarised};
 
 /// A [`FilterReply`] read for its input, status and least `h` ([`ReplySummary::min_h`]).
 pub type ReplySummary = FilterReply<Summarised>;
@@ -103,6 +103,13 @@ impl<'de> Deserialize<'de> for SkippedNumbers {
         }
         d.deserialize_seq(Skip)
     }
+}
+
+impl Storage for Summarised {
+    type Id = SkippedStr;
+    type Input = Vec<f64>;
+    type Row = SkippedNumbers;
+    type Barriers = LeastH;
 }
 
 #[cfg(test)]

@@ -1,32 +1,18 @@
 //! The table's cells: each entry listed in the cell of its bounding circle's centre when
-//! it was stored (core's [`Lattice`] of [`FLEET_CELL`]), and the neighbour search over
+//! it was stored (core's [`Lattice`](polycbf_core::grid::Lattice) of
+//! [`FLEET_CELL`](polycbf_core::grid::FLEET_CELL)), and the neighbour search over
 //! them.
 
 use std::sync::Arc;
 use std::time::Instant;
 
 use nalgebra::Vector2;
-use polycbf_core::grid::{Cell, Lattice, Search, FLEET_CELL};
+use polycbf_core::grid::{Cell, Search};
 
 use super::entry::{EntryKind, Neighbour};
 use super::predict::{Query, Reading};
-use super::table::MapFleet;
+use super::table::{lattice, MapFleet, Member};
 use super::tag::{Tag, NO_TAG};
-
-/// The cells the table files by.
-#[inline]
-pub(super) fn lattice() -> Lattice {
-    Lattice::at_zero(FLEET_CELL)
-}
-
-/// An entry as its cell lists it.
-#[derive(Debug, Clone)]
-pub(super) struct Member {
-    id: Arc<str>,
-    kind: EntryKind,
-    /// The tag it was stored with (agents: [`NO_TAG`]).
-    tag: Tag,
-}
 
 impl MapFleet {
     /// Lists `id` in cell `to` with `tag`, out of cell `from` (where it was listed with

@@ -50,7 +50,7 @@ impl<F: Fn(f64) -> f64> Query<'_, F> {
 
     /// Whether predicted neighbour `n`'s body, less its margin, is within reach.
     pub(super) fn reaches(&self, n: &Neighbour) -> bool {
-        let (c, r) = n.shape.bounding_circle_at(n.pose);
+        let (c, r) = n.pose.bounding_circle_of(&n.shape);
         (c - self.centre).norm() - r - n.margin <= (self.radius)(n.speed)
     }
 

@@ -5,12 +5,26 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 
 use dashmap::DashMap;
-use polycbf_core::grid::Cell;
+use polycbf_core::grid::{Cell, Lattice, FLEET_CELL};
 use rustc_hash::FxBuildHasher;
 
-use super::cells::{lattice, Member};
 use super::entry::{AgentEntry, EntryKind, RobotEntry};
 use super::tag::{Tag, TagKeys, NO_TAG};
+
+/// The cells the table files by.
+#[inline]
+pub(super) fn lattice() -> Lattice {
+    Lattice::at_zero(FLEET_CELL)
+}
+
+/// An entry as its cell lists it.
+#[derive(Debug, Clone)]
+pub(super) struct Member {
+    pub(super) id: Arc<str>,
+    pub(super) kind: EntryKind,
+    /// The tag it was stored with (agents: [`NO_TAG`]).
+    pub(super) tag: Tag,
+}
 
 /// One map's robots and agents.
 /// Keys are hashed with FxHash: names and cells come from the service's own checks, and
@@ -52,7 +66,7 @@ impl MapFleet {
     /// its own ([`NO_TAG`]).
     pub fn put_robot(&self, id: &str, entry: RobotEntry, tag: Tag) {
         let pose = entry.model.pose(&entry.state);
-        let (centre, radius) = entry.shape.bounding_circle_at(pose);
+        let (centre, radius) = pose.bounding_circle_of(&entry.shape);
         let cell = lattice().cell_of(&centre);
         self.widen(radius + entry.rate * entry.ttl.as_secs_f64(), entry.rate);
         let id: Arc<str> = Arc::from(id);
@@ -65,7 +79,7 @@ impl MapFleet {
 
     /// Stores agent `id`'s latest sample.
     pub fn put_agent(&self, id: &str, entry: AgentEntry) {
-        let (centre, radius) = entry.shape.bounding_circle_at(entry.pose);
+        let (centre, radius) = entry.pose.bounding_circle_of(&entry.shape);
         let cell = lattice().cell_of(&centre);
         self.widen(
             radius + entry.max_speed * entry.ttl.as_secs_f64(),
@@ -97,6 +111,12 @@ impl Fleet {
             return m.clone();
         }
         self.maps.entry(map.to_string()).or_default().clone()
+    }
+
+    /// The [`Tag`] of a batch of robots `names`, in order: a keyed hash under the
+    /// fleet's secret keys, never [`NO_TAG`].
+    pub fn batch_tag<'a>(&self, names: impl Iterator<Item = &'a str> + Clone) -> Tag {
+        self.tag_keys.tag(names)
     }
 
     /// Forgets a map's fleet (the map was deleted).

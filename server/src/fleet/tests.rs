@@ -156,7 +156,7 @@ fn entries_left_unpredicted_are_all_out_of_reach() {
                 Reading::Expired | Reading::OutOfReach => None,
             })
             .filter(|n| {
-                let (c, r) = n.shape.bounding_circle_at(n.pose);
+                let (c, r) = n.pose.bounding_circle_of(&n.shape);
                 (c - centre).norm() - r - n.margin <= radius(n.speed)
             })
             .map(|n| n.id.to_string())
