@@ -4,7 +4,7 @@
 use nalgebra::{Matrix2x3, Vector2, Vector3};
 
 use super::pair::PairSd;
-use super::{CbfOrder, CbfParams, ParamError};
+use super::params::{CbfOrder, CbfParams, ParamError};
 use crate::distance::SdError;
 use crate::model::{
     Model, ModelError, PaddedInputMatrix, PaddedState, PaddedStateMatrix, StateVector,

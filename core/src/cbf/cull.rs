@@ -3,7 +3,8 @@
 
 use nalgebra::Vector2;
 
-use super::{Barrier, CbfOrder, CbfParams};
+use super::barrier::Barrier;
+use super::params::{CbfOrder, CbfParams};
 use crate::model::Model;
 use crate::polygon::ConvexPolygon;
 

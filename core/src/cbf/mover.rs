@@ -61,10 +61,11 @@ use std::borrow::Cow;
 use nalgebra::Vector2;
 
 use super::barrier::{Against, Other, StateTerms};
+use super::barrier::{Barrier, BarrierError};
 use super::cull::provably_far;
 use super::pair::PairSd;
-use super::support::neighbouring_supports;
-use super::{push_support_barriers, Barrier, BarrierError, CbfOrder, CbfParams};
+use super::params::{CbfOrder, CbfParams};
+use super::support::{neighbouring_supports, push_support_barriers};
 use crate::model::Model;
 use crate::polygon::ConvexPolygon;
 use crate::pose::{PlacedRobot, Pose};

@@ -3,7 +3,7 @@
 
 use nalgebra::{Matrix2, Matrix2x3, Vector2, Vector3};
 
-use super::Geometry;
+use super::params::Geometry;
 use crate::configuration_obstacle::Feature;
 use crate::distance::{signed_distance_placed, ActiveSet, SdError, SdOptions};
 use crate::polygon::ConvexPolygon;

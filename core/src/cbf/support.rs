@@ -4,7 +4,10 @@
 
 use nalgebra::{Matrix2x3, Vector3};
 
+use super::barrier::{Barrier, Other, StateTerms};
+use super::cull::holds_in_box;
 use super::pair::PairSd;
+use super::params::CbfParams;
 use crate::configuration_obstacle::{Feature, FeatureKind};
 use crate::polygon::ConvexPolygon;
 use crate::pose::{perp, PlacedRobot};
@@ -73,4 +76,30 @@ pub(crate) fn neighbouring_supports<'a>(
         };
         (k, gap, gap.grad_q.z.abs())
     })
+}
+
+/// Appends to `out` the barriers of the `supports` gaps `(vertex, gap, |∂gap/∂θ|)` of
+/// robot part `part` against `other` that can constrain the input: `far(lever, gap)` is
+/// the far-pair test of the pair, which holds for a gap as for sd with its `|∂gap/∂θ|` in
+/// place of the radius; what passes it is checked exactly, and what holds in the whole
+/// input box is left out.
+pub(super) fn push_support_barriers(
+    out: &mut Vec<Barrier>,
+    at: &StateTerms,
+    params: &CbfParams,
+    part: usize,
+    other: &Other,
+    far: impl Fn(f64, f64) -> bool,
+    supports: impl Iterator<Item = (usize, PairSd, f64)>,
+) {
+    let (u_min, u_max) = params.bounds(at.model);
+    for (k, gap, lever) in supports {
+        if far(lever, gap.sd) {
+            continue;
+        }
+        let b = Barrier::new(at, params, part, other, Some(k), &gap);
+        if !holds_in_box(&b, u_min, u_max) {
+            out.push(b);
+        }
+    }
 }
