@@ -7,23 +7,25 @@ use crate::error::{ErrorBody, ErrorCode};
 use crate::limits::MAX_PAYLOAD_BYTES;
 use crate::messages::Limits;
 
-/// The protocol version. It travels as the attachment `polycbf/3` on every request and
+/// The protocol version. It travels as the attachment `polycbf/4` on every request and
 /// reply; a request without an attachment is taken to speak this version.
 ///
 /// Version 2 added robots that see each other: barriers say what they guard against
 /// (`kind` and `id` instead of `obstacle`), parameters `robot_d_safe`, `peers` and
 /// `fleet_ttl_s`, the `fleet/{map}` key and agent samples. Version 3 moved map writes from
-/// `maps/{map}` to `admin/maps/{map}`, so that access control can tell them from reads;
-/// nothing else changed.
+/// `maps/{map}` to `admin/maps/{map}`, so that access control can tell them from reads.
+/// Version 4 added a map's `limits` (so a map's postcard layout changed), the error
+/// `implausible_state`, and what `status` and `fleet/{map}` report of robots whose
+/// entries are contested.
 ///
-/// A version 2 request is still answered, in version 2 (its reply carries `polycbf/2`),
-/// except a map write on the old key: that is refused with `bad_request`, whose message
-/// names the new key, whatever the version. A version 1 request, or any other, is refused
-/// with `version_mismatch`, whose message names the versions this server speaks.
-pub const PROTOCOL_VERSION: u16 = 3;
+/// Only this version is answered. Any other request is refused with `version_mismatch`,
+/// whose message names the version this server speaks; a map write on the old key
+/// `maps/{map}` is refused with `bad_request`, whose message names the new key, whatever
+/// the version.
+pub const PROTOCOL_VERSION: u16 = 4;
 
 /// The oldest version still answered (see [`PROTOCOL_VERSION`]).
-pub const OLDEST_PROTOCOL_VERSION: u16 = 2;
+pub const OLDEST_PROTOCOL_VERSION: u16 = 4;
 
 /// The attachment that carries [`PROTOCOL_VERSION`].
 pub fn version_attachment() -> Vec<u8> {
@@ -49,9 +51,8 @@ pub fn check_version(attachment: Option<&[u8]>) -> Result<u16, ErrorBody> {
         _ => Err(ErrorBody::new(
             ErrorCode::VersionMismatch,
             format!(
-                "the request speaks {:?}, this server speaks polycbf/{OLDEST_PROTOCOL_VERSION} \
-                 to polycbf/{PROTOCOL_VERSION} (version 2 names each barrier's kind and id, \
-                 version 3 writes maps on admin/maps/{{map}}; upgrade the client)",
+                "the request speaks {:?}, this server speaks polycbf/{PROTOCOL_VERSION} \
+                 (version 4 adds map limits and implausible_state; upgrade the client)",
                 String::from_utf8_lossy(bytes)
             ),
         )),
@@ -508,12 +509,13 @@ mod tests {
     #[test]
     fn version_is_checked() {
         assert_eq!(check_version(None), Ok(PROTOCOL_VERSION));
-        assert_eq!(check_version(Some(&version_attachment())), Ok(3));
-        assert_eq!(check_version(Some(b"polycbf/2")), Ok(2));
+        assert_eq!(check_version(Some(&version_attachment())), Ok(4));
         for old in [
             &b"polycbf/1"[..],
+            b"polycbf/2",
+            b"polycbf/3",
+            b"polycbf/5",
             b"polycbf/0",
-            b"polycbf/4",
             b"polycbf/",
             b"x",
             b"\xff",
@@ -521,7 +523,7 @@ mod tests {
             let e = check_version(Some(old)).unwrap_err();
             assert_eq!(e.code, ErrorCode::VersionMismatch);
             assert!(
-                e.message.contains("polycbf/2 to polycbf/3"),
+                e.message.contains("this server speaks polycbf/4 "),
                 "{}",
                 e.message
             );

@@ -40,12 +40,16 @@ pub enum ErrorCode {
     /// The server failed on a request it had accepted (a bug: the request is answered,
     /// the server stays up).
     Internal,
+    /// A robot's state that its own fleet entry rules out: farther from the entry than
+    /// its model's bounds let it move since (another sender on its id, or a robot put
+    /// inside another), or named twice in one batch. The entry is left as it was.
+    ImplausibleState,
 }
 
 impl ErrorCode {
     /// Every code and its wire name. A code's position here is its postcard variant index
     /// (checked when the crate compiles): append, never insert.
-    pub const TABLE: [(ErrorCode, &'static str); 15] = [
+    pub const TABLE: [(ErrorCode, &'static str); 16] = [
         (ErrorCode::BadRequest, "bad_request"),
         (ErrorCode::BadKey, "bad_key"),
         (ErrorCode::VersionMismatch, "version_mismatch"),
@@ -61,6 +65,7 @@ impl ErrorCode {
         (ErrorCode::DeadlineExceeded, "deadline_exceeded"),
         (ErrorCode::Storage, "storage"),
         (ErrorCode::Internal, "internal"),
+        (ErrorCode::ImplausibleState, "implausible_state"),
     ];
 
     /// Its postcard variant index: its position in [`TABLE`](Self::TABLE).
@@ -206,6 +211,7 @@ mod tests {
             "deadline_exceeded",
             "storage",
             "internal",
+            "implausible_state",
         ];
         let names: Vec<&str> = ErrorCode::TABLE.iter().map(|&(_, n)| n).collect();
         assert_eq!(names, pinned);

@@ -30,3 +30,9 @@ pub const MAX_SPEED: f64 = 1000.0;
 /// each counted at twice the robot's own vertices). About 60 ms of one core at ~15 ns per
 /// vertex pair; a full batch of 4,096 robots in the demo warehouse asks for about a third.
 pub const MAX_REQUEST_WORK: usize = 4_000_000;
+/// How long a refused or jumping state keeps a robot's id reported as contested, seconds.
+pub const CONTESTED_WINDOW_S: f64 = 10.0;
+/// How far a robot's new state may lie beyond where its entry's bounds let it move since
+/// the entry was stored, metres: localisation noise and a re-localised pose. Farther, and
+/// it is refused `implausible_state` (see `docs/protocol.md`).
+pub const PLAUSIBILITY_MARGIN_M: f64 = 0.5;

@@ -7,7 +7,7 @@ use std::time::Instant;
 
 use crossbeam_channel::{Receiver, Sender, TrySendError};
 use polycbf_proto::{
-    check_version, ErrorBody, ErrorCode, Keys, Route, StatusReply, StatusReplyV2,
+    check_version, ErrorBody, ErrorCode, Keys, Route, StatusReply,
     OLDEST_PROTOCOL_VERSION, PROTOCOL_VERSION,
 };
 use zenoh::query::Query;
@@ -145,9 +145,6 @@ fn serve(job: QueuedQuery, shared: &ServerState, keys: &Keys) {
                     Route::Fleet { map } => {
                         service::handle_fleet(&shared.store, &shared.fleet, map, format)
                     }
-                    Route::Status if v < 3 => {
-                        Ok(format.encode(&StatusReplyV2::from(status(shared))))
-                    }
                     Route::Status => Ok(format.encode(&status(shared))),
                 }
             })
@@ -204,6 +201,8 @@ fn status(shared: &ServerState) -> StatusReply {
         latency_us: s.summary(),
         other_servers: shared.presence.others(),
         quarantined_files: shared.store.quarantined().len() as u64,
+        implausible_states: shared.fleet.implausible_states.load(Ordering::Relaxed),
+        contested_robots: shared.fleet.contested(std::time::Instant::now()),
     }
 }
 

@@ -247,6 +247,7 @@ mod tests {
                 vec![[0.35, 0.25], [-0.35, 0.25], [-0.35, -0.25], [0.35, -0.25]],
             )]
             .into(),
+            ..MapState::default()
         };
         let world = World::new(&map, None).unwrap();
         let agent = super::super::agents::outline_parry();

@@ -322,6 +322,7 @@ pub(super) fn warehouse() -> World {
         obstacles: update.obstacles.unwrap(),
         defaults: update.defaults.unwrap_or_default(),
         shapes: update.shapes.unwrap_or_default(),
+        limits: update.limits.unwrap_or_default(),
     };
     World::new(&map, None).unwrap()
 }
@@ -340,7 +341,7 @@ mod tests {
                 vertices: vec![[2.0, 0.0], [3.0, 0.0], [3.0, 1.0], [2.0, 1.0]],
             }],
             defaults,
-            shapes: Default::default(),
+            ..MapState::default()
         }
     }
 

@@ -20,21 +20,32 @@ fn limit(what: &str, got: usize, max: usize) -> Result<(), ErrorBody> {
     }
 }
 
-fn name_limit(what: &str, name: &str) -> Result<(), ErrorBody> {
-    if name.is_empty() || name.len() > MAX_NAME_LEN {
+/// An obstacle's id or a shape's name: shown with every barrier, in `fleet/{map}` and in
+/// logs, so held to the characters of a key's names ([`crate::check_name`]) and `@` (the
+/// tiled copies' suffix): no wildcard, separator, space, control or bidi character.
+fn label_check(what: &str, name: &str) -> Result<(), ErrorBody> {
+    let ok = !name.is_empty()
+        && name.len() <= MAX_NAME_LEN
+        && name
+            .bytes()
+            .all(|b| b.is_ascii_alphanumeric() || matches!(b, b'_' | b'-' | b'.' | b'@'));
+    if ok {
+        Ok(())
+    } else {
         Err(ErrorBody::new(
             ErrorCode::BadRequest,
-            format!("{what}: a name must have 1 to {MAX_NAME_LEN} characters"),
+            format!(
+                "{what}: name {name:?} must be 1 to {MAX_NAME_LEN} characters from \
+                 [A-Za-z0-9_.@-]"
+            ),
         ))
-    } else {
-        Ok(())
     }
 }
 
 fn obstacles_limit(what: &str, obstacles: &[ObstacleSpec]) -> Result<(), ErrorBody> {
     limit(what, obstacles.len(), MAX_OBSTACLES)?;
     for (k, o) in obstacles.iter().enumerate() {
-        name_limit(&format!("{what}[{k}].id"), &o.id)?;
+        label_check(&format!("{what}[{k}].id"), &o.id)?;
         limit(
             &format!("{what}[{k}].vertices"),
             o.vertices.len(),
@@ -47,7 +58,7 @@ fn obstacles_limit(what: &str, obstacles: &[ObstacleSpec]) -> Result<(), ErrorBo
 fn shapes_limit(shapes: &BTreeMap<String, Vec<[f64; 2]>>) -> Result<(), ErrorBody> {
     limit("shapes", shapes.len(), MAX_SHAPES)?;
     for (name, v) in shapes {
-        name_limit("shapes", name)?;
+        label_check("shapes", name)?;
         limit(&format!("shapes.{name}"), v.len(), MAX_VERTICES)?;
     }
     Ok(())
@@ -69,6 +80,9 @@ impl Limits for MapUpdate {
         }
         if let Some(r) = &self.remove {
             limit("remove", r.len(), MAX_OBSTACLES)?;
+            for (k, id) in r.iter().enumerate() {
+                label_check(&format!("remove[{k}]"), id)?;
+            }
         }
         if let Some(shapes) = &self.shapes {
             shapes_limit(shapes)?;
@@ -83,7 +97,8 @@ impl Limits for MapUpdate {
 /// A map as stored: the limits its writes were held to, for a map read from a file.
 impl Limits for MapState {
     fn check_limits(&self) -> Result<(), ErrorBody> {
-        name_limit("map", &self.map)?;
+        crate::check_name("map", &self.map)
+            .map_err(|e| ErrorBody::new(ErrorCode::BadKey, e.to_string()))?;
         obstacles_limit("obstacles", &self.obstacles)?;
         shapes_limit(&self.shapes)?;
         self.defaults.check_limits()
@@ -111,7 +126,7 @@ impl Limits for FilterRequest {
     fn check_limits(&self) -> Result<(), ErrorBody> {
         match &self.shape {
             ShapeRef::Vertices(v) => limit("shape", v.len(), MAX_VERTICES)?,
-            ShapeRef::Named(n) => name_limit("shape", n)?,
+            ShapeRef::Named(n) => label_check("shape", n)?,
         }
         limit("state", self.state.len(), MAX_VECTOR)?;
         limit("u_nom", self.u_nom.len(), MAX_VECTOR)?;
@@ -149,7 +164,8 @@ impl Limits for BatchRequest {
 
 impl Limits for BatchItem {
     fn check_limits(&self) -> Result<(), ErrorBody> {
-        name_limit("robot", &self.robot)?;
+        crate::check_name("robot", &self.robot)
+            .map_err(|e| ErrorBody::new(ErrorCode::BadKey, e.to_string()))?;
         self.request.check_limits()
     }
 }

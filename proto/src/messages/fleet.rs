@@ -1,5 +1,5 @@
 //! What the service tells of the fleet and of itself: agents' samples, the live table of
-//! robots and agents, and `status` (with its protocol-2 layout).
+//! robots and agents, and `status`.
 
 use serde::{Deserialize, Serialize};
 
@@ -37,6 +37,9 @@ pub struct FleetRobot {
     pub u: Vec<f64>,
     /// Seconds since.
     pub age_s: f64,
+    /// Whether its id looks shared: recent states of it were refused as implausible, or
+    /// its entry jumped back and forth (two senders on one id).
+    pub contested: bool,
 }
 
 /// An agent in the fleet table.
@@ -116,40 +119,24 @@ pub struct StatusReply {
     /// Files the map store set aside into its quarantine folder at start-up (since version
     /// 3): copies under another name, bad checksums, leftovers; the log says which.
     pub quarantined_files: u64,
+    /// Robot states refused as `implausible_state` since start (since version 4).
+    pub implausible_states: u64,
+    /// Robots whose ids look shared right now (since version 4): see
+    /// [`ContestedRobot`].
+    pub contested_robots: Vec<ContestedRobot>,
 }
 
-/// `status` as protocol version 2 has it: [`StatusReply`] without `other_servers`.
+/// A robot whose id two senders seem to use: some of its recent states were refused as
+/// implausible, or its entry jumped back and forth between two places.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct StatusReplyV2 {
-    /// Protocol version the server speaks.
-    pub protocol: u16,
-    /// Seconds since start.
-    pub uptime_s: f64,
-    /// Maps held.
-    pub maps: Vec<MapSummary>,
-    /// Requests answered (successes and errors).
-    pub requests: u64,
-    /// Requests answered with an error.
-    pub errors: u64,
-    /// Requests refused because the queue was full or their deadline passed.
+pub struct ContestedRobot {
+    /// The map.
+    pub map: String,
+    /// The robot's id.
+    pub robot: String,
+    /// States of it refused as implausible in the last
+    /// [`CONTESTED_WINDOW_S`](crate::limits::CONTESTED_WINDOW_S) seconds.
     pub refused: u64,
-    /// Agent samples that were put but refused.
-    pub bad_agent_samples: u64,
-    /// Latency from arrival to reply.
-    pub latency_us: LatencySummary,
-}
-
-impl From<StatusReply> for StatusReplyV2 {
-    fn from(s: StatusReply) -> Self {
-        Self {
-            protocol: s.protocol,
-            uptime_s: s.uptime_s,
-            maps: s.maps,
-            requests: s.requests,
-            errors: s.errors,
-            refused: s.refused,
-            bad_agent_samples: s.bad_agent_samples,
-            latency_us: s.latency_us,
-        }
-    }
+    /// Times its entry jumped back towards where it was before in that window.
+    pub flips: u64,
 }

@@ -30,6 +30,45 @@ pub const DEFAULT_FLEET_TTL_S: f64 = 0.5;
 /// The longest `fleet_ttl_s` (and agent `ttl_s`) accepted, seconds.
 pub const MAX_FLEET_TTL_S: f64 = 60.0;
 
+/// `max_body_radius` when the map does not set it, metres: a robot's or an agent's
+/// outline reaches at most this far from its own frame's origin.
+pub const DEFAULT_MAX_BODY_RADIUS: f64 = 5.0;
+/// `max_robot_speed` when the map does not set it, m/s: the fastest a robot's input
+/// bounds may let any point of it move.
+pub const DEFAULT_MAX_ROBOT_SPEED: f64 = 10.0;
+/// `max_agent_speed` when the map does not set it, m/s: the largest agent `max_speed`
+/// (and `|velocity|`) accepted.
+pub const DEFAULT_MAX_AGENT_SPEED: f64 = 15.0;
+/// The largest `max_body_radius` a map may set, metres.
+pub const MAX_BODY_RADIUS: f64 = 100.0;
+
+/// What a map lets a robot or an agent on it be: how large and how fast. A request or
+/// sample over them is refused, so that the fleet table's search radius (which grows with
+/// the largest body and speed that are live) stays what the map's owner chose.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct MapLimits {
+    /// Largest distance from a body's frame origin to its outline, metres (default
+    /// [`DEFAULT_MAX_BODY_RADIUS`], at most [`MAX_BODY_RADIUS`]).
+    pub max_body_radius: f64,
+    /// Fastest a robot's input bounds may move any point of it, m/s (default
+    /// [`DEFAULT_MAX_ROBOT_SPEED`], at most [`crate::limits::MAX_SPEED`]).
+    pub max_robot_speed: f64,
+    /// Largest agent speed, m/s (default [`DEFAULT_MAX_AGENT_SPEED`], at most
+    /// [`crate::limits::MAX_SPEED`]).
+    pub max_agent_speed: f64,
+}
+
+impl Default for MapLimits {
+    fn default() -> Self {
+        Self {
+            max_body_radius: DEFAULT_MAX_BODY_RADIUS,
+            max_robot_speed: DEFAULT_MAX_ROBOT_SPEED,
+            max_agent_speed: DEFAULT_MAX_AGENT_SPEED,
+        }
+    }
+}
+
 /// Barrier parameters; every field is optional and falls back to the map's defaults, then
 /// to the protocol's ([`DEFAULT_GAMMA`] 1, [`DEFAULT_D_SAFE`] 0, [`DEFAULT_EPSILON`] 0, the
 /// model's input bounds, first order except for `unicycle`: high order with alpha1 1,
@@ -106,6 +145,8 @@ pub struct MapUpdate {
     pub defaults: Option<ParamsPatch>,
     /// Replace the named robot shapes (one convex polygon each, body frame).
     pub shapes: Option<BTreeMap<String, Vec<[f64; 2]>>>,
+    /// Replace the map's limits on bodies and speeds.
+    pub limits: Option<MapLimits>,
     /// Insert or replace obstacles by id.
     pub upsert: Option<Vec<ObstacleSpec>>,
     /// Remove obstacles by id.
@@ -152,6 +193,7 @@ impl From<MapState> for MapUpdate {
             obstacles: Some(state.obstacles),
             defaults: Some(state.defaults),
             shapes: Some(state.shapes),
+            limits: Some(state.limits),
             ..MapUpdate::default()
         }
     }
@@ -170,6 +212,9 @@ pub struct MapState {
     pub defaults: ParamsPatch,
     /// Named robot shapes.
     pub shapes: BTreeMap<String, Vec<[f64; 2]>>,
+    /// How large and fast its robots and agents may be.
+    #[serde(default)]
+    pub limits: MapLimits,
 }
 
 /// The reply to a map write: the write is on disk.

@@ -3,6 +3,9 @@
 
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
+use std::time::Instant;
+
+use polycbf_proto::ContestedRobot;
 
 use dashmap::DashMap;
 use polycbf_core::grid::{Cell, Lattice, FLEET_CELL};
@@ -102,6 +105,8 @@ pub struct Fleet {
     pub(super) tag_keys: TagKeys,
     /// Agent samples refused (a put has no reply).
     pub bad_agent_samples: AtomicU64,
+    /// Robot states refused as implausible.
+    pub implausible_states: AtomicU64,
 }
 
 impl Fleet {
@@ -117,6 +122,11 @@ impl Fleet {
     /// fleet's secret keys, never [`NO_TAG`].
     pub fn batch_tag<'a>(&self, names: impl Iterator<Item = &'a str> + Clone) -> Tag {
         self.tag_keys.tag(names)
+    }
+
+    /// The robots, on every map, whose ids look shared at `now`.
+    pub fn contested(&self, _now: Instant) -> Vec<ContestedRobot> {
+        Vec::new()
     }
 
     /// Forgets a map's fleet (the map was deleted).

@@ -142,8 +142,10 @@ impl MapStore {
     /// Nothing changes if any part is invalid or the write fails.
     pub fn apply(&self, name: &str, update: MapUpdate) -> Result<MapAck, ErrorBody> {
         check_name("map", name).map_err(|e| e.refusal(""))?;
-        let replace =
-            update.obstacles.is_some() || update.defaults.is_some() || update.shapes.is_some();
+        let replace = update.obstacles.is_some()
+            || update.defaults.is_some()
+            || update.shapes.is_some()
+            || update.limits.is_some();
         let edit = update.upsert.is_some() || update.remove.is_some();
         if [replace, edit, update.delete]
             .iter()
@@ -200,6 +202,9 @@ impl MapStore {
             }
             if let Some(s) = update.shapes {
                 state.shapes = s;
+            }
+            if let Some(l) = update.limits {
+                state.limits = l;
             }
         } else {
             if current.is_none() {
