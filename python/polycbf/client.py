@@ -17,6 +17,7 @@ from .types import (
     FilterRequest,
     Fleet,
     MapAck,
+    MapLimits,
     MapState,
     Obstacle,
     ObstacleLike,
@@ -30,7 +31,7 @@ from .types import (
 __all__ = ["Client", "PROTOCOL_ATTACHMENT", "DEFAULT_CONNECT"]
 
 #: The protocol version, sent as the attachment of every request.
-PROTOCOL_ATTACHMENT = b"polycbf/3"
+PROTOCOL_ATTACHMENT = b"polycbf/4"
 #: Where the server listens by default.
 DEFAULT_CONNECT = "tcp/127.0.0.1:7447"
 
@@ -141,6 +142,7 @@ class Client:
         obstacles: Iterable[ObstacleLike],
         defaults: Union[Params, Mapping[str, Any], None] = None,
         shapes: Optional[Mapping[str, VerticesLike]] = None,
+        limits: Optional[MapLimits] = None,
     ) -> MapAck:
         """Creates map ``name`` or replaces all of it.
 
@@ -148,8 +150,9 @@ class Client:
         ``(id, vertices)`` pairs; convex parts in the world frame, a non-convex obstacle
         being several parts under one id. ``defaults``: :class:`Params` (or a mapping)
         for requests that leave a field unset. ``shapes``: named robot shapes, one convex
-        polygon each in the body frame. ``defaults`` and ``shapes`` left ``None`` are
-        cleared on an existing map too: this is a replace-all.
+        polygon each in the body frame. ``limits``: :class:`MapLimits` on its bodies and
+        speeds. ``defaults``, ``shapes`` and ``limits`` left ``None`` are reset on an
+        existing map too (``limits`` to the defaults): this is a replace-all.
 
         Returns the :class:`MapAck` once the server has the map on disk; the whole write
         is refused (and nothing changes) if any part of it is invalid.
@@ -157,6 +160,7 @@ class Client:
         message: dict = {"obstacles": [Obstacle.of(o).to_json() for o in obstacles]}
         message["defaults"] = (Params.of(defaults) or Params()).to_json()
         message["shapes"] = _shapes(shapes or {})
+        message["limits"] = (limits or MapLimits()).to_json()
         return self._call(self.keys.map_write(name), message, MapAck.from_json)
 
     def update_map(

@@ -409,15 +409,42 @@ class MapAck:
 
 
 @dataclass(frozen=True)
+class MapLimits:
+    """How large and fast a map's robots and agents may be: ``max_body_radius`` (metres
+    from a body's origin to its outline, default 5), ``max_robot_speed`` (the fastest a
+    robot's input bounds may move a point of it, m/s, default 10) and
+    ``max_agent_speed`` (an agent's largest ``max_speed``, m/s, default 15)."""
+
+    max_body_radius: float = 5.0
+    max_robot_speed: float = 10.0
+    max_agent_speed: float = 15.0
+
+    @classmethod
+    def from_json(cls, d: Mapping[str, Any]) -> "MapLimits":
+        """Parses the JSON form, as received."""
+        return cls(**{k: _float(d[k]) for k in ("max_body_radius", "max_robot_speed", "max_agent_speed") if k in d})
+
+    def to_json(self) -> Dict[str, Any]:
+        """The JSON form, as sent."""
+        return {
+            "max_body_radius": self.max_body_radius,
+            "max_robot_speed": self.max_robot_speed,
+            "max_agent_speed": self.max_agent_speed,
+        }
+
+
+@dataclass(frozen=True)
 class MapState:
     """A map as stored: ``version`` is bumped by every acknowledged write, starting at 1;
-    ``shapes`` are named robot shapes (body frame)."""
+    ``shapes`` are named robot shapes (body frame); ``limits`` bound its bodies and
+    speeds."""
 
     map: str
     version: int
     obstacles: Tuple[Obstacle, ...]
     defaults: Params = field(default_factory=Params)
     shapes: Dict[str, Tuple[Vertex, ...]] = field(default_factory=dict)
+    limits: MapLimits = field(default_factory=MapLimits)
 
     @classmethod
     def from_json(cls, d: Mapping[str, Any]) -> "MapState":
@@ -428,6 +455,7 @@ class MapState:
             obstacles=tuple(Obstacle.from_json(o) for o in d["obstacles"]),
             defaults=Params.from_json(d.get("defaults") or {}),
             shapes={name: _polygon(v) for name, v in (d.get("shapes") or {}).items()},
+            limits=MapLimits.from_json(d.get("limits") or {}),
         )
 
 
@@ -488,6 +516,10 @@ class Status:
     other_servers: Tuple[str, ...] = ()
     #: Files the server's map store set aside at start-up (its log says which and why).
     quarantined_files: int = 0
+    #: Robot states refused as ``implausible_state`` since start.
+    implausible_states: int = 0
+    #: Robots whose ids look shared right now: ``{"map", "robot", "refused", "flips"}``.
+    contested_robots: Tuple[Dict[str, Any], ...] = ()
 
     @classmethod
     def from_json(cls, d: Mapping[str, Any]) -> "Status":
@@ -503,6 +535,8 @@ class Status:
             latency_us=Latency.from_json(d["latency_us"]),
             other_servers=tuple(str(z) for z in d.get("other_servers", ())),
             quarantined_files=int(d.get("quarantined_files", 0)),
+            implausible_states=int(d.get("implausible_states", 0)),
+            contested_robots=tuple(dict(c) for c in d.get("contested_robots", ())),
         )
 
 
@@ -553,13 +587,15 @@ class AgentSample:
 @dataclass(frozen=True)
 class FleetRobot:
     """A robot the server filtered on the map: its ``model``, its ``state`` when it last
-    asked, the control ``u`` it was given, and ``age_s``, seconds since."""
+    asked, the control ``u`` it was given, ``age_s``, seconds since, and ``contested``:
+    whether its id looks shared by two senders."""
 
     id: str
     model: str
     state: Tuple[float, ...]
     u: Tuple[float, ...]
     age_s: float
+    contested: bool = False
 
     @classmethod
     def from_json(cls, d: Mapping[str, Any]) -> "FleetRobot":
@@ -570,6 +606,7 @@ class FleetRobot:
             state=_floats(d["state"]),
             u=_floats(d["u"]),
             age_s=_float(d["age_s"]),
+            contested=bool(d.get("contested", False)),
         )
 
 

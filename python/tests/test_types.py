@@ -260,7 +260,7 @@ def test_a_closed_client_refuses_requests(server):
     from polycbf import Client
 
     c = Client(server.endpoint, timeout=2.0)
-    assert c.status().protocol == 3
+    assert c.status().protocol == 4
     c.close()
     c.close()  # idempotent
     with pytest.raises(RuntimeError):

@@ -2,10 +2,12 @@
 //! (`kinematic_unicycle`) at random free poses in the demo warehouse, decoded, filtered
 //! on every core and encoded.
 //!
-//! `cargo run --release -p polycbf-server --example batch_cost -- [ROBOTS] [THREADS] [peers|no-peers] [TILES]`
+//! `cargo run --release -p polycbf-server --example batch_cost -- [ROBOTS] [THREADS] [peers|no-peers] [TILES] [flood]`
 //! (defaults 150 robots a tile, the server's twice the cores, peers on, 1: the demo warehouse; TILES
 //! = 2 or 4 lays out TILES × TILES copies of it side by side, with TILES² times the
-//! robots at the same density)
+//! robots at the same density). `flood` measures the batch and one robot's request
+//! before, during and after 10,000 agents far off and one agent at the map's top speed
+//! with a TTL of 5 s (and shows that one at 1,000 m/s is refused).
 
 #[global_allocator]
 static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
@@ -16,10 +18,12 @@ use std::time::Instant;
 use polycbf_core::model::Model;
 use polycbf_core::nominal::{go_to_goal, GoToGoal};
 use polycbf_core::{signed_distance, Pose, SdOptions};
+use polycbf_proto::AgentSample;
 use polycbf_proto::{
     BatchItem, BatchRequest, FilterRequest, Format, MapUpdate, ParamsPatch, ShapeRef,
 };
-use polycbf_server::service::handle_batch;
+use polycbf_server::agents::take;
+use polycbf_server::service::{filter, handle_batch};
 use polycbf_server::store::{Map, MapStore};
 use rand::{rngs::StdRng, Rng, SeedableRng};
 
@@ -65,6 +69,11 @@ fn main() -> anyhow::Result<()> {
         Some(other) => anyhow::bail!("the third argument is peers or no-peers, not {other:?}"),
     };
     let tiles: usize = arg(4).map_or(Ok(1), |a| a.parse())?;
+    let flood = match arg(5).as_deref() {
+        None => false,
+        Some("flood") => true,
+        Some(other) => anyhow::bail!("the fifth argument is flood or nothing, not {other:?}"),
+    };
     anyhow::ensure!((1..=8).contains(&tiles), "TILES is 1 to 8");
     let robots = per_tile * tiles * tiles;
     let pool = rayon::ThreadPoolBuilder::new()
@@ -143,39 +152,108 @@ fn main() -> anyhow::Result<()> {
     // The batch's robots see each other (peers on, the default); the fleet table holds
     // their entries between rounds, as a server's does between ticks.
     let fleet = polycbf_server::fleet::Fleet::default();
-    // Ten rounds to warm up (allocator, caches, the thread pool), then the measured ones.
     let rounds = (500_000 / robots).clamp(20, 500);
-    let mut times = Vec::with_capacity(rounds);
-    let mut reply = 0;
-    for round in 0..rounds + 10 {
-        let start = Instant::now();
-        let bytes = handle_batch(
+    let tick = |label: &str| -> anyhow::Result<f64> {
+        // Ten rounds to warm up (allocator, caches, the thread pool), then the measured ones.
+        let mut times = Vec::with_capacity(rounds);
+        let mut reply = 0;
+        for round in 0..rounds + 10 {
+            let start = Instant::now();
+            let bytes = handle_batch(
+                &store,
+                &fleet,
+                &pool,
+                "warehouse",
+                Format::Postcard,
+                &payload,
+                start,
+            )
+            .map_err(|e| anyhow::anyhow!("{}", e.message))?;
+            if round >= 10 {
+                times.push(start.elapsed().as_secs_f64() * 1e3);
+            }
+            reply = bytes.len();
+        }
+        times.sort_by(f64::total_cmp);
+        let at = |q: f64| times[((rounds as f64 * q) as usize).min(rounds - 1)];
+        println!(
+            "{label}{robots} robots ({tiles}x{tiles} tiles, peers {}) on {threads} threads: request {} B, reply {reply} B; per batch p50 {:.2} ms, p90 {:.2} ms, p95 {:.2} ms, p99 {:.2} ms, max {:.2} ms; per robot p50 {:.2} µs",
+            if peers { "on" } else { "off" },
+            payload.len(),
+            at(0.5),
+            at(0.9),
+            at(0.95),
+            at(0.99),
+            times[rounds - 1],
+            at(0.5) * 1e3 / robots as f64
+        );
+        Ok(at(0.5))
+    };
+    if !flood {
+        tick("")?;
+        return Ok(());
+    }
+    // The probe's flood: a per-robot request and the batch, before, while 10,000 agents
+    // stand far off and one fast agent counts, and after it has expired.
+    let one = &batch.robots[0];
+    let table = fleet.map("warehouse");
+    let single = |label: &str| -> anyhow::Result<f64> {
+        let mut times = Vec::with_capacity(2000);
+        for _ in 0..2000 {
+            let start = Instant::now();
+            filter(&map, &table, &one.robot, &one.request)
+                .map_err(|e| anyhow::anyhow!("{}", e.message))?;
+            times.push(start.elapsed().as_secs_f64() * 1e6);
+        }
+        times.sort_by(f64::total_cmp);
+        println!("{label}one robot's request: p50 {:.1} µs", times[1000]);
+        Ok(times[1000])
+    };
+    let keys = polycbf_proto::Keys::default();
+    let put = |id: &str, sample: &AgentSample| {
+        let key = keys.agent("warehouse", id);
+        take(
             &store,
             &fleet,
-            &pool,
-            "warehouse",
-            Format::Postcard,
-            &payload,
-            start,
+            &keys,
+            &key,
+            Format::Json,
+            &Format::Json.encode(sample),
         )
-        .map_err(|e| anyhow::anyhow!("{}", e.message))?;
-        if round >= 10 {
-            times.push(start.elapsed().as_secs_f64() * 1e3);
-        }
-        reply = bytes.len();
+    };
+    let outline = vec![[0.2, 0.15], [-0.2, 0.15], [-0.2, -0.15], [0.2, -0.15]];
+    let base = (tick("before: ")?, single("before: ")?);
+    for k in 0..10_000 {
+        let far = AgentSample {
+            shape: outline.clone(),
+            pose: [-500.0 - (k % 100) as f64, -500.0 - (k / 100) as f64, 0.0],
+            velocity: [0.0, 0.0],
+            max_speed: None,
+            ttl_s: Some(60.0),
+        };
+        put(&format!("far{k}"), &far).map_err(|e| anyhow::anyhow!("{}", e.message))?;
     }
-    times.sort_by(f64::total_cmp);
-    let at = |q: f64| times[((rounds as f64 * q) as usize).min(rounds - 1)];
+    let fast = |max_speed: f64| AgentSample {
+        shape: outline.clone(),
+        pose: [0.0, 0.0, 0.0],
+        velocity: [0.0, 0.0],
+        max_speed: Some(max_speed),
+        ttl_s: Some(5.0),
+    };
+    let refused = put("fast", &fast(1000.0)).map_or_else(|e| e.message, |()| "taken".into());
+    println!("an agent of max_speed 1000: {refused}");
+    let top = map.state.limits.max_agent_speed;
+    put("fast", &fast(top)).map_err(|e| anyhow::anyhow!("{}", e.message))?;
+    let during = (tick("during: ")?, single("during: ")?);
+    std::thread::sleep(std::time::Duration::from_secs_f64(5.1));
+    fleet.sweep(Instant::now());
+    let after = (tick("after: ")?, single("after: ")?);
     println!(
-        "{robots} robots ({tiles}x{tiles} tiles, peers {}) on {threads} threads: request {} B, reply {reply} B; per batch p50 {:.2} ms, p90 {:.2} ms, p95 {:.2} ms, p99 {:.2} ms, max {:.2} ms; per robot p50 {:.2} µs",
-        if peers { "on" } else { "off" },
-        payload.len(),
-        at(0.5),
-        at(0.9),
-        at(0.95),
-        at(0.99),
-        times[rounds - 1],
-        at(0.5) * 1e3 / robots as f64
+        "batch during/before {:.2}, after/before {:.2}; request during/before {:.2}, after/before {:.2}",
+        during.0 / base.0,
+        after.0 / base.0,
+        during.1 / base.1,
+        after.1 / base.1
     );
     Ok(())
 }

@@ -18,7 +18,8 @@ use crate::refusal::Refusal;
 use crate::store::{FleetParams, MapStore};
 
 /// Takes the sample put on `key`: an agent on a map the store holds, with a convex shape
-/// and finite numbers, `max_speed >= |velocity|` (default `|velocity|`) and a TTL within
+/// within the map's `max_body_radius` and finite numbers, `|velocity| <= max_speed <=`
+/// the map's `max_agent_speed` (`max_speed` defaults to `|velocity|`) and a TTL within
 /// the fleet's limits (default the map's `fleet_ttl_s`).
 pub fn take(
     store: &MapStore,
@@ -40,13 +41,29 @@ pub fn take(
     let velocity = Vector2::new(sample.velocity[0], sample.velocity[1]);
     let speed = velocity.norm();
     let max_speed = sample.max_speed.unwrap_or(speed);
+    let limits = &m.state.limits;
+    let top = limits.max_agent_speed.min(MAX_SPEED);
     ParamError::check(
         "max_speed",
         max_speed,
-        max_speed >= speed && max_speed <= MAX_SPEED,
-        format!("must be at least |velocity| = {speed} and at most {MAX_SPEED}"),
+        max_speed >= speed && max_speed <= top,
+        format!(
+            "must be at least |velocity| = {speed} and at most map {map:?}'s max_agent_speed \
+             of {top}"
+        ),
     )
     .map_err(|e| e.refusal(""))?;
+    if shape.radius() > limits.max_body_radius {
+        return Err(ErrorBody::new(
+            ErrorCode::LimitExceeded,
+            format!(
+                "shape: reaches {:.3} m from the agent's origin, over map {map:?}'s \
+                 max_body_radius of {} m",
+                shape.radius(),
+                limits.max_body_radius
+            ),
+        ));
+    }
     let ttl = match sample.ttl_s {
         Some(s) => FleetParams::check_ttl("ttl_s", s).map_err(|e| e.refusal(""))?,
         None => FleetParams::of(&m.state.defaults, "defaults")?.ttl,

@@ -296,6 +296,7 @@ pub async fn start(config: ServerConfig) -> anyhow::Result<RunningServer> {
             .build()
             .context("starting the batch threads")?,
     });
+    sweep_fleet(Arc::downgrade(&shared));
     let (sender, receiver) = bounded::<QueuedQuery>(config.queue_capacity.max(1));
     let workers = (0..config.workers.max(1))
         .map(|k| {
@@ -357,6 +358,22 @@ pub async fn start(config: ServerConfig) -> anyhow::Result<RunningServer> {
         workers,
         shared,
     })
+}
+
+/// Frees the fleet's expired entries every [`fleet::SWEEP_PERIOD`], on a thread of its
+/// own, until the server is gone.
+fn sweep_fleet(shared: std::sync::Weak<ServerState>) {
+    let sweep = move || {
+        while let Some(shared) = shared.upgrade() {
+            shared.fleet.sweep(std::time::Instant::now());
+            drop(shared);
+            std::thread::sleep(fleet::SWEEP_PERIOD);
+        }
+    };
+    std::thread::Builder::new()
+        .name("polycbf-sweep".into())
+        .spawn(sweep)
+        .expect("spawning the fleet's sweep");
 }
 
 /// Runs until `shutdown` resolves, then stops gracefully.

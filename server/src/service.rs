@@ -9,7 +9,7 @@ use polycbf_core::cbf::{
 };
 use polycbf_core::controller::{safety_filter_at, FilterStatus};
 use polycbf_core::model::{Input, Model, State};
-use polycbf_core::{ConvexPolygon, Pose};
+use polycbf_core::{signed_distance, ConvexPolygon, Pose, SdOptions};
 use polycbf_proto::limits::{MAX_REQUEST_WORK, MAX_SPEED};
 use polycbf_proto::{
     BarrierKind, BarrierReply, Borrowed, ErrorBody, ErrorCode, FilterOutcome, FilterReply,
@@ -29,6 +29,10 @@ pub use batch::handle_batch;
 /// work. Past this many within reach a robot is in a jam, and the ones left out are
 /// behind the nearest.
 pub const MAX_NEIGHBOURS: usize = 12;
+
+/// The deepest a robot new to the fleet table may lie inside a live robot's predicted
+/// body beyond that robot's margin, metres: room for two localisations that disagree.
+pub const MAX_ARRIVAL_OVERLAP_M: f64 = 0.05;
 
 /// A robot of one request, resolved against its map: what its filter needs and what its
 /// fleet entry keeps.
@@ -72,6 +76,19 @@ fn resolve(map: &Map, id: &str, request: &FilterRequest) -> Result<Robot, ErrorB
             )
         })?,
     };
+    let limits = &map.state.limits;
+    if shape.radius() > limits.max_body_radius {
+        return Err(ErrorBody::new(
+            ErrorCode::LimitExceeded,
+            format!(
+                "shape: reaches {:.3} m from the robot's origin, over map {:?}'s \
+                 max_body_radius of {} m",
+                shape.radius(),
+                map.state.map,
+                limits.max_body_radius
+            ),
+        ));
+    }
     let patch = match &request.params {
         Some(p) => p.or(&map.state.defaults),
         None => map.state.defaults.clone(),
@@ -89,12 +106,14 @@ fn resolve(map: &Map, id: &str, request: &FilterRequest) -> Result<Robot, ErrorB
     let (lo, hi) = params.input_bounds();
     let (p_rate, theta_rate) = model.pose_rate_bound(&state, lo, hi);
     let rate = p_rate + shape.radius() * theta_rate;
-    if rate.is_nan() || rate > MAX_SPEED {
+    let top = limits.max_robot_speed.min(MAX_SPEED);
+    if rate.is_nan() || rate > top {
         return Err(ErrorBody::new(
             ErrorCode::LimitExceeded,
             format!(
-                "params: the input bounds let the robot move at {rate:e} m/s, over the limit \
-                 of {MAX_SPEED}"
+                "params: the input bounds let points of the robot move at {rate:e} m/s, over \
+                 map {:?}'s max_robot_speed of {top} m/s",
+                map.state.map
             ),
         ));
     }
@@ -154,6 +173,55 @@ impl Robot {
             0
         };
         obstacles + neighbours
+    }
+
+    /// Refuses this robot, new to `table` at `now`, if it lies inside one of the robots
+    /// `found` there: deeper than [`MAX_ARRIVAL_OVERLAP_M`] past that robot's margin. No
+    /// robot arrives inside another; a sender that puts a new id on top of a robot
+    /// would flip that robot's control.
+    fn check_arrival(
+        &self,
+        table: &MapFleet,
+        found: &[Neighbour],
+        now: Instant,
+    ) -> Result<(), ErrorBody> {
+        let robots = found.iter().filter(|n| n.kind == EntryKind::Robot);
+        // Most robots have been seen before: the table's lookup is the cheap test.
+        let mut robots = robots.peekable();
+        if robots.peek().is_none() || table.is_live(&self.id, now) {
+            return Ok(());
+        }
+        let pose = self.state.pose();
+        for n in robots {
+            let depth = n.margin + MAX_ARRIVAL_OVERLAP_M;
+            let (c, r) = n.pose.bounding_circle_of(&n.shape);
+            if (c - self.centre).norm() - r - self.radius >= -depth {
+                continue;
+            }
+            let placed;
+            let other = match &n.world {
+                Some(w) => &**w,
+                None => {
+                    placed = n.shape.transformed(n.pose.position(), n.pose.theta);
+                    &placed
+                }
+            };
+            let sd = signed_distance(&self.shape, pose, other, &SdOptions::default())
+                .map_err(|e| e.refusal(""))?;
+            if sd.sd < -depth {
+                return Err(table.refuse(
+                    &self.id,
+                    now,
+                    format!(
+                        "state: robot {:?} is new here and lies {:.3} m deep inside robot {:?} \
+                         (more than its margin of {:.3} m and {MAX_ARRIVAL_OVERLAP_M} m): \
+                         no robot arrives inside another",
+                        self.id, -sd.sd, n.id, n.margin
+                    ),
+                ));
+            }
+        }
+        Ok(())
     }
 
     /// This robot as a neighbour of others in the same batch: current, no margin, placed
@@ -307,6 +375,7 @@ pub fn filter_with<R>(
     let now = Instant::now();
     let r = resolve(map, robot, request)?;
     within_budget("the request", r.work(map))?;
+    fleet.check_plausible(robot, r.state.pose().position(), now)?;
     let found = if r.fleet.peers {
         fleet.near(
             &r.centre,
@@ -317,6 +386,7 @@ pub fn filter_with<R>(
     } else {
         Vec::new()
     };
+    r.check_arrival(fleet, &found, now)?;
     let mut neighbours: Vec<&Neighbour> = found.iter().collect();
     r.nearest(&mut neighbours);
     let (reply, entry) = r.filter(map, &neighbours, now, reply)?;

@@ -131,6 +131,10 @@ async fn drive(
     batch: bool,
     fixed: &[ParryPolygon],
 ) -> (f64, Vec<f64>) {
+    // The last run's entries expire first (the maps' TTL is at most 0.5 s): its robots
+    // are elsewhere, and a robot's state far from its live entry is refused.
+    tokio::time::sleep(Duration::from_millis(600)).await;
+    let id = |k: usize| format!("r{k}");
     let mut x: Vec<Vec<f64>> = starts.to_vec();
     let mut least = least_gap(model, &x, fixed);
     let ticks = (seconds / DT) as usize;
@@ -146,7 +150,7 @@ async fn drive(
                     .iter()
                     .enumerate()
                     .map(|(k, r)| BatchItem {
-                        robot: format!("r{k}"),
+                        robot: id(k),
                         request: r.clone(),
                     })
                     .collect(),
@@ -161,7 +165,7 @@ async fn drive(
         } else {
             let mut u = Vec::new();
             for (k, r) in requests.iter().enumerate() {
-                u.push(client.filter("hall", &format!("r{k}"), r).await.unwrap().u);
+                u.push(client.filter("hall", &id(k), r).await.unwrap().u);
             }
             u
         };
@@ -192,7 +196,7 @@ async fn two_robots_head_on_never_touch() {
     let (server, client) = serve(Vec::new(), 0.5).await;
     for model in Model::ALL {
         for batch in [false, true] {
-            // A fresh map each time: the previous loop's entries are gone.
+            // A fresh map each time, the same for every run.
             client
                 .put_map(
                     "hall",
@@ -433,5 +437,172 @@ async fn peers_are_named_expire_and_a_refused_state_poisons_nobody() {
     let e = client.filter("hall", "wild", &wild).await.unwrap_err();
     assert_eq!(e.code(), Some(ErrorCode::LimitExceeded), "{e}");
     assert!(client.filter("hall", "b", &b).await.is_ok());
+    server.stop().await;
+}
+
+/// No client speaks for another robot: a state under robot `y`'s id far from where `y`
+/// is, a new robot put on top of `y`, and a batch naming a robot twice are refused
+/// `implausible_state`; `z`, driving at `y` from 1.2 m, keeps its barrier to `y`
+/// throughout, and `status` and `fleet/{map}` report `y`'s id as contested.
+#[tokio::test(flavor = "multi_thread")]
+async fn no_client_speaks_for_another_robot() {
+    let (server, client) = serve(Vec::new(), 2.0).await;
+    let model = Model::SingleIntegrator;
+    let y = request(model, &[1.2, 0.0], [1.2, 0.0]);
+    let z = request(model, &[0.0, 0.0], [5.0, 0.0]);
+    let guarded_by_y = |reply: &FilterReply| {
+        reply
+            .barriers
+            .iter()
+            .any(|b| b.kind == BarrierKind::Peer && b.id == "y")
+    };
+    client.filter("hall", "y", &y).await.unwrap();
+    assert!(guarded_by_y(&client.filter("hall", "z", &z).await.unwrap()));
+
+    // Impersonation: `y`'s id, 50 m away.
+    let far = request(model, &[50.0, 0.0], [50.0, 0.0]);
+    let e = client.filter("hall", "y", &far).await.unwrap_err();
+    assert_eq!(e.code(), Some(ErrorCode::ImplausibleState), "{e}");
+    let reply = client.filter("hall", "z", &z).await.unwrap();
+    assert!(guarded_by_y(&reply), "{:?}", reply.barriers);
+
+    // A phantom: a new id on top of `y`.
+    let e = client.filter("hall", "ghost", &y).await.unwrap_err();
+    assert_eq!(e.code(), Some(ErrorCode::ImplausibleState), "{e}");
+    assert!(e.to_string().contains("\"y\""), "{e}");
+    let reply = client.filter("hall", "y", &y).await.unwrap();
+    assert!(
+        reply.barriers.iter().all(|b| b.id != "ghost"),
+        "{:?}",
+        reply.barriers
+    );
+
+    // A batch naming a robot twice: both refused, the other robot answered.
+    let item = |robot: &str, x: f64| BatchItem {
+        robot: robot.into(),
+        request: request(model, &[x, 3.0], [x, 3.0]),
+    };
+    let batch = BatchRequest {
+        robots: vec![item("d", 0.0), item("e", 2.0), item("d", 4.0)],
+        deadline_ms: None,
+    };
+    let results = client.filter_batch("hall", &batch).await.unwrap().results;
+    let codes: Vec<Option<ErrorCode>> = results.iter().map(|r| r.error().map(|e| e.code)).collect();
+    assert_eq!(
+        codes,
+        [
+            Some(ErrorCode::ImplausibleState),
+            None,
+            Some(ErrorCode::ImplausibleState)
+        ]
+    );
+
+    let status = client.status().await.unwrap();
+    assert!(status.implausible_states >= 4, "{status:?}");
+    let contested: Vec<&str> = status
+        .contested_robots
+        .iter()
+        .map(|c| c.robot.as_str())
+        .collect();
+    assert_eq!(contested, ["d", "ghost", "y"], "{status:?}");
+    let table = client.fleet("hall").await.unwrap();
+    let flagged: Vec<(&str, bool)> = table
+        .robots
+        .iter()
+        .map(|r| (r.id.as_str(), r.contested))
+        .collect();
+    assert_eq!(flagged, [("e", false), ("y", true), ("z", false)]);
+    let y_entry = table.robots.iter().find(|r| r.id == "y").unwrap();
+    assert_eq!(y_entry.state, [1.2, 0.0], "y's entry stays where y is");
+    server.stop().await;
+}
+
+/// A name that is not one chunk of a key's safe characters is refused wherever it
+/// appears: a batch's robot ids, obstacle ids and shape names.
+#[tokio::test(flavor = "multi_thread")]
+async fn names_with_wildcards_separators_controls_or_bidi_are_refused() {
+    let (server, client) = serve(Vec::new(), 0.5).await;
+    let model = Model::SingleIntegrator;
+    let bad = ["a/b", "*", "**", "a b", "\n", "r\u{202e}7", "<script>", ""];
+    let batch = BatchRequest {
+        robots: bad
+            .iter()
+            .enumerate()
+            .map(|(k, name)| BatchItem {
+                robot: name.to_string(),
+                request: request(model, &[3.0 * k as f64, 0.0], [0.0, 0.0]),
+            })
+            .collect(),
+        deadline_ms: None,
+    };
+    let results = client.filter_batch("hall", &batch).await.unwrap().results;
+    for (name, r) in bad.iter().zip(&results) {
+        assert_eq!(
+            r.error().map(|e| e.code),
+            Some(ErrorCode::BadKey),
+            "{name:?}"
+        );
+    }
+    assert!(client.fleet("hall").await.unwrap().robots.is_empty());
+    for name in bad {
+        let obstacle = MapUpdate {
+            obstacles: Some(vec![ObstacleSpec {
+                id: name.into(),
+                vertices: vec![[2.0, 0.0], [3.0, 0.0], [3.0, 1.0]],
+            }]),
+            ..MapUpdate::default()
+        };
+        let shape = MapUpdate {
+            obstacles: Some(Vec::new()),
+            shapes: Some([(name.to_string(), ROBOT.to_vec())].into()),
+            ..MapUpdate::default()
+        };
+        for update in [obstacle, shape] {
+            let e = client.put_map("other", &update).await.unwrap_err();
+            assert_eq!(e.code(), Some(ErrorCode::BadRequest), "{name:?}: {e}");
+        }
+    }
+    server.stop().await;
+}
+
+/// A map's limits bound bodies and speeds: a robot larger than `max_body_radius`, one
+/// whose bounds are faster than `max_robot_speed` and an agent faster than
+/// `max_agent_speed` are refused, and a map may raise them.
+#[tokio::test(flavor = "multi_thread")]
+async fn bodies_and_speeds_over_the_map_limits_are_refused() {
+    let (server, client) = serve(Vec::new(), 0.5).await;
+    let model = Model::SingleIntegrator;
+    let big = vec![[6.0, 1.0], [-6.0, 1.0], [-6.0, -1.0], [6.0, -1.0]];
+    let mut large = request(model, &[0.0, 0.0], [1.0, 0.0]);
+    large.shape = ShapeRef::Vertices(big.clone());
+    let e = client.filter("hall", "large", &large).await.unwrap_err();
+    assert_eq!(e.code(), Some(ErrorCode::LimitExceeded), "{e}");
+    assert!(e.to_string().contains("max_body_radius"), "{e}");
+    let mut fast = request(model, &[0.0, 0.0], [1.0, 0.0]);
+    fast.params.as_mut().unwrap().u_max = Some(vec![20.0, 20.0]);
+    let e = client.filter("hall", "fast", &fast).await.unwrap_err();
+    assert!(e.to_string().contains("max_robot_speed"), "{e}");
+    let before = client.status().await.unwrap().bad_agent_samples;
+    let runner = AgentSample {
+        shape: vec![[0.2, 0.15], [-0.2, 0.15], [-0.2, -0.15], [0.2, -0.15]],
+        pose: [0.5, 0.0, 0.0],
+        velocity: [0.0, 0.0],
+        max_speed: Some(1000.0),
+        ttl_s: Some(5.0),
+    };
+    client.put_agent("hall", "runner", &runner).await.unwrap();
+    let deadline = tokio::time::Instant::now() + TIMEOUT;
+    while client.status().await.unwrap().bad_agent_samples == before {
+        assert!(tokio::time::Instant::now() < deadline, "not counted");
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    // Raised by the map's owner, the large robot is served.
+    let mut map = MapUpdate::from(client.get_map("hall").await.unwrap());
+    map.limits = Some(MapLimits {
+        max_body_radius: 10.0,
+        ..MapLimits::default()
+    });
+    client.put_map("hall", &map).await.unwrap();
+    client.filter("hall", "large", &large).await.unwrap();
     server.stop().await;
 }

@@ -13,20 +13,29 @@
 //! `2 (|p'|max + r |θ'|max) age` for a robot (both the real and the predicted pose move at
 //! most that fast from the same start), `(max_speed + |v|) age` for an agent.
 //!
+//! A search widens by the largest reach and speed among the entries that are live now
+//! (`extent`), never by a high-water mark, and the server sweeps expired entries every
+//! [`SWEEP_PERIOD`]. A robot's new state is held to its own live entry, and an id that
+//! two senders seem to share is reported (`contest`).
+//!
 //! One job a file: the entries (`entry`), the table and how entries are stored
 //! (`table`), the cells and the neighbour search (`cells`), prediction (`predict`),
-//! expiry (`expiry`), the wire projection for `fleet/{map}` (`wire`) and batch tags
-//! (`tag`).
+//! expiry and the sweep (`expiry`), the search's extents (`extent`), plausibility and
+//! contested ids (`contest`), the wire projection for `fleet/{map}` (`wire`) and batch
+//! tags (`tag`).
 
 mod cells;
+mod contest;
 mod entry;
 mod expiry;
+mod extent;
 mod predict;
 mod table;
 mod tag;
 mod wire;
 
 pub use entry::{AgentEntry, EntryKind, Neighbour, RobotEntry};
+pub use expiry::SWEEP_PERIOD;
 pub use table::{Fleet, MapFleet};
 pub use tag::{Tag, NO_TAG};
 

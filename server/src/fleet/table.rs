@@ -1,17 +1,20 @@
 //! Every map's table of entries, and how an entry is stored: by name, and listed in the
 //! cell of where it was stored.
 
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::AtomicU64;
 use std::sync::Arc;
 use std::time::Instant;
 
-use polycbf_proto::ContestedRobot;
-
+use dashmap::mapref::entry::Entry;
 use dashmap::DashMap;
+use nalgebra::Vector2;
 use polycbf_core::grid::{Cell, Lattice, FLEET_CELL};
+use polycbf_proto::ContestedRobot;
 use rustc_hash::FxBuildHasher;
 
+use super::contest::{is_flip, position, Contest, Event};
 use super::entry::{AgentEntry, EntryKind, RobotEntry};
+use super::extent::{Extent, Extents};
 use super::tag::{Tag, TagKeys, NO_TAG};
 
 /// The cells the table files by.
@@ -29,70 +32,91 @@ pub(super) struct Member {
     pub(super) tag: Tag,
 }
 
+/// A robot as the table holds it: its entry, the cell and tag it is listed with, and
+/// the position of the entry before it (for [`is_flip`]).
+pub(super) type StoredRobot = (RobotEntry, Cell, Tag, Option<Vector2<f64>>);
+
 /// One map's robots and agents.
 /// Keys are hashed with FxHash: names and cells come from the service's own checks, and
 /// SipHash over a neighbour search's cells was a tenth of a request's time.
 #[derive(Debug, Default)]
 pub struct MapFleet {
-    pub(super) robots: DashMap<Arc<str>, (RobotEntry, Cell, Tag), FxBuildHasher>,
+    pub(super) robots: DashMap<Arc<str>, StoredRobot, FxBuildHasher>,
     pub(super) agents: DashMap<Arc<str>, (AgentEntry, Cell), FxBuildHasher>,
     pub(super) cells: DashMap<Cell, Vec<Member>, FxBuildHasher>,
-    /// The largest `radius + speed · ttl` of any entry so far (f64 bits): how far from
-    /// its cell an entry's body may reach while it counts.
-    reach: AtomicU64,
-    /// The largest speed of any entry so far (f64 bits).
-    max_speed: AtomicU64,
+    /// How far the live entries reach and how fast they move.
+    pub(super) extents: Extents,
+    /// Robot ids' recent signs of a second sender.
+    pub(super) contests: DashMap<Arc<str>, Contest, FxBuildHasher>,
+    /// States refused as implausible, counted with every map's ([`Fleet`]'s).
+    pub(super) implausible: Arc<AtomicU64>,
 }
 
 impl MapFleet {
-    /// How far from its cell's point any entry's body may reach while it counts, metres.
+    /// How far from its cell's point any live entry's body may reach while it counts,
+    /// metres.
     pub(super) fn reach(&self) -> f64 {
-        f64::from_bits(self.reach.load(Ordering::Relaxed))
+        self.extents.reach()
     }
 
-    /// The largest speed of any entry so far, m/s.
+    /// The largest speed of any live entry, m/s.
     pub fn max_speed(&self) -> f64 {
-        f64::from_bits(self.max_speed.load(Ordering::Relaxed))
-    }
-
-    fn widen(&self, reach: f64, speed: f64) {
-        let grow = |cell: &AtomicU64, value: f64| {
-            let _ = cell.fetch_update(Ordering::Relaxed, Ordering::Relaxed, |bits| {
-                (value > f64::from_bits(bits)).then_some(value.to_bits())
-            });
-        };
-        grow(&self.reach, reach);
-        grow(&self.max_speed, speed);
+        self.extents.speed()
     }
 
     /// Stores robot `id`'s latest entry, from the batch tagged `tag` or from a request of
     /// its own ([`NO_TAG`]).
     pub fn put_robot(&self, id: &str, entry: RobotEntry, tag: Tag) {
         let pose = entry.model.pose(&entry.state);
-        let (centre, radius) = pose.bounding_circle_of(&entry.shape);
+        let (centre, _) = pose.bounding_circle_of(&entry.shape);
         let cell = lattice().cell_of(&centre);
-        self.widen(radius + entry.rate * entry.ttl.as_secs_f64(), entry.rate);
+        let extent = Extent::of_robot(&entry);
+        let (at, here) = (entry.at, pose.position());
         let id: Arc<str> = Arc::from(id);
-        let from = self
-            .robots
-            .insert(id.clone(), (entry, cell, tag))
-            .map(|(_, c, was)| (c, was));
+        // The extents change while the entry's shard is held: each entry counted once.
+        let (from, flip) = match self.robots.entry(id.clone()) {
+            Entry::Occupied(mut o) => {
+                let (last, c, was, before) = o.get();
+                let flip = is_flip(last, *before, here, at);
+                self.extents
+                    .replace(Some(Extent::of_robot(last)), Some(extent));
+                let (from, earlier) = ((*c, *was), position(last));
+                o.insert((entry, cell, tag, Some(earlier)));
+                (Some(from), flip)
+            }
+            Entry::Vacant(v) => {
+                self.extents.replace(None, Some(extent));
+                v.insert((entry, cell, tag, None));
+                (None, false)
+            }
+        };
+        if flip {
+            self.record(&id, at, Event::Flip);
+        }
         self.move_member(&id, EntryKind::Robot, tag, from, cell);
     }
 
     /// Stores agent `id`'s latest sample.
     pub fn put_agent(&self, id: &str, entry: AgentEntry) {
-        let (centre, radius) = entry.pose.bounding_circle_of(&entry.shape);
+        let (centre, _) = entry.pose.bounding_circle_of(&entry.shape);
         let cell = lattice().cell_of(&centre);
-        self.widen(
-            radius + entry.max_speed * entry.ttl.as_secs_f64(),
-            entry.max_speed,
-        );
+        let extent = Extent::of_agent(&entry);
         let id: Arc<str> = Arc::from(id);
-        let from = self
-            .agents
-            .insert(id.clone(), (entry, cell))
-            .map(|(_, c)| (c, NO_TAG));
+        let from = match self.agents.entry(id.clone()) {
+            Entry::Occupied(mut o) => {
+                let (last, c) = o.get();
+                self.extents
+                    .replace(Some(Extent::of_agent(last)), Some(extent));
+                let c = *c;
+                o.insert((entry, cell));
+                Some((c, NO_TAG))
+            }
+            Entry::Vacant(v) => {
+                self.extents.replace(None, Some(extent));
+                v.insert((entry, cell));
+                None
+            }
+        };
         self.move_member(&id, EntryKind::Agent, NO_TAG, from, cell);
     }
 }
@@ -105,8 +129,8 @@ pub struct Fleet {
     pub(super) tag_keys: TagKeys,
     /// Agent samples refused (a put has no reply).
     pub bad_agent_samples: AtomicU64,
-    /// Robot states refused as implausible.
-    pub implausible_states: AtomicU64,
+    /// Robot states refused as implausible, on every map.
+    pub implausible_states: Arc<AtomicU64>,
 }
 
 impl Fleet {
@@ -115,7 +139,16 @@ impl Fleet {
         if let Some(m) = self.maps.get(map) {
             return m.clone();
         }
-        self.maps.entry(map.to_string()).or_default().clone()
+        let counter = &self.implausible_states;
+        self.maps
+            .entry(map.to_string())
+            .or_insert_with(|| {
+                Arc::new(MapFleet {
+                    implausible: counter.clone(),
+                    ..MapFleet::default()
+                })
+            })
+            .clone()
     }
 
     /// The [`Tag`] of a batch of robots `names`, in order: a keyed hash under the
@@ -124,9 +157,21 @@ impl Fleet {
         self.tag_keys.tag(names)
     }
 
-    /// The robots, on every map, whose ids look shared at `now`.
-    pub fn contested(&self, _now: Instant) -> Vec<ContestedRobot> {
-        Vec::new()
+    /// The robots, on every map, whose ids look shared at `now`, by map and id.
+    pub fn contested(&self, now: Instant) -> Vec<ContestedRobot> {
+        let mut out: Vec<ContestedRobot> = (self.maps.iter())
+            .flat_map(|m| m.contested(m.key(), now))
+            .collect();
+        out.sort_by(|a, b| (&a.map, &a.robot).cmp(&(&b.map, &b.robot)));
+        out
+    }
+
+    /// Frees every map's expired entries and stale contest records.
+    pub fn sweep(&self, now: Instant) {
+        let maps: Vec<Arc<MapFleet>> = self.maps.iter().map(|m| m.value().clone()).collect();
+        for m in maps {
+            m.sweep(now);
+        }
     }
 
     /// Forgets a map's fleet (the map was deleted).

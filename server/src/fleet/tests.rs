@@ -210,3 +210,135 @@ fn entries_carry_the_tag_of_their_latest_put() {
     table.put_robot("a", robot(0.1, 0.0, 0.0, t0), tag);
     assert_eq!(seen(&table), ["c"]);
 }
+
+fn agent(x: f64, max_speed: f64, at: Instant, ttl: Duration) -> AgentEntry {
+    AgentEntry {
+        shape: square(),
+        pose: Pose::new(x, 0.0, 0.0),
+        velocity: Vector2::zeros(),
+        max_speed,
+        at,
+        ttl,
+    }
+}
+
+/// One fast agent widens every search only while it counts: once it is replaced by a
+/// slow sample, or expires and is swept, the search's terms fall back to the slow
+/// entries', and the sweep frees every expired entry and its cell.
+#[test]
+fn the_search_widens_only_while_a_wide_entry_counts() {
+    let fleet = MapFleet::default();
+    let t0 = Instant::now();
+    for k in 0..1000 {
+        let e = agent(200.0 + k as f64, 1.0, t0, Duration::from_secs(10));
+        fleet.put_agent(&format!("far{k}"), e);
+    }
+    let baseline = (fleet.reach(), fleet.max_speed());
+    // (0.25·√2 bounding radius + 1 m/s · 10 s), rounded up to a sixteenth.
+    assert!((baseline.0 - 10.375).abs() < 1e-12, "{baseline:?}");
+    assert_eq!(baseline.1, 1.0);
+    fleet.put_agent("fast", agent(0.0, 1000.0, t0, Duration::from_secs(5)));
+    assert!(fleet.reach() > 5000.0 && fleet.max_speed() == 1000.0);
+    // The search from the origin now spans the far agents (it finds none of them).
+    assert!(fleet.reach() + 1.0 > 1200.0);
+    assert_eq!(
+        fleet
+            .near(&Vector2::zeros(), |_| 1.0, t0, |_, _| false)
+            .len(),
+        1
+    );
+    // Replaced by a slow sample: back at once.
+    fleet.put_agent("fast", agent(0.0, 1.0, t0, Duration::from_secs(5)));
+    assert_eq!((fleet.reach(), fleet.max_speed()), baseline);
+    assert_eq!(
+        fleet
+            .near(&Vector2::zeros(), |_| 1.0, t0, |_, _| false)
+            .len(),
+        1
+    );
+    // Fast again, then past its TTL: the sweep frees it, no search needed.
+    let t1 = t0 + Duration::from_secs(1);
+    fleet.put_agent("fast", agent(0.0, 1000.0, t1, Duration::from_secs(5)));
+    fleet.put_robot("r", robot(0.0, 0.0, 0.0, t1), NO_TAG);
+    fleet.sweep(t1 + Duration::from_secs(6));
+    assert_eq!((fleet.reach(), fleet.max_speed()), baseline);
+    assert!(fleet.agents.get("fast").is_none() && fleet.robots.get("r").is_none());
+    // And once everything has expired, nothing is left: entries, cells, extents.
+    fleet.sweep(t0 + Duration::from_secs(11));
+    assert!(fleet.agents.is_empty() && fleet.robots.is_empty() && fleet.cells.is_empty());
+    assert_eq!((fleet.reach(), fleet.max_speed()), (0.0, 0.0));
+}
+
+/// A state farther from the robot's live entry than its bounds allow is refused, the
+/// entry left where it was and the id reported; a near one is taken, and so is any once
+/// the entry has expired.
+#[test]
+fn a_state_its_entry_rules_out_is_refused() {
+    use polycbf_proto::limits::PLAUSIBILITY_MARGIN_M;
+    use polycbf_proto::ErrorCode;
+    let fleet = Fleet::default();
+    let table = fleet.map("m");
+    let t0 = Instant::now();
+    table.put_robot("y", robot(0.0, 0.0, 0.0, t0), NO_TAG);
+    let t = t0 + Duration::from_millis(100);
+    // Rate 1 m/s over 0.1 s, plus the margin.
+    let edge = 0.1 + PLAUSIBILITY_MARGIN_M;
+    assert!(table
+        .check_plausible("y", Vector2::new(edge - 1e-9, 0.0), t)
+        .is_ok());
+    let e = table
+        .check_plausible("y", Vector2::new(edge + 1e-3, 0.0), t)
+        .unwrap_err();
+    assert_eq!(e.code, ErrorCode::ImplausibleState, "{e}");
+    let e = table
+        .check_plausible("y", Vector2::new(50.0, 0.0), t)
+        .unwrap_err();
+    assert!(e.message.contains("\"y\""), "{e}");
+    assert_eq!(table.robots.get("y").unwrap().0.state, vec![0.0, 0.0]);
+    assert_eq!(
+        fleet
+            .implausible_states
+            .load(std::sync::atomic::Ordering::Relaxed),
+        2
+    );
+    assert!(table.is_contested("y", t));
+    let listed = fleet.contested(t);
+    assert_eq!(listed.len(), 1);
+    assert_eq!(
+        (listed[0].map.as_str(), listed[0].robot.as_str()),
+        ("m", "y")
+    );
+    assert_eq!((listed[0].refused, listed[0].flips), (2, 0));
+    assert!(table.table("m", t).robots[0].contested);
+    // Other ids are untouched; past the TTL anything goes; past the window it is clear.
+    assert!(table
+        .check_plausible("z", Vector2::new(50.0, 0.0), t)
+        .is_ok());
+    let late = t0 + Duration::from_millis(600);
+    assert!(table
+        .check_plausible("y", Vector2::new(50.0, 0.0), late)
+        .is_ok());
+    let clear = t + Duration::from_secs_f64(polycbf_proto::limits::CONTESTED_WINDOW_S + 0.1);
+    assert!(!table.is_contested("y", clear));
+    table.sweep(clear);
+    assert!(table.contests.is_empty());
+}
+
+/// Two senders a little apart on one id, both plausible, make its entry jump back and
+/// forth: reported after two flips. A robot that drives, stops and backs up within its
+/// bounds is not.
+#[test]
+fn an_entry_that_flips_between_two_places_is_contested() {
+    let table = MapFleet::default();
+    let t0 = Instant::now();
+    let at = |ms: u64| t0 + Duration::from_millis(ms);
+    for (k, x) in [0.0, 0.4, 0.0, 0.4].into_iter().enumerate() {
+        table.put_robot("y", robot(x, 0.0, 0.0, at(10 * k as u64)), NO_TAG);
+    }
+    assert!(table.is_contested("y", at(40)));
+    // 1 m/s for 10 ms a step: forward, forward, back, back.
+    for (k, x) in [0.0, 0.01, 0.02, 0.01, 0.0].into_iter().enumerate() {
+        table.put_robot("w", robot(x, 0.0, 0.0, at(10 * k as u64)), NO_TAG);
+    }
+    assert!(!table.is_contested("w", at(50)));
+}

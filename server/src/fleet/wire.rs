@@ -21,7 +21,7 @@ impl MapFleet {
                 state: e.0.state.clone(),
                 u: e.0.u.clone(),
                 age_s: age(e.0.at),
-                contested: false,
+                contested: self.is_contested(e.key(), now),
             })
             .collect();
         let mut agents: Vec<FleetAgent> = self

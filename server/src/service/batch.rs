@@ -2,7 +2,7 @@
 //! batch's other robots (found on a grid of the batch's own) and the fleet's entries,
 //! on the batch pool.
 
-use std::collections::HashSet;
+use std::collections::{HashMap, HashSet};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
@@ -147,6 +147,8 @@ impl BatchSnapshot {
         reply: impl FnOnce(FilterReply<Borrowed<'_>>) -> R,
     ) -> Result<(R, RobotEntry), ErrorBody> {
         let r = self.robots[k].as_ref().map_err(Clone::clone)?;
+        self.table
+            .check_plausible(&r.id, r.state.pose().position(), self.now)?;
         if !r.fleet.peers {
             return r.filter(&self.map, &[], self.now, reply);
         }
@@ -156,11 +158,44 @@ impl BatchSnapshot {
             self.now,
             |id, tag| tag == self.tag || self.names.contains(id),
         );
+        r.check_arrival(&self.table, &found, self.now)?;
         let mut neighbours = self.grid.near(&self.robots, k);
         neighbours.extend(found.iter());
         r.nearest(&mut neighbours);
         r.filter(&self.map, &neighbours, self.now, reply)
     }
+}
+
+/// `resolved` with every robot that `items` names more than once refused
+/// `implausible_state`: one batch speaks for a robot once.
+fn refuse_repeats<T>(
+    table: &MapFleet,
+    items: &[BatchItem],
+    mut resolved: Vec<Result<T, ErrorBody>>,
+    now: Instant,
+) -> Vec<Result<T, ErrorBody>> {
+    let mut seen: HashMap<&str, usize, FxBuildHasher> = HashMap::default();
+    for item in items {
+        *seen.entry(item.robot.as_str()).or_default() += 1;
+    }
+    if seen.len() == items.len() {
+        return resolved;
+    }
+    for (item, result) in items.iter().zip(&mut resolved) {
+        let times = seen[item.robot.as_str()];
+        if times > 1 {
+            *result = Err(table.refuse(
+                &item.robot,
+                now,
+                format!(
+                    "robot: {:?} is named {times} times in this batch; a batch speaks for a \
+                     robot once",
+                    item.robot
+                ),
+            ));
+        }
+    }
+    resolved
 }
 
 /// `batch/{map}`: one result per robot, in order, computed on `pool`; a bad robot fails
@@ -207,7 +242,9 @@ pub fn handle_batch(
         })
     };
     let tag = fleet.batch_tag(items.iter().map(|i| i.robot.as_str()));
-    let snapshot = BatchSnapshot::new(m, fleet.map(map), tag, &items, resolved, now);
+    let table = fleet.map(map);
+    let resolved = refuse_repeats(&table, &items, resolved, now);
+    let snapshot = BatchSnapshot::new(m, table, tag, &items, resolved, now);
     let work = (snapshot.robots.iter().flatten())
         .map(|r| r.work(&snapshot.map))
         .fold(0usize, usize::saturating_add);

@@ -13,8 +13,8 @@ use std::sync::OnceLock;
 use harness::{Harness, DEMO};
 use polycbf_proto::limits::{MAX_BATCH, MAX_OBSTACLES, MAX_PAYLOAD_BYTES, MAX_VERTICES};
 use polycbf_proto::{
-    AgentSample, BatchItem, BatchRequest, FilterRequest, Format, MapUpdate, ObstacleSpec, Order,
-    ParamsPatch, ShapeRef,
+    AgentSample, BatchItem, BatchRequest, FilterRequest, Format, MapLimits, MapUpdate,
+    ObstacleSpec, Order, ParamsPatch, ShapeRef,
 };
 use proptest::prelude::*;
 use proptest::test_runner::Config;
@@ -441,12 +441,28 @@ fn map_update() -> BoxedStrategy<MapUpdate> {
             prop::collection::vec(prop_oneof!["o[0-9]", name()], 0..3),
         ),
         prop::bool::weighted(0.05),
+        prop::option::weighted(
+            0.2,
+            (
+                or_wild(0.0..200.0, 3),
+                or_wild(0.0..2000.0, 3),
+                or_wild(0.0..2000.0, 3),
+            )
+                .prop_map(|(max_body_radius, max_robot_speed, max_agent_speed)| {
+                    MapLimits {
+                        max_body_radius,
+                        max_robot_speed,
+                        max_agent_speed,
+                    }
+                }),
+        ),
     )
         .prop_map(
-            |(obstacles, defaults, shapes, upsert, remove, delete)| MapUpdate {
+            |(obstacles, defaults, shapes, upsert, remove, delete, limits)| MapUpdate {
                 obstacles,
                 defaults,
                 shapes,
+                limits,
                 upsert,
                 remove,
                 delete,
