@@ -79,10 +79,12 @@ async fn typed_calls_and_typed_errors() {
 
     let mut bad = request.clone();
     bad.state = vec![1.0];
+    // The batch speaks for `r1` (where it is) and a new robot `c` on the same spot: a
+    // batch's own robots may stand anywhere among themselves.
     let batch = BatchRequest {
         robots: vec![
             BatchItem {
-                robot: "a".into(),
+                robot: "r1".into(),
                 request: request.clone(),
             },
             BatchItem {

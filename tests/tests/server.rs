@@ -65,9 +65,9 @@ async fn put(
     .await
 }
 
-/// Version 3 writes maps on `admin/maps/{map}` only: a payload on the read key is refused
-/// naming the write key, in version 2 and 3 alike, and a version 2 read is answered in
-/// version 2.
+/// Maps are written on `admin/maps/{map}` only: a payload on the read key is refused
+/// naming the write key; a request of an older version is refused `version_mismatch`; a
+/// reply carries the version it speaks.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn map_writes_have_their_own_key() {
     let dir = tempfile::tempdir().unwrap();
@@ -79,6 +79,23 @@ async fn map_writes_have_their_own_key() {
         delete: true,
         ..MapUpdate::default()
     });
+    let outcome = raw_get(
+        &s,
+        "polycbf/maps/hall",
+        Some(write.clone()),
+        Format::Json,
+        Some(version_attachment()),
+    )
+    .await
+    .expect("a reply");
+    let err: ErrorReply = Format::Json.decode_reply(&outcome.unwrap_err()).unwrap();
+    assert_eq!(err.error.code, ErrorCode::BadRequest);
+    assert!(
+        err.error.message.contains("polycbf/admin/maps/hall"),
+        "{}",
+        err.error.message
+    );
+    // A client of an older protocol is told to upgrade, on any key.
     for version in [2, 3] {
         let outcome = raw_get(
             &s,
@@ -90,12 +107,7 @@ async fn map_writes_have_their_own_key() {
         .await
         .expect("a reply");
         let err: ErrorReply = Format::Json.decode_reply(&outcome.unwrap_err()).unwrap();
-        assert_eq!(err.error.code, ErrorCode::BadRequest);
-        assert!(
-            err.error.message.contains("polycbf/admin/maps/hall"),
-            "{}",
-            err.error.message
-        );
+        assert_eq!(err.error.code, ErrorCode::VersionMismatch);
     }
     // The map is still there, and a read without an update on the write key is refused.
     let state: MapState = get::<(), _>(&s, "polycbf/maps/hall", None, Format::Json)
@@ -107,8 +119,8 @@ async fn map_writes_have_their_own_key() {
         .unwrap_err();
     assert_eq!(err.error.code, ErrorCode::BadRequest);
 
-    // Each reply speaks the request's version.
-    for version in [2u16, 3] {
+    // The reply speaks the request's version.
+    for version in [PROTOCOL_VERSION] {
         let replies = s
             .get("polycbf/maps/hall")
             .attachment(attachment_of(version))

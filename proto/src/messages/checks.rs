@@ -3,8 +3,8 @@
 use std::collections::BTreeMap;
 
 use super::{
-    AgentSample, BatchItem, BatchRequest, FilterRequest, MapState, MapUpdate, ObstacleSpec,
-    ParamsPatch, ShapeRef,
+    AgentSample, BatchItem, BatchRequest, FilterRequest, MapLimits, MapState, MapUpdate,
+    ObstacleSpec, ParamsPatch, ShapeRef, MAX_BODY_RADIUS,
 };
 use crate::error::{ErrorBody, ErrorCode};
 use crate::limits::*;
@@ -55,6 +55,28 @@ fn obstacles_limit(what: &str, obstacles: &[ObstacleSpec]) -> Result<(), ErrorBo
     Ok(())
 }
 
+fn map_limits(l: &MapLimits) -> Result<(), ErrorBody> {
+    for (what, v, max) in [
+        ("limits.max_body_radius", l.max_body_radius, MAX_BODY_RADIUS),
+        ("limits.max_robot_speed", l.max_robot_speed, MAX_SPEED),
+        ("limits.max_agent_speed", l.max_agent_speed, MAX_SPEED),
+    ] {
+        if !v.is_finite() {
+            return Err(ErrorBody::new(
+                ErrorCode::NonFinite,
+                format!("{what}: {v} is not finite"),
+            ));
+        }
+        if !(v > 0.0 && v <= max) {
+            return Err(ErrorBody::new(
+                ErrorCode::BadParams,
+                format!("{what}: {v} must be > 0 and at most {max}"),
+            ));
+        }
+    }
+    Ok(())
+}
+
 fn shapes_limit(shapes: &BTreeMap<String, Vec<[f64; 2]>>) -> Result<(), ErrorBody> {
     limit("shapes", shapes.len(), MAX_SHAPES)?;
     for (name, v) in shapes {
@@ -90,6 +112,9 @@ impl Limits for MapUpdate {
         if let Some(d) = &self.defaults {
             d.check_limits()?;
         }
+        if let Some(l) = &self.limits {
+            map_limits(l)?;
+        }
         Ok(())
     }
 }
@@ -101,6 +126,7 @@ impl Limits for MapState {
             .map_err(|e| ErrorBody::new(ErrorCode::BadKey, e.to_string()))?;
         obstacles_limit("obstacles", &self.obstacles)?;
         shapes_limit(&self.shapes)?;
+        map_limits(&self.limits)?;
         self.defaults.check_limits()
     }
 }
