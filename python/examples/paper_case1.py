@@ -24,6 +24,7 @@ docs/benchmarks.md.
 from __future__ import annotations
 
 import argparse
+import os
 import json
 import math
 import sys
@@ -36,7 +37,9 @@ from polycbf import Client, Params, PolycbfError
 ROOT = Path(__file__).resolve().parents[2]
 SCENARIO = ROOT / "scenarios" / "paper" / "case1.json"
 MAP = "paper-case1"
-ROBOT = "case1"
+# One id per run: the service holds a robot's state to its live entry, so a second run
+# started within the map's fleet TTL under the same id would be refused as implausible.
+ROBOT = f"case1-{os.getpid()}"
 DT = 0.01  # s, the simulator's tick
 GAIN = 1.5  # 1/s, of the nominal velocity k (goal - x)
 H_TOLERANCE = -1e-6  # m: any h below this is a violation
@@ -73,7 +76,8 @@ def run(args: argparse.Namespace) -> int:
         ack = client.put_map(
             MAP,
             [(o["id"], o["vertices"]) for o in scenario["obstacles"]],
-            defaults=cbf,
+            # The paper's case is one robot among obstacles: no peers to meet.
+            defaults={**cbf, "peers": False},
             shapes={"robot": scenario["robot"]},
         )
         print(f"map {ack.map!r} version {ack.version}: {ack.obstacles} obstacle(s)")

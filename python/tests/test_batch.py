@@ -90,5 +90,5 @@ def test_what_concerns_the_whole_batch_raises(client, hall):
 def test_a_robot_name_over_the_limit_fails_alone(client, hall):
     results = client.filter_batch(hall, [("r" * 129, GOOD), ("r2", GOOD)])
     assert [r.ok for r in results] == [False, True]
-    assert results[0].error.code == "bad_request"
+    assert results[0].error.code == "bad_key"
     assert "robot" in results[0].error.message

@@ -80,11 +80,12 @@ def test_barriers_equal_polycbf_sdf(client, obstacle_map, model, shape):
     speed = 0.7
     replies, cases = [], []
     seed = sorted(MODELS).index(model) * 10 + len(shape)  # fixed per case
-    for x, y, theta in poses(seed=seed, n=12):
+    # A robot of its own for each pose: one robot does not jump between them.
+    for k, (x, y, theta) in enumerate(poses(seed=seed, n=12)):
         if model == "single_integrator":
             theta = 0.0  # pure translation at heading 0
         state = MODELS[model](x, y, theta, speed)
-        reply = client.filter(obstacle_map, "r1", shape, model, state, [0.0, 0.0], PARAMS)
+        reply = client.filter(obstacle_map, f"{shape}-{model}-{k}", shape, model, state, [0.0, 0.0], PARAMS)
         kinds_ids = [(b.kind, b.id) for b in reply.barriers]
         assert kinds_ids == [("obstacle", o) for o, _ in OBSTACLES], "none skipped"
         replies.append((state, reply))
@@ -129,10 +130,10 @@ def test_the_filter_meets_every_constraint_within_the_bounds(client, obstacle_ma
     }
     rng = random.Random(7)
     statuses = set()
-    for x, y, theta in poses(seed=11, n=25):
+    for k, (x, y, theta) in enumerate(poses(seed=11, n=25)):
         state = MODELS[model](x, y, theta, 0.5)
         u_nom = [rng.uniform(-3, 3), rng.uniform(-3, 3)]
-        reply = client.filter(obstacle_map, "r2", "tri", model, state, u_nom, params)
+        reply = client.filter(obstacle_map, f"{model}-{k}", "tri", model, state, u_nom, params)
         statuses.add(reply.status)
         assert all(
             lo - QP_TOL <= u <= hi + QP_TOL
