@@ -38,7 +38,20 @@ impl Aabb {
     }
 }
 
-/// Boxes binned by the cells they overlap, in compressed rows.
+/// The most cell entries a [`BoxGrid`] lists: on average 16 boxes in each of its
+/// [`MAX_CELLS`] cells (4 MiB of indices).
+pub const MAX_LISTED: usize = 16 * MAX_CELLS;
+
+/// Boxes binned by the cells they overlap, in compressed rows, and the boxes too large to
+/// list cell by cell in one list that every query checks.
+///
+/// A box covering many cells would be listed in each of them: 4,096 boxes over a whole
+/// grid of [`MAX_CELLS`] cells are 268 million entries, a gigabyte and seconds to build.
+/// Boxes are listed smallest first (by cells covered) while the entries stay within
+/// [`MAX_LISTED`]; the rest, the largest, go into the list every query checks. So the
+/// memory and the build time are bounded for any boxes (`O(n log n +` [`MAX_LISTED`] `+`
+/// [`MAX_CELLS`]`)`), and a query's answer is what it would be if every box were listed:
+/// each candidate is kept by its distance alone.
 #[derive(Debug, Clone)]
 pub struct BoxGrid {
     boxes: Vec<Aabb>,
@@ -46,15 +59,23 @@ pub struct BoxGrid {
     /// cells.
     lattice: Lattice,
     dims: (usize, usize),
-    /// `items[starts[c]..starts[c + 1]]` are the boxes overlapping cell `c`.
+    /// `items[starts[c]..starts[c + 1]]` are the listed boxes overlapping cell `c`,
+    /// ascending.
     starts: Vec<u32>,
     items: Vec<u32>,
+    /// The boxes listed in no cell, ascending: every query checks them.
+    everywhere: Vec<u32>,
 }
 
 impl BoxGrid {
     /// A grid over `boxes` with cells of about `cell` metres (grown to keep the grid
     /// within [`MAX_CELLS`]). Indices are positions in `boxes`.
     pub fn new(boxes: Vec<Aabb>, cell: f64) -> Self {
+        Self::listing(boxes, cell, MAX_LISTED)
+    }
+
+    /// [`BoxGrid::new`] with at most `budget` cell entries.
+    fn listing(boxes: Vec<Aabb>, cell: f64, budget: usize) -> Self {
         let mut lo = Vector2::repeat(f64::INFINITY);
         let mut hi = Vector2::repeat(f64::NEG_INFINITY);
         for b in &boxes {
@@ -81,22 +102,60 @@ impl BoxGrid {
             dims,
             starts: Vec::new(),
             items: Vec::new(),
+            everywhere: Vec::new(),
         };
-        let mut per_cell = vec![Vec::new(); dims.0 * dims.1];
-        for (k, b) in grid.boxes.iter().enumerate() {
-            let (x0, y0) = grid.cell_of(&b.min);
-            let (x1, y1) = grid.cell_of(&b.max);
+        // Each box's cells, and which boxes fit the budget: the smallest first.
+        let spans: Vec<((usize, usize), (usize, usize))> = grid
+            .boxes
+            .iter()
+            .map(|b| (grid.cell_of(&b.min), grid.cell_of(&b.max)))
+            .collect();
+        let covered = |k: usize| {
+            let ((x0, y0), (x1, y1)) = spans[k];
+            (x1 - x0 + 1) * (y1 - y0 + 1)
+        };
+        let mut by_size: Vec<usize> = (0..spans.len()).collect();
+        by_size.sort_by_key(|&k| covered(k));
+        let mut listed = vec![false; spans.len()];
+        let mut entries = 0;
+        for &k in &by_size {
+            if entries + covered(k) > budget {
+                break;
+            }
+            entries += covered(k);
+            listed[k] = true;
+        }
+        // Compressed rows by counting: each listed box once to count its cells, once to
+        // file it, in index order so that each cell's list ascends.
+        let mut starts = vec![0u32; dims.0 * dims.1 + 1];
+        let each_cell = |k: usize, f: &mut dyn FnMut(usize)| {
+            let ((x0, y0), (x1, y1)) = spans[k];
             for cy in y0..=y1 {
                 for cx in x0..=x1 {
-                    per_cell[cy * dims.0 + cx].push(k as u32);
+                    f(cy * dims.0 + cx);
                 }
             }
+        };
+        for k in (0..spans.len()).filter(|&k| listed[k]) {
+            each_cell(k, &mut |c| starts[c + 1] += 1);
         }
-        grid.starts.push(0);
-        for c in per_cell {
-            grid.items.extend(c);
-            grid.starts.push(grid.items.len() as u32);
+        for c in 1..starts.len() {
+            starts[c] += starts[c - 1];
         }
+        let mut next = starts.clone();
+        let mut items = vec![0u32; entries];
+        for k in 0..spans.len() {
+            if listed[k] {
+                each_cell(k, &mut |c| {
+                    items[next[c] as usize] = k as u32;
+                    next[c] += 1;
+                });
+            } else {
+                grid.everywhere.push(k as u32);
+            }
+        }
+        grid.starts = starts;
+        grid.items = items;
         grid
     }
 
@@ -135,6 +194,7 @@ impl BoxGrid {
                 out.extend(cell.iter().map(|&k| k as usize));
             }
         }
+        out.extend(self.everywhere.iter().map(|&k| k as usize));
         out.sort_unstable();
         out.dedup();
         out.retain(|&k| self.boxes[k].distance(centre) <= radius);
@@ -171,6 +231,49 @@ mod tests {
             let want: Vec<usize> = (0..boxes.len()).filter(|&k| boxes[k].distance(&centre) <= radius).collect();
             prop_assert_eq!(got, want);
         }
+
+        /// With boxes of every size, some huge, and a budget that lists only some: the
+        /// grid still finds exactly what a scan finds, and lists within its budget.
+        #[test]
+        fn the_boxes_left_unlisted_are_still_found(
+            boxes in prop::collection::vec(
+                (-50.0..50.0f64, -50.0..50.0f64, prop_oneof![3 => 0.01..8.0f64, 1 => 8.0..1e9f64]),
+                0..120,
+            ),
+            cell in 0.1..10.0f64,
+            budget in 0..3000usize,
+            cx in -80.0..80.0f64, cy in -80.0..80.0f64, radius in 0.0..30.0f64,
+        ) {
+            let boxes: Vec<Aabb> = boxes.into_iter().map(|(x, y, s)| square(x, y, s)).collect();
+            let grid = BoxGrid::listing(boxes.clone(), cell, budget);
+            prop_assert!(grid.items.len() <= budget);
+            prop_assert_eq!(grid.starts.len(), grid.dims.0 * grid.dims.1 + 1);
+            let centre = Vector2::new(cx, cy);
+            let mut got = Vec::new();
+            grid.within(&centre, radius, &mut got);
+            let want: Vec<usize> = (0..boxes.len()).filter(|&k| boxes[k].distance(&centre) <= radius).collect();
+            prop_assert_eq!(got, want);
+        }
+    }
+
+    /// The hostile map: 4,096 copies of a ±1e9 square, each over the whole grid, listed
+    /// cell by cell until the budget and checked by every query after it. It was 268
+    /// million entries (1.75 GB, 9.7 s to build in the map store).
+    #[test]
+    fn boxes_over_the_whole_grid_stay_within_the_budget() {
+        let mut boxes = vec![square(-1e9, -1e9, 2e9); 4096];
+        boxes.push(square(0.0, 0.0, 1.0));
+        let grid = BoxGrid::new(boxes, 2.0);
+        let cells = grid.dims.0 * grid.dims.1;
+        assert!(cells <= MAX_CELLS && cells > MAX_CELLS / 2, "{cells}");
+        assert!(grid.items.len() <= MAX_LISTED, "{}", grid.items.len());
+        // The small square, then as many whole-grid squares as fit.
+        assert_eq!(grid.everywhere.len(), 4096 - (MAX_LISTED - 1) / cells);
+        let mut out = Vec::new();
+        grid.within(&Vector2::new(0.5, 0.5), 0.1, &mut out);
+        assert_eq!(out, (0..4097).collect::<Vec<_>>());
+        grid.within(&Vector2::new(5e8, 5e8), 0.1, &mut out);
+        assert_eq!(out, (0..4096).collect::<Vec<_>>());
     }
 
     #[test]
