@@ -215,8 +215,9 @@ impl CbfParams {
     pub const MAX_MARGIN: f64 = 1e6;
 
     /// Checks what does not depend on the model: the gains, margins and orders, and that
-    /// the bounds given are finite (their lengths are the model's business, see
-    /// [`validate`](Self::validate)). For defaults that robots of any model will use.
+    /// the bounds given are finite and, at each input both give, not crossed (their
+    /// lengths are the model's business, see [`validate`](Self::validate)). For defaults
+    /// that robots of any model will use.
     pub fn validate_gains(&self) -> Result<(), ParamError> {
         Self::check_gain("gamma", self.gamma)?;
         Self::check_margin("d_safe", self.d_safe)?;
@@ -229,6 +230,17 @@ impl CbfParams {
             let bound = bound.as_deref().unwrap_or_default();
             if let Some(index) = bound.iter().position(|v| !v.is_finite()) {
                 return Err(ModelError::NonFinite { what, index }.into());
+            }
+        }
+        let (lo, hi) = (self.u_min.as_deref(), self.u_max.as_deref());
+        for (index, (&lo, &hi)) in lo
+            .unwrap_or_default()
+            .iter()
+            .zip(hi.unwrap_or_default())
+            .enumerate()
+        {
+            if lo > hi {
+                return Err(ParamError::EmptyBounds { index, lo, hi });
             }
         }
         Ok(())
@@ -292,6 +304,30 @@ mod tests {
             let got = p.checked(Model::KinematicUnicycle).unwrap_err();
             assert_eq!(format!("{got:?}"), format!("{want:?}"));
         }
+    }
+
+    /// Bounds crossed at an input both give are refused before any model is known (a
+    /// map's defaults); bounds of different lengths are compared where both have entries.
+    #[test]
+    fn crossed_bounds_are_refused_without_a_model() {
+        let with = |u_min: Option<Vec<f64>>, u_max: Option<Vec<f64>>| CbfParams {
+            u_min,
+            u_max,
+            ..CbfParams::default()
+        };
+        assert_eq!(with(Some(vec![-1.0, 2.0]), None).validate_gains(), Ok(()));
+        assert_eq!(
+            with(Some(vec![-1.0]), Some(vec![1.0, -5.0, 3.0])).validate_gains(),
+            Ok(())
+        );
+        assert_eq!(
+            with(Some(vec![-1.0, 2.0]), Some(vec![1.0, 1.5, 9.0])).validate_gains(),
+            Err(ParamError::EmptyBounds {
+                index: 1,
+                lo: 2.0,
+                hi: 1.5
+            })
+        );
     }
 
     /// A range check names the field and keeps the value, NaN included.
