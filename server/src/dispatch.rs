@@ -7,8 +7,8 @@ use std::time::Instant;
 
 use crossbeam_channel::{Receiver, Sender, TrySendError};
 use polycbf_proto::{
-    check_version, ErrorBody, ErrorCode, Keys, Route, StatusReply,
-    OLDEST_PROTOCOL_VERSION, PROTOCOL_VERSION,
+    check_version, ErrorBody, ErrorCode, Keys, Route, StatusReply, OLDEST_PROTOCOL_VERSION,
+    PROTOCOL_VERSION,
 };
 use zenoh::query::Query;
 use zenoh::Wait;
