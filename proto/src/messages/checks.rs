@@ -88,7 +88,7 @@ impl Limits for MapUpdate {
             shapes_limit(shapes)?;
         }
         if let Some(d) = &self.defaults {
-            d.check_limits()?;
+            vectors_limit("defaults", d)?;
         }
         Ok(())
     }
@@ -101,7 +101,7 @@ impl Limits for MapState {
             .map_err(|e| ErrorBody::new(ErrorCode::BadKey, e.to_string()))?;
         obstacles_limit("obstacles", &self.obstacles)?;
         shapes_limit(&self.shapes)?;
-        self.defaults.check_limits()
+        vectors_limit("defaults", &self.defaults)
     }
 }
 
@@ -111,14 +111,19 @@ impl Limits for AgentSample {
     }
 }
 
+/// The lengths of `patch`'s bound vectors, `field` naming the patch (`params`, `defaults`).
+fn vectors_limit(field: &str, patch: &ParamsPatch) -> Result<(), ErrorBody> {
+    for (what, v) in [("u_min", &patch.u_min), ("u_max", &patch.u_max)] {
+        if let Some(v) = v {
+            limit(&format!("{field}.{what}"), v.len(), MAX_VECTOR)?;
+        }
+    }
+    Ok(())
+}
+
 impl Limits for ParamsPatch {
     fn check_limits(&self) -> Result<(), ErrorBody> {
-        for (what, v) in [("params.u_min", &self.u_min), ("params.u_max", &self.u_max)] {
-            if let Some(v) = v {
-                limit(what, v.len(), MAX_VECTOR)?;
-            }
-        }
-        Ok(())
+        vectors_limit("params", self)
     }
 }
 
@@ -167,5 +172,82 @@ impl Limits for BatchItem {
         crate::check_name("robot", &self.robot)
             .map_err(|e| ErrorBody::new(ErrorCode::BadKey, e.to_string()))?;
         self.request.check_limits()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::Format;
+
+    /// Names that would read as something else in a key, a log line or a web page: a
+    /// wildcard, a separator, a space, a line break, a right-to-left override, markup.
+    const HOSTILE: [&str; 6] = ["*", "a/b", "a b", "a\nb", "a\u{202E}b", "<script>"];
+
+    fn obstacle(id: &str) -> ObstacleSpec {
+        ObstacleSpec {
+            id: id.to_string(),
+            vertices: vec![[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]],
+        }
+    }
+
+    fn shapes(name: &str) -> BTreeMap<String, Vec<[f64; 2]>> {
+        BTreeMap::from([(name.to_string(), obstacle("x").vertices)])
+    }
+
+    /// Every place a map write names an obstacle or a shape refuses every hostile name,
+    /// `bad_request` naming the field, whether the update comes over the wire or not.
+    #[test]
+    fn map_writes_refuse_hostile_names_wherever_they_name_something() {
+        type Place = (&'static str, fn(&str) -> MapUpdate);
+        let places: [Place; 4] = [
+            ("obstacles[0].id", |n| MapUpdate {
+                obstacles: Some(vec![obstacle(n)]),
+                ..MapUpdate::default()
+            }),
+            ("upsert[0].id", |n| MapUpdate {
+                upsert: Some(vec![obstacle(n)]),
+                ..MapUpdate::default()
+            }),
+            ("remove[0]", |n| MapUpdate {
+                remove: Some(vec![n.to_string()]),
+                ..MapUpdate::default()
+            }),
+            ("shapes", |n| MapUpdate {
+                obstacles: Some(vec![obstacle("wall")]),
+                shapes: Some(shapes(n)),
+                ..MapUpdate::default()
+            }),
+        ];
+        for (field, update) in places {
+            assert_eq!(update("shelf-1@0.1").check_limits(), Ok(()), "{field}");
+            for name in HOSTILE {
+                for format in [Format::Json, Format::Postcard] {
+                    let bytes = format.encode(&update(name));
+                    let e = format.decode::<MapUpdate>(&bytes).unwrap_err();
+                    assert_eq!(e.code, ErrorCode::BadRequest, "{field} {name:?}: {e}");
+                    assert!(e.message.starts_with(field), "{field} {name:?}: {e}");
+                }
+            }
+        }
+    }
+
+    /// A map file is held to the same names when it is loaded.
+    #[test]
+    fn a_stored_map_with_a_hostile_name_is_refused() {
+        for name in HOSTILE {
+            let state = |obstacle_id: &str, shape: &str| MapState {
+                map: "hall".into(),
+                version: 1,
+                obstacles: vec![obstacle(obstacle_id)],
+                shapes: shapes(shape),
+                ..MapState::default()
+            };
+            assert_eq!(state("wall", "amr").check_limits(), Ok(()));
+            let e = state(name, "amr").check_limits().unwrap_err();
+            assert!(e.message.starts_with("obstacles[0].id"), "{name:?}: {e}");
+            let e = state("wall", name).check_limits().unwrap_err();
+            assert!(e.message.starts_with("shapes"), "{name:?}: {e}");
+        }
     }
 }
