@@ -254,3 +254,228 @@ fn a_deleted_map_starts_again_at_version_1() {
     assert!(!dir.path().join("a.version").exists());
     assert_eq!(write(&store, "a", "new"), 1);
 }
+
+/// Updates the store refuses whole, each with the code and the field its error names:
+/// defaults and limits out of range (`bad_params`), geometry beyond a bound
+/// (`limit_exceeded`). A map file holding the same is set aside at start-up.
+#[test]
+fn bad_defaults_limits_and_coordinates_are_refused_on_write_and_on_load() {
+    let square = r#"[{"id": "o", "vertices": [[0, 0], [1, 0], [0, 1]]}]"#;
+    let cases = [
+        (
+            r#""defaults": {"u_min": [1, -1], "u_max": [0, 1]}"#,
+            "bad_params",
+            "defaults.u_min[0] = 1 is above u_max[0]",
+        ),
+        (
+            r#""defaults": {"u_max": [1, 1e300]}"#,
+            "bad_params",
+            "defaults.u_max[1]",
+        ),
+        (
+            r#""defaults": {"u_min": [-1e4]}"#,
+            "bad_params",
+            "defaults.u_min[0]",
+        ),
+        (
+            r#""defaults": {"gamma": 0}"#,
+            "bad_params",
+            "defaults.gamma",
+        ),
+        (
+            r#""defaults": {"d_safe": -1}"#,
+            "bad_params",
+            "defaults.d_safe",
+        ),
+        (
+            r#""defaults": {"epsilon": 1e300}"#,
+            "bad_params",
+            "defaults.epsilon",
+        ),
+        (
+            r#""defaults": {"order": {"high": {"alpha1": -1, "alpha2": 2}}}"#,
+            "bad_params",
+            "defaults.alpha1",
+        ),
+        (
+            r#""defaults": {"robot_d_safe": 1e300}"#,
+            "bad_params",
+            "defaults.robot_d_safe",
+        ),
+        (
+            r#""defaults": {"fleet_ttl_s": 0}"#,
+            "bad_params",
+            "defaults.fleet_ttl_s",
+        ),
+        (
+            r#""defaults": {"u_min": [0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0]}"#,
+            "limit_exceeded",
+            "defaults.u_min",
+        ),
+        (
+            r#""limits": {"max_body_radius": 0}"#,
+            "bad_params",
+            "limits.max_body_radius",
+        ),
+        (
+            r#""limits": {"max_body_radius": 101}"#,
+            "bad_params",
+            "limits.max_body_radius",
+        ),
+        (
+            r#""limits": {"max_robot_speed": 1e9}"#,
+            "bad_params",
+            "limits.max_robot_speed",
+        ),
+        (
+            r#""limits": {"max_agent_speed": -1}"#,
+            "bad_params",
+            "limits.max_agent_speed",
+        ),
+        (
+            r#""shapes": {"big": [[6, 0], [0, 1], [0, -1]]}"#,
+            "limit_exceeded",
+            "shapes.big",
+        ),
+    ];
+    for (field, code, named) in cases {
+        let json = format!(r#"{{"obstacles": {square}, {field}}}"#);
+        let refused = |e: &str| assert!(e.contains(code) && e.contains(named), "{json}: {e}");
+
+        let dir = tempfile::tempdir().unwrap();
+        let store = MapStore::open(dir.path()).unwrap();
+        let update: MapUpdate = serde_json::from_str(&json).unwrap();
+        refused(&store.apply("m", update.clone()).unwrap_err().to_string());
+        assert!(store.get("m").is_none(), "{json}: nothing stored");
+        drop(store);
+
+        let state = MapState {
+            map: "m".into(),
+            version: 1,
+            obstacles: update.obstacles.unwrap(),
+            defaults: update.defaults.unwrap_or_default(),
+            shapes: update.shapes.unwrap_or_default(),
+            limits: update.limits.unwrap_or_default(),
+        };
+        fs::write(
+            dir.path().join("m.json"),
+            serde_json::to_vec(&state).unwrap(),
+        )
+        .unwrap();
+        let store = MapStore::open(dir.path()).unwrap();
+        assert!(store.get("m").is_none(), "{json}: not loaded");
+        refused(&store.quarantined()[0].reason);
+    }
+}
+
+/// A vertex beyond the map bound is `limit_exceeded`, in a replace-all and in an upsert;
+/// a shape is held to the map's own `max_body_radius`.
+#[test]
+fn obstacles_stay_within_the_map_bound_and_shapes_within_the_body_radius() {
+    use polycbf_proto::limits::MAX_MAP_COORDINATE;
+    let dir = tempfile::tempdir().unwrap();
+    let store = MapStore::open(dir.path()).unwrap();
+    let c = MAX_MAP_COORDINATE;
+    let update = |vertices: Vec<[f64; 2]>, upsert: bool| {
+        let o = vec![polycbf_proto::ObstacleSpec {
+            id: "edge".into(),
+            vertices,
+        }];
+        if upsert {
+            MapUpdate {
+                upsert: Some(o),
+                ..MapUpdate::default()
+            }
+        } else {
+            MapUpdate {
+                obstacles: Some(o),
+                ..MapUpdate::default()
+            }
+        }
+    };
+    let at_bound = vec![[-c, -c], [c, -c], [c, c]];
+    assert_eq!(
+        store.apply("m", update(at_bound, false)).unwrap().version,
+        1
+    );
+    for (upsert, field) in [(false, "obstacles[0] (edge)"), (true, "upsert[0] (edge)")] {
+        let beyond = vec![[-c, -c], [c * 1.01, -c], [c, c]];
+        let e = store.apply("m", update(beyond, upsert)).unwrap_err();
+        assert_eq!(e.code.as_str(), "limit_exceeded", "{e}");
+        assert!(
+            e.message.starts_with(field) && e.message.contains("vertex 1"),
+            "{e}"
+        );
+    }
+    let wide: MapUpdate = serde_json::from_str(
+        r#"{"shapes": {"big": [[6, 0], [0, 1], [0, -1]]}, "limits": {"max_body_radius": 10}}"#,
+    )
+    .unwrap();
+    assert_eq!(store.apply("m", wide).unwrap().version, 2);
+}
+
+/// Obstacle ids and shape names that would read as something else in a key, a log line
+/// or a page are refused in a write and in a file at start-up.
+#[test]
+fn hostile_names_are_refused_on_write_and_on_load() {
+    for name in ["*", "a/b", "a b", "a\nb", "a\u{202E}b", "<script>"] {
+        let dir = tempfile::tempdir().unwrap();
+        let store = MapStore::open(dir.path()).unwrap();
+        let triangle = vec![[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]];
+        let obstacle = |id: &str| polycbf_proto::ObstacleSpec {
+            id: id.into(),
+            vertices: triangle.clone(),
+        };
+        let named = MapUpdate {
+            obstacles: Some(vec![obstacle(name)]),
+            ..MapUpdate::default()
+        };
+        let shaped = MapUpdate {
+            obstacles: Some(vec![obstacle("wall")]),
+            shapes: Some([(name.to_string(), triangle.clone())].into()),
+            ..MapUpdate::default()
+        };
+        for update in [named.clone(), shaped.clone()] {
+            let e = store.apply("m", update).unwrap_err();
+            assert_eq!(e.code.as_str(), "bad_request", "{name:?}: {e}");
+        }
+        store
+            .apply("m", MapUpdate::from(MapState::default()))
+            .unwrap();
+        for edit in [
+            MapUpdate {
+                upsert: Some(vec![obstacle(name)]),
+                ..MapUpdate::default()
+            },
+            MapUpdate {
+                remove: Some(vec![name.to_string()]),
+                ..MapUpdate::default()
+            },
+        ] {
+            let e = store.apply("m", edit).unwrap_err();
+            assert_eq!(e.code.as_str(), "bad_request", "{name:?}: {e}");
+        }
+        drop(store);
+
+        for (k, update) in [named, shaped].into_iter().enumerate() {
+            let state = MapState {
+                map: format!("f{k}"),
+                version: 1,
+                obstacles: update.obstacles.unwrap(),
+                shapes: update.shapes.unwrap_or_default(),
+                ..MapState::default()
+            };
+            let file = dir.path().join(format!("f{k}.json"));
+            fs::write(file, serde_json::to_vec(&state).unwrap()).unwrap();
+        }
+        let store = MapStore::open(dir.path()).unwrap();
+        assert!(
+            store.get("f0").is_none() && store.get("f1").is_none(),
+            "{name:?}"
+        );
+        assert_eq!(store.quarantined().len(), 2, "{name:?}");
+        for q in store.quarantined() {
+            assert!(q.reason.contains("bad_request"), "{name:?}: {}", q.reason);
+        }
+    }
+}

@@ -1,4 +1,14 @@
 //! A map as the filter uses it: every polygon and parameter validated, obstacles on a grid.
+//!
+//! One check, [`Map::build`], for every map the store holds, written or loaded. What it
+//! refuses, and with which code:
+//! - counts, vertex counts, vector lengths and names: the protocol's limits
+//!   (`limit_exceeded`, `bad_request` for a name);
+//! - `limits` and `defaults` out of range: `bad_params` (`non_finite` for a NaN), so a
+//!   map's defaults are never ones that every request relying on them would be refused
+//!   for (crossed or huge bounds, a zero TTL);
+//! - a vertex beyond [`MAX_MAP_COORDINATE`], a shape reaching beyond the map's
+//!   `max_body_radius`: `limit_exceeded`; a polygon that is none: `bad_polygon`.
 
 use std::collections::BTreeMap;
 use std::sync::Arc;
@@ -9,9 +19,11 @@ use polycbf_core::cbf::{CbfOrder, CbfParams, ParamError};
 use polycbf_core::grid::{Aabb, BoxGrid, CELL};
 use polycbf_core::model::Model;
 use polycbf_core::ConvexPolygon;
+use polycbf_proto::limits::{MAX_MAP_COORDINATE, MAX_SPEED};
 use polycbf_proto::{
-    ErrorBody, MapState, MapSummary, Order, ParamsPatch, DEFAULT_D_SAFE, DEFAULT_EPSILON,
-    DEFAULT_FLEET_TTL_S, DEFAULT_GAMMA, DEFAULT_ROBOT_D_SAFE, MAX_FLEET_TTL_S,
+    ErrorBody, ErrorCode, Limits, MapLimits, MapState, MapSummary, Order, ParamsPatch,
+    DEFAULT_D_SAFE, DEFAULT_EPSILON, DEFAULT_FLEET_TTL_S, DEFAULT_GAMMA, DEFAULT_ROBOT_D_SAFE,
+    MAX_BODY_RADIUS, MAX_FLEET_TTL_S,
 };
 
 /// A map ready for the filter.
@@ -81,6 +93,66 @@ pub(super) fn polygon(what: &str, vertices: &[[f64; 2]]) -> Result<ConvexPolygon
     ConvexPolygon::new(vertices).map_err(|e| e.refusal(what))
 }
 
+/// An obstacle part, `what` naming it: every coordinate finite (`non_finite`) and within
+/// [`MAX_MAP_COORDINATE`] (`limit_exceeded`), then a convex polygon.
+pub(super) fn obstacle(what: &str, vertices: &[[f64; 2]]) -> Result<ConvexPolygon, ErrorBody> {
+    let beyond = vertices.iter().position(|v| {
+        v.iter()
+            .any(|c| c.is_finite() && c.abs() > MAX_MAP_COORDINATE)
+    });
+    if let Some(k) = beyond {
+        let [x, y] = vertices[k];
+        return Err(ErrorBody::new(
+            ErrorCode::LimitExceeded,
+            format!(
+                "{what}: vertex {k} ({x}, {y}) is beyond the map bound of ±{MAX_MAP_COORDINATE} m"
+            ),
+        ));
+    }
+    polygon(what, vertices)
+}
+
+/// A map's `limits`: each in range, `bad_params` naming it (`non_finite` for a NaN).
+fn check_map_limits(limits: &MapLimits) -> Result<(), ErrorBody> {
+    let in_range = |field: &'static str, v: f64, max: f64| {
+        ParamError::check(
+            field,
+            v,
+            v > 0.0 && v <= max,
+            format!("must be > 0 and at most {max}"),
+        )
+        .map_err(|e| e.refusal("limits"))
+    };
+    in_range("max_body_radius", limits.max_body_radius, MAX_BODY_RADIUS)?;
+    in_range("max_robot_speed", limits.max_robot_speed, MAX_SPEED)?;
+    in_range("max_agent_speed", limits.max_agent_speed, MAX_SPEED)?;
+    Ok(())
+}
+
+/// A map's `defaults`, as far as they can be checked before a robot's model is known:
+/// the gains, margins, orders and fleet parameters in range, the bounds finite, within
+/// ±[`MAX_SPEED`] and not crossed where both are given (`bad_params`, `non_finite` for a
+/// NaN). Their lengths are the protocol's limits' business, and the model's.
+fn check_defaults(defaults: &ParamsPatch) -> Result<(), ErrorBody> {
+    // Checked for any model (the high-order default included).
+    let params = resolve_params(Model::Unicycle, defaults);
+    params.validate_gains().map_err(|e| e.refusal("defaults"))?;
+    for (what, bound) in [("u_min", &params.u_min), ("u_max", &params.u_max)] {
+        let bound = bound.as_deref().unwrap_or_default();
+        if let Some(k) = bound.iter().position(|v| v.abs() > MAX_SPEED) {
+            return Err(ErrorBody::new(
+                ErrorCode::BadParams,
+                format!(
+                    "defaults.{what}[{k}] = {} is out of range: at most {MAX_SPEED} in magnitude",
+                    bound[k]
+                ),
+            ));
+        }
+    }
+    FleetParams::of(defaults, "defaults")?;
+    Ok(())
+}
+
 /// The CBF parameters `model`'s robots get from `patch`, the rest from the protocol's
 /// defaults. Not checked here: the core checks them ([`CbfParams::validate`]).
 pub fn resolve_params(model: Model, patch: &ParamsPatch) -> CbfParams {
@@ -101,28 +173,40 @@ pub fn resolve_params(model: Model, patch: &ParamsPatch) -> CbfParams {
 }
 
 impl Map {
-    /// Validates every polygon and parameter of `state`.
+    /// Validates `state` whole and builds its grid: the map writes and the map files at
+    /// start-up are held to this one check. In order: the protocol's counts and names
+    /// ([`Limits`]), the map's `limits`, its `defaults`, every obstacle part (within
+    /// [`MAX_MAP_COORDINATE`]) and every shape (within `limits.max_body_radius` of its
+    /// origin, else `limit_exceeded`). Each error names its field.
     pub fn build(state: MapState) -> Result<Self, ErrorBody> {
+        state.check_limits()?;
+        check_map_limits(&state.limits)?;
+        check_defaults(&state.defaults)?;
         let obstacles = state
             .obstacles
             .iter()
             .enumerate()
-            .map(|(k, o)| polygon(&format!("obstacles[{k}] ({})", o.id), &o.vertices))
+            .map(|(k, o)| obstacle(&format!("obstacles[{k}] ({})", o.id), &o.vertices))
             .collect::<Result<Vec<_>, _>>()?;
+        let reach = state.limits.max_body_radius;
         let shapes = state
             .shapes
             .iter()
             .map(|(name, v)| {
                 let shape = polygon(&format!("shapes.{name}"), v)?;
+                if shape.radius() > reach {
+                    return Err(ErrorBody::new(
+                        ErrorCode::LimitExceeded,
+                        format!(
+                            "shapes.{name}: reaches {} m from its origin, beyond the map's \
+                             limits.max_body_radius of {reach} m",
+                            shape.radius()
+                        ),
+                    ));
+                }
                 Ok((name.clone(), Arc::new(shape)))
             })
             .collect::<Result<BTreeMap<_, _>, ErrorBody>>()?;
-        // Checked for any model (the high-order default included); bound lengths wait
-        // for the robot's model.
-        resolve_params(Model::Unicycle, &state.defaults)
-            .validate_gains()
-            .map_err(|e| e.refusal("defaults"))?;
-        FleetParams::of(&state.defaults, "defaults")?;
         let grid = BoxGrid::new(obstacles.iter().map(Aabb::of).collect(), CELL);
         Ok(Self {
             state,

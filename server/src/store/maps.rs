@@ -9,7 +9,7 @@ use polycbf_proto::{
 };
 
 use super::disk::{DataDir, Quarantined};
-use super::map::{polygon, Map};
+use super::map::{obstacle, Map};
 use crate::refusal::Refusal;
 
 /// Versions a version record covers ahead of the map: a write records a new ceiling only
@@ -76,12 +76,8 @@ impl MapStore {
         let mut ceilings = scan.ceilings;
         let mut maps = BTreeMap::new();
         for found in scan.maps {
-            // A file is held to the limits its writes were held to on decode.
-            let map = match found
-                .state
-                .check_limits()
-                .and_then(|()| Map::build(found.state))
-            {
+            // A file is held to the one check its writes were held to.
+            let map = match Map::build(found.state) {
                 Ok(map) => map,
                 Err(e) => {
                     let why = format!("not a valid map: {e}");
@@ -142,6 +138,7 @@ impl MapStore {
     /// Nothing changes if any part is invalid or the write fails.
     pub fn apply(&self, name: &str, update: MapUpdate) -> Result<MapAck, ErrorBody> {
         check_name("map", name).map_err(|e| e.refusal(""))?;
+        update.check_limits()?;
         let replace = update.obstacles.is_some()
             || update.defaults.is_some()
             || update.shapes.is_some()
@@ -217,7 +214,7 @@ impl MapStore {
             let upsert: Vec<ObstacleSpec> = update.upsert.unwrap_or_default();
             // Named as the writer wrote them, before they join the map.
             for (k, o) in upsert.iter().enumerate() {
-                polygon(&format!("upsert[{k}] ({})", o.id), &o.vertices)?;
+                obstacle(&format!("upsert[{k}] ({})", o.id), &o.vertices)?;
             }
             state
                 .obstacles

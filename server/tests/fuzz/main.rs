@@ -13,8 +13,8 @@ use std::sync::OnceLock;
 use harness::{Harness, DEMO};
 use polycbf_proto::limits::{MAX_BATCH, MAX_OBSTACLES, MAX_PAYLOAD_BYTES, MAX_VERTICES};
 use polycbf_proto::{
-    AgentSample, BatchItem, BatchRequest, FilterRequest, Format, MapUpdate, ObstacleSpec, Order,
-    ParamsPatch, ShapeRef,
+    AgentSample, BatchItem, BatchRequest, FilterRequest, Format, MapLimits, MapUpdate,
+    ObstacleSpec, Order, ParamsPatch, ShapeRef,
 };
 use proptest::prelude::*;
 use proptest::test_runner::Config;
@@ -431,10 +431,23 @@ fn map_update() -> BoxedStrategy<MapUpdate> {
         0..3,
     );
     let obstacles = prop::collection::vec(obstacle(), 0..6);
+    let limits = (
+        or_wild(0.3..150.0, 6),
+        or_wild(0.0..1500.0, 6),
+        or_wild(0.0..1500.0, 6),
+    )
+        .prop_map(
+            |(max_body_radius, max_robot_speed, max_agent_speed)| MapLimits {
+                max_body_radius,
+                max_robot_speed,
+                max_agent_speed,
+            },
+        );
     (
         prop::option::weighted(0.7, obstacles.clone()),
         params(),
         prop::option::weighted(0.5, shapes),
+        prop::option::weighted(0.2, limits),
         prop::option::weighted(0.2, obstacles),
         prop::option::weighted(
             0.2,
@@ -443,10 +456,11 @@ fn map_update() -> BoxedStrategy<MapUpdate> {
         prop::bool::weighted(0.05),
     )
         .prop_map(
-            |(obstacles, defaults, shapes, upsert, remove, delete)| MapUpdate {
+            |(obstacles, defaults, shapes, limits, upsert, remove, delete)| MapUpdate {
                 obstacles,
                 defaults,
                 shapes,
+                limits,
                 upsert,
                 remove,
                 delete,
