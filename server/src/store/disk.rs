@@ -1,18 +1,22 @@
 //! The data directory: which file holds what, how a file is written, and what is set aside.
 //!
 //! A map `m` lives in `m.json` and its version record in `m.version`, both sealed
-//! ([`super::seal`]); each is written to `.m.json.tmp` / `.m.version.tmp`, fsynced, renamed
-//! into place and the directory fsynced. At start-up every entry is looked at without
-//! opening anything that could block (`symlink_metadata` first, then a non-blocking,
-//! no-follow open and a second check on the open file). What cannot be loaded as the file
-//! its name promises — a temporary file, a FIFO, directory or symlink, a damaged seal, a
-//! file naming another map — is moved into `quarantine/` under a name that overwrites
-//! nothing, and logged. Other files are left alone.
+//! ([`super::seal`]); each is written to a temporary file of its own (`.m.json.N.tmp`,
+//! `.m.version.N.tmp`, `N` counting this process's writes), fsynced, renamed into place
+//! and the directory fsynced. The first two steps ([`DataDir::stage`]) need no lock: two
+//! writes never share a temporary file, and only the rename ([`DataDir::commit`]) decides
+//! which file is in place. At start-up every entry is looked at without opening anything
+//! that could block (`symlink_metadata` first, then a non-blocking, no-follow open and a
+//! second check on the open file). What cannot be loaded as the file its name promises —
+//! a temporary file, a FIFO, directory or symlink, a damaged seal, a file naming another
+//! map — is moved into `quarantine/` under a name that overwrites nothing, and logged.
+//! Other files are left alone.
 
 use std::collections::BTreeMap;
 use std::fs::{self, File, OpenOptions};
 use std::io::{self, Read, Write};
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{SystemTime, UNIX_EPOCH};
 
 use polycbf_proto::{check_name, MapState};
@@ -90,6 +94,27 @@ fn role(file: &str) -> FileRole<'_> {
 #[derive(Debug)]
 pub struct DataDir {
     dir: PathBuf,
+    /// Files staged so far: each temporary file's own number.
+    staged: AtomicU64,
+}
+
+/// A file written and fsynced under a temporary name of its own, not yet in place:
+/// [`DataDir::commit`] renames it over the file it stands for. Dropped uncommitted (a
+/// write that failed or was built again), it is removed.
+#[derive(Debug)]
+pub struct Staged {
+    tmp: PathBuf,
+    to: PathBuf,
+    committed: bool,
+}
+
+impl Drop for Staged {
+    fn drop(&mut self) {
+        if !self.committed {
+            // What is left behind is set aside at the next start.
+            let _ = fs::remove_file(&self.tmp);
+        }
+    }
 }
 
 impl DataDir {
@@ -98,6 +123,7 @@ impl DataDir {
         fs::create_dir_all(dir)?;
         Ok(Self {
             dir: dir.to_path_buf(),
+            staged: AtomicU64::new(0),
         })
     }
 
@@ -197,8 +223,21 @@ impl DataDir {
 
     /// Writes `state` to its map file, durably.
     pub fn write_map(&self, state: &MapState) -> io::Result<()> {
+        self.commit(self.stage(state)?)
+    }
+
+    /// `state`'s map file, encoded, sealed, written and fsynced beside the directory's
+    /// files, for [`DataDir::commit`] to put in place.
+    pub fn stage(&self, state: &MapState) -> io::Result<Staged> {
         let body = serde_json::to_vec_pretty(state).expect("maps serialize");
-        self.write_sealed(&state.map, MAP_SUFFIX, "map", &body)
+        self.stage_sealed(&state.map, MAP_SUFFIX, "map", &body)
+    }
+
+    /// Puts `staged` in place of the file it stands for: a rename and a directory fsync.
+    pub fn commit(&self, mut staged: Staged) -> io::Result<()> {
+        fs::rename(&staged.tmp, &staged.to)?;
+        staged.committed = true;
+        sync_dir(&self.dir)
     }
 
     /// Records, durably, that `map` acknowledges no version above `ceiling`.
@@ -208,7 +247,7 @@ impl DataDir {
             ceiling,
         };
         let body = serde_json::to_vec(&record).expect("records serialize");
-        self.write_sealed(map, RECORD_SUFFIX, "record", &body)
+        self.commit(self.stage_sealed(map, RECORD_SUFFIX, "record", &body)?)
     }
 
     /// Removes `map`'s file, then its record.
@@ -230,14 +269,23 @@ impl DataDir {
         self.dir.join(format!("{map}{suffix}"))
     }
 
-    fn write_sealed(&self, map: &str, suffix: &str, field: &str, body: &[u8]) -> io::Result<()> {
-        let tmp = self.dir.join(format!(".{map}{suffix}.tmp"));
-        let mut f = File::create(&tmp)?;
+    fn stage_sealed(
+        &self,
+        map: &str,
+        suffix: &str,
+        field: &str,
+        body: &[u8],
+    ) -> io::Result<Staged> {
+        let n = self.staged.fetch_add(1, Ordering::Relaxed);
+        let staged = Staged {
+            tmp: self.dir.join(format!(".{map}{suffix}.{n}.tmp")),
+            to: self.path(map, suffix),
+            committed: false,
+        };
+        let mut f = File::create(&staged.tmp)?;
         f.write_all(&seal(field, body))?;
         f.sync_all()?;
-        drop(f);
-        fs::rename(&tmp, self.path(map, suffix))?;
-        sync_dir(&self.dir)
+        Ok(staged)
     }
 }
 
@@ -326,6 +374,7 @@ mod tests {
         assert_eq!(role("warehouse.version"), FileRole::Record("warehouse"));
         assert_eq!(role(".warehouse.json.tmp"), FileRole::Temporary);
         assert_eq!(role(".warehouse.version.tmp"), FileRole::Temporary);
+        assert_eq!(role(".warehouse.json.17.tmp"), FileRole::Temporary);
         assert_eq!(role("README"), FileRole::Other);
         assert_eq!(role(QUARANTINE_DIR), FileRole::Other);
     }
@@ -342,5 +391,34 @@ mod tests {
         for (k, to) in moved.iter().enumerate() {
             assert_eq!(fs::read_to_string(to).unwrap(), format!("{k}"));
         }
+    }
+
+    /// A staged file is in place only once committed; one dropped uncommitted leaves
+    /// nothing behind, and two staged for one map never share a temporary file.
+    #[test]
+    fn a_staged_map_is_in_place_only_once_committed() {
+        let dir = tempfile::tempdir().unwrap();
+        let data = DataDir::open(dir.path()).unwrap();
+        let state = |version| MapState {
+            map: "m".into(),
+            version,
+            ..MapState::default()
+        };
+        let (first, second) = (
+            data.stage(&state(1)).unwrap(),
+            data.stage(&state(2)).unwrap(),
+        );
+        assert_ne!(first.tmp, second.tmp);
+        assert!(!data.map_path("m").exists());
+        drop(first);
+        data.commit(second).unwrap();
+        let mut names: Vec<String> = fs::read_dir(dir.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name().into_string().unwrap())
+            .collect();
+        names.sort();
+        assert_eq!(names, ["m.json"]);
+        let (loaded, unsealed) = read_map("m", &fs::read(data.map_path("m")).unwrap()).unwrap();
+        assert_eq!((loaded.version, unsealed), (2, false));
     }
 }

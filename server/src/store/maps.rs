@@ -1,14 +1,37 @@
 //! The map store: every map in memory for the filter, every acknowledged write on disk.
+//!
+//! A write is built outside every lock and swapped in:
+//! 1. A snapshot of what it builds on, taken under `writes` for a moment: the map held
+//!    (its `Arc`), or for a map not held, its version ceiling.
+//! 2. With no lock held, the write's whole cost: the update applied to the snapshot,
+//!    validated and built ([`Map::build`], its grid included), and its file encoded,
+//!    sealed, written and fsynced under a temporary name of its own ([`DataDir::stage`]).
+//!    Readers, and writers of every map, go on meanwhile.
+//! 3. Under `writes`: if the snapshot is still current (the same `Arc` held; for a map not
+//!    held, the same ceiling), the version record is written when the version passes its
+//!    ceiling, the staged file renamed into place and the directory fsynced, and the map
+//!    published. The disk steps stay under `writes`: they put one map's files on disk in
+//!    the order of its versions, and each record before the version it covers is
+//!    acknowledged. If another write landed since the snapshot, nothing is written and the
+//!    write is built again on the new one; after [`OPTIMISTIC_ATTEMPTS`] such rounds it is
+//!    built with `writes` held. So a write is never refused for contention and never
+//!    lands on a map it was not built on; a refusal, too, is only answered once its
+//!    snapshot is known to be current.
+//!
+//! Readers ([`MapStore::get`]) take only `maps`, which a write holds for one insert (the
+//! map it replaces is dropped after), never across a build or a disk step: a filter is
+//! answered on the map held while any write is built or written.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
 use std::sync::{Arc, Mutex, MutexGuard, PoisonError, RwLock, RwLockReadGuard, RwLockWriteGuard};
+use std::time::{Duration, Instant};
 
 use polycbf_proto::{
-    check_name, ErrorBody, ErrorCode, Limits, MapAck, MapState, MapSummary, MapUpdate, ObstacleSpec,
+    check_name, ErrorBody, ErrorCode, Limits, MapAck, MapState, MapSummary, MapUpdate,
 };
 
-use super::disk::{DataDir, Quarantined};
+use super::disk::{DataDir, Quarantined, Staged};
 use super::map::{obstacle, Map};
 use crate::refusal::Refusal;
 
@@ -16,6 +39,10 @@ use crate::refusal::Refusal;
 /// when its version passes the old one, so one write in this many pays for a second
 /// file. After a lost map file, versions go on from the ceiling: they skip, never repeat.
 pub const VERSION_LEASE: u64 = 1024;
+
+/// Rounds a write is built outside the lock, each undone by a write that landed
+/// meanwhile, before it is built holding the lock.
+pub const OPTIMISTIC_ATTEMPTS: usize = 3;
 
 /// All maps, in memory and in a data directory.
 ///
@@ -28,10 +55,63 @@ pub const VERSION_LEASE: u64 = 1024;
 #[derive(Debug)]
 pub struct MapStore {
     disk: DataDir,
+    /// The readers' lock: held by a write for one insert or removal.
     maps: RwLock<BTreeMap<String, Arc<Map>>>,
-    /// Held by every write: writes are serialised. Each map's version ceiling.
+    /// Held by every write to check its snapshot and put it on disk: writes land one at a
+    /// time. Each map's version ceiling.
     writes: Mutex<BTreeMap<String, u64>>,
     quarantined: Vec<Quarantined>,
+}
+
+/// What a write builds on.
+struct Snapshot {
+    /// The map held; its `Arc` keeps it alive, so no later map can share its address.
+    held: Option<Arc<Map>>,
+    /// The map's version ceiling (0 without a record).
+    ceiling: u64,
+}
+
+impl Snapshot {
+    /// Whether a write built on `self` is the one that would be built on `now`: the same
+    /// map held, or none and the same ceiling (all that a new map's version comes from).
+    fn is_current(&self, now: &Snapshot) -> bool {
+        match (&self.held, &now.held) {
+            (Some(then), Some(now)) => Arc::ptr_eq(then, now),
+            (None, None) => self.ceiling == now.ceiling,
+            _ => false,
+        }
+    }
+}
+
+/// The one kind of write an update is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Kind {
+    /// `obstacles`, `defaults`, `shapes`, `limits`: each given replaces the map's.
+    Replace,
+    /// `upsert` and/or `remove`.
+    Edit,
+    Delete,
+}
+
+impl Kind {
+    fn of(update: &MapUpdate) -> Result<Kind, ErrorBody> {
+        let replace = update.obstacles.is_some()
+            || update.defaults.is_some()
+            || update.shapes.is_some()
+            || update.limits.is_some();
+        let edit = update.upsert.is_some() || update.remove.is_some();
+        match (replace, edit, update.delete) {
+            (true, false, false) => Ok(Kind::Replace),
+            (false, true, false) => Ok(Kind::Edit),
+            (false, false, true) => Ok(Kind::Delete),
+            _ => Err(ErrorBody::new(
+                ErrorCode::BadRequest,
+                "an update is one of: {\"obstacles\": [...]} (with optional defaults, shapes \
+                 and limits), {\"upsert\": [...]} and/or {\"remove\": [...]}, or \
+                 {\"delete\": true}",
+            )),
+        }
+    }
 }
 
 /// `m`, locked, whether or not a panic poisoned it (see [`MapStore`]).
@@ -63,6 +143,10 @@ fn lease(version: u64) -> u64 {
 
 fn storage(what: String) -> impl FnOnce(std::io::Error) -> ErrorBody {
     move |e| ErrorBody::new(ErrorCode::Storage, format!("{what}: {e}"))
+}
+
+fn unknown_map(name: &str) -> ErrorBody {
+    ErrorBody::new(ErrorCode::UnknownMap, format!("no map {name:?}"))
 }
 
 impl MapStore {
@@ -135,91 +219,103 @@ impl MapStore {
     }
 
     /// Applies an update: validates it whole, writes it to disk, then publishes it.
-    /// Nothing changes if any part is invalid or the write fails.
+    /// Nothing changes if any part is invalid or the write fails. Built outside the lock
+    /// other writes wait on, and never behind the readers' (see the module docs).
     pub fn apply(&self, name: &str, update: MapUpdate) -> Result<MapAck, ErrorBody> {
         check_name("map", name).map_err(|e| e.refusal(""))?;
         update.check_limits()?;
-        let replace = update.obstacles.is_some()
-            || update.defaults.is_some()
-            || update.shapes.is_some()
-            || update.limits.is_some();
-        let edit = update.upsert.is_some() || update.remove.is_some();
-        if [replace, edit, update.delete]
-            .iter()
-            .filter(|&&k| k)
-            .count()
-            != 1
-        {
-            return Err(ErrorBody::new(
-                ErrorCode::BadRequest,
-                "an update is one of: {\"obstacles\": [...]} (with optional defaults and shapes), \
-                 {\"upsert\": [...]} and/or {\"remove\": [...]}, or {\"delete\": true}",
-            ));
+        let kind = Kind::of(&update)?;
+        if kind == Kind::Delete {
+            return self.delete(name);
+        }
+        for _ in 0..OPTIMISTIC_ATTEMPTS {
+            let base = self.snapshot(name, &lock(&self.writes));
+            let started = Instant::now();
+            let built = self.build(name, &base, kind, &update);
+            let build_time = started.elapsed();
+            #[cfg(test)]
+            hooks::pause(hooks::Stage::Built);
+            let mut ceilings = lock(&self.writes);
+            let locked = Instant::now();
+            if base.is_current(&self.snapshot(name, &ceilings)) {
+                let (map, staged) = built?;
+                return self.commit(name, &mut ceilings, map, staged, (build_time, locked));
+            }
+            tracing::info!(
+                map = name,
+                "another write landed while this one was built: building it again"
+            );
         }
         let mut ceilings = lock(&self.writes);
-        let current = self.get(name);
-        if update.delete {
-            if current.is_none() {
-                return Err(ErrorBody::new(
-                    ErrorCode::UnknownMap,
-                    format!("no map {name:?}"),
-                ));
-            }
-            let path = self.disk.map_path(name);
-            self.disk
-                .remove(name)
-                .map_err(storage(format!("deleting {}", path.display())))?;
-            ceilings.remove(name);
-            write(&self.maps).remove(name);
-            tracing::info!(map = name, "deleted map");
-            return Ok(MapAck {
-                map: name.to_string(),
-                version: 0,
-                obstacles: 0,
-            });
+        let locked = Instant::now();
+        let base = self.snapshot(name, &ceilings);
+        let (map, staged) = self.build(name, &base, kind, &update)?;
+        let timing = (locked.elapsed(), locked);
+        self.commit(name, &mut ceilings, map, staged, timing)
+    }
+
+    /// What a write to `name` builds on now; `ceilings` is `writes`, held.
+    fn snapshot(&self, name: &str, ceilings: &BTreeMap<String, u64>) -> Snapshot {
+        Snapshot {
+            held: self.get(name),
+            ceiling: ceilings.get(name).copied().unwrap_or(0),
         }
-        let ceiling = ceilings.get(name).copied().unwrap_or(0);
-        let mut state = current
-            .as_ref()
-            .map(|m| m.state.clone())
-            .unwrap_or_else(|| MapState {
-                map: name.to_string(),
-                // A map whose file was lost goes on above every version it acknowledged.
-                version: ceiling,
-                ..MapState::default()
-            });
-        if replace {
-            if current.is_some() && update.obstacles.is_none() {
-                // Defaults or shapes alone leave the obstacles as they are.
-            } else {
-                state.obstacles = update.obstacles.unwrap_or_default();
+    }
+
+    /// The map a `kind` update makes of `base`, validated and built, its file staged.
+    fn build(
+        &self,
+        name: &str,
+        base: &Snapshot,
+        kind: Kind,
+        update: &MapUpdate,
+    ) -> Result<(Map, Staged), ErrorBody> {
+        let held = base.held.as_ref().map(|m| &m.state);
+        let mut state = MapState {
+            map: name.to_string(),
+            // A map whose file was lost goes on above every version it acknowledged.
+            version: held.map_or(base.ceiling, |s| s.version) + 1,
+            ..MapState::default()
+        };
+        match (kind, held) {
+            (Kind::Replace, held) => {
+                // What the update leaves out stays as it was (obstacles included).
+                fn given_or_held<T: Clone + Default>(given: &Option<T>, held: Option<&T>) -> T {
+                    given.as_ref().or(held).cloned().unwrap_or_default()
+                }
+                state.obstacles = given_or_held(&update.obstacles, held.map(|h| &h.obstacles));
+                state.defaults = given_or_held(&update.defaults, held.map(|h| &h.defaults));
+                state.shapes = given_or_held(&update.shapes, held.map(|h| &h.shapes));
+                state.limits = given_or_held(&update.limits, held.map(|h| &h.limits));
             }
-            if let Some(d) = update.defaults {
-                state.defaults = d;
+            (Kind::Edit, Some(held)) => {
+                let upsert = update.upsert.as_deref().unwrap_or_default();
+                // Named as the writer wrote them, before they join the map.
+                for (k, o) in upsert.iter().enumerate() {
+                    obstacle(&format!("upsert[{k}] ({})", o.id), &o.vertices)?;
+                }
+                let replaced: BTreeSet<&str> = (update.remove.iter().flatten())
+                    .chain(upsert.iter().map(|o| &o.id))
+                    .map(String::as_str)
+                    .collect();
+                state.obstacles = held
+                    .obstacles
+                    .iter()
+                    .filter(|o| !replaced.contains(o.id.as_str()))
+                    .chain(upsert)
+                    .cloned()
+                    .collect();
+                state.defaults = held.defaults.clone();
+                state.shapes = held.shapes.clone();
+                state.limits = held.limits;
             }
-            if let Some(s) = update.shapes {
-                state.shapes = s;
-            }
-            if let Some(l) = update.limits {
-                state.limits = l;
-            }
-        } else {
-            if current.is_none() {
+            (Kind::Edit, None) => {
                 return Err(ErrorBody::new(
                     ErrorCode::UnknownMap,
                     format!("no map {name:?} to edit; create it with {{\"obstacles\": [...]}}"),
-                ));
+                ))
             }
-            let remove: Vec<String> = update.remove.unwrap_or_default();
-            let upsert: Vec<ObstacleSpec> = update.upsert.unwrap_or_default();
-            // Named as the writer wrote them, before they join the map.
-            for (k, o) in upsert.iter().enumerate() {
-                obstacle(&format!("upsert[{k}] ({})", o.id), &o.vertices)?;
-            }
-            state
-                .obstacles
-                .retain(|o| !remove.contains(&o.id) && !upsert.iter().any(|u| u.id == o.id));
-            state.obstacles.extend(upsert);
+            (Kind::Delete, _) => unreachable!("a delete is no build"),
         }
         if state.obstacles.len() > polycbf_proto::limits::MAX_OBSTACLES {
             return Err(ErrorBody::new(
@@ -230,17 +326,33 @@ impl MapStore {
                 ),
             ));
         }
-        state.version += 1;
         let map = Map::build(state)?;
+        let staged = self
+            .disk
+            .stage(&map.state)
+            .map_err(storage(format!("writing map {name:?}")))?;
+        Ok((map, staged))
+    }
+
+    /// Puts `map` on disk and publishes it; `ceilings` is `writes`, held since `locked`,
+    /// and the snapshot `map` was built on (in `build_time`) is current.
+    fn commit(
+        &self,
+        name: &str,
+        ceilings: &mut BTreeMap<String, u64>,
+        map: Map,
+        staged: Staged,
+        (build_time, locked): (Duration, Instant),
+    ) -> Result<MapAck, ErrorBody> {
         let version = map.state.version;
-        if version > ceiling {
+        if version > ceilings.get(name).copied().unwrap_or(0) {
             self.disk
                 .write_record(name, lease(version))
                 .map_err(storage(format!("writing map {name:?}'s version record")))?;
             ceilings.insert(name.to_string(), lease(version));
         }
         self.disk
-            .write_map(&map.state)
+            .commit(staged)
             .map_err(storage(format!("writing map {name:?}")))?;
         let ack = MapAck {
             map: name.to_string(),
@@ -248,24 +360,99 @@ impl MapStore {
             obstacles: map.state.obstacles.len(),
         };
         #[cfg(test)]
+        hooks::pause(hooks::Stage::Locked);
+        #[cfg(test)]
         if PANIC_BEFORE_PUBLISH.with(|p| p.replace(false)) {
             panic!("a panic while writing map {name:?}");
         }
-        write(&self.maps).insert(name.to_string(), Arc::new(map));
+        let replaced = write(&self.maps).insert(name.to_string(), Arc::new(map));
+        drop(replaced);
         tracing::info!(
             map = name,
             version = ack.version,
             obstacles = ack.obstacles,
+            built_ms = build_time.as_secs_f64() * 1e3,
+            locked_ms = locked.elapsed().as_secs_f64() * 1e3,
             "stored map"
         );
         Ok(ack)
+    }
+
+    /// Deletes map `name`, its file and its record, under `writes`.
+    fn delete(&self, name: &str) -> Result<MapAck, ErrorBody> {
+        let mut ceilings = lock(&self.writes);
+        if self.get(name).is_none() {
+            return Err(unknown_map(name));
+        }
+        let path = self.disk.map_path(name);
+        self.disk
+            .remove(name)
+            .map_err(storage(format!("deleting {}", path.display())))?;
+        ceilings.remove(name);
+        let removed = write(&self.maps).remove(name);
+        drop(removed);
+        tracing::info!(map = name, "deleted map");
+        Ok(MapAck {
+            map: name.to_string(),
+            version: 0,
+            obstacles: 0,
+        })
+    }
+}
+
+/// Points where a test holds a write, to see what goes on meanwhile.
+#[cfg(test)]
+mod hooks {
+    use std::cell::RefCell;
+    use std::sync::mpsc::{Receiver, Sender};
+
+    /// Where a write waits.
+    #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+    pub enum Stage {
+        /// Built and staged, no lock held.
+        Built,
+        /// Holding `writes`, its file in place, not yet published.
+        Locked,
+    }
+
+    /// The next write on this thread stops `at` its stage, says so on `arrived` and waits
+    /// for `resume`.
+    pub struct Pause {
+        pub at: Stage,
+        pub arrived: Sender<()>,
+        pub resume: Receiver<()>,
+    }
+
+    thread_local! {
+        pub static PAUSE: RefCell<Option<Pause>> = const { RefCell::new(None) };
+    }
+
+    /// Waits at `stage` if this thread's write is set to, once.
+    pub fn pause(stage: Stage) {
+        let here = PAUSE.with(|p| {
+            let mut p = p.borrow_mut();
+            p.take_if(|p| p.at == stage)
+        });
+        if let Some(p) = here {
+            let _ = p.arrived.send(());
+            let _ = p.resume.recv();
+        }
     }
 }
 
 #[cfg(test)]
 mod tests {
+    use std::sync::mpsc;
+    use std::thread::JoinHandle;
+
     use super::*;
-    use polycbf_proto::Format;
+    use crate::fleet::Fleet;
+    use polycbf_proto::limits::{MAX_MAP_COORDINATE, MAX_OBSTACLES};
+    use polycbf_proto::{FilterRequest, Format, ObstacleSpec, ShapeRef};
+
+    /// Long enough for any step of a debug build on a loaded machine; a step that takes
+    /// it is blocked.
+    const PATIENCE: Duration = Duration::from_secs(60);
 
     /// A replace-all update of one unit square `id` at `(x, 0)`.
     fn square(id: &str, x: f64) -> MapUpdate {
@@ -314,6 +501,138 @@ mod tests {
         assert_eq!(
             (loaded.state.version, loaded.state.obstacles[0].id.as_str()),
             (2, "c")
+        );
+    }
+
+    /// The largest map the limits accept in one write, for its grid: every part a square
+    /// over the whole map bound.
+    fn largest_squares() -> MapUpdate {
+        let c = MAX_MAP_COORDINATE;
+        MapUpdate {
+            obstacles: Some(
+                (0..MAX_OBSTACLES)
+                    .map(|k| ObstacleSpec {
+                        id: format!("sq{k}"),
+                        vertices: vec![[-c, -c], [c, -c], [c, c], [-c, c]],
+                    })
+                    .collect(),
+            ),
+            ..MapUpdate::default()
+        }
+    }
+
+    /// Starts `update` to `hall` on a thread of its own, held at `stage` once it gets
+    /// there; returns the write, and the sender that resumes it.
+    fn held_write(
+        store: &Arc<MapStore>,
+        stage: hooks::Stage,
+        update: MapUpdate,
+    ) -> (JoinHandle<Result<MapAck, ErrorBody>>, mpsc::Sender<()>) {
+        let (arrived, at) = mpsc::channel();
+        let (resume, resumed) = mpsc::channel();
+        let store = store.clone();
+        let write = std::thread::spawn(move || {
+            hooks::PAUSE.with(|p| {
+                *p.borrow_mut() = Some(hooks::Pause {
+                    at: stage,
+                    arrived,
+                    resume: resumed,
+                })
+            });
+            store.apply("hall", update)
+        });
+        at.recv_timeout(PATIENCE)
+            .expect("the write reaches its stage");
+        (write, resume)
+    }
+
+    /// `f` on another thread, its answer within [`PATIENCE`] or the test fails.
+    fn answered<T: Send + 'static>(f: impl FnOnce() -> T + Send + 'static) -> T {
+        let (tx, rx) = mpsc::channel();
+        std::thread::spawn(move || tx.send(f()));
+        rx.recv_timeout(PATIENCE).expect("answered, not blocked")
+    }
+
+    /// The floor: while the largest write holds `writes` (its file in place, the map not
+    /// yet published), reads, filters and status summaries are answered, on the map held
+    /// before; once it lands, they see the new one.
+    #[test]
+    fn reads_and_filters_are_answered_while_a_write_holds_the_lock() {
+        let dir = tempfile::tempdir().unwrap();
+        let store = Arc::new(MapStore::open(dir.path()).unwrap());
+        store.apply("hall", square("a", 5.0)).unwrap();
+        let (write, resume) = held_write(&store, hooks::Stage::Locked, largest_squares());
+        assert!(store.writes.try_lock().is_err(), "the write holds the lock");
+
+        let request = FilterRequest {
+            shape: ShapeRef::Vertices(vec![[0.2, 0.0], [-0.1, 0.1], [-0.1, -0.1]]),
+            model: "single_integrator".into(),
+            state: vec![0.0, 0.5],
+            u_nom: vec![1.0, 0.0],
+            params: None,
+        };
+        let bytes = Format::Json.encode(&request);
+        let reader = store.clone();
+        let (version, summaries, filtered) = answered(move || {
+            let fleet = Fleet::default();
+            let filtered =
+                crate::service::handle_filter(&reader, &fleet, "hall", "r1", Format::Json, &bytes);
+            (
+                reader.get("hall").unwrap().state.version,
+                reader.summaries(),
+                filtered,
+            )
+        });
+        assert_eq!(version, 1);
+        assert_eq!(summaries[0].obstacles, 1);
+        filtered.expect("the filter is answered on version 1");
+
+        resume.send(()).unwrap();
+        let ack = write.join().unwrap().unwrap();
+        assert_eq!((ack.version, ack.obstacles), (2, MAX_OBSTACLES));
+        assert_eq!(store.get("hall").unwrap().state.version, 2);
+    }
+
+    /// A write built while another landed is built again on the one that landed: both
+    /// edits are kept, whichever was built first. Writes of the same map and of others
+    /// land while one is being built.
+    #[test]
+    fn a_write_built_on_a_stale_snapshot_is_built_again() {
+        let dir = tempfile::tempdir().unwrap();
+        let store = Arc::new(MapStore::open(dir.path()).unwrap());
+        store.apply("hall", square("a", 0.0)).unwrap();
+        let upsert = |id: &str, x: f64| MapUpdate {
+            upsert: square(id, x).obstacles,
+            ..MapUpdate::default()
+        };
+        let (write, resume) = held_write(&store, hooks::Stage::Built, upsert("b", 5.0));
+        let other = store.clone();
+        let landed = answered(move || {
+            (
+                other.apply("hall", upsert("c", 9.0)),
+                other.apply("yard", square("y", 0.0)),
+            )
+        });
+        assert_eq!(landed.0.unwrap().version, 2);
+        assert_eq!(landed.1.unwrap().version, 1);
+        resume.send(()).unwrap();
+        let ack = write.join().unwrap().unwrap();
+        assert_eq!((ack.version, ack.obstacles), (3, 3));
+        let held = store.get("hall").unwrap();
+        let mut ids: Vec<&str> = held.state.obstacles.iter().map(|o| o.id.as_str()).collect();
+        ids.sort();
+        assert_eq!(ids, ["a", "b", "c"]);
+        drop(store);
+        let reopened = MapStore::open(dir.path()).unwrap();
+        assert_eq!(reopened.get("hall").unwrap().state.version, 3);
+        let left: Vec<_> = std::fs::read_dir(dir.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name().into_string().unwrap())
+            .filter(|n| n.ends_with(".tmp"))
+            .collect();
+        assert!(
+            left.is_empty(),
+            "the stale write's file is removed: {left:?}"
         );
     }
 }

@@ -1,8 +1,13 @@
 //! Obstacle maps: validated, held in memory for the filter, and durable on disk.
 //!
 //! Every acknowledged write is on disk first: the new map is written to a temporary
-//! file, fsynced, renamed over the old one, and the directory fsynced. Writes to all
-//! maps are serialised; reads take a snapshot (`Arc<Map>`) and never wait for a write.
+//! file, fsynced, renamed over the old one, and the directory fsynced. A write is
+//! validated whole ([`Map::build`], the one check for writes and for files at start-up),
+//! built and its temporary file written with no lock held; only the check that no other
+//! write landed meanwhile, the version record, the rename and the directory fsync are
+//! serialised, and the map is then swapped in (the steps, and the rule for a write that
+//! raced another, are in `store/maps.rs`). Reads take a snapshot (`Arc<Map>`) and never
+//! wait for a write's build or disk steps.
 //!
 //! Maps never go back in time:
 //! - Map `m` is only ever read from `m.json`, and only if the file says it is map `m`: a
@@ -27,4 +32,4 @@ pub mod seal;
 
 pub use disk::{Quarantined, QUARANTINE_DIR};
 pub use map::{resolve_params, FleetParams, Map};
-pub use maps::{MapStore, VERSION_LEASE};
+pub use maps::{MapStore, OPTIMISTIC_ATTEMPTS, VERSION_LEASE};
