@@ -479,3 +479,25 @@ fn hostile_names_are_refused_on_write_and_on_load() {
         }
     }
 }
+
+/// Start-ups that each leave temporary files behind never grow the quarantine past its
+/// bound: the newest files are kept.
+#[test]
+fn the_quarantine_is_bounded_across_start_ups() {
+    use polycbf_server::store::QUARANTINE_MAX_FILES;
+    let dir = tempfile::tempdir().unwrap();
+    let store = MapStore::open(dir.path()).unwrap();
+    write(&store, "a", "w1");
+    drop(store);
+    for round in 0..3 {
+        for k in 0..QUARANTINE_MAX_FILES / 2 + 1 {
+            fs::write(dir.path().join(format!(".a.json.{round}{k}.tmp")), "torn").unwrap();
+        }
+        let store = MapStore::open(dir.path()).unwrap();
+        assert_eq!(tag(&store, "a"), "w1");
+        assert_eq!(store.quarantined().len(), QUARANTINE_MAX_FILES / 2 + 1);
+        let held = quarantine(dir.path()).len();
+        assert!(held <= QUARANTINE_MAX_FILES, "round {round}: {held} files");
+    }
+    assert_eq!(quarantine(dir.path()).len(), QUARANTINE_MAX_FILES);
+}

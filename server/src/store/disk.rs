@@ -11,6 +11,12 @@
 //! a temporary file, a FIFO, directory or symlink, a damaged seal, a file naming another
 //! map — is moved into `quarantine/` under a name that overwrites nothing, and logged.
 //! Other files are left alone.
+//!
+//! The quarantine is bounded ([`DataDir::prune_quarantine`], once the store is open): it
+//! keeps the newest files set aside while they are at most [`QUARANTINE_MAX_FILES`] and
+//! [`QUARANTINE_MAX_BYTES`] (the newest is always kept, however large), and deletes the
+//! older ones, each with a log line. A crash loop that leaves a temporary file at every
+//! start cannot fill the disk; the files kept are the ones an operator looks at first.
 
 use std::collections::BTreeMap;
 use std::fs::{self, File, OpenOptions};
@@ -26,6 +32,12 @@ use super::seal::{seal, unseal};
 
 /// The folder inside the data directory that set-aside files are moved to.
 pub const QUARANTINE_DIR: &str = "quarantine";
+/// The most files kept in the quarantine: enough for a few bad start-ups' worth (each
+/// map's file and record, and the temporary files a kill leaves).
+pub const QUARANTINE_MAX_FILES: usize = 64;
+/// The most bytes kept in the quarantine (256 MiB): about ten copies of the largest map
+/// file the limits allow (4,096 parts of 64 vertices, pretty-printed).
+pub const QUARANTINE_MAX_BYTES: u64 = 256 << 20;
 const MAP_SUFFIX: &str = ".json";
 const RECORD_SUFFIX: &str = ".version";
 
@@ -287,6 +299,77 @@ impl DataDir {
         f.sync_all()?;
         Ok(staged)
     }
+
+    /// Bounds the quarantine ([`QUARANTINE_MAX_FILES`], [`QUARANTINE_MAX_BYTES`]); returns
+    /// what it deleted.
+    pub fn prune_quarantine(&self) -> io::Result<Vec<PathBuf>> {
+        self.prune_quarantine_to(QUARANTINE_MAX_FILES, QUARANTINE_MAX_BYTES)
+    }
+
+    /// Keeps the newest set-aside files (by the time in their names) while they are at
+    /// most `files` and `bytes`, the newest whatever its size, and deletes the rest, each
+    /// logged. Entries whose names are not of [`DataDir::quarantine`]'s making are left
+    /// alone and not counted.
+    fn prune_quarantine_to(&self, files: usize, bytes: u64) -> io::Result<Vec<PathBuf>> {
+        let folder = self.dir.join(QUARANTINE_DIR);
+        let entries = match fs::read_dir(&folder) {
+            Err(e) if e.kind() == io::ErrorKind::NotFound => return Ok(Vec::new()),
+            entries => entries?,
+        };
+        let mut held = Vec::new();
+        for entry in entries {
+            let entry = entry?;
+            let Ok(name) = entry.file_name().into_string() else {
+                continue;
+            };
+            let Some(when) = set_aside_at(&name) else {
+                continue;
+            };
+            // Not followed: a symlink counts as itself, a directory as its own entry.
+            let meta = entry.metadata()?;
+            held.push((when, name, meta.len(), meta.is_dir()));
+        }
+        held.sort_by(|a, b| b.0.cmp(&a.0).then_with(|| b.1.cmp(&a.1)));
+        let (mut kept, mut total) = (0, 0u64);
+        let mut deleted = Vec::new();
+        for (_, name, len, is_dir) in held {
+            let fits = kept < files && total.saturating_add(len) <= bytes;
+            if kept == 0 || (fits && deleted.is_empty()) {
+                kept += 1;
+                total = total.saturating_add(len);
+                continue;
+            }
+            let path = folder.join(&name);
+            if is_dir {
+                fs::remove_dir_all(&path)?;
+            } else {
+                fs::remove_file(&path)?;
+            }
+            tracing::warn!(
+                file = %path.display(),
+                "deleted from the quarantine, which keeps the newest {files} files and \
+                 {bytes} bytes"
+            );
+            deleted.push(path);
+        }
+        if !deleted.is_empty() {
+            sync_dir(&folder)?;
+        }
+        Ok(deleted)
+    }
+}
+
+/// When a quarantined entry was set aside, from its name `{file}.{secs}.{n}`: the
+/// seconds, then the file's name and counter, which order the entries one start-up's scan
+/// set aside in the same second as it set them aside.
+fn set_aside_at(name: &str) -> Option<(u64, String, u32)> {
+    let (rest, n) = name.rsplit_once('.')?;
+    let (file, secs) = rest.rsplit_once('.')?;
+    let digits = |s: &str| !s.is_empty() && s.bytes().all(|b| b.is_ascii_digit());
+    if file.is_empty() || !digits(secs) || !digits(n) {
+        return None;
+    }
+    Some((secs.parse().ok()?, file.to_string(), n.parse().ok()?))
 }
 
 /// A map file's state, and whether it was unsealed; the error says why it is no map `stem`.
@@ -420,5 +503,66 @@ mod tests {
         assert_eq!(names, ["m.json"]);
         let (loaded, unsealed) = read_map("m", &fs::read(data.map_path("m")).unwrap()).unwrap();
         assert_eq!((loaded.version, unsealed), (2, false));
+    }
+
+    #[test]
+    fn set_aside_names_say_when() {
+        assert_eq!(
+            set_aside_at("a.b.json.1700000000.2"),
+            Some((1_700_000_000, "a.b.json".into(), 2))
+        );
+        for name in [
+            "notes.txt",
+            "x.json.12",
+            ".12.3",
+            "x.json.12.",
+            "x.json.-1.0",
+        ] {
+            assert_eq!(set_aside_at(name), None, "{name}");
+        }
+    }
+
+    /// The newest files are kept, up to the count and the bytes; the newest always;
+    /// what is not of the quarantine's making is neither counted nor deleted.
+    #[test]
+    fn the_quarantine_keeps_the_newest_within_its_bounds() {
+        let dir = tempfile::tempdir().unwrap();
+        let data = DataDir::open(dir.path()).unwrap();
+        let folder = dir.path().join(QUARANTINE_DIR);
+        fs::create_dir_all(&folder).unwrap();
+        let names: Vec<String> = (0..10).map(|k| format!("x.json.{}.0", 1000 + k)).collect();
+        for (k, name) in names.iter().enumerate() {
+            fs::write(folder.join(name), vec![b'x'; 100 * (k + 1)]).unwrap();
+        }
+        fs::create_dir(folder.join("d.json.999.0")).unwrap();
+        fs::write(folder.join("notes.txt"), "the operator's own").unwrap();
+        let left = || {
+            let mut names: Vec<String> = fs::read_dir(&folder)
+                .unwrap()
+                .map(|e| e.unwrap().file_name().into_string().unwrap())
+                .collect();
+            names.sort();
+            names
+        };
+
+        // By count: the four newest.
+        let deleted = data.prune_quarantine_to(4, u64::MAX).unwrap();
+        assert_eq!(deleted.len(), 7, "{deleted:?}");
+        let mut want: Vec<String> = names[6..].to_vec();
+        want.push("notes.txt".into());
+        want.sort();
+        assert_eq!(left(), want);
+
+        // By bytes: 1,000 + 900 fit in 2,000, 800 more do not.
+        data.prune_quarantine_to(64, 2000).unwrap();
+        let mut want: Vec<String> = names[8..].to_vec();
+        want.push("notes.txt".into());
+        want.sort();
+        assert_eq!(left(), want);
+
+        // The newest is kept even when it alone is over.
+        data.prune_quarantine_to(64, 10).unwrap();
+        assert_eq!(left(), ["notes.txt", names[9].as_str()]);
+        assert!(data.prune_quarantine_to(64, 10).unwrap().is_empty());
     }
 }

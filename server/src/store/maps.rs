@@ -153,6 +153,7 @@ impl MapStore {
     /// Opens `dir` (created if missing) and loads every map in it. Files that do not
     /// load as the map their name says are set aside ([`MapStore::quarantined`]); they do
     /// not stop the server. Maps written before files were sealed are loaded and sealed.
+    /// The quarantine is then pruned to its bounds ([`DataDir::prune_quarantine`]).
     pub fn open(dir: &Path) -> anyhow::Result<Self> {
         let disk = DataDir::open(dir)?;
         let scan = disk.scan()?;
@@ -190,6 +191,7 @@ impl MapStore {
                 );
             }
         }
+        disk.prune_quarantine()?;
         Ok(Self {
             disk,
             maps: RwLock::new(maps),
@@ -198,7 +200,8 @@ impl MapStore {
         })
     }
 
-    /// Files set aside when the store was opened.
+    /// Files set aside when the store was opened (some of them may have been deleted
+    /// since, to keep the quarantine within its bounds).
     pub fn quarantined(&self) -> &[Quarantined] {
         &self.quarantined
     }

@@ -23,13 +23,15 @@
 //!   repeat. Only the loss of both files at once can reset a map to version 1.
 //! - At start-up, temporary files left by a killed write, FIFOs, directories, symlinks
 //!   and the files above are moved into `quarantine/` and logged ([`disk`]); none is
-//!   opened in a way that could block. [`MapStore::quarantined`] lists them.
+//!   opened in a way that could block. [`MapStore::quarantined`] lists them. The
+//!   quarantine keeps the newest [`QUARANTINE_MAX_FILES`] files and
+//!   [`QUARANTINE_MAX_BYTES`] bytes; older ones are deleted, each logged.
 
 pub mod disk;
 mod map;
 mod maps;
 pub mod seal;
 
-pub use disk::{Quarantined, QUARANTINE_DIR};
+pub use disk::{Quarantined, QUARANTINE_DIR, QUARANTINE_MAX_BYTES, QUARANTINE_MAX_FILES};
 pub use map::{resolve_params, FleetParams, Map};
 pub use maps::{MapStore, OPTIMISTIC_ATTEMPTS, VERSION_LEASE};
