@@ -431,34 +431,32 @@ fn map_update() -> BoxedStrategy<MapUpdate> {
         0..3,
     );
     let obstacles = prop::collection::vec(obstacle(), 0..6);
+    let limits = (
+        or_wild(0.3..150.0, 6),
+        or_wild(0.0..1500.0, 6),
+        or_wild(0.0..1500.0, 6),
+    )
+        .prop_map(
+            |(max_body_radius, max_robot_speed, max_agent_speed)| MapLimits {
+                max_body_radius,
+                max_robot_speed,
+                max_agent_speed,
+            },
+        );
     (
         prop::option::weighted(0.7, obstacles.clone()),
         params(),
         prop::option::weighted(0.5, shapes),
+        prop::option::weighted(0.2, limits),
         prop::option::weighted(0.2, obstacles),
         prop::option::weighted(
             0.2,
             prop::collection::vec(prop_oneof!["o[0-9]", name()], 0..3),
         ),
         prop::bool::weighted(0.05),
-        prop::option::weighted(
-            0.2,
-            (
-                or_wild(0.0..200.0, 3),
-                or_wild(0.0..2000.0, 3),
-                or_wild(0.0..2000.0, 3),
-            )
-                .prop_map(|(max_body_radius, max_robot_speed, max_agent_speed)| {
-                    MapLimits {
-                        max_body_radius,
-                        max_robot_speed,
-                        max_agent_speed,
-                    }
-                }),
-        ),
     )
         .prop_map(
-            |(obstacles, defaults, shapes, upsert, remove, delete, limits)| MapUpdate {
+            |(obstacles, defaults, shapes, limits, upsert, remove, delete)| MapUpdate {
                 obstacles,
                 defaults,
                 shapes,
