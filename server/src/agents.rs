@@ -53,17 +53,7 @@ pub fn take(
         ),
     )
     .map_err(|e| e.refusal(""))?;
-    if shape.radius() > limits.max_body_radius {
-        return Err(ErrorBody::new(
-            ErrorCode::LimitExceeded,
-            format!(
-                "shape: reaches {:.3} m from the agent's origin, over map {map:?}'s \
-                 max_body_radius of {} m",
-                shape.radius(),
-                limits.max_body_radius
-            ),
-        ));
-    }
+    m.within_body_radius("agent", &shape)?;
     let ttl = match sample.ttl_s {
         Some(s) => FleetParams::check_ttl("ttl_s", s).map_err(|e| e.refusal(""))?,
         None => FleetParams::of(&m.state.defaults, "defaults")?.ttl,

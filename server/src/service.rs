@@ -76,19 +76,8 @@ fn resolve(map: &Map, id: &str, request: &FilterRequest) -> Result<Robot, ErrorB
             )
         })?,
     };
+    map.within_body_radius("robot", &shape)?;
     let limits = &map.state.limits;
-    if shape.radius() > limits.max_body_radius {
-        return Err(ErrorBody::new(
-            ErrorCode::LimitExceeded,
-            format!(
-                "shape: reaches {:.3} m from the robot's origin, over map {:?}'s \
-                 max_body_radius of {} m",
-                shape.radius(),
-                map.state.map,
-                limits.max_body_radius
-            ),
-        ));
-    }
     let patch = match &request.params {
         Some(p) => p.or(&map.state.defaults),
         None => map.state.defaults.clone(),

@@ -213,6 +213,21 @@ mod tests {
         }
     }
 
+    /// What `grid` finds within `radius` of `(cx, cy)`, and what a scan of `boxes` finds.
+    fn found_and_scanned(
+        grid: &BoxGrid,
+        boxes: &[Aabb],
+        (cx, cy, radius): (f64, f64, f64),
+    ) -> (Vec<usize>, Vec<usize>) {
+        let centre = Vector2::new(cx, cy);
+        let mut got = Vec::new();
+        grid.within(&centre, radius, &mut got);
+        let want = (0..boxes.len())
+            .filter(|&k| boxes[k].distance(&centre) <= radius)
+            .collect();
+        (got, want)
+    }
+
     proptest! {
         #![proptest_config(ProptestConfig { cases: 500, ..ProptestConfig::default() })]
 
@@ -225,10 +240,7 @@ mod tests {
         ) {
             let boxes: Vec<Aabb> = boxes.into_iter().map(|(x, y, s)| square(x, y, s)).collect();
             let grid = BoxGrid::new(boxes.clone(), cell);
-            let centre = Vector2::new(cx, cy);
-            let mut got = Vec::new();
-            grid.within(&centre, radius, &mut got);
-            let want: Vec<usize> = (0..boxes.len()).filter(|&k| boxes[k].distance(&centre) <= radius).collect();
+            let (got, want) = found_and_scanned(&grid, &boxes, (cx, cy, radius));
             prop_assert_eq!(got, want);
         }
 
@@ -248,10 +260,7 @@ mod tests {
             let grid = BoxGrid::listing(boxes.clone(), cell, budget);
             prop_assert!(grid.items.len() <= budget);
             prop_assert_eq!(grid.starts.len(), grid.dims.0 * grid.dims.1 + 1);
-            let centre = Vector2::new(cx, cy);
-            let mut got = Vec::new();
-            grid.within(&centre, radius, &mut got);
-            let want: Vec<usize> = (0..boxes.len()).filter(|&k| boxes[k].distance(&centre) <= radius).collect();
+            let (got, want) = found_and_scanned(&grid, &boxes, (cx, cy, radius));
             prop_assert_eq!(got, want);
         }
     }

@@ -216,6 +216,24 @@ impl Map {
         })
     }
 
+    /// Refuses a robot's or agent's (`what`'s) shape that reaches farther from its
+    /// origin than the map's `max_body_radius`.
+    pub fn within_body_radius(&self, what: &str, shape: &ConvexPolygon) -> Result<(), ErrorBody> {
+        let max = self.state.limits.max_body_radius;
+        if shape.radius() <= max {
+            return Ok(());
+        }
+        Err(ErrorBody::new(
+            ErrorCode::LimitExceeded,
+            format!(
+                "shape: reaches {:.3} m from the {what}'s origin, over map {:?}'s \
+                 max_body_radius of {max} m",
+                shape.radius(),
+                self.state.map,
+            ),
+        ))
+    }
+
     /// The summary for the status.
     pub fn summary(&self) -> MapSummary {
         MapSummary {
