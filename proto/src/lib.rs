@@ -22,6 +22,7 @@ pub mod keys;
 pub mod limits;
 pub mod messages;
 pub mod net;
+pub mod size;
 
 pub use codec::{
     attachment_of, check_version, version_attachment, Format, OLDEST_PROTOCOL_VERSION,
