@@ -1,8 +1,14 @@
-//! Limits, enforced on decode: a request over any of them is refused with
-//! [`crate::ErrorCode::LimitExceeded`] before any work is done.
+//! Limits: a request over any of them is refused with
+//! [`crate::ErrorCode::LimitExceeded`] before any work is done. Sizes and counts are
+//! checked on decode; the work a request asks for and the size of its reply are counted
+//! from its robots once they are resolved against their map, before any is filtered.
 
 /// Largest request or update payload, bytes (4 MiB).
 pub const MAX_PAYLOAD_BYTES: usize = 4 << 20;
+/// Largest reply a batch may have, bytes (4 MiB), as bounded from its robots' barriers
+/// in its encoding before they are filtered (see `Format::reply_bound`). One robot's
+/// reply is bounded far below it by [`MAX_BARRIERS_PER_ROBOT`].
+pub const MAX_REPLY_BYTES: usize = 4 << 20;
 /// Vertices per polygon on the wire (obstacle, map shape, request shape, agent shape):
 /// the only vertex limit a request meets, checked on decode and on a map file's load.
 /// Far above the robot shapes and obstacle parts of a map (a dozen vertices or fewer), and
@@ -24,12 +30,25 @@ pub const MAX_DEADLINE_MS: f64 = 60_000.0;
 /// The fastest a robot's input bounds (or an agent's `max_speed`) may let any point of it
 /// move, m/s: what a fleet entry's margin is built from, so it stays finite.
 pub const MAX_SPEED: f64 = 1000.0;
-/// The most work one request (a filter, or a whole batch) may ask for, in vertex-pair
-/// evaluations: for each robot, its vertices plus the other polygon's, summed over every
-/// obstacle part within its reach, plus its neighbour slots (at most 12 robots or agents,
-/// each counted at twice the robot's own vertices). About 60 ms of one core at ~15 ns per
-/// vertex pair; a full batch of 4,096 robots in the demo warehouse asks for about a third.
-pub const MAX_REQUEST_WORK: usize = 4_000_000;
+/// The most work one request (a filter, or a whole batch) may ask for, in work units of
+/// about a nanosecond of one core: so about 100 ms. Every robot costs a share of its own
+/// and of its neighbour search, each of its pairs that passes the broad phase (every
+/// obstacle part within its reach, every neighbour found) by its vertices, and its QP by
+/// the square of the rows its pairs can add; the constants are measured at the worst of
+/// the cases timed (`server/src/service/budget.rs`, `docs/benchmarks.md`). A batch of
+/// 4,096 robots in the demo warehouse asks for about four fifths of it.
+pub const MAX_REQUEST_WORK: usize = 100_000_000;
+/// The most barriers one robot's filter may have: the obstacle parts within its reach
+/// and its neighbours (one barrier each in its reply; with the support barriers at sd's
+/// kink and the high-order turn rows, up to six QP rows each). The QP's solve grows with
+/// the square of its rows at worst, and this keeps one robot's share to a few
+/// milliseconds; a robot among shelves meets a dozen or two. A robot over it is refused
+/// alone.
+pub const MAX_BARRIERS_PER_ROBOT: usize = 128;
+/// The longest message, in encoded bytes, of an error a batch robot meets once its
+/// filtering has begun (the batch's deadline, a failure inside the filter): a longer one
+/// is cut, ending in `…`, so that the reply's bound holds.
+pub const MAX_ERROR_MESSAGE_BYTES: usize = 256;
 /// How long a refused or jumping state keeps a robot's id reported as contested, seconds.
 pub const CONTESTED_WINDOW_S: f64 = 10.0;
 /// How far a robot's new state may lie beyond where its entry's bounds let it move since

@@ -10,7 +10,7 @@ use polycbf_core::cbf::{
 use polycbf_core::controller::{safety_filter_at, FilterStatus};
 use polycbf_core::model::{Input, Model, State};
 use polycbf_core::{ConvexPolygon, Pose};
-use polycbf_proto::limits::{MAX_REQUEST_WORK, MAX_SPEED};
+use polycbf_proto::limits::MAX_SPEED;
 use polycbf_proto::{
     BarrierKind, BarrierReply, Borrowed, ErrorBody, ErrorCode, FilterOutcome, FilterReply,
     FilterRequest, Format, Keys, MapUpdate, ShapeRef,
@@ -19,8 +19,10 @@ use polycbf_proto::{
 use crate::fleet::{EntryKind, Fleet, MapFleet, Neighbour, RobotEntry, NO_TAG};
 use crate::refusal::Refusal;
 use crate::store::{resolve_params, FleetParams, Map, MapStore};
+use budget::within_budget;
 
 mod batch;
+mod budget;
 
 pub use batch::handle_batch;
 
@@ -138,22 +140,6 @@ impl Robot {
             }
         };
         self.radius + self.fleet.robot_d_safe + gap
-    }
-
-    /// What its filter may cost, in vertex-pair evaluations (see [`MAX_REQUEST_WORK`]).
-    fn work(&self, map: &Map) -> usize {
-        let own = self.shape.len();
-        let obstacles: usize = self
-            .near
-            .iter()
-            .map(|&i| own + map.obstacles[i].len())
-            .sum();
-        let neighbours = if self.fleet.peers {
-            MAX_NEIGHBOURS * 2 * own
-        } else {
-            0
-        };
-        obstacles + neighbours
     }
 
     /// This robot as a neighbour of others in the same batch: current, no margin, placed
@@ -306,7 +292,6 @@ pub fn filter_with<R>(
 ) -> Result<R, ErrorBody> {
     let now = Instant::now();
     let r = resolve(map, robot, request)?;
-    within_budget("the request", r.work(map))?;
     let found = if r.fleet.peers {
         fleet.near(
             &r.centre,
@@ -319,24 +304,11 @@ pub fn filter_with<R>(
     };
     let mut neighbours: Vec<&Neighbour> = found.iter().collect();
     r.nearest(&mut neighbours);
+    r.within_barrier_limit(neighbours.len())?;
+    within_budget("the request", r.work(map, &neighbours, 0))?;
     let (reply, entry) = r.filter(map, &neighbours, now, reply)?;
     fleet.put_robot(robot, entry, NO_TAG);
     Ok(reply)
-}
-
-/// Refuses `work` over [`MAX_REQUEST_WORK`], naming both numbers.
-fn within_budget(what: &str, work: usize) -> Result<(), ErrorBody> {
-    if work <= MAX_REQUEST_WORK {
-        return Ok(());
-    }
-    Err(ErrorBody::new(
-        ErrorCode::LimitExceeded,
-        format!(
-            "{what} asks for {work} vertex-pair evaluations (robot parts times the obstacle \
-             parts within their reach, times vertices), over the limit of {MAX_REQUEST_WORK}: \
-             split it, or give the robots fewer or smaller obstacles nearby"
-        ),
-    ))
 }
 
 fn unknown_map(name: &str) -> ErrorBody {

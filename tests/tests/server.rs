@@ -662,7 +662,7 @@ async fn heavy_batches_are_refused_and_status_stays_answered() {
         let err = outcome.unwrap_err();
         assert_eq!(err.error.code, ErrorCode::LimitExceeded);
         assert!(
-            err.error.message.contains("vertex-pair"),
+            err.error.message.contains("work units"),
             "{}",
             err.error.message
         );
@@ -671,5 +671,78 @@ async fn heavy_batches_are_refused_and_status_stays_answered() {
         slowest < std::time::Duration::from_millis(100),
         "the slowest of {probes} status probes took {slowest:?}"
     );
+    server.stop().await.unwrap();
+}
+
+/// The probe that once took 1.2–7.4 s of CPU and answered 61.8 MB: a batch of 120 robots
+/// with bodies as large as a map allows (100 m, `limits.max_body_radius`) on a map of
+/// 4,096 obstacle parts, every part within every robot's reach. It is refused
+/// `limit_exceeded` before any robot is filtered: the refusal names the work it asked for,
+/// over the limit, and no robot of it has a fleet entry.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_batch_of_huge_bodies_is_refused_before_it_is_filtered() {
+    let dir = tempfile::tempdir().unwrap();
+    let port = free_port();
+    let server = start_server(dir.path(), port).await;
+    let s = client(port).await;
+    let mut update = replace_all();
+    update.obstacles = Some(
+        (0..4096)
+            .map(|k| square(&format!("o{k}"), (k % 64) as f64, (k / 64) as f64, 0.2))
+            .collect(),
+    );
+    // A 99 m body turning at its default rate sweeps its outline at up to 200 m/s.
+    update.limits = Some(MapLimits {
+        max_body_radius: MAX_BODY_RADIUS,
+        max_robot_speed: limits::MAX_SPEED,
+        ..MapLimits::default()
+    });
+    put(&s, "huge", &update).await.unwrap();
+    let body: Vec<[f64; 2]> = (0..8)
+        .map(|k| {
+            let t = std::f64::consts::TAU * k as f64 / 8.0;
+            [99.0 * t.cos(), 99.0 * t.sin()]
+        })
+        .collect();
+    let batch = BatchRequest {
+        robots: (0..120)
+            .map(|k| BatchItem {
+                robot: format!("r{k}"),
+                request: FilterRequest {
+                    shape: ShapeRef::Vertices(body.clone()),
+                    model: "kinematic_unicycle".into(),
+                    state: vec![32.0 + 0.1 * k as f64, 32.0, 0.0],
+                    u_nom: vec![0.5, 0.0],
+                    params: None,
+                },
+            })
+            .collect(),
+        deadline_ms: None,
+    };
+    let err = get::<_, BatchReply>(
+        &s,
+        &Keys::default().batch("huge"),
+        Some(&batch),
+        Format::Postcard,
+    )
+    .await
+    .unwrap_err()
+    .error;
+    assert_eq!(err.code, ErrorCode::LimitExceeded, "{}", err.message);
+    // "the batch asks for N work units (...), over the limit of M": N over M.
+    let asked: usize = err
+        .message
+        .strip_prefix("the batch asks for ")
+        .and_then(|rest| rest.split(' ').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no work figure in {:?}", err.message));
+    assert!(asked > limits::MAX_REQUEST_WORK, "{}", err.message);
+    assert!(err
+        .message
+        .contains(&format!("over the limit of {}", limits::MAX_REQUEST_WORK)));
+    let fleet: FleetReply = get::<(), _>(&s, &Keys::default().fleet("huge"), None, Format::Json)
+        .await
+        .unwrap();
+    assert!(fleet.robots.is_empty(), "{:?}", fleet.robots);
     server.stop().await.unwrap();
 }

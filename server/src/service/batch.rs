@@ -8,13 +8,15 @@ use std::time::{Duration, Instant};
 
 use nalgebra::Vector2;
 use polycbf_core::grid::{Lattice, Search, SparseGrid, CELL};
+use polycbf_proto::limits::MAX_ERROR_MESSAGE_BYTES;
 use polycbf_proto::{
     BatchItem, BatchRequest, BatchResult, Borrowed, ErrorBody, ErrorCode, FilterReply, Format,
     Limits,
 };
 use rustc_hash::FxBuildHasher;
 
-use super::{resolve, unknown_map, within_budget, Robot};
+use super::budget::{result_bound, within_budget, within_reply_limit, Work};
+use super::{resolve, unknown_map, Robot};
 use crate::fleet::{Fleet, MapFleet, Neighbour, RobotEntry, Tag};
 use crate::hedge;
 use crate::store::{Map, MapStore};
@@ -74,6 +76,27 @@ impl BatchGrid {
         grid
     }
 
+    /// How many of the batch's robots the search for robot `k`'s neighbours looks at:
+    /// those in the cells of its range, or all of them for a search too wide for the
+    /// cells; none for a robot that sees no peers.
+    fn candidates(&self, robots: &[Result<Robot, ErrorBody>], k: usize) -> usize {
+        let Ok(me) = &robots[k] else {
+            return 0;
+        };
+        if !me.fleet.peers {
+            return 0;
+        }
+        let reach = me.horizon(self.max_speed) + self.max_radius;
+        match self.cells.lattice().search(&me.centre, reach) {
+            Search::Cells(range) => {
+                let mut count = 0;
+                self.cells.visit(&range, |_| count += 1);
+                count
+            }
+            Search::Everything => self.dots.len(),
+        }
+    }
+
     /// The batch's robots (other than `k`) within reach of robot `k`.
     fn near(&self, robots: &[Result<Robot, ErrorBody>], k: usize) -> Vec<&Neighbour> {
         let Ok(me) = &robots[k] else {
@@ -95,6 +118,16 @@ impl BatchGrid {
         }
         out
     }
+}
+
+/// A robot's neighbours as found for its filter, or why it has none (it failed, or is
+/// over its limit of barriers), with what its filter asks for and may answer.
+struct Found {
+    neighbours: Result<Vec<Neighbour>, ErrorBody>,
+    /// The work its filter asks for.
+    work: Work,
+    /// An upper bound on what its result adds to the reply, bytes.
+    bound: usize,
 }
 
 /// A batch at one instant: its robots resolved, on a grid, and the fleet they meet.
@@ -139,26 +172,64 @@ impl BatchSnapshot {
         }
     }
 
-    /// Robot `k`'s control among the map, the batch's other robots and the fleet's,
-    /// handed to `reply` borrowed.
+    /// Robot `k`'s neighbours, the [`MAX_NEIGHBOURS`](super::MAX_NEIGHBOURS) nearest of
+    /// the batch's other robots and the fleet's entries, with the work its filter asks for
+    /// and an upper bound on what its result adds to the reply in `format`. A robot that
+    /// failed to resolve, or whose pairs are over
+    /// [`MAX_BARRIERS_PER_ROBOT`](polycbf_proto::limits::MAX_BARRIERS_PER_ROBOT), has its
+    /// error instead of neighbours.
+    fn neighbours(&self, k: usize, robot: &str, candidates: usize, format: Format) -> Found {
+        let r = match &self.robots[k] {
+            Ok(r) => r,
+            Err(e) => {
+                return Found {
+                    bound: result_bound(format, robot, Err(e)),
+                    neighbours: Err(e.clone()),
+                    work: Work::default(),
+                }
+            }
+        };
+        let (mut neighbours, table) = if r.fleet.peers {
+            let table = self.table.near(
+                &r.centre,
+                |speed| r.horizon(speed),
+                self.now,
+                |id, tag| tag == self.tag || self.names.contains(id),
+            );
+            (self.grid.near(&self.robots, k), table)
+        } else {
+            (Vec::new(), Vec::new())
+        };
+        neighbours.extend(table.iter());
+        r.nearest(&mut neighbours);
+        let work = r.work(&self.map, &neighbours, candidates);
+        match r.within_barrier_limit(neighbours.len()) {
+            Ok(()) => {
+                let ids = neighbours.iter().map(|n| &*n.id);
+                let reply = r.reply_bound(&self.map, ids, format);
+                Found {
+                    bound: result_bound(format, robot, Ok(reply)),
+                    neighbours: Ok(neighbours.into_iter().cloned().collect()),
+                    work,
+                }
+            }
+            Err(e) => Found {
+                bound: result_bound(format, robot, Err(&e)),
+                neighbours: Err(e),
+                work,
+            },
+        }
+    }
+
+    /// Robot `k`'s control among the map and `neighbours`, handed to `reply` borrowed.
     fn filter<R>(
         &self,
         k: usize,
+        neighbours: &[Neighbour],
         reply: impl FnOnce(FilterReply<Borrowed<'_>>) -> R,
     ) -> Result<(R, RobotEntry), ErrorBody> {
         let r = self.robots[k].as_ref().map_err(Clone::clone)?;
-        if !r.fleet.peers {
-            return r.filter(&self.map, &[], self.now, reply);
-        }
-        let found = self.table.near(
-            &r.centre,
-            |speed| r.horizon(speed),
-            self.now,
-            |id, tag| tag == self.tag || self.names.contains(id),
-        );
-        let mut neighbours = self.grid.near(&self.robots, k);
-        neighbours.extend(found.iter());
-        r.nearest(&mut neighbours);
+        let neighbours: Vec<&Neighbour> = neighbours.iter().collect();
         r.filter(&self.map, &neighbours, self.now, reply)
     }
 }
@@ -169,6 +240,11 @@ impl BatchSnapshot {
 /// answered robot's entry is stored. Robots not reached within the batch's `deadline_ms`
 /// of `received` are refused unanswered. The reply is encoded chunk by chunk, on the
 /// pool, and joined.
+///
+/// Before any robot is filtered the batch is refused `limit_exceeded` if the work it asks
+/// for is over [`MAX_REQUEST_WORK`](polycbf_proto::limits::MAX_REQUEST_WORK), or if its
+/// reply may encode to more than [`MAX_REPLY_BYTES`](polycbf_proto::limits::MAX_REPLY_BYTES)
+/// (see `server/src/service/budget.rs`).
 pub fn handle_batch(
     store: &MapStore,
     fleet: &Fleet,
@@ -178,6 +254,20 @@ pub fn handle_batch(
     payload: &[u8],
     received: Instant,
 ) -> Result<Vec<u8>, ErrorBody> {
+    let (reply, _bound) = batch(store, fleet, pool, map, format, payload, received)?;
+    Ok(reply)
+}
+
+/// [`handle_batch`], and the bound its reply was held to.
+pub(super) fn batch(
+    store: &MapStore,
+    fleet: &Fleet,
+    pool: &rayon::ThreadPool,
+    map: &str,
+    format: Format,
+    payload: &[u8],
+    received: Instant,
+) -> Result<(Vec<u8>, usize), ErrorBody> {
     let request: BatchRequest = format.decode(payload)?;
     let m = store.get(map).ok_or_else(|| unknown_map(map))?;
     // Validated on decode: finite, positive and at most a minute.
@@ -208,11 +298,42 @@ pub fn handle_batch(
     };
     let tag = fleet.batch_tag(items.iter().map(|i| i.robot.as_str()));
     let snapshot = BatchSnapshot::new(m, fleet.map(map), tag, &items, resolved, now);
-    let work = (snapshot.robots.iter().flatten())
-        .map(|r| r.work(&snapshot.map))
-        .fold(0usize, usize::saturating_add);
-    within_budget("the batch", work)?;
     let snapshot = Arc::new(snapshot);
+    // The obstacle pairs and the neighbour search alone first: a batch far over the
+    // budget is refused before its neighbours are searched.
+    let candidates = {
+        let snapshot = Arc::clone(&snapshot);
+        hedge::map_chunks(pool, count, BATCH_CHUNK, move |range| {
+            (range.map(|k| snapshot.grid.candidates(&snapshot.robots, k))).collect()
+        })
+    };
+    let work = (snapshot.robots.iter().zip(&candidates))
+        .filter_map(|(r, &c)| Some(r.as_ref().ok()?.work(&snapshot.map, &[], c)))
+        .fold(Work::default(), |sum, w| sum + w);
+    within_budget("the batch", work)?;
+    // Each robot's neighbours, found once on the pool: what its work and its reply's
+    // bound count, and what it is filtered against.
+    let found = {
+        let (snapshot, items) = (Arc::clone(&snapshot), Arc::clone(&items));
+        let candidates = Arc::new(candidates);
+        hedge::map_chunks(pool, count, BATCH_CHUNK, move |range| {
+            (range.map(|k| snapshot.neighbours(k, &items[k].robot, candidates[k], format)))
+                .collect()
+        })
+    };
+    let work = found.iter().fold(Work::default(), |sum, f| sum + f.work);
+    within_budget("the batch", work)?;
+    let bound = found
+        .iter()
+        .fold(format.batch_frame_bound(count), |sum, f| sum + f.bound);
+    tracing::debug!(
+        work = work.units,
+        pairs = work.pairs,
+        reply_bound = bound,
+        "a batch's work and reply bound"
+    );
+    within_reply_limit("the batch's reply", bound)?;
+    let found: Arc<Vec<_>> = Arc::new(found.into_iter().map(|f| f.neighbours).collect());
     // A fleet's tick is spread over the pool, hedged against a descheduled thread; the
     // clock is read once a chunk. A robot's entry is stored as soon as it is answered:
     // the batch's other robots skip the batch's names in the table, so none of them sees
@@ -232,16 +353,24 @@ pub fn handle_batch(
                 };
                 format.encode_results(run, &[result]);
             };
-            let outcome = match budget {
-                Some(b) if late => Err(ErrorBody::new(
+            let outcome = match (budget, &found[k]) {
+                (Some(b), _) if late => Err(ErrorBody::new(
                     ErrorCode::DeadlineExceeded,
                     format!("not reached within the batch's deadline_ms of {b:?}"),
                 )),
-                _ => snapshot.filter(k, |reply| encode(&mut run, reply)),
+                (_, Err(e)) => Err(e.clone()),
+                (_, Ok(neighbours)) => {
+                    snapshot.filter(k, neighbours, |reply| encode(&mut run, reply))
+                }
             };
             match outcome {
                 Ok(((), entry)) => snapshot.table.put_robot(robot, entry, snapshot.tag),
-                Err(e) => {
+                Err(mut e) => {
+                    // The robot's own refusal is what its bound counted; any other error
+                    // (the deadline, a failure in the filter) had an error's allowance.
+                    if found[k].as_ref().err() != Some(&e) {
+                        format.cut_message(&mut e.message, MAX_ERROR_MESSAGE_BYTES);
+                    }
                     let result = BatchResult::<Borrowed<'_>, _> {
                         robot,
                         outcome: Err(e),
@@ -252,5 +381,5 @@ pub fn handle_batch(
         }
         vec![run]
     });
-    Ok(format.batch_reply(map_version, count, &runs))
+    Ok((format.batch_reply(map_version, count, &runs), bound))
 }
