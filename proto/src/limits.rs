@@ -5,6 +5,11 @@
 
 /// Largest request or update payload, bytes (4 MiB).
 pub const MAX_PAYLOAD_BYTES: usize = 4 << 20;
+/// Largest Zenoh message a server takes in, bytes: [`MAX_PAYLOAD_BYTES`] and 64 KiB for
+/// the key, attachment, encoding and Zenoh's own headers. Zenoh drops a larger message
+/// as its fragments arrive, before it is reassembled, so no reply comes: a payload a
+/// little over [`MAX_PAYLOAD_BYTES`] is refused `limit_exceeded`, a larger one gets none.
+pub const MAX_MESSAGE_BYTES: usize = MAX_PAYLOAD_BYTES + (64 << 10);
 /// Largest reply a batch may have, bytes (4 MiB), as bounded from its robots' barriers
 /// in its encoding before they are filtered (see `Format::reply_bound`). One robot's
 /// reply is bounded far below it by [`MAX_BARRIERS_PER_ROBOT`].

@@ -211,12 +211,14 @@ RAW = [
         b"polycbf/2",
         "bad_request",
     ),
+    # Within the 64 KiB the server's Zenoh takes beyond 4 MiB, so the decoder refuses it
+    # (larger ones get no reply: test_no_reply.py).
     (
-        "payload over 4 MiB",
+        "payload just over 4 MiB",
         "admin/maps/errors-hall",
         b" " * (4 * 1024 * 1024 + 1),
         "application/json",
-        b"polycbf/2",
+        b"polycbf/4",
         "limit_exceeded",
     ),
     (

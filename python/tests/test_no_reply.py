@@ -9,7 +9,7 @@ import pytest
 import zenoh
 
 from polycbf import Client, NoReplyError, PolycbfError
-from support import free_port, raw_get
+from support import REQUEST_S, free_port, raw_get
 
 TIMEOUT = 1.0
 #: Slack over the timeout for scheduling on a loaded 2-core VM (ZENOH_NOTES: outliers of
@@ -78,3 +78,15 @@ def test_a_server_that_never_answers():
     finally:
         held.clear()
         silent.close()
+
+
+def test_a_message_over_the_servers_limit_gets_no_reply(raw_session):
+    """The server's Zenoh drops a message over 4 MiB + 64 KiB before reassembling it: no
+    reply, the get ends at its timeout with Zenoh's own error, and the link stays up."""
+    start = time.monotonic()
+    outcome = raw_get(
+        raw_session, "polycbf/admin/maps/m", b" " * (5 * 1024 * 1024), "application/json"
+    )
+    assert outcome == (False, b"Timeout"), outcome
+    assert time.monotonic() - start >= REQUEST_S * 0.9
+    assert raw_get(raw_session, "polycbf/status") is not None

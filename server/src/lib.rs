@@ -30,6 +30,7 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use crossbeam_channel::{bounded, Sender};
 use hdrhistogram::Histogram;
+use polycbf_proto::limits::MAX_MESSAGE_BYTES;
 use polycbf_proto::{
     attachment_of, ErrorBody, ErrorReply, Format, Keys, LatencySummary, MapUpdate, Route,
     OLDEST_PROTOCOL_VERSION, PROTOCOL_VERSION,
@@ -267,13 +268,49 @@ pub fn seed_demo(store: &MapStore) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Opens the session, loads the maps and declares the queryables.
-pub async fn start(config: ServerConfig) -> anyhow::Result<RunningServer> {
+/// Where a Zenoh config sets the largest message its session reassembles.
+const MAX_MESSAGE_KEY: &str = "transport/link/rx/max_message_size";
+
+/// Zenoh's own default there (1 GiB).
+const ZENOH_MAX_MESSAGE_BYTES: usize = 1 << 30;
+
+/// Has the server's session drop a message over [`MAX_MESSAGE_BYTES`] as its fragments
+/// arrive, rather than reassemble up to Zenoh's default of 1 GiB for the decoder to
+/// refuse: a 128 MiB request otherwise took 1.2 s and 200 MB of memory to refuse. The
+/// sender gets no reply (its get ends at its timeout) and its link stays up. A `--config`
+/// that sets its own value (anything but Zenoh's default) keeps it: a lower one refuses
+/// more at the link, a higher one only lets larger messages reach the decoder, which
+/// still refuses a payload over [`MAX_PAYLOAD_BYTES`](polycbf_proto::limits::MAX_PAYLOAD_BYTES).
+pub fn bound_messages(config: &mut zenoh::Config) -> anyhow::Result<()> {
+    let set = config
+        .get_json(MAX_MESSAGE_KEY)
+        .ok()
+        .and_then(|json| serde_json::from_str::<usize>(&json).ok());
+    match set {
+        Some(bytes) if bytes != ZENOH_MAX_MESSAGE_BYTES => {
+            if bytes > MAX_MESSAGE_BYTES {
+                tracing::warn!(
+                    "the Zenoh config's {MAX_MESSAGE_KEY} of {bytes} is over the server's \
+                     {MAX_MESSAGE_BYTES}: larger requests are reassembled before they are refused"
+                );
+            }
+            Ok(())
+        }
+        _ => config
+            .insert_json5(MAX_MESSAGE_KEY, &MAX_MESSAGE_BYTES.to_string())
+            .map_err(|e| anyhow::anyhow!("setting {MAX_MESSAGE_KEY}: {e}")),
+    }
+}
+
+/// Opens the session (its messages bounded by [`bound_messages`]), loads the maps and
+/// declares the queryables.
+pub async fn start(mut config: ServerConfig) -> anyhow::Result<RunningServer> {
     let store = MapStore::open(&config.data_dir)
         .with_context(|| format!("opening data directory {}", config.data_dir.display()))?;
     if config.seed_demo && store.is_empty() {
         seed_demo(&store)?;
     }
+    bound_messages(&mut config.zenoh)?;
     let session = zenoh::open(config.zenoh)
         .await
         .map_err(|e| anyhow::anyhow!("opening Zenoh: {e}"))?;
@@ -365,4 +402,29 @@ pub async fn run(config: ServerConfig, shutdown: impl Future<Output = ()>) -> an
     shutdown.await;
     tracing::info!("shutting down");
     server.stop().await
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn max_message(c: &zenoh::Config) -> usize {
+        serde_json::from_str(&c.get_json(MAX_MESSAGE_KEY).unwrap()).unwrap()
+    }
+
+    /// Zenoh's default is lowered to the server's limit; a value the config sets itself,
+    /// lower or higher, is kept.
+    #[test]
+    fn the_message_limit_is_set_unless_the_config_sets_one() {
+        let mut c = zenoh::Config::default();
+        assert_eq!(max_message(&c), ZENOH_MAX_MESSAGE_BYTES);
+        bound_messages(&mut c).unwrap();
+        assert_eq!(max_message(&c), MAX_MESSAGE_BYTES);
+        for own in [1 << 20, 64 << 20] {
+            let mut c = zenoh::Config::default();
+            c.insert_json5(MAX_MESSAGE_KEY, &own.to_string()).unwrap();
+            bound_messages(&mut c).unwrap();
+            assert_eq!(max_message(&c), own);
+        }
+    }
 }

@@ -746,3 +746,50 @@ async fn a_batch_of_huge_bodies_is_refused_before_it_is_filtered() {
     assert!(fleet.robots.is_empty(), "{:?}", fleet.robots);
     server.stop().await.unwrap();
 }
+
+/// A payload a little over `MAX_PAYLOAD_BYTES` reaches the server and is refused
+/// `limit_exceeded`; one over `MAX_MESSAGE_BYTES` is dropped by the server's Zenoh before
+/// it is reassembled, so no reply comes (the get ends at its timeout with Zenoh's own
+/// error), and the link stays up: the next request is answered.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_message_over_the_limit_is_dropped_unanswered() {
+    let dir = tempfile::tempdir().unwrap();
+    let port = free_port();
+    let server = start_server(dir.path(), port).await;
+    let s = client(port).await;
+    let keys = Keys::default();
+    let o = raw_get(
+        &s,
+        &keys.map_write("hall"),
+        Some(vec![b' '; limits::MAX_PAYLOAD_BYTES + 1]),
+        Format::Json,
+        Some(version_attachment()),
+    )
+    .await
+    .expect("a reply");
+    let e: ErrorReply = Format::Json.decode_reply(&o.unwrap_err()).unwrap();
+    assert_eq!(
+        e.error.code,
+        ErrorCode::LimitExceeded,
+        "{}",
+        e.error.message
+    );
+    let replies = s
+        .get(keys.map_write("hall"))
+        .payload(vec![b' '; limits::MAX_MESSAGE_BYTES + 1])
+        .attachment(version_attachment())
+        .timeout(std::time::Duration::from_secs(1))
+        .await
+        .unwrap();
+    let reply = tokio::time::timeout(TIMEOUT, replies.recv_async())
+        .await
+        .expect("the get ends at its timeout")
+        .expect("Zenoh's timeout reply");
+    let err = reply.result().expect_err("no answer from the server");
+    assert_eq!(err.payload().to_bytes().as_ref(), b"Timeout");
+    let status: StatusReply = get::<(), _>(&s, &keys.status(), None, Format::Json)
+        .await
+        .unwrap();
+    assert!(status.uptime_s > 0.0);
+    server.stop().await.unwrap();
+}
