@@ -16,8 +16,9 @@
 //!   in every direction (no input holds them all).
 //! - `budget`: for kinds of batch that meet the budget in different ways, the largest
 //!   one the service accepts (by bisection on its robots), its time on one thread
-//!   (`handle_batch` on a pool of one: decode, filter, encode) and its reply; the service
-//!   logs each accepted batch's work and reply bound at debug level, on stderr.
+//!   (`handle_batch` on a pool of one: decode, filter, encode) and its reply. With
+//!   `RUST_LOG=polycbf_server=debug` the service logs each batch's work and reply bound on
+//!   stderr; `KIND=prefix` times only the kinds whose name starts so.
 //!
 //! Each figure is the least of five timings of as many repetitions as fill 50 ms.
 
