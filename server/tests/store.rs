@@ -40,7 +40,10 @@ fn quarantine(dir: &Path) -> Vec<String> {
 fn open_within_10s(dir: &Path) -> MapStore {
     let (tx, rx) = mpsc::channel();
     let dir = dir.to_path_buf();
-    std::thread::spawn(move || tx.send(MapStore::open(&dir).unwrap()));
+    // A send after the wait has given up has no one to tell.
+    std::thread::spawn(move || {
+        let _ = tx.send(MapStore::open(&dir).unwrap());
+    });
     rx.recv_timeout(Duration::from_secs(10))
         .expect("opening the store hung")
 }
