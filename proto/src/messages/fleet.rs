@@ -140,3 +140,66 @@ pub struct ContestedRobot {
     /// Times its entry jumped back towards where it was before in that window.
     pub flips: u64,
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{MapLimits, MapState, ParamsPatch};
+
+    /// The fields version 4 added, pinned in both encodings: a map's `limits` after its
+    /// shapes (three little-endian f64), `contested` last on a fleet robot (a bool byte),
+    /// and a contested robot as two strings and two varints.
+    #[test]
+    fn the_version_4_fields_travel_as_documented() {
+        let map = MapState {
+            map: "m".into(),
+            version: 1,
+            ..MapState::default()
+        };
+        let mut want = vec![1, b'm', 1, 0];
+        want.extend([0; 9]); // ParamsPatch: nine absent options
+        want.push(0); // no shapes
+        for v in [5.0f64, 10.0, 15.0] {
+            want.extend(v.to_le_bytes());
+        }
+        assert_eq!(postcard::to_stdvec(&map).unwrap(), want);
+        assert_eq!(map.defaults, ParamsPatch::default());
+        assert_eq!(
+            serde_json::to_string(&MapLimits::default()).unwrap(),
+            r#"{"max_body_radius":5.0,"max_robot_speed":10.0,"max_agent_speed":15.0}"#
+        );
+        let partial: MapLimits = serde_json::from_str(r#"{"max_body_radius":2.0}"#).unwrap();
+        assert_eq!(
+            (partial.max_body_radius, partial.max_agent_speed),
+            (2.0, 15.0)
+        );
+
+        let robot = FleetRobot {
+            id: "r".into(),
+            model: "u".into(),
+            state: vec![],
+            u: vec![],
+            age_s: 0.0,
+            contested: true,
+        };
+        let mut want = vec![1, b'r', 1, b'u', 0, 0];
+        want.extend(0.0f64.to_le_bytes());
+        want.push(1);
+        assert_eq!(postcard::to_stdvec(&robot).unwrap(), want);
+
+        let contested = ContestedRobot {
+            map: "m".into(),
+            robot: "r".into(),
+            refused: 2,
+            flips: 0,
+        };
+        assert_eq!(
+            postcard::to_stdvec(&contested).unwrap(),
+            [1, b'm', 1, b'r', 2, 0]
+        );
+        assert_eq!(
+            serde_json::to_string(&contested).unwrap(),
+            r#"{"map":"m","robot":"r","refused":2,"flips":0}"#
+        );
+    }
+}
