@@ -152,14 +152,19 @@ impl BatchSnapshot {
         resolved: Vec<Result<(Robot, Neighbour), ErrorBody>>,
         now: Instant,
     ) -> Self {
-        let (robots, as_neighbour): (Vec<_>, Vec<_>) = resolved
+        let (mut robots, as_neighbour): (Vec<_>, Vec<_>) = resolved
             .into_iter()
             .map(|r| match r {
                 Ok((robot, neighbour)) => (Ok(robot), Some(neighbour)),
                 Err(e) => (Err(e), None),
             })
             .unzip();
-        let names = items.iter().map(|i| Arc::from(i.robot.as_str())).collect();
+        let names: HashSet<Arc<str>, FxBuildHasher> =
+            items.iter().map(|i| Arc::from(i.robot.as_str())).collect();
+        // Fewer names than robots: some robot is named twice.
+        if names.len() < items.len() {
+            refuse_repeats(&table, items, &mut robots, now);
+        }
         let grid = BatchGrid::new(&robots, as_neighbour);
         Self {
             map,
@@ -244,22 +249,19 @@ impl BatchSnapshot {
     }
 }
 
-/// `resolved` with every robot that `items` names more than once refused
-/// `implausible_state`: one batch speaks for a robot once.
+/// Refuses `implausible_state` every robot of `resolved` that `items` names more than
+/// once: one batch speaks for a robot once.
 fn refuse_repeats<T>(
     table: &MapFleet,
     items: &[BatchItem],
-    mut resolved: Vec<Result<T, ErrorBody>>,
+    resolved: &mut [Result<T, ErrorBody>],
     now: Instant,
-) -> Vec<Result<T, ErrorBody>> {
+) {
     let mut seen: HashMap<&str, usize, FxBuildHasher> = HashMap::default();
     for item in items {
         *seen.entry(item.robot.as_str()).or_default() += 1;
     }
-    if seen.len() == items.len() {
-        return resolved;
-    }
-    for (item, result) in items.iter().zip(&mut resolved) {
+    for (item, result) in items.iter().zip(resolved) {
         let times = seen[item.robot.as_str()];
         if times > 1 {
             *result = Err(table.refuse(
@@ -273,7 +275,6 @@ fn refuse_repeats<T>(
             ));
         }
     }
-    resolved
 }
 
 /// `batch/{map}`: one result per robot, in order, computed on `pool`; a bad robot fails
@@ -339,9 +340,7 @@ pub(super) fn batch(
         })
     };
     let tag = fleet.batch_tag(items.iter().map(|i| i.robot.as_str()));
-    let table = fleet.map(map);
-    let resolved = refuse_repeats(&table, &items, resolved, now);
-    let snapshot = BatchSnapshot::new(m, table, tag, &items, resolved, now);
+    let snapshot = BatchSnapshot::new(m, fleet.map(map), tag, &items, resolved, now);
     let snapshot = Arc::new(snapshot);
     // The obstacle pairs and the neighbour search alone first: a batch far over the
     // budget is refused before its neighbours are searched.
