@@ -36,7 +36,7 @@ mod wire;
 
 pub use entry::{AgentEntry, EntryKind, Neighbour, RobotEntry};
 pub use expiry::SWEEP_PERIOD;
-pub use table::{Fleet, MapFleet};
+pub use table::{Fleet, MapFleet, MAX_CONTESTED_LISTED};
 pub use tag::{Tag, NO_TAG};
 
 #[cfg(test)]

@@ -121,6 +121,10 @@ impl MapFleet {
     }
 }
 
+/// The most contested robots `status` lists: a sender inventing ids cannot make the
+/// status reply grow with them.
+pub const MAX_CONTESTED_LISTED: usize = 64;
+
 /// Every map's fleet.
 #[derive(Debug, Default)]
 pub struct Fleet {
@@ -157,12 +161,16 @@ impl Fleet {
         self.tag_keys.tag(names)
     }
 
-    /// The robots, on every map, whose ids look shared at `now`, by map and id.
+    /// The robots, on every map, whose ids look shared at `now`: at most
+    /// [`MAX_CONTESTED_LISTED`], those with the most refusals and flips first, then by map
+    /// and id.
     pub fn contested(&self, now: Instant) -> Vec<ContestedRobot> {
         let mut out: Vec<ContestedRobot> = (self.maps.iter())
             .flat_map(|m| m.contested(m.key(), now))
             .collect();
-        out.sort_by(|a, b| (&a.map, &a.robot).cmp(&(&b.map, &b.robot)));
+        let events = |c: &ContestedRobot| std::cmp::Reverse(c.refused + c.flips);
+        out.sort_by(|a, b| (events(a), &a.map, &a.robot).cmp(&(events(b), &b.map, &b.robot)));
+        out.truncate(MAX_CONTESTED_LISTED);
         out
     }
 

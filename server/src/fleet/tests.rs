@@ -342,3 +342,22 @@ fn an_entry_that_flips_between_two_places_is_contested() {
     }
     assert!(!table.is_contested("w", at(50)));
 }
+
+/// `status` lists at most [`MAX_CONTESTED_LISTED`] contested robots, the most refused
+/// first, however many ids a sender invents.
+#[test]
+fn the_contested_list_is_bounded() {
+    let fleet = Fleet::default();
+    let table = fleet.map("m");
+    let t0 = Instant::now();
+    for k in 0..200 {
+        table.refuse(&format!("fake{k:03}"), t0, String::new());
+    }
+    for _ in 0..3 {
+        table.refuse("noisy", t0, String::new());
+    }
+    let listed = fleet.contested(t0);
+    assert_eq!(listed.len(), MAX_CONTESTED_LISTED);
+    assert_eq!((listed[0].robot.as_str(), listed[0].refused), ("noisy", 3));
+    assert_eq!(listed[1].robot, "fake000");
+}
