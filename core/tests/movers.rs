@@ -81,6 +81,7 @@ impl Body {
     fn barrier(&self, movers: &[Mover<'_>], params: &CbfParams) -> Barrier {
         let scene = Scene {
             movers,
+            known: &[],
             ..Scene::default()
         };
         let all = barriers_among(
@@ -457,6 +458,7 @@ fn bad_movers_are_errors_naming_them() {
         let movers = [good, bad];
         let scene = Scene {
             movers: &movers,
+            known: &[],
             ..Scene::default()
         };
         let err = barriers_among(
@@ -483,6 +485,7 @@ fn an_unknown_candidate_obstacle_is_an_error() {
         obstacles: &obstacles,
         near: Some(&[0, 1]),
         movers: &[],
+        known: &[],
     };
     let err = barriers_among(
         Model::SingleIntegrator,
@@ -541,6 +544,7 @@ fn skip_is_sound(model: Model, i: Body, movers: &[Mover<'_>]) -> Result<(), Test
     let robot = [i.shape.clone()];
     let scene = Scene {
         movers,
+        known: &[],
         ..Scene::default()
     };
     let (params, kept) = (
@@ -616,6 +620,7 @@ fn far_movers_are_skipped_at_their_own_thresholds() {
         };
         let scene = Scene {
             movers: &[m],
+            known: &[],
             ..Scene::default()
         };
         barriers_among(Model::KinematicUnicycle, &robot, &scene, &[0.0; 3], &params)
@@ -660,6 +665,7 @@ fn far_movers_are_skipped_at_their_own_thresholds() {
     };
     let scene = Scene {
         movers: &[m],
+        known: &[],
         ..Scene::default()
     };
     assert_eq!(

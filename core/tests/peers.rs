@@ -124,6 +124,7 @@ fn run(
                 obstacles,
                 near: None,
                 movers: &movers,
+                known: &[],
             };
             let route = &routes[k];
             let near = |p: [f64; 2]| (x[0] - p[0]).hypot(x[1] - p[1]) < 0.6;
@@ -416,6 +417,7 @@ fn an_agent_pressing_a_robot_against_a_wall_gives_way_to_the_wall() {
             obstacles: &obstacles,
             near: None,
             movers: &movers,
+            known: &[],
         };
         let u_nom = [0.0, 0.0];
         let out = safety_filter_among(

@@ -269,6 +269,7 @@ impl Robot {
             obstacles: &map.obstacles,
             near: Some(near),
             movers: &movers,
+            known: &[],
         };
         let step = safety_filter_at(
             std::slice::from_ref(&*self.shape),

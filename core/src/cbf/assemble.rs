@@ -3,7 +3,7 @@
 
 use super::barrier::{Barrier, BarrierError, Other, StateTerms};
 use super::cull::{far_pair_test, provably_far};
-use super::mover::{push_mover_barriers, Mover, Scene};
+use super::mover::{push_mover_barriers, Scene};
 use super::pair::PairSd;
 use super::params::{CbfParams, CheckedParams};
 use super::support::{neighbouring_supports, push_support_barriers};
@@ -73,10 +73,15 @@ pub fn barriers_at(
     );
     let (model, x, params): (_, &[f64], &CbfParams) = (state.model(), state, params);
     scene.check()?;
+    if robot.len() != 1 && !scene.known.is_empty() {
+        return Err(BarrierError::KnownPairs {
+            known: scene.known.len(),
+            movers: 0,
+        });
+    }
     let (u_min, u_max) = params.bounds(model);
     let (p_rate, theta_rate) = model.pose_rate_bound(x, u_min, u_max);
     let at = StateTerms::new(model, x);
-    let world: Vec<_> = scene.movers.iter().map(Mover::placed).collect();
     let (obstacles, candidates) = (scene.obstacles, scene.candidate_count());
     let mut out = Vec::with_capacity(robot.len() * (candidates + scene.movers.len()));
     for (part, shape) in robot.iter().enumerate() {
@@ -111,15 +116,20 @@ pub fn barriers_at(
                 push_support_barriers(&mut out, &at, params, part, &other, far, supports);
             }
         }
-        push_mover_barriers(
-            &mut out,
-            &at,
-            x,
-            params,
-            (part, &placed),
-            scene.movers,
-            &world,
-        )?;
+        if !scene.movers.is_empty() {
+            // The part in the world, once for every mover (see `push_mover_barriers`).
+            let pose = placed.pose;
+            let world = shape.transformed(pose.position(), pose.theta);
+            push_mover_barriers(
+                &mut out,
+                &at,
+                x,
+                params,
+                (part, &placed, &world),
+                scene.movers,
+                scene.known,
+            )?;
+        }
     }
     Ok(out)
 }

@@ -130,6 +130,15 @@ pub enum BarrierError {
         /// What it must satisfy.
         rule: &'static str,
     },
+    /// A scene whose known pairs are not one a mover, or are given for a robot of more
+    /// than one part.
+    #[error("the scene knows {known} mover pairs for {movers} movers of a robot of one part")]
+    KnownPairs {
+        /// How many known pairs were given.
+        known: usize,
+        /// How many movers there are (0 for a robot of several parts).
+        movers: usize,
+    },
     /// A candidate obstacle index past the obstacle slice.
     #[error("candidate obstacle {index} is out of range: there are {count} obstacles")]
     UnknownObstacle {

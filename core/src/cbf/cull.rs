@@ -5,8 +5,8 @@ use nalgebra::Vector2;
 
 use super::barrier::Barrier;
 use super::params::{CbfOrder, CbfParams};
+use super::support::Outline;
 use crate::model::Model;
-use crate::polygon::ConvexPolygon;
 
 /// The test, for one robot part at state `x`, of whether a pair whose sd is at least `lb`
 /// can be skipped: its constraint holds for every input in the bounds.
@@ -58,15 +58,12 @@ pub(crate) fn far_pair_test(
 /// `obstacle`: the larger of the bounding circles' distance and how far the circle lies
 /// beyond an obstacle edge's line (the obstacle is inside every one), which is the
 /// tighter for long obstacles.
-pub(crate) fn sd_lower_bound(centre: &Vector2<f64>, radius: f64, obstacle: &ConvexPolygon) -> f64 {
-    let (co, ro) = obstacle.bounding_circle();
-    let beyond = obstacle
-        .normals()
-        .iter()
-        .zip(obstacle.offsets())
-        .map(|(n, b)| n.dot(centre) - b)
+pub(crate) fn sd_lower_bound(centre: &Vector2<f64>, radius: f64, obstacle: &impl Outline) -> f64 {
+    let (co, ro) = obstacle.circle();
+    let beyond = (0..obstacle.edges())
+        .map(|e| obstacle.normal(e).dot(centre) - obstacle.offset(e))
         .fold(f64::NEG_INFINITY, f64::max);
-    ((centre - co.coords).norm() - ro).max(beyond) - radius
+    ((centre - co).norm() - ro).max(beyond) - radius
 }
 
 /// `skip(sd_lower_bound(..))`, trying the bounding circles' part of the bound alone first:
@@ -76,11 +73,10 @@ pub(crate) fn provably_far(
     skip: &impl Fn(f64) -> bool,
     centre: &Vector2<f64>,
     radius: f64,
-    obstacle: &ConvexPolygon,
+    obstacle: &impl Outline,
 ) -> bool {
-    let (co, ro) = obstacle.bounding_circle();
-    skip((centre - co.coords).norm() - ro - radius)
-        || skip(sd_lower_bound(centre, radius, obstacle))
+    let (co, ro) = obstacle.circle();
+    skip((centre - co).norm() - ro - radius) || skip(sd_lower_bound(centre, radius, obstacle))
 }
 
 /// Whether `b`'s constraint holds for every input in the box `[u_min, u_max]`.
@@ -98,6 +94,7 @@ pub(crate) fn holds_in_box(b: &Barrier, u_min: &[f64], u_max: &[f64]) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::polygon::ConvexPolygon;
     use crate::pose::{PlacedRobot, Pose};
     use crate::sim::least_sd;
     use proptest::prelude::*;

@@ -20,5 +20,6 @@ mod support;
 pub use assemble::{barriers, barriers_among, barriers_at};
 pub use barrier::{Against, Barrier, BarrierError};
 pub use mover::{Mover, MoverKind, Scene};
+pub use pair::PairSd;
 pub use params::{CbfOrder, CbfParams, CheckedParams, Geometry, ParamError};
 pub use reach::{obstacle_reach, obstacle_reach_at};

@@ -56,8 +56,6 @@
 //! as for obstacles, with the same split or whole rows, and are left out only where their
 //! rows hold for every input in the bounds.
 
-use std::borrow::Cow;
-
 use nalgebra::Vector2;
 
 use super::barrier::{Against, Other, StateTerms};
@@ -128,17 +126,6 @@ impl<'a> Mover<'a> {
         Ok(())
     }
 
-    /// Its shape in the world, at its pose: the shape itself when the pose is the
-    /// identity (a caller that meets one mover from many robots places it once and passes
-    /// it so).
-    pub(crate) fn placed(&self) -> Cow<'a, ConvexPolygon> {
-        let Pose { x, y, theta } = self.pose;
-        if x == 0.0 && y == 0.0 && theta == 0.0 {
-            return Cow::Borrowed(self.shape);
-        }
-        Cow::Owned(self.shape.transformed(self.pose.position(), theta))
-    }
-
     fn other(&self, index: usize) -> Other {
         Other {
             against: match self.kind {
@@ -161,6 +148,10 @@ pub struct Scene<'a> {
     pub near: Option<&'a [usize]>,
     /// Other bodies that move.
     pub movers: &'a [Mover<'a>],
+    /// What is known already of the movers' pairs with the robot, by mover index: a pair
+    /// evaluated once for both robots of it ([`PairSd::swapped`]), `None` where the pair
+    /// is to be evaluated here. Empty, or one entry a mover for a robot of one part.
+    pub known: &'a [Option<PairSd>],
 }
 
 impl<'a> Scene<'a> {
@@ -170,6 +161,7 @@ impl<'a> Scene<'a> {
             obstacles,
             near: None,
             movers: &[],
+            known: &[],
         }
     }
 
@@ -181,6 +173,12 @@ impl<'a> Scene<'a> {
         }
         for (index, m) in self.movers.iter().enumerate() {
             m.check(index)?;
+        }
+        if !self.known.is_empty() && self.known.len() != self.movers.len() {
+            return Err(BarrierError::KnownPairs {
+                known: self.known.len(),
+                movers: self.movers.len(),
+            });
         }
         Ok(())
     }
@@ -215,35 +213,45 @@ fn mover_far_test(
     move |lb: f64| first && lb - clearance > horizon
 }
 
-/// Appends the barriers of robot part `part` (placed) against every mover, `world` the
-/// movers' shapes placed at their poses.
+/// Appends the barriers of robot part `part` against every mover: `placed` the part at
+/// its pose, `world` the same part as a polygon in the world. Each pair is evaluated from
+/// the mover's side, the mover placed at its pose against `world`, and read off for the
+/// robot ([`PairSd::swapped`]): the one placed polygon serves every mover, and no mover
+/// is placed. `known[k]`, where given, is mover `k`'s pair with this part already
+/// evaluated, seen from the robot.
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn push_mover_barriers(
     out: &mut Vec<Barrier>,
     at: &StateTerms,
     x: &[f64],
     params: &CbfParams,
-    (part, placed): (usize, &PlacedRobot<'_>),
+    (part, placed, world): (usize, &PlacedRobot<'_>, &ConvexPolygon),
     movers: &[Mover<'_>],
-    world: &[Cow<'_, ConvexPolygon>],
+    known: &[Option<PairSd>],
 ) -> Result<(), BarrierError> {
     let model = at.model;
     let (u_min, u_max) = params.bounds(model);
     let rates = model.pose_rate_bound(x, u_min, u_max);
     let shape = placed.shape;
     let (centre, rr) = placed.bounding_circle();
-    for (index, (mover, body)) in movers.iter().zip(world).enumerate() {
+    for (index, mover) in movers.iter().enumerate() {
+        let body = PlacedRobot::unlisted(mover.shape, mover.pose);
         let skip = mover_far_test(params, mover, rates, shape.radius());
-        if params.skip_far && provably_far(&skip, &centre, rr, body) {
+        let known = known.get(index).copied().flatten();
+        if params.skip_far && provably_far(&skip, &centre, rr, &body) {
             continue;
         }
         let other = mover.other(index);
-        let pair = PairSd::at(placed, body, params.geometry)?;
+        let pair = match known {
+            Some(pair) => pair,
+            None => PairSd::at(&body, world, params.geometry)?.swapped(mover.pose, placed.pose),
+        };
         out.push(Barrier::new(at, params, part, &other, None, &pair));
         let facet = pair
             .facet
             .filter(|_| model != Model::SingleIntegrator && !skip(pair.sd));
         if let Some(facet) = facet {
-            let supports = neighbouring_supports(placed, body, facet);
+            let supports = neighbouring_supports(placed, &body, facet);
             let far = |lever: f64, sd: f64| mover_far_test(params, mover, rates, lever)(sd);
             push_support_barriers(out, at, params, part, &other, far, supports);
         }

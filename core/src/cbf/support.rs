@@ -2,7 +2,7 @@
 //! vertex, the gaps between that edge's line and the vertices next to the supporting one,
 //! any of which can take over as the robot turns.
 
-use nalgebra::{Matrix2x3, Vector3};
+use nalgebra::{Matrix2x3, Point2, Vector2, Vector3};
 
 use super::barrier::{Barrier, Other, StateTerms};
 use super::cull::holds_in_box;
@@ -28,11 +28,11 @@ use crate::pose::{perp, PlacedRobot};
 /// a shelf's far corner), which the far-pair test and the box check mostly drop.
 pub(crate) fn neighbouring_supports<'a>(
     placed: &'a PlacedRobot<'_>,
-    obstacle: &'a ConvexPolygon,
+    obstacle: &'a impl Outline,
     facet: Feature,
 ) -> impl Iterator<Item = (usize, PairSd, f64)> + 'a {
     let m = placed.shape.len();
-    let n_o = obstacle.len();
+    let n_o = obstacle.edges();
     let candidates = match facet.kind {
         FeatureKind::ObstacleEdge => [(facet.robot + m - 1) % m, (facet.robot + 1) % m],
         FeatureKind::ParallelEdges => [facet.robot, (facet.robot + 1) % m],
@@ -43,8 +43,8 @@ pub(crate) fn neighbouring_supports<'a>(
             FeatureKind::ObstacleEdge | FeatureKind::ParallelEdges => {
                 let w = placed.vertices()[k];
                 let e = facet.obstacle;
-                let n = obstacle.normals()[e];
-                let gap = n.dot(&w.coords) - obstacle.offsets()[e];
+                let n = obstacle.normal(e);
+                let gap = n.dot(&w.coords) - obstacle.offset(e);
                 PairSd {
                     sd: gap,
                     grad_q: Vector3::new(n.x, n.y, n.dot(&perp(&placed.arm(k)))),
@@ -54,7 +54,7 @@ pub(crate) fn neighbouring_supports<'a>(
                 }
             }
             FeatureKind::RobotEdge => {
-                let o = obstacle.vertices()[k];
+                let o = obstacle.vertex(k);
                 let j = facet.robot;
                 let mj = placed.normal(j);
                 let gap = mj.dot(&(o - placed.vertices()[j]));
@@ -76,6 +76,58 @@ pub(crate) fn neighbouring_supports<'a>(
         };
         (k, gap, gap.grad_q.z.abs())
     })
+}
+
+/// The other polygon of a pair as the support barriers read it, in the world: an obstacle,
+/// or a mover placed at its pose (whose vertices and normals are found where used).
+pub(crate) trait Outline {
+    /// How many edges (and vertices).
+    fn edges(&self) -> usize;
+    /// Vertex `k`.
+    fn vertex(&self, k: usize) -> Point2<f64>;
+    /// The unit outward normal of edge `e`.
+    fn normal(&self, e: usize) -> Vector2<f64>;
+    /// The offset `b` of edge `e`'s line `normal · z = b`.
+    fn offset(&self, e: usize) -> f64;
+    /// Its bounding circle, `(centre, radius)`.
+    fn circle(&self) -> (Vector2<f64>, f64);
+}
+
+impl Outline for ConvexPolygon {
+    fn edges(&self) -> usize {
+        self.len()
+    }
+    fn vertex(&self, k: usize) -> Point2<f64> {
+        self.vertices()[k]
+    }
+    fn normal(&self, e: usize) -> Vector2<f64> {
+        self.normals()[e]
+    }
+    fn offset(&self, e: usize) -> f64 {
+        self.offsets()[e]
+    }
+    fn circle(&self) -> (Vector2<f64>, f64) {
+        let (centre, radius) = self.bounding_circle();
+        (centre.coords, radius)
+    }
+}
+
+impl Outline for PlacedRobot<'_> {
+    fn edges(&self) -> usize {
+        self.shape.len()
+    }
+    fn vertex(&self, k: usize) -> Point2<f64> {
+        PlacedRobot::vertex(self, k)
+    }
+    fn normal(&self, e: usize) -> Vector2<f64> {
+        PlacedRobot::normal(self, e)
+    }
+    fn offset(&self, e: usize) -> f64 {
+        PlacedRobot::normal(self, e).dot(&PlacedRobot::vertex(self, e).coords)
+    }
+    fn circle(&self) -> (Vector2<f64>, f64) {
+        self.bounding_circle()
+    }
 }
 
 /// Appends to `out` the barriers of the `supports` gaps `(vertex, gap, |∂gap/∂θ|)` of

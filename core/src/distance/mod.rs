@@ -20,6 +20,7 @@ use crate::polygon::ConvexPolygon;
 use crate::pose::{PlacedRobot, Pose};
 
 pub use jacobian::JacobianMethod;
+pub(crate) use posed::other_side;
 pub use posed::{signed_distance_posed, PosedSignedDistance};
 
 /// How `sd` and `z*` are computed. Both give the same answer to solver tolerance.

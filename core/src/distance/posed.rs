@@ -10,23 +10,17 @@
 //! rotation included.
 //!
 //! For `q_j`, the "obstacle" turns as well as moves, and the facet derivatives of that
-//! module do not cover it. Swap the roles instead. The swapped pair's configuration
-//! obstacle is `R_i(q_i) ⊕ (−R_j(q_j)) = −CO`, the point reflection of `CO` through the
-//! origin, which keeps every distance to the origin and the inside and outside:
-//! `sd(R_j, R_i) = sd(R_i, R_j)` for every `(q_i, q_j)`, exactly, not only to first
-//! order. So `∂sd/∂q_j` is the robot-side derivative of the swapped pair (`R_j` the
-//! robot at `q_j`, `R_i(q_i)` a fixed obstacle), whose formulas hold unchanged. The
-//! swapped pair's normal, `∂sd/∂p_j`, points from `i` towards `j`: it is `n_ji = −n`
-//! (reflecting the CO reflects its outward normal at `−z*`), and so
-//! `∂n/∂q_j = −∂n_ji/∂q_j`.
-//!
-//! Translating both polygons by the same `t` changes nothing, so
-//! `∂sd/∂p_i + ∂sd/∂p_j = 0`, that is `∂sd/∂p_j = −n`, and likewise
-//! `∂n/∂p_j = −∂n/∂p_i`. Turning the whole scene by `δ` about `p_j` turns `p_i − p_j`, both
-//! headings and the normal with it, which gives
-//! `∂sd/∂θ_i + ∂sd/∂θ_j + n · J (p_i − p_j) = 0` (`J = Rot(π/2)`). Both identities hold
-//! of the swapped computation; the tests check them as an independent account of
-//! `grad_other`.
+//! module do not cover it. Two facts about the pair give them without a second
+//! evaluation ([`other_side`]). Translating both polygons by the same `t` changes
+//! nothing, so `∂sd/∂p_i + ∂sd/∂p_j = 0`, that is `∂sd/∂p_j = −n`, and likewise
+//! `∂n/∂p_j = −∂n/∂p_i`. Turning the whole scene by `δ` about `p_j` turns `d = p_i − p_j`,
+//! both headings and the normal with it and keeps sd, which gives
+//! `∂sd/∂θ_i + ∂sd/∂θ_j + n · J d = 0` (`J = Rot(π/2)`) and
+//! `∂n/∂p_i J d + ∂n/∂θ_i + ∂n/∂θ_j = J n`. Both hold for every `(q_i, q_j)`, so they hold
+//! of the derivatives wherever sd is differentiable. The swapped pair (`R_j` the robot,
+//! `R_i(q_i)` the obstacle) has the configuration obstacle `−CO` and the same sd, and its
+//! robot-side derivatives are an independent account of the same numbers; the tests
+//! check `grad_other` against it and against finite differences.
 //!
 //! Both computations are smooth where the active features stay the same, and sd has the
 //! kinks of the robot–obstacle case (a change of the closest features) in `q_j` as in
@@ -93,9 +87,13 @@ pub fn signed_distance_posed(
             });
         }
     }
-    let placed = |shape: &ConvexPolygon, q: Pose| shape.transformed(q.position(), q.theta);
-    let ij = signed_distance(robot, pose, &placed(other, other_pose), options)?;
-    let ji = signed_distance(other, other_pose, &placed(robot, pose), options)?;
+    let placed = other.transformed(other_pose.position(), other_pose.theta);
+    let ij = signed_distance(robot, pose, &placed, options)?;
+    let (grad_other, normal_dq_other) = other_side(
+        &ij.grad,
+        &ij.normal_dq,
+        &(pose.position() - other_pose.position()),
+    );
     Ok(PosedSignedDistance {
         sd: ij.sd,
         z_star: ij.z_star,
@@ -104,10 +102,27 @@ pub fn signed_distance_posed(
         witness_robot: ij.witness_robot,
         witness_other: ij.witness_obstacle,
         grad: ij.grad,
-        grad_other: ji.grad,
+        grad_other,
         normal_dq: ij.normal_dq,
-        normal_dq_other: -ji.normal_dq,
+        normal_dq_other,
     })
+}
+
+/// `(∂sd/∂q_j, ∂n/∂q_j)` of a pair from robot `i`'s side, `∂sd/∂q_i` and `∂n/∂q_i`, with
+/// `d = p_i − p_j` the offset between the two body origins (see the module docs).
+#[inline]
+pub(crate) fn other_side(
+    grad: &Vector3<f64>,
+    normal_dq: &Matrix2x3<f64>,
+    d: &Vector2<f64>,
+) -> (Vector3<f64>, Matrix2x3<f64>) {
+    let n = grad.xy();
+    let jd = Vector2::new(-d.y, d.x);
+    let dn_dp = normal_dq.fixed_columns::<2>(0);
+    let dn_dtheta = Vector2::new(-n.y, n.x) - normal_dq.column(2) - dn_dp * jd;
+    let mut dn_dq = -*normal_dq;
+    dn_dq.set_column(2, &dn_dtheta);
+    (Vector3::new(-n.x, -n.y, -grad.z - n.dot(&jd)), dn_dq)
 }
 
 #[cfg(test)]
