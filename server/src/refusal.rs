@@ -101,10 +101,11 @@ impl Refusal for BarrierError {
             BarrierError::Model(e) => e.code(),
             BarrierError::Param(e) => e.code(),
             BarrierError::Sd(e) => e.code(),
-            // The server builds the movers and candidates itself: a bad one is its bug.
-            BarrierError::Mover { .. } | BarrierError::UnknownObstacle { .. } => {
-                ErrorCode::Internal
-            }
+            // The server builds the movers, candidates and known pairs itself: a bad one
+            // is its bug.
+            BarrierError::Mover { .. }
+            | BarrierError::UnknownObstacle { .. }
+            | BarrierError::KnownPairs { .. } => ErrorCode::Internal,
         }
     }
 

@@ -5,7 +5,7 @@ use std::time::Instant;
 
 use nalgebra::Vector2;
 use polycbf_core::cbf::{
-    obstacle_reach_at, Against, CbfOrder, CheckedParams, Mover, MoverKind, Scene,
+    obstacle_reach_at, Against, CbfOrder, CheckedParams, Mover, MoverKind, PairSd, Scene,
 };
 use polycbf_core::controller::{safety_filter_at, FilterStatus};
 use polycbf_core::model::{Input, Model, State};
@@ -199,9 +199,9 @@ impl Robot {
         Ok(())
     }
 
-    /// This robot as a neighbour of others in the same batch: current, no margin, placed
-    /// once for all of them.
-    fn as_neighbour(&self) -> Neighbour {
+    /// This robot, `index` in its batch, as a neighbour of the batch's others: current,
+    /// no margin, placed once for all of them.
+    fn as_neighbour(&self, index: usize) -> Neighbour {
         let pose = self.state.pose();
         Neighbour {
             id: self.id.clone(),
@@ -214,6 +214,7 @@ impl Robot {
             velocity: self.model.position_drift(&self.state),
             margin: 0.0,
             speed: self.rate,
+            batch_index: Some(index),
         }
     }
 
@@ -238,11 +239,12 @@ impl Robot {
 
     /// Its filtered control among `neighbours`, handed to `reply` borrowed from the
     /// filter's own barriers (to encode it without copying them), and the fleet entry it
-    /// leaves.
+    /// leaves. `known` is empty, or holds for each neighbour its pair with this robot
+    /// where it was evaluated already ([`Scene::known`]).
     fn filter<R>(
         &self,
         map: &Map,
-        neighbours: &[&Neighbour],
+        (neighbours, known): (&[&Neighbour], &[Option<PairSd>]),
         now: Instant,
         reply: impl FnOnce(FilterReply<Borrowed<'_>>) -> R,
     ) -> Result<(R, RobotEntry), ErrorBody> {
@@ -269,7 +271,7 @@ impl Robot {
             obstacles: &map.obstacles,
             near: Some(near),
             movers: &movers,
-            known: &[],
+            known,
         };
         let step = safety_filter_at(
             std::slice::from_ref(&*self.shape),
@@ -366,7 +368,7 @@ pub fn filter_with<R>(
     r.nearest(&mut neighbours);
     r.within_barrier_limit(neighbours.len())?;
     within_budget("the request", r.work(map, &neighbours, 0))?;
-    let (reply, entry) = r.filter(map, &neighbours, now, reply)?;
+    let (reply, entry) = r.filter(map, (&neighbours, &[]), now, reply)?;
     fleet.put_robot(robot, entry, NO_TAG);
     Ok(reply)
 }

@@ -73,4 +73,7 @@ pub struct Neighbour {
     pub margin: f64,
     /// The most its position and turning move points of it, m/s (for search radii).
     pub speed: f64,
+    /// Its place in the batch being filtered, for one of the batch's own robots: the
+    /// batch evaluates a pair of its robots once for both.
+    pub batch_index: Option<usize>,
 }

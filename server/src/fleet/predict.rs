@@ -105,6 +105,7 @@ pub(super) fn predict_robot(id: &Arc<str>, e: &RobotEntry, now: Instant) -> Read
         velocity: e.model.position_drift(&state),
         margin: 2.0 * e.rate * dt,
         speed: e.rate,
+        batch_index: None,
     })
 }
 
@@ -126,5 +127,6 @@ pub(super) fn predict_agent(id: &Arc<str>, e: &AgentEntry, now: Instant) -> Read
         velocity: e.velocity,
         margin: (e.max_speed + e.velocity.norm()) * dt,
         speed: e.max_speed,
+        batch_index: None,
     })
 }

@@ -7,7 +7,9 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use nalgebra::Vector2;
+use polycbf_core::cbf::PairSd;
 use polycbf_core::grid::{Lattice, Search, SparseGrid, CELL};
+use polycbf_core::PlacedRobot;
 use polycbf_proto::limits::MAX_ERROR_MESSAGE_BYTES;
 use polycbf_proto::{
     BatchItem, BatchRequest, BatchResult, Borrowed, ErrorBody, ErrorCode, FilterReply, Format,
@@ -236,16 +238,80 @@ impl BatchSnapshot {
         }
     }
 
+    /// The pairs of robot `k` with the batch's robots among its neighbours that `k`
+    /// evaluates for both: those with a robot after it, and those with a robot before it
+    /// that does not have `k` among its own neighbours. Each is seen from `k`'s side, by
+    /// the other's place in the batch. A pair is shared only between robots that see it
+    /// on the same geometry.
+    fn pairs(&self, k: usize, found: &[Result<Vec<Neighbour>, ErrorBody>]) -> Vec<(usize, PairSd)> {
+        let (Ok(r), Ok(neighbours)) = (&self.robots[k], &found[k]) else {
+            return Vec::new();
+        };
+        let lists = |j: usize, k: usize| {
+            found[j]
+                .as_ref()
+                .is_ok_and(|n| n.iter().any(|n| n.batch_index == Some(k)))
+        };
+        let placed = PlacedRobot::new(&r.shape, r.state.pose());
+        let geometry = r.params.geometry;
+        let mut out = Vec::new();
+        for n in neighbours {
+            let (Some(j), Some(world)) = (n.batch_index, &n.world) else {
+                continue;
+            };
+            let same = matches!(&self.robots[j], Ok(o) if o.params.geometry == geometry);
+            if same && (j > k || !lists(j, k)) {
+                // An error here is the filter's to report, when it evaluates the pair itself.
+                if let Ok(pair) = PairSd::at(&placed, world, geometry) {
+                    out.push((j, pair));
+                }
+            }
+        }
+        out
+    }
+
+    /// What robot `k` knows already of its pairs with `neighbours`, in their order: the
+    /// pairs evaluated once for both robots ([`Self::pairs`]), read off for `k` where
+    /// the other robot evaluated them. Empty when none is.
+    fn known(
+        &self,
+        k: usize,
+        neighbours: &[Neighbour],
+        pairs: &[Vec<(usize, PairSd)>],
+    ) -> Vec<Option<PairSd>> {
+        let find =
+            |of: usize, with: usize| pairs[of].iter().find(|(j, _)| *j == with).map(|(_, p)| *p);
+        let pose = |j: usize| self.robots[j].as_ref().map(|r| r.state.pose());
+        let known: Vec<Option<PairSd>> = neighbours
+            .iter()
+            .map(|n| {
+                let j = n.batch_index?;
+                find(k, j).or_else(|| {
+                    let (Ok(theirs), Ok(mine)) = (pose(j), pose(k)) else {
+                        return None;
+                    };
+                    find(j, k).map(|p| p.swapped(theirs, mine))
+                })
+            })
+            .collect();
+        if known.iter().all(Option::is_none) {
+            return Vec::new();
+        }
+        known
+    }
+
     /// Robot `k`'s control among the map and `neighbours`, handed to `reply` borrowed.
     fn filter<R>(
         &self,
         k: usize,
         neighbours: &[Neighbour],
+        pairs: &[Vec<(usize, PairSd)>],
         reply: impl FnOnce(FilterReply<Borrowed<'_>>) -> R,
     ) -> Result<(R, RobotEntry), ErrorBody> {
         let r = self.robots[k].as_ref().map_err(Clone::clone)?;
+        let known = self.known(k, neighbours, pairs);
         let neighbours: Vec<&Neighbour> = neighbours.iter().collect();
-        r.filter(&self.map, &neighbours, self.now, reply)
+        r.filter(&self.map, (&neighbours, &known), self.now, reply)
     }
 }
 
@@ -332,7 +398,7 @@ pub(super) fn batch(
                     item.check_limits()
                         .and_then(|()| resolve(&m, &item.robot, &item.request))
                         .map(|r| {
-                            let neighbour = r.as_neighbour();
+                            let neighbour = r.as_neighbour(k);
                             (r, neighbour)
                         })
                 })
@@ -377,6 +443,13 @@ pub(super) fn batch(
     );
     within_reply_limit("the batch's reply", bound)?;
     let found: Arc<Vec<_>> = Arc::new(found.into_iter().map(|f| f.neighbours).collect());
+    // Each pair of the batch's own robots evaluated once, for both.
+    let pairs = {
+        let (snapshot, found) = (Arc::clone(&snapshot), Arc::clone(&found));
+        Arc::new(hedge::map_chunks(pool, count, BATCH_CHUNK, move |range| {
+            range.map(|k| snapshot.pairs(k, &found)).collect()
+        }))
+    };
     // A fleet's tick is spread over the pool, hedged against a descheduled thread; the
     // clock is read once a chunk. A robot's entry is stored as soon as it is answered:
     // the batch's other robots skip the batch's names in the table, so none of them sees
@@ -403,7 +476,7 @@ pub(super) fn batch(
                 )),
                 (_, Err(e)) => Err(e.clone()),
                 (_, Ok(neighbours)) => {
-                    snapshot.filter(k, neighbours, |reply| encode(&mut run, reply))
+                    snapshot.filter(k, neighbours, &pairs, |reply| encode(&mut run, reply))
                 }
             };
             match outcome {
