@@ -4,17 +4,25 @@
 //! the barrier values and their gradients. Queryables (see [`polycbf_proto::keys`]):
 //! `{prefix}/maps/*`, `{prefix}/filter/*/*`, `{prefix}/batch/*`, `{prefix}/status`.
 //!
-//! Zenoh's callbacks only parse the key and enqueue the query; a pool of worker threads,
-//! one per core, decodes, computes and replies. The queue is bounded
+//! Zenoh's callbacks parse the key and enqueue the query; a pool of worker threads, one
+//! per core, decodes, computes and replies. The queue is bounded
 //! ([`ServerConfig::queue_capacity`]): a query that finds it full is refused at once with
 //! `overloaded`, and one that waited longer than [`ServerConfig::deadline`] is refused with
-//! `deadline_exceeded` instead of being computed late.
+//! `deadline_exceeded` instead of being computed late. `status` is answered on Zenoh's
+//! thread. So is a filter of one robot while the queue is empty, if its payload is at most
+//! [`INLINE_PAYLOAD_BYTES`] and its work, counted once it is decoded, resolved and its
+//! neighbours found, at most [`ServerConfig::inline_work`] ([`INLINE_WORK`]): it saves the
+//! two thread switches to a worker and back. Over the allowance, the filter goes to a
+//! worker as prepared; batches, map writes and reads and fleet reads always do, so a
+//! large or slow request never holds Zenoh's threads. [`phases`] times where a filter's
+//! time goes.
 #![warn(missing_docs)]
 
 pub mod agents;
 mod dispatch;
 pub mod fleet;
 pub mod hedge;
+pub mod phases;
 pub mod presence;
 pub mod refusal;
 pub mod service;
@@ -72,7 +80,27 @@ pub struct ServerConfig {
     /// and 2.8–3.6 ms (once 4.5) on 4, in eight runs each of `polycbf-client`'s
     /// `--example batch_cost`, before the hedging.
     pub batch_threads: usize,
+    /// The most work, in the budget's units, of a filter computed on Zenoh's own thread
+    /// rather than a worker's (default [`INLINE_WORK`]; 0: every filter goes to a worker).
+    pub inline_work: usize,
+    /// Time every filter's phases ([`phases`]), read with [`RunningServer::phases`]
+    /// (default off).
+    pub time_phases: bool,
 }
+
+/// The most work, in the budget's units (about a nanosecond of one core each), of a
+/// filter that Zenoh's thread computes itself: 1/2,000 of
+/// [`MAX_REQUEST_WORK`](polycbf_proto::limits::MAX_REQUEST_WORK). A robot in the demo
+/// warehouse among a dozen neighbours counts about 40,000 and its filter took 10–20 µs
+/// on this machine under load (`docs/benchmarks.md`, "Where a filter's time goes"), so
+/// one over the allowance is a rare crowd, and an inline filter holds Zenoh's thread for
+/// some tens of microseconds at most.
+pub const INLINE_WORK: usize = 50_000;
+
+/// The largest filter payload Zenoh's thread decodes itself, bytes: a request with an
+/// inline shape of 64 vertices in JSON is about 3 kB. A larger one goes to a worker
+/// undecoded.
+pub const INLINE_PAYLOAD_BYTES: usize = 8 << 10;
 
 impl ServerConfig {
     /// Defaults around a Zenoh config.
@@ -86,6 +114,8 @@ impl ServerConfig {
             queue_capacity: 4096,
             deadline: Duration::from_secs(1),
             batch_threads: 2 * cores(),
+            inline_work: INLINE_WORK,
+            time_phases: false,
         }
     }
 }
@@ -100,7 +130,11 @@ struct Stats {
     requests: AtomicU64,
     errors: AtomicU64,
     refused: AtomicU64,
+    /// Filters answered on Zenoh's thread, and by a worker.
+    inline_filters: AtomicU64,
+    worker_filters: AtomicU64,
     latency_us: Mutex<Histogram<u64>>,
+    phases: phases::PhaseStats,
 }
 
 impl Stats {
@@ -110,9 +144,12 @@ impl Stats {
             requests: AtomicU64::new(0),
             errors: AtomicU64::new(0),
             refused: AtomicU64::new(0),
+            inline_filters: AtomicU64::new(0),
+            worker_filters: AtomicU64::new(0),
             latency_us: Mutex::new(
                 Histogram::new_with_bounds(1, 60_000_000, 3).expect("valid bounds"),
             ),
+            phases: phases::PhaseStats::default(),
         }
     }
 
@@ -142,6 +179,10 @@ struct QueuedQuery {
     query: Query,
     route: Route,
     received: Instant,
+    /// Its phases so far.
+    clock: phases::Clock,
+    /// A filter whose first phase ran on Zenoh's thread, over the inline allowance.
+    prepared: Option<dispatch::Started>,
 }
 
 /// What every worker and callback of a running server shares: the maps, the fleet, the
@@ -151,6 +192,9 @@ struct ServerState {
     fleet: fleet::Fleet,
     stats: Stats,
     deadline: Duration,
+    /// [`ServerConfig::inline_work`] and [`ServerConfig::time_phases`].
+    inline_work: usize,
+    time_phases: bool,
     /// The protocol-version attachments of replies, built once: index 0 for
     /// [`OLDEST_PROTOCOL_VERSION`], on to [`PROTOCOL_VERSION`].
     versions: Vec<ZBytes>,
@@ -193,6 +237,15 @@ impl ServerState {
     }
 }
 
+/// How many `filter/{map}/{robot}` queries a server answered (a reply or an error) where.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct FiltersServed {
+    /// On Zenoh's thread, in its callback.
+    pub inline: u64,
+    /// On a worker thread, after the queue.
+    pub by_workers: u64,
+}
+
 /// A running server; [`RunningServer::stop`] shuts it down gracefully.
 pub struct RunningServer {
     session: zenoh::Session,
@@ -216,6 +269,22 @@ impl RunningServer {
     /// The Zenoh session (for its locators, or to talk from the same process).
     pub fn session(&self) -> &zenoh::Session {
         &self.session
+    }
+
+    /// The filters answered so far: on Zenoh's thread, and by a worker.
+    pub fn filters_served(&self) -> FiltersServed {
+        let s = &self.shared.stats;
+        FiltersServed {
+            inline: s.inline_filters.load(Ordering::Relaxed),
+            by_workers: s.worker_filters.load(Ordering::Relaxed),
+        }
+    }
+
+    /// Where the filters' time went so far, if [`ServerConfig::time_phases`] is set.
+    pub fn phases(&self) -> Option<phases::Breakdown> {
+        self.shared
+            .time_phases
+            .then(|| self.shared.stats.phases.breakdown())
     }
 
     /// Stops accepting, lets the workers finish every queued query, closes the session.
@@ -322,6 +391,8 @@ pub async fn start(mut config: ServerConfig) -> anyhow::Result<RunningServer> {
         fleet: fleet::Fleet::default(),
         stats: Stats::new(),
         deadline: config.deadline,
+        inline_work: config.inline_work,
+        time_phases: config.time_phases,
         versions: (OLDEST_PROTOCOL_VERSION..=PROTOCOL_VERSION)
             .map(|v| ZBytes::from(attachment_of(v)))
             .collect(),

@@ -1,5 +1,6 @@
 //! What the service answers, independent of Zenoh: a route and a payload in, bytes out.
 
+use std::ops::Deref;
 use std::sync::Arc;
 use std::time::Instant;
 
@@ -17,9 +18,10 @@ use polycbf_proto::{
 };
 
 use crate::fleet::{EntryKind, Fleet, MapFleet, Neighbour, RobotEntry, NO_TAG};
+use crate::phases::{Clock, Phase};
 use crate::refusal::Refusal;
 use crate::store::{resolve_params, FleetParams, Map, MapStore};
-use budget::within_budget;
+use budget::{within_budget, Work};
 
 mod batch;
 mod budget;
@@ -347,8 +349,50 @@ pub fn filter_with<R>(
     request: &FilterRequest,
     reply: impl FnOnce(FilterReply<Borrowed<'_>>) -> R,
 ) -> Result<R, ErrorBody> {
+    prepare(map, fleet, robot, request, &mut Clock::off())?.compute(reply)
+}
+
+/// A filter request resolved against its map, its neighbours found and its work counted
+/// within the budget: all that is left is [`Prepared::compute`], whose cost
+/// [`Prepared::work_units`] bounds. `M` and `F` hold the map and its fleet, borrowed or
+/// shared (`Arc`), so that a prepared filter can go to another thread.
+pub struct Prepared<M, F> {
+    map: M,
+    fleet: F,
+    robot: Robot,
+    /// The nearest of its neighbours, nearest first, as the filter meets them.
+    neighbours: Vec<Neighbour>,
+    now: Instant,
+    work: Work,
+}
+
+impl<M, F> std::fmt::Debug for Prepared<M, F> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Prepared")
+            .field("robot", &self.robot.id)
+            .field("neighbours", &self.neighbours.len())
+            .field("work", &self.work)
+            .finish()
+    }
+}
+
+/// A filter prepared from `filter/{map}/{robot}`, to be computed on any thread.
+pub type PreparedFilter = Prepared<Arc<Map>, Arc<MapFleet>>;
+
+/// The first phase of a filter: `request` resolved against `map`, its state held to its
+/// fleet entry, its neighbours in `fleet` found and the nearest kept, its barriers and
+/// work within their limits. `clock` is charged [`Phase::Resolve`] and
+/// [`Phase::Neighbours`].
+pub fn prepare<M: Deref<Target = Map>, F: Deref<Target = MapFleet>>(
+    map: M,
+    fleet: F,
+    robot: &str,
+    request: &FilterRequest,
+    clock: &mut Clock,
+) -> Result<Prepared<M, F>, ErrorBody> {
     let now = Instant::now();
-    let r = resolve(map, robot, request)?;
+    let r = resolve(&map, robot, request)?;
+    clock.lap(Phase::Resolve);
     fleet.check_plausible(robot, r.state.pose().position(), now)?;
     let found = if r.fleet.peers {
         fleet.near(
@@ -360,14 +404,44 @@ pub fn filter_with<R>(
     } else {
         Vec::new()
     };
-    r.check_arrival(fleet, &found, now)?;
-    let mut neighbours: Vec<&Neighbour> = found.iter().collect();
-    r.nearest(&mut neighbours);
+    r.check_arrival(&fleet, &found, now)?;
+    let mut nearest: Vec<&Neighbour> = found.iter().collect();
+    r.nearest(&mut nearest);
+    // Only a crowd is cut to the nearest (in their order); the rest keep their own.
+    let cut = (nearest.len() < found.len()).then(|| nearest.into_iter().cloned().collect());
+    let neighbours: Vec<Neighbour> = cut.unwrap_or(found);
     r.within_barrier_limit(neighbours.len())?;
-    within_budget("the request", r.work(map, &neighbours, 0))?;
-    let (reply, entry) = r.filter(map, &neighbours, now, reply)?;
-    fleet.put_robot(robot, entry, NO_TAG);
-    Ok(reply)
+    let work = r.work(&map, &neighbours.iter().collect::<Vec<_>>(), 0);
+    within_budget("the request", work)?;
+    clock.lap(Phase::Neighbours);
+    Ok(Prepared {
+        map,
+        fleet,
+        robot: r,
+        neighbours,
+        now,
+        work,
+    })
+}
+
+impl<M: Deref<Target = Map>, F: Deref<Target = MapFleet>> Prepared<M, F> {
+    /// What its compute may cost, in the budget's work units (about a nanosecond of one
+    /// core each; see [`MAX_REQUEST_WORK`](polycbf_proto::limits::MAX_REQUEST_WORK)).
+    pub fn work_units(&self) -> usize {
+        self.work.units
+    }
+
+    /// The second phase: the robot's filtered control, handed to `reply` borrowed, and
+    /// its fleet entry stored once it is answered.
+    pub fn compute<R>(
+        self,
+        reply: impl FnOnce(FilterReply<Borrowed<'_>>) -> R,
+    ) -> Result<R, ErrorBody> {
+        let neighbours: Vec<&Neighbour> = self.neighbours.iter().collect();
+        let (reply, entry) = self.robot.filter(&self.map, &neighbours, self.now, reply)?;
+        self.fleet.put_robot(&self.robot.id, entry, NO_TAG);
+        Ok(reply)
+    }
 }
 
 fn unknown_map(name: &str) -> ErrorBody {
@@ -383,11 +457,25 @@ pub fn handle_filter(
     format: Format,
     payload: &[u8],
 ) -> Result<Vec<u8>, ErrorBody> {
+    prepare_filter(store, fleet, map, robot, format, payload, &mut Clock::off())?
+        .compute(|view| format.encode(&view))
+}
+
+/// [`handle_filter`]'s first phase: the request decoded (charged to `clock` as
+/// [`Phase::Decode`]) and [`prepare`]d against map `map` and its fleet.
+pub fn prepare_filter(
+    store: &MapStore,
+    fleet: &Fleet,
+    map: &str,
+    robot: &str,
+    format: Format,
+    payload: &[u8],
+    clock: &mut Clock,
+) -> Result<PreparedFilter, ErrorBody> {
     let request: FilterRequest = format.decode(payload)?;
+    clock.lap(Phase::Decode);
     let m = store.get(map).ok_or_else(|| unknown_map(map))?;
-    filter_with(&m, &fleet.map(map), robot, &request, |view| {
-        format.encode(&view)
-    })
+    prepare(m, fleet.map(map), robot, &request, clock)
 }
 
 /// `fleet/{map}`: the robots and agents the service takes into account there.
