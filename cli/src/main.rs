@@ -109,6 +109,9 @@ fn run(args: Args) -> anyhow::Result<ExitCode> {
         Command::Loadgen(args) => {
             let outcome = runtime()?.block_on(cli::loadgen::execute(&args))?;
             print!("{}", outcome.report.table());
+            if let Some(phases) = &outcome.phases {
+                print!("where the service's filters spent their time, mean µs:\n{phases}");
+            }
             Ok(verdict(&outcome))
         }
         Command::Demo(demo) => {

@@ -57,6 +57,8 @@ impl DemoArgs {
             svg: Some(self.out.join("trajectories.svg")),
             embedded: true,
             workers: None,
+            inline_work: None,
+            phases: false,
             quiet: false,
             fleet: FleetArgs {
                 tiles: self.tiles,

@@ -10,7 +10,7 @@ use polycbf_core::model::Model;
 use polycbf_proto::{ConnectArgs, Format, DEFAULT_ENDPOINT};
 
 use super::progress::progress;
-use crate::embedded::Embedded;
+use crate::embedded::{Embedded, EmbeddedOptions};
 use crate::loadgen::echo::{self, Echo};
 use crate::loadgen::report::LoadReport;
 use crate::loadgen::world::World;
@@ -151,6 +151,13 @@ pub struct LoadgenArgs {
     /// Worker threads of the embedded server (default: one per core).
     #[arg(long)]
     pub workers: Option<usize>,
+    /// The most work (the budget's units) of a filter the embedded server computes on
+    /// Zenoh's thread (default: the server's; 0: every filter goes to a worker).
+    #[arg(long, requires = "embedded")]
+    pub inline_work: Option<usize>,
+    /// Time the embedded server's phases of every filter and print where the time went.
+    #[arg(long, requires = "embedded")]
+    pub phases: bool,
     /// No progress display.
     #[arg(long)]
     pub quiet: bool,
@@ -281,13 +288,20 @@ pub struct Outcome {
     pub robots: Vec<Robot>,
     /// The map's obstacles, for plots.
     pub outlines: Vec<(String, Vec<[f64; 2]>)>,
+    /// Where the embedded server's filters' time went, with `--phases`.
+    pub phases: Option<String>,
 }
 
 /// Runs `polycbf loadgen`: connects (or starts the embedded server), drives the fleet,
 /// runs the baseline if asked, writes the JSON and SVG if asked.
 pub async fn execute(args: &LoadgenArgs) -> anyhow::Result<Outcome> {
     let embedded = if args.embedded {
-        Some(Embedded::start(args.workers, &args.net.prefix).await?)
+        let options = EmbeddedOptions {
+            workers: args.workers,
+            inline_work: args.inline_work,
+            time_phases: args.phases,
+        };
+        Some(Embedded::start(&options, &args.net.prefix).await?)
     } else {
         None
     };
@@ -302,6 +316,7 @@ pub async fn execute(args: &LoadgenArgs) -> anyhow::Result<Outcome> {
     }
     let world = Arc::new(World::read(&client, &config).await?);
     let (service, robots) = run_once(&world, &client, Target::Service, &config, args.quiet).await?;
+    let phases = embedded.as_ref().and_then(Embedded::phases);
     let echo = match args.baseline {
         Some(Baseline::Echo) => {
             let mut echo_config = config.clone();
@@ -335,6 +350,7 @@ pub async fn execute(args: &LoadgenArgs) -> anyhow::Result<Outcome> {
         report,
         robots,
         outlines: world.outlines.clone(),
+        phases,
     };
     if let Some(path) = &args.json {
         write_json(path, &outcome.report)?;
