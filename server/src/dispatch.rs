@@ -387,7 +387,7 @@ mod tests {
     #[test]
     fn a_panicking_job_is_an_internal_error_and_the_worker_lives() {
         let worker = std::thread::spawn(|| {
-            let first = guarded(|| panic!("injected"));
+            let first = guarded::<Vec<u8>>(|| panic!("injected"));
             let second = guarded(|| Ok(b"next".to_vec()));
             (first, second)
         });

@@ -90,11 +90,11 @@ pub struct ServerConfig {
 
 /// The most work, in the budget's units (about a nanosecond of one core each), of a
 /// filter that Zenoh's thread computes itself: 1/2,000 of
-/// [`MAX_REQUEST_WORK`](polycbf_proto::limits::MAX_REQUEST_WORK). A robot in the demo
-/// warehouse among a dozen neighbours counts about 40,000 and its filter took 10–20 µs
-/// on this machine under load (`docs/benchmarks.md`, "Where a filter's time goes"), so
-/// one over the allowance is a rare crowd, and an inline filter holds Zenoh's thread for
-/// some tens of microseconds at most.
+/// [`MAX_REQUEST_WORK`](polycbf_proto::limits::MAX_REQUEST_WORK), so 50 µs of one core at
+/// the worst the units were calibrated at (`service/budget.rs`). A robot among a crowd of
+/// 256 in the demo warehouse counts 31,000 on average, and such a request took 29–36 µs
+/// decode to encode on the idle machine (`docs/benchmarks.md`, `filter_cost -- 64`): a
+/// crowd is inline, a robot among dozens of obstacle parts in reach is not.
 pub const INLINE_WORK: usize = 50_000;
 
 /// The largest filter payload Zenoh's thread decodes itself, bytes: a request with an

@@ -43,6 +43,8 @@ fn args(robots: usize, rate: f64, seconds: f64) -> LoadgenArgs {
         svg: None,
         embedded: true,
         workers: None,
+        inline_work: None,
+        phases: false,
         quiet: true,
         fleet: FleetArgs::default(),
         net: ConnectArgs::default(),
