@@ -3,24 +3,22 @@
 //! ```no_run
 //! # async fn demo() -> Result<(), polycbf_client::ClientError> {
 //! use polycbf_client::Client;
-//! use polycbf_proto::{FilterRequest, ShapeRef};
+//! use polycbf_proto::{FilterRequest, ReplyParts, ShapeRef};
 //! use polycbf_proto::ConnectArgs;
 //!
 //! let client = Client::connect(&ConnectArgs::connect_to("tcp/127.0.0.1:7447")).await?;
-//! let reply = client
-//!     .filter(
-//!         "warehouse",
-//!         "r1",
-//!         &FilterRequest {
-//!             shape: ShapeRef::Named("amr".into()),
-//!             model: "single_integrator".into(),
-//!             state: vec![2.0, 2.0],
-//!             u_nom: vec![1.0, 0.0],
-//!             params: None,
-//!         },
-//!     )
-//!     .await?;
-//! println!("u = {:?}, status {}", reply.u, reply.status);
+//! let request = FilterRequest {
+//!     shape: ShapeRef::Named("amr".into()),
+//!     model: "single_integrator".into(),
+//!     state: vec![2.0, 2.0],
+//!     u_nom: vec![1.0, 0.0],
+//!     params: None,
+//!     reply: None,
+//! };
+//! // Without `reply`, every barrier with its gradient; a control loop needs less.
+//! let lean = request.with_reply(ReplyParts::LEAST);
+//! let reply = client.filter("warehouse", "r1", &lean).await?;
+//! println!("u = {:?}, status {}, least {:?}", reply.u, reply.status, reply.least);
 //! # Ok(())
 //! # }
 //! ```
@@ -176,7 +174,8 @@ impl Client {
             .await
     }
 
-    /// One robot's filtered control.
+    /// One robot's filtered control, with the parts of the reply `request` asks for
+    /// ([`FilterRequest::with_reply`]; every part when it names none).
     pub async fn filter(
         &self,
         map: &str,
@@ -200,7 +199,8 @@ impl Client {
             .await
     }
 
-    /// Many robots in one request: one result per robot, in order.
+    /// Many robots in one request: one result per robot, in order, each with the parts
+    /// of the reply its item asks for (the least barrier only when it names none).
     pub async fn filter_batch(
         &self,
         map: &str,

@@ -7,7 +7,7 @@ use crate::error::{ErrorBody, ErrorCode};
 use crate::limits::MAX_PAYLOAD_BYTES;
 use crate::messages::Limits;
 
-/// The protocol version. It travels as the attachment `polycbf/4` on every request and
+/// The protocol version. It travels as the attachment `polycbf/5` on every request and
 /// reply; a request without an attachment is taken to speak this version.
 ///
 /// Version 2 added robots that see each other: barriers say what they guard against
@@ -16,16 +16,18 @@ use crate::messages::Limits;
 /// `maps/{map}` to `admin/maps/{map}`, so that access control can tell them from reads.
 /// Version 4 added a map's `limits` (so a map's postcard layout changed), the error
 /// `implausible_state`, and what `status` and `fleet/{map}` report of robots whose
-/// entries are contested.
+/// entries are contested. Version 5 lets a request choose the parts of its reply
+/// (`reply`: `least`, `barriers`) and added `least` to a reply, so that the postcard
+/// layouts of a filter's request and reply changed.
 ///
 /// Only this version is answered. Any other request is refused with `version_mismatch`,
 /// whose message names the version this server speaks; a map write on the old key
 /// `maps/{map}` is refused with `bad_request`, whose message names the new key, whatever
 /// the version.
-pub const PROTOCOL_VERSION: u16 = 4;
+pub const PROTOCOL_VERSION: u16 = 5;
 
 /// The oldest version still answered (see [`PROTOCOL_VERSION`]).
-pub const OLDEST_PROTOCOL_VERSION: u16 = 4;
+pub const OLDEST_PROTOCOL_VERSION: u16 = 5;
 
 /// The attachment that carries [`PROTOCOL_VERSION`].
 pub fn version_attachment() -> Vec<u8> {
@@ -52,7 +54,7 @@ pub fn check_version(attachment: Option<&[u8]>) -> Result<u16, ErrorBody> {
             ErrorCode::VersionMismatch,
             format!(
                 "the request speaks {:?}, this server speaks polycbf/{PROTOCOL_VERSION} \
-                 (version 4 adds map limits and implausible_state; upgrade the client)",
+                 (version 5 lets a request choose its reply's parts; upgrade the client)",
                 String::from_utf8_lossy(bytes)
             ),
         )),
@@ -227,6 +229,7 @@ mod tests {
                 gamma: Some(0.8),
                 ..ParamsPatch::default()
             }),
+            reply: None,
         }
     }
 
@@ -332,6 +335,7 @@ mod tests {
             status: FilterOutcome::Relaxed,
             violation: 0.125,
             map_version: 3,
+            least: None,
             barriers: Vec::new(),
             compute_us: 4.5,
         }
@@ -436,6 +440,11 @@ mod tests {
             status: FilterOutcome::Relaxed,
             violation: 0.125,
             map_version: 3,
+            least: Some(LeastBarrier {
+                kind: BarrierKind::Peer,
+                id: "r7",
+                h: 0.25,
+            }),
             barriers,
             compute_us: 4.5,
         };
@@ -497,7 +506,7 @@ mod tests {
         );
         for wrong in [
             r#"{"robot": "c", "ok": null, "error": null}"#,
-            r#"{"robot": "c", "ok": {"u": [0, 0], "status": "optimal", "violation": 0, "map_version": 1, "barriers": [], "compute_us": 1}, "error": {"code": "storage", "message": "x"}}"#,
+            r#"{"robot": "c", "ok": {"u": [0, 0], "status": "optimal", "violation": 0, "map_version": 1, "least": null, "barriers": [], "compute_us": 1}, "error": {"code": "storage", "message": "x"}}"#,
         ] {
             let e = Format::Json
                 .decode_reply::<BatchResult>(wrong.as_bytes())
@@ -509,12 +518,13 @@ mod tests {
     #[test]
     fn version_is_checked() {
         assert_eq!(check_version(None), Ok(PROTOCOL_VERSION));
-        assert_eq!(check_version(Some(&version_attachment())), Ok(4));
+        assert_eq!(check_version(Some(&version_attachment())), Ok(5));
         for old in [
             &b"polycbf/1"[..],
             b"polycbf/2",
             b"polycbf/3",
-            b"polycbf/5",
+            b"polycbf/4",
+            b"polycbf/6",
             b"polycbf/0",
             b"polycbf/",
             b"x",
@@ -523,7 +533,7 @@ mod tests {
             let e = check_version(Some(old)).unwrap_err();
             assert_eq!(e.code, ErrorCode::VersionMismatch);
             assert!(
-                e.message.contains("this server speaks polycbf/4 "),
+                e.message.contains("this server speaks polycbf/5 "),
                 "{}",
                 e.message
             );

@@ -10,6 +10,7 @@
 //! let req = FilterRequest {
 //!     shape: ShapeRef::Named("amr".into()), model: "unicycle".into(),
 //!     state: vec![0.0, 0.0, 0.0, 0.5], u_nom: vec![0.0, 0.0], params: None,
+//!     reply: None,
 //! };
 //! let back: FilterRequest = Format::Json.decode(&Format::Json.encode(&req)).unwrap();
 //! assert_eq!(back, req);

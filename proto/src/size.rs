@@ -16,7 +16,8 @@ use crate::codec::Format;
 use crate::error::{ErrorBody, ErrorCode};
 use crate::limits::MAX_VECTOR;
 use crate::messages::{
-    BarrierKind, BarrierReply, BatchReply, BatchResult, Borrowed, FilterOutcome, FilterReply, Owned,
+    BarrierKind, BarrierReply, BatchReply, BatchResult, Borrowed, FilterOutcome, FilterReply,
+    LeastBarrier, Owned,
 };
 
 /// A number that JSON writes as long as any `f64` (ryu's longest, 24 characters).
@@ -33,8 +34,10 @@ fn varint_len(n: usize) -> usize {
 struct Largest {
     /// A barrier, by `state_dim * (MAX_VECTOR + 1) + input_dim`.
     barrier: Vec<usize>,
-    /// A reply without barriers, by `input_dim`.
+    /// A reply without barriers or least barrier, by `input_dim`.
     reply: Vec<usize>,
+    /// What a least barrier with an empty id adds to a reply without one.
+    least: usize,
     /// A batch result around a reply, less that reply.
     ok_frame: usize,
     /// A batch result refused with the longest code and an empty message.
@@ -64,14 +67,15 @@ fn barrier(numbers: &[f64], state_dim: usize, input_dim: usize) -> BarrierReply<
     }
 }
 
-/// The largest reply without barriers whose input has `input_dim` entries, taken from
-/// `numbers` as in [`barrier`].
+/// The largest reply without barriers or least barrier whose input has `input_dim`
+/// entries, taken from `numbers` as in [`barrier`].
 fn reply(numbers: &[f64], input_dim: usize) -> FilterReply<Borrowed<'_>> {
     FilterReply {
         u: &numbers[..input_dim],
         status: longest_name(&FilterOutcome::ALL, FilterOutcome::as_str),
         violation: LONGEST_F64,
         map_version: u64::MAX,
+        least: None,
         barriers: Vec::new(),
         compute_us: LONGEST_F64,
     }
@@ -89,6 +93,15 @@ impl Largest {
         let reply: Vec<usize> = dims
             .map(|i| format.encode(&self::reply(&numbers, i)).len())
             .collect();
+        let with_least = FilterReply {
+            least: Some(LeastBarrier {
+                kind: longest_name(&BarrierKind::ALL, BarrierKind::as_str),
+                id: "",
+                h: LONGEST_F64,
+            }),
+            ..self::reply(&numbers, 0)
+        };
+        let least = format.encode(&with_least).len() - reply[0];
         let result_len = |result: BatchResult<Borrowed<'_>, &str>| {
             let mut run = Vec::new();
             format.encode_results(&mut run, &[result]);
@@ -113,6 +126,7 @@ impl Largest {
             barrier,
             ok_frame: ok - reply[0],
             reply,
+            least,
             error,
             batch,
         }
@@ -150,8 +164,9 @@ impl Format {
     }
 
     /// An upper bound, bytes, on a [`FilterReply`] whose input has `input_dim` entries,
-    /// with `barriers` barriers not counted in: add each one's
-    /// [`barrier_bound`](Self::barrier_bound).
+    /// without a least barrier, with `barriers` barriers not counted in: add each one's
+    /// [`barrier_bound`](Self::barrier_bound), and [`least_bound`](Self::least_bound)
+    /// for a least barrier.
     pub fn reply_bound(self, input_dim: usize, barriers: usize) -> usize {
         let frame = match Largest::get(self).reply.get(input_dim) {
             Some(&n) => n,
@@ -178,6 +193,12 @@ impl Format {
         };
         let separator = usize::from(self == Format::Json);
         empty + self.str_len(id) - self.str_len("") + separator
+    }
+
+    /// An upper bound, bytes, on what a least barrier of id `id` adds to a reply without
+    /// one.
+    pub fn least_bound(self, id: &str) -> usize {
+        Largest::get(self).least + self.str_len(id) - self.str_len("")
     }
 
     /// An upper bound, bytes, on what robot `robot`'s result adds to a batch reply when
@@ -332,8 +353,9 @@ mod tests {
         Refused { message: String, allowance: usize },
     }
 
-    /// Random batch replies, in both encodings, encode to no more than the sum of their
-    /// parts' bounds, and each reply to no more than its own.
+    /// Random batch replies, in both encodings, with every selection of parts, encode to
+    /// no more than the sum of their parts' bounds, and each reply to no more than its
+    /// own.
     #[test]
     fn the_bounds_bound_what_is_encoded() {
         let mut rng = Rng(0x2545_f491_4f6c_dd1d);
@@ -348,7 +370,7 @@ mod tests {
                         let allowance = rng.below(300);
                         return (robot, Planned::Refused { message, allowance });
                     }
-                    let barriers = (0..rng.below(20))
+                    let mut barriers: Vec<BarrierReply> = (0..rng.below(20))
                         .map(|_| BarrierReply {
                             kind: BarrierKind::ALL[rng.below(3)],
                             id: rng.text(130),
@@ -360,11 +382,24 @@ mod tests {
                             z: [rng.number(), rng.number()],
                         })
                         .collect();
+                    // Every selection of parts: the least barrier (one of the list's, or
+                    // of a list not sent), the list, both or neither.
+                    let least = (rng.below(2) == 0).then(|| LeastBarrier {
+                        kind: BarrierKind::ALL[rng.below(3)],
+                        id: barriers
+                            .first()
+                            .map_or_else(|| rng.text(130), |b| b.id.clone()),
+                        h: rng.number(),
+                    });
+                    if rng.below(2) == 0 {
+                        barriers.clear();
+                    }
                     let reply = FilterReply {
                         u: (0..input_dim).map(|_| rng.number()).collect(),
                         status: FilterOutcome::ALL[rng.below(3)],
                         violation: rng.number(),
                         map_version: rng.next() >> rng.below(64),
+                        least,
                         barriers,
                         compute_us: rng.number(),
                     };
@@ -377,10 +412,14 @@ mod tests {
                 for (k, (robot, plan)) in plans.iter().enumerate() {
                     let (outcome, result_bound) = match plan {
                         Planned::Reply(reply) => {
-                            let own = reply.barriers.iter().fold(
-                                format.reply_bound(input_dim, reply.barriers.len()),
-                                |sum, b| sum + format.barrier_bound(state_dim, input_dim, &b.id),
-                            );
+                            let frame = format.reply_bound(input_dim, reply.barriers.len())
+                                + reply
+                                    .least
+                                    .as_ref()
+                                    .map_or(0, |l| format.least_bound(&l.id));
+                            let own = reply.barriers.iter().fold(frame, |sum, b| {
+                                sum + format.barrier_bound(state_dim, input_dim, &b.id)
+                            });
                             let encoded = format.encode(reply).len();
                             assert!(
                                 encoded <= own,

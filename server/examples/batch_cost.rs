@@ -8,6 +8,11 @@
 //! robots at the same density). `flood` measures the batch and one robot's request
 //! before, during and after 10,000 agents far off and one agent at the map's top speed
 //! with a TTL of 5 s (and shows that one at 1,000 m/s is refused).
+//!
+//! The robots ask for a batch item's default reply, the lean one (`u`, `status` and the
+//! least barrier); without `flood` the example also prints the reply bytes a robot of
+//! that batch and of the same batch asking for every barrier (`reply: ["least",
+//! "barriers"]`), in both encodings.
 
 #[global_allocator]
 static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
@@ -20,7 +25,7 @@ use polycbf_core::nominal::{go_to_goal, GoToGoal};
 use polycbf_core::{signed_distance, Pose, SdOptions};
 use polycbf_proto::AgentSample;
 use polycbf_proto::{
-    BatchItem, BatchRequest, FilterRequest, Format, MapUpdate, ParamsPatch, ShapeRef,
+    BatchItem, BatchRequest, FilterRequest, Format, MapUpdate, ParamsPatch, ReplyParts, ShapeRef,
 };
 use polycbf_server::agents::take;
 use polycbf_server::service::{filter, handle_batch};
@@ -142,6 +147,7 @@ fn main() -> anyhow::Result<()> {
                         u_nom: go_to_goal(model, &x, goal, &GoToGoal::default(), &lo, &hi),
                         state: x,
                         params: params.clone(),
+                        reply: None,
                     },
                 })
             })
@@ -191,6 +197,36 @@ fn main() -> anyhow::Result<()> {
     };
     if !flood {
         tick("")?;
+        let full = BatchRequest {
+            robots: (batch.robots.iter())
+                .map(|item| BatchItem {
+                    robot: item.robot.clone(),
+                    request: item.request.clone().with_reply(ReplyParts::FULL),
+                })
+                .collect(),
+            deadline_ms: None,
+        };
+        let per_robot = |format: Format, batch: &BatchRequest| -> anyhow::Result<f64> {
+            let payload = format.encode(batch);
+            let reply = handle_batch(
+                &store,
+                &fleet,
+                &pool,
+                "warehouse",
+                format,
+                &payload,
+                Instant::now(),
+            )
+            .map_err(|e| anyhow::anyhow!("{}", e.message))?;
+            Ok(reply.len() as f64 / robots as f64)
+        };
+        for format in [Format::Postcard, Format::Json] {
+            println!(
+                "{format:?} reply bytes a robot: lean (least) {:.1} B, full (least and barriers) {:.1} B",
+                per_robot(format, &batch)?,
+                per_robot(format, &full)?
+            );
+        }
         return Ok(());
     }
     // The probe's flood: a per-robot request and the batch, before, while 10,000 agents

@@ -30,6 +30,7 @@ fn main() -> anyhow::Result<()> {
                 state: vec![x, y, t % std::f64::consts::TAU],
                 u_nom: vec![0.8, 0.3],
                 params: None,
+                reply: None,
             })
         })
         .collect();

@@ -133,6 +133,7 @@ fn main() {
         state: vec![0.0, 0.0],
         u_nom: vec![1.0, 0.0],
         params: None,
+        reply: None,
     });
     let stop = Arc::new(AtomicBool::new(false));
     let delete: MapUpdate = serde_json::from_str(r#"{"delete": true}"#).unwrap();

@@ -189,6 +189,7 @@ async fn main() -> anyhow::Result<()> {
                     vec![0.8, 0.2]
                 },
                 params: None,
+                reply: None,
             };
             Format::Postcard.encode(&request)
         })

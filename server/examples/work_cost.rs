@@ -16,7 +16,8 @@
 //!   in every direction (no input holds them all).
 //! - `budget`: for kinds of batch that meet the budget in different ways, the largest
 //!   one the service accepts (by bisection on its robots), its time on one thread
-//!   (`handle_batch` on a pool of one: decode, filter, encode) and its reply. With
+//!   (`handle_batch` on a pool of one: decode, filter, encode) and its reply, every robot
+//!   asking for every barrier (the dearest reply). With
 //!   `RUST_LOG=polycbf_server=debug` the service logs each batch's work and reply bound on
 //!   stderr; `KIND=prefix` times only the kinds whose name starts so.
 //!
@@ -36,7 +37,7 @@ use polycbf_core::qp::{planar, DenseQp};
 use polycbf_core::ConvexPolygon;
 use polycbf_proto::{
     BatchItem, BatchRequest, FilterRequest, Format, MapLimits, MapUpdate, ObstacleSpec,
-    ParamsPatch, ShapeRef,
+    ParamsPatch, ReplyParts, ShapeRef,
 };
 use polycbf_server::service::handle_batch;
 use polycbf_server::store::MapStore;
@@ -272,6 +273,7 @@ fn kinds() -> anyhow::Result<Vec<Kind>> {
                     state: vec![tx + 1.5 + 1.3 * (j / 4) as f64, ty + y, 0.3 * j as f64],
                     u_nom: vec![0.8, 0.3],
                     params: None,
+                    reply: Some(ReplyParts::FULL.names()),
                 }
             },
         },
@@ -286,6 +288,7 @@ fn kinds() -> anyhow::Result<Vec<Kind>> {
                     state: vec![x + 0.5, y + 0.5, 0.1 * k as f64, 0.0],
                     u_nom: vec![0.5, 1.0],
                     params: None,
+                    reply: Some(ReplyParts::FULL.names()),
                 }
             },
         },
@@ -303,6 +306,7 @@ fn kinds() -> anyhow::Result<Vec<Kind>> {
                         peers: Some(false),
                         ..ParamsPatch::default()
                     }),
+                    reply: Some(ReplyParts::FULL.names()),
                 }
             },
         },
@@ -321,6 +325,7 @@ fn kinds() -> anyhow::Result<Vec<Kind>> {
                         peers: Some(false),
                         ..ParamsPatch::default()
                     }),
+                    reply: Some(ReplyParts::FULL.names()),
                 }
             },
         },
@@ -337,6 +342,7 @@ fn kinds() -> anyhow::Result<Vec<Kind>> {
                 state: vec![0.3 * (k % 64) as f64, 0.3 * (k / 64) as f64, 0.1 * k as f64],
                 u_nom: vec![0.8, 0.3],
                 params: None,
+                reply: Some(ReplyParts::FULL.names()),
             },
         },
     ])

@@ -13,7 +13,7 @@ use polycbf_core::{signed_distance, ConvexPolygon, Pose, SdOptions};
 use polycbf_proto::limits::MAX_SPEED;
 use polycbf_proto::{
     BarrierKind, BarrierReply, Borrowed, ErrorBody, ErrorCode, FilterOutcome, FilterReply,
-    FilterRequest, Format, Keys, MapUpdate, ShapeRef,
+    FilterRequest, Format, Keys, LeastBarrier, MapUpdate, ReplyParts, ShapeRef,
 };
 
 use crate::fleet::{EntryKind, Fleet, MapFleet, Neighbour, RobotEntry, NO_TAG};
@@ -55,11 +55,19 @@ struct Robot {
     reach: f64,
     /// The obstacles its pairs may need, by index, ascending.
     near: Vec<usize>,
+    /// The parts of the reply it asked for.
+    reply: ReplyParts,
 }
 
 /// Parses `request` against `map`: every number, vector, shape and parameter is checked
-/// here, once, into the core's checked types, and every error names its field.
-fn resolve(map: &Map, id: &str, request: &FilterRequest) -> Result<Robot, ErrorBody> {
+/// here, once, into the core's checked types, and every error names its field. Its reply
+/// carries the parts it names, `default_reply` if it names none.
+fn resolve(
+    map: &Map,
+    id: &str,
+    request: &FilterRequest,
+    default_reply: ReplyParts,
+) -> Result<Robot, ErrorBody> {
     let model = Model::from_name(&request.model).ok_or_else(|| {
         ErrorBody::new(
             ErrorCode::UnknownModel,
@@ -111,9 +119,11 @@ fn resolve(map: &Map, id: &str, request: &FilterRequest) -> Result<Robot, ErrorB
     let reach = obstacle_reach_at(&state, shape.radius(), &params);
     let mut near = Vec::new();
     map.grid.within(&centre, reach + radius, &mut near);
+    let reply = request.reply_parts(default_reply)?;
     Ok(Robot {
         reach,
         near,
+        reply,
         id: Arc::from(id),
         state,
         u_nom,
@@ -237,8 +247,8 @@ impl Robot {
     }
 
     /// Its filtered control among `neighbours`, handed to `reply` borrowed from the
-    /// filter's own barriers (to encode it without copying them), and the fleet entry it
-    /// leaves.
+    /// filter's own barriers (to encode it without copying them) with the parts it asked
+    /// for, and the fleet entry it leaves.
     fn filter<R>(
         &self,
         map: &Map,
@@ -289,24 +299,35 @@ impl Robot {
             Against::Peer(k) => (BarrierKind::Peer, &*neighbours[k].id),
             Against::Agent(k) => (BarrierKind::Agent, &*neighbours[k].id),
         };
-        let barriers = step
-            .barriers
-            .iter()
-            .filter(|b| b.support.is_none())
-            .map(|b| {
-                let (kind, id) = name(b.against);
-                BarrierReply {
-                    kind,
-                    id,
-                    h: b.h,
-                    sd: b.sd,
-                    grad: b.grad.as_slice(),
-                    lf_h: b.lf_h,
-                    lg_h: b.lg_h.as_slice(),
-                    z: [b.z_star.x, b.z_star.y],
-                }
-            })
-            .collect();
+        // What the reply lists (a support barrier at sd's kink is the QP's own) and, of
+        // those, the first of least h, as the list shows it; each only when asked for.
+        let evaluated = || step.barriers.iter().filter(|b| b.support.is_none());
+        let least = match self.reply.least {
+            true => evaluated().reduce(|least, b| if b.h < least.h { b } else { least }),
+            false => None,
+        };
+        let least = least.map(|b| {
+            let (kind, id) = name(b.against);
+            LeastBarrier { kind, id, h: b.h }
+        });
+        let barriers = match self.reply.barriers {
+            true => evaluated()
+                .map(|b| {
+                    let (kind, id) = name(b.against);
+                    BarrierReply {
+                        kind,
+                        id,
+                        h: b.h,
+                        sd: b.sd,
+                        grad: b.grad.as_slice(),
+                        lf_h: b.lf_h,
+                        lg_h: b.lg_h.as_slice(),
+                        z: [b.z_star.x, b.z_star.y],
+                    }
+                })
+                .collect(),
+            false => Vec::new(),
+        };
         let entry = RobotEntry {
             shape: self.shape.clone(),
             model: self.model,
@@ -321,6 +342,7 @@ impl Robot {
             status,
             violation,
             map_version: map.state.version,
+            least,
             barriers,
             compute_us: step.total_us,
         };
@@ -348,7 +370,7 @@ pub fn filter_with<R>(
     reply: impl FnOnce(FilterReply<Borrowed<'_>>) -> R,
 ) -> Result<R, ErrorBody> {
     let now = Instant::now();
-    let r = resolve(map, robot, request)?;
+    let r = resolve(map, robot, request, FilterRequest::DEFAULT_REPLY)?;
     fleet.check_plausible(robot, r.state.pose().position(), now)?;
     let found = if r.fleet.peers {
         fleet.near(
@@ -462,6 +484,7 @@ mod tests {
             state: vec![0.0, 0.0, 0.0, 0.5],
             u_nom: vec![0.0, 0.0],
             params: None,
+            reply: None,
         }
     }
 
@@ -503,12 +526,14 @@ mod tests {
             ("state[3]", |r, v| r.state[3] = v),
         ];
         let map = hall();
-        assert!(resolve(&map, "r1", &request()).is_ok());
+        assert!(resolve(&map, "r1", &request(), FilterRequest::DEFAULT_REPLY).is_ok());
         for (field, edit) in cases {
             for v in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
                 let mut r = request();
                 edit(&mut r, v);
-                let e = resolve(&map, "r1", &r).err().expect(field);
+                let e = resolve(&map, "r1", &r, FilterRequest::DEFAULT_REPLY)
+                    .err()
+                    .expect(field);
                 assert_eq!(e.code, ErrorCode::NonFinite, "{field} = {v}: {e}");
                 assert!(e.message.contains(field), "{field} = {v}: {e}");
             }

@@ -67,6 +67,7 @@ async fn typed_calls_and_typed_errors() {
         state: vec![2.0, 2.0],
         u_nom: vec![0.5, 0.0],
         params: None,
+        reply: None,
     };
     let reply = client.filter("warehouse", "r1", &request).await.unwrap();
     assert_eq!(reply.u.len(), 2);

@@ -117,6 +117,7 @@ fn request(model: Model, x: &[f64], goal: [f64; 2]) -> FilterRequest {
             epsilon: Some(epsilon),
             ..ParamsPatch::default()
         }),
+        reply: None,
     }
 }
 

@@ -168,6 +168,7 @@ fn request(at: [f64; 2]) -> FilterRequest {
         state: at.to_vec(),
         u_nom: vec![1.0, 0.0],
         params: None,
+        reply: None,
     }
 }
 

@@ -48,6 +48,7 @@ fn request() -> FilterRequest {
         state: vec![0.5, 0.2, 0.1, 0.8],
         u_nom: vec![0.3, 1.0],
         params: None,
+        reply: None,
     }
 }
 
@@ -642,6 +643,7 @@ async fn heavy_batches_are_refused_and_status_stays_answered() {
                         gamma: Some(0.01),
                         ..ParamsPatch::default()
                     }),
+                    reply: None,
                 },
             })
             .collect(),
@@ -726,6 +728,7 @@ async fn a_batch_of_huge_bodies_is_refused_before_it_is_filtered() {
                     state: vec![32.0 + 0.1 * k as f64, 32.0, 0.0],
                     u_nom: vec![0.5, 0.0],
                     params: None,
+                    reply: None,
                 },
             })
             .collect(),

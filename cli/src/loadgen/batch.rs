@@ -5,7 +5,7 @@ use std::sync::atomic::Ordering;
 use std::sync::Arc;
 use std::time::Duration;
 
-use polycbf_proto::{BatchItem, BatchReplySummary, BatchRequest, FilterRequest};
+use polycbf_proto::{BatchItem, BatchReply, BatchRequest, FilterRequest};
 use rayon::prelude::*;
 use tokio::time::Instant;
 
@@ -66,7 +66,11 @@ pub(super) async fn batch_loop(
                 .zip(&requests)
                 .map(|(r, q)| BatchItem {
                     robot: r.name.clone(),
-                    request: q.clone(),
+                    // A batch item's reply is the lean one unless it names another.
+                    request: FilterRequest {
+                        reply: None,
+                        ..q.clone()
+                    },
                 })
                 .collect(),
             deadline_ms: Some(deadline.as_secs_f64() * 1000.0),
@@ -85,7 +89,7 @@ pub(super) async fn batch_loop(
                         .map(|q| Answer::Echoed(q.u_nom))
                         .collect()
                 }
-                Target::Service => match format.decode_reply::<BatchReplySummary>(&reply) {
+                Target::Service => match format.decode_reply::<BatchReply>(&reply) {
                     Ok(r) if r.results.len() == n => {
                         live.record_ok(latency, bytes, reply.len());
                         r.results

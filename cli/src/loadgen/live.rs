@@ -6,9 +6,7 @@ use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use hdrhistogram::Histogram;
-use polycbf_proto::FilterOutcome;
-
-use polycbf_proto::ReplySummary;
+use polycbf_proto::{FilterOutcome, FilterReply};
 use tokio::time::Instant;
 
 use super::timeline::{self, Timeline};
@@ -199,7 +197,7 @@ impl Live {
             .get_or_insert(message);
     }
 
-    pub(super) fn record_reply(&self, reply: &ReplySummary) {
+    pub(super) fn record_reply(&self, reply: &FilterReply) {
         self.statuses[reply.status as usize].fetch_add(1, Ordering::Relaxed);
         if let Some(h) = reply.min_h() {
             let mut min = self.min_h.lock().expect("live lock");

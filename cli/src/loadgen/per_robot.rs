@@ -10,7 +10,7 @@ use std::sync::atomic::Ordering;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use polycbf_proto::ReplySummary;
+use polycbf_proto::FilterReply;
 use tokio::time::Instant;
 
 use super::agents::{Agents, Publishers};
@@ -80,7 +80,7 @@ pub(super) async fn robot_loop(
                     live.record_ok(latency, bytes, reply.len());
                     Answer::Echoed(request.u_nom)
                 }
-                Target::Service => match format.decode_reply::<ReplySummary>(&reply) {
+                Target::Service => match format.decode_reply::<FilterReply>(&reply) {
                     Ok(r) => {
                         live.record_ok(latency, bytes, reply.len());
                         Answer::Filtered(r)

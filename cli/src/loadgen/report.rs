@@ -144,6 +144,9 @@ pub struct Report {
     pub request_bytes: f64,
     /// Mean reply size, bytes.
     pub reply_bytes: f64,
+    /// Mean reply bytes a robot tick: a reply's payload, a batch's over its robots (the
+    /// service's replies are the lean form, the least barrier without the list).
+    pub reply_bytes_per_robot: f64,
     /// Replies and misses per second.
     pub timeline: Timeline,
     /// The first error reply, to say what went wrong.
@@ -228,6 +231,8 @@ impl Report {
             },
             request_bytes: get(&live.request_bytes) as f64 / ok.max(1) as f64,
             reply_bytes: get(&live.reply_bytes) as f64 / ok.max(1) as f64,
+            reply_bytes_per_robot: get(&live.reply_bytes) as f64
+                / (ok.max(1) as f64 * per_query.max(1.0)),
             timeline: live.timeline.lock().expect("live lock").clone(),
             first_error: live.first_error.lock().expect("live lock").clone(),
         }
@@ -332,6 +337,9 @@ impl LoadReport {
         });
         row("request / reply bytes", &|r| {
             format!("{:.0} / {:.0}", r.request_bytes, r.reply_bytes)
+        });
+        row("reply bytes per robot", &|r| {
+            format!("{:.0}", r.reply_bytes_per_robot)
         });
         let width = rows
             .iter()

@@ -3,9 +3,7 @@
 
 use polycbf_core::model::Model;
 use polycbf_core::sim::step;
-use polycbf_proto::{FilterOutcome, FilterRequest, ParamsPatch};
-
-use polycbf_proto::ReplySummary;
+use polycbf_proto::{FilterOutcome, FilterReply, FilterRequest, ParamsPatch, ReplyParts};
 use rand::rngs::StdRng;
 
 use super::config::LoadConfig;
@@ -72,8 +70,8 @@ pub struct Robot {
 /// What came back for one robot this tick.
 #[derive(Debug)]
 pub(super) enum Answer {
-    /// The service's reply, as much as the load generator reads.
-    Filtered(ReplySummary),
+    /// The service's reply: its input, status and least barrier.
+    Filtered(FilterReply),
     /// The echo's: the robot drives its own `u_nom`.
     Echoed(Vec<f64>),
     /// No control: no reply in time, an error, or an undecodable reply (already counted).
@@ -119,7 +117,8 @@ impl Robot {
         [p.x, p.y, p.theta]
     }
 
-    /// This tick's request; `margin_gain` is [`World::margin_gain`] for the run's model.
+    /// This tick's request, asking for the lean reply (the least barrier, no list);
+    /// `margin_gain` is [`World::margin_gain`] for the run's model.
     pub(super) fn request(
         &self,
         world: &World,
@@ -142,6 +141,7 @@ impl Robot {
             state: self.x.clone(),
             u_nom,
             params: params(epsilon, config.peers),
+            reply: Some(ReplyParts::LEAST.names()),
         }
     }
 

@@ -4,7 +4,7 @@ use std::collections::BTreeMap;
 
 use super::{
     AgentSample, BatchItem, BatchRequest, FilterRequest, MapState, MapUpdate, ObstacleSpec,
-    ParamsPatch, ShapeRef,
+    ParamsPatch, ReplyParts, ShapeRef,
 };
 use crate::error::{ErrorBody, ErrorCode};
 use crate::limits::*;
@@ -137,6 +137,9 @@ impl Limits for FilterRequest {
         limit("u_nom", self.u_nom.len(), MAX_VECTOR)?;
         if let Some(p) = &self.params {
             p.check_limits()?;
+        }
+        if let Some(names) = &self.reply {
+            ReplyParts::parse(names)?;
         }
         Ok(())
     }

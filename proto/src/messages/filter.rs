@@ -71,6 +71,11 @@ pub struct FilterRequest {
     /// Parameters overriding the map's defaults.
     #[serde(default)]
     pub params: Option<ParamsPatch>,
+    /// The parts of the reply it asks for, by name (`"least"`, `"barriers"`, see
+    /// [`ReplyParts`](super::ReplyParts)); without it, every part on
+    /// `filter/{map}/{robot}` and `least` in a batch. Since version 5.
+    #[serde(default)]
+    pub reply: Option<Vec<String>>,
 }
 
 /// What a barrier keeps the robot off: `"obstacle"` (a part of the map), `"peer"` (another
@@ -171,6 +176,18 @@ pub struct BarrierReply<S: Storage = Owned> {
     pub z: [f64; 2],
 }
 
+/// The barrier of least `h` in a reply, its id held as `I` (a `&str` to encode it
+/// borrowed): the pair nearest to constraining the robot.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LeastBarrier<I = String> {
+    /// What it keeps the robot off.
+    pub kind: BarrierKind,
+    /// Its id: the obstacle's, the peer robot's or the agent's.
+    pub id: I,
+    /// Its `h = sd − d_safe`, the least of the reply's barriers.
+    pub h: f64,
+}
+
 /// How a filter's QP ended: `"optimal"` (every constraint met), `"relaxed"` (the
 /// constraints conflict; `u` minimises their violation) or `"infeasible"` (no answer; `u`
 /// is the nominal input clamped to the bounds). The same string in JSON and postcard.
@@ -206,8 +223,8 @@ named_on_the_wire!(FilterOutcome, "status");
 
 /// The filtered control, its input and barriers held as `S` says: [`Owned`] unless
 /// named, [`Borrowed`] to encode from where it was computed (without copying every
-/// barrier into owned strings and vectors), [`Summarised`](super::Summarised) to read
-/// only its input, status and least `h` (see [`ReplySummary`](super::ReplySummary)).
+/// barrier into owned strings and vectors). What it carries besides `u`, `status` and
+/// the scalars is what its request asked for (see [`ReplyParts`](super::ReplyParts)).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct FilterReply<S: Storage = Owned> {
     /// Input to apply, within the bounds.
@@ -218,16 +235,26 @@ pub struct FilterReply<S: Storage = Owned> {
     pub violation: f64,
     /// Version of the map used.
     pub map_version: u64,
-    /// The barriers that were evaluated (far obstacles that cannot matter are skipped).
+    /// The barrier of least `h` among those evaluated, when the request asked for
+    /// `least` (`None` when not asked, or when no barrier was evaluated). Since version 5.
+    #[serde(bound(
+        serialize = "S::Id: Serialize",
+        deserialize = "S::Id: Deserialize<'de>"
+    ))]
+    pub least: Option<LeastBarrier<S::Id>>,
+    /// The barriers that were evaluated (far obstacles that cannot matter are skipped),
+    /// when the request asked for `barriers`; else empty.
     pub barriers: S::Barriers,
     /// Server compute time, microseconds.
     pub compute_us: f64,
 }
 
 impl FilterReply {
-    /// The least `h` of its barriers, if it has any.
+    /// The least `h` of its barriers: its `least`'s, else the least of its list, if it
+    /// carries either.
     pub fn min_h(&self) -> Option<f64> {
-        self.barriers.iter().map(|b| b.h).reduce(f64::min)
+        (self.least.as_ref().map(|l| l.h))
+            .or_else(|| self.barriers.iter().map(|b| b.h).reduce(f64::min))
     }
 }
 
@@ -253,6 +280,11 @@ impl From<&FilterReply<Borrowed<'_>>> for FilterReply {
             status: r.status,
             violation: r.violation,
             map_version: r.map_version,
+            least: r.least.as_ref().map(|l| LeastBarrier {
+                kind: l.kind,
+                id: l.id.to_string(),
+                h: l.h,
+            }),
             barriers: r.barriers.iter().map(BarrierReply::from).collect(),
             compute_us: r.compute_us,
         }

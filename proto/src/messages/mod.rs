@@ -6,13 +6,13 @@ mod checks;
 mod filter;
 mod fleet;
 mod map;
+mod parts;
 mod storage;
-mod summary;
 
 pub use batch::*;
 pub use checks::*;
 pub use filter::*;
 pub use fleet::*;
 pub use map::*;
+pub use parts::*;
 pub use storage::*;
-pub use summary::*;

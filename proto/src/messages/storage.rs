@@ -1,19 +1,18 @@
 //! How a reply holds its strings and lists. A reply is defined once, generic over its
-//! storage, so that its owned form (what a client decodes), its borrowed form (what the
-//! server encodes from the filter's own barriers, without copying them) and its summary
-//! (what a load generator reads) share one list of fields, in one order, with one set of
-//! serde attributes: their bytes cannot drift apart.
+//! storage, so that its owned form (what a client decodes) and its borrowed form (what
+//! the server encodes from the filter's own barriers, without copying them) share one
+//! list of fields, in one order, with one set of serde attributes: their bytes cannot
+//! drift apart.
 //!
-//! | storage        | `Id`           | `Input`    | `Row`              | `Barriers`                    |
-//! |----------------|----------------|------------|--------------------|-------------------------------|
-//! | [`Owned`]      | `String`       | `Vec<f64>` | `Vec<f64>`         | `Vec<BarrierReply>`           |
-//! | [`Borrowed`]   | `&str`         | `&[f64]`   | `&[f64]`           | `Vec<BarrierReply<Borrowed>>` |
-//! | [`Summarised`] | [`SkippedStr`](super::SkippedStr) | `Vec<f64>` | [`SkippedNumbers`](super::SkippedNumbers) | [`LeastH`](super::LeastH)                    |
+//! | storage      | `Id`     | `Input`    | `Row`      | `Barriers`                    |
+//! |--------------|----------|------------|------------|-------------------------------|
+//! | [`Owned`]    | `String` | `Vec<f64>` | `Vec<f64>` | `Vec<BarrierReply>`           |
+//! | [`Borrowed`] | `&str`   | `&[f64]`   | `&[f64]`   | `Vec<BarrierReply<Borrowed>>` |
 
 use std::fmt::Debug;
 use std::marker::PhantomData;
 
-/// How a reply holds its strings and lists; see the [module](self) for the three
+/// How a reply holds its strings and lists; see the [module](self) for the two
 /// storages. A storage is a marker type, never a value.
 pub trait Storage: Debug + Clone + PartialEq {
     /// A barrier's id.
@@ -34,9 +33,3 @@ pub struct Owned;
 /// encodes, the same bytes as the owned one in either encoding.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Borrowed<'a>(PhantomData<&'a ()>);
-
-/// A reply read for its input, status and least `h` only: a barrier's id and rows are
-/// read and dropped, and its barriers fold into their least `h`, so that decoding a reply
-/// allocates nothing per barrier (decode only, see [`ReplySummary`](super::ReplySummary)).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Summarised;

@@ -330,7 +330,9 @@ pub(super) fn batch(
                 .map(|k| {
                     let item = &items[k];
                     item.check_limits()
-                        .and_then(|()| resolve(&m, &item.robot, &item.request))
+                        .and_then(|()| {
+                            resolve(&m, &item.robot, &item.request, BatchItem::DEFAULT_REPLY)
+                        })
                         .map(|r| {
                             let neighbour = r.as_neighbour();
                             (r, neighbour)

@@ -24,8 +24,9 @@
 //!
 //! The reply's size is bounded from the same counts: each robot's result as the largest
 //! reply its barriers (one per pair, named by its obstacle's or neighbour's id) can
-//! encode to in the request's encoding ([`Format::reply_bound`] and its kin), or as its
-//! error. A batch whose bound is over [`MAX_REPLY_BYTES`] is refused before it is filtered.
+//! encode to in the request's encoding with the parts it asked for
+//! ([`Format::reply_bound`] and its kin: the list only when asked, the least barrier as
+//! the longest of their ids), or as its error. A batch whose bound is over [`MAX_REPLY_BYTES`] is refused before it is filtered.
 
 use std::ops::Add;
 
@@ -133,8 +134,9 @@ impl Robot {
         ))
     }
 
-    /// An upper bound on the bytes of its reply in `format`: a barrier for every obstacle
-    /// part within its reach and for each neighbour of `neighbours` (their ids).
+    /// An upper bound on the bytes of its reply in `format`, with the parts it asked for:
+    /// a barrier for every obstacle part within its reach and for each neighbour of
+    /// `neighbours` (their ids), and a least barrier of the longest of those ids.
     pub(super) fn reply_bound<'a>(
         &self,
         map: &Map,
@@ -142,13 +144,20 @@ impl Robot {
         format: Format,
     ) -> usize {
         let (state, input) = (self.model.state_dim(), self.model.input_dim());
-        let barrier = |id: &str| format.barrier_bound(state, input, id);
         let count = self.near.len() + neighbours.len();
-        let obstacles: usize = (self.near.iter())
-            .map(|&k| barrier(&map.state.obstacles[k].id))
-            .sum();
-        let movers: usize = neighbours.map(barrier).sum();
-        format.reply_bound(input, count) + obstacles + movers
+        let (mut least, mut barriers) = (0, 0);
+        let mut add = |id: &str| {
+            if self.reply.least {
+                least = least.max(format.least_bound(id));
+            }
+            if self.reply.barriers {
+                barriers += format.barrier_bound(state, input, id);
+            }
+        };
+        (self.near.iter()).for_each(|&k| add(&map.state.obstacles[k].id));
+        neighbours.for_each(&mut add);
+        let listed = if self.reply.barriers { count } else { 0 };
+        format.reply_bound(input, listed) + least + barriers
     }
 }
 
@@ -208,7 +217,7 @@ mod tests {
     use polycbf_proto::limits::{MAX_NAME_LEN, MAX_VECTOR, MAX_VERTICES};
     use polycbf_proto::{
         BatchItem, BatchRequest, FilterRequest, MapLimits, MapUpdate, ObstacleSpec, Order,
-        ParamsPatch, ShapeRef,
+        ParamsPatch, ReplyParts, ShapeRef,
     };
     use proptest::prelude::*;
     use rand::rngs::StdRng;
@@ -262,8 +271,8 @@ mod tests {
     }
 
     /// A random batch on that map: some robots that fail to resolve, some that see no
-    /// peers, every model, inline and named shapes, now and then a deadline too short
-    /// for any robot.
+    /// peers, every model, inline and named shapes, every selection of reply parts, now
+    /// and then a deadline too short for any robot.
     fn batch_request(rng: &mut StdRng, prefix: &str) -> BatchRequest {
         let robots = (0..rng.gen_range(1..48))
             .map(|k| {
@@ -306,6 +315,13 @@ mod tests {
                         state,
                         u_nom: vec![rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0)],
                         params: Some(params),
+                        reply: match rng.gen_range(0..5) {
+                            0 => None,
+                            1 => Some(ReplyParts::NONE.names()),
+                            2 => Some(ReplyParts::LEAST.names()),
+                            3 => Some(vec!["barriers".into()]),
+                            _ => Some(ReplyParts::FULL.names()),
+                        },
                     },
                 }
             })
@@ -344,6 +360,70 @@ mod tests {
                     );
                 }
             }
+        }
+    }
+
+    /// The same batch held to the bound of the lean reply (a batch item's default) and of
+    /// the full one, in both encodings: the lean bound is the smaller by far, and each
+    /// bounds its reply.
+    #[test]
+    fn a_lean_batch_is_held_to_a_smaller_bound() {
+        let dir = tempfile::tempdir().unwrap();
+        let store = MapStore::open(dir.path()).unwrap();
+        let obstacles = (0..36)
+            .map(|k| ObstacleSpec {
+                id: format!("shelf-{k}"),
+                vertices: gon(6, 0.4, ((k % 6) as f64 * 2.0, (k / 6) as f64 * 2.0), 0.3),
+            })
+            .collect();
+        let update = MapUpdate {
+            obstacles: Some(obstacles),
+            ..MapUpdate::default()
+        };
+        store.apply("m", update).unwrap();
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(2)
+            .build()
+            .unwrap();
+        let request = |reply: Option<ReplyParts>| BatchRequest {
+            robots: (0..40)
+                .map(|k| BatchItem {
+                    robot: format!("r{k}"),
+                    request: FilterRequest {
+                        shape: ShapeRef::Vertices(gon(3, 0.2, (0.0, 0.0), 0.0)),
+                        model: "single_integrator".into(),
+                        state: vec![1.0 + 0.25 * k as f64, 1.0 + 0.2 * k as f64],
+                        u_nom: vec![0.5, 0.5],
+                        params: None,
+                        reply: reply.map(ReplyParts::names),
+                    },
+                })
+                .collect(),
+            deadline_ms: None,
+        };
+        for format in [Format::Json, Format::Postcard] {
+            let mut bounds = Vec::new();
+            for reply in [None, Some(ReplyParts::FULL)] {
+                let payload = format.encode(&request(reply));
+                let (bytes, bound) = batch(
+                    &store,
+                    &Fleet::default(),
+                    &pool,
+                    "m",
+                    format,
+                    &payload,
+                    Instant::now(),
+                )
+                .unwrap();
+                assert!(
+                    bytes.len() <= bound,
+                    "{format:?} {reply:?}: {} > {bound}",
+                    bytes.len()
+                );
+                bounds.push(bound);
+            }
+            let (lean, full) = (bounds[0], bounds[1]);
+            assert!(lean * 3 < full, "{format:?}: lean {lean}, full {full}");
         }
     }
 

@@ -573,6 +573,7 @@ mod tests {
             state: vec![0.0, 0.5],
             u_nom: vec![1.0, 0.0],
             params: None,
+            reply: None,
         };
         let bytes = Format::Json.encode(&request);
         let reader = store.clone();

@@ -205,15 +205,21 @@ fn request() -> BoxedStrategy<FilterRequest> {
                 12 => prop::collection::vec(or_wild(-3.0..3.0, 10), 2..=2),
                 1 => prop::collection::vec(or_wild(-3.0..3.0, 2), 0..18),
             ];
-            (Just(m.clone()), shape(), state(&m), u_nom, params())
+            // Any selection of reply parts, now and then an unknown or repeated one.
+            let part = prop_oneof![Just("least"), Just("barriers"), Just("colour")];
+            let reply = prop::option::of(prop::collection::vec(part.prop_map(String::from), 0..4));
+            (Just(m.clone()), shape(), state(&m), u_nom, params(), reply)
         })
-        .prop_map(|(model, shape, state, u_nom, params)| FilterRequest {
-            shape,
-            model,
-            state,
-            u_nom,
-            params,
-        })
+        .prop_map(
+            |(model, shape, state, u_nom, params, reply)| FilterRequest {
+                shape,
+                model,
+                state,
+                u_nom,
+                params,
+                reply,
+            },
+        )
         .boxed()
 }
 
@@ -543,6 +549,7 @@ fn messages_at_the_limits_are_answered() {
         state: vec![2.0, 1.6, 0.0],
         u_nom: vec![0.8, 0.0],
         params: None,
+        reply: None,
     };
     for n in [MAX_BATCH, MAX_BATCH + 1] {
         let batch = BatchRequest {
@@ -640,6 +647,7 @@ fn a_huge_reach_does_not_overflow_the_neighbour_search() {
             epsilon,
             ..ParamsPatch::default()
         }),
+        reply: None,
     };
     for format in FORMATS {
         let other = format.encode(&robot(5.0, None));
@@ -678,6 +686,7 @@ fn write_seed_corpus() {
         state: vec![2.0, 1.6, 0.0],
         u_nom: vec![0.8, 0.3],
         params: None,
+        reply: None,
     };
     let unicycle = FilterRequest {
         shape: ShapeRef::Vertices(vec![[0.3, 0.0], [-0.2, 0.2], [-0.2, -0.2]]),
@@ -695,6 +704,7 @@ fn write_seed_corpus() {
             u_max: Some(vec![2.0, 3.0]),
             ..ParamsPatch::default()
         }),
+        reply: None,
     };
     let huge_reach = FilterRequest {
         params: Some(ParamsPatch {
