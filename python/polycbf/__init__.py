@@ -34,12 +34,14 @@ from .types import (
     FleetAgent,
     FleetRobot,
     Latency,
+    LeastBarrier,
     MapAck,
     MapLimits,
     MapState,
     MapSummary,
     Obstacle,
     Params,
+    REPLY_PARTS,
     Status,
 )
 
@@ -64,11 +66,13 @@ __all__ = [
     "FleetAgent",
     "FleetRobot",
     "Latency",
+    "LeastBarrier",
     "MapAck",
     "MapLimits",
     "MapState",
     "MapSummary",
     "Obstacle",
     "Params",
+    "REPLY_PARTS",
     "Status",
 ]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import time
 from typing import Any, Callable, Iterable, List, Mapping, Optional, Sequence, Tuple, TypeVar, Union
@@ -25,13 +26,14 @@ from .types import (
     Status,
     VerticesLike,
     _ids,
+    _parts,
     _shapes,
 )
 
 __all__ = ["Client", "PROTOCOL_ATTACHMENT", "DEFAULT_CONNECT"]
 
 #: The protocol version, sent as the attachment of every request.
-PROTOCOL_ATTACHMENT = b"polycbf/4"
+PROTOCOL_ATTACHMENT = b"polycbf/5"
 #: Where the server listens by default.
 DEFAULT_CONNECT = "tcp/127.0.0.1:7447"
 
@@ -199,6 +201,7 @@ class Client:
         state: Iterable[float],
         u_nom: Iterable[float],
         params: Union[Params, Mapping[str, Any], None] = None,
+        reply: Optional[Iterable[str]] = None,
     ) -> FilterReply:
         """The safety-filtered control of one robot against ``map``.
 
@@ -208,9 +211,11 @@ class Client:
         nominal input (any sequence of numbers, numpy arrays included); ``params``
         overrides the map's defaults. ``robot`` names the robot in the key. The reply's
         ``status`` says whether the constraints could all be met; see
-        :class:`FilterReply`.
+        :class:`FilterReply`. ``reply`` names the parts of the reply to send (see
+        :data:`REPLY_PARTS`): ``["least"]`` for the least barrier without the list of
+        barriers and their gradients; by default every part.
         """
-        request = FilterRequest(shape, model, state, u_nom, params)
+        request = FilterRequest(shape, model, state, u_nom, params, reply)
         key = self.keys.filter(map, robot)
         return self._call(key, request.to_json(), FilterReply.from_json)
 
@@ -218,25 +223,32 @@ class Client:
         self,
         map: str,
         robots: Union[Mapping[str, RequestLike], Iterable[Tuple[str, RequestLike]]],
+        reply: Optional[Iterable[str]] = None,
     ) -> List[BatchResult]:
         """Many robots against ``map`` in one round trip; one :class:`BatchResult` per
         robot, in order.
 
         ``robots`` maps robot names to requests, or is a list of ``(name, request)``
         pairs; a request is a :class:`FilterRequest` or a mapping of the arguments of
-        :meth:`filter` (``shape``, ``model``, ``state``, ``u_nom``, optional ``params``).
-        A robot whose request is refused gets its error in its own result and the others
+        :meth:`filter` (``shape``, ``model``, ``state``, ``u_nom``, optional ``params``
+        and ``reply``). ``reply`` names the parts of the reply of every robot whose
+        request names none; by default a batch answers each robot its least barrier
+        without the list (``["least"]``). A robot whose request is refused gets its error in its own result and the others
         are answered; a request that cannot even be sent (a NaN in it) fails alone the
         same way. The batch as a whole raises only for what concerns all of it: an
         unknown map, limits on the batch, no reply.
         """
         items = list(robots.items()) if isinstance(robots, Mapping) else list(robots)
+        parts = _parts("reply", reply)
         prepared: List[Tuple[str, Union[FilterRequest, PolycbfError]]] = []
         for robot, request in items:
             if not isinstance(robot, str):
                 raise TypeError(f"a robot name must be a string, got {robot!r}")
             try:
-                prepared.append((robot, FilterRequest.of(request)))
+                q = FilterRequest.of(request)
+                if q.reply is None and parts is not None:
+                    q = dataclasses.replace(q, reply=parts)
+                prepared.append((robot, q))
             except PolycbfError as e:
                 prepared.append((robot, e))
         sent = [(r, q) for r, q in prepared if isinstance(q, FilterRequest)]

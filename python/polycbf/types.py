@@ -26,6 +26,8 @@ __all__ = [
     "FilterRequest",
     "Barrier",
     "BarrierKind",
+    "LeastBarrier",
+    "REPLY_PARTS",
     "FilterReply",
     "BatchResult",
     "MapAck",
@@ -85,6 +87,21 @@ def _vertices(what: str, vertices: VerticesLike) -> Tuple[Tuple[float, ...], ...
             )
         out.append(coords)
     return tuple(out)
+
+
+#: The parts of a reply a request may ask for besides ``u``, ``status`` and the scalars:
+#: ``"least"`` (the barrier of least ``h``, :class:`LeastBarrier`) and ``"barriers"``
+#: (every barrier with its gradient).
+REPLY_PARTS = ("least", "barriers")
+
+
+def _parts(what: str, parts: Optional[Iterable[str]]) -> Optional[Tuple[str, ...]]:
+    """Part names as a tuple; the server refuses an unknown or repeated one."""
+    if parts is None:
+        return None
+    if isinstance(parts, (str, bytes)):
+        raise TypeError(f"{what}: expected a list of part names, got the single string {parts!r}")
+    return tuple(parts)
 
 
 def _ids(what: str, ids: Iterable[str]) -> Tuple[str, ...]:
@@ -244,7 +261,11 @@ class FilterRequest:
       (``[x, y, θ]``, ``[v, ω]``);
     - ``state``, ``u_nom``: the state and the nominal input;
     - ``params``: :class:`Params` (or a mapping of its fields) overriding the map's
-      defaults.
+      defaults;
+    - ``reply``: the parts of the reply it asks for, from :data:`REPLY_PARTS`
+      (``["least"]``: the least barrier without the list; ``[]``: ``u`` and ``status``
+      only). ``None`` leaves the server's default: every part for :meth:`Client.filter`,
+      ``["least"]`` in a batch.
     """
 
     shape: Union[str, Tuple[Tuple[float, ...], ...]]
@@ -252,6 +273,7 @@ class FilterRequest:
     state: Tuple[float, ...]
     u_nom: Tuple[float, ...]
     params: Optional[Params] = None
+    reply: Optional[Tuple[str, ...]] = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.shape, str):
@@ -259,6 +281,7 @@ class FilterRequest:
         object.__setattr__(self, "state", _vector("state", self.state))
         object.__setattr__(self, "u_nom", _vector("u_nom", self.u_nom))
         object.__setattr__(self, "params", Params.of(self.params))
+        object.__setattr__(self, "reply", _parts("reply", self.reply))
 
     @classmethod
     def of(cls, r: Union["FilterRequest", Mapping[str, Any]]) -> "FilterRequest":
@@ -275,6 +298,8 @@ class FilterRequest:
         }
         if self.params is not None:
             out["params"] = self.params.to_json()
+        if self.reply is not None:
+            out["reply"] = list(self.reply)
         return out
 
 
@@ -324,26 +349,48 @@ class Barrier:
 
 
 @dataclass(frozen=True)
+class LeastBarrier:
+    """The barrier of least ``h`` in a reply: its ``kind`` (see :data:`BarrierKind`),
+    ``id`` and ``h``."""
+
+    kind: BarrierKind
+    id: str
+    h: float
+
+    @classmethod
+    def from_json(cls, d: Mapping[str, Any]) -> "LeastBarrier":
+        """Parses the JSON form, as received."""
+        return cls(kind=d["kind"], id=d["id"], h=_float(d["h"]))
+
+
+@dataclass(frozen=True)
 class FilterReply:
     """The filtered control.
 
     ``u`` is the input to apply, within the bounds. ``status`` is an outcome, not an
     error: ``"optimal"``; ``"relaxed"`` when the constraints conflict, with the total CBF
-    ``violation``; ``"infeasible"`` if even the relaxation failed. ``barriers`` lists the
-    obstacles that were evaluated: those that provably cannot constrain the input this
-    tick are skipped. ``compute_us`` is the server's compute time in microseconds.
+    ``violation``; ``"infeasible"`` if even the relaxation failed. ``least`` is the
+    evaluated barrier of least ``h`` when the request asked for ``"least"`` (``None``
+    when not asked or when none was evaluated). ``barriers`` lists the barriers that
+    were evaluated when the request asked for ``"barriers"`` (else it is empty): those
+    that provably cannot constrain the input this tick are skipped. ``compute_us`` is
+    the server's compute time in microseconds.
     """
 
     u: Tuple[float, ...]
     status: str
     violation: float
     map_version: int
+    least: Optional[LeastBarrier]
     barriers: Tuple[Barrier, ...]
     compute_us: float
 
     @property
     def min_h(self) -> float:
-        """The least ``h`` over the evaluated barriers (``inf`` when none was)."""
+        """The least ``h`` of the evaluated barriers, ``least``'s or the list's (``inf``
+        when the reply carries neither, or none was evaluated)."""
+        if self.least is not None:
+            return self.least.h
         return min((b.h for b in self.barriers), default=math.inf)
 
     @classmethod
@@ -354,6 +401,7 @@ class FilterReply:
             status=d["status"],
             violation=_float(d["violation"]),
             map_version=int(d["map_version"]),
+            least=None if d.get("least") is None else LeastBarrier.from_json(d["least"]),
             barriers=tuple(Barrier.from_json(b) for b in d["barriers"]),
             compute_us=_float(d["compute_us"]),
         )

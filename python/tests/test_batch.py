@@ -46,11 +46,12 @@ def test_a_bad_robot_in_the_middle_fails_alone(client, hall):
     with pytest.raises(PolycbfError) as e:
         results[1].unwrap()
     assert e.value.code == "unknown_model"
-    # Each good robot gets what it gets alone.
+    # Each good robot gets what it gets alone; a batch's reply is the lean one by default.
     for result, request in [(results[0], GOOD), (results[2], OTHER)]:
         alone = client.filter(hall, result.robot, **request)
-        assert (result.unwrap().u, result.unwrap().barriers) == (alone.u, alone.barriers)
-        assert result.error is None
+        reply = result.unwrap()
+        assert (reply.u, reply.least, reply.barriers) == (alone.u, alone.least, ())
+        assert alone.barriers and result.error is None
 
 
 def test_every_kind_of_bad_robot_gets_its_own_code(client, hall):

@@ -143,7 +143,7 @@ def test_client_input_gets_its_code(client, hall, what, call, code, named):
 
 def postcard_filter(state, shape_name="tri", model="unicycle", u_nom=(0.0, 0.0)):
     """A FilterRequest in postcard: the shape as enum variant 1 (Named), strings and
-    sequences length-prefixed (varint), f64 little-endian, params None."""
+    sequences length-prefixed (varint), f64 little-endian, params None, reply None."""
 
     def varint(n: int) -> bytes:
         out = bytearray()
@@ -159,7 +159,7 @@ def postcard_filter(state, shape_name="tri", model="unicycle", u_nom=(0.0, 0.0))
     def floats(v) -> bytes:
         return varint(len(v)) + b"".join(struct.pack("<d", x) for x in v)
 
-    return varint(1) + text(shape_name) + text(model) + floats(state) + floats(u_nom) + b"\x00"
+    return varint(1) + text(shape_name) + text(model) + floats(state) + floats(u_nom) + b"\x00\x00"
 
 
 def error_of(outcome):
@@ -176,7 +176,7 @@ RAW = [
         "filter/errors-hall/r1",
         b'{"shape": ',
         "application/json",
-        b"polycbf/4",
+        b"polycbf/5",
         "bad_request",
     ),
     (
@@ -184,7 +184,7 @@ RAW = [
         "filter/errors-hall/r1",
         json.dumps(dict(GOOD, speed=1)).encode(),
         "application/json",
-        b"polycbf/4",
+        b"polycbf/5",
         "bad_request",
     ),
     (
@@ -192,7 +192,7 @@ RAW = [
         "filter/errors-hall/r1",
         b'{"shape":"tri","model":"unicycle","state":[0,NaN,0,0],"u_nom":[0,0]}',
         "application/json",
-        b"polycbf/4",
+        b"polycbf/5",
         "bad_request",
     ),
     (
@@ -200,7 +200,7 @@ RAW = [
         "filter/errors-hall/r1",
         b'{"shape":"tri","model":"unicycle","state":[0,1e400,0,0],"u_nom":[0,0]}',
         "application/json",
-        b"polycbf/4",
+        b"polycbf/5",
         "bad_request",
     ),
     (
@@ -208,7 +208,7 @@ RAW = [
         "filter/errors-hall/r1",
         b"\xff\xff\xff",
         "application/postcard",
-        b"polycbf/4",
+        b"polycbf/5",
         "bad_request",
     ),
     # Within the 64 KiB the server's Zenoh takes beyond 4 MiB, so the decoder refuses it
@@ -218,7 +218,7 @@ RAW = [
         "admin/maps/errors-hall",
         b" " * (4 * 1024 * 1024 + 1),
         "application/json",
-        b"polycbf/4",
+        b"polycbf/5",
         "limit_exceeded",
     ),
     (
@@ -231,13 +231,14 @@ RAW = [
     ),
     ("version 1 on a status", "status", None, "application/json", b"polycbf/1", "version_mismatch"),
     ("version 3 on a status", "status", None, "application/json", b"polycbf/3", "version_mismatch"),
-    ("version 5 on a status", "status", None, "application/json", b"polycbf/5", "version_mismatch"),
+    ("version 4 on a status", "status", None, "application/json", b"polycbf/4", "version_mismatch"),
+    ("version 6 on a status", "status", None, "application/json", b"polycbf/6", "version_mismatch"),
     (
         "a map write on the read key",
         "maps/errors-hall",
         b'{"delete": true}',
         "application/json",
-        b"polycbf/4",
+        b"polycbf/5",
         "bad_request",
     ),
     (
@@ -248,23 +249,23 @@ RAW = [
         b"polycbf/3",
         "version_mismatch",
     ),
-    ("a write key without an update", "admin/maps/errors-hall", None, "application/json", b"polycbf/4", "bad_request"),
-    ("a space in a map name", "maps/bad name", None, "application/json", b"polycbf/4", "bad_key"),
+    ("a write key without an update", "admin/maps/errors-hall", None, "application/json", b"polycbf/5", "bad_request"),
+    ("a space in a map name", "maps/bad name", None, "application/json", b"polycbf/5", "bad_key"),
     (
         "map name of 129 characters",
         "maps/" + "m" * 129,
         None,
         "application/json",
-        b"polycbf/4",
+        b"polycbf/5",
         "bad_key",
     ),
-    ("wildcard map", "maps/*", None, "application/json", b"polycbf/4", "bad_key"),
+    ("wildcard map", "maps/*", None, "application/json", b"polycbf/5", "bad_key"),
     (
         "wildcard robot",
         "filter/errors-hall/*",
         json.dumps(GOOD).encode(),
         "application/json",
-        b"polycbf/4",
+        b"polycbf/5",
         "bad_key",
     ),
 ]

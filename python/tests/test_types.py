@@ -16,6 +16,7 @@ from polycbf import (
     FleetAgent,
     FleetRobot,
     Keys,
+    LeastBarrier,
     MapState,
     NoReplyError,
     Obstacle,
@@ -83,6 +84,31 @@ def test_inputs_become_tuples_of_floats():
         "params": {"gamma": 2.0, "u_min": [-1.0, -2.0]},
     }
     assert FilterRequest("amr", "unicycle", [0] * 4, [0, 0]).to_json()["shape"] == "amr"
+
+
+def test_reply_parts_are_sent_only_when_named():
+    plain = FilterRequest("amr", "unicycle", [0] * 4, [0, 0])
+    assert "reply" not in plain.to_json()
+    lean = FilterRequest("amr", "unicycle", [0] * 4, [0, 0], reply=["least"])
+    assert lean.reply == ("least",) and lean.to_json()["reply"] == ["least"]
+    assert FilterRequest("amr", "unicycle", [0] * 4, [0, 0], reply=()).to_json()["reply"] == []
+
+
+def test_a_lean_reply_parses_its_least_barrier():
+    lean = {
+        "u": [0.5, 0.0],
+        "status": "optimal",
+        "violation": 0,
+        "map_version": 3,
+        "least": {"kind": "peer", "id": "r2", "h": 0.25},
+        "barriers": [],
+        "compute_us": 4.0,
+    }
+    reply = FilterReply.from_json(lean)
+    assert reply.least == LeastBarrier("peer", "r2", 0.25) and reply.barriers == ()
+    assert reply.min_h == 0.25
+    bare = FilterReply.from_json(dict(lean, least=None))
+    assert (bare.least, bare.min_h) == (None, math.inf)
 
 
 def test_numpy_inputs_convert():
@@ -260,7 +286,7 @@ def test_a_closed_client_refuses_requests(server):
     from polycbf import Client
 
     c = Client(server.endpoint, timeout=2.0)
-    assert c.status().protocol == 4
+    assert c.status().protocol == 5
     c.close()
     c.close()  # idempotent
     with pytest.raises(RuntimeError):
