@@ -299,35 +299,33 @@ impl Robot {
             Against::Peer(k) => (BarrierKind::Peer, &*neighbours[k].id),
             Against::Agent(k) => (BarrierKind::Agent, &*neighbours[k].id),
         };
-        // What the reply lists (a support barrier at sd's kink is the QP's own) and, of
-        // those, the first of least h, as the list shows it; each only when asked for.
-        let evaluated = || step.barriers.iter().filter(|b| b.support.is_none());
-        let least = match self.reply.least {
-            true => evaluated().reduce(|least, b| if b.h < least.h { b } else { least }),
-            false => None,
-        };
-        let least = least.map(|b| {
-            let (kind, id) = name(b.against);
-            LeastBarrier { kind, id, h: b.h }
-        });
-        let barriers = match self.reply.barriers {
-            true => evaluated()
-                .map(|b| {
-                    let (kind, id) = name(b.against);
-                    BarrierReply {
-                        kind,
-                        id,
-                        h: b.h,
-                        sd: b.sd,
-                        grad: b.grad.as_slice(),
-                        lf_h: b.lf_h,
-                        lg_h: b.lg_h.as_slice(),
-                        z: [b.z_star.x, b.z_star.y],
-                    }
-                })
-                .collect(),
-            false => Vec::new(),
-        };
+        // The first of the least h among the barriers a full reply lists (a support
+        // barrier at sd's kink is the QP's own); each part only when asked for.
+        let least = (step.barriers.iter())
+            .filter(|b| self.reply.least && b.support.is_none())
+            .reduce(|least, b| if b.h < least.h { b } else { least })
+            .map(|b| {
+                let (kind, id) = name(b.against);
+                LeastBarrier { kind, id, h: b.h }
+            });
+        let barriers = step
+            .barriers
+            .iter()
+            .filter(|b| self.reply.barriers && b.support.is_none())
+            .map(|b| {
+                let (kind, id) = name(b.against);
+                BarrierReply {
+                    kind,
+                    id,
+                    h: b.h,
+                    sd: b.sd,
+                    grad: b.grad.as_slice(),
+                    lf_h: b.lf_h,
+                    lg_h: b.lg_h.as_slice(),
+                    z: [b.z_star.x, b.z_star.y],
+                }
+            })
+            .collect();
         let entry = RobotEntry {
             shape: self.shape.clone(),
             model: self.model,

@@ -300,11 +300,13 @@ async fn a_bad_robot_fails_alone_in_a_batch() {
         model: "hovercraft".into(),
         ..request()
     };
+    // Every barrier asked for, to compare the two good robots' lists.
+    let full = || request().with_reply(ReplyParts::FULL);
     let batch = BatchRequest {
         robots: vec![
             BatchItem {
                 robot: "r1".into(),
-                request: request(),
+                request: full(),
             },
             BatchItem {
                 robot: "r2".into(),
@@ -312,7 +314,7 @@ async fn a_bad_robot_fails_alone_in_a_batch() {
             },
             BatchItem {
                 robot: "r3".into(),
-                request: request(),
+                request: full(),
             },
         ],
         deadline_ms: None,

@@ -1,8 +1,8 @@
 //! Which parts of a reply a request asks for. Every reply carries `u`, `status`,
 //! `violation`, `map_version` and `compute_us`; `least` (the barrier of least `h`) and
-//! `barriers` (every barrier with its gradient) only when asked. A robot at 100 Hz needs
-//! `u` alone: a batch of 600 robots with peers answered 846 bytes a robot with every
-//! barrier, most of them gradients it never reads.
+//! `barriers` (every barrier with its gradient) only when asked. A robot at 100 Hz reads
+//! `u`, and at most the least `h`: in a batch of 600 robots with peers, every barrier
+//! makes 870 bytes a robot in postcard, the least barrier alone 73 (`docs/benchmarks.md`).
 //!
 //! On the wire a request's `reply` is a list of part names (`["least"]`), the same
 //! strings in JSON and postcard, checked with the request's limits: an unknown or
