@@ -55,6 +55,7 @@ fn request(x: f64, y: f64) -> FilterRequest {
         state: vec![x, y, 0.1, 0.8],
         u_nom: vec![0.3, 1.0],
         params: None,
+        reply: None,
     }
 }
 
