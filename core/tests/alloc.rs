@@ -8,10 +8,11 @@
 //! one facet list per pair: that belongs to `distance`, not to this test).
 
 use allocation_counter::measure;
-use polycbf_core::cbf::{CbfOrder, CbfParams};
-use polycbf_core::controller::{safety_filter, ControlStep, FilterStatus};
+use nalgebra::Vector2;
+use polycbf_core::cbf::{CbfOrder, CbfParams, Mover, MoverKind, Scene};
+use polycbf_core::controller::{safety_filter, safety_filter_at, ControlStep, FilterStatus};
 use polycbf_core::model::Model;
-use polycbf_core::ConvexPolygon;
+use polycbf_core::{ConvexPolygon, Pose};
 
 fn triangle() -> Vec<ConvexPolygon> {
     vec![ConvexPolygon::new(&[[0.6, 0.0], [-0.4, 0.45], [-0.4, -0.45]]).unwrap()]
@@ -99,4 +100,81 @@ fn a_high_order_filter_step_allocates_the_same_for_1_and_32_obstacles() {
     );
     assert_eq!(one.u, many.u);
     assert_eq!(a, b, "allocations with 1 obstacle: {a}, with 32: {b}");
+}
+
+/// A rectangular robot at the origin among `n` rectangular peers and `n` 12-gon obstacles:
+/// peer 0 0.6 m ahead and obstacle 0 0.9 m to its left, the others on rings of 6 m and
+/// 7 m, each within reach (the tests assert the barrier counts).
+fn crowd(n: usize) -> (Vec<ConvexPolygon>, Vec<Pose>) {
+    let gon = ConvexPolygon::regular(12, 0.3).unwrap();
+    let mut obstacles = vec![gon.translated([0.0, 1.5].into())];
+    let mut peers = vec![Pose::new(1.3, 0.0, 0.3)];
+    for k in 1..n {
+        let phi = std::f64::consts::TAU * k as f64 / n as f64;
+        obstacles.push(gon.translated([7.0 * phi.cos(), 7.0 * phi.sin()].into()));
+        peers.push(Pose::new(6.0 * phi.cos(), 6.0 * phi.sin(), phi));
+    }
+    (obstacles, peers)
+}
+
+/// One filter step of the rectangle among `crowd(n)`, after a warm-up: its step and
+/// allocation count.
+fn counted_crowd_step(
+    model: Model,
+    x: &[f64],
+    u_nom: &[f64],
+    n: usize,
+    params: &CbfParams,
+) -> (ControlStep, u64) {
+    let robot = [ConvexPolygon::rectangle(0.6, 0.4).unwrap()];
+    let peer = ConvexPolygon::rectangle(0.6, 0.4).unwrap();
+    let (obstacles, poses) = crowd(n);
+    let movers: Vec<Mover<'_>> = poses
+        .iter()
+        .map(|&pose| Mover {
+            shape: &peer,
+            pose,
+            velocity: Vector2::zeros(),
+            clearance: 0.1,
+            kind: MoverKind::Peer,
+        })
+        .collect();
+    let scene = Scene {
+        obstacles: &obstacles,
+        near: None,
+        movers: &movers,
+        known: &[],
+    };
+    let state = model.state(x).unwrap();
+    let u_nom = model.input("u_nom", u_nom).unwrap();
+    let params = params.clone().checked(model).unwrap();
+    let run = || safety_filter_at(&robot, &scene, &state, &u_nom, None, &params).unwrap();
+    run();
+    let mut step = None;
+    let info = measure(|| step = Some(run()));
+    (step.unwrap(), info.count_total)
+}
+
+/// Peers are placed nowhere and no pair builds a list: a filter among 12 rectangular
+/// peers and 12 obstacles allocates as often as among one of each, first and high order.
+#[test]
+fn a_filter_among_12_peers_and_12_obstacles_allocates_as_among_one_of_each() {
+    let high = CbfParams {
+        order: CbfOrder::HighOrder {
+            alpha1: 1.0,
+            alpha2: 2.0,
+        },
+        ..CbfParams::default()
+    };
+    let cases: [(Model, &[f64], &[f64], CbfParams); 2] = [
+        (Model::SingleIntegrator, &[0.0, 0.0], &[5.0, 0.0], CbfParams::default()),
+        (Model::Unicycle, &[0.0, 0.0, 0.0, 1.0], &[0.0, 8.0], high),
+    ];
+    for (model, x, u_nom, params) in cases {
+        let (one, a) = counted_crowd_step(model, x, u_nom, 1, &params);
+        let (many, b) = counted_crowd_step(model, x, u_nom, 12, &params);
+        let pairs = |s: &ControlStep| s.barriers.iter().filter(|b| b.support.is_none()).count();
+        assert_eq!((pairs(&one), pairs(&many)), (2, 24), "{model:?}");
+        assert_eq!(a, b, "{model:?}: allocations among 1 + 1: {a}, among 12 + 12: {b}");
+    }
 }

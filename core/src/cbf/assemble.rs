@@ -116,20 +116,15 @@ pub fn barriers_at(
                 push_support_barriers(&mut out, &at, params, part, &other, far, supports);
             }
         }
-        if !scene.movers.is_empty() {
-            // The part in the world, once for every mover (see `push_mover_barriers`).
-            let pose = placed.pose;
-            let world = shape.transformed(pose.position(), pose.theta);
-            push_mover_barriers(
-                &mut out,
-                &at,
-                x,
-                params,
-                (part, &placed, &world),
-                scene.movers,
-                scene.known,
-            )?;
-        }
+        push_mover_barriers(
+            &mut out,
+            &at,
+            x,
+            params,
+            (part, &placed),
+            scene.movers,
+            scene.known,
+        )?;
     }
     Ok(out)
 }

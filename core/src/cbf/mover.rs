@@ -213,19 +213,18 @@ fn mover_far_test(
     move |lb: f64| first && lb - clearance > horizon
 }
 
-/// Appends the barriers of robot part `part` against every mover: `placed` the part at
-/// its pose, `world` the same part as a polygon in the world. Each pair is evaluated from
-/// the mover's side, the mover placed at its pose against `world`, and read off for the
-/// robot ([`PairSd::swapped`]): the one placed polygon serves every mover, and no mover
-/// is placed. `known[k]`, where given, is mover `k`'s pair with this part already
-/// evaluated, seen from the robot.
-#[allow(clippy::too_many_arguments)]
+/// Appends the barriers of robot part `part` (`placed` at its pose) against every mover.
+/// Each pair is evaluated from the mover's side, the mover placed at its pose against the
+/// part as a polygon in the world, and read off for the robot ([`PairSd::swapped`]): the
+/// part is placed in the world once for every mover (and only if some pair is not
+/// known), and no mover is placed. `known[k]`, where given, is mover `k`'s pair with this
+/// part already evaluated, seen from the robot.
 pub(crate) fn push_mover_barriers(
     out: &mut Vec<Barrier>,
     at: &StateTerms,
     x: &[f64],
     params: &CbfParams,
-    (part, placed, world): (usize, &PlacedRobot<'_>, &ConvexPolygon),
+    (part, placed): (usize, &PlacedRobot<'_>),
     movers: &[Mover<'_>],
     known: &[Option<PairSd>],
 ) -> Result<(), BarrierError> {
@@ -234,6 +233,7 @@ pub(crate) fn push_mover_barriers(
     let rates = model.pose_rate_bound(x, u_min, u_max);
     let shape = placed.shape;
     let (centre, rr) = placed.bounding_circle();
+    let mut world: Option<ConvexPolygon> = None;
     for (index, mover) in movers.iter().enumerate() {
         let body = PlacedRobot::unlisted(mover.shape, mover.pose);
         let skip = mover_far_test(params, mover, rates, shape.radius());
@@ -244,7 +244,12 @@ pub(crate) fn push_mover_barriers(
         let other = mover.other(index);
         let pair = match known {
             Some(pair) => pair,
-            None => PairSd::at(&body, world, params.geometry)?.swapped(mover.pose, placed.pose),
+            None => {
+                let pose = placed.pose;
+                let world = world
+                    .get_or_insert_with(|| shape.transformed(pose.position(), pose.theta));
+                PairSd::at(&body, world, params.geometry)?.swapped(mover.pose, pose)
+            }
         };
         out.push(Barrier::new(at, params, part, &other, None, &pair));
         let facet = pair

@@ -1,6 +1,7 @@
 //! `batch/{map}`: many robots filtered at one snapshot, each against the map, the
 //! batch's other robots (found on a grid of the batch's own) and the fleet's entries,
-//! on the batch pool.
+//! on the batch pool. A pair of the batch's own robots is evaluated once, by one of the
+//! two, and read off for the other ([`PairSd::swapped`]).
 
 use std::collections::{HashMap, HashSet};
 use std::sync::Arc;
