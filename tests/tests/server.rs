@@ -334,8 +334,11 @@ async fn a_bad_robot_fails_alone_in_a_batch() {
             reply.results[0].ok().unwrap(),
             reply.results[2].ok().unwrap(),
         );
-        // The two good robots stand at one pose: each sees the other as its peer, and
-        // otherwise their answers are the same.
+        // The two good robots stand at one pose: each sees the other as its peer. Their
+        // obstacle barriers are the same; their pair is evaluated once for both, so they
+        // see it with the same sd and opposite normals (overlapping exactly, any facet of
+        // least depth is a normal, and two evaluations could pick the same one for both,
+        // pushing both robots one way).
         fn peers(r: &FilterReply) -> Vec<&str> {
             let peer = |b: &&BarrierReply| b.kind == BarrierKind::Peer;
             r.barriers
@@ -345,12 +348,17 @@ async fn a_bad_robot_fails_alone_in_a_batch() {
                 .collect()
         }
         assert_eq!((peers(a), peers(b)), (vec!["r3"], vec!["r1"]));
-        let unnamed = |r: &FilterReply| {
-            let mut r = r.clone();
-            r.barriers.iter_mut().for_each(|b| b.id.clear());
-            (r.u, r.barriers)
+        let of = |r: &FilterReply, kind: BarrierKind| {
+            let mut barriers: Vec<BarrierReply> =
+                r.barriers.iter().filter(|b| b.kind == kind).cloned().collect();
+            barriers.iter_mut().for_each(|b| b.id.clear());
+            barriers
         };
-        assert_eq!(unnamed(a), unnamed(b));
+        assert_eq!(of(a, BarrierKind::Obstacle), of(b, BarrierKind::Obstacle));
+        let (pa, pb) = (&of(a, BarrierKind::Peer)[0], &of(b, BarrierKind::Peer)[0]);
+        assert_eq!((pa.h, pa.sd), (pb.h, pb.sd));
+        // Unit normals, negated exactly.
+        assert_eq!((pa.grad[0], pa.grad[1]), (-pb.grad[0], -pb.grad[1]));
     }
     server.stop().await.unwrap();
 }
