@@ -30,8 +30,10 @@ use nalgebra::{Matrix2x3, Point2, Vector2, Vector3};
 use crate::polygon::{cross, ConvexPolygon};
 use crate::pose::{perp, PlacedRobot};
 
+mod facet_list;
 mod merge;
 
+use facet_list::FacetList;
 pub(crate) use merge::{make_facet, merge_step, Merge, Step};
 
 /// Two edges whose normal angles differ by less than this (radians) are treated as
@@ -92,24 +94,22 @@ pub struct ConfigurationObstacle<'a> {
     obstacle: &'a ConvexPolygon,
     /// Facet `k` starts at CO vertex `o_i − w_j` with `(i, j) = (feature.obstacle,
     /// feature.robot)`, for every kind of feature, so the vertices need no storage.
-    facets: Vec<Facet>,
+    /// Inline, with no allocation, for pairs of up to 16 vertices in all.
+    facets: FacetList,
 }
 
 impl<'a> ConfigurationObstacle<'a> {
-    /// Computes the CO by the O(n + m) merge of edges sorted by angle (Lemma 2).
+    /// Computes the CO by the O(n + m) merge of edges sorted by angle (Lemma 2). Allocates
+    /// only when the two polygons have more than 16 vertices in all.
     pub fn new(robot: &'a PlacedRobot<'a>, obstacle: &'a ConvexPolygon) -> Self {
-        let mut facets = Vec::with_capacity(obstacle.len() + robot.shape.len());
-        facets.extend(Merge::new(robot, obstacle));
-        let n = facets.len();
-        if let Some(merged) = wrap_around(
-            robot,
-            obstacle,
-            &facets[0],
-            start(&facets[1]),
-            &facets[n - 1],
-        ) {
+        let capacity = obstacle.len() + robot.shape.len();
+        let mut facets = FacetList::collect(Merge::new(robot, obstacle), capacity);
+        let list = facets.as_slice();
+        let n = list.len();
+        if let Some(merged) = wrap_around(robot, obstacle, &list[0], start(&list[1]), &list[n - 1])
+        {
             facets.pop();
-            facets[0] = merged;
+            facets.as_mut_slice()[0] = merged;
         }
         Self {
             robot,
@@ -120,13 +120,13 @@ impl<'a> ConfigurationObstacle<'a> {
 
     /// Vertex `k` (where facet `k` starts).
     pub fn vertex(&self, k: usize) -> CoVertex {
-        vertex_of(self.robot, self.obstacle, &self.facets[k])
+        vertex_of(self.robot, self.obstacle, &self.facets()[k])
     }
 
     /// Position of vertex `k` in M_D-space.
     #[inline]
     pub fn vertex_point(&self, k: usize) -> Point2<f64> {
-        let f = &self.facets[k].feature;
+        let f = &self.facets()[k].feature;
         Point2::from(self.obstacle.vertices()[f.obstacle] - self.robot.vertex(f.robot))
     }
 
@@ -137,12 +137,12 @@ impl<'a> ConfigurationObstacle<'a> {
 
     /// The facets; facet `k` runs from vertex `k` to `k + 1`.
     pub fn facets(&self) -> &[Facet] {
-        &self.facets
+        self.facets.as_slice()
     }
 
     /// Number of facets (equal to the number of vertices).
     pub fn len(&self) -> usize {
-        self.facets.len()
+        self.facets().len()
     }
 
     /// Always false: a CO has at least three facets.
@@ -163,14 +163,14 @@ impl<'a> ConfigurationObstacle<'a> {
     /// `(∂a_k/∂q, ∂b_k/∂q)` of facet `k`, columns in the order `q = (x, y, θ)`
     /// (the paper's `d_q A^c`, `d_q b^c` for one row).
     pub fn facet_derivative(&self, k: usize) -> (Matrix2x3<f64>, Vector3<f64>) {
-        facet_derivative(self.robot, self.obstacle, &self.facets[k])
+        facet_derivative(self.robot, self.obstacle, &self.facets()[k])
     }
 
     /// World witness points `(on robot, on obstacle)` for a point `z` on facet `k`:
     /// the pair whose difference `obstacle − robot` is `z`.
     pub fn witnesses_on_facet(&self, k: usize, z: &Vector2<f64>) -> (Point2<f64>, Point2<f64>) {
-        let start = self.facets[k].feature;
-        let end = self.facets[(k + 1) % self.len()].feature;
+        let start = self.facets()[k].feature;
+        let end = self.facets()[(k + 1) % self.len()].feature;
         witnesses_on_facet(
             self.robot,
             self.obstacle,
