@@ -4,15 +4,18 @@
 //! face the origin, near the facet whose normal points from the obstacle's centroid to
 //! the robot's. The edge merge of Lemma 2 can be entered at any angle: binary search
 //! finds the obstacle edge and the robot edge that come first at or after it. From there
-//! the walk steps along the merge, forwards or backwards, towards the projection. Finding
-//! the start costs O(log n + log m), and each step one facet.
+//! the walk steps along the merge, forwards or backwards, the way the foot of the
+//! perpendicular from the origin says, so the boundary comes nearer the origin with every
+//! step, through facets that do not face it too (close or long shapes, whose start facet
+//! may be on the side). Finding the start costs O(log n + log m), and each step one facet.
 //!
 //! Every answer carries a certificate that it is the projection: a facet that faces the
 //! origin (`b < 0`) and holds the foot of the perpendicular from it, or a CO vertex whose
-//! normal cone holds the origin. Where the walk cannot produce one — the origin inside,
-//! a start facet that does not face the origin, rounding at a parallel pair — it returns
-//! `None`, and the caller turns to the pass over the merge (which answers inside) and then
-//! to the whole CO.
+//! normal cone holds the origin, next to a facet that faces it. Where the walk cannot
+//! produce one — the origin inside, a walk that comes down to the nearest point of a
+//! facet that does not face the origin, rounding at a parallel pair — it returns `None`,
+//! and the caller turns to the pass over the merge (which answers inside) and then to the
+//! whole CO.
 //!
 //! The merge is walked as two infinite periodic sequences of normal angles: obstacle edge
 //! `i` (any integer) is edge `i mod n` of the obstacle's merge order, at its angle plus
@@ -29,18 +32,12 @@ use crate::configuration_obstacle::{make_facet, merge_step, Facet};
 use crate::polygon::{ConvexPolygon, MergeEdge};
 use crate::pose::PlacedRobot;
 
-/// Below this many CO facets the whole merge is as fast as the walk.
-const MIN_FACETS: usize = 12;
-
 /// `z*` when the origin is outside the CO, by the walk; `None` hands over to the whole CO.
 #[inline]
 pub(crate) fn critical_point(
     robot: &PlacedRobot<'_>,
     obstacle: &ConvexPolygon,
 ) -> Option<Critical> {
-    if obstacle.len() + robot.shape.len() < MIN_FACETS {
-        return None;
-    }
     walk(robot, obstacle, towards(robot, obstacle))
 }
 
@@ -69,15 +66,12 @@ impl Walk<'_> {
         // +1 walking forwards, -1 backwards: a walk that turns back has lost its way.
         let mut heading = 0;
         for _ in 0..self.o.len() + self.r.len() {
-            if facet.b >= 0.0 {
-                return None;
-            }
             let (end_vertex, end) = self.vertex(next);
             match foot(&start, &end) {
                 Foot::Before => {
                     // Its start vertex, if the origin is past the end of the facet before.
                     let (prev, before, prev_start) = self.prev(state)?;
-                    if foot(&prev_start, &start) == Foot::Past {
+                    if foot(&prev_start, &start) == Foot::Past && faces(&before, &facet) {
                         let active = Active::Vertex {
                             before,
                             after: facet,
@@ -93,7 +87,8 @@ impl Walk<'_> {
                 Foot::Past => {
                     // Its end vertex, if the origin is before the start of the next facet.
                     let (after, after_next, _) = self.facet(next);
-                    if foot(&end, &self.point(after_next)) == Foot::Before {
+                    if foot(&end, &self.point(after_next)) == Foot::Before && faces(&facet, &after)
+                    {
                         let active = Active::Vertex {
                             before: facet,
                             after,
@@ -106,14 +101,17 @@ impl Walk<'_> {
                     heading = 1;
                     (state, facet, next, start) = (next, after, after_next, end);
                 }
-                Foot::On => {
-                    // On the facet's line: exact from its plane rather than from the vertices.
+                // On the facet's line: exact from its plane rather than from the vertices.
+                Foot::On if facet.b < 0.0 => {
                     let active = Active::Facet {
                         facet,
                         end: end_vertex,
                     };
                     return Some(outside(facet.a * facet.b, active));
                 }
+                // The nearest point of a facet that does not face the origin: the origin is
+                // inside, or the walk came down to the far side.
+                Foot::On => return None,
             }
         }
         None
@@ -175,6 +173,13 @@ fn rough_angle(v: &Vector2<f64>) -> f64 {
     } else {
         t
     }
+}
+
+/// True when either facet at a CO vertex faces the origin (`b < 0`): the origin in the
+/// vertex's normal cone is then outside, as the whole CO's search asks of its answers.
+#[inline(always)]
+fn faces(before: &Facet, after: &Facet) -> bool {
+    before.b < 0.0 || after.b < 0.0
 }
 
 fn outside(z_star: Vector2<f64>, active: Active) -> Critical {
