@@ -1,11 +1,12 @@
 //! Signed distance with full pose gradient, `Exact` and `Clarabel`, beside parry's
 //! `contact` query on the same posed pairs.
 //!
-//! Both sides get the same 64 seeded pairs per size, cycled under `black_box`, with every
-//! shape built beforehand and the pose in each side's own type (ours `Pose`, parry's
+//! Both sides get the same 64 seeded pairs per size (robot × obstacle vertices), cycled
+//! under `black_box`, with every shape built beforehand and the pose in each side's own type (ours `Pose`, parry's
 //! `Pose2`). Ours computes `sd`, `z*`, the active set, the witnesses, the normal, `∂sd/∂q`,
 //! `∂z*/∂q` and `∂n/∂q`; parry's `contact` computes the distance, the normals and the
-//! contact points, no derivative.
+//! contact points, no derivative. Each answer is passed to `black_box` by reference, so
+//! that all of it is made and none of it copied by the loop.
 
 use std::f64::consts::TAU;
 use std::hint::black_box;
@@ -49,16 +50,21 @@ struct Case {
     parry_obstacle: parry2d_f64::shape::ConvexPolygon,
 }
 
-fn cases(n: usize, count: usize) -> Vec<Case> {
-    let mut rng = Rng(0x5eed ^ n as u64);
+/// Pairs per size; a power of two, so that cycling through them costs a mask, not a
+/// division, on either side.
+const CASES: usize = 64;
+
+/// `CASES` pairs of a robot with `n` vertices and an obstacle with `m`.
+fn cases(n: usize, m: usize) -> Vec<Case> {
+    let mut rng = Rng(0x5eed ^ n as u64 ^ ((n ^ m) as u64) << 8);
     let to_parry = |v: &[[f64; 2]]| {
         let pts = v.iter().map(|p| PVector::new(p[0], p[1])).collect();
         parry2d_f64::shape::ConvexPolygon::from_convex_polyline(pts).expect("convex")
     };
-    (0..count)
+    (0..CASES)
         .map(|_| {
             let r = polygon(&mut rng, n);
-            let o = polygon(&mut rng, n);
+            let o = polygon(&mut rng, m);
             // Centres 0.5 to 4 apart: about a third of the pairs overlap.
             let (d, phi, theta) = (0.5 + 3.5 * rng.next(), TAU * rng.next(), TAU * rng.next());
             let pose = Pose::new(d * phi.cos(), d * phi.sin(), theta);
@@ -76,12 +82,12 @@ fn cases(n: usize, count: usize) -> Vec<Case> {
 
 fn bench(c: &mut Criterion) {
     let mut group = c.benchmark_group("sdf");
-    for n in [4usize, 8, 16, 32] {
-        let cases = cases(n, 64);
+    for (n, m) in [(4, 4), (4, 6), (6, 6), (8, 8), (16, 16), (32, 32)] {
+        let cases = cases(n, m);
         for c in &cases {
-            assert_eq!(c.robot.len(), n);
+            assert_eq!((c.robot.len(), c.obstacle.len()), (n, m));
         }
-        let label = format!("{n}x{n}");
+        let label = format!("{n}x{m}");
         for (name, method) in [("exact", SdMethod::Exact), ("clarabel", SdMethod::Clarabel)] {
             let options = SdOptions {
                 method,
@@ -90,14 +96,15 @@ fn bench(c: &mut Criterion) {
             let mut i = 0;
             group.bench_function(BenchmarkId::new(name, &label), |b| {
                 b.iter(|| {
-                    let c = &cases[i % cases.len()];
+                    let c = &cases[i % CASES];
                     i += 1;
-                    black_box(signed_distance(
+                    let sd = signed_distance(
                         black_box(&c.robot),
                         black_box(c.pose),
                         black_box(&c.obstacle),
                         &options,
-                    ))
+                    );
+                    black_box(&sd);
                 })
             });
         }
@@ -105,15 +112,16 @@ fn bench(c: &mut Criterion) {
         let mut i = 0;
         group.bench_function(BenchmarkId::new("parry_contact", &label), |b| {
             b.iter(|| {
-                let c = &cases[i % cases.len()];
+                let c = &cases[i % CASES];
                 i += 1;
-                black_box(parry2d_f64::query::contact(
+                let contact = parry2d_f64::query::contact(
                     black_box(&c.parry_pose),
                     black_box(&c.parry_robot),
                     &identity,
                     black_box(&c.parry_obstacle),
                     1e9,
-                ))
+                );
+                black_box(&contact);
             })
         });
     }
