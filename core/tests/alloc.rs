@@ -1,17 +1,20 @@
 //! How often one control step allocates: the same number of times whatever the number of
 //! obstacles it evaluates, so a map's size costs no allocator calls.
 //!
-//! Sizes are chosen so that every allocation left is per call, not per obstacle: each
-//! obstacle is a 12-gon, so with the triangular robot the configuration obstacle has 15
-//! facets and its signed distance is found by the walk along the edge merge, which
-//! builds nothing (a CO of fewer than 12 facets, or an origin inside it, is built whole,
-//! one facet list per pair: that belongs to `distance`, not to this test).
+//! Every allocation left is per call, not per obstacle: the signed distance of a pair
+//! allocates nothing when the two have at most 16 vertices in all (each obstacle here is
+//! a 12-gon, the robot a triangle), which the last test checks of the small pairs a fleet
+//! is made of. (Outside the CO the walk along the edge merge builds nothing, inside one
+//! pass of the merge builds nothing, and the whole CO, where neither answers, is held
+//! inline; larger pairs allocate its facet list then.)
 
 use allocation_counter::measure;
 use polycbf_core::cbf::{CbfOrder, CbfParams};
 use polycbf_core::controller::{safety_filter, ControlStep, FilterStatus};
 use polycbf_core::model::Model;
-use polycbf_core::ConvexPolygon;
+use polycbf_core::{
+    signed_distance, signed_distance_placed, ConvexPolygon, PlacedRobot, Pose, SdOptions,
+};
 
 fn triangle() -> Vec<ConvexPolygon> {
     vec![ConvexPolygon::new(&[[0.6, 0.0], [-0.4, 0.45], [-0.4, -0.45]]).unwrap()]
@@ -99,4 +102,77 @@ fn a_high_order_filter_step_allocates_the_same_for_1_and_32_obstacles() {
     );
     assert_eq!(one.u, many.u);
     assert_eq!(a, b, "allocations with 1 obstacle: {a}, with 32: {b}");
+}
+
+/// Poses of a robot about an obstacle at the origin, from overlapping to 1.5 m apart, at
+/// headings between edge directions and at headings that line edges up, exactly and to
+/// within rounding (where the merge pairs parallel edges, and may find a pair at both
+/// ends of its facet list: then the CO is built whole).
+fn poses_about() -> Vec<Pose> {
+    use std::f64::consts::{FRAC_PI_2, FRAC_PI_3, TAU};
+    let mut headings = vec![0.3, 1.0, 2.9];
+    for k in 0..4 {
+        for step in [FRAC_PI_2, FRAC_PI_3] {
+            let aligned = k as f64 * step;
+            headings.extend([aligned, aligned + 1e-13, aligned - 1e-13]);
+        }
+    }
+    let mut poses = Vec::new();
+    for r in [0.0, 0.2, 0.5, 0.8, 1.1, 1.5] {
+        for k in 0..16 {
+            let phi = TAU * k as f64 / 16.0;
+            for &theta in &headings {
+                poses.push(Pose::new(r * phi.cos(), r * phi.sin(), theta));
+            }
+        }
+    }
+    poses
+}
+
+/// The signed distance of 4×4, 4×6 and 6×6 pairs (rectangles and hexagons, a fleet's
+/// robots and boxes), disjoint and overlapping, allocates nothing: by `signed_distance`,
+/// and by `signed_distance_placed` for a robot placed beforehand.
+#[test]
+fn small_pairs_allocate_nothing() {
+    let rectangle = ConvexPolygon::rectangle(0.8, 0.5).unwrap();
+    let square = ConvexPolygon::rectangle(0.6, 0.6).unwrap();
+    let hexagon = ConvexPolygon::regular(6, 0.4).unwrap();
+    let box6 = ConvexPolygon::new(&[
+        [-0.5, -0.2],
+        [0.0, -0.4],
+        [0.5, -0.2],
+        [0.5, 0.2],
+        [0.0, 0.4],
+        [-0.5, 0.2],
+    ])
+    .unwrap();
+    let pairs = [
+        ("4x4", &rectangle, &square),
+        ("4x6", &rectangle, &hexagon),
+        ("6x6", &hexagon, &box6),
+    ];
+    let poses = poses_about();
+    let options = SdOptions::default();
+    for (name, robot, obstacle) in pairs {
+        let placed: Vec<PlacedRobot<'_>> = poses.iter().map(|&p| PlacedRobot::new(robot, p)).collect();
+        let (mut apart, mut overlapping) = (0, 0);
+        let info = measure(|| {
+            for &pose in &poses {
+                let s = signed_distance(robot, pose, obstacle, &options).unwrap();
+                if s.sd > 0.0 {
+                    apart += 1;
+                } else {
+                    overlapping += 1;
+                }
+            }
+            for robot in &placed {
+                signed_distance_placed(robot, obstacle, &options).unwrap();
+            }
+        });
+        assert!(
+            apart > 100 && overlapping > 100,
+            "{name}: {apart} disjoint and {overlapping} overlapping poses"
+        );
+        assert_eq!(info.count_total, 0, "{name}: {} allocations", info.count_total);
+    }
 }

@@ -4,74 +4,9 @@ mod common;
 
 use common::*;
 use polycbf_core::{
-    signed_distance, ConfigurationObstacle, ConvexPolygon, Feature, PlacedRobot, Pose, SdOptions,
-    SignedDistance,
+    signed_distance, ConfigurationObstacle, ConvexPolygon, PlacedRobot, Pose, SdOptions,
 };
 use proptest::prelude::*;
-
-/// Finite-difference step and tolerance. The central difference is Richardson-extrapolated
-/// from steps `H` and `H / 2`, so it errs by O(H^4 |sd^(5)|) plus O(eps |sd| / H): near a
-/// vertex-vertex contact sd curves like `lever^2 / sd`, and at sd = 2.5e-3 with a 2.3 m
-/// lever the plain central difference alone was 1.1e-6 off.
-const H: f64 = 1e-6;
-const TOL: f64 = 1e-6;
-
-/// The active features and side: sd is smooth in q while these stay the same.
-fn signature(s: &SignedDistance) -> (bool, Vec<Feature>) {
-    (s.sd < 0.0, s.active.features().collect())
-}
-
-/// `None` when q sits within H of a kink (the active features change).
-fn finite_difference(
-    robot: &ConvexPolygon,
-    pose: Pose,
-    obstacle: &ConvexPolygon,
-) -> Option<[f64; 3]> {
-    let here = signed_distance(robot, pose, obstacle, &SdOptions::default()).unwrap();
-    let sig = signature(&here);
-    let central = |c: usize, h: f64| -> Option<f64> {
-        let mut values = [0.0; 2];
-        for (side, sign) in [1.0, -1.0].into_iter().enumerate() {
-            let mut q = pose.to_vector();
-            q[c] += sign * h;
-            let p = Pose::from_vector(&q);
-            let s = signed_distance(robot, p, obstacle, &SdOptions::default()).unwrap();
-            if signature(&s) != sig {
-                return None;
-            }
-            values[side] = s.sd;
-        }
-        Some((values[0] - values[1]) / (2.0 * h))
-    };
-    let mut fd = [0.0; 3];
-    for (c, slot) in fd.iter_mut().enumerate() {
-        let (coarse, fine) = (central(c, H)?, central(c, H / 2.0)?);
-        *slot = (4.0 * fine - coarse) / 3.0;
-    }
-    Some(fd)
-}
-
-fn check(
-    robot: &ConvexPolygon,
-    pose: Pose,
-    obstacle: &ConvexPolygon,
-) -> Result<bool, TestCaseError> {
-    let Some(fd) = finite_difference(robot, pose, obstacle) else {
-        return Ok(false);
-    };
-    let s = signed_distance(robot, pose, obstacle, &SdOptions::default()).unwrap();
-    for c in 0..3 {
-        prop_assert!(
-            (s.grad[c] - fd[c]).abs() < TOL,
-            "d sd/d q{}: analytic {} fd {} (sd {})",
-            c,
-            s.grad[c],
-            fd[c],
-            s.sd
-        );
-    }
-    Ok(true)
-}
 
 proptest! {
     #![proptest_config(ProptestConfig { cases: 3000, ..ProptestConfig::default() })]
@@ -81,7 +16,7 @@ proptest! {
     fn gradient_matches_finite_differences(
         robot in convex_polygon(9), obstacle in convex_polygon(9), pose in pose_near(),
     ) {
-        check(&robot, pose, &obstacle)?;
+        check_gradient(&robot, pose, &obstacle)?;
     }
 
     /// Up to 40 vertices each, so that the outside case takes the local walk.
@@ -89,7 +24,7 @@ proptest! {
     fn gradient_matches_finite_differences_on_large_pairs(
         robot in convex_polygon(40), obstacle in convex_polygon(40), pose in pose_near(),
     ) {
-        check(&robot, pose, &obstacle)?;
+        check_gradient(&robot, pose, &obstacle)?;
     }
 
     /// Across contact: with the origin 1e-5 outside and 1e-5 inside the middle of the
@@ -118,8 +53,8 @@ proptest! {
         // The two poses are 2e-5 apart and sd is smooth through contact on one facet:
         // the gradients differ by O(2e-5 |Hessian|).
         prop_assert!((out.grad - inn.grad).norm() < 1e-4, "outside {} inside {}", out.grad, inn.grad);
-        check(&robot, out_pose, &obstacle)?;
-        check(&robot, in_pose, &obstacle)?;
+        check_gradient(&robot, out_pose, &obstacle)?;
+        check_gradient(&robot, in_pose, &obstacle)?;
     }
 }
 
@@ -156,7 +91,7 @@ fn check_normal(
         let mut normals = Vec::new();
         for sign in [1.0, -1.0] {
             let mut q = pose.to_vector();
-            q[c] += sign * H;
+            q[c] += sign * FD_STEP;
             let s = signed_distance(
                 robot,
                 Pose::from_vector(&q),
@@ -169,7 +104,7 @@ fn check_normal(
             }
             normals.push(s.normal);
         }
-        let fd = (normals[0] - normals[1]) / (2.0 * H);
+        let fd = (normals[0] - normals[1]) / (2.0 * FD_STEP);
         prop_assert!(
             (here.normal_dq.column(c) - fd).norm() < 1e-5,
             "d n/d q{}: analytic {} fd {} (sd {})",

@@ -108,6 +108,83 @@ proptest! {
     }
 }
 
+/// A small pair (4 to 6 vertices each) against the oracle: sd, `z*` as the oracle CO's
+/// point nearest the origin when outside and a point of its boundary when inside (to
+/// [`ORACLE_TOL`] of the pair's size), and the pose gradient against finite differences
+/// where `pose` is away from a kink (to [`FD_TOL`]).
+fn check_small_pair(
+    robot: &ConvexPolygon,
+    pose: Pose,
+    obstacle: &ConvexPolygon,
+    gradient: bool,
+) -> Result<(), TestCaseError> {
+    check_against_oracle(robot, pose, obstacle)?;
+    let got = sd(robot, pose, obstacle);
+    let hull = oracle_co(robot, pose, obstacle);
+    let tol = ORACLE_TOL * scale(robot, pose, obstacle);
+    let want = if got.sd > 0.0 {
+        nearest_on_boundary(&hull, &Vector2::zeros())
+    } else {
+        nearest_on_boundary(&hull, &got.z_star)
+    };
+    prop_assert!(
+        (got.z_star - want).norm() <= tol,
+        "z* {} oracle {} (sd {})",
+        got.z_star,
+        want,
+        got.sd
+    );
+    if gradient {
+        check_gradient(robot, pose, obstacle)?;
+    }
+    Ok(())
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 1500, ..ProptestConfig::default() })]
+
+    /// Small pairs, the fleet's robot–robot and robot–box pairs, at random poses: both
+    /// signs of sd.
+    #[test]
+    fn small_pairs_match_oracle(
+        robot in small_polygon(), obstacle in small_polygon(), pose in pose_near(),
+    ) {
+        check_small_pair(&robot, pose, &obstacle, true)?;
+    }
+
+    /// Small pairs moved to a chosen sd of either sign, 0.01 to 0.5 from contact.
+    #[test]
+    fn small_pairs_match_oracle_on_both_sides(
+        robot in small_polygon(), obstacle in small_polygon(), pose in pose_near(),
+        target in prop_oneof![-0.5..-0.01f64, 0.01..0.5f64],
+    ) {
+        let pose = near_contact(&robot, pose, &obstacle, target);
+        check_small_pair(&robot, pose, &obstacle, true)?;
+    }
+
+    /// Small pairs within 1e-6 of contact, from either side (sd and z* only: there a
+    /// vertex contact's sd curves too fast for finite differences).
+    #[test]
+    fn small_pairs_match_oracle_near_contact(
+        robot in small_polygon(), obstacle in small_polygon(), pose in pose_near(),
+        target in prop_oneof![Just(1e-6), Just(-1e-6), Just(0.0), -1e-3..1e-3f64],
+    ) {
+        let pose = near_contact(&robot, pose, &obstacle, target);
+        check_small_pair(&robot, pose, &obstacle, false)?;
+    }
+
+    /// Rectangles of a fleet side by side at headings that line their edges up.
+    #[test]
+    fn rectangle_pairs_match_oracle_with_shared_edge_directions(
+        robot in (0.1..3.0f64, 0.1..3.0f64), obstacle in (0.1..3.0f64, 0.1..3.0f64),
+        x in -4.0..4.0f64, y in -4.0..4.0f64, theta in aligned_heading(),
+    ) {
+        let robot = ConvexPolygon::rectangle(robot.0, robot.1).unwrap();
+        let obstacle = ConvexPolygon::rectangle(obstacle.0, obstacle.1).unwrap();
+        check_small_pair(&robot, Pose::new(x, y, theta), &obstacle, false)?;
+    }
+}
+
 fn square(side: f64) -> ConvexPolygon {
     ConvexPolygon::rectangle(side, side).unwrap()
 }

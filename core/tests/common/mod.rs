@@ -4,7 +4,7 @@
 use std::f64::consts::{FRAC_PI_2, TAU};
 
 use nalgebra::{Point2, Vector2};
-use polycbf_core::{signed_distance, ConvexPolygon, Pose, SdOptions};
+use polycbf_core::{signed_distance, ConvexPolygon, Feature, Pose, SdOptions, SignedDistance};
 use proptest::prelude::*;
 
 /// Brute-force signed distance of the origin to `hull(o_i − w_j)`: the CO built without
@@ -108,6 +108,36 @@ pub fn origin_sd(hull: &[Point2<f64>]) -> f64 {
     }
 }
 
+/// The brute-force CO of `robot` at `pose` against `obstacle`: `hull(o_i − w_j)`, CCW.
+pub fn oracle_co(robot: &ConvexPolygon, pose: Pose, obstacle: &ConvexPolygon) -> Vec<Point2<f64>> {
+    let (s, c) = pose.theta.sin_cos();
+    let mut diffs = Vec::new();
+    for o in obstacle.vertices() {
+        for v in robot.vertices() {
+            let w = Point2::new(pose.x + c * v.x - s * v.y, pose.y + s * v.x + c * v.y);
+            diffs.push(Point2::from(o - w));
+        }
+    }
+    convex_hull(diffs)
+}
+
+/// The point of a CCW convex polygon's boundary nearest `z`.
+pub fn nearest_on_boundary(hull: &[Point2<f64>], z: &Vector2<f64>) -> Vector2<f64> {
+    let n = hull.len();
+    let mut best = (f64::INFINITY, Vector2::zeros());
+    for k in 0..n {
+        let (p, q) = (hull[k].coords, hull[(k + 1) % n].coords);
+        let d = q - p;
+        let t = ((z - p).dot(&d) / d.norm_squared()).clamp(0.0, 1.0);
+        let foot = p + d * t;
+        let dist = (foot - z).norm();
+        if dist < best.0 {
+            best = (dist, foot);
+        }
+    }
+    best.1
+}
+
 /// A scale for tolerances: the size of the pair plus how far apart they are.
 pub fn scale(robot: &ConvexPolygon, pose: Pose, obstacle: &ConvexPolygon) -> f64 {
     let c = obstacle.centroid();
@@ -136,6 +166,28 @@ pub fn convex_polygon(max_vertices: usize) -> impl Strategy<Value = ConvexPolygo
                 })
                 .collect();
             ConvexPolygon::new(&pts).ok()
+        })
+}
+
+/// A convex polygon with exactly 4 to 6 vertices (a robot or obstacle of a fleet's size):
+/// points on an ellipse at evenly spread, jittered angles, rotated and moved.
+pub fn small_polygon() -> impl Strategy<Value = ConvexPolygon> {
+    (
+        4usize..=6,
+        prop::collection::vec(0.0..0.8f64, 6),
+        (0.05..3.0f64, 0.05..3.0f64, 0.0..TAU),
+        (-2.0..2.0f64, -2.0..2.0f64),
+    )
+        .prop_map(|(n, jitter, (rx, ry, rot), (cx, cy))| {
+            let (s, c) = rot.sin_cos();
+            let pts: Vec<[f64; 2]> = (0..n)
+                .map(|k| {
+                    let t = TAU * (k as f64 + jitter[k]) / n as f64;
+                    let (x, y) = (rx * t.cos(), ry * t.sin());
+                    [cx + c * x - s * y, cy + s * x + c * y]
+                })
+                .collect();
+            ConvexPolygon::new(&pts).unwrap()
         })
 }
 
@@ -173,3 +225,70 @@ pub fn near_contact(
     }
     p
 }
+
+/// Finite-difference step and tolerance. The central difference is Richardson-extrapolated
+/// from steps `FD_STEP` and `FD_STEP / 2`, so it errs by O(FD_STEP^4 |sd^(5)|) plus O(eps |sd| / FD_STEP): near a
+/// vertex-vertex contact sd curves like `lever^2 / sd`, and at sd = 2.5e-3 with a 2.3 m
+/// lever the plain central difference alone was 1.1e-6 off.
+pub const FD_STEP: f64 = 1e-6;
+pub const FD_TOL: f64 = 1e-6;
+
+/// The active features and side: sd is smooth in q while these stay the same.
+pub fn signature(s: &SignedDistance) -> (bool, Vec<Feature>) {
+    (s.sd < 0.0, s.active.features().collect())
+}
+
+/// `None` when q sits within FD_STEP of a kink (the active features change).
+pub fn finite_difference(
+    robot: &ConvexPolygon,
+    pose: Pose,
+    obstacle: &ConvexPolygon,
+) -> Option<[f64; 3]> {
+    let here = signed_distance(robot, pose, obstacle, &SdOptions::default()).unwrap();
+    let sig = signature(&here);
+    let central = |c: usize, h: f64| -> Option<f64> {
+        let mut values = [0.0; 2];
+        for (side, sign) in [1.0, -1.0].into_iter().enumerate() {
+            let mut q = pose.to_vector();
+            q[c] += sign * h;
+            let p = Pose::from_vector(&q);
+            let s = signed_distance(robot, p, obstacle, &SdOptions::default()).unwrap();
+            if signature(&s) != sig {
+                return None;
+            }
+            values[side] = s.sd;
+        }
+        Some((values[0] - values[1]) / (2.0 * h))
+    };
+    let mut fd = [0.0; 3];
+    for (c, slot) in fd.iter_mut().enumerate() {
+        let (coarse, fine) = (central(c, FD_STEP)?, central(c, FD_STEP / 2.0)?);
+        *slot = (4.0 * fine - coarse) / 3.0;
+    }
+    Some(fd)
+}
+
+/// The analytic `∂sd/∂q` against [`finite_difference`] to [`FD_TOL`]; `Ok(false)` when
+/// `pose` is too near a kink to check.
+pub fn check_gradient(
+    robot: &ConvexPolygon,
+    pose: Pose,
+    obstacle: &ConvexPolygon,
+) -> Result<bool, TestCaseError> {
+    let Some(fd) = finite_difference(robot, pose, obstacle) else {
+        return Ok(false);
+    };
+    let s = signed_distance(robot, pose, obstacle, &SdOptions::default()).unwrap();
+    for c in 0..3 {
+        prop_assert!(
+            (s.grad[c] - fd[c]).abs() < FD_TOL,
+            "d sd/d q{}: analytic {} fd {} (sd {})",
+            c,
+            s.grad[c],
+            fd[c],
+            s.sd
+        );
+    }
+    Ok(true)
+}
+
