@@ -420,10 +420,25 @@ mod tests {
     }
 
     /// The walk answers almost every outside pair itself, on the benchmark's kind of
-    /// pairs (32 vertices each, centres 0.5 to 4 apart).
+    /// pairs (32 vertices each, centres 0.5 to 4 apart), and every one of 4 to 6
+    /// vertices each, whose start facet often does not face the origin.
     #[test]
     fn walk_answers_most_outside_pairs() {
-        let mut seed = 0x1234_5678_u64;
+        let (walked, outside) = walk_outside_pairs(32..=32, 0x1234_5678);
+        assert!(outside > 300, "only {outside} of 1000 pairs are apart");
+        assert!(
+            walked * 100 >= outside * 95,
+            "walked {walked} of {outside} outside pairs"
+        );
+        let (walked, outside) = walk_outside_pairs(4..=6, 0x5eed);
+        assert!(outside > 300, "only {outside} of 1000 pairs are apart");
+        assert_eq!(walked, outside, "walked {walked} of {outside} small outside pairs");
+    }
+
+    /// Of 1000 seeded pairs of ellipse polygons with vertex counts in `sizes`: how many
+    /// the walk answers, and how many are apart.
+    fn walk_outside_pairs(sizes: std::ops::RangeInclusive<usize>, seed: u64) -> (usize, usize) {
+        let mut seed = seed;
         let mut next = move || {
             seed ^= seed << 13;
             seed ^= seed >> 7;
@@ -433,9 +448,11 @@ mod tests {
         let (mut walked, mut outside) = (0, 0);
         for _ in 0..1000 {
             let mut poly = || {
+                let span = (sizes.end() - sizes.start() + 1) as f64;
+                let n = sizes.start() + (span * next()) as usize;
                 let (rx, ry, rot) = (0.5 + next(), 0.5 + next(), TAU * next());
-                let jitter: Vec<f64> = (0..32).map(|_| next()).collect();
-                ellipse(32, rx, ry, rot, &jitter)
+                let jitter: Vec<f64> = (0..n).map(|_| next()).collect();
+                ellipse(n, rx, ry, rot, &jitter)
             };
             let (shape, obstacle) = (poly(), poly());
             let (d, phi, theta) = (0.5 + 3.5 * next(), TAU * next(), TAU * next());
@@ -443,10 +460,6 @@ mod tests {
             outside += !whole(&robot, &obstacle).inside as usize;
             walked += critical_point(&robot, &obstacle).is_some() as usize;
         }
-        assert!(outside > 300, "only {outside} of 1000 pairs are apart");
-        assert!(
-            walked * 100 >= outside * 95,
-            "walked {walked} of {outside} outside pairs"
-        );
+        (walked, outside)
     }
 }
