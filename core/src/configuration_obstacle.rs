@@ -208,8 +208,11 @@ pub(crate) fn wrap_around(
     let point = |(i, j): (usize, usize)| obstacle.vertices()[i] - robot.vertex(j);
     let d_last = point(start(first)) - point(start(last));
     let d_first = point(second) - point(start(first));
+    if d_last.dot(&d_first) <= 0.0 {
+        return None;
+    }
     let c = cross(&d_last, &d_first);
-    if c.abs() > PARALLEL_EPS * d_last.norm() * d_first.norm() || d_last.dot(&d_first) <= 0.0 {
+    if c.abs() > PARALLEL_EPS * d_last.norm() * d_first.norm() {
         return None;
     }
     // The merged facet starts where the last one did: (o_edge, r_edge) is that vertex.
@@ -234,7 +237,9 @@ fn vertex_of(robot: &PlacedRobot<'_>, obstacle: &ConvexPolygon, facet: &Facet) -
 
 /// World witness points `(on robot, on obstacle)` for a point `z` on the facet that runs
 /// from CO vertex `start` to CO vertex `end`, each given as `(obstacle vertex, robot
-/// vertex)`.
+/// vertex)`. Where one side's feature is a vertex (the facet of one edge) that vertex is
+/// its witness and the other is `z` away; only a facet of two parallel edges places both
+/// along their edges.
 #[inline]
 pub(crate) fn witnesses_on_facet(
     robot: &PlacedRobot<'_>,
@@ -244,6 +249,14 @@ pub(crate) fn witnesses_on_facet(
     z: &Vector2<f64>,
 ) -> (Point2<f64>, Point2<f64>) {
     let o = obstacle.vertices();
+    if start.1 == end.1 {
+        let w = robot.vertex(start.1);
+        return (w, w + z);
+    }
+    if start.0 == end.0 {
+        let v = o[start.0];
+        return (v - z, v);
+    }
     let (ws, we) = (robot.vertex(start.1), robot.vertex(end.1));
     let p = o[start.0] - ws;
     let d = (o[end.0] - we) - p;
