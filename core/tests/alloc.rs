@@ -154,7 +154,8 @@ fn small_pairs_allocate_nothing() {
     let poses = poses_about();
     let options = SdOptions::default();
     for (name, robot, obstacle) in pairs {
-        let placed: Vec<PlacedRobot<'_>> = poses.iter().map(|&p| PlacedRobot::new(robot, p)).collect();
+        let placed: Vec<PlacedRobot<'_>> =
+            poses.iter().map(|&p| PlacedRobot::new(robot, p)).collect();
         let (mut apart, mut overlapping) = (0, 0);
         let info = measure(|| {
             for &pose in &poses {
@@ -173,6 +174,10 @@ fn small_pairs_allocate_nothing() {
             apart > 100 && overlapping > 100,
             "{name}: {apart} disjoint and {overlapping} overlapping poses"
         );
-        assert_eq!(info.count_total, 0, "{name}: {} allocations", info.count_total);
+        assert_eq!(
+            info.count_total, 0,
+            "{name}: {} allocations",
+            info.count_total
+        );
     }
 }

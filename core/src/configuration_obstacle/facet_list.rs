@@ -21,6 +21,8 @@ const UNUSED: Facet = Facet {
 };
 
 /// Facets in CO order: inline up to [`INLINE_FACETS`], on the heap beyond.
+// The inline variant is large on purpose: boxing it would be the allocation it avoids.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone)]
 pub(super) enum FacetList {
     Inline {

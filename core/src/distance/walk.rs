@@ -432,7 +432,10 @@ mod tests {
         );
         let (walked, outside) = walk_outside_pairs(4..=6, 0x5eed);
         assert!(outside > 300, "only {outside} of 1000 pairs are apart");
-        assert_eq!(walked, outside, "walked {walked} of {outside} small outside pairs");
+        assert_eq!(
+            walked, outside,
+            "walked {walked} of {outside} small outside pairs"
+        );
     }
 
     /// Of 1000 seeded pairs of ellipse polygons with vertex counts in `sizes`: how many

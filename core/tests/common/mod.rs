@@ -291,4 +291,3 @@ pub fn check_gradient(
     }
     Ok(true)
 }
-
