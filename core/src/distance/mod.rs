@@ -148,6 +148,7 @@ pub fn signed_distance(
 
 /// [`signed_distance`] for a robot already placed at its pose (share one [`PlacedRobot`]
 /// across all obstacles of a control step).
+#[inline]
 pub fn signed_distance_placed(
     robot: &PlacedRobot<'_>,
     obstacle: &ConvexPolygon,
