@@ -246,8 +246,8 @@ pub(crate) fn push_mover_barriers(
             Some(pair) => pair,
             None => {
                 let pose = placed.pose;
-                let world = world
-                    .get_or_insert_with(|| shape.transformed(pose.position(), pose.theta));
+                let world =
+                    world.get_or_insert_with(|| shape.transformed(pose.position(), pose.theta));
                 PairSd::at(&body, world, params.geometry)?.swapped(mover.pose, pose)
             }
         };
