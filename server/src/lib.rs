@@ -9,13 +9,17 @@
 //! ([`ServerConfig::queue_capacity`]): a query that finds it full is refused at once with
 //! `overloaded`, and one that waited longer than [`ServerConfig::deadline`] is refused with
 //! `deadline_exceeded` instead of being computed late. `status` is answered on Zenoh's
-//! thread. So is a filter of one robot while the queue is empty, if its payload is at most
+//! thread. With [`ServerConfig::inline_work`] above 0 (it is 0 by default), so is a filter
+//! of one robot while the queue is empty, if its payload is at most
 //! [`INLINE_PAYLOAD_BYTES`] and its work, counted once it is decoded, resolved and its
-//! neighbours found, at most [`ServerConfig::inline_work`] ([`INLINE_WORK`]): it saves the
-//! two thread switches to a worker and back. Over the allowance, the filter goes to a
-//! worker as prepared; batches, map writes and reads and fleet reads always do, so a
-//! large or slow request never holds Zenoh's threads. [`phases`] times where a filter's
-//! time goes.
+//! neighbours found, at most that allowance (e.g. [`INLINE_WORK`]): it saves the two
+//! thread switches to a worker and back, but the queries of one client session arrive on
+//! one link, and computed there they run one at a time on its receiving thread; handed to
+//! the workers they run on every core. Back to back from one session the workers served
+//! 1.5–1.9 times as many filters (`docs/benchmarks.md`, "Where a filter's time goes"), so
+//! the hand-off is the default. Over the allowance, the filter goes to a worker as
+//! prepared; batches, map writes and reads and fleet reads always do, so a large or slow
+//! request never holds Zenoh's threads. [`phases`] times where a filter's time goes.
 #![warn(missing_docs)]
 
 pub mod agents;
@@ -81,15 +85,16 @@ pub struct ServerConfig {
     /// `--example batch_cost`, before the hedging.
     pub batch_threads: usize,
     /// The most work, in the budget's units, of a filter computed on Zenoh's own thread
-    /// rather than a worker's (default [`INLINE_WORK`]; 0: every filter goes to a worker).
+    /// rather than a worker's (default 0: every filter goes to a worker; see the crate
+    /// docs for why, and [`INLINE_WORK`] for an allowance that keeps inline work small).
     pub inline_work: usize,
     /// Time every filter's phases ([`phases`]), read with [`RunningServer::phases`]
     /// (default off).
     pub time_phases: bool,
 }
 
-/// The most work, in the budget's units (about a nanosecond of one core each), of a
-/// filter that Zenoh's thread computes itself: 1/2,000 of
+/// An allowance for [`ServerConfig::inline_work`], in the budget's units (about a
+/// nanosecond of one core each): 1/2,000 of
 /// [`MAX_REQUEST_WORK`](polycbf_proto::limits::MAX_REQUEST_WORK), so 50 µs of one core at
 /// the worst the units were calibrated at (`service/budget.rs`). A robot among a crowd of
 /// 256 in the demo warehouse counts 31,000 on average, and such a request took 29–36 µs
@@ -114,7 +119,7 @@ impl ServerConfig {
             queue_capacity: 4096,
             deadline: Duration::from_secs(1),
             batch_threads: 2 * cores(),
-            inline_work: INLINE_WORK,
+            inline_work: 0,
             time_phases: false,
         }
     }

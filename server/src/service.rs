@@ -461,7 +461,9 @@ impl<M: Deref<Target = Map>, F: Deref<Target = MapFleet>> Prepared<M, F> {
         reply: impl FnOnce(FilterReply<Borrowed<'_>>) -> R,
     ) -> Result<R, ErrorBody> {
         let neighbours: Vec<&Neighbour> = self.neighbours.iter().collect();
-        let (reply, entry) = self.robot.filter(&self.map, (&neighbours, &[]), self.now, reply)?;
+        let (reply, entry) = self
+            .robot
+            .filter(&self.map, (&neighbours, &[]), self.now, reply)?;
         self.fleet.put_robot(&self.robot.id, entry, NO_TAG);
         Ok(reply)
     }

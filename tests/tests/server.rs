@@ -349,8 +349,12 @@ async fn a_bad_robot_fails_alone_in_a_batch() {
         }
         assert_eq!((peers(a), peers(b)), (vec!["r3"], vec!["r1"]));
         let of = |r: &FilterReply, kind: BarrierKind| {
-            let mut barriers: Vec<BarrierReply> =
-                r.barriers.iter().filter(|b| b.kind == kind).cloned().collect();
+            let mut barriers: Vec<BarrierReply> = r
+                .barriers
+                .iter()
+                .filter(|b| b.kind == kind)
+                .cloned()
+                .collect();
             barriers.iter_mut().for_each(|b| b.id.clear());
             barriers
         };

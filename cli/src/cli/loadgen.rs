@@ -152,7 +152,8 @@ pub struct LoadgenArgs {
     #[arg(long)]
     pub workers: Option<usize>,
     /// The most work (the budget's units) of a filter the embedded server computes on
-    /// Zenoh's thread (default: the server's; 0: every filter goes to a worker).
+    /// Zenoh's thread (default: the server's, 0: every filter goes to a worker; 50000 is
+    /// the server's `INLINE_WORK`).
     #[arg(long, requires = "embedded")]
     pub inline_work: Option<usize>,
     /// Time the embedded server's phases of every filter and print where the time went.
