@@ -30,6 +30,11 @@ struct Args {
     /// Longest a query may wait in the queue, milliseconds.
     #[arg(long, default_value_t = 1000)]
     deadline_ms: u64,
+    /// The most work (the budget's units) of a filter computed on Zenoh's thread while
+    /// the queue is empty; 0, the default, hands every filter to a worker (50000 is
+    /// `INLINE_WORK`; see docs/protocol.md, "The server behind the keys").
+    #[arg(long, default_value_t = 0)]
+    inline_work: usize,
 }
 
 fn main() -> std::process::ExitCode {
@@ -68,6 +73,7 @@ async fn serve() -> anyhow::Result<()> {
     config.seed_demo = !args.no_demo;
     config.queue_capacity = args.queue;
     config.deadline = Duration::from_millis(args.deadline_ms);
+    config.inline_work = args.inline_work;
     if let Some(w) = args.workers {
         config.workers = w;
     }
