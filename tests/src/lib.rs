@@ -6,11 +6,52 @@ use std::net::TcpListener;
 use std::path::Path;
 use std::time::Duration;
 
-use polycbf_proto::{version_attachment, ConnectArgs, ErrorReply, Format};
+use polycbf_proto::{
+    version_attachment, ConnectArgs, ErrorReply, Format, MapUpdate, ObstacleSpec, ParamsPatch,
+};
 use polycbf_server::{start, RunningServer, ServerConfig};
 use serde::de::DeserializeOwned;
 use serde::Serialize;
 use zenoh::bytes::Encoding;
+
+/// A square obstacle `id` of half-side `r` about `(cx, cy)`.
+pub fn square(id: &str, cx: f64, cy: f64, r: f64) -> ObstacleSpec {
+    ObstacleSpec {
+        id: id.into(),
+        vertices: vec![
+            [cx - r, cy - r],
+            [cx + r, cy - r],
+            [cx + r, cy + r],
+            [cx - r, cy + r],
+        ],
+    }
+}
+
+/// The tests' hall: boxes `box-a` and `box-b`, then `more`, with `γ = 2`, `d_safe = 0.05`
+/// and the triangle shape `tri`.
+pub fn hall_with(more: impl IntoIterator<Item = ObstacleSpec>) -> MapUpdate {
+    let mut obstacles = vec![
+        square("box-a", 2.0, 0.0, 0.5),
+        square("box-b", -1.0, 3.0, 0.7),
+    ];
+    obstacles.extend(more);
+    MapUpdate {
+        obstacles: Some(obstacles),
+        defaults: Some(ParamsPatch {
+            gamma: Some(2.0),
+            d_safe: Some(0.05),
+            ..ParamsPatch::default()
+        }),
+        shapes: Some(
+            [(
+                "tri".to_string(),
+                vec![[0.45, 0.0], [-0.3, 0.3], [-0.3, -0.3]],
+            )]
+            .into(),
+        ),
+        ..MapUpdate::default()
+    }
+}
 
 /// Longest any single await may take in a test.
 pub const TIMEOUT: Duration = Duration::from_secs(10);

@@ -8,44 +8,12 @@ use polycbf_server::{start, FiltersServed, RunningServer, ServerConfig, INLINE_W
 use polycbf_tests::*;
 use zenoh::bytes::Encoding;
 
-fn square(id: &str, cx: f64, cy: f64, r: f64) -> ObstacleSpec {
-    ObstacleSpec {
-        id: id.into(),
-        vertices: vec![
-            [cx - r, cy - r],
-            [cx + r, cy - r],
-            [cx + r, cy + r],
-            [cx - r, cy + r],
-        ],
-    }
-}
-
 /// A hall with two boxes, and a field of `n` × `n` small boxes 1 m apart from (10, 10).
 fn hall(n: usize) -> MapUpdate {
-    let mut obstacles = vec![
-        square("box-a", 2.0, 0.0, 0.5),
-        square("box-b", -1.0, 3.0, 0.7),
-    ];
-    obstacles.extend((0..n * n).map(|k| {
+    hall_with((0..n * n).map(|k| {
         let (i, j) = ((k % n) as f64, (k / n) as f64);
         square(&format!("field-{k}"), 10.0 + i, 10.0 + j, 0.1)
-    }));
-    MapUpdate {
-        obstacles: Some(obstacles),
-        defaults: Some(ParamsPatch {
-            gamma: Some(2.0),
-            d_safe: Some(0.05),
-            ..ParamsPatch::default()
-        }),
-        shapes: Some(
-            [(
-                "tri".to_string(),
-                vec![[0.45, 0.0], [-0.3, 0.3], [-0.3, -0.3]],
-            )]
-            .into(),
-        ),
-        ..MapUpdate::default()
-    }
+    }))
 }
 
 fn request(x: f64, y: f64) -> FilterRequest {

@@ -7,38 +7,8 @@ use polycbf_core::ConvexPolygon;
 use polycbf_proto::*;
 use polycbf_tests::*;
 
-fn square(id: &str, cx: f64, cy: f64, r: f64) -> ObstacleSpec {
-    ObstacleSpec {
-        id: id.into(),
-        vertices: vec![
-            [cx - r, cy - r],
-            [cx + r, cy - r],
-            [cx + r, cy + r],
-            [cx - r, cy + r],
-        ],
-    }
-}
-
 fn replace_all() -> MapUpdate {
-    MapUpdate {
-        obstacles: Some(vec![
-            square("box-a", 2.0, 0.0, 0.5),
-            square("box-b", -1.0, 3.0, 0.7),
-        ]),
-        defaults: Some(ParamsPatch {
-            gamma: Some(2.0),
-            d_safe: Some(0.05),
-            ..ParamsPatch::default()
-        }),
-        shapes: Some(
-            [(
-                "tri".to_string(),
-                vec![[0.45, 0.0], [-0.3, 0.3], [-0.3, -0.3]],
-            )]
-            .into(),
-        ),
-        ..MapUpdate::default()
-    }
+    hall_with([])
 }
 
 fn request() -> FilterRequest {
