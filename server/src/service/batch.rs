@@ -248,6 +248,9 @@ impl BatchSnapshot {
         let (Ok(r), Ok(neighbours)) = (&self.robots[k], &found[k]) else {
             return Vec::new();
         };
+        if neighbours.iter().all(|n| n.batch_index.is_none()) {
+            return Vec::new();
+        }
         let lists = |j: usize, k: usize| {
             found[j]
                 .as_ref()
