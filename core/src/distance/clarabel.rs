@@ -86,7 +86,19 @@ pub(crate) fn critical_point(co: &ConfigurationObstacle<'_>) -> Result<Critical,
     let rows: Vec<[f64; 2]> = facets.iter().map(|f| [f.a.x, f.a.y]).collect();
     let a = CscMatrix::from(&rows);
     let b: Vec<f64> = facets.iter().map(|f| f.b).collect();
-    let qp = solve("QP (10)", &p, &[0.0, 0.0], &a, &b)?;
+    // Clarabel has also cycled both ways, its gap stuck at 3e-3, on a far projection
+    // (|z| = 4.5, a saved case of `clarabel_matches_exact`) that it solves once shrunk to
+    // unit size: z = scale z', and the duals scale with it (2z + Aᵀλ = 0).
+    let qp = match solve("QP (10)", &p, &[0.0, 0.0], &a, &b) {
+        Ok(qp) => qp,
+        Err(e) => {
+            let unit: Vec<f64> = b.iter().map(|b| b / scale).collect();
+            let mut qp = solve("QP (10)", &p, &[0.0, 0.0], &a, &unit).map_err(|_| e)?;
+            qp.x.iter_mut().for_each(|x| *x *= scale);
+            qp.z.iter_mut().for_each(|z| *z *= scale);
+            qp
+        }
+    };
     if !solved(qp.status) {
         return Err(SdError::Solver {
             problem: "QP (10)",
