@@ -8,7 +8,8 @@ mod common;
 use common::*;
 use nalgebra::{Vector2, Vector3};
 use polycbf_core::cbf::{
-    barriers_among, Barrier, CbfOrder, CbfParams, Geometry, Mover, MoverKind, PairSd, Scene,
+    barriers_among, Barrier, CbfOrder, CbfParams, Geometry, Mover, MoverKind, MoverSkip, PairSd,
+    Scene,
 };
 use polycbf_core::model::Model;
 use polycbf_core::{signed_distance_posed, ConvexPolygon, Feature, PlacedRobot, Pose, SdOptions};
@@ -180,6 +181,17 @@ fn state(model: Model, q: Pose) -> Vec<f64> {
     }
 }
 
+/// Peer `b` at `qb` as a robot of `model` meets it, 0.1 m its clearance.
+fn peer(model: Model, b: &ConvexPolygon, qb: Pose) -> Mover<'_> {
+    Mover {
+        shape: b,
+        pose: qb,
+        velocity: model.position_drift(&model.state(&state(model, qb)).unwrap()),
+        clearance: 0.1,
+        kind: MoverKind::Peer,
+    }
+}
+
 /// Robot `a`'s barriers against peer `b`, the pair given as `known` or evaluated inside.
 fn barriers_with(
     model: Model,
@@ -188,13 +200,7 @@ fn barriers_with(
     (b, qb): (&ConvexPolygon, Pose),
     known: Option<PairSd>,
 ) -> Vec<Barrier> {
-    let mover = Mover {
-        shape: b,
-        pose: qb,
-        velocity: model.position_drift(&model.state(&state(model, qb)).unwrap()),
-        clearance: 0.1,
-        kind: MoverKind::Peer,
-    };
+    let mover = peer(model, b, qb);
     let known = [known];
     let scene = Scene {
         movers: std::slice::from_ref(&mover),
@@ -297,4 +303,45 @@ fn known_pairs_are_one_a_mover() {
     let params = CbfParams::default();
     let err = barriers_among(Model::SingleIntegrator, robot, &scene, &[0.0, 0.0], &params);
     assert!(err.is_err(), "{err:?}");
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 600, ..ProptestConfig::default() })]
+
+    /// [`MoverSkip`], the test a batch applies before it evaluates a pair ahead, leaves out
+    /// exactly the pairs the filter leaves out; and a pair it leaves out holds for every
+    /// input in the bounds, checked on the barriers built without the skip at the box's
+    /// corners (the rows are linear in the input).
+    #[test]
+    fn the_skip_leaves_out_what_the_filter_does_and_only_what_holds(
+        a in convex_polygon(6), b in convex_polygon(6), qa in pose_near(), qb in pose_near(),
+        gap in 0.0..30.0f64,
+        model in prop_oneof![
+            Just(Model::SingleIntegrator), Just(Model::KinematicUnicycle), Just(Model::Unicycle)
+        ],
+    ) {
+        let flat = |q: Pose| if model == Model::SingleIntegrator { Pose::new(q.x, q.y, 0.0) } else { q };
+        let (qa, qb) = (flat(qa), flat(qb));
+        let qa = near(&a, qa, &b, qb, gap);
+        let params = CbfParams::default();
+        let checked = params.clone().checked(model).unwrap();
+        let x = state(model, qa);
+        let placed = PlacedRobot::new(&a, qa);
+        let skip = MoverSkip::new(&x, &checked, placed.bounding_circle(), a.radius());
+        let filtered = barriers_with(model, &params, (&a, qa), (&b, qb), None);
+        if !skip.leaves_out(&peer(model, &b, qb)) {
+            prop_assert!(!filtered.is_empty(), "a pair not left out has its barrier");
+            return Ok(());
+        }
+        prop_assert!(filtered.is_empty(), "the filter kept a pair the skip leaves out");
+        let all = CbfParams { skip_far: false, ..params.clone() };
+        let (lo, hi) = params.bounds(model);
+        for barrier in barriers_with(model, &all, (&a, qa), (&b, qb), None) {
+            let rows = std::iter::once((barrier.lhs, barrier.rhs)).chain(barrier.turn);
+            for (lhs, rhs) in rows {
+                let least: f64 = (0..2).map(|k| (lhs[k] * lo[k]).min(lhs[k] * hi[k])).sum();
+                prop_assert!(least >= rhs - 1e-9, "{least} < {rhs} at sd {}", barrier.sd);
+            }
+        }
+    }
 }

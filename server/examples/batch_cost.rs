@@ -9,6 +9,10 @@
 //! before, during and after 10,000 agents far off and one agent at the map's top speed
 //! with a TTL of 5 s (and shows that one at 1,000 m/s is refused).
 //!
+//! `ROUNDS=N` in the environment measures N rounds (after ten to warm up) instead of
+//! about 500,000 robots' worth: a few rounds under `valgrind --tool=callgrind` count a
+//! tick's instructions, which vary far less than its time.
+//!
 //! The robots ask for a batch item's default reply, the lean one (`u`, `status` and the
 //! least barrier); without `flood` the example also prints the reply bytes a robot of
 //! that batch and of the same batch asking for every barrier (`reply: ["least",
@@ -158,7 +162,10 @@ fn main() -> anyhow::Result<()> {
     // The batch's robots see each other (peers on, the default); the fleet table holds
     // their entries between rounds, as a server's does between ticks.
     let fleet = polycbf_server::fleet::Fleet::default();
-    let rounds = (500_000 / robots).clamp(20, 500);
+    let rounds = match std::env::var("ROUNDS") {
+        Ok(r) => r.parse::<usize>()?.max(1),
+        Err(_) => (500_000 / robots).clamp(20, 500),
+    };
     let tick = |label: &str| -> anyhow::Result<f64> {
         // Ten rounds to warm up (allocator, caches, the thread pool), then the measured ones.
         let mut times = Vec::with_capacity(rounds);

@@ -6,7 +6,7 @@ use std::time::Instant;
 
 use nalgebra::Vector2;
 use polycbf_core::cbf::{
-    obstacle_reach_at, Against, CbfOrder, CheckedParams, Mover, MoverKind, PairSd, Scene,
+    obstacle_reach_at, Against, CbfOrder, CheckedParams, Mover, MoverKind, MoverSkip, PairSd, Scene,
 };
 use polycbf_core::controller::{safety_filter_at, FilterStatus};
 use polycbf_core::model::{Input, Model, State};
@@ -181,7 +181,7 @@ impl Robot {
         let pose = self.state.pose();
         for n in robots {
             let depth = n.margin + MAX_ARRIVAL_OVERLAP_M;
-            let (c, r) = n.pose.bounding_circle_of(&n.shape);
+            let (c, r) = n.circle;
             if (c - self.centre).norm() - r - self.radius >= -depth {
                 continue;
             }
@@ -220,6 +220,7 @@ impl Robot {
             kind: EntryKind::Robot,
             shape: self.shape.clone(),
             pose,
+            circle: (self.centre, self.radius),
             world: Some(Arc::new(
                 self.shape.transformed(pose.position(), pose.theta),
             )),
@@ -230,23 +231,51 @@ impl Robot {
         }
     }
 
-    /// Keeps the [`MAX_NEIGHBOURS`] nearest of `neighbours` (by the gap between bounding
-    /// circles, less their margins), nearest first, ties in their given order. Each gap
-    /// is computed once: the sort compares cached keys.
-    fn nearest(&self, neighbours: &mut Vec<&Neighbour>) {
+    /// Neighbour `n` as this robot's filter meets it. One placed already goes as a
+    /// world-frame shape at the identity pose.
+    fn mover<'n>(&self, n: &'n Neighbour) -> Mover<'n> {
+        Mover {
+            shape: n.world.as_deref().unwrap_or(&n.shape),
+            pose: if n.world.is_some() {
+                Pose::default()
+            } else {
+                n.pose
+            },
+            velocity: n.velocity,
+            clearance: self.fleet.robot_d_safe + n.margin,
+            kind: match n.kind {
+                EntryKind::Robot => MoverKind::Peer,
+                EntryKind::Agent => MoverKind::Agent,
+            },
+        }
+    }
+
+    /// The far-pair skip its filter applies to the movers it meets.
+    fn mover_skip(&self) -> MoverSkip<'_> {
+        let circle = (self.centre, self.radius);
+        MoverSkip::new(&self.state, &self.params, circle, self.shape.radius())
+    }
+
+    /// The gap between this robot's bounding circle and neighbour `n`'s, less `n`'s margin.
+    fn gap(&self, n: &Neighbour) -> f64 {
+        let (c, r) = n.circle;
+        (c - self.centre).norm() - r - n.margin
+    }
+
+    /// Keeps the [`MAX_NEIGHBOURS`] nearest of `neighbours` (`gap` each one's
+    /// [`Self::gap`]), nearest first, ties in their given order. Each gap is computed
+    /// once: the sort compares cached keys.
+    fn nearest<T>(&self, neighbours: &mut Vec<T>, gap: impl Fn(&T) -> f64) {
         if neighbours.len() <= MAX_NEIGHBOURS {
             return;
         }
-        let gap = |n: &&Neighbour| {
-            let (c, r) = n.pose.bounding_circle_of(&n.shape);
-            (c - self.centre).norm() - r - n.margin
-        };
         let mut keyed: Vec<(f64, usize)> = neighbours.iter().map(gap).zip(0..).collect();
         let order = |a: &(f64, usize), b: &(f64, usize)| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1));
         keyed.select_nth_unstable_by(MAX_NEIGHBOURS - 1, order);
         keyed.truncate(MAX_NEIGHBOURS);
         keyed.sort_unstable_by(order);
-        *neighbours = keyed.iter().map(|&(_, k)| neighbours[k]).collect();
+        let mut all: Vec<Option<T>> = neighbours.drain(..).map(Some).collect();
+        neighbours.extend(keyed.iter().filter_map(|&(_, k)| all[k].take()));
     }
 
     /// Its filtered control among `neighbours`, handed to `reply` borrowed from the
@@ -261,24 +290,7 @@ impl Robot {
         reply: impl FnOnce(FilterReply<Borrowed<'_>>) -> R,
     ) -> Result<(R, RobotEntry), ErrorBody> {
         let near = &self.near;
-        // A neighbour placed already goes as a world-frame shape at the identity pose.
-        let movers: Vec<Mover<'_>> = neighbours
-            .iter()
-            .map(|n| Mover {
-                shape: n.world.as_deref().unwrap_or(&n.shape),
-                pose: if n.world.is_some() {
-                    Pose::default()
-                } else {
-                    n.pose
-                },
-                velocity: n.velocity,
-                clearance: self.fleet.robot_d_safe + n.margin,
-                kind: match n.kind {
-                    EntryKind::Robot => MoverKind::Peer,
-                    EntryKind::Agent => MoverKind::Agent,
-                },
-            })
-            .collect();
+        let movers: Vec<Mover<'_>> = neighbours.iter().map(|n| self.mover(n)).collect();
         let scene = Scene {
             obstacles: &map.obstacles,
             near: Some(near),
@@ -428,13 +440,11 @@ pub fn prepare<M: Deref<Target = Map>, F: Deref<Target = MapFleet>>(
         Vec::new()
     };
     r.check_arrival(&fleet, &found, now)?;
-    let mut nearest: Vec<&Neighbour> = found.iter().collect();
-    r.nearest(&mut nearest);
     // Only a crowd is cut to the nearest (in their order); the rest keep their own.
-    let cut = (nearest.len() < found.len()).then(|| nearest.into_iter().cloned().collect());
-    let neighbours: Vec<Neighbour> = cut.unwrap_or(found);
+    let mut neighbours = found;
+    r.nearest(&mut neighbours, |n| r.gap(n));
     r.within_barrier_limit(neighbours.len())?;
-    let work = r.work(&map, &neighbours.iter().collect::<Vec<_>>(), 0);
+    let work = r.work(&map, neighbours.iter(), 0);
     within_budget("the request", work)?;
     clock.lap(Phase::Neighbours);
     Ok(Prepared {

@@ -19,7 +19,7 @@ mod support;
 
 pub use assemble::{barriers, barriers_among, barriers_at};
 pub use barrier::{Against, Barrier, BarrierError};
-pub use mover::{Mover, MoverKind, Scene};
+pub use mover::{Mover, MoverKind, MoverSkip, Scene};
 pub use pair::PairSd;
 pub use params::{CbfOrder, CbfParams, CheckedParams, Geometry, ParamError};
 pub use reach::{obstacle_reach, obstacle_reach_at};

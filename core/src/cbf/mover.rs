@@ -62,7 +62,7 @@ use super::barrier::{Against, Other, StateTerms};
 use super::barrier::{Barrier, BarrierError};
 use super::cull::provably_far;
 use super::pair::PairSd;
-use super::params::{CbfOrder, CbfParams};
+use super::params::{CbfOrder, CbfParams, CheckedParams};
 use super::support::{neighbouring_supports, push_support_barriers};
 use crate::model::Model;
 use crate::polygon::ConvexPolygon;
@@ -213,6 +213,58 @@ fn mover_far_test(
     move |lb: f64| first && lb - clearance > horizon
 }
 
+/// The far-pair skip of one robot part against the movers it meets (first-order CBFs
+/// only), set up once for all of them: the test the filter applies to a mover's pair
+/// before it evaluates it. A pair evaluated ahead for both robots of it
+/// ([`Scene::known`]) is not needed where both would leave it out.
+#[derive(Debug, Clone, Copy)]
+pub struct MoverSkip<'p> {
+    params: &'p CbfParams,
+    /// The part's `(|p'|max, |θ'|max)` under the input bounds.
+    rates: (f64, f64),
+    /// The part's bounding circle, world.
+    centre: Vector2<f64>,
+    radius: f64,
+    /// The part's radius about the robot's origin.
+    lever: f64,
+}
+
+impl<'p> MoverSkip<'p> {
+    /// The skip of a robot of one part at state `x` of `params`' model, its bounding
+    /// circle in the world `circle` and its radius about its origin `lever`.
+    pub fn new(
+        x: &[f64],
+        params: &'p CheckedParams,
+        (centre, radius): (Vector2<f64>, f64),
+        lever: f64,
+    ) -> Self {
+        let (u_min, u_max) = params.input_bounds();
+        Self {
+            params,
+            rates: params.model().pose_rate_bound(x, u_min, u_max),
+            centre,
+            radius,
+            lever,
+        }
+    }
+
+    /// Whether the part's pair with `mover` is left out as provably far: its constraint
+    /// holds for every input in the bounds. A mover at the identity pose is read as the
+    /// polygon it is.
+    pub fn leaves_out(&self, mover: &Mover<'_>) -> bool {
+        if !self.params.skip_far {
+            return false;
+        }
+        let skip = mover_far_test(self.params, mover, self.rates, self.lever);
+        if mover.pose == Pose::default() {
+            provably_far(&skip, &self.centre, self.radius, mover.shape)
+        } else {
+            let body = PlacedRobot::unlisted(mover.shape, mover.pose);
+            provably_far(&skip, &self.centre, self.radius, &body)
+        }
+    }
+}
+
 /// Appends the barriers of robot part `part` (`placed` at its pose) against every mover.
 /// Each pair is evaluated from the mover's side, the mover placed at its pose against the
 /// part as a polygon in the world, and read off for the robot ([`PairSd::swapped`]): the
@@ -232,15 +284,23 @@ pub(crate) fn push_mover_barriers(
     let (u_min, u_max) = params.bounds(model);
     let rates = model.pose_rate_bound(x, u_min, u_max);
     let shape = placed.shape;
-    let (centre, rr) = placed.bounding_circle();
+    let (centre, radius) = placed.bounding_circle();
+    let lever = shape.radius();
+    let far = MoverSkip {
+        params,
+        rates,
+        centre,
+        radius,
+        lever,
+    };
     let mut world: Option<ConvexPolygon> = None;
     for (index, mover) in movers.iter().enumerate() {
-        let body = PlacedRobot::unlisted(mover.shape, mover.pose);
-        let skip = mover_far_test(params, mover, rates, shape.radius());
-        let known = known.get(index).copied().flatten();
-        if params.skip_far && provably_far(&skip, &centre, rr, &body) {
+        if far.leaves_out(mover) {
             continue;
         }
+        let body = PlacedRobot::unlisted(mover.shape, mover.pose);
+        let skip = mover_far_test(params, mover, rates, lever);
+        let known = known.get(index).copied().flatten();
         let other = mover.other(index);
         let pair = match known {
             Some(pair) => pair,

@@ -63,6 +63,8 @@ pub struct Neighbour {
     pub shape: Arc<ConvexPolygon>,
     /// Its predicted pose.
     pub pose: Pose,
+    /// Its bounding circle at `pose`, world: centre and radius.
+    pub circle: (Vector2<f64>, f64),
     /// Its shape placed at `pose`, when made once for the many robots that meet it (a
     /// batch's own robots); `None` leaves it to the filter.
     pub world: Option<Arc<ConvexPolygon>>,

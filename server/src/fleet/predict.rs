@@ -50,7 +50,7 @@ impl<F: Fn(f64) -> f64> Query<'_, F> {
 
     /// Whether predicted neighbour `n`'s body, less its margin, is within reach.
     pub(super) fn reaches(&self, n: &Neighbour) -> bool {
-        let (c, r) = n.pose.bounding_circle_of(&n.shape);
+        let (c, r) = n.circle;
         (c - self.centre).norm() - r - n.margin <= (self.radius)(n.speed)
     }
 
@@ -96,11 +96,13 @@ pub(super) fn predict_robot(id: &Arc<str>, e: &RobotEntry, now: Instant) -> Read
     } else {
         e.state.clone()
     };
+    let pose = e.model.pose(&state);
     Reading::Live(Neighbour {
         id: id.clone(),
         kind: EntryKind::Robot,
         shape: e.shape.clone(),
-        pose: e.model.pose(&state),
+        pose,
+        circle: pose.bounding_circle_of(&e.shape),
         world: None,
         velocity: e.model.position_drift(&state),
         margin: 2.0 * e.rate * dt,
@@ -118,11 +120,13 @@ pub(super) fn predict_agent(id: &Arc<str>, e: &AgentEntry, now: Instant) -> Read
     }
     let dt = age.as_secs_f64();
     let p = e.pose.position() + e.velocity * dt;
+    let pose = Pose::new(p.x, p.y, e.pose.theta);
     Reading::Live(Neighbour {
         id: id.clone(),
         kind: EntryKind::Agent,
         shape: e.shape.clone(),
-        pose: Pose::new(p.x, p.y, e.pose.theta),
+        pose,
+        circle: pose.bounding_circle_of(&e.shape),
         world: None,
         velocity: e.velocity,
         margin: (e.max_speed + e.velocity.norm()) * dt,

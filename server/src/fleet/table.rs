@@ -64,6 +64,12 @@ impl MapFleet {
         self.extents.speed()
     }
 
+    /// Whether the table holds no agent, and no robot but those `skip(name, tag)` names:
+    /// then a search that skips them finds nothing. Reads every robot's entry once.
+    pub fn holds_only(&self, skip: impl Fn(&str, Tag) -> bool) -> bool {
+        self.agents.is_empty() && self.robots.iter().all(|e| skip(e.key(), e.2))
+    }
+
     /// Stores robot `id`'s latest entry, from the batch tagged `tag` or from a request of
     /// its own ([`NO_TAG`]).
     pub fn put_robot(&self, id: &str, entry: RobotEntry, tag: Tag) {

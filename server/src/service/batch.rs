@@ -34,8 +34,9 @@ struct BatchGrid {
     cells: SparseGrid<Dot, FxBuildHasher>,
     /// Every robot's dot, for a search too wide for the cells.
     dots: Vec<Dot>,
-    /// Each robot as the others' neighbour, made once for the batch.
-    as_neighbour: Vec<Option<Neighbour>>,
+    /// Each resolved robot as the others' neighbour, made once for the batch, at its
+    /// dot's `slot`.
+    as_neighbour: Vec<Neighbour>,
     max_speed: f64,
     max_radius: f64,
 }
@@ -45,6 +46,8 @@ struct BatchGrid {
 struct Dot {
     /// Its index in the batch.
     index: usize,
+    /// Its place in the grid's `as_neighbour`.
+    slot: usize,
     /// Its bounding circle in the world.
     centre: Vector2<f64>,
     radius: f64,
@@ -58,25 +61,33 @@ impl BatchGrid {
         let mut grid = BatchGrid {
             cells: SparseGrid::new(Lattice::at_zero(CELL)),
             dots: Vec::with_capacity(robots.len()),
-            as_neighbour,
+            as_neighbour: Vec::with_capacity(robots.len()),
             max_speed: 0.0,
             max_radius: 0.0,
         };
-        for (index, r) in robots.iter().enumerate() {
-            if let Ok(r) = r {
+        for (index, (r, n)) in robots.iter().zip(as_neighbour).enumerate() {
+            if let (Ok(r), Some(n)) = (r, n) {
                 let dot = Dot {
                     index,
+                    slot: grid.as_neighbour.len(),
                     centre: r.centre,
                     radius: r.radius,
                     rate: r.rate,
                 };
                 grid.cells.insert(&r.centre, dot);
                 grid.dots.push(dot);
+                grid.as_neighbour.push(n);
                 grid.max_speed = grid.max_speed.max(r.rate);
                 grid.max_radius = grid.max_radius.max(r.radius);
             }
         }
         grid
+    }
+
+    /// Robot `k` as the batch's other robots meet it, if it resolved.
+    fn neighbour_of(&self, k: usize) -> Option<&Neighbour> {
+        let slot = self.dots.binary_search_by_key(&k, |d| d.index).ok()?;
+        Some(&self.as_neighbour[slot])
     }
 
     /// How many of the batch's robots the search for robot `k`'s neighbours looks at:
@@ -100,8 +111,8 @@ impl BatchGrid {
         }
     }
 
-    /// The batch's robots (other than `k`) within reach of robot `k`.
-    fn near(&self, robots: &[Result<Robot, ErrorBody>], k: usize) -> Vec<&Neighbour> {
+    /// The batch's robots (other than `k`) within reach of robot `k`, as picks.
+    fn near(&self, robots: &[Result<Robot, ErrorBody>], k: usize) -> Vec<Pick> {
         let Ok(me) = &robots[k] else {
             return Vec::new();
         };
@@ -110,9 +121,7 @@ impl BatchGrid {
         let visit = |dot: &Dot| {
             let gap = (dot.centre - me.centre).norm() - dot.radius;
             if dot.index != k && gap <= me.horizon(dot.rate) {
-                if let Some(n) = &self.as_neighbour[dot.index] {
-                    out.push(n);
-                }
+                out.push(Pick::Batch(dot.slot));
             }
         };
         match self.cells.lattice().search(&me.centre, reach) {
@@ -123,10 +132,19 @@ impl BatchGrid {
     }
 }
 
+/// One of a robot's neighbours: one of the batch's own robots, by its slot in the grid's
+/// `as_neighbour` (shared by every robot that meets it, not copied), or a fleet entry
+/// predicted to the batch's instant (boxed: few are, and a pick is moved when the
+/// nearest are kept).
+enum Pick {
+    Batch(usize),
+    Fleet(Box<Neighbour>),
+}
+
 /// A robot's neighbours as found for its filter, or why it has none (it failed, or is
 /// over its limit of barriers), with what its filter asks for and may answer.
 struct Found {
-    neighbours: Result<Vec<Neighbour>, ErrorBody>,
+    neighbours: Result<Vec<Pick>, ErrorBody>,
     /// The work its filter asks for.
     work: Work,
     /// An upper bound on what its result adds to the reply, bytes.
@@ -141,6 +159,11 @@ struct BatchSnapshot {
     names: HashSet<Arc<str>, FxBuildHasher>,
     /// The batch's [`Tag`]: its entries from earlier ticks are skipped on it.
     tag: Tag,
+    /// Whether the table held anything but the batch's own robots when the batch began.
+    /// If not (a fleet that one client sends as one batch), no robot searches it; an
+    /// entry stored meanwhile is met next tick, as one stored after a robot's own
+    /// search is.
+    others: bool,
     grid: BatchGrid,
     now: Instant,
 }
@@ -169,7 +192,9 @@ impl BatchSnapshot {
             refuse_repeats(&table, items, &mut robots, now);
         }
         let grid = BatchGrid::new(&robots, as_neighbour);
+        let others = !table.holds_only(|id, t| t == tag || names.contains(id));
         Self {
+            others,
             map,
             table,
             robots,
@@ -186,6 +211,14 @@ impl BatchSnapshot {
     /// failed to resolve, or whose pairs are over
     /// [`MAX_BARRIERS_PER_ROBOT`](polycbf_proto::limits::MAX_BARRIERS_PER_ROBOT), has its
     /// error instead of neighbours.
+    /// The neighbour `pick` names.
+    fn neighbour<'s>(&'s self, pick: &'s Pick) -> &'s Neighbour {
+        match pick {
+            Pick::Batch(slot) => &self.grid.as_neighbour[*slot],
+            Pick::Fleet(n) => n,
+        }
+    }
+
     fn neighbours(&self, k: usize, robot: &str, candidates: usize, format: Format) -> Found {
         let r = match &self.robots[k] {
             Ok(r) => r,
@@ -201,12 +234,16 @@ impl BatchSnapshot {
             .table
             .check_plausible(&r.id, r.state.pose().position(), self.now);
         let (mut neighbours, table) = if r.fleet.peers && plausible.is_ok() {
-            let table = self.table.near(
-                &r.centre,
-                |speed| r.horizon(speed),
-                self.now,
-                |id, tag| tag == self.tag || self.names.contains(id),
-            );
+            let table = if !self.others {
+                Vec::new()
+            } else {
+                self.table.near(
+                    &r.centre,
+                    |speed| r.horizon(speed),
+                    self.now,
+                    |id, tag| tag == self.tag || self.names.contains(id),
+                )
+            };
             (self.grid.near(&self.robots, k), table)
         } else {
             (Vec::new(), Vec::new())
@@ -218,16 +255,16 @@ impl BatchSnapshot {
                 work: Work::default(),
             };
         }
-        neighbours.extend(table.iter());
-        r.nearest(&mut neighbours);
-        let work = r.work(&self.map, &neighbours, candidates);
+        neighbours.extend(table.into_iter().map(|n| Pick::Fleet(Box::new(n))));
+        r.nearest(&mut neighbours, |p| r.gap(self.neighbour(p)));
+        let view = || neighbours.iter().map(|p| self.neighbour(p));
+        let work = r.work(&self.map, view(), candidates);
         match r.within_barrier_limit(neighbours.len()) {
             Ok(()) => {
-                let ids = neighbours.iter().map(|n| &*n.id);
-                let reply = r.reply_bound(&self.map, ids, format);
+                let reply = r.reply_bound(&self.map, view().map(|n| &*n.id), format);
                 Found {
                     bound: result_bound(format, robot, Ok(reply)),
-                    neighbours: Ok(neighbours.into_iter().cloned().collect()),
+                    neighbours: Ok(neighbours),
                     work,
                 }
             }
@@ -244,31 +281,47 @@ impl BatchSnapshot {
     /// that does not have `k` among its own neighbours. Each is seen from `k`'s side, by
     /// the other's place in the batch. A pair is shared only between robots that see it
     /// on the same geometry.
-    fn pairs(&self, k: usize, found: &[Result<Vec<Neighbour>, ErrorBody>]) -> Vec<(usize, PairSd)> {
+    fn pairs(&self, k: usize, found: &[Result<Vec<Pick>, ErrorBody>]) -> Vec<(usize, PairSd)> {
         let (Ok(r), Ok(neighbours)) = (&self.robots[k], &found[k]) else {
             return Vec::new();
         };
-        if neighbours.iter().all(|n| n.batch_index.is_none()) {
+        if !neighbours.iter().any(|p| matches!(p, Pick::Batch(_))) {
             return Vec::new();
         }
         let lists = |j: usize, k: usize| {
-            found[j]
-                .as_ref()
-                .is_ok_and(|n| n.iter().any(|n| n.batch_index == Some(k)))
+            found[j].as_ref().is_ok_and(|picks| {
+                picks.iter().any(|p| {
+                    matches!(p, Pick::Batch(slot) if self.grid.as_neighbour[*slot].batch_index == Some(k))
+                })
+            })
+        };
+        let Some(me) = self.grid.neighbour_of(k) else {
+            return Vec::new();
         };
         let placed = PlacedRobot::new(&r.shape, r.state.pose());
         let geometry = r.params.geometry;
+        let mine = r.mover_skip();
         let mut out = Vec::new();
-        for n in neighbours {
+        for n in neighbours.iter().map(|p| self.neighbour(p)) {
             let (Some(j), Some(world)) = (n.batch_index, &n.world) else {
                 continue;
             };
-            let same = matches!(&self.robots[j], Ok(o) if o.params.geometry == geometry);
-            if same && (j > k || !lists(j, k)) {
-                // An error here is the filter's to report, when it evaluates the pair itself.
-                if let Ok(pair) = PairSd::at(&placed, world, geometry) {
-                    out.push((j, pair));
-                }
+            let Ok(o) = &self.robots[j] else {
+                continue;
+            };
+            let j_lists = lists(j, k);
+            if o.params.geometry != geometry || (j < k && j_lists) {
+                continue;
+            }
+            // A pair that each filter meeting it leaves out as provably far is not needed.
+            let needed = !mine.leaves_out(&r.mover(n))
+                || (j_lists && !o.mover_skip().leaves_out(&o.mover(me)));
+            if !needed {
+                continue;
+            }
+            // An error here is the filter's to report, when it evaluates the pair itself.
+            if let Ok(pair) = PairSd::at(&placed, world, geometry) {
+                out.push((j, pair));
             }
         }
         out
@@ -280,7 +333,7 @@ impl BatchSnapshot {
     fn known(
         &self,
         k: usize,
-        neighbours: &[Neighbour],
+        neighbours: &[&Neighbour],
         pairs: &[Vec<(usize, PairSd)>],
     ) -> Vec<Option<PairSd>> {
         let find =
@@ -308,13 +361,13 @@ impl BatchSnapshot {
     fn filter<R>(
         &self,
         k: usize,
-        neighbours: &[Neighbour],
+        neighbours: &[Pick],
         pairs: &[Vec<(usize, PairSd)>],
         reply: impl FnOnce(FilterReply<Borrowed<'_>>) -> R,
     ) -> Result<(R, RobotEntry), ErrorBody> {
         let r = self.robots[k].as_ref().map_err(Clone::clone)?;
-        let known = self.known(k, neighbours, pairs);
-        let neighbours: Vec<&Neighbour> = neighbours.iter().collect();
+        let neighbours: Vec<&Neighbour> = neighbours.iter().map(|p| self.neighbour(p)).collect();
+        let known = self.known(k, &neighbours, pairs);
         r.filter(&self.map, (&neighbours, &known), self.now, reply)
     }
 }
@@ -423,7 +476,7 @@ pub(super) fn batch(
         })
     };
     let work = (snapshot.robots.iter().zip(&candidates))
-        .filter_map(|(r, &c)| Some(r.as_ref().ok()?.work(&snapshot.map, &[], c)))
+        .filter_map(|(r, &c)| Some(r.as_ref().ok()?.work(&snapshot.map, [].iter(), c)))
         .fold(Work::default(), |sum, w| sum + w);
     within_budget("the batch", work)?;
     // Each robot's neighbours, found once on the pool: what its work and its reply's
@@ -504,4 +557,86 @@ pub(super) fn batch(
         vec![run]
     });
     Ok((format.batch_reply(map_version, count, &runs), bound))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use polycbf_proto::{BarrierKind, BatchReply, FilterRequest, MapUpdate, ReplyParts, ShapeRef};
+
+    fn item(robot: &str, x: f64) -> BatchItem {
+        let square = vec![[0.2, 0.2], [-0.2, 0.2], [-0.2, -0.2], [0.2, -0.2]];
+        BatchItem {
+            robot: robot.into(),
+            request: FilterRequest {
+                shape: ShapeRef::Vertices(square),
+                model: "single_integrator".into(),
+                state: vec![x, 0.0],
+                u_nom: vec![0.5, 0.0],
+                params: None,
+                reply: Some(vec!["least".into(), "barriers".into()]),
+            },
+        }
+    }
+
+    /// The peers each robot of a batch reply names.
+    fn peers_met(store: &MapStore, fleet: &Fleet, batch: &BatchRequest) -> Vec<Vec<String>> {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(2)
+            .build()
+            .unwrap();
+        let payload = Format::Json.encode(batch);
+        let reply = handle_batch(
+            store,
+            fleet,
+            &pool,
+            "m",
+            Format::Json,
+            &payload,
+            Instant::now(),
+        )
+        .unwrap();
+        let reply: BatchReply = Format::Json.decode_reply(&reply).unwrap();
+        (reply.results.iter())
+            .map(|r| {
+                let barriers = &r.ok().expect("answered").barriers;
+                let peers = barriers.iter().filter(|b| b.kind == BarrierKind::Peer);
+                let mut ids: Vec<String> = peers.map(|b| b.id.clone()).collect();
+                ids.dedup();
+                ids
+            })
+            .collect()
+    }
+
+    /// A batch whose robots are all the table holds skips the table's search; one with
+    /// another client's robot in the table meets it. Either way the batch's robots meet
+    /// each other, a pair evaluated once for both.
+    #[test]
+    fn a_batch_meets_its_own_robots_and_anyone_else_in_the_table() {
+        let dir = tempfile::tempdir().unwrap();
+        let store = MapStore::open(dir.path()).unwrap();
+        let empty = MapUpdate {
+            obstacles: Some(Vec::new()),
+            ..MapUpdate::default()
+        };
+        store.apply("m", empty).unwrap();
+        let fleet = Fleet::default();
+        let batch = BatchRequest {
+            robots: vec![item("a", 0.0), item("b", 0.6)],
+            deadline_ms: None,
+        };
+        let want = vec![vec!["b".to_string()], vec!["a".to_string()]];
+        // The first tick meets an empty table, the second the batch's own entries.
+        assert_eq!(peers_met(&store, &fleet, &batch), want);
+        assert_eq!(peers_met(&store, &fleet, &batch), want);
+        assert!(fleet.map("m").holds_only(|id, _| id == "a" || id == "b"));
+        // Another client's robot just behind a.
+        let map = store.get("m").unwrap();
+        let solo = item("solo", -0.6).request.with_reply(ReplyParts::FULL);
+        let table = fleet.map("m");
+        crate::service::filter(&map, &table, "solo", &solo).unwrap();
+        assert!(!table.holds_only(|id, _| id == "a" || id == "b"));
+        let want = vec![vec!["b", "solo"], vec!["a", "solo"]];
+        assert_eq!(peers_met(&store, &fleet, &batch), want);
+    }
 }

@@ -97,7 +97,12 @@ impl Robot {
     /// What its filter may cost among `neighbours`, found among `candidates` of its
     /// batch: a pair with every obstacle part within its reach and with each neighbour,
     /// by their vertices, and its QP, by the square of the rows they can add.
-    pub(super) fn work(&self, map: &Map, neighbours: &[&Neighbour], candidates: usize) -> Work {
+    pub(super) fn work<'n>(
+        &self,
+        map: &Map,
+        neighbours: impl ExactSizeIterator<Item = &'n Neighbour>,
+        candidates: usize,
+    ) -> Work {
         let own = self.shape.len();
         let pair = |other: usize| PAIR_WORK + VERTEX_WORK * (own + other);
         let obstacles: usize = self
@@ -105,8 +110,8 @@ impl Robot {
             .iter()
             .map(|&i| pair(map.obstacles[i].len()))
             .sum();
-        let movers: usize = neighbours.iter().map(|n| pair(n.shape.len())).sum();
         let pairs = self.near.len() + neighbours.len();
+        let movers: usize = neighbours.map(|n| pair(n.shape.len())).sum();
         let rows = pairs.saturating_mul(self.rows_per_pair());
         Work {
             units: (ROBOT_WORK + obstacles + movers)
