@@ -132,7 +132,7 @@ impl Bodies {
         prediction: f64,
     ) -> Option<f64> {
         let ((sa, ra), (sb, rb)) = (self.shape(a), self.shape(b));
-        let centres = (pose_a[0] - pose_b[0]).hypot(pose_a[1] - pose_b[1]);
+        let centres = length([pose_a[0] - pose_b[0], pose_a[1] - pose_b[1]]);
         if centres - ra - rb > prediction {
             return None;
         }
@@ -155,7 +155,7 @@ impl Bodies {
         out.clear();
         let reach = self.reach();
         grid.near([pose[0], pose[1]], reach, |b, at| {
-            if b != k && (at[0] - pose[0]).hypot(at[1] - pose[1]) <= reach {
+            if b != k && length([at[0] - pose[0], at[1] - pose[1]]) <= reach {
                 out.push((b, at));
             }
         });
@@ -177,7 +177,7 @@ impl Bodies {
         for &(b, at) in neighbours {
             if b < self.robots {
                 let d = [at[0] - pose[0], at[1] - pose[1]];
-                let gap = d[0].hypot(d[1]) - 2.0 * self.robot_radius;
+                let gap = length(d) - 2.0 * self.robot_radius;
                 if keep_right::is_ahead(travel, d) && gap < keep_right::CLOSE {
                     met.ahead = Some(met.ahead.map_or(gap, |g: f64| g.min(gap)));
                 }
@@ -229,6 +229,12 @@ impl Bodies {
         }
         met
     }
+}
+
+/// The length of `d`: the root of its squares' sum, for the many pairs of every tick
+/// (cheaper than `f64::hypot`, which guards against an overflow no map comes near).
+pub(super) fn length(d: [f64; 2]) -> f64 {
+    (d[0] * d[0] + d[1] * d[1]).sqrt()
 }
 
 #[cfg(test)]

@@ -29,7 +29,7 @@ const SLOW: f64 = 0.25;
 /// Whether a body at offset `d` (world) from a robot travelling along the unit vector
 /// `travel` is ahead of it.
 pub fn is_ahead(travel: [f64; 2], d: [f64; 2]) -> bool {
-    travel[0] * d[0] + travel[1] * d[1] > AHEAD_COS * d[0].hypot(d[1])
+    travel[0] * d[0] + travel[1] * d[1] > AHEAD_COS * super::contacts::length(d)
 }
 
 /// The unit vector along which a robot at state `x` travels: its heading for the

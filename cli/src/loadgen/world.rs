@@ -4,10 +4,12 @@
 //! The collision check uses parry's contact query, not polycbf's signed distance, so a
 //! bug in the service's geometry cannot hide a collision from the report.
 
+use nalgebra::Vector2;
 use parry2d_f64::math::{Pose, Vector};
 use parry2d_f64::query;
 use parry2d_f64::shape::{Ball, ConvexPolygon as ParryPolygon, Segment};
 use polycbf_core::cbf::CbfOrder;
+use polycbf_core::grid::{Aabb, BoxGrid, CELL};
 use polycbf_core::model::Model;
 use polycbf_core::ConvexPolygon;
 use polycbf_proto::{MapState, Order, ShapeRef};
@@ -40,7 +42,9 @@ impl Obstacle {
         let (lo, hi) = self.aabb;
         let dx = (lo[0] - p.x).max(p.x - hi[0]).max(0.0);
         let dy = (lo[1] - p.y).max(p.y - hi[1]).max(0.0);
-        dx.hypot(dy).max((self.center - p).length() - self.radius)
+        (dx * dx + dy * dy)
+            .sqrt()
+            .max((self.center - p).length() - self.radius)
     }
 }
 
@@ -62,6 +66,8 @@ pub struct World {
     /// The CBF order the map asks for (`defaults.order`; `None`: the model's default).
     pub order: Option<Order>,
     obstacles: Vec<Obstacle>,
+    /// The obstacles' boxes on a grid: the broad phase of [`World::nearest_obstacle`].
+    grid: BoxGrid,
     robot_parry: ParryPolygon,
     robot_radius: f64,
     lo: [f64; 2],
@@ -101,12 +107,14 @@ impl World {
         let robot_parry =
             parry_polygon(&vertices).ok_or_else(|| anyhow::anyhow!("robot shape: degenerate"))?;
         let mut obstacles = Vec::new();
+        let mut boxes = Vec::new();
         let mut outlines = Vec::new();
         let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
         for o in &map.obstacles {
             let polygon = ConvexPolygon::new(&o.vertices)
                 .map_err(|e| anyhow::anyhow!("obstacle {}: {e}", o.id))?;
             let (center, radius) = polygon.bounding_circle();
+            boxes.push(Aabb::of(&polygon));
             let shape = parry_polygon(&o.vertices)
                 .ok_or_else(|| anyhow::anyhow!("obstacle {}: degenerate", o.id))?;
             let mut aabb = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
@@ -143,6 +151,7 @@ impl World {
             gamma: map.defaults.gamma.unwrap_or(polycbf_proto::DEFAULT_GAMMA),
             order: map.defaults.order,
             obstacles,
+            grid: BoxGrid::new(boxes, CELL),
             lo,
             hi,
         })
@@ -290,9 +299,12 @@ impl World {
         at: &Pose,
     ) -> Option<query::Contact> {
         let center = at.translation;
+        let mut near = Vec::new();
+        let reach = radius + PREDICTION;
+        (self.grid).within(&Vector2::new(center.x, center.y), reach, &mut near);
         let mut nearest: Option<query::Contact> = None;
-        for o in &self.obstacles {
-            if o.distance_bound(&center) > radius + PREDICTION {
+        for o in near.iter().map(|&k| &self.obstacles[k]) {
+            if o.distance_bound(&center) > reach {
                 continue;
             }
             if let Ok(Some(c)) = query::contact(at, shape, &Pose::identity(), &o.shape, PREDICTION)
