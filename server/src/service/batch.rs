@@ -205,12 +205,6 @@ impl BatchSnapshot {
         }
     }
 
-    /// Robot `k`'s neighbours, the [`MAX_NEIGHBOURS`](super::MAX_NEIGHBOURS) nearest of
-    /// the batch's other robots and the fleet's entries, with the work its filter asks for
-    /// and an upper bound on what its result adds to the reply in `format`. A robot that
-    /// failed to resolve, or whose pairs are over
-    /// [`MAX_BARRIERS_PER_ROBOT`](polycbf_proto::limits::MAX_BARRIERS_PER_ROBOT), has its
-    /// error instead of neighbours.
     /// The neighbour `pick` names.
     fn neighbour<'s>(&'s self, pick: &'s Pick) -> &'s Neighbour {
         match pick {
@@ -219,6 +213,12 @@ impl BatchSnapshot {
         }
     }
 
+    /// Robot `k`'s neighbours, the [`MAX_NEIGHBOURS`](super::MAX_NEIGHBOURS) nearest of
+    /// the batch's other robots and the fleet's entries, with the work its filter asks for
+    /// and an upper bound on what its result adds to the reply in `format`. A robot that
+    /// failed to resolve, or whose pairs are over
+    /// [`MAX_BARRIERS_PER_ROBOT`](polycbf_proto::limits::MAX_BARRIERS_PER_ROBOT), has its
+    /// error instead of neighbours.
     fn neighbours(&self, k: usize, robot: &str, candidates: usize, format: Format) -> Found {
         let r = match &self.robots[k] {
             Ok(r) => r,
@@ -280,7 +280,9 @@ impl BatchSnapshot {
     /// evaluates for both: those with a robot after it, and those with a robot before it
     /// that does not have `k` among its own neighbours. Each is seen from `k`'s side, by
     /// the other's place in the batch. A pair is shared only between robots that see it
-    /// on the same geometry.
+    /// on the same geometry, and evaluated only if a filter that meets it does not leave
+    /// it out as provably far ([`MoverSkip`](polycbf_core::cbf::MoverSkip), the test the
+    /// filter itself applies first).
     fn pairs(&self, k: usize, found: &[Result<Vec<Pick>, ErrorBody>]) -> Vec<(usize, PairSd)> {
         let (Ok(r), Ok(neighbours)) = (&self.robots[k], &found[k]) else {
             return Vec::new();
