@@ -517,6 +517,13 @@ pub(super) fn batch(
     // it. A hedged chunk stores the same entries twice, and a copy whose results are
     // dropped (its twin finished first, or past the deadline) may have stored some: an
     // entry's margin covers any input within the robot's bounds, not only the one stored.
+    // The batch's own copies, to be freed after the reply is made (below).
+    let leftovers = (
+        Arc::clone(&snapshot),
+        Arc::clone(&found),
+        Arc::clone(&pairs),
+        Arc::clone(&items),
+    );
     let runs = hedge::map_chunks(pool, count, BATCH_CHUNK, move |range| {
         let late = budget.is_some_and(|b| received.elapsed() > b);
         let mut run = Vec::new();
@@ -558,7 +565,12 @@ pub(super) fn batch(
         }
         vec![run]
     });
-    Ok((format.batch_reply(map_version, count, &runs), bound))
+    let reply = format.batch_reply(map_version, count, &runs);
+    // Freeing a batch's robots, neighbours and placed polygons is one thread's serial
+    // work, a tenth of what the batch cost: on the pool, after the reply, it is off the
+    // reply's path.
+    pool.spawn(move || drop(leftovers));
+    Ok((reply, bound))
 }
 
 #[cfg(test)]
