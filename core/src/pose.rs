@@ -103,7 +103,7 @@ impl<'a> PlacedRobot<'a> {
 
     /// Places `shape` at `pose` without making the vertex list (no allocation), for a
     /// placement that serves one query.
-    pub fn unlisted(shape: &'a ConvexPolygon, pose: Pose) -> Self {
+    pub(crate) fn unlisted(shape: &'a ConvexPolygon, pose: Pose) -> Self {
         use std::f64::consts::PI;
         let turn = wrap_turn(pose.theta + PI);
         let rough_cos_sin = rough_cos_sin(turn);

@@ -63,7 +63,7 @@ use super::barrier::{Barrier, BarrierError};
 use super::cull::provably_far;
 use super::pair::PairSd;
 use super::params::{CbfOrder, CbfParams, CheckedParams};
-use super::support::{neighbouring_supports, push_support_barriers};
+use super::support::{neighbouring_supports, push_support_barriers, Outline};
 use crate::model::Model;
 use crate::polygon::ConvexPolygon;
 use crate::pose::{PlacedRobot, Pose};
@@ -252,16 +252,27 @@ impl<'p> MoverSkip<'p> {
     /// holds for every input in the bounds. A mover at the identity pose is read as the
     /// polygon it is.
     pub fn leaves_out(&self, mover: &Mover<'_>) -> bool {
-        if !self.params.skip_far {
-            return false;
-        }
-        let skip = mover_far_test(self.params, mover, self.rates, self.lever);
         if mover.pose == Pose::default() {
-            provably_far(&skip, &self.centre, self.radius, mover.shape)
+            self.leaves_out_from(mover, mover.shape)
         } else {
-            let body = PlacedRobot::unlisted(mover.shape, mover.pose);
-            provably_far(&skip, &self.centre, self.radius, &body)
+            self.leaves_out_from(mover, &PlacedRobot::unlisted(mover.shape, mover.pose))
         }
+    }
+
+    /// [`Self::leaves_out`] with the mover placed already, `body`: a filter that goes on
+    /// to evaluate the pair places it once. `body` is read only for a mover away from the
+    /// identity pose, so that both give the same answer.
+    fn leaves_out_placed(&self, mover: &Mover<'_>, body: &PlacedRobot<'_>) -> bool {
+        if mover.pose == Pose::default() {
+            self.leaves_out_from(mover, mover.shape)
+        } else {
+            self.leaves_out_from(mover, body)
+        }
+    }
+
+    fn leaves_out_from(&self, mover: &Mover<'_>, outline: &impl Outline) -> bool {
+        let skip = mover_far_test(self.params, mover, self.rates, self.lever);
+        self.params.skip_far && provably_far(&skip, &self.centre, self.radius, outline)
     }
 }
 
@@ -295,10 +306,10 @@ pub(crate) fn push_mover_barriers(
     };
     let mut world: Option<ConvexPolygon> = None;
     for (index, mover) in movers.iter().enumerate() {
-        if far.leaves_out(mover) {
+        let body = PlacedRobot::unlisted(mover.shape, mover.pose);
+        if far.leaves_out_placed(mover, &body) {
             continue;
         }
-        let body = PlacedRobot::unlisted(mover.shape, mover.pose);
         let skip = mover_far_test(params, mover, rates, lever);
         let known = known.get(index).copied().flatten();
         let other = mover.other(index);
