@@ -78,14 +78,18 @@ impl FleetParams {
     /// A fleet entry's lifetime, seconds, as `field` gives it: `0 < s <=`
     /// [`MAX_FLEET_TTL_S`].
     pub fn check_ttl(field: &'static str, s: f64) -> Result<Duration, ParamError> {
-        let ok = s > 0.0 && s <= MAX_FLEET_TTL_S;
-        ParamError::check(
-            field,
-            s,
-            ok,
-            format!("must be > 0 and at most {MAX_FLEET_TTL_S}"),
-        )
-        .map(Duration::from_secs_f64)
+        positive_up_to(field, s, MAX_FLEET_TTL_S).map(Duration::from_secs_f64)
+    }
+}
+
+/// `value` if it is finite, `> 0` and at most `max`, else the error naming `field`. The
+/// rule's text is written only for a value that breaks it: every request checks its
+/// fleet parameters.
+fn positive_up_to(field: &'static str, value: f64, max: f64) -> Result<f64, ParamError> {
+    if value > 0.0 && value <= max {
+        Ok(value)
+    } else {
+        ParamError::check(field, value, false, format!("must be > 0 and at most {max}"))
     }
 }
 
@@ -115,13 +119,7 @@ pub(super) fn obstacle(what: &str, vertices: &[[f64; 2]]) -> Result<ConvexPolygo
 /// A map's `limits`: each in range, `bad_params` naming it (`non_finite` for a NaN).
 fn check_map_limits(limits: &MapLimits) -> Result<(), ErrorBody> {
     let in_range = |field: &'static str, v: f64, max: f64| {
-        ParamError::check(
-            field,
-            v,
-            v > 0.0 && v <= max,
-            format!("must be > 0 and at most {max}"),
-        )
-        .map_err(|e| e.refusal("limits"))
+        positive_up_to(field, v, max).map_err(|e| e.refusal("limits"))
     };
     in_range("max_body_radius", limits.max_body_radius, MAX_BODY_RADIUS)?;
     in_range("max_robot_speed", limits.max_robot_speed, MAX_SPEED)?;
