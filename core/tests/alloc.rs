@@ -10,6 +10,7 @@
 
 use allocation_counter::measure;
 use nalgebra::Vector2;
+use polycbf_core::cbf::share::HALF;
 use polycbf_core::cbf::{CbfOrder, CbfParams, Mover, MoverKind, Scene};
 use polycbf_core::controller::{safety_filter, safety_filter_at, ControlStep, FilterStatus};
 use polycbf_core::model::Model;
@@ -140,6 +141,7 @@ fn counted_crowd_step(
             velocity: Vector2::zeros(),
             clearance: 0.1,
             kind: MoverKind::Peer,
+            share: HALF,
         })
         .collect();
     let scene = Scene {

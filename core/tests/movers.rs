@@ -6,6 +6,7 @@ mod common;
 
 use common::*;
 use nalgebra::Vector2;
+use polycbf_core::cbf::share::HALF;
 use polycbf_core::cbf::{
     barriers_among, Against, Barrier, BarrierError, CbfOrder, CbfParams, Mover, MoverKind, Scene,
 };
@@ -74,6 +75,7 @@ impl Body {
             velocity: self.drift(),
             clearance,
             kind,
+            share: HALF,
         }
     }
 
@@ -196,6 +198,7 @@ fn agent(shape: &ConvexPolygon, pose: Pose, velocity: Vector2<f64>, clearance: f
         velocity,
         clearance,
         kind: MoverKind::Agent,
+        share: HALF,
     }
 }
 
@@ -403,7 +406,7 @@ fn triangle() -> ConvexPolygon {
 fn bad_movers_are_errors_naming_them() {
     let (robot, shape) = ([triangle()], triangle());
     let good = agent(&shape, Pose::new(3.0, 0.0, 0.0), Vector2::zeros(), 0.1);
-    let cases: [(&str, Mover<'_>); 7] = [
+    let cases: [(&str, Mover<'_>); 9] = [
         (
             "pose.x",
             Mover {
@@ -453,6 +456,14 @@ fn bad_movers_are_errors_naming_them() {
                 ..good
             },
         ),
+        (
+            "share",
+            Mover {
+                share: f64::NAN,
+                ..good
+            },
+        ),
+        ("share", Mover { share: 1.5, ..good }),
     ];
     for (want, bad) in cases {
         let movers = [good, bad];
@@ -595,6 +606,7 @@ proptest! {
             velocity: *v,
             clearance: 0.1,
             kind: if k % 2 == 0 { MoverKind::Peer } else { MoverKind::Agent },
+            share: HALF,
         }).collect();
         skip_is_sound(Model::KinematicUnicycle, i, &movers)?;
     }
@@ -617,6 +629,7 @@ fn far_movers_are_skipped_at_their_own_thresholds() {
             velocity: Vector2::new(-1.0, 0.0),
             clearance: 0.0,
             kind,
+            share: HALF,
         };
         let scene = Scene {
             movers: &[m],
@@ -662,6 +675,7 @@ fn far_movers_are_skipped_at_their_own_thresholds() {
         velocity: Vector2::zeros(),
         clearance: 0.0,
         kind: MoverKind::Peer,
+        share: HALF,
     };
     let scene = Scene {
         movers: &[m],

@@ -7,6 +7,7 @@ mod common;
 
 use common::*;
 use nalgebra::{Vector2, Vector3};
+use polycbf_core::cbf::share::HALF;
 use polycbf_core::cbf::{
     barriers_among, Barrier, CbfOrder, CbfParams, Geometry, Mover, MoverKind, MoverSkip, PairSd,
     Scene,
@@ -182,13 +183,14 @@ fn state(model: Model, q: Pose) -> Vec<f64> {
 }
 
 /// Peer `b` at `qb` as a robot of `model` meets it, 0.1 m its clearance.
-fn peer(model: Model, b: &ConvexPolygon, qb: Pose) -> Mover<'_> {
+fn peer(model: Model, (b, qb): (&ConvexPolygon, Pose), share: f64) -> Mover<'_> {
     Mover {
         shape: b,
         pose: qb,
         velocity: model.position_drift(&model.state(&state(model, qb)).unwrap()),
         clearance: 0.1,
         kind: MoverKind::Peer,
+        share,
     }
 }
 
@@ -198,9 +200,9 @@ fn barriers_with(
     params: &CbfParams,
     (a, qa): (&ConvexPolygon, Pose),
     (b, qb): (&ConvexPolygon, Pose),
-    known: Option<PairSd>,
+    (known, share): (Option<PairSd>, f64),
 ) -> Vec<Barrier> {
-    let mover = peer(model, b, qb);
+    let mover = peer(model, (b, qb), share);
     let known = [known];
     let scene = Scene {
         movers: std::slice::from_ref(&mover),
@@ -273,8 +275,8 @@ proptest! {
             ((&a, qa), (&b, qb), once),
             ((&b, qb), (&a, qa), once.swapped(qa, qb)),
         ] {
-            let shared = barriers_with(model, &params, robot, other, Some(known));
-            let alone = barriers_with(model, &params, robot, other, None);
+            let shared = barriers_with(model, &params, robot, other, (Some(known), HALF));
+            let alone = barriers_with(model, &params, robot, other, (None, HALF));
             check_barriers(&shared, &alone, tol)?;
         }
     }
@@ -292,6 +294,7 @@ fn known_pairs_are_one_a_mover() {
         velocity: Vector2::zeros(),
         clearance: 0.0,
         kind: MoverKind::Peer,
+        share: HALF,
     };
     let known = [Some(pair), None];
     let scene = Scene {
@@ -309,7 +312,7 @@ proptest! {
     #![proptest_config(ProptestConfig { cases: 600, ..ProptestConfig::default() })]
 
     /// [`MoverSkip`], the test a batch applies before it evaluates a pair ahead, leaves out
-    /// exactly the pairs the filter leaves out; and a pair it leaves out holds for every
+    /// exactly the pairs the filter leaves out, whatever the robot's share of the pair; and a pair it leaves out holds for every
     /// input in the bounds, checked on the barriers built without the skip at the box's
     /// corners (the rows are linear in the input).
     #[test]
@@ -319,6 +322,7 @@ proptest! {
         model in prop_oneof![
             Just(Model::SingleIntegrator), Just(Model::KinematicUnicycle), Just(Model::Unicycle)
         ],
+        share in prop_oneof![Just(HALF), Just(0.0), Just(1.0), 0.0..=1.0f64],
     ) {
         let flat = |q: Pose| if model == Model::SingleIntegrator { Pose::new(q.x, q.y, 0.0) } else { q };
         let (qa, qb) = (flat(qa), flat(qb));
@@ -328,15 +332,15 @@ proptest! {
         let x = state(model, qa);
         let placed = PlacedRobot::new(&a, qa);
         let skip = MoverSkip::new(&x, &checked, placed.bounding_circle(), a.radius());
-        let filtered = barriers_with(model, &params, (&a, qa), (&b, qb), None);
-        if !skip.leaves_out(&peer(model, &b, qb)) {
+        let filtered = barriers_with(model, &params, (&a, qa), (&b, qb), (None, share));
+        if !skip.leaves_out(&peer(model, (&b, qb), share)) {
             prop_assert!(!filtered.is_empty(), "a pair not left out has its barrier");
             return Ok(());
         }
         prop_assert!(filtered.is_empty(), "the filter kept a pair the skip leaves out");
         let all = CbfParams { skip_far: false, ..params.clone() };
         let (lo, hi) = params.bounds(model);
-        for barrier in barriers_with(model, &all, (&a, qa), (&b, qb), None) {
+        for barrier in barriers_with(model, &all, (&a, qa), (&b, qb), (None, share)) {
             let rows = std::iter::once((barrier.lhs, barrier.rhs)).chain(barrier.turn);
             for (lhs, rhs) in rows {
                 let least: f64 = (0..2).map(|k| (lhs[k] * lo[k]).min(lhs[k] * hi[k])).sum();

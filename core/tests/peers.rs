@@ -7,6 +7,7 @@ mod common;
 
 use common::oracle_sd_posed;
 use nalgebra::Vector2;
+use polycbf_core::cbf::share::HALF;
 use polycbf_core::cbf::{CbfOrder, CbfParams, Mover, MoverKind, Scene};
 use polycbf_core::controller::{safety_filter_among, FilterStatus};
 use polycbf_core::model::Model;
@@ -111,6 +112,7 @@ fn run(
                     velocity: model.position_drift(xj),
                     clearance,
                     kind: MoverKind::Peer,
+                    share: HALF,
                 });
             let others = agents.iter().map(|a| Mover {
                 shape: &a.shape,
@@ -118,6 +120,7 @@ fn run(
                 velocity: a.velocity,
                 clearance: a.clearance,
                 kind: MoverKind::Agent,
+                share: HALF,
             });
             let movers: Vec<Mover<'_>> = peers.chain(others).collect();
             let scene = Scene {
@@ -412,6 +415,7 @@ fn an_agent_pressing_a_robot_against_a_wall_gives_way_to_the_wall() {
             velocity: agent.velocity,
             clearance: agent.clearance,
             kind: MoverKind::Agent,
+            share: HALF,
         }];
         let scene = Scene {
             obstacles: &obstacles,

@@ -5,6 +5,7 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use nalgebra::Vector2;
+use polycbf_core::cbf::share::HALF;
 use polycbf_core::cbf::{
     obstacle_reach_at, Against, CbfOrder, CheckedParams, Mover, MoverKind, MoverSkip, PairSd, Scene,
 };
@@ -247,6 +248,7 @@ impl Robot {
                 EntryKind::Robot => MoverKind::Peer,
                 EntryKind::Agent => MoverKind::Agent,
             },
+            share: HALF,
         }
     }
 

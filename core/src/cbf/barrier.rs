@@ -17,7 +17,7 @@ pub enum Against {
     /// Obstacle part `k`, fixed in the world.
     Obstacle(usize),
     /// Mover `k`, a peer robot that filters its own input: each robot of the pair carries
-    /// half of the constraint.
+    /// its share of the constraint ([`super::Mover::share`]), the two shares summing to 1.
     Peer(usize),
     /// Mover `k`, an agent that does not: the robot carries the whole constraint, the
     /// agent's velocity included.
@@ -51,6 +51,8 @@ pub(crate) struct Other {
     pub clearance: f64,
     /// Its position's rate under its drift, world frame; zero for an obstacle.
     pub velocity: Vector2<f64>,
+    /// A peer's share of the pair's constraint that this robot carries; 1 otherwise.
+    pub share: f64,
 }
 
 impl Other {
@@ -60,6 +62,7 @@ impl Other {
             against: Against::Obstacle(index),
             clearance: d_safe,
             velocity: Vector2::zeros(),
+            share: 1.0,
         }
     }
 }
@@ -182,7 +185,7 @@ impl Barrier {
             CbfOrder::FirstOrder => {
                 let rhs = match other.against {
                     Against::Obstacle(_) => params.epsilon - lf_h - params.gamma * h,
-                    Against::Peer(_) => 0.5 * (params.epsilon - params.gamma * h) - lf_h,
+                    Against::Peer(_) => other.share * (params.epsilon - params.gamma * h) - lf_h,
                     Against::Agent(_) => params.epsilon - lf_h - params.gamma * h + n.dot(&v),
                 };
                 (lg_h, rhs, None)
@@ -201,7 +204,11 @@ impl Barrier {
                 let (rhs, room) = match other.against {
                     Against::Obstacle(_) => (params.epsilon - lf_psi - alpha2 * psi, room),
                     Against::Peer(_) => {
-                        (0.5 * (params.epsilon - alpha2 * psi) - lf_psi, 0.5 * room)
+                        let share = other.share;
+                        (
+                            share * (params.epsilon - alpha2 * psi) - lf_psi,
+                            share * room,
+                        )
                     }
                     Against::Agent(_) => {
                         // ∂ψ1/∂p_a · v_a, with ∂n/∂p_a = −∂n/∂p_i and ∂h/∂p_a = −n.

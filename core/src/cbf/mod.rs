@@ -15,6 +15,7 @@ pub mod mover;
 mod pair;
 mod params;
 mod reach;
+pub mod share;
 mod support;
 
 pub use assemble::{barriers, barriers_among, barriers_at};
@@ -23,3 +24,4 @@ pub use mover::{Mover, MoverKind, MoverSkip, Scene};
 pub use pair::PairSd;
 pub use params::{CbfOrder, CbfParams, CheckedParams, Geometry, ParamError};
 pub use reach::{obstacle_reach, obstacle_reach_at};
+pub use share::{Rank, ShareRule};

@@ -11,7 +11,7 @@
 //! [`crate::distance::signed_distance_posed`] for the other side). Translating both bodies
 //! together changes nothing, so `∂sd/∂p_m = −n` and `∂n/∂p_m = −∂n/∂p_i`.
 //!
-//! Assumptions: a peer cooperates (it imposes its own half of every shared constraint) and
+//! Assumptions: a peer cooperates (it imposes its own share of every shared constraint) and
 //! both states are current; an agent moves at constant velocity and does not turn, so its
 //! `θ_m` does not enter. Whatever the states' age or an agent's turning add is the
 //! caller's margin, already in `clearance`.
@@ -20,10 +20,14 @@
 //!
 //! With both robots' inputs, `ḣ = ∂h/∂x_i (f_i + g_i u_i) + ∂h/∂x_j (f_j + g_j u_j)`.
 //!
-//! * **Peer** (reciprocal half split): robot `i` imposes
-//!   `∂h/∂x_i (f_i + g_i u_i) >= ½ (ε − γ h)`, and robot `j` the same on its side, so when
-//!   both hold `ḣ + γ h >= ε`. Each robot accounts for its own drift: the mover's velocity
-//!   does not enter.
+//! * **Peer** (shared): robot `i` imposes `∂h/∂x_i (f_i + g_i u_i) >= σ (ε − γ h)` with its
+//!   share `σ` ([`Mover::share`]), and robot `j` the same on its side with `1 − σ`. Summed,
+//!   when both hold, `ḣ >= (σ + 1 − σ)(ε − γ h)`, so `ḣ + γ h >= ε`: the pair's condition,
+//!   for any `σ` in `[0, 1]`. `σ = ½` is the reciprocal half split. A robot of share 0
+//!   may not close in at all (`ḣ_i >= 0` where `h > 0`): it yields, and its peer may
+//!   approach as if it stood still. Inside (`h < 0`) the same split shares the way out:
+//!   the larger share backs off faster. Each robot accounts for its own drift: the
+//!   mover's velocity does not enter.
 //! * **Agent** (the whole constraint, known drift): `ḣ = ∂h/∂x_i ẋ_i − n · v_a`, so the row
 //!   is `∂h/∂x_i (f_i + g_i u) − n · v_a >= ε − γ h`.
 //!
@@ -36,8 +40,9 @@
 //! the relative one in the Hessian term:
 //! `∂ψ1/∂x_i = (∂f_i/∂x_i)ᵀ ∇_i h + (∂n/∂x_i)ᵀ (f_i^p − v_m) + α1 ∇_i h`.
 //!
-//! * **Peer**: `∂ψ1/∂x_i (f_i + g_i u) >= ½ (ε − α2 ψ1)`, and the turn row (see
-//!   [`Barrier::turn`]) `L_g h u >= ½ min(0, ε / α2 − ψ1)`; with both halves
+//! * **Peer**: `∂ψ1/∂x_i (f_i + g_i u) >= σ (ε − α2 ψ1)`, and the turn row (see
+//!   [`Barrier::turn`]) `L_g h u >= σ min(0, ε / α2 − ψ1)`. Since `ψ1` is the same on both
+//!   sides, the shares `σ` and `1 − σ` sum as in the first order: with both rows held,
 //!   `ψ̇1 + α2 ψ1 >= ε` and `ḣ + α1 h >= min(ψ1, ε / α2)`.
 //! * **Agent**: `ψ̇1 = ∂ψ1/∂x_i ẋ_i + ∂ψ1/∂p_a · v_a` (`v_a` is constant), with
 //!   `∂ψ1/∂p_a · v_a = −(f_i^p − v_a)ᵀ (∂n/∂p_i) v_a − α1 n · v_a`, so the row is
@@ -48,8 +53,9 @@
 //!
 //! A first-order pair is skipped only when its row holds for every input in the bounds.
 //! With `|∂sd/∂p| = 1` and `|∂sd/∂θ| <= r` (the part's radius), the row's left side is at
-//! least `−(|p'|max + r |θ'|max)`; so a peer's row holds once
-//! `½ γ (lb − clearance) > |p'|max + r |θ'|max + ½ ε`, and an agent's once
+//! least `−(|p'|max + r |θ'|max)`; so a peer's row of share `σ > 0` holds once
+//! `σ γ (lb − clearance) > |p'|max + r |θ'|max + σ ε` (a share of 0 is never skipped), and an
+//! agent's once
 //! `γ (lb − clearance) > |p'|max + r |θ'|max + ε + |v_a|`, for `lb` a lower bound of sd.
 //! High-order mover pairs are never skipped: the obstacle's bound on `ψ1' + α2 ψ1` holds
 //! for a fixed obstacle only. Support barriers at the kink ([`Barrier::support`]) follow
@@ -94,6 +100,11 @@ pub struct Mover<'a> {
     pub clearance: f64,
     /// Peer or agent.
     pub kind: MoverKind,
+    /// A peer's share `σ` of the pair's constraint, in `[0, 1]`: what this robot carries,
+    /// the peer carrying `1 − σ` on its side ([`HALF`] splits it evenly; see
+    /// [`super::share`] for the priority rule). An agent's constraint is always carried
+    /// whole: its share is checked like every field, but not read.
+    pub share: f64,
 }
 
 impl<'a> Mover<'a> {
@@ -112,12 +123,16 @@ impl<'a> Mover<'a> {
             ("velocity.x", self.velocity.x),
             ("velocity.y", self.velocity.y),
             ("clearance", self.clearance),
+            ("share", self.share),
         ];
         if let Some(&(field, value)) = finite.iter().find(|(_, v)| !v.is_finite()) {
             return Err(bad(field, value, "must be finite"));
         }
         if self.clearance < 0.0 {
             return Err(bad("clearance", self.clearance, "must be >= 0"));
+        }
+        if !(0.0..=1.0).contains(&self.share) {
+            return Err(bad("share", self.share, "must be in [0, 1]"));
         }
         let coordinates = self.shape.vertices().iter().flat_map(|v| [v.x, v.y]);
         if let Some(value) = coordinates.into_iter().find(|v| !v.is_finite()) {
@@ -134,6 +149,7 @@ impl<'a> Mover<'a> {
             },
             clearance: self.clearance,
             velocity: self.velocity,
+            share: self.share,
         }
     }
 }
@@ -205,7 +221,10 @@ fn mover_far_test(
 ) -> impl Fn(f64) -> bool {
     let reach = p_rate + r * theta_rate;
     let horizon = match mover.kind {
-        MoverKind::Peer => (2.0 * reach + params.epsilon) / params.gamma,
+        MoverKind::Peer if mover.share > 0.0 => {
+            (reach / mover.share + params.epsilon) / params.gamma
+        }
+        MoverKind::Peer => f64::INFINITY,
         MoverKind::Agent => (reach + params.epsilon + mover.velocity.norm()) / params.gamma,
     };
     let first = params.order == CbfOrder::FirstOrder;

@@ -89,7 +89,12 @@ fn positive_up_to(field: &'static str, value: f64, max: f64) -> Result<f64, Para
     if value > 0.0 && value <= max {
         Ok(value)
     } else {
-        ParamError::check(field, value, false, format!("must be > 0 and at most {max}"))
+        ParamError::check(
+            field,
+            value,
+            false,
+            format!("must be > 0 and at most {max}"),
+        )
     }
 }
 
