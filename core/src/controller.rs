@@ -201,19 +201,37 @@ pub fn safety_filter_at(
     params: &CheckedParams,
 ) -> Result<ControlStep, BarrierError> {
     let start = Instant::now();
-    let model = state.model();
+    let barriers = barriers_at(robot, scene, state, params)?;
+    Ok(filter_among_barriers(
+        state.model(),
+        barriers,
+        u_nom,
+        weights,
+        params,
+        start,
+    ))
+}
+
+/// The minimum-deviation QP of [`safety_filter_at`] over barriers evaluated already:
+/// another nominal input costs one more QP, not the barriers again. `start` is when the
+/// step began, for [`ControlStep::total_us`].
+pub(crate) fn filter_among_barriers(
+    model: Model,
+    barriers: Vec<Barrier>,
+    u_nom: &Input,
+    weights: Option<&Input>,
+    params: &CheckedParams,
+    start: Instant,
+) -> ControlStep {
     let m = model.input_dim();
     let w = weights.map_or(&[1.0; Model::INPUT_DIM][..], |w| w);
-    let barriers = barriers_at(robot, scene, state, params)?;
     let mut qp = DenseQp::new(m);
     for k in 0..m {
         qp.p[(k, k)] = 2.0 * w[k].max(1e-9);
         qp.q[k] = -2.0 * w[k].max(1e-9) * u_nom[k];
     }
     add_cbf_rows(model, &mut qp, &barriers, params);
-    Ok(solve_with_fallback(
-        model, qp, barriers, u_nom, params, start,
-    ))
+    solve_with_fallback(model, qp, barriers, u_nom, params, start)
 }
 
 /// The CLF-CBF-QP (18): `min uᵀu + p Σ δ_j^2` s.t. every CBF constraint,

@@ -35,6 +35,7 @@ pub use pose::{PlacedRobot, Pose};
 
 pub mod cbf;
 pub mod controller;
+pub mod flow;
 pub mod grid;
 pub mod model;
 pub mod nominal;
