@@ -48,7 +48,8 @@ struct Outcome {
     least_sd: f64,
     /// When the last robot arrived, seconds; `None` if one never did.
     all_in: Option<f64>,
-    /// Each robot's distance to its goal at the end.
+    /// Each robot's distance to its goal at the end, for the failure messages.
+    #[expect(dead_code, reason = "read through Debug only")]
     left: Vec<f64>,
     /// Ticks at which some robot was turned right.
     turned: usize,
