@@ -5,7 +5,7 @@
 
 mod common;
 
-use common::oracle_sd_posed;
+use common::least_gap;
 use polycbf_core::cbf::share::HALF;
 use polycbf_core::cbf::{Against, CbfParams, Mover, MoverKind, Scene};
 use polycbf_core::controller::safety_filter_among;
@@ -108,15 +108,8 @@ fn run(
         for (x, u) in xs.iter_mut().zip(&us) {
             *x = step(model, x, u, DT, 4);
         }
-        for (k, x) in xs.iter().enumerate() {
-            let p = model.pose(x);
-            for xj in &xs[k + 1..] {
-                least_sd = least_sd.min(oracle_sd_posed(&shape, p, &shape, model.pose(xj)));
-            }
-            for o in obstacles {
-                least_sd = least_sd.min(oracle_sd_posed(&shape, p, o, Pose::default()));
-            }
-        }
+        let poses: Vec<Pose> = xs.iter().map(|x| model.pose(x)).collect();
+        least_sd = least_sd.min(least_gap(&shape, &poses, obstacles));
         if xs.iter().zip(goals).all(|(x, &g)| gap(x, g) < ARRIVED) {
             all_in = Some((tick + 1) as f64 * DT);
             break;
@@ -143,19 +136,31 @@ fn swap(model: Model, n: usize, radius: f64) -> (Vec<Vec<f64>>, Vec<[f64; 2]>) {
         .unzip()
 }
 
-/// Eight 0.4 m squares (single integrators) swap the antipodal points of a 3 m circle
-/// round a 0.6 m pillar, each aiming straight at its goal: all arrive, and none touches
-/// another or the pillar.
-#[test]
-fn eight_robots_swap_round_a_pillar_and_all_arrive() {
+/// `n` 0.4 m squares (single integrators) on a circle of radius `radius` swap antipodal
+/// points round a 0.6 m pillar, each aiming straight at its goal: all arrive, and none
+/// touches another or the pillar.
+fn swap_round_a_pillar(n: usize, radius: f64) -> Outcome {
     let pillar = [ConvexPolygon::regular(8, 0.3).unwrap()];
     let model = Model::SingleIntegrator;
-    let (starts, goals) = swap(model, 8, 1.5);
+    let (starts, goals) = swap(model, n, radius);
     let out = run(model, &starts, &goals, &pillar, 60.0);
-    eprintln!("eight robots: {out:?}");
+    eprintln!("{n} robots: {out:?}");
     assert!(out.least_sd > 0.0, "contact: {out:?}");
     assert!(out.all_in.is_some(), "not all arrived: {out:?}");
+    out
+}
+
+/// Eight on a 3 m circle; they meet at the pillar, so some are held and turned.
+#[test]
+fn eight_robots_swap_round_a_pillar_and_all_arrive() {
+    let out = swap_round_a_pillar(8, 1.5);
     assert!(out.turned > 0, "no robot was ever held: {out:?}");
+}
+
+/// Sixteen on a 4 m circle.
+#[test]
+fn sixteen_robots_swap_round_a_pillar_and_all_arrive() {
+    swap_round_a_pillar(16, 2.0);
 }
 
 /// Two single integrators face to face in an aisle 2.5 robot widths wide: both get
@@ -248,16 +253,4 @@ fn a_stalled_robot_is_held_by_its_peer_and_the_turn_keeps_the_barriers() {
     .unwrap();
     assert!(!kept.turned);
     assert_eq!((kept.step.u, kept.step.barriers), (free.u, free.barriers));
-}
-
-/// Sixteen on a 4 m circle, as the eight: all arrive, none touches.
-#[test]
-fn sixteen_robots_swap_round_a_pillar_and_all_arrive() {
-    let pillar = [ConvexPolygon::regular(8, 0.3).unwrap()];
-    let model = Model::SingleIntegrator;
-    let (starts, goals) = swap(model, 16, 2.0);
-    let out = run(model, &starts, &goals, &pillar, 60.0);
-    eprintln!("sixteen robots: {out:?}");
-    assert!(out.least_sd > 0.0, "contact: {out:?}");
-    assert!(out.all_in.is_some(), "not all arrived: {out:?}");
 }

@@ -5,7 +5,7 @@
 
 mod common;
 
-use common::oracle_sd_posed;
+use common::{least_gap, oracle_sd_posed};
 use nalgebra::Vector2;
 use polycbf_core::cbf::share::HALF;
 use polycbf_core::cbf::{CbfOrder, CbfParams, Mover, MoverKind, Scene};
@@ -156,17 +156,13 @@ fn run(
             *x = step(model, x, u, DT, 4);
         }
         let t = t + DT;
-        for (k, x) in xs.iter().enumerate() {
-            let p = model.pose(x);
-            for xj in &xs[k + 1..] {
-                least_sd = least_sd.min(oracle_sd_posed(&shape, p, &shape, model.pose(xj)));
-            }
-            for o in obstacles {
-                least_sd = least_sd.min(oracle_sd_posed(&shape, p, o, Pose::default()));
-            }
-            for a in agents {
-                least_sd = least_sd.min(oracle_sd_posed(&shape, p, &a.shape, a.pose(t)));
-            }
+        let poses: Vec<Pose> = xs.iter().map(|x| model.pose(x)).collect();
+        least_sd = least_sd.min(least_gap(&shape, &poses, obstacles));
+        for (p, a) in poses
+            .iter()
+            .flat_map(|p| agents.iter().map(move |a| (p, a)))
+        {
+            least_sd = least_sd.min(oracle_sd_posed(&shape, *p, &a.shape, a.pose(t)));
         }
     }
     let left = xs

@@ -291,3 +291,18 @@ pub fn check_gradient(
     }
     Ok(true)
 }
+
+/// The least oracle sd between any two robots of one `shape` at `poses`, and between any
+/// robot and any of `obstacles` (in the world frame).
+pub fn least_gap(shape: &ConvexPolygon, poses: &[Pose], obstacles: &[ConvexPolygon]) -> f64 {
+    let mut least = f64::INFINITY;
+    for (k, &p) in poses.iter().enumerate() {
+        for &q in &poses[k + 1..] {
+            least = least.min(oracle_sd_posed(shape, p, shape, q));
+        }
+        for o in obstacles {
+            least = least.min(oracle_sd_posed(shape, p, o, Pose::default()));
+        }
+    }
+    least
+}
