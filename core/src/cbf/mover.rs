@@ -101,9 +101,9 @@ pub struct Mover<'a> {
     /// Peer or agent.
     pub kind: MoverKind,
     /// A peer's share `σ` of the pair's constraint, in `[0, 1]`: what this robot carries,
-    /// the peer carrying `1 − σ` on its side ([`HALF`] splits it evenly; see
-    /// [`super::share`] for the priority rule). An agent's constraint is always carried
-    /// whole: its share is checked like every field, but not read.
+    /// the peer carrying `1 − σ` on its side ([`HALF`](super::share::HALF) splits it
+    /// evenly; see [`super::share`] for the priority rule). An agent's constraint is always
+    /// carried whole: its share is checked like every field, but not read.
     pub share: f64,
 }
 
