@@ -122,11 +122,12 @@ fn filtered(
     (step.status == FilterStatus::Optimal).then_some(step.u)
 }
 
-/// The first-order models. The high-order check (the unicycle) is left out: it finds a
-/// pair (two rectangles, one robot turning at its bound) whose condition fails by 0.6 on
-/// the oracle's differences with the half split as with any other, so the fault, in the
-/// high-order peer rows or in the nested differences at a support switch, predates the
-/// shares and is not yet found.
+/// The first-order models. The high-order check (the unicycle) is left out for now: it
+/// finds pairs (two rectangles, one robot turning at its bound) where the nested
+/// differences do not settle. On one, the condition reads −1.10, −0.56 and +0.19 for
+/// steps (1e-4, 1e-3), (1e-5, 1e-4) and (1e-6, 1e-5) s: a switch of the closest features
+/// inside the step, not a settled failure. Taking it back needs a case kept only where two
+/// step sizes agree.
 fn model() -> impl Strategy<Value = Model> {
     prop_oneof![Just(Model::SingleIntegrator), Just(Model::KinematicUnicycle)]
 }
