@@ -129,7 +129,10 @@ fn filtered(
 /// inside the step, not a settled failure. Taking it back needs a case kept only where two
 /// step sizes agree.
 fn model() -> impl Strategy<Value = Model> {
-    prop_oneof![Just(Model::SingleIntegrator), Just(Model::KinematicUnicycle)]
+    prop_oneof![
+        Just(Model::SingleIntegrator),
+        Just(Model::KinematicUnicycle)
+    ]
 }
 
 fn share() -> impl Strategy<Value = f64> {
