@@ -230,27 +230,15 @@ fn a_stalled_robot_is_held_by_its_peer_and_the_turn_keeps_the_barriers() {
     assert_eq!(held(model, &x, &away, &free), None);
 
     let state = model.state(&x).unwrap();
-    let turned = filter_keeping_right(
-        robot,
-        &scene,
-        &state,
-        &model.input("u_nom", &towards).unwrap(),
-        None,
-        &checked,
-    )
-    .unwrap();
+    let keeping_right = |u_nom: &[f64]| {
+        let u_nom = model.input("u_nom", u_nom).unwrap();
+        filter_keeping_right(robot, &scene, &state, &u_nom, None, &checked).unwrap()
+    };
+    let turned = keeping_right(&towards);
     assert!(turned.turned);
     assert_eq!(turned.step.barriers, step.barriers);
     assert_ne!(turned.step.u, step.u);
-    let kept = filter_keeping_right(
-        robot,
-        &scene,
-        &state,
-        &model.input("u_nom", &away).unwrap(),
-        None,
-        &checked,
-    )
-    .unwrap();
+    let kept = keeping_right(&away);
     assert!(!kept.turned);
     assert_eq!((kept.step.u, kept.step.barriers), (free.u, free.barriers));
 }
