@@ -33,6 +33,7 @@ from .types import (
     Fleet,
     FleetAgent,
     FleetRobot,
+    Holder,
     Latency,
     LeastBarrier,
     MapAck,
@@ -42,6 +43,7 @@ from .types import (
     Obstacle,
     Params,
     REPLY_PARTS,
+    SHARES,
     Status,
 )
 
@@ -65,6 +67,7 @@ __all__ = [
     "Fleet",
     "FleetAgent",
     "FleetRobot",
+    "Holder",
     "Latency",
     "LeastBarrier",
     "MapAck",
@@ -74,5 +77,6 @@ __all__ = [
     "Obstacle",
     "Params",
     "REPLY_PARTS",
+    "SHARES",
     "Status",
 ]

@@ -1,4 +1,4 @@
-"""The protocol's messages as dataclasses, and their JSON form (``proto/src/messages.rs``).
+"""The protocol's messages as dataclasses, and their JSON form (``proto/src/messages/``).
 
 Inputs are converted, not validated: any sequence of numbers (lists, tuples, numpy arrays)
 is turned into floats with ``float()``, and the server checks everything else (convexity,
@@ -14,6 +14,7 @@ the world frame, either winding; ``sd > 0`` disjoint, ``sd < 0`` overlapping;
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass, field, fields
 from typing import Any, Dict, Iterable, List, Mapping, Optional, Sequence, Tuple, Union
 
@@ -23,10 +24,12 @@ __all__ = [
     "Vertex",
     "Obstacle",
     "Params",
+    "SHARES",
     "FilterRequest",
     "Barrier",
     "BarrierKind",
     "LeastBarrier",
+    "Holder",
     "REPLY_PARTS",
     "FilterReply",
     "BatchResult",
@@ -164,12 +167,19 @@ class Obstacle:
 ObstacleLike = Union[Obstacle, Mapping[str, Any], Tuple[str, VerticesLike]]
 
 
+#: How a robot splits a pair's constraint with a peer (``Params.share``): ``"half"`` each,
+#: or by ``"priority"``, the robot that goes first taking 0.9 of the rate at which the pair
+#: may close in and the other 0.1. A pair splits by priority only when both robots ask
+#: for it.
+SHARES = ("half", "priority")
+
+
 @dataclass(frozen=True)
 class Params:
     """Barrier parameters; a field left ``None`` falls back to the map's defaults, then to
     the server's (gamma 1, d_safe 0, epsilon 0, the model's input bounds, first order
     except for ``unicycle``: high order with alpha1 1, alpha2 2; robot_d_safe 0.05, peers
-    true, fleet_ttl_s 0.5).
+    true, fleet_ttl_s 0.5, share ``"half"``, priority 0, keep_right true).
 
     - ``gamma``: class-K gain ``γ > 0`` of ``L_f h + L_g h u + γ h >= ε``;
     - ``d_safe``: safety margin ``>= 0``, metres (``h = sd − d_safe``);
@@ -182,7 +192,15 @@ class Params:
     - ``peers``: whether the robot is kept off the other robots the server filters on the
       map and off its agents (``False``: obstacles only; the others still see it);
     - ``fleet_ttl_s``: how long another robot's or an agent's latest entry counts,
-      seconds, ``> 0`` and at most 60.
+      seconds, ``> 0`` and at most 60;
+    - ``share``: how the robot splits a pair's constraint with a peer, one of
+      :data:`SHARES`; by priority only when both robots ask for it, else half each;
+    - ``priority``: its place in the order of way under ``"priority"``, an integer from
+      −1,000,000 to 1,000,000: higher goes first, equal priorities by id, the lesser
+      first;
+    - ``keep_right``: whether, held by a peer or an obstacle ahead, its nominal input is
+      turned right (clockwise: a single integrator's direction by 1 rad, a unicycle's
+      turn rate by 1 rad/s) and filtered again over the same barriers.
     """
 
     gamma: Optional[float] = None
@@ -194,6 +212,9 @@ class Params:
     robot_d_safe: Optional[float] = None
     peers: Optional[bool] = None
     fleet_ttl_s: Optional[float] = None
+    share: Optional[str] = None
+    priority: Optional[int] = None
+    keep_right: Optional[bool] = None
 
     def __post_init__(self) -> None:
         if self.order is not None and self.order != "first":
@@ -208,8 +229,18 @@ class Params:
             v = getattr(self, name)
             if v is not None:
                 object.__setattr__(self, name, _number(f"params.{name}", v))
-        if self.peers is not None and not isinstance(self.peers, bool):
-            raise TypeError(f"params.peers must be True or False, got {self.peers!r}")
+        for name in ("peers", "keep_right"):
+            v = getattr(self, name)
+            if v is not None and not isinstance(v, bool):
+                raise TypeError(f"params.{name} must be True or False, got {v!r}")
+        if self.share is not None and not isinstance(self.share, str):
+            raise TypeError(f"params.share must be one of {SHARES}, got {self.share!r}")
+        if self.priority is not None:
+            # JSON would carry a float as one (``3.0``), which the server does not take
+            # for an integer.
+            if isinstance(self.priority, bool) or not isinstance(self.priority, numbers.Integral):
+                raise TypeError(f"params.priority must be an integer, got {self.priority!r}")
+            object.__setattr__(self, "priority", int(self.priority))
         for name in ("u_min", "u_max"):
             v = getattr(self, name)
             if v is not None:
@@ -244,6 +275,9 @@ class Params:
             **{k: None if v is None else _floats(v) for k, v in vector.items()},
             order=d.get("order"),
             peers=d.get("peers"),
+            share=d.get("share"),
+            priority=d.get("priority"),
+            keep_right=d.get("keep_right"),
         )
 
 
@@ -304,7 +338,8 @@ class FilterRequest:
 
 
 #: What a barrier keeps the robot off: ``"obstacle"`` (a part of the map), ``"peer"``
-#: (another robot the server filters; the pair's constraint is shared half and half) or
+#: (another robot the server filters; the pair's constraint is shared as their
+#: ``share`` says, see :data:`SHARES`) or
 #: ``"agent"`` (a moving body put on ``agents/{map}/{agent}``; the robot takes the whole
 #: constraint).
 BarrierKind = str
@@ -364,6 +399,20 @@ class LeastBarrier:
 
 
 @dataclass(frozen=True)
+class Holder:
+    """What holds a robot back, in :attr:`FilterReply.blocked_by`: a barrier's ``kind``
+    (see :data:`BarrierKind`) and ``id`` that binds while the robot is held."""
+
+    kind: BarrierKind
+    id: str
+
+    @classmethod
+    def from_json(cls, d: Mapping[str, Any]) -> "Holder":
+        """Parses the JSON form, as received."""
+        return cls(kind=d["kind"], id=d["id"])
+
+
+@dataclass(frozen=True)
 class FilterReply:
     """The filtered control.
 
@@ -371,7 +420,11 @@ class FilterReply:
     error: ``"optimal"``; ``"relaxed"`` when the constraints conflict, with the total CBF
     ``violation``; ``"infeasible"`` if even the relaxation failed. ``least`` is the
     evaluated barrier of least ``h`` when the request asked for ``"least"`` (``None``
-    when not asked or when none was evaluated). ``barriers`` lists the barriers that
+    when not asked or when none was evaluated). ``blocked_by`` names what holds the
+    robot, each once, in the barriers' order, whatever parts were asked for, and is
+    empty when it is not held: held means its nominal input asks for at least 0.05 m/s
+    of motion, it gets less than half of that motion along the nominal's direction (a
+    unicycle's motion read 0.5 s on), and these barriers bind. ``barriers`` lists the barriers that
     were evaluated when the request asked for ``"barriers"`` (else it is empty): those
     that provably cannot constrain the input this tick are skipped. ``compute_us`` is
     the server's compute time in microseconds.
@@ -382,8 +435,14 @@ class FilterReply:
     violation: float
     map_version: int
     least: Optional[LeastBarrier]
+    blocked_by: Tuple[Holder, ...]
     barriers: Tuple[Barrier, ...]
     compute_us: float
+
+    @property
+    def is_blocked(self) -> bool:
+        """Whether the robot is held (``blocked_by`` names something)."""
+        return bool(self.blocked_by)
 
     @property
     def min_h(self) -> float:
@@ -402,6 +461,7 @@ class FilterReply:
             violation=_float(d["violation"]),
             map_version=int(d["map_version"]),
             least=None if d.get("least") is None else LeastBarrier.from_json(d["least"]),
+            blocked_by=tuple(Holder.from_json(h) for h in d.get("blocked_by", ())),
             barriers=tuple(Barrier.from_json(b) for b in d["barriers"]),
             compute_us=_float(d["compute_us"]),
         )
@@ -509,16 +569,26 @@ class MapState:
 
 @dataclass(frozen=True)
 class MapSummary:
-    """One map in the status."""
+    """One map in the status: its ``version``, its obstacle parts, ``blocked_robots``
+    (live robots on it whose last reply said they were held) and ``longest_blocked_s``
+    (the longest any of them has been held without a break, seconds)."""
 
     map: str
     version: int
     obstacles: int
+    blocked_robots: int = 0
+    longest_blocked_s: float = 0.0
 
     @classmethod
     def from_json(cls, d: Mapping[str, Any]) -> "MapSummary":
         """Parses the JSON form, as received."""
-        return cls(map=d["map"], version=int(d["version"]), obstacles=int(d["obstacles"]))
+        return cls(
+            map=d["map"],
+            version=int(d["version"]),
+            obstacles=int(d["obstacles"]),
+            blocked_robots=int(d.get("blocked_robots", 0)),
+            longest_blocked_s=_float(d.get("longest_blocked_s", 0.0)),
+        )
 
 
 @dataclass(frozen=True)
@@ -635,8 +705,10 @@ class AgentSample:
 @dataclass(frozen=True)
 class FleetRobot:
     """A robot the server filtered on the map: its ``model``, its ``state`` when it last
-    asked, the control ``u`` it was given, ``age_s``, seconds since, and ``contested``:
-    whether its id looks shared by two senders."""
+    asked, the control ``u`` it was given, ``age_s``, seconds since, ``contested``:
+    whether its id looks shared by two senders, and ``blocked_s``: how long it had been
+    held without a break as of that entry, seconds (0 when that reply's ``blocked_by``
+    was empty)."""
 
     id: str
     model: str
@@ -644,6 +716,7 @@ class FleetRobot:
     u: Tuple[float, ...]
     age_s: float
     contested: bool = False
+    blocked_s: float = 0.0
 
     @classmethod
     def from_json(cls, d: Mapping[str, Any]) -> "FleetRobot":
@@ -655,6 +728,7 @@ class FleetRobot:
             u=_floats(d["u"]),
             age_s=_float(d["age_s"]),
             contested=bool(d.get("contested", False)),
+            blocked_s=_float(d.get("blocked_s", 0.0)),
         )
 
 

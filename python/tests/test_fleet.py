@@ -150,16 +150,17 @@ SWAP_T_MAX = 20.0
 ARRIVED_M = 0.05
 
 
-def swap_nominal(x, goal):
-    """Towards the goal at up to 0.5 m/s, with a counter-clockwise bias that breaks the
-    scene's symmetry (head-on robots under CBFs alone can stall facing each other)."""
+def swap_nominal(x, goal, bias=0.3):
+    """Towards the goal at up to 0.5 m/s, with a counter-clockwise bias of up to ``bias``
+    m/s across the way that breaks the scene's symmetry (head-on robots under CBFs alone
+    can stall facing each other)."""
     dx, dy = goal[0] - x[0], goal[1] - x[1]
     d = math.hypot(dx, dy)
     if d < 1e-9:
         return [0.0, 0.0]
     speed = min(0.5, 2.0 * d)
-    bias = 0.3 * min(1.0, d)
-    return [speed * dx / d - bias * dy / d, speed * dy / d + bias * dx / d]
+    across = bias * min(1.0, d)
+    return [speed * dx / d - across * dy / d, speed * dy / d + across * dx / d]
 
 
 def footprint(x):
@@ -173,7 +174,18 @@ def closest_pair(xs):
     )
 
 
-def test_a_fleet_swapping_places_never_touches(client, name):
+@pytest.mark.parametrize(
+    "bias, keep_right",
+    [
+        # The nominal breaks the symmetry; keep_right off, since its clockwise turn would
+        # work against the bias.
+        (0.3, False),
+        # Straight at the goals: the rule of the road (keep_right, the default) breaks it.
+        (0.0, None),
+    ],
+    ids=["biased-nominal", "keep-right"],
+)
+def test_a_fleet_swapping_places_never_touches(client, name, bias, keep_right):
     client.put_map(name, [])
     starts = [
         (
@@ -188,6 +200,8 @@ def test_a_fleet_swapping_places_never_touches(client, name):
     assert footprint((0, 0)).intersects(footprint((0.1, 0)))
 
     params = dict(BOUNDS, gamma=2.0)
+    if keep_right is not None:
+        params["keep_right"] = keep_right
     xs = [list(s) for s in starts]
     least = (math.inf, -1, -1)
     peer_rows = 0
@@ -197,7 +211,7 @@ def test_a_fleet_swapping_places_never_touches(client, name):
         us = []
         for k, x in enumerate(xs):
             reply = client.filter(
-                name, f"s{k}", BOX, "single_integrator", x, swap_nominal(x, goals[k]), params
+                name, f"s{k}", BOX, "single_integrator", x, swap_nominal(x, goals[k], bias), params
             )
             peer_rows += len(of_kind(reply, "peer"))
             us.append(reply.u)

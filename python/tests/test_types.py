@@ -15,9 +15,11 @@ from polycbf import (
     Fleet,
     FleetAgent,
     FleetRobot,
+    Holder,
     Keys,
     LeastBarrier,
     MapState,
+    MapSummary,
     NoReplyError,
     Obstacle,
     Params,
@@ -101,6 +103,7 @@ def test_a_lean_reply_parses_its_least_barrier():
         "violation": 0,
         "map_version": 3,
         "least": {"kind": "peer", "id": "r2", "h": 0.25},
+        "blocked_by": [],
         "barriers": [],
         "compute_us": 4.0,
     }
@@ -109,6 +112,24 @@ def test_a_lean_reply_parses_its_least_barrier():
     assert reply.min_h == 0.25
     bare = FilterReply.from_json(dict(lean, least=None))
     assert (bare.least, bare.min_h) == (None, math.inf)
+
+
+def test_blocked_by_parses_as_holders():
+    reply = {
+        "u": [0.07, 0.0],
+        "status": "optimal",
+        "violation": 0,
+        "map_version": 1,
+        "least": None,
+        "blocked_by": [{"kind": "peer", "id": "r2"}, {"kind": "obstacle", "id": "shelf-1"}],
+        "barriers": [],
+        "compute_us": 4.0,
+    }
+    held = FilterReply.from_json(reply)
+    assert held.blocked_by == (Holder("peer", "r2"), Holder("obstacle", "shelf-1"))
+    assert held.is_blocked
+    free = FilterReply.from_json(dict(reply, blocked_by=[]))
+    assert free.blocked_by == () and not free.is_blocked
 
 
 def test_numpy_inputs_convert():
@@ -131,6 +152,33 @@ def test_fleet_params_are_typed_and_sent_only_when_set():
         Params(peers=1)
     with pytest.raises(TypeError):
         Params(peers="false")
+
+
+def test_right_of_way_params_are_typed_and_sent_only_when_set():
+    p = Params(share="priority", priority=-3, keep_right=False)
+    assert p.to_json() == {"share": "priority", "priority": -3, "keep_right": False}
+    assert type(p.priority) is int
+    assert Params.from_json(p.to_json()) == p
+    assert Params.from_json({"share": None, "priority": None, "keep_right": None}) == Params()
+    assert Params.of({"keep_right": True}).to_json() == {"keep_right": True}
+    # An unknown share or a priority out of range is the server's to refuse.
+    assert Params(share="third", priority=10**7).to_json() == {"share": "third", "priority": 10**7}
+    for bad in [
+        {"keep_right": 1},
+        {"keep_right": "false"},
+        {"share": 1},
+        {"priority": 1.0},
+        {"priority": "1"},
+        {"priority": True},
+    ]:
+        with pytest.raises(TypeError):
+            Params(**bad)
+
+
+def test_a_numpy_priority_converts():
+    np = pytest.importorskip("numpy")
+    p = Params(priority=np.int64(7))
+    assert type(p.priority) is int and p.to_json() == {"priority": 7}
 
 
 def test_an_agent_sample_converts_like_a_request():
@@ -240,21 +288,42 @@ def test_fleet_and_status_replies_parse():
                     "state": [1, 2],
                     "u": [0, 0.5],
                     "age_s": 0.01,
-                }
+                },
+                {
+                    "id": "r2",
+                    "model": "single_integrator",
+                    "state": [0, 0],
+                    "u": [0.07, 0],
+                    "age_s": 0.02,
+                    "contested": False,
+                    "blocked_s": 1.5,
+                },
             ],
             "agents": [{"id": "p", "pose": [1, 1, 0], "velocity": [0.5, 0], "age_s": 0.2}],
         }
     )
     assert fleet == Fleet(
         "m",
-        (FleetRobot("r1", "single_integrator", (1.0, 2.0), (0.0, 0.5), 0.01),),
+        (
+            FleetRobot("r1", "single_integrator", (1.0, 2.0), (0.0, 0.5), 0.01),
+            FleetRobot("r2", "single_integrator", (0.0, 0.0), (0.07, 0.0), 0.02, False, 1.5),
+        ),
         (FleetAgent("p", (1.0, 1.0, 0.0), (0.5, 0.0), 0.2),),
     )
     status = Status.from_json(
         {
             "protocol": 2,
             "uptime_s": 1.5,
-            "maps": [],
+            "maps": [
+                {"map": "a", "version": 2, "obstacles": 3},
+                {
+                    "map": "b",
+                    "version": 1,
+                    "obstacles": 0,
+                    "blocked_robots": 2,
+                    "longest_blocked_s": 0.75,
+                },
+            ],
             "requests": 4,
             "errors": 1,
             "refused": 0,
@@ -263,6 +332,7 @@ def test_fleet_and_status_replies_parse():
         }
     )
     assert (status.protocol, status.bad_agent_samples) == (2, 3)
+    assert status.maps == (MapSummary("a", 2, 3), MapSummary("b", 1, 0, 2, 0.75))
 
 
 def test_a_batch_result_is_one_of_reply_and_error():
@@ -286,7 +356,7 @@ def test_a_closed_client_refuses_requests(server):
     from polycbf import Client
 
     c = Client(server.endpoint, timeout=2.0)
-    assert c.status().protocol == 5
+    assert c.status().protocol == 6
     c.close()
     c.close()  # idempotent
     with pytest.raises(RuntimeError):
