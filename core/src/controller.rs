@@ -4,13 +4,17 @@
 //! CLF slacks), with Clarabel as the fallback.
 //!
 //! How a solve ends is a [`FilterStatus`], never an error: `Optimal` when every CBF
-//! constraint and the input bounds can be met; otherwise the fallback minimises the CBF
-//! violations (their sum of squares, weighted far above the distance to the nominal input)
-//! subject to the input bounds (the CLF is dropped), keeping the obstacles' and peers'
-//! rows exact when only agents' rows conflict, then the obstacles' alone, then none
-//! ([`planar::least_violation_within`] over `u` alone, [`least_violation_problem`] if
-//! that does not settle), and reports `Relaxed` with the total
-//! violation `Σ max(0, rhs_i − lhs_i · u)`; `Infeasible` only if the fallback
+//! constraint and the input bounds can be met. Otherwise, where some row takes an agent's
+//! predicted motion, the same QP is solved once more without those rows, every other row
+//! kept, the agents' held-still rows among them (see [`crate::cbf::mover`]): a robot
+//! that cannot get away from a person stops rather than closing in or fleeing through
+//! other barriers. Where that too conflicts, or no agent's row is there, the fallback
+//! minimises the CBF violations (their sum of squares, weighted far above the distance to
+//! the nominal input) subject to the input bounds (the CLF is dropped), keeping the
+//! obstacles' and peers' rows exact when only agents' rows conflict, then the obstacles'
+//! alone, then none ([`planar::least_violation_within`] over `u` alone,
+//! [`least_violation_problem`] if that does not settle). Both report `Relaxed` with the
+//! total violation `Σ max(0, rhs_i − lhs_i · u)`; `Infeasible` only if the fallback
 //! itself fails, with `u` the nominal input clamped to the bounds. A NaN state or a wrong
 //! dimension is a [`BarrierError`].
 
@@ -23,15 +27,15 @@ use crate::cbf::{
 };
 use crate::model::{Input, Model, State};
 use crate::polygon::ConvexPolygon;
-use crate::qp::{planar, DenseQp, QpSolution, QpStatus};
+use crate::qp::{planar, DenseQp, QpSolution, QpStatus, Rows};
 
 /// How a control step ended.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum FilterStatus {
     /// Every constraint met.
     Optimal,
-    /// The CBF constraints conflict with the bounds (or each other); `u` minimises their
-    /// total violation.
+    /// The CBF constraints conflict with the bounds (or each other); `u` meets every row
+    /// but the agents' predicted ones, or else minimises their total violation.
     Relaxed {
         /// `Σ max(0, rhs_i − lhs_i · u)` at the returned `u`.
         violation: f64,
@@ -294,18 +298,42 @@ fn add_cbf_rows(model: Model, qp: &mut DenseQp, barriers: &[Barrier], params: &C
     let m = model.input_dim();
     let (u_min, u_max) = params.bounds(model);
     qp.rows.reserve(cbf_row_count(barriers));
-    for (lhs, rhs) in barriers.iter().flat_map(Barrier::rows) {
+    push_rows(m, qp, barriers.iter());
+    qp.lo[..m].copy_from_slice(u_min);
+    qp.hi[..m].copy_from_slice(u_max);
+}
+
+/// Adds the rows of `barriers` to `qp`, whose first `m` variables are `u`.
+fn push_rows<'b>(m: usize, qp: &mut DenseQp, barriers: impl Iterator<Item = &'b Barrier>) {
+    for (lhs, rhs) in barriers.flat_map(Barrier::rows) {
         let row = qp.rows.push_zeroed(-rhs);
         for (r, l) in row[..m].iter_mut().zip(lhs.iter()) {
             *r = -l;
         }
     }
-    qp.lo[..m].copy_from_slice(u_min);
-    qp.hi[..m].copy_from_slice(u_max);
+}
+
+/// `qp` (whose last rows are those of `barriers`) without the rows that take an agent's
+/// predicted motion ([`Barrier::predicts_agent`]): every other row, the agents'
+/// held-still rows among them, kept.
+fn without_agent_predictions(m: usize, qp: &DenseQp, barriers: &[Barrier]) -> DenseQp {
+    let own = qp.rows.len() - cbf_row_count(barriers);
+    let mut out = DenseQp {
+        p: qp.p.clone(),
+        q: qp.q.clone(),
+        rows: Rows::new(qp.dim()),
+        lo: qp.lo.clone(),
+        hi: qp.hi.clone(),
+    };
+    out.rows.reserve(qp.rows.len());
+    (0..own).for_each(|k| out.rows.push(qp.rows.get(k)));
+    push_rows(m, &mut out, barriers.iter().filter(|b| !b.predicts_agent()));
+    out
 }
 
 /// Solves `qp` (CBF rows and bounds included) and, when it is infeasible or the solver
-/// fails, solves the least-violation problem instead.
+/// fails, solves it again without the agents' predicted rows where there are any, and
+/// where that fails too, the least-violation problem instead.
 fn solve_with_fallback(
     model: Model,
     qp: DenseQp,
@@ -330,9 +358,19 @@ fn solve_with_fallback(
     };
     let first = qp.solve();
     let mut qp_us = first.solve_us;
-    let (u, status) = match first.status {
-        QpStatus::Solved if answered(&first) => {
-            (clamp(&first.x.as_slice()[..m]), FilterStatus::Optimal)
+    // People first: an agent's prediction that conflicts gives way to its held-still rows.
+    let mut second = None;
+    if !answered(&first) && barriers.iter().any(Barrier::predicts_agent) {
+        let held = without_agent_predictions(m, &qp, &barriers).solve();
+        qp_us += held.solve_us;
+        second = Some(held);
+    }
+    let (u, status) = match &second {
+        None if answered(&first) => (clamp(&first.x.as_slice()[..m]), FilterStatus::Optimal),
+        Some(held) if answered(held) => {
+            let u = clamp(&held.x.as_slice()[..m]);
+            let violation = barriers.iter().map(|b| b.violation(&u)).sum();
+            (u, FilterStatus::Relaxed { violation })
         }
         _ => {
             let relaxed = Instant::now();
@@ -374,7 +412,8 @@ fn solve_with_fallback(
 /// peers allow, rather than trading a contact with the agent for one with them. With
 /// every `h >= 0` and standstill in the bounds, `u = 0` holds every obstacle row of a
 /// first-order filter and the robot's half of every peer row, so the first tier is
-/// feasible unless an age margin or a high-order row takes standstill away.
+/// feasible unless an age margin or a high-order row takes standstill away. Where agents
+/// are met, this is reached only where their held-still rows conflict with the others.
 fn relaxed_planar(
     barriers: &[Barrier],
     u_ref: &[f64],

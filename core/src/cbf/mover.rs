@@ -49,6 +49,46 @@
 //!   `∂ψ1/∂x_i (f_i + g_i u) + ∂ψ1/∂p_a · v_a >= ε − α2 ψ1`, and the turn row
 //!   `L_g h u >= min(0, ε / α2 − ψ1)`.
 //!
+//! # People first: the agent held still
+//!
+//! An agent may walk at the robot faster than the robot can get away. Its rows above then
+//! ask more than any input in the bounds gives, and the least violation of every row can
+//! leave the robot closing in on the person, or trading that contact for one with a
+//! shelf. So an agent's pair has a second barrier, *held still*
+//! ([`Barrier::agent_held_still`], `support` [`HELD_STILL`], so that a reply lists the
+//! agent once under `Against::Agent(k)`): the obstacle's rows with the agent where it is
+//! now (`v_a = 0`), capped at what *stopping* gives where they or the predicted rows ask
+//! more, or the pair is within its clearance (`h < 0`). Stopping is `u_s`, the input in
+//! the bounds that brings the robot to rest soonest without turning: `u_s = 0` for the
+//! single integrator and the kinematic unicycle, whose inputs are velocities; `ω = 0` and
+//! `a = a_s`, full braking against `v`, for the unicycle (`a_s = 0` at rest).
+//!
+//! * **First order**: `∂h/∂x_i (f_i + g_i u) >= ε − γ h`, capped `L_g h u >= L_g h u_s`,
+//!   which with no drift is `ḣ_own >= 0`: the robot's own motion does not close in on the
+//!   agent as it stands. Every contact (`sd < 0`) is within the clearance, so a robot
+//!   touching an agent is at rest or moves away from it.
+//! * **High order** (the unicycle, `e` its heading): `ψ1_own = L_f h + α1 h`, the robot's
+//!   drift alone, and `∂ψ1_own/∂x (f + g u) >= ε − α2 ψ1_own`; capped, the row keeps its
+//!   acceleration's part alone, `(n · e) a >= (n · e) a_s` (`∂ψ1/∂a = ∂ψ1/∂v = n · e`):
+//!   while its speed carries it towards the agent it brakes at full, at rest it may not
+//!   set off towards it, moving away it may brake. The turn row is the stricter of the
+//!   held-still and the predicted one, `L_g h u >= min(0, ε / α2 − min(ψ1_own, ψ1))`,
+//!   met by not turning. Within the clearance `ḣ_own = v n · e + ∂sd/∂θ ω`: where
+//!   `ψ1_own >= ε / α2` the turn row gives `ḣ_own >= ε / α2 − α1 h > 0`; elsewhere it
+//!   gives `∂sd/∂θ ω >= 0`, so `ḣ_own >= v n · e`, and where `v n · e < 0` the capped row
+//!   brakes at full. So a unicycle touching an agent moves away, is at rest, or closes in
+//!   by its speed alone, braking at full, its turn not closing in; once at rest it stays
+//!   within one tick of full braking of it (`|a|max Δt`: full braking may overshoot rest
+//!   by that much before the next tick).
+//!
+//! Stopping meets every held-still row. The filter ([`crate::controller`]) solves with
+//! every row, so that a robot flees while it can afford the prediction; where that
+//! conflicts and some row takes an agent's predicted motion ([`Barrier::predicts_agent`]),
+//! it solves once more without those rows, the held-still rows kept. That is feasible
+//! wherever the obstacles' and peers' rows let the robot stop (first order: where each
+//! of their `h >= ε / γ`): a conflict is resolved by stopping, not by fleeing through
+//! other barriers.
+//!
 //! # Which mover pairs are left out
 //!
 //! A first-order pair is skipped only when its row holds for every input in the bounds.
@@ -57,16 +97,19 @@
 //! `σ γ (lb − clearance) > |p'|max + r |θ'|max + σ ε` (a share of 0 is never skipped), and an
 //! agent's once
 //! `γ (lb − clearance) > |p'|max + r |θ'|max + ε + |v_a|`, for `lb` a lower bound of sd.
-//! High-order mover pairs are never skipped: the obstacle's bound on `ψ1' + α2 ψ1` holds
-//! for a fixed obstacle only. Support barriers at the kink ([`Barrier::support`]) follow
-//! as for obstacles, with the same split or whole rows, and are left out only where their
-//! rows hold for every input in the bounds.
+//! There the held-still row holds too: no row asks more than stopping gives (each holds
+//! at every input) and `h > 0`, so it is the obstacle's, whose threshold is the agent's
+//! less `|v_a|`. A held-still barrier is left out wherever its rows hold for every input
+//! in the bounds. High-order mover pairs are never skipped: the obstacle's bound on
+//! `ψ1' + α2 ψ1` holds for a fixed obstacle only. Support barriers at the kink
+//! ([`Barrier::support`]) follow as for obstacles, with the same split or whole rows, and
+//! are left out only where their rows hold for every input in the bounds.
 
 use nalgebra::Vector2;
 
 use super::barrier::{Against, Other, StateTerms};
 use super::barrier::{Barrier, BarrierError};
-use super::cull::provably_far;
+use super::cull::{holds_in_box, provably_far};
 use super::pair::PairSd;
 use super::params::{CbfOrder, CbfParams, CheckedParams};
 use super::support::{neighbouring_supports, push_support_barriers, Outline};
@@ -341,7 +384,12 @@ pub(crate) fn push_mover_barriers(
                 PairSd::at(&body, world, params.geometry)?.swapped(mover.pose, pose)
             }
         };
-        out.push(Barrier::new(at, params, part, &other, None, &pair));
+        let predicted = Barrier::new(at, params, part, &other, None, &pair);
+        let still = (mover.kind == MoverKind::Agent)
+            .then(|| held_still_barrier(at, params, x, part, &other, &pair, &predicted))
+            .filter(|still| !holds_in_box(still, u_min, u_max));
+        out.push(predicted);
+        out.extend(still);
         let facet = pair
             .facet
             .filter(|_| model != Model::SingleIntegrator && !skip(pair.sd));
@@ -352,4 +400,76 @@ pub(crate) fn push_mover_barriers(
         }
     }
     Ok(())
+}
+
+/// [`Barrier::support`] of an agent's held-still barrier (see the module doc): no vertex
+/// has this index.
+pub const HELD_STILL: usize = usize::MAX;
+
+impl Barrier {
+    /// Whether this is an agent pair's held-still barrier (see the module doc): its rows
+    /// are met by stopping, and the filter keeps them whatever the agent's predicted
+    /// motion asks.
+    pub fn agent_held_still(&self) -> bool {
+        matches!(self.against, Against::Agent(_)) && self.support == Some(HELD_STILL)
+    }
+
+    /// Whether this barrier's rows take an agent's predicted motion: an agent pair's own
+    /// barrier and its support barriers, which the filter drops where they conflict (see
+    /// the module doc).
+    pub fn predicts_agent(&self) -> bool {
+        matches!(self.against, Against::Agent(_)) && self.support != Some(HELD_STILL)
+    }
+}
+
+/// The held-still barrier of `pair` against agent `other`, whose own barrier (the
+/// agent's predicted motion in it) is `predicted`: see the module doc.
+fn held_still_barrier(
+    at: &StateTerms,
+    params: &CbfParams,
+    x: &[f64],
+    part: usize,
+    other: &Other,
+    pair: &PairSd,
+    predicted: &Barrier,
+) -> Barrier {
+    let still = Other {
+        velocity: Vector2::zeros(),
+        ..*other
+    };
+    let mut b = Barrier::new(at, params, part, &still, Some(HELD_STILL), pair);
+    let stop = stopping_input(at.model, x, params.bounds(at.model));
+    let beyond = |lhs: &Vector2<f64>, rhs: f64| rhs > lhs.dot(&stop);
+    if b.h < 0.0 || beyond(&b.lhs, b.rhs) || beyond(&predicted.lhs, predicted.rhs) {
+        (b.lhs, b.rhs) = match (params.order, at.model) {
+            (CbfOrder::HighOrder { .. }, Model::Unicycle) => {
+                (Vector2::new(0.0, b.lhs.y), b.lhs.y * stop.y)
+            }
+            _ => (b.lhs, b.lhs.dot(&stop)),
+        };
+    }
+    if let (Some(turn), Some(predicted)) = (&mut b.turn, predicted.turn) {
+        turn.1 = turn.1.max(predicted.1);
+    }
+    b
+}
+
+/// The input within the bounds that brings the robot at state `x` to rest soonest without
+/// turning: none for the models whose input is a velocity, full braking for the
+/// unicycle.
+fn stopping_input(model: Model, x: &[f64], (u_min, u_max): (&[f64], &[f64])) -> Vector2<f64> {
+    let none = |k: usize| 0.0_f64.clamp(u_min[k], u_max[k]);
+    match model {
+        Model::SingleIntegrator | Model::KinematicUnicycle => Vector2::new(none(0), none(1)),
+        Model::Unicycle => {
+            let brake = if x[3] > 0.0 {
+                u_min[1]
+            } else if x[3] < 0.0 {
+                u_max[1]
+            } else {
+                none(1)
+            };
+            Vector2::new(none(0), brake)
+        }
+    }
 }
