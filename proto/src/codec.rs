@@ -18,16 +18,19 @@ use crate::messages::Limits;
 /// `implausible_state`, and what `status` and `fleet/{map}` report of robots whose
 /// entries are contested. Version 5 lets a request choose the parts of its reply
 /// (`reply`: `least`, `barriers`) and added `least` to a reply, so that the postcard
-/// layouts of a filter's request and reply changed.
+/// layouts of a filter's request and reply changed. Version 6 added right of way: the
+/// parameters `share`, `priority` and `keep_right`, a reply's `blocked_by`, and the
+/// blocked robots `status` and `fleet/{map}` report, so that the postcard layouts of
+/// parameters (a request's and a map's) and of a reply changed.
 ///
 /// Only this version is answered. Any other request is refused with `version_mismatch`,
 /// whose message names the version this server speaks; a map write on the old key
 /// `maps/{map}` is refused with `bad_request`, whose message names the new key, whatever
 /// the version.
-pub const PROTOCOL_VERSION: u16 = 5;
+pub const PROTOCOL_VERSION: u16 = 6;
 
 /// The oldest version still answered (see [`PROTOCOL_VERSION`]).
-pub const OLDEST_PROTOCOL_VERSION: u16 = 5;
+pub const OLDEST_PROTOCOL_VERSION: u16 = 6;
 
 /// The attachment that carries [`PROTOCOL_VERSION`].
 pub fn version_attachment() -> Vec<u8> {
@@ -337,6 +340,7 @@ mod tests {
             map_version: 3,
             least: None,
             barriers: Vec::new(),
+            blocked_by: Vec::new(),
             compute_us: 4.5,
         }
     }
@@ -446,6 +450,7 @@ mod tests {
                 h: 0.25,
             }),
             barriers,
+            blocked_by: Vec::new(),
             compute_us: 4.5,
         };
         let owned = FilterReply::from(&view);
@@ -518,13 +523,14 @@ mod tests {
     #[test]
     fn version_is_checked() {
         assert_eq!(check_version(None), Ok(PROTOCOL_VERSION));
-        assert_eq!(check_version(Some(&version_attachment())), Ok(5));
+        assert_eq!(check_version(Some(&version_attachment())), Ok(6));
         for old in [
             &b"polycbf/1"[..],
             b"polycbf/2",
             b"polycbf/3",
             b"polycbf/4",
-            b"polycbf/6",
+            b"polycbf/5",
+            b"polycbf/7",
             b"polycbf/0",
             b"polycbf/",
             b"x",
@@ -533,7 +539,7 @@ mod tests {
             let e = check_version(Some(old)).unwrap_err();
             assert_eq!(e.code, ErrorCode::VersionMismatch);
             assert!(
-                e.message.contains("this server speaks polycbf/5 "),
+                e.message.contains("this server speaks polycbf/6 "),
                 "{}",
                 e.message
             );

@@ -17,7 +17,7 @@ use crate::error::{ErrorBody, ErrorCode};
 use crate::limits::MAX_VECTOR;
 use crate::messages::{
     BarrierKind, BarrierReply, BatchReply, BatchResult, Borrowed, FilterOutcome, FilterReply,
-    LeastBarrier, Owned,
+    Holder, LeastBarrier, Owned,
 };
 
 /// A number that JSON writes as long as any `f64` (ryu's longest, 24 characters).
@@ -38,6 +38,8 @@ struct Largest {
     reply: Vec<usize>,
     /// What a least barrier with an empty id adds to a reply without one.
     least: usize,
+    /// What one more holder with an empty id adds to `blocked_by`, its separator included.
+    holder: usize,
     /// A batch result around a reply, less that reply.
     ok_frame: usize,
     /// A batch result refused with the longest code and an empty message.
@@ -76,6 +78,7 @@ fn reply(numbers: &[f64], input_dim: usize) -> FilterReply<Borrowed<'_>> {
         violation: LONGEST_F64,
         map_version: u64::MAX,
         least: None,
+        blocked_by: Vec::new(),
         barriers: Vec::new(),
         compute_us: LONGEST_F64,
     }
@@ -102,6 +105,19 @@ impl Largest {
             ..self::reply(&numbers, 0)
         };
         let least = format.encode(&with_least).len() - reply[0];
+        let holding = |count: usize| {
+            let holder = Holder {
+                kind: longest_name(&BarrierKind::ALL, BarrierKind::as_str),
+                id: "",
+            };
+            let held = FilterReply {
+                blocked_by: vec![holder; count],
+                ..self::reply(&numbers, 0)
+            };
+            format.encode(&held).len()
+        };
+        // The second holder adds one and its separator (JSON's first has none).
+        let holder = holding(2) - holding(1);
         let result_len = |result: BatchResult<Borrowed<'_>, &str>| {
             let mut run = Vec::new();
             format.encode_results(&mut run, &[result]);
@@ -127,6 +143,7 @@ impl Largest {
             ok_frame: ok - reply[0],
             reply,
             least,
+            holder,
             error,
             batch,
         }
@@ -164,10 +181,12 @@ impl Format {
     }
 
     /// An upper bound, bytes, on a [`FilterReply`] whose input has `input_dim` entries,
-    /// without a least barrier, with `barriers` barriers not counted in: add each one's
-    /// [`barrier_bound`](Self::barrier_bound), and [`least_bound`](Self::least_bound)
-    /// for a least barrier.
-    pub fn reply_bound(self, input_dim: usize, barriers: usize) -> usize {
+    /// without a least barrier, with `barriers` barriers and `holders` holders in
+    /// `blocked_by` not counted in: add each barrier's
+    /// [`barrier_bound`](Self::barrier_bound), each holder's
+    /// [`holder_bound`](Self::holder_bound), and [`least_bound`](Self::least_bound) for a
+    /// least barrier.
+    pub fn reply_bound(self, input_dim: usize, barriers: usize, holders: usize) -> usize {
         let frame = match Largest::get(self).reply.get(input_dim) {
             Some(&n) => n,
             None => self
@@ -177,8 +196,14 @@ impl Format {
         match self {
             // Separators are counted with the barriers.
             Format::Json => frame,
-            Format::Postcard => frame + varint_len(barriers) - 1,
+            Format::Postcard => frame + varint_len(barriers) - 1 + varint_len(holders) - 1,
         }
+    }
+
+    /// An upper bound, bytes, on what one holder of id `id` adds to a reply's
+    /// `blocked_by`, its separator included.
+    pub fn holder_bound(self, id: &str) -> usize {
+        Largest::get(self).holder + self.str_len(id) - self.str_len("")
     }
 
     /// An upper bound, bytes, on what one barrier adds to a reply: id `id`, `state_dim`
@@ -391,6 +416,12 @@ mod tests {
                             .map_or_else(|| rng.text(130), |b| b.id.clone()),
                         h: rng.number(),
                     });
+                    let blocked_by: Vec<Holder> = (0..rng.below(4) * rng.below(60))
+                        .map(|_| Holder {
+                            kind: BarrierKind::ALL[rng.below(3)],
+                            id: rng.text(130),
+                        })
+                        .collect();
                     if rng.below(2) == 0 {
                         barriers.clear();
                     }
@@ -400,6 +431,7 @@ mod tests {
                         violation: rng.number(),
                         map_version: rng.next() >> rng.below(64),
                         least,
+                        blocked_by,
                         barriers,
                         compute_us: rng.number(),
                     };
@@ -412,11 +444,16 @@ mod tests {
                 for (k, (robot, plan)) in plans.iter().enumerate() {
                     let (outcome, result_bound) = match plan {
                         Planned::Reply(reply) => {
-                            let frame = format.reply_bound(input_dim, reply.barriers.len())
-                                + reply
-                                    .least
-                                    .as_ref()
-                                    .map_or(0, |l| format.least_bound(&l.id));
+                            let holders = reply.blocked_by.len();
+                            let frame =
+                                format.reply_bound(input_dim, reply.barriers.len(), holders)
+                                    + reply
+                                        .least
+                                        .as_ref()
+                                        .map_or(0, |l| format.least_bound(&l.id))
+                                    + (reply.blocked_by.iter())
+                                        .map(|h| format.holder_bound(&h.id))
+                                        .sum::<usize>();
                             let own = reply.barriers.iter().fold(frame, |sum, b| {
                                 sum + format.barrier_bound(state_dim, input_dim, &b.id)
                             });

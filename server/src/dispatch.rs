@@ -363,10 +363,16 @@ pub(crate) fn guarded<T>(job: impl FnOnce() -> Result<T, ErrorBody>) -> Result<T
 
 fn status(shared: &ServerState) -> StatusReply {
     let s = &shared.stats;
+    let now = std::time::Instant::now();
     StatusReply {
         protocol: PROTOCOL_VERSION,
         uptime_s: s.started.elapsed().as_secs_f64(),
-        maps: shared.store.summaries(),
+        maps: (shared.store.summaries().into_iter())
+            .map(|mut m| {
+                (m.blocked_robots, m.longest_blocked_s) = shared.fleet.map(&m.map).blocked(now);
+                m
+            })
+            .collect(),
         requests: s.requests.load(Ordering::Relaxed),
         errors: s.errors.load(Ordering::Relaxed),
         refused: s.refused.load(Ordering::Relaxed),
@@ -375,7 +381,7 @@ fn status(shared: &ServerState) -> StatusReply {
         other_servers: shared.presence.others(),
         quarantined_files: shared.store.quarantined().len() as u64,
         implausible_states: shared.fleet.implausible_states.load(Ordering::Relaxed),
-        contested_robots: shared.fleet.contested(std::time::Instant::now()),
+        contested_robots: shared.fleet.contested(now),
     }
 }
 

@@ -7,15 +7,17 @@ use std::time::Instant;
 use nalgebra::Vector2;
 use polycbf_core::cbf::share::HALF;
 use polycbf_core::cbf::{
-    obstacle_reach_at, Against, CbfOrder, CheckedParams, Mover, MoverKind, MoverSkip, PairSd, Scene,
+    obstacle_reach_at, Against, CbfOrder, CheckedParams, Mover, MoverKind, MoverSkip, PairSd, Rank,
+    Scene, ShareRule,
 };
 use polycbf_core::controller::{safety_filter_at, FilterStatus};
+use polycbf_core::flow::{filter_keeping_right, held};
 use polycbf_core::model::{Input, Model, State};
 use polycbf_core::{signed_distance, ConvexPolygon, Pose, SdOptions};
 use polycbf_proto::limits::MAX_SPEED;
 use polycbf_proto::{
     BarrierKind, BarrierReply, Borrowed, ErrorBody, ErrorCode, FilterOutcome, FilterReply,
-    FilterRequest, Format, Keys, LeastBarrier, MapUpdate, ReplyParts, ShapeRef,
+    FilterRequest, Format, Holder, Keys, LeastBarrier, MapUpdate, ReplyParts, ShapeRef, Share,
 };
 
 use crate::fleet::{EntryKind, Fleet, MapFleet, Neighbour, RobotEntry, NO_TAG};
@@ -229,6 +231,30 @@ impl Robot {
             margin: 0.0,
             speed: self.rate,
             batch_index: Some(index),
+            priority: self.priority(),
+        }
+    }
+
+    /// Its priority, when it splits its pairs by priority.
+    fn priority(&self) -> Option<i32> {
+        (self.fleet.share == Share::Priority).then_some(self.fleet.priority)
+    }
+
+    /// The share of its pair's constraint with peer `n` that it carries: by priority
+    /// when both robots split by priority, else half.
+    fn share_with(&self, n: &Neighbour) -> f64 {
+        match (self.priority(), n.priority) {
+            (Some(mine), Some(theirs)) => ShareRule::Priority.share(
+                &Rank {
+                    priority: mine,
+                    id: &self.id,
+                },
+                &Rank {
+                    priority: theirs,
+                    id: &n.id,
+                },
+            ),
+            _ => HALF,
         }
     }
 
@@ -248,7 +274,7 @@ impl Robot {
                 EntryKind::Robot => MoverKind::Peer,
                 EntryKind::Agent => MoverKind::Agent,
             },
-            share: HALF,
+            share: self.share_with(n),
         }
     }
 
@@ -299,15 +325,19 @@ impl Robot {
             movers: &movers,
             known,
         };
-        let step = safety_filter_at(
-            std::slice::from_ref(&*self.shape),
-            &scene,
-            &self.state,
-            &self.u_nom,
-            None,
-            &self.params,
-        )
-        .map_err(|e| e.refusal(""))?;
+        let robot = std::slice::from_ref(&*self.shape);
+        let (step, held) = if self.fleet.keep_right {
+            let way =
+                filter_keeping_right(robot, &scene, &self.state, &self.u_nom, None, &self.params)
+                    .map_err(|e| e.refusal(""))?;
+            (way.step, way.held)
+        } else {
+            let step =
+                safety_filter_at(robot, &scene, &self.state, &self.u_nom, None, &self.params)
+                    .map_err(|e| e.refusal(""))?;
+            let held = held(self.model, self.state.as_slice(), &self.u_nom, &step);
+            (step, held)
+        };
         let (status, violation) = match step.status {
             FilterStatus::Optimal => (FilterOutcome::Optimal, 0.0),
             FilterStatus::Relaxed { violation } => (FilterOutcome::Relaxed, violation),
@@ -327,6 +357,14 @@ impl Robot {
                 let (kind, id) = name(b.against);
                 LeastBarrier { kind, id, h: b.h }
             });
+        // What holds it, each once, in the barriers' order.
+        let mut blocked_by: Vec<Holder<&str>> = Vec::new();
+        for &k in held.as_ref().map_or(&[][..], |h| &h.by) {
+            let (kind, id) = name(step.barriers[k].against);
+            if !blocked_by.iter().any(|h| h.kind == kind && h.id == id) {
+                blocked_by.push(Holder { kind, id });
+            }
+        }
         let barriers = step
             .barriers
             .iter()
@@ -353,6 +391,8 @@ impl Robot {
             rate: self.rate,
             at: now,
             ttl: self.fleet.ttl,
+            priority: self.priority(),
+            held_since: held.is_some().then_some(now),
         };
         let view = FilterReply {
             u: step.u.as_slice(),
@@ -360,6 +400,7 @@ impl Robot {
             violation,
             map_version: map.state.version,
             least,
+            blocked_by,
             barriers,
             compute_us: step.total_us,
         };
@@ -569,7 +610,7 @@ pub fn handle_map_write(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use polycbf_proto::{MapState, Order, ParamsPatch};
+    use polycbf_proto::{MapState, Order, ParamsPatch, MAX_PRIORITY};
 
     fn hall() -> Map {
         Map::build(MapState {
@@ -641,5 +682,142 @@ mod tests {
                 assert!(e.message.contains(field), "{field} = {v}: {e}");
             }
         }
+    }
+
+    /// A single-integrator square of side 0.4 at `x` asking to drive along x at `vx`,
+    /// with `params`.
+    fn driving(x: f64, vx: f64, params: ParamsPatch) -> FilterRequest {
+        FilterRequest {
+            shape: ShapeRef::Vertices(vec![[0.2, 0.2], [-0.2, 0.2], [-0.2, -0.2], [0.2, -0.2]]),
+            model: "single_integrator".into(),
+            state: vec![x, 0.0],
+            u_nom: vec![vx, 0.0],
+            params: Some(params),
+            reply: None,
+        }
+    }
+
+    /// The reply with its compute time zeroed, the one field that differs run to run.
+    fn timeless(mut reply: FilterReply) -> FilterReply {
+        reply.compute_us = 0.0;
+        reply
+    }
+
+    fn keeping_right(on: bool) -> ParamsPatch {
+        ParamsPatch {
+            keep_right: Some(on),
+            ..ParamsPatch::default()
+        }
+    }
+
+    /// Face to face 0.2 m apart, a robot driving at its peer is held by that peer, and
+    /// says so; the peer, asking for nothing, is not held, nor is a robot on its own.
+    #[test]
+    fn blocked_by_names_the_peer_that_holds_a_robot_and_nothing_for_a_free_one() {
+        let (map, fleet) = (hall(), MapFleet::default());
+        for on in [false, true] {
+            let still = filter(&map, &fleet, "r2", &driving(0.6, 0.0, keeping_right(on))).unwrap();
+            assert!(still.blocked_by.is_empty(), "{still:?}");
+            let held = filter(&map, &fleet, "r1", &driving(0.0, 1.0, keeping_right(on))).unwrap();
+            let want = vec![Holder {
+                kind: BarrierKind::Peer,
+                id: "r2".to_string(),
+            }];
+            assert_eq!(held.blocked_by, want, "keep_right {on}: {held:?}");
+            assert!(held.is_blocked());
+            // Held by a peer ahead, with the rule, it turns right (−y) on the same barriers.
+            let turned = held.u[1] < -1e-3;
+            assert_eq!(turned, on, "keep_right {on}: u {:?}", held.u);
+        }
+        let alone = filter(
+            &hall(),
+            &MapFleet::default(),
+            "r1",
+            &driving(0.0, 1.0, keeping_right(true)),
+        );
+        assert!(alone.unwrap().blocked_by.is_empty());
+        let blocked = fleet.blocked(Instant::now());
+        assert_eq!(blocked.0, 1, "only r1 is held: {blocked:?}");
+    }
+
+    /// `keep_right` moves only the nominal input of a held robot: a robot that is not
+    /// held gets the same reply with the rule on and off, and a held one the same
+    /// barriers.
+    #[test]
+    fn keep_right_changes_nothing_for_a_robot_not_held_and_never_the_barriers() {
+        let map = hall();
+        for (vx, peer_at) in [(1.0, 3.0), (0.3, 0.6), (-1.0, 0.6), (1.0, 0.6)] {
+            // Both robots current (margin 0) at one instant: the replies are comparable.
+            let now = Instant::now();
+            let replies: [FilterReply; 2] = [false, true].map(|on| {
+                let peer = resolve(
+                    &map,
+                    "r2",
+                    &driving(peer_at, 0.0, keeping_right(on)),
+                    ReplyParts::FULL,
+                );
+                let me = resolve(
+                    &map,
+                    "r1",
+                    &driving(0.0, vx, keeping_right(on)),
+                    ReplyParts::FULL,
+                );
+                let peer = peer.unwrap().as_neighbour(1);
+                let (reply, _) = (me.unwrap())
+                    .filter(&map, (&[&peer], &[]), now, |view| FilterReply::from(&view))
+                    .unwrap();
+                timeless(reply)
+            });
+            assert_eq!(
+                replies[0].barriers, replies[1].barriers,
+                "vx {vx}, peer at {peer_at}"
+            );
+            if replies[0].blocked_by.is_empty() {
+                let bytes = replies.each_ref().map(|r| Format::Postcard.encode(r));
+                assert_eq!(bytes[0], bytes[1], "vx {vx}, peer at {peer_at}");
+            } else {
+                assert_ne!(replies[0].u, replies[1].u, "vx {vx}: a held robot turns");
+            }
+        }
+    }
+
+    /// Under `share: priority` two robots' shares of their pair sum to one and the
+    /// higher priority leads; a robot splitting by priority against one splitting half
+    /// takes half.
+    #[test]
+    fn a_pair_splits_by_priority_only_when_both_ask() {
+        let map = hall();
+        let ask = |share: Share, priority: i32| ParamsPatch {
+            share: Some(share),
+            priority: Some(priority),
+            ..ParamsPatch::default()
+        };
+        let robot = |id: &str, params: ParamsPatch, x: f64| {
+            let r = resolve(&map, id, &driving(x, 0.0, params), ReplyParts::FULL).unwrap();
+            let n = r.as_neighbour(0);
+            (r, n)
+        };
+        let cases = [
+            (ask(Share::Priority, 0), ask(Share::Priority, 0), 0.9), // tie: the lesser id leads
+            (ask(Share::Priority, -1), ask(Share::Priority, 0), 0.1),
+            (ask(Share::Priority, 5), ask(Share::Half, 0), 0.5),
+            (ask(Share::Half, 5), ask(Share::Priority, 9), 0.5),
+        ];
+        for (a, b, want) in cases {
+            let (ra, na) = robot("a", a.clone(), 0.0);
+            let (rb, nb) = robot("b", b.clone(), 1.0);
+            let (sa, sb) = (ra.share_with(&nb), rb.share_with(&na));
+            assert!((sa - want).abs() < 1e-12, "{a:?} {b:?}: {sa}");
+            assert!((sa + sb - 1.0).abs() < 1e-12, "{sa} + {sb}");
+        }
+        let bad = ParamsPatch {
+            priority: Some(MAX_PRIORITY + 1),
+            ..ParamsPatch::default()
+        };
+        let e = resolve(&map, "a", &driving(0.0, 0.0, bad), ReplyParts::FULL)
+            .err()
+            .unwrap();
+        assert_eq!(e.code, ErrorCode::BadParams, "{e}");
+        assert!(e.message.contains("priority"), "{e}");
     }
 }

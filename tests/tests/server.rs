@@ -1,7 +1,7 @@
 //! The service end to end: a real server on a free loopback port, real Zenoh sessions.
 
-use polycbf_core::cbf::{CbfOrder, CbfParams};
-use polycbf_core::controller::safety_filter;
+use polycbf_core::cbf::{CbfOrder, CbfParams, Scene};
+use polycbf_core::flow::filter_keeping_right;
 use polycbf_core::model::Model;
 use polycbf_core::ConvexPolygon;
 use polycbf_proto::*;
@@ -208,23 +208,25 @@ async fn filter_equals_the_core_and_both_encodings_agree() {
         let json: FilterReply = get(&s, &key, Some(&r), Format::Json).await.unwrap();
         let post: FilterReply = get(&s, &key, Some(&r), Format::Postcard).await.unwrap();
 
-        // The core, by hand, with the map's defaults.
+        // The core, by hand, with the map's defaults: the filter, and the rule of the road
+        // (`keep_right`, on by default) for a robot it leaves held by an obstacle ahead.
         let params = CbfParams {
             gamma: 2.0,
             d_safe: 0.05,
             order,
             ..CbfParams::default()
         };
-        let want = safety_filter(
-            Model::Unicycle,
+        let scene = Scene::obstacles(&obstacles);
+        let want = filter_keeping_right(
             std::slice::from_ref(&shape),
-            &obstacles,
-            &r.state,
-            &r.u_nom,
+            &scene,
+            &Model::Unicycle.state(&r.state).unwrap(),
+            &Model::Unicycle.input("u_nom", &r.u_nom).unwrap(),
             None,
-            &params,
+            &params.checked(Model::Unicycle).unwrap(),
         )
-        .unwrap();
+        .unwrap()
+        .step;
 
         for got in [&json, &post] {
             assert_eq!(got.status, polycbf_proto::FilterOutcome::Optimal);
@@ -477,12 +479,19 @@ async fn every_bad_input_gets_its_code_and_the_server_keeps_serving() {
     let status: StatusReply = get::<(), _>(&s, &keys.status(), None, Format::Json)
         .await
         .unwrap();
+    // The robots of the requests above may be held; how many is for other tests.
+    let blocked = status
+        .maps
+        .first()
+        .map(|m| (m.blocked_robots, m.longest_blocked_s));
     assert_eq!(
         status.maps,
         vec![MapSummary {
             map: "hall".into(),
             version: 1,
-            obstacles: 2
+            obstacles: 2,
+            blocked_robots: blocked.unwrap_or_default().0,
+            longest_blocked_s: blocked.unwrap_or_default().1,
         }]
     );
     assert!(status.errors >= 13, "{status:?}");

@@ -79,7 +79,7 @@ pub struct FilterRequest {
 }
 
 /// What a barrier keeps the robot off: `"obstacle"` (a part of the map), `"peer"` (another
-/// robot the service filters; the pair's constraint is shared half and half) or `"agent"`
+/// robot the service filters; the pair's constraint is shared as their `share` says) or `"agent"`
 /// (a moving body the service does not filter; the robot takes the whole constraint). The
 /// same string in JSON and postcard.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -188,6 +188,17 @@ pub struct LeastBarrier<I = String> {
     pub h: f64,
 }
 
+/// What holds a robot back, in a reply's `blocked_by`, its id held as `I` (a `&str` to
+/// encode it borrowed): a barrier that binds while the robot gets less than half of the
+/// motion its nominal input asks for.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Holder<I = String> {
+    /// What it is.
+    pub kind: BarrierKind,
+    /// Its id: the obstacle's, the peer robot's or the agent's.
+    pub id: I,
+}
+
 /// How a filter's QP ended: `"optimal"` (every constraint met), `"relaxed"` (the
 /// constraints conflict; `u` minimises their violation) or `"infeasible"` (no answer; `u`
 /// is the nominal input clamped to the bounds). The same string in JSON and postcard.
@@ -242,6 +253,18 @@ pub struct FilterReply<S: Storage = Owned> {
         deserialize = "S::Id: Deserialize<'de>"
     ))]
     pub least: Option<LeastBarrier<S::Id>>,
+    /// What holds the robot, when it is held: its nominal input asks for at least 0.05
+    /// m/s, it gets less than half of that motion towards where the nominal heads, and
+    /// these barriers bind (each id once, in the barriers' order). Empty for a robot
+    /// that is not held. Always carried. Since version 6.
+    #[serde(
+        default,
+        bound(
+            serialize = "S::Id: Serialize",
+            deserialize = "S::Id: Deserialize<'de>"
+        )
+    )]
+    pub blocked_by: Vec<Holder<S::Id>>,
     /// The barriers that were evaluated (far obstacles that cannot matter are skipped),
     /// when the request asked for `barriers`; else empty.
     pub barriers: S::Barriers,
@@ -250,6 +273,11 @@ pub struct FilterReply<S: Storage = Owned> {
 }
 
 impl FilterReply {
+    /// Whether the robot is held (see [`Self::blocked_by`]).
+    pub fn is_blocked(&self) -> bool {
+        !self.blocked_by.is_empty()
+    }
+
     /// The least `h` of its barriers: its `least`'s, else the least of its list, if it
     /// carries either.
     pub fn min_h(&self) -> Option<f64> {
@@ -285,6 +313,12 @@ impl From<&FilterReply<Borrowed<'_>>> for FilterReply {
                 id: l.id.to_string(),
                 h: l.h,
             }),
+            blocked_by: (r.blocked_by.iter())
+                .map(|h| Holder {
+                    kind: h.kind,
+                    id: h.id.to_string(),
+                })
+                .collect(),
             barriers: r.barriers.iter().map(BarrierReply::from).collect(),
             compute_us: r.compute_us,
         }

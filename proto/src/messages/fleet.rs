@@ -40,6 +40,10 @@ pub struct FleetRobot {
     /// Whether its id looks shared: recent states of it were refused as implausible, or
     /// its entry jumped back and forth (two senders on one id).
     pub contested: bool,
+    /// How long it has been held, without a break, as of its entry, seconds: 0 when its
+    /// last reply's `blocked_by` was empty (since version 6).
+    #[serde(default)]
+    pub blocked_s: f64,
 }
 
 /// An agent in the fleet table.
@@ -76,6 +80,12 @@ pub struct MapSummary {
     pub version: u64,
     /// Obstacle count.
     pub obstacles: usize,
+    /// Live robots on it whose last reply said they were held (since version 6).
+    #[serde(default)]
+    pub blocked_robots: u64,
+    /// The longest any of them has been held without a break, seconds (since version 6).
+    #[serde(default)]
+    pub longest_blocked_s: f64,
 }
 
 /// Latency of served requests, microseconds, since start.
@@ -157,7 +167,7 @@ mod tests {
             ..MapState::default()
         };
         let mut want = vec![1, b'm', 1, 0];
-        want.extend([0; 9]); // ParamsPatch: nine absent options
+        want.extend([0; 12]); // ParamsPatch: twelve absent options
         want.push(0); // no shapes
         for v in [5.0f64, 10.0, 15.0] {
             want.extend(v.to_le_bytes());
@@ -181,10 +191,12 @@ mod tests {
             u: vec![],
             age_s: 0.0,
             contested: true,
+            blocked_s: 2.0,
         };
         let mut want = vec![1, b'r', 1, b'u', 0, 0];
         want.extend(0.0f64.to_le_bytes());
         want.push(1);
+        want.extend(2.0f64.to_le_bytes());
         assert_eq!(postcard::to_stdvec(&robot).unwrap(), want);
 
         let contested = ContestedRobot {

@@ -96,6 +96,50 @@ pub struct ParamsPatch {
     /// How long another robot's or an agent's latest entry counts, seconds (default
     /// [`DEFAULT_FLEET_TTL_S`], at most [`MAX_FLEET_TTL_S`]).
     pub fleet_ttl_s: Option<f64>,
+    /// How this robot and a peer split their pair's constraint (default
+    /// [`Share::Half`]). Since version 6.
+    pub share: Option<Share>,
+    /// Its place in the order of way under [`Share::Priority`]: higher goes first, equal
+    /// priorities by id, the lesser first (default 0, between [`MIN_PRIORITY`] and
+    /// [`MAX_PRIORITY`]). Since version 6.
+    pub priority: Option<i32>,
+    /// Whether, held by a peer or an obstacle ahead, its nominal input is turned to the
+    /// right before it is filtered again (default [`DEFAULT_KEEP_RIGHT`]). Since version 6.
+    pub keep_right: Option<bool>,
+}
+
+/// `keep_right` when neither the request nor the map sets it.
+pub const DEFAULT_KEEP_RIGHT: bool = true;
+/// The lowest `priority` accepted.
+pub const MIN_PRIORITY: i32 = -1_000_000;
+/// The highest `priority` accepted.
+pub const MAX_PRIORITY: i32 = 1_000_000;
+
+/// How two peers split their pair's constraint: `"half"` each, or by `"priority"`: the
+/// robot that goes first takes nine tenths of the rate at which the pair may close in,
+/// the robot that gives way one tenth, so it is the one that slows or stands aside. A
+/// pair splits by priority only when both of its robots ask for it; otherwise half each.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Share {
+    /// Half each, both robots alike.
+    #[default]
+    Half,
+    /// The robot of higher priority (then lesser id) goes first.
+    Priority,
+}
+
+impl Share {
+    /// Every rule.
+    pub const ALL: [Share; 2] = [Share::Half, Share::Priority];
+
+    /// The wire name.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Share::Half => "half",
+            Share::Priority => "priority",
+        }
+    }
 }
 
 /// The order of the CBF constraint.
@@ -128,6 +172,9 @@ impl ParamsPatch {
             robot_d_safe: self.robot_d_safe.or(base.robot_d_safe),
             peers: self.peers.or(base.peers),
             fleet_ttl_s: self.fleet_ttl_s.or(base.fleet_ttl_s),
+            share: self.share.or(base.share),
+            priority: self.priority.or(base.priority),
+            keep_right: self.keep_right.or(base.keep_right),
         }
     }
 }
@@ -226,4 +273,56 @@ pub struct MapAck {
     pub version: u64,
     /// Obstacles it now holds.
     pub obstacles: usize,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::Format;
+
+    /// The right-of-way parameters of version 6: by name in JSON, after `fleet_ttl_s` in
+    /// postcard (`share` as its variant index), and taken from the base where unset.
+    #[test]
+    fn the_right_of_way_parameters_travel_as_documented() {
+        let patch: ParamsPatch =
+            serde_json::from_str(r#"{"share": "priority", "priority": -3, "keep_right": false}"#)
+                .unwrap();
+        assert_eq!(
+            (patch.share, patch.priority, patch.keep_right),
+            (Some(Share::Priority), Some(-3), Some(false))
+        );
+        let mut want = vec![0; 9];
+        want.extend([1, 1, 1, 5, 1, 0]); // priority 1, zigzag −3, false
+        assert_eq!(postcard::to_stdvec(&patch).unwrap(), want);
+        for format in [Format::Json, Format::Postcard] {
+            assert_eq!(
+                format.decode::<ParamsPatch>(&format.encode(&patch)),
+                Ok(patch.clone())
+            );
+        }
+        let e = Format::Json
+            .decode::<ParamsPatch>(br#"{"share": "third"}"#)
+            .unwrap_err();
+        assert!(
+            e.message.contains("half") && e.message.contains("priority"),
+            "{e}"
+        );
+        let base = ParamsPatch {
+            share: Some(Share::Half),
+            priority: Some(7),
+            keep_right: Some(true),
+            ..ParamsPatch::default()
+        };
+        let merged = patch.or(&base);
+        assert_eq!(
+            (merged.share, merged.priority, merged.keep_right),
+            (Some(Share::Priority), Some(-3), Some(false))
+        );
+        let inherited = ParamsPatch::default().or(&base);
+        assert_eq!(inherited.priority, Some(7));
+        for share in Share::ALL {
+            let json = serde_json::to_string(&share).unwrap();
+            assert_eq!(json, format!("{:?}", share.as_str()));
+        }
+    }
 }

@@ -142,7 +142,7 @@ mod tests {
     use super::*;
     use crate::messages::Limits;
     use crate::messages::{
-        BarrierKind, BatchRequest, FilterOutcome, FilterReply, LeastBarrier, ShapeRef,
+        BarrierKind, BatchRequest, FilterOutcome, FilterReply, Holder, LeastBarrier, ShapeRef,
     };
     use crate::Format;
 
@@ -203,6 +203,10 @@ mod tests {
                 id: "w".into(),
                 h: 0.5,
             }),
+            blocked_by: vec![Holder {
+                kind: BarrierKind::Peer,
+                id: "r2".into(),
+            }],
             barriers: Vec::new(),
             compute_us: 0.0,
         };
@@ -215,12 +219,15 @@ mod tests {
         want.extend(b"obstacle");
         want.extend([1, b'w']);
         want.extend(0.5f64.to_le_bytes());
+        want.extend([1, 4]); // one holder (since version 6)
+        want.extend(b"peer");
+        want.extend([2, b'r', b'2']);
         want.push(0); // no barriers
         want.extend(0.0f64.to_le_bytes());
         assert_eq!(Format::Postcard.encode(&reply), want);
         assert_eq!(
             String::from_utf8(Format::Json.encode(&reply)).unwrap(),
-            r#"{"u":[1.0],"status":"optimal","violation":0.0,"map_version":2,"least":{"kind":"obstacle","id":"w","h":0.5},"barriers":[],"compute_us":0.0}"#
+            r#"{"u":[1.0],"status":"optimal","violation":0.0,"map_version":2,"least":{"kind":"obstacle","id":"w","h":0.5},"blocked_by":[{"kind":"peer","id":"r2"}],"barriers":[],"compute_us":0.0}"#
         );
         for format in [Format::Json, Format::Postcard] {
             let back: FilterReply = format.decode_reply(&format.encode(&reply)).unwrap();

@@ -33,6 +33,13 @@ pub struct RobotEntry {
     pub at: Instant,
     /// How long the entry counts.
     pub ttl: Duration,
+    /// Its priority, when it splits its pairs by priority; `None` when half each.
+    pub priority: Option<i32>,
+    /// Since when it has been held without a break, if its reply said it was held. The
+    /// table keeps the first of a run of held entries (see [`MapFleet::put_robot`]).
+    ///
+    /// [`MapFleet::put_robot`]: super::MapFleet::put_robot
+    pub held_since: Option<Instant>,
 }
 
 /// An agent's latest sample.
@@ -78,4 +85,6 @@ pub struct Neighbour {
     /// Its place in the batch being filtered, for one of the batch's own robots: the
     /// batch evaluates a pair of its robots once for both.
     pub batch_index: Option<usize>,
+    /// A robot's priority, when it splits its pairs by priority.
+    pub priority: Option<i32>,
 }

@@ -108,6 +108,7 @@ pub(super) fn predict_robot(id: &Arc<str>, e: &RobotEntry, now: Instant) -> Read
         margin: 2.0 * e.rate * dt,
         speed: e.rate,
         batch_index: None,
+        priority: e.priority,
     })
 }
 
@@ -132,5 +133,6 @@ pub(super) fn predict_agent(id: &Arc<str>, e: &AgentEntry, now: Instant) -> Read
         margin: (e.max_speed + e.velocity.norm()) * dt,
         speed: e.max_speed,
         batch_index: None,
+        priority: None,
     })
 }

@@ -14,6 +14,7 @@ use rustc_hash::FxBuildHasher;
 
 use super::contest::{is_flip, position, Contest, Event};
 use super::entry::{AgentEntry, EntryKind, RobotEntry};
+use super::expiry::expired;
 use super::extent::{Extent, Extents};
 use super::tag::{Tag, TagKeys, NO_TAG};
 
@@ -71,8 +72,9 @@ impl MapFleet {
     }
 
     /// Stores robot `id`'s latest entry, from the batch tagged `tag` or from a request of
-    /// its own ([`NO_TAG`]).
-    pub fn put_robot(&self, id: &str, entry: RobotEntry, tag: Tag) {
+    /// its own ([`NO_TAG`]). An entry held since now, after one held that still counted,
+    /// is held since that one's start.
+    pub fn put_robot(&self, id: &str, mut entry: RobotEntry, tag: Tag) {
         let pose = entry.model.pose(&entry.state);
         let (centre, _) = pose.bounding_circle_of(&entry.shape);
         let cell = lattice().cell_of(&centre);
@@ -84,6 +86,12 @@ impl MapFleet {
             Entry::Occupied(mut o) => {
                 let (last, c, was, before) = o.get();
                 let flip = is_flip(last, *before, here, at);
+                // A hold goes on from the last entry while that entry still counted.
+                if let (Some(since), Some(then)) = (&mut entry.held_since, last.held_since) {
+                    if !expired(last.at, last.ttl, at) {
+                        *since = then;
+                    }
+                }
                 self.extents
                     .replace(Some(Extent::of_robot(last)), Some(extent));
                 let (from, earlier) = ((*c, *was), position(last));

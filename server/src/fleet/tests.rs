@@ -23,6 +23,8 @@ fn robot(x: f64, y: f64, vx: f64, at: Instant) -> RobotEntry {
         rate: 1.0,
         at,
         ttl: Duration::from_millis(500),
+        priority: None,
+        held_since: None,
     }
 }
 
@@ -142,6 +144,8 @@ fn entries_left_unpredicted_are_all_out_of_reach() {
                     rate: 1.0 + 2.0 * 1.3,
                     at,
                     ttl: Duration::from_secs(1),
+                    priority: None,
+                    held_since: None,
                 };
                 fleet.put_robot(&format!("r{k}"), e.clone(), NO_TAG);
                 entries.push(predict_robot(&Arc::from(format!("r{k}")), &e, now));
@@ -360,4 +364,35 @@ fn the_contested_list_is_bounded() {
     assert_eq!(listed.len(), MAX_CONTESTED_LISTED);
     assert_eq!((listed[0].robot.as_str(), listed[0].refused), ("noisy", 3));
     assert_eq!(listed[1].robot, "fake000");
+}
+
+/// A robot held in entry after entry is held since the first of them; a free entry ends
+/// the run, and so does an entry that had expired before the next came.
+#[test]
+fn a_hold_runs_from_its_first_entry_until_a_free_one_or_a_gap() {
+    let fleet = MapFleet::default();
+    let t0 = Instant::now();
+    let at = |ms: u64| t0 + Duration::from_millis(ms);
+    let held = |ms: u64| RobotEntry {
+        held_since: Some(at(ms)),
+        ..robot(0.0, 0.0, 0.0, at(ms))
+    };
+    let blocked = |ms: u64| {
+        let table = fleet.table("m", at(ms));
+        (table.robots[0].blocked_s, fleet.blocked(at(ms)))
+    };
+    fleet.put_robot("r", held(0), NO_TAG);
+    fleet.put_robot("r", held(200), NO_TAG);
+    let (s, (count, longest)) = blocked(250);
+    assert!((s - 0.2).abs() < 1e-9 && count == 1 && (longest - 0.2).abs() < 1e-9);
+    fleet.put_robot("r", robot(0.0, 0.0, 0.0, at(300)), NO_TAG);
+    assert_eq!(blocked(300), (0.0, (0, 0.0)));
+    fleet.put_robot("r", held(400), NO_TAG);
+    fleet.put_robot("r", held(1_000), NO_TAG); // 600 ms after an entry that counts 500 ms
+    assert_eq!(blocked(1_000), (0.0, (1, 0.0)));
+    fleet.put_robot("r", held(1_100), NO_TAG);
+    let (s, _) = blocked(1_100);
+    assert!((s - 0.1).abs() < 1e-9, "{s}");
+    // An expired entry is not counted.
+    assert_eq!(fleet.blocked(at(2_000)), (0, 0.0));
 }

@@ -22,6 +22,9 @@ impl MapFleet {
                 u: e.0.u.clone(),
                 age_s: age(e.0.at),
                 contested: self.is_contested(e.key(), now),
+                blocked_s: e.0.held_since.map_or(0.0, |since| {
+                    e.0.at.saturating_duration_since(since).as_secs_f64()
+                }),
             })
             .collect();
         let mut agents: Vec<FleetAgent> = self
@@ -42,5 +45,16 @@ impl MapFleet {
             robots,
             agents,
         }
+    }
+
+    /// How many live robots are held, and the longest any of them has been held without
+    /// a break (to its latest entry), seconds. Reads every robot's entry once.
+    pub fn blocked(&self, now: Instant) -> (u64, f64) {
+        (self.robots.iter())
+            .filter(|e| !expired(e.0.at, e.0.ttl, now))
+            .filter_map(|e| Some(e.0.at.saturating_duration_since(e.0.held_since?)))
+            .fold((0, 0.0), |(count, longest), held| {
+                (count + 1, f64::max(longest, held.as_secs_f64()))
+            })
     }
 }

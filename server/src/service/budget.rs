@@ -38,7 +38,7 @@ use polycbf_proto::limits::{
 use polycbf_proto::{ErrorBody, ErrorCode, Format};
 
 use super::Robot;
-use crate::fleet::Neighbour;
+use crate::fleet::{EntryKind, Neighbour};
 use crate::store::Map;
 
 /// A robot's own share of a request, work units: decoding its item, resolving it,
@@ -81,7 +81,8 @@ impl Add for Work {
 impl Robot {
     /// The most QP rows one of its pairs adds: the pair's own barrier and, for a model
     /// that turns, the two support barriers at sd's kink; under the high-order CBF each
-    /// with its turn row.
+    /// with its turn row. An agent's pair adds its held-still barrier too, so counts
+    /// twice (see [`Self::work`]).
     fn rows_per_pair(&self) -> usize {
         let barriers = if self.model == Model::SingleIntegrator {
             1
@@ -111,8 +112,12 @@ impl Robot {
             .map(|&i| pair(map.obstacles[i].len()))
             .sum();
         let pairs = self.near.len() + neighbours.len();
-        let movers: usize = neighbours.map(|n| pair(n.shape.len())).sum();
-        let rows = pairs.saturating_mul(self.rows_per_pair());
+        let (mut movers, mut agents) = (0, 0);
+        for n in neighbours {
+            movers += pair(n.shape.len());
+            agents += usize::from(n.kind == EntryKind::Agent);
+        }
+        let rows = (pairs + agents).saturating_mul(self.rows_per_pair());
         Work {
             units: (ROBOT_WORK + obstacles + movers)
                 .saturating_add(CANDIDATE_WORK.saturating_mul(candidates))
@@ -150,8 +155,9 @@ impl Robot {
     ) -> usize {
         let (state, input) = (self.model.state_dim(), self.model.input_dim());
         let count = self.near.len() + neighbours.len();
-        let (mut least, mut barriers) = (0, 0);
+        let (mut least, mut barriers, mut holders) = (0, 0, 0);
         let mut add = |id: &str| {
+            holders += format.holder_bound(id);
             if self.reply.least {
                 least = least.max(format.least_bound(id));
             }
@@ -162,7 +168,7 @@ impl Robot {
         (self.near.iter()).for_each(|&k| add(&map.state.obstacles[k].id));
         neighbours.for_each(&mut add);
         let listed = if self.reply.barriers { count } else { 0 };
-        format.reply_bound(input, listed) + least + barriers
+        format.reply_bound(input, listed, count) + least + barriers + holders
     }
 }
 
@@ -441,8 +447,11 @@ mod tests {
         let state = Model::ALL.iter().map(|m| m.state_dim()).max().unwrap();
         assert!(state <= MAX_VECTOR);
         let input = Model::INPUT_DIM;
-        let largest = Format::Json.reply_bound(input, MAX_BARRIERS_PER_ROBOT)
-            + MAX_BARRIERS_PER_ROBOT * Format::Json.barrier_bound(state, input, &id);
+        let largest =
+            Format::Json.reply_bound(input, MAX_BARRIERS_PER_ROBOT, MAX_BARRIERS_PER_ROBOT)
+                + MAX_BARRIERS_PER_ROBOT
+                    * (Format::Json.barrier_bound(state, input, &id)
+                        + Format::Json.holder_bound(&id));
         assert!(largest * 8 < MAX_REPLY_BYTES, "{largest}");
     }
 }

@@ -21,9 +21,9 @@ use polycbf_core::model::Model;
 use polycbf_core::ConvexPolygon;
 use polycbf_proto::limits::{MAX_MAP_COORDINATE, MAX_SPEED};
 use polycbf_proto::{
-    ErrorBody, ErrorCode, Limits, MapLimits, MapState, MapSummary, Order, ParamsPatch,
-    DEFAULT_D_SAFE, DEFAULT_EPSILON, DEFAULT_FLEET_TTL_S, DEFAULT_GAMMA, DEFAULT_ROBOT_D_SAFE,
-    MAX_BODY_RADIUS, MAX_FLEET_TTL_S,
+    ErrorBody, ErrorCode, Limits, MapLimits, MapState, MapSummary, Order, ParamsPatch, Share,
+    DEFAULT_D_SAFE, DEFAULT_EPSILON, DEFAULT_FLEET_TTL_S, DEFAULT_GAMMA, DEFAULT_KEEP_RIGHT,
+    DEFAULT_ROBOT_D_SAFE, MAX_BODY_RADIUS, MAX_FLEET_TTL_S, MAX_PRIORITY, MIN_PRIORITY,
 };
 
 /// A map ready for the filter.
@@ -48,6 +48,12 @@ pub struct FleetParams {
     pub robot_d_safe: f64,
     /// How long an entry counts.
     pub ttl: Duration,
+    /// How it splits a pair's constraint with a peer.
+    pub share: Share,
+    /// Its place in the order of way under [`Share::Priority`].
+    pub priority: i32,
+    /// Whether a robot held by a peer or an obstacle ahead turns right.
+    pub keep_right: bool,
 }
 
 impl FleetParams {
@@ -68,10 +74,22 @@ impl FleetParams {
             "fleet_ttl_s",
             patch.fleet_ttl_s.unwrap_or(DEFAULT_FLEET_TTL_S),
         )?;
+        let priority = patch.priority.unwrap_or(0);
+        if !(MIN_PRIORITY..=MAX_PRIORITY).contains(&priority) {
+            ParamError::check(
+                "priority",
+                f64::from(priority),
+                false,
+                format!("must be between {MIN_PRIORITY} and {MAX_PRIORITY}"),
+            )?;
+        }
         Ok(Self {
             peers: patch.peers.unwrap_or(true),
             robot_d_safe,
             ttl,
+            share: patch.share.unwrap_or_default(),
+            priority,
+            keep_right: patch.keep_right.unwrap_or(DEFAULT_KEEP_RIGHT),
         })
     }
 
@@ -243,6 +261,8 @@ impl Map {
             map: self.state.map.clone(),
             version: self.state.version,
             obstacles: self.state.obstacles.len(),
+            blocked_robots: 0,
+            longest_blocked_s: 0.0,
         }
     }
 }

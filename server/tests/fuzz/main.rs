@@ -14,7 +14,7 @@ use harness::{Harness, DEMO};
 use polycbf_proto::limits::{MAX_BATCH, MAX_OBSTACLES, MAX_PAYLOAD_BYTES, MAX_VERTICES};
 use polycbf_proto::{
     AgentSample, BatchItem, BatchRequest, FilterRequest, Format, MapLimits, MapUpdate,
-    ObstacleSpec, Order, ParamsPatch, ShapeRef,
+    ObstacleSpec, Order, ParamsPatch, ShapeRef, Share,
 };
 use proptest::prelude::*;
 use proptest::test_runner::Config;
@@ -155,12 +155,23 @@ fn params() -> BoxedStrategy<Option<ParamsPatch>> {
         2 => (or_wild(0.1..5.0, 6), or_wild(0.1..5.0, 6))
             .prop_map(|(alpha1, alpha2)| Some(Order::High { alpha1, alpha2 })),
     ];
+    let share = prop::option::of(prop_oneof![Just(Share::Half), Just(Share::Priority)]);
+    let priority = prop::option::of(prop_oneof![
+        3 => -10i32..10,
+        1 => any::<i32>(),
+    ]);
+    let way = (share, priority, prop::option::of(any::<bool>()));
     let patch = (
         (gain(), gain(), gain(), bounds(), bounds()),
         (order, gain(), prop::option::of(any::<bool>()), gain()),
+        way,
     )
         .prop_map(
-            |((gamma, d_safe, epsilon, u_min, u_max), (order, robot_d_safe, peers, ttl))| {
+            |(
+                (gamma, d_safe, epsilon, u_min, u_max),
+                (order, robot_d_safe, peers, ttl),
+                (share, priority, keep_right),
+            )| {
                 ParamsPatch {
                     gamma,
                     d_safe,
@@ -171,6 +182,9 @@ fn params() -> BoxedStrategy<Option<ParamsPatch>> {
                     robot_d_safe,
                     peers,
                     fleet_ttl_s: ttl,
+                    share,
+                    priority,
+                    keep_right,
                 }
             },
         );
