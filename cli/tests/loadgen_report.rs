@@ -44,13 +44,15 @@ fn the_report_has_the_fleet_fields() {
         "robot_collisions",
         "agent_collisions",
         "agent_caused",
+        "agent_moving_away",
+        "agent_moving_towards",
         "goals_reached",
         "goals_abandoned",
         "agent_samples",
     ] {
         assert!(r[field].is_u64(), "{field}: {}", r[field]);
     }
-    for field in ["min_clearance", "min_robot_clearance"] {
+    for field in ["min_clearance", "min_robot_clearance", "blocked_robot_s"] {
         assert!(r[field].is_f64(), "{field}: {}", r[field]);
     }
     assert_eq!(r["peers"], false);
@@ -65,12 +67,18 @@ fn the_report_has_the_fleet_fields() {
     .map(|f| r[f].as_u64().unwrap());
     let any = r["collisions"].as_u64().unwrap();
     assert!(any <= kinds.iter().sum::<u64>() && any >= *kinds.iter().max().unwrap());
+    // Every agent contact is at rest, moving away or moving towards, once.
+    let ways = ["agent_caused", "agent_moving_away", "agent_moving_towards"]
+        .map(|f| r[f].as_u64().unwrap());
+    assert_eq!(ways.iter().sum::<u64>(), kinds[2], "{r}");
+    assert_eq!(r["right_of_way"], "service");
     // Three agents a tick for the ticks the run had.
     let ticks = r["queries"]["sent"].as_u64().unwrap();
     assert!(r["agent_samples"].as_u64().unwrap() >= 3 * ticks.saturating_sub(1));
     for row in [
         "obstacle / robot ticks",
-        "agent ticks (agent's fault)",
+        "robot at rest / away / towards",
+        "blocked robot-seconds",
         "min robot clearance",
         "goals reached / given up",
         "peers / agents",

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use clap::Args;
 use polycbf_proto::ConnectArgs;
 
-use super::loadgen::{FleetArgs, FormatArg, LoadgenArgs, ModelArg};
+use super::loadgen::{Baseline, FleetArgs, FormatArg, LoadgenArgs, ModelArg};
 use crate::loadgen;
 
 /// Options of `polycbf demo`: a fleet against an embedded server with the warehouse map.
@@ -36,8 +36,9 @@ pub struct DemoArgs {
 }
 
 impl DemoArgs {
-    /// The load run the demo is: embedded, batched unless `--per-robot`, the report as
-    /// JSON and the trajectories as SVG in `out`.
+    /// The load run the demo is: embedded, batched unless `--per-robot`, then the same
+    /// run with peers off for the goals a fleet reaches when its robots drive through
+    /// each other; the report as JSON and the trajectories as SVG in `out`.
     pub fn loadgen(&self) -> LoadgenArgs {
         LoadgenArgs {
             map: loadgen::DEFAULT_MAP.to_string(),
@@ -52,7 +53,7 @@ impl DemoArgs {
             deadline_ms: None,
             epsilon: None,
             format: FormatArg::Postcard,
-            baseline: None,
+            baseline: Some(Baseline::PeersOff),
             json: Some(self.out.join("report.json")),
             svg: Some(self.out.join("trajectories.svg")),
             embedded: true,

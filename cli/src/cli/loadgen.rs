@@ -7,14 +7,14 @@ use std::time::Duration;
 use anyhow::Context;
 use clap::{Args, ValueEnum};
 use polycbf_core::model::Model;
-use polycbf_proto::{ConnectArgs, Format, DEFAULT_ENDPOINT};
+use polycbf_proto::{ConnectArgs, Format, Share, DEFAULT_ENDPOINT};
 
 use super::progress::progress;
 use crate::embedded::{Embedded, EmbeddedOptions};
 use crate::loadgen::echo::{self, Echo};
 use crate::loadgen::report::LoadReport;
 use crate::loadgen::world::World;
-use crate::loadgen::{self, LoadConfig, Robot, Target};
+use crate::loadgen::{self, LoadConfig, RightOfWay, Robot, Target};
 use crate::plot;
 use polycbf_client::{Client, ClientError};
 
@@ -60,6 +60,30 @@ pub enum FormatArg {
 pub enum Baseline {
     /// A bare echo queryable answering with the service's reply size.
     Echo,
+    /// The same run with peers off: the goals a fleet reaches when its robots drive
+    /// through each other.
+    #[value(name = "peers-off")]
+    PeersOff,
+}
+
+/// Who gets the robots past each other, on the command line.
+#[derive(Debug, Clone, Copy, ValueEnum, PartialEq, Eq)]
+pub enum RightOfWayArg {
+    /// The service's rule of the road; the robots send plain go-to-goal inputs.
+    Service,
+    /// The load generator's own right-hand bias in the nominal input.
+    Own,
+    /// Neither: plain go-to-goal.
+    None,
+}
+
+/// How a pair of robots splits its constraint, on the command line.
+#[derive(Debug, Clone, Copy, ValueEnum, PartialEq, Eq)]
+pub enum ShareArg {
+    /// Half each.
+    Half,
+    /// By priority: by default the lesser robot name goes first.
+    Priority,
 }
 
 /// Whether the robots see each other, on the command line.
@@ -84,6 +108,12 @@ pub struct FleetArgs {
     /// `{map}-NxN` before the run): the tiled warehouses of docs/benchmarks.md.
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..=8))]
     pub tiles: u16,
+    /// Who gets the robots past each other.
+    #[arg(long, value_enum, default_value_t = RightOfWayArg::Service)]
+    pub right_of_way: RightOfWayArg,
+    /// How a pair of robots splits its constraint (default: the map's).
+    #[arg(long, value_enum)]
+    pub share: Option<ShareArg>,
 }
 
 impl Default for FleetArgs {
@@ -92,6 +122,8 @@ impl Default for FleetArgs {
             peers: PeersArg::On,
             agents: 0,
             tiles: 1,
+            right_of_way: RightOfWayArg::Service,
+            share: None,
         }
     }
 }
@@ -189,6 +221,15 @@ impl LoadgenArgs {
             epsilon: self.epsilon,
             peers: self.fleet.peers == PeersArg::On,
             agents: self.fleet.agents,
+            right_of_way: match self.fleet.right_of_way {
+                RightOfWayArg::Service => RightOfWay::Service,
+                RightOfWayArg::Own => RightOfWay::Own,
+                RightOfWayArg::None => RightOfWay::None,
+            },
+            share: self.fleet.share.map(|s| match s {
+                ShareArg::Half => Share::Half,
+                ShareArg::Priority => Share::Priority,
+            }),
         }
     }
 
@@ -333,15 +374,38 @@ pub async fn execute(args: &LoadgenArgs) -> anyhow::Result<Outcome> {
                 .await?,
             )
         }
-        None => None,
+        _ => None,
     };
     let ratio = echo
         .as_ref()
         .map(|e| service.queries_per_s / e.queries_per_s.max(1e-9));
+    let peers_off = match args.baseline {
+        Some(Baseline::PeersOff) => {
+            let off = LoadConfig {
+                peers: false,
+                trace_hz: 0.0,
+                ..config.clone()
+            };
+            // The same robot names start over: the first run's entries must have expired,
+            // or the service would take the new starts for another sender on their ids.
+            let ttl = Duration::from_secs_f64(world.fleet_ttl_s.min(60.0) + 0.2);
+            tokio::time::sleep(ttl).await;
+            Some(
+                run_once(&world, &client, Target::Service, &off, args.quiet)
+                    .await?
+                    .0,
+            )
+        }
+        _ => None,
+    };
+    let goals_ratio = (peers_off.as_ref())
+        .map(|off| service.goals_reached as f64 / off.goals_reached.max(1) as f64);
     let report = LoadReport {
         service,
         echo,
         ratio,
+        peers_off,
+        goals_ratio,
     };
     let _ = client.session().close().await;
     if let Some(e) = embedded {
@@ -382,8 +446,12 @@ fn write_svg(
     shape: &polycbf_core::ConvexPolygon,
 ) -> anyhow::Result<()> {
     let r = &outcome.report.service;
+    let against = (outcome.report.peers_off.as_ref()).map_or(String::new(), |off| {
+        format!(" ({} with peers off)", off.goals_reached)
+    });
+    let blocked = outcome.robots.iter().filter(|r| r.blocked).count();
     let title = format!(
-        "{} robots ({}) in {} for {:.0} s at {} Hz: {} goals, min h {}, collision ticks: {} robot, {} obstacle",
+        "{} robots ({}) in {} for {:.0} s at {} Hz: {} goals{against}, {blocked} held at the end (edged), min h {}, collision ticks: {} robot, {} obstacle, {} driving into an agent",
         r.robots,
         r.model,
         r.map,
@@ -393,6 +461,7 @@ fn write_svg(
         r.min_h.map_or("-".into(), |h| format!("{h:.3} m")),
         r.robot_collisions,
         r.obstacle_collisions,
+        r.agent_moving_towards,
     );
     let tracks: Vec<plot::Track<'_>> = outcome
         .robots
@@ -400,6 +469,7 @@ fn write_svg(
         .map(|robot| plot::Track {
             samples: &robot.trace,
             collided: robot.collisions > 0,
+            blocked: robot.blocked,
         })
         .collect();
     plot::fleet(path, &title, &outcome.outlines, shape, &tracks)

@@ -3,6 +3,7 @@
 use std::time::Duration;
 
 use polycbf_core::model::Model;
+use polycbf_proto::Share;
 
 /// The map the load generator drives in when none is named: the demo warehouse.
 pub const DEFAULT_MAP: &str = "warehouse";
@@ -14,6 +15,22 @@ pub enum Target {
     Service,
     /// A bare echo queryable answering with the service's reply size (the baseline).
     Echo,
+}
+
+/// Who gets the robots past each other.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum RightOfWay {
+    /// The service's rule of the road (`keep_right`); the robots send plain go-to-goal
+    /// nominal inputs, as most clients do.
+    #[default]
+    Service,
+    /// The load generator's own bias in the nominal input ([`keep_right`]), the
+    /// service's rule off: for comparison.
+    ///
+    /// [`keep_right`]: super::keep_right
+    Own,
+    /// Neither: plain go-to-goal, the service's rule off.
+    None,
 }
 
 /// How a load run goes.
@@ -49,6 +66,11 @@ pub struct LoadConfig {
     pub peers: bool,
     /// Agents walking through the map, put to the service every tick.
     pub agents: usize,
+    /// Who gets the robots past each other.
+    pub right_of_way: RightOfWay,
+    /// How the robots split their pairs' constraints (the request's `share`; `None`
+    /// leaves it to the map).
+    pub share: Option<Share>,
 }
 
 impl Default for LoadConfig {
@@ -67,6 +89,8 @@ impl Default for LoadConfig {
             epsilon: None,
             peers: true,
             agents: 0,
+            right_of_way: RightOfWay::Service,
+            share: None,
         }
     }
 }

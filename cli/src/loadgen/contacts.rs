@@ -41,6 +41,8 @@ pub(super) struct Encounter {
     pub robot_sd: f64,
     /// Least signed distance to an agent, capped likewise, m.
     pub agent_sd: f64,
+    /// The unit vector from the robot's centre to that agent's.
+    pub agent_dir: [f64; 2],
     /// The gap between bounding circles to the closest robot ahead within
     /// [`keep_right::CLOSE`], m.
     pub ahead: Option<f64>,
@@ -51,6 +53,7 @@ impl Default for Encounter {
         Self {
             robot_sd: ROBOT_PREDICTION,
             agent_sd: ROBOT_PREDICTION,
+            agent_dir: [0.0; 2],
             ahead: None,
         }
     }
@@ -191,7 +194,11 @@ impl Bodies {
                     }
                 }
             } else if let Some(sd) = self.sd(k, pose, b, at, ROBOT_PREDICTION) {
-                met.agent_sd = met.agent_sd.min(sd);
+                if sd < met.agent_sd {
+                    let d = [at[0] - pose[0], at[1] - pose[1]];
+                    let l = length(d).max(f64::MIN_POSITIVE);
+                    (met.agent_sd, met.agent_dir) = (sd, [d[0] / l, d[1] / l]);
+                }
             }
         }
         met

@@ -31,7 +31,7 @@ use std::sync::Arc;
 
 use tokio::time::Instant;
 
-pub use config::{LoadConfig, Target, DEFAULT_MAP};
+pub use config::{LoadConfig, RightOfWay, Target, DEFAULT_MAP};
 use link::Link;
 pub use live::{live, Live};
 use polycbf_client::Client;

@@ -7,7 +7,7 @@ use hdrhistogram::Histogram;
 use polycbf_proto::FilterOutcome;
 use serde::Serialize;
 
-use super::config::{LoadConfig, Target};
+use super::config::{LoadConfig, RightOfWay, Target};
 use super::contacts::ROBOT_PREDICTION;
 use super::live::Live;
 use super::robot::Robot;
@@ -84,6 +84,8 @@ pub struct Report {
     pub robots: usize,
     /// Whether the service was asked to keep the robots off each other and the agents.
     pub peers: bool,
+    /// Who gave the right of way: `service`, `own` or `none`.
+    pub right_of_way: &'static str,
     /// How many agents walked through the map.
     pub agents: usize,
     /// Agent samples put to the service.
@@ -132,6 +134,14 @@ pub struct Report {
     /// Robot ticks in contact with an agent while the robot was at rest: the agent walked
     /// into it.
     pub agent_caused: u64,
+    /// Robot ticks in contact with an agent while the robot moved away from it (its
+    /// velocity towards the agent's centre at most 1 mm/s).
+    pub agent_moving_away: u64,
+    /// Robot ticks in contact with an agent while the robot moved towards it: the robot
+    /// drove into a person.
+    pub agent_moving_towards: u64,
+    /// Robot-seconds the replies said robots were held (`blocked_by` not empty).
+    pub blocked_robot_s: f64,
     /// Robots that collided at least once.
     pub robots_in_collision: usize,
     /// Robots that moved more than 0.1 m.
@@ -183,6 +193,11 @@ impl Report {
             model: config.model.name(),
             robots: robots.len(),
             peers: config.peers,
+            right_of_way: match config.right_of_way {
+                RightOfWay::Service => "service",
+                RightOfWay::Own => "own",
+                RightOfWay::None => "none",
+            },
             agents: config.agents,
             agent_samples: get(&live.agent_samples),
             rate_hz: config.rate_hz,
@@ -218,6 +233,9 @@ impl Report {
             robot_collisions: robots.iter().map(|r| r.robot_collisions).sum(),
             agent_collisions: robots.iter().map(|r| r.agent_collisions).sum(),
             agent_caused: robots.iter().map(|r| r.agent_caused).sum(),
+            agent_moving_away: robots.iter().map(|r| r.agent_moving_away).sum(),
+            agent_moving_towards: robots.iter().map(|r| r.agent_moving_towards).sum(),
+            blocked_robot_s: robots.iter().map(|r| r.blocked_s).sum(),
             robots_in_collision: robots.iter().filter(|r| r.collisions > 0).count(),
             robots_moved: robots.iter().filter(|r| r.travelled > 0.1).count(),
             min_travelled: robots
@@ -239,18 +257,20 @@ impl Report {
     }
 
     /// Whether the independent check found a collision the service should have
-    /// prevented: with an obstacle; with another robot or, unless the robot was at rest,
-    /// an agent, when the service was asked to keep the robots off them (`peers`).
+    /// prevented: with an obstacle; with another robot or, with the robot moving towards
+    /// it, an agent, when the service was asked to keep the robots off them (`peers`).
+    /// An agent may walk into a robot at rest or moving away: the robot cannot outrun it.
     pub fn collided(&self) -> bool {
         let obstacles = self.obstacle_collisions > 0 || self.min_clearance < -COLLISION_TOLERANCE;
         let others = self.robot_collisions > 0
             || self.min_robot_clearance < -COLLISION_TOLERANCE
-            || self.agent_collisions > self.agent_caused;
+            || self.agent_moving_towards > 0;
         obstacles || (self.peers && others)
     }
 }
 
-/// A run against the service, and optionally the echo baseline with the same load.
+/// A run against the service, and optionally a baseline with the same load: the echo,
+/// or the service with peers off.
 #[derive(Debug, Clone, Serialize)]
 pub struct LoadReport {
     /// Against the service.
@@ -259,12 +279,18 @@ pub struct LoadReport {
     pub echo: Option<Report>,
     /// Service queries/s over echo queries/s.
     pub ratio: Option<f64>,
+    /// Against the service with peers off: the robots drive through each other.
+    pub peers_off: Option<Report>,
+    /// Goals reached over those of the peers-off run.
+    pub goals_ratio: Option<f64>,
 }
 
 impl LoadReport {
     /// The report as a table.
     pub fn table(&self) -> String {
-        let reports: Vec<&Report> = std::iter::once(&self.service).chain(&self.echo).collect();
+        let reports: Vec<&Report> = (std::iter::once(&self.service).chain(&self.echo))
+            .chain(&self.peers_off)
+            .collect();
         let mut rows: Vec<(&str, Vec<String>)> = Vec::new();
         let mut row = |name: &'static str, f: &dyn Fn(&Report) -> String| {
             rows.push((name, reports.iter().map(|r| f(r)).collect()));
@@ -304,6 +330,10 @@ impl LoadReport {
         row("goals reached / given up", &|r| {
             format!("{} / {}", n(r.goals_reached), n(r.goals_abandoned))
         });
+        row("blocked robot-seconds", &|r| {
+            format!("{:.1}", r.blocked_robot_s)
+        });
+        row("right of way", &|r| r.right_of_way.to_string());
         row("min h (replies)", &|r| {
             r.min_h.map_or("-".into(), |h| format!("{h:.4} m"))
         });
@@ -326,8 +356,14 @@ impl LoadReport {
         row("  obstacle / robot ticks", &|r| {
             format!("{} / {}", n(r.obstacle_collisions), n(r.robot_collisions))
         });
-        row("  agent ticks (agent's fault)", &|r| {
-            format!("{} ({})", n(r.agent_collisions), n(r.agent_caused))
+        row("  agent ticks", &|r| n(r.agent_collisions));
+        row("    robot at rest / away / towards", &|r| {
+            format!(
+                "{} / {} / {}",
+                n(r.agent_caused),
+                n(r.agent_moving_away),
+                n(r.agent_moving_towards)
+            )
         });
         row("relaxed / infeasible", &|r| {
             format!("{} / {}", n(r.statuses.relaxed), n(r.statuses.infeasible))
@@ -355,7 +391,12 @@ impl LoadReport {
         let mut out = String::new();
         let _ = write!(out, "{:width$}", "");
         for r in &reports {
-            let _ = write!(out, "  {:>col$}", r.target);
+            let label = if r.target == "service" && !r.peers {
+                "peers off"
+            } else {
+                r.target
+            };
+            let _ = write!(out, "  {label:>col$}");
         }
         out.push('\n');
         for (name, values) in rows {
@@ -371,6 +412,9 @@ impl LoadReport {
                 out,
                 "(the echo's robots drive u_nom unfiltered: its collisions are what the filter prevents)"
             );
+        }
+        if let Some(ratio) = self.goals_ratio {
+            let _ = writeln!(out, "goals reached over the peers-off run's: {ratio:.2}");
         }
         if let Some(e) = &self.service.first_error {
             let _ = writeln!(out, "first error: {e}");

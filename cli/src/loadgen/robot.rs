@@ -6,7 +6,7 @@ use polycbf_core::sim::step;
 use polycbf_proto::{FilterOutcome, FilterReply, FilterRequest, ParamsPatch, ReplyParts};
 use rand::rngs::StdRng;
 
-use super::config::LoadConfig;
+use super::config::{LoadConfig, RightOfWay};
 use super::contacts::{Encounter, ROBOT_PREDICTION};
 use super::keep_right;
 use super::live::{Contacts, Live};
@@ -51,6 +51,14 @@ pub struct Robot {
     pub agent_collisions: u64,
     /// Of those, ticks the robot was at rest: the agent walked into it.
     pub agent_caused: u64,
+    /// Of those, ticks the robot was moving, but away from the agent.
+    pub agent_moving_away: u64,
+    /// Of those, ticks the robot was moving towards the agent.
+    pub agent_moving_towards: u64,
+    /// Seconds its replies said it was held (`blocked_by` not empty).
+    pub blocked_s: f64,
+    /// Whether its last reply said it was held.
+    pub blocked: bool,
     /// Smallest clearance to an obstacle seen by the independent check, m.
     pub min_clearance: f64,
     /// Smallest clearance to another robot seen by the independent check, m (capped at
@@ -62,6 +70,8 @@ pub struct Robot {
     on_obstacle: bool,
     /// Whether the robot was at rest over this tick.
     at_rest: bool,
+    /// Its mean velocity over this tick, m/s.
+    velocity: [f64; 2],
     best: f64,
     since_best: f64,
     rng: StdRng,
@@ -95,6 +105,11 @@ impl Robot {
             robot_collisions: 0,
             agent_collisions: 0,
             agent_caused: 0,
+            agent_moving_away: 0,
+            agent_moving_towards: 0,
+            blocked_s: 0.0,
+            blocked: false,
+            velocity: [0.0; 2],
             min_clearance: f64::INFINITY,
             min_robot_clearance: ROBOT_PREDICTION,
             ahead: None,
@@ -127,8 +142,11 @@ impl Robot {
         margin_gain: f64,
     ) -> FilterRequest {
         let model = config.model;
-        let u_nom =
-            keep_right::nominal(model, &self.x, self.goal, self.ahead, &bounds.0, &bounds.1);
+        let ahead = match config.right_of_way {
+            RightOfWay::Own => self.ahead,
+            RightOfWay::Service | RightOfWay::None => None,
+        };
+        let u_nom = keep_right::nominal(model, &self.x, self.goal, ahead, &bounds.0, &bounds.1);
         let epsilon = config.epsilon.unwrap_or_else(|| {
             // Where h settles, put the most h can fall in one tick of held input.
             let (p_rate, theta_rate) = model.pose_rate_bound(&self.x, &bounds.0, &bounds.1);
@@ -140,7 +158,7 @@ impl Robot {
             model: model.name().to_string(),
             state: self.x.clone(),
             u_nom,
-            params: params(epsilon, config.peers),
+            params: params(epsilon, config),
             reply: Some(ReplyParts::LEAST.names()),
         }
     }
@@ -160,6 +178,10 @@ impl Robot {
         let u = match answer {
             Answer::Filtered(reply) => {
                 live.record_reply(&reply);
+                self.blocked = reply.is_blocked();
+                if self.blocked {
+                    self.blocked_s += config.dt();
+                }
                 (reply.status != FilterOutcome::Infeasible).then_some(reply.u)
             }
             Answer::Echoed(u_nom) => Some(u_nom),
@@ -178,6 +200,9 @@ impl Robot {
         self.ahead = met.ahead;
         self.min_robot_clearance = self.min_robot_clearance.min(met.robot_sd);
         let agent = met.agent_sd < -COLLISION_TOLERANCE;
+        // At rest, or else moving towards the agent it touches deepest or away.
+        let approach = self.velocity[0] * met.agent_dir[0] + self.velocity[1] * met.agent_dir[1];
+        let towards = agent && !self.at_rest && approach > AT_REST;
         let touched = Contacts {
             any: 0,
             obstacle: u64::from(self.on_obstacle),
@@ -194,6 +219,8 @@ impl Robot {
         self.robot_collisions += touched.robot;
         self.agent_collisions += touched.agent;
         self.agent_caused += touched.agent_caused;
+        self.agent_moving_towards += u64::from(towards);
+        self.agent_moving_away += u64::from(agent && !self.at_rest && !towards);
         touched
     }
 
@@ -203,6 +230,7 @@ impl Robot {
         let dt = config.dt();
         let before = [self.x[0], self.x[1]];
         self.x = step(config.model, &self.x, u, dt, SUBSTEPS);
+        self.velocity = [(self.x[0] - before[0]) / dt, (self.x[1] - before[1]) / dt];
         self.travelled += (self.x[0] - before[0]).hypot(self.x[1] - before[1]);
         let clearance = world.clearance(config.model, &self.x);
         self.min_clearance = self.min_clearance.min(clearance);
@@ -241,14 +269,18 @@ impl Robot {
 
 /// A request's parameters: the margin `epsilon` when positive, and `peers: false` when
 /// the robots are not to see each other; none when neither.
-fn params(epsilon: f64, peers: bool) -> Option<ParamsPatch> {
-    let epsilon = (epsilon > 0.0).then_some(epsilon);
-    let peers = (!peers).then_some(false);
-    (epsilon.is_some() || peers.is_some()).then(|| ParamsPatch {
-        epsilon,
-        peers,
+/// The parameters a robot's request carries: the margin when there is one, `peers:
+/// false` when peers are off, the run's share, and `keep_right: false` unless the
+/// service gives the right of way; `None` when that is nothing.
+fn params(epsilon: f64, config: &LoadConfig) -> Option<ParamsPatch> {
+    let patch = ParamsPatch {
+        epsilon: (epsilon > 0.0).then_some(epsilon),
+        peers: (!config.peers).then_some(false),
+        share: config.share,
+        keep_right: (config.right_of_way != RightOfWay::Service).then_some(false),
         ..ParamsPatch::default()
-    })
+    };
+    (patch != ParamsPatch::default()).then_some(patch)
 }
 
 /// Whether a robot that ends a tick at state `x` under control `u` is at rest: it
@@ -284,34 +316,42 @@ pub fn brake(model: Model, x: &[f64], dt: f64) -> Vec<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use polycbf_proto::Share;
 
-    /// The request's parameters as before robots saw each other (the margin alone), and
-    /// `peers: false` with every request when asked, margin or not.
+    /// The request's parameters: the margin, `peers: false` when asked, the run's share,
+    /// and `keep_right: false` unless the service gives the right of way; nothing when
+    /// all are the map's.
     #[test]
-    fn params_carry_the_margin_and_peers_off() {
-        assert_eq!(params(0.0, true), None);
-        assert_eq!(
-            params(0.02, true),
+    fn params_carry_the_margin_peers_off_and_the_right_of_way() {
+        let run = |peers: bool, right_of_way: RightOfWay, share: Option<Share>| LoadConfig {
+            peers,
+            right_of_way,
+            share,
+            ..LoadConfig::default()
+        };
+        let service = run(true, RightOfWay::Service, None);
+        assert_eq!(params(0.0, &service), None);
+        let patch = |epsilon, peers, share, keep_right| {
             Some(ParamsPatch {
-                epsilon: Some(0.02),
+                epsilon,
+                peers,
+                share,
+                keep_right,
                 ..ParamsPatch::default()
             })
-        );
+        };
+        assert_eq!(params(0.02, &service), patch(Some(0.02), None, None, None));
+        let off = run(false, RightOfWay::Service, None);
         assert_eq!(
-            params(0.02, false),
-            Some(ParamsPatch {
-                epsilon: Some(0.02),
-                peers: Some(false),
-                ..ParamsPatch::default()
-            })
+            params(0.02, &off),
+            patch(Some(0.02), Some(false), None, None)
         );
-        assert_eq!(
-            params(0.0, false),
-            Some(ParamsPatch {
-                peers: Some(false),
-                ..ParamsPatch::default()
-            })
-        );
+        assert_eq!(params(0.0, &off), patch(None, Some(false), None, None));
+        for way in [RightOfWay::Own, RightOfWay::None] {
+            let own = run(true, way, Some(Share::Priority));
+            let want = patch(None, None, Some(Share::Priority), Some(false));
+            assert_eq!(params(0.0, &own), want, "{way:?}");
+        }
     }
 
     #[test]

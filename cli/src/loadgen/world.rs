@@ -65,6 +65,9 @@ pub struct World {
     pub gamma: f64,
     /// The CBF order the map asks for (`defaults.order`; `None`: the model's default).
     pub order: Option<Order>,
+    /// How long the service counts a robot's entry (`defaults.fleet_ttl_s`, else the
+    /// protocol's default), s.
+    pub fleet_ttl_s: f64,
     obstacles: Vec<Obstacle>,
     /// The obstacles' boxes on a grid: the broad phase of [`World::nearest_obstacle`].
     grid: BoxGrid,
@@ -150,6 +153,7 @@ impl World {
             shape_ref,
             gamma: map.defaults.gamma.unwrap_or(polycbf_proto::DEFAULT_GAMMA),
             order: map.defaults.order,
+            fleet_ttl_s: (map.defaults.fleet_ttl_s).unwrap_or(polycbf_proto::DEFAULT_FLEET_TTL_S),
             obstacles,
             grid: BoxGrid::new(boxes, CELL),
             lo,

@@ -15,10 +15,12 @@ pub struct Track<'a> {
     pub samples: &'a [[f64; 4]],
     /// Whether the robot ever collided (drawn in red).
     pub collided: bool,
+    /// Whether the robot was held at the end (its outline drawn in black).
+    pub blocked: bool,
 }
 
 /// Writes an SVG of every robot's trajectory over the map's obstacles, with the robots'
-/// outlines at the end.
+/// outlines at the end (edged in black where the robot is held).
 pub fn fleet(
     path: &Path,
     title: &str,
@@ -66,6 +68,9 @@ pub fn fleet(
                         .map(|v| (v.x, v.y))
                         .collect();
                     plot.fill(&outline, color.mix(0.9))?;
+                    if track.blocked {
+                        plot.outline(&outline, BLACK.stroke_width(2))?;
+                    }
                 }
             }
             Ok(())
