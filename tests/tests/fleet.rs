@@ -98,10 +98,16 @@ fn least_gap(model: Model, states: &[Vec<f64>], fixed: &[ParryPolygon]) -> f64 {
 }
 
 fn request(model: Model, x: &[f64], goal: [f64; 2]) -> FilterRequest {
+    nominal_request(model, x, goal, true)
+}
+
+/// A request heading for `goal` from `x`: go-to-goal, with a small right-hand bias of
+/// the client's own when `bias` says so (else the service's `keep_right` alone).
+fn nominal_request(model: Model, x: &[f64], goal: [f64; 2], bias: bool) -> FilterRequest {
     let (lo, hi) = model.default_bounds();
     // A small right-hand bias, as fleets drive: two robots meeting head on pass left to left.
     let mut u_nom = go_to_goal(model, x, goal, &GoToGoal::default(), &lo, &hi);
-    if model == Model::SingleIntegrator {
+    if bias && model == Model::SingleIntegrator {
         let (vx, vy) = (u_nom[0], u_nom[1]);
         u_nom = vec![vx + 0.15 * vy, vy - 0.15 * vx];
     }
@@ -132,6 +138,35 @@ async fn drive(
     batch: bool,
     fixed: &[ParryPolygon],
 ) -> (f64, Vec<f64>) {
+    let run = drive_with(client, model, (starts, goals), seconds, batch, fixed, true).await;
+    (run.least, run.left)
+}
+
+/// What [`drive_with`] saw.
+#[derive(Debug)]
+struct Run {
+    /// The least gap between two robots or a robot and `fixed`, m.
+    least: f64,
+    /// Each robot's distance to its goal at the end, m.
+    left: Vec<f64>,
+    /// When every robot was within [`ARRIVED`] of its goal, s, if they were.
+    arrived: Option<f64>,
+}
+
+/// A robot within this of its goal has arrived, m.
+const ARRIVED: f64 = 0.15;
+
+/// [`drive`], with the client's own right-hand bias or not (`bias`), stopping once
+/// every robot has arrived.
+async fn drive_with(
+    client: &Client,
+    model: Model,
+    (starts, goals): (&[Vec<f64>], &[[f64; 2]]),
+    seconds: f64,
+    batch: bool,
+    fixed: &[ParryPolygon],
+    bias: bool,
+) -> Run {
     // The last run's entries expire first (the maps' TTL is at most 0.5 s): its robots
     // are elsewhere, and a robot's state far from its live entry is refused.
     tokio::time::sleep(Duration::from_millis(600)).await;
@@ -139,11 +174,17 @@ async fn drive(
     let mut x: Vec<Vec<f64>> = starts.to_vec();
     let mut least = least_gap(model, &x, fixed);
     let ticks = (seconds / DT) as usize;
-    for _ in 0..ticks {
+    let left = |x: &[Vec<f64>]| -> Vec<f64> {
+        (x.iter().zip(goals))
+            .map(|(x, g)| (x[0] - g[0]).hypot(x[1] - g[1]))
+            .collect()
+    };
+    let mut arrived = None;
+    for tick in 0..ticks {
         let requests: Vec<FilterRequest> = x
             .iter()
             .zip(goals)
-            .map(|(x, g)| request(model, x, *g))
+            .map(|(x, g)| nominal_request(model, x, *g, bias))
             .collect();
         let controls: Vec<Vec<f64>> = if batch {
             let batch = BatchRequest {
@@ -174,13 +215,16 @@ async fn drive(
             *x = step(model, x, u, DT, 4);
         }
         least = least.min(least_gap(model, &x, fixed));
+        if left(&x).iter().all(|d| *d < ARRIVED) {
+            arrived = Some((tick + 1) as f64 * DT);
+            break;
+        }
     }
-    let left = x
-        .iter()
-        .zip(goals)
-        .map(|(x, g)| (x[0] - g[0]).hypot(x[1] - g[1]))
-        .collect();
-    (least, left)
+    Run {
+        least,
+        left: left(&x),
+        arrived,
+    }
 }
 
 fn state(model: Model, p: [f64; 2], heading: f64) -> Vec<f64> {
@@ -272,6 +316,55 @@ async fn eight_robots_swap_round_a_pillar_without_contact() {
         )
         .await;
         assert!(least > 0.0, "batch {batch}: least gap {least}");
+    }
+    server.stop().await;
+}
+
+/// Eight single integrators swapping antipodal points of a 3 m circle round a 0.6 m
+/// pillar, sending plain go-to-goal inputs (no rule of the road of their own), per robot
+/// and batched: the service's `keep_right` gets every one of them to its goal, and none
+/// touches another or the pillar.
+#[tokio::test(flavor = "multi_thread")]
+async fn eight_robots_swap_round_a_pillar_on_the_service_right_of_way() {
+    let pillar: Vec<[f64; 2]> = (0..8)
+        .map(|k| {
+            let a = k as f64 * std::f64::consts::TAU / 8.0;
+            [0.3 * a.cos(), 0.3 * a.sin()]
+        })
+        .collect();
+    let obstacle = ObstacleSpec {
+        id: "pillar".into(),
+        vertices: pillar.clone(),
+    };
+    let (server, client) = serve(vec![obstacle], 0.5).await;
+    let model = Model::SingleIntegrator;
+    let at = |k: usize| {
+        let a = k as f64 * std::f64::consts::TAU / 8.0;
+        [1.5 * a.cos(), 1.5 * a.sin()]
+    };
+    let starts: Vec<Vec<f64>> = (0..8).map(|k| state(model, at(k), 0.0)).collect();
+    let goals: Vec<[f64; 2]> = (0..8).map(|k| at(k + 4)).collect();
+    let fixed = [parry_shape(&pillar)];
+    for batch in [false, true] {
+        let run = drive_with(
+            &client,
+            model,
+            (&starts, &goals),
+            30.0,
+            batch,
+            &fixed,
+            false,
+        )
+        .await;
+        assert!(run.least > 0.0, "batch {batch}: {run:?}");
+        assert!(
+            run.arrived.is_some(),
+            "batch {batch}: not all arrived: {run:?}"
+        );
+        eprintln!(
+            "batch {batch}: all arrived in {:?} s, least gap {:.3} m",
+            run.arrived, run.least
+        );
     }
     server.stop().await;
 }
