@@ -2,8 +2,9 @@
 //! (`kinematic_unicycle`) at random free poses in the demo warehouse, decoded, filtered
 //! on every core and encoded.
 //!
-//! `cargo run --release -p polycbf-server --example batch_cost -- [ROBOTS] [THREADS] [peers|no-peers] [TILES] [flood]`
-//! (defaults 150 robots a tile, the server's twice the cores, peers on, 1: the demo warehouse; TILES
+//! `cargo run --release -p polycbf-server --example batch_cost -- [ROBOTS] [THREADS] [peers|no-peers|no-keep-right] [TILES] [flood]`
+//! (defaults 150 robots a tile, the server's twice the cores, peers on (`no-keep-right`:
+//! peers on, the rule of the road off), 1: the demo warehouse; TILES
 //! = 2 or 4 lays out TILES × TILES copies of it side by side, with TILES² times the
 //! robots at the same density). `flood` measures the batch and one robot's request
 //! before, during and after 10,000 agents far off and one agent at the map's top speed
@@ -72,10 +73,13 @@ fn main() -> anyhow::Result<()> {
     let per_tile: usize = arg(1).map_or(Ok(150), |a| a.parse())?;
     let defaults = polycbf_server::ServerConfig::new(Default::default(), Default::default());
     let threads: usize = arg(2).map_or(Ok(defaults.batch_threads), |a| a.parse())?;
-    let peers = match arg(3).as_deref() {
-        None | Some("peers") => true,
-        Some("no-peers") => false,
-        Some(other) => anyhow::bail!("the third argument is peers or no-peers, not {other:?}"),
+    let (peers, keep_right) = match arg(3).as_deref() {
+        None | Some("peers") => (true, true),
+        Some("no-peers") => (false, true),
+        Some("no-keep-right") => (true, false),
+        Some(other) => {
+            anyhow::bail!("the third argument is peers, no-peers or no-keep-right, not {other:?}")
+        }
     };
     let tiles: usize = arg(4).map_or(Ok(1), |a| a.parse())?;
     let flood = match arg(5).as_deref() {
@@ -129,8 +133,9 @@ fn main() -> anyhow::Result<()> {
         }
         anyhow::bail!("no room for another robot apart from the others: use fewer robots a tile")
     };
-    let params = (!peers).then(|| ParamsPatch {
-        peers: Some(false),
+    let params = (!peers || !keep_right).then(|| ParamsPatch {
+        peers: (!peers).then_some(false),
+        keep_right: (!keep_right).then_some(false),
         ..ParamsPatch::default()
     });
     let batch = BatchRequest {
