@@ -155,10 +155,10 @@ fn verdict(outcome: &Outcome) -> ExitCode {
     if r.collided() {
         let others = if r.peers {
             format!(
-                ", {} with other robots, {} with agents ({} more while the robot was at rest)",
+                ", {} with other robots, {} driving into agents ({} more in contact with an agent while at rest or moving away)",
                 r.robot_collisions,
-                r.agent_collisions - r.agent_caused,
-                r.agent_caused,
+                r.agent_moving_towards,
+                r.agent_caused + r.agent_moving_away,
             )
         } else {
             String::new()

@@ -41,8 +41,10 @@ pub(super) struct Encounter {
     pub robot_sd: f64,
     /// Least signed distance to an agent, capped likewise, m.
     pub agent_sd: f64,
-    /// The unit vector from the robot's centre to that agent's.
-    pub agent_dir: [f64; 2],
+    /// The unit normal of that contact, out of the robot towards the agent (parry's).
+    pub agent_normal: [f64; 2],
+    /// The robot's point of that contact, from the robot's frame origin, world axes.
+    pub agent_point: [f64; 2],
     /// The gap between bounding circles to the closest robot ahead within
     /// [`keep_right::CLOSE`], m.
     pub ahead: Option<f64>,
@@ -53,7 +55,8 @@ impl Default for Encounter {
         Self {
             robot_sd: ROBOT_PREDICTION,
             agent_sd: ROBOT_PREDICTION,
-            agent_dir: [0.0; 2],
+            agent_normal: [0.0; 2],
+            agent_point: [0.0; 2],
             ahead: None,
         }
     }
@@ -134,6 +137,20 @@ impl Bodies {
         pose_b: [f64; 3],
         prediction: f64,
     ) -> Option<f64> {
+        self.contact(a, pose_a, b, pose_b, prediction)
+            .map(|c| c.dist)
+    }
+
+    /// [`Bodies::sd`]'s contact: its distance, the unit normal out of `a` towards `b`
+    /// and `a`'s point of it (the deepest, in contact), world.
+    fn contact(
+        &self,
+        a: usize,
+        pose_a: [f64; 3],
+        b: usize,
+        pose_b: [f64; 3],
+        prediction: f64,
+    ) -> Option<query::Contact> {
         let ((sa, ra), (sb, rb)) = (self.shape(a), self.shape(b));
         let centres = length([pose_a[0] - pose_b[0], pose_a[1] - pose_b[1]]);
         if centres - ra - rb > prediction {
@@ -142,7 +159,6 @@ impl Bodies {
         query::contact(&isometry(pose_a), sa, &isometry(pose_b), sb, prediction)
             .ok()
             .flatten()
-            .map(|c| c.dist)
     }
 
     /// Bodies near robot `k` at `pose` in `grid` (itself left out), into `out`: what
@@ -193,11 +209,11 @@ impl Bodies {
                         later(b, sd);
                     }
                 }
-            } else if let Some(sd) = self.sd(k, pose, b, at, ROBOT_PREDICTION) {
-                if sd < met.agent_sd {
-                    let d = [at[0] - pose[0], at[1] - pose[1]];
-                    let l = length(d).max(f64::MIN_POSITIVE);
-                    (met.agent_sd, met.agent_dir) = (sd, [d[0] / l, d[1] / l]);
+            } else if let Some(c) = self.contact(k, pose, b, at, ROBOT_PREDICTION) {
+                if c.dist < met.agent_sd {
+                    met.agent_sd = c.dist;
+                    met.agent_normal = [c.normal1.x, c.normal1.y];
+                    met.agent_point = [c.point1.x - pose[0], c.point1.y - pose[1]];
                 }
             }
         }

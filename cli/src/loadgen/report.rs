@@ -134,8 +134,9 @@ pub struct Report {
     /// Robot ticks in contact with an agent while the robot was at rest: the agent walked
     /// into it.
     pub agent_caused: u64,
-    /// Robot ticks in contact with an agent while the robot moved away from it (its
-    /// velocity towards the agent's centre at most 1 mm/s).
+    /// Robot ticks in contact with an agent while the robot moved away from it: its point
+    /// of the deepest contact moved along the contact normal, towards the agent, at most
+    /// 1 mm/s.
     pub agent_moving_away: u64,
     /// Robot ticks in contact with an agent while the robot moved towards it: the robot
     /// drove into a person.

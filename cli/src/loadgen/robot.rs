@@ -1,6 +1,7 @@
 //! One simulated robot: where it starts, what it asks for each tick, and how it moves
 //! with the control it gets — the service's, or its own brake when there is none.
 
+use polycbf_core::controller::wrap_angle;
 use polycbf_core::model::Model;
 use polycbf_core::sim::step;
 use polycbf_proto::{FilterOutcome, FilterReply, FilterRequest, ParamsPatch, ReplyParts};
@@ -70,8 +71,9 @@ pub struct Robot {
     on_obstacle: bool,
     /// Whether the robot was at rest over this tick.
     at_rest: bool,
-    /// Its mean velocity over this tick, m/s.
+    /// Its mean velocity over this tick, m/s, and turn rate, rad/s.
     velocity: [f64; 2],
+    turn_rate: f64,
     best: f64,
     since_best: f64,
     rng: StdRng,
@@ -110,6 +112,7 @@ impl Robot {
             blocked_s: 0.0,
             blocked: false,
             velocity: [0.0; 2],
+            turn_rate: 0.0,
             min_clearance: f64::INFINITY,
             min_robot_clearance: ROBOT_PREDICTION,
             ahead: None,
@@ -200,8 +203,15 @@ impl Robot {
         self.ahead = met.ahead;
         self.min_robot_clearance = self.min_robot_clearance.min(met.robot_sd);
         let agent = met.agent_sd < -COLLISION_TOLERANCE;
-        // At rest, or else moving towards the agent it touches deepest or away.
-        let approach = self.velocity[0] * met.agent_dir[0] + self.velocity[1] * met.agent_dir[1];
+        // At rest, or else its point of the deepest contact moving towards the agent
+        // (along the contact normal) or away.
+        let [px, py] = met.agent_point;
+        let point = [
+            self.velocity[0] - self.turn_rate * py,
+            self.velocity[1] + self.turn_rate * px,
+        ];
+        let [nx, ny] = met.agent_normal;
+        let approach = point[0] * nx + point[1] * ny;
         let towards = agent && !self.at_rest && approach > AT_REST;
         let touched = Contacts {
             any: 0,
@@ -229,8 +239,10 @@ impl Robot {
     fn advance(&mut self, u: &[f64], world: &World, config: &LoadConfig, t: f64) {
         let dt = config.dt();
         let before = [self.x[0], self.x[1]];
+        let heading = config.model.pose(&self.x).theta;
         self.x = step(config.model, &self.x, u, dt, SUBSTEPS);
         self.velocity = [(self.x[0] - before[0]) / dt, (self.x[1] - before[1]) / dt];
+        self.turn_rate = wrap_angle(config.model.pose(&self.x).theta - heading) / dt;
         self.travelled += (self.x[0] - before[0]).hypot(self.x[1] - before[1]);
         let clearance = world.clearance(config.model, &self.x);
         self.min_clearance = self.min_clearance.min(clearance);
