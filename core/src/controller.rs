@@ -13,7 +13,9 @@
 //! the nominal input) subject to the input bounds (the CLF is dropped), keeping the
 //! obstacles' and peers' rows exact when only agents' rows conflict, then the obstacles'
 //! alone, then none ([`planar::least_violation_within`] over `u` alone,
-//! [`least_violation_problem`] if that does not settle). Both report `Relaxed` with the
+//! [`least_violation_problem`] if that does not settle); an input so found that breaks
+//! an agent's held-still rows (it would drive into the person) is replaced by stopping,
+//! which meets them. Both report `Relaxed` with the
 //! total violation `Σ max(0, rhs_i − lhs_i · u)`; `Infeasible` only if the fallback
 //! itself fails, with `u` the nominal input clamped to the bounds. A NaN state or a wrong
 //! dimension is a [`BarrierError`].
@@ -22,12 +24,17 @@ use std::time::Instant;
 
 use nalgebra::{DVector, Vector2};
 
+use crate::cbf::mover::stopping_input;
 use crate::cbf::{
     barriers, barriers_at, Against, Barrier, BarrierError, CbfParams, CheckedParams, Scene,
 };
 use crate::model::{Input, Model, State};
 use crate::polygon::ConvexPolygon;
 use crate::qp::{planar, DenseQp, QpSolution, QpStatus, Rows};
+
+/// How far, summed over its rows, the least-violation input may miss an agent's
+/// held-still rows before the filter stops the robot instead: rounding, not motion.
+const HELD_STILL_TOLERANCE: f64 = 1e-9;
 
 /// How a control step ended.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -208,6 +215,7 @@ pub fn safety_filter_at(
     let barriers = barriers_at(robot, scene, state, params)?;
     Ok(filter_among_barriers(
         state.model(),
+        state.as_slice(),
         barriers,
         u_nom,
         weights,
@@ -221,6 +229,7 @@ pub fn safety_filter_at(
 /// step began, for [`ControlStep::total_us`].
 pub(crate) fn filter_among_barriers(
     model: Model,
+    x: &[f64],
     barriers: Vec<Barrier>,
     u_nom: &Input,
     weights: Option<&Input>,
@@ -235,7 +244,7 @@ pub(crate) fn filter_among_barriers(
         qp.q[k] = -2.0 * w[k].max(1e-9) * u_nom[k];
     }
     add_cbf_rows(model, &mut qp, &barriers, params);
-    solve_with_fallback(model, qp, barriers, u_nom, params, start)
+    solve_with_fallback((model, x), qp, barriers, u_nom, params, start)
 }
 
 /// The CLF-CBF-QP (18): `min uᵀu + p Σ δ_j^2` s.t. every CBF constraint,
@@ -252,7 +261,12 @@ pub fn clf_cbf_qp(
     let (qp, barriers) = clf_cbf_problem(model, robot, obstacles, x, clf, params)?;
     let u_ref = [0.0; Model::INPUT_DIM];
     Ok(solve_with_fallback(
-        model, qp, barriers, &u_ref, params, start,
+        (model, x),
+        qp,
+        barriers,
+        &u_ref,
+        params,
+        start,
     ))
 }
 
@@ -335,7 +349,7 @@ fn without_agent_predictions(m: usize, qp: &DenseQp, barriers: &[Barrier]) -> De
 /// fails, solves it again without the agents' predicted rows where there are any, and
 /// where that fails too, the least-violation problem instead.
 fn solve_with_fallback(
-    model: Model,
+    (model, x): (Model, &[f64]),
     qp: DenseQp,
     barriers: Vec<Barrier>,
     u_ref: &[f64],
@@ -385,7 +399,18 @@ fn solve_with_fallback(
             };
             qp_us += sol.solve_us;
             if answered(&sol) {
-                let u = clamp(&sol.x.as_slice()[..m]);
+                let mut u = clamp(&sol.x.as_slice()[..m]);
+                // People first, last: an input that would drive into an agent (break its
+                // held-still rows) gives way to stopping, which meets them.
+                let into_agent = |u: &[f64]| {
+                    (barriers.iter())
+                        .filter(|b| b.agent_held_still())
+                        .any(|b| b.violation(u) > HELD_STILL_TOLERANCE)
+                };
+                if into_agent(&u) {
+                    let stop = stopping_input(model, x, (u_min, u_max));
+                    u = stop.as_slice().to_vec();
+                }
                 let violation = barriers.iter().map(|b| b.violation(&u)).sum();
                 (u, FilterStatus::Relaxed { violation })
             } else {

@@ -177,7 +177,7 @@ pub fn filter_keeping_right(
     }
     let (u_min, u_max) = params.input_bounds();
     let turned = model.input("u_nom", &keep_right(model, u_nom, u_min, u_max))?;
-    let step = filter_among_barriers(model, step.barriers, &turned, weights, params, start);
+    let step = filter_among_barriers(model, x, step.barriers, &turned, weights, params, start);
     Ok(RightOfWay {
         held: self::held(model, x, u_nom, &step),
         step,

@@ -357,6 +357,67 @@ fn a_robot_pinned_between_a_wall_and_an_agent_stops() {
     }
 }
 
+/// A robot that starts 2 cm into a wall, with an agent touching it on the side it would
+/// back out to: the wall's row asks it to move towards the agent, the agent's held-still
+/// row forbids that, and no input meets both. It does not push into the person (the
+/// oracle's sd to the agent does not fall under its input, status `relaxed`): the single
+/// integrator stops, the unicycle at most turns where it stands. Without the agent, it
+/// backs out of the wall.
+#[test]
+fn a_robot_that_must_leave_a_wall_towards_an_agent_stops() {
+    let wall = ConvexPolygon::new(&[[-0.6, -2.0], [-0.18, -2.0], [-0.18, 2.0], [-0.6, 2.0]]);
+    let walls = [wall.unwrap()];
+    let (shape, body) = (robot_shape(), person());
+    let robot = std::slice::from_ref(&shape);
+    // The agent's octagon 1 cm into the robot's right face, walking at it.
+    let agent = Mover {
+        shape: &body,
+        pose: Pose::new(
+            0.2 + 0.25 * (std::f64::consts::PI / 8.0).cos() - 0.01,
+            0.0,
+            0.0,
+        ),
+        velocity: Vector2::new(-1.0, 0.0),
+        clearance: CLEARANCE,
+        kind: MoverKind::Agent,
+        share: HALF,
+    };
+    for model in [Model::SingleIntegrator, Model::KinematicUnicycle] {
+        let params = params(model);
+        let x = state(model, Pose::new(0.0, 0.0, 0.0));
+        let u_nom = vec![0.0; 2];
+        let filter = |movers: &[Mover<'_>]| {
+            let scene = Scene {
+                obstacles: &walls,
+                movers,
+                ..Scene::default()
+            };
+            safety_filter_among(model, robot, &scene, &x, &u_nom, None, &params).unwrap()
+        };
+        let alone = filter(&[]);
+        assert!(
+            alone.u[0] > 0.01,
+            "{model:?}: without the agent it backs out: {alone:?}"
+        );
+        let step = filter(std::slice::from_ref(&agent));
+        assert!(
+            matches!(step.status, FilterStatus::Relaxed { .. }),
+            "{model:?}: the rows conflict: {:?}",
+            step.status
+        );
+        let approach = -own_rate((model, &x, &step.u), &body, agent.pose, false);
+        assert!(
+            approach <= FIRST_ORDER_TOL,
+            "{model:?}: into the agent at {approach}: {step:?}"
+        );
+        assert!(
+            step.u[0].abs() <= 1e-12,
+            "{model:?}: it stays where it is: {:?}",
+            step.u
+        );
+    }
+}
+
 /// One agent is one barrier a reply lists (`support` none, `Against::Agent`), and its
 /// held-still barrier is the QP's own; a scene of peers has none.
 #[test]

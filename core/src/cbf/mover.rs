@@ -457,7 +457,11 @@ fn held_still_barrier(
 /// The input within the bounds that brings the robot at state `x` to rest soonest without
 /// turning: none for the models whose input is a velocity, full braking for the
 /// unicycle.
-fn stopping_input(model: Model, x: &[f64], (u_min, u_max): (&[f64], &[f64])) -> Vector2<f64> {
+pub(crate) fn stopping_input(
+    model: Model,
+    x: &[f64],
+    (u_min, u_max): (&[f64], &[f64]),
+) -> Vector2<f64> {
     let none = |k: usize| 0.0_f64.clamp(u_min[k], u_max[k]);
     match model {
         Model::SingleIntegrator | Model::KinematicUnicycle => Vector2::new(none(0), none(1)),
