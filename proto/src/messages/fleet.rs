@@ -199,6 +199,19 @@ mod tests {
         want.extend(2.0f64.to_le_bytes());
         assert_eq!(postcard::to_stdvec(&robot).unwrap(), want);
 
+        // A map of the status: its blocked robots and longest hold after the obstacles
+        // (since version 6).
+        let summary = MapSummary {
+            map: "m".into(),
+            version: 3,
+            obstacles: 2,
+            blocked_robots: 1,
+            longest_blocked_s: 0.5,
+        };
+        let mut want = vec![1, b'm', 3, 2, 1];
+        want.extend(0.5f64.to_le_bytes());
+        assert_eq!(postcard::to_stdvec(&summary).unwrap(), want);
+
         let contested = ContestedRobot {
             map: "m".into(),
             robot: "r".into(),
