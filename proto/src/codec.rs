@@ -21,16 +21,18 @@ use crate::messages::Limits;
 /// layouts of a filter's request and reply changed. Version 6 added right of way: the
 /// parameters `share`, `priority` and `keep_right`, a reply's `blocked_by`, and the
 /// blocked robots `status` and `fleet/{map}` report, so that the postcard layouts of
-/// parameters (a request's and a map's) and of a reply changed.
+/// parameters (a request's and a map's) and of a reply changed. Version 7 added the
+/// share `joint` and the parameter `geometry`, so that the postcard layout of
+/// parameters changed.
 ///
 /// Only this version is answered. Any other request is refused with `version_mismatch`,
 /// whose message names the version this server speaks; a map write on the old key
 /// `maps/{map}` is refused with `bad_request`, whose message names the new key, whatever
 /// the version.
-pub const PROTOCOL_VERSION: u16 = 6;
+pub const PROTOCOL_VERSION: u16 = 7;
 
 /// The oldest version still answered (see [`PROTOCOL_VERSION`]).
-pub const OLDEST_PROTOCOL_VERSION: u16 = 6;
+pub const OLDEST_PROTOCOL_VERSION: u16 = 7;
 
 /// The attachment that carries [`PROTOCOL_VERSION`].
 pub fn version_attachment() -> Vec<u8> {
@@ -57,7 +59,7 @@ pub fn check_version(attachment: Option<&[u8]>) -> Result<u16, ErrorBody> {
             ErrorCode::VersionMismatch,
             format!(
                 "the request speaks {:?}, this server speaks polycbf/{PROTOCOL_VERSION} \
-                 (version 5 lets a request choose its reply's parts; upgrade the client)",
+                 (version 7 adds the share `joint` and the parameter `geometry`; upgrade the client)",
                 String::from_utf8_lossy(bytes)
             ),
         )),
@@ -523,14 +525,15 @@ mod tests {
     #[test]
     fn version_is_checked() {
         assert_eq!(check_version(None), Ok(PROTOCOL_VERSION));
-        assert_eq!(check_version(Some(&version_attachment())), Ok(6));
+        assert_eq!(check_version(Some(&version_attachment())), Ok(7));
         for old in [
             &b"polycbf/1"[..],
             b"polycbf/2",
             b"polycbf/3",
             b"polycbf/4",
             b"polycbf/5",
-            b"polycbf/7",
+            b"polycbf/6",
+            b"polycbf/8",
             b"polycbf/0",
             b"polycbf/",
             b"x",
@@ -539,7 +542,7 @@ mod tests {
             let e = check_version(Some(old)).unwrap_err();
             assert_eq!(e.code, ErrorCode::VersionMismatch);
             assert!(
-                e.message.contains("this server speaks polycbf/6 "),
+                e.message.contains("this server speaks polycbf/7 "),
                 "{}",
                 e.message
             );

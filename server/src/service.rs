@@ -7,8 +7,8 @@ use std::time::Instant;
 use nalgebra::Vector2;
 use polycbf_core::cbf::share::HALF;
 use polycbf_core::cbf::{
-    obstacle_reach_at, Against, CbfOrder, CheckedParams, Mover, MoverKind, MoverSkip, PairSd, Rank,
-    Scene, ShareRule,
+    obstacle_reach_at, Against, CbfOrder, CheckedParams, Geometry, Mover, MoverKind, MoverSkip,
+    PairSd, Rank, Scene, ShareRule,
 };
 use polycbf_core::controller::{safety_filter_at, FilterStatus};
 use polycbf_core::flow::{filter_keeping_right, held};
@@ -123,7 +123,11 @@ fn resolve(
     }
     let reach = obstacle_reach_at(&state, shape.radius(), &params);
     let mut near = Vec::new();
-    map.grid.within(&centre, reach + radius, &mut near);
+    let grid = match params.geometry {
+        Geometry::Polygons => &map.grid,
+        Geometry::Circles => &map.circle_grid,
+    };
+    grid.within(&centre, reach + radius, &mut near);
     let reply = request.reply_parts(default_reply)?;
     Ok(Robot {
         reach,
@@ -738,6 +742,38 @@ mod tests {
         assert!(alone.unwrap().blocked_by.is_empty());
         let blocked = fleet.blocked(Instant::now());
         assert_eq!(blocked.0, 1, "only r1 is held: {blocked:?}");
+    }
+
+    /// `geometry: circles` computes the barrier between the bounding circles: for the
+    /// 0.4 m square 1 m short of a 1 m × 2 m shelf, `h` is the circles' gap
+    /// `1.7 − √1.25 − √0.08` instead of the polygons' 1.
+    #[test]
+    fn circles_keep_the_bounding_circles_apart() {
+        let map = Map::build(MapState {
+            map: "shelf".into(),
+            version: 1,
+            obstacles: vec![polycbf_proto::ObstacleSpec {
+                id: "shelf".into(),
+                vertices: vec![[1.2, -1.0], [2.2, -1.0], [2.2, 1.0], [1.2, 1.0]],
+            }],
+            ..MapState::default()
+        })
+        .unwrap();
+        let least_h = |geometry| {
+            let params = ParamsPatch {
+                geometry,
+                peers: Some(false),
+                ..ParamsPatch::default()
+            };
+            let reply = filter(&map, &MapFleet::default(), "r1", &driving(0.0, 1.0, params));
+            reply.unwrap().least.unwrap().h
+        };
+        let polygons = least_h(None);
+        assert!((polygons - 1.0).abs() < 1e-12, "{polygons}");
+        assert_eq!(least_h(Some(polycbf_proto::Geometry::Polygons)), polygons);
+        let circles = least_h(Some(polycbf_proto::Geometry::Circles));
+        let want = 1.7 - 1.25f64.sqrt() - 0.08f64.sqrt();
+        assert!((circles - want).abs() < 1e-12, "{circles} against {want}");
     }
 
     /// `keep_right` moves only the nominal input of a held robot: a robot that is not

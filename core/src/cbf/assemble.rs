@@ -93,7 +93,7 @@ pub fn barriers_at(
         for k in 0..candidates {
             let index = scene.candidate(k);
             let obstacle = &obstacles[index];
-            if params.skip_far && provably_far(&skip, &centre, rr, obstacle) {
+            if params.skip_far && provably_far(&skip, (&centre, rr), obstacle, params.geometry) {
                 continue;
             }
             let other = Other::obstacle(index, params.d_safe);

@@ -4,7 +4,7 @@
 use nalgebra::Vector2;
 
 use super::barrier::Barrier;
-use super::params::{CbfOrder, CbfParams};
+use super::params::{CbfOrder, CbfParams, Geometry};
 use super::support::Outline;
 use crate::model::Model;
 
@@ -68,15 +68,18 @@ pub(crate) fn sd_lower_bound(centre: &Vector2<f64>, radius: f64, obstacle: &impl
 
 /// `skip(sd_lower_bound(..))`, trying the bounding circles' part of the bound alone first:
 /// it is a lower bound of sd by itself and costs one norm where the edge lines cost one dot
-/// product an edge, and `skip` only grows with the bound, so the answer is the same.
+/// product an edge, and `skip` only grows with the bound, so the answer is the same. On
+/// [`Geometry::Circles`] the barrier's sd *is* the circles' distance, which the edge lines
+/// may exceed: the circles' part alone is the bound.
 pub(crate) fn provably_far(
     skip: &impl Fn(f64) -> bool,
-    centre: &Vector2<f64>,
-    radius: f64,
+    (centre, radius): (&Vector2<f64>, f64),
     obstacle: &impl Outline,
+    geometry: Geometry,
 ) -> bool {
     let (co, ro) = obstacle.circle();
-    skip((centre - co).norm() - ro - radius) || skip(sd_lower_bound(centre, radius, obstacle))
+    skip((centre - co).norm() - ro - radius)
+        || (geometry == Geometry::Polygons && skip(sd_lower_bound(centre, radius, obstacle)))
 }
 
 /// Whether `b`'s constraint holds for every input in the box `[u_min, u_max]`.
@@ -98,6 +101,19 @@ mod tests {
     use crate::pose::{PlacedRobot, Pose};
     use crate::sim::least_sd;
     use proptest::prelude::*;
+
+    /// Beside a long wall, 1 m off its side and within its bounding circle, the edge
+    /// lines prove the polygons far; on circles the pair is not left out.
+    #[test]
+    fn on_circles_only_the_circles_prove_a_pair_far() {
+        let wall = ConvexPolygon::rectangle(8.0, 0.6).unwrap();
+        let centre = Vector2::new(0.0, 1.3);
+        let skip = |lb: f64| lb > 0.5;
+        assert!(provably_far(&skip, (&centre, 0.2), &wall, Geometry::Polygons));
+        assert!(!provably_far(&skip, (&centre, 0.2), &wall, Geometry::Circles));
+        let far = Vector2::new(0.0, 5.0);
+        assert!(provably_far(&skip, (&far, 0.2), &wall, Geometry::Circles));
+    }
 
     proptest! {
         #![proptest_config(ProptestConfig { cases: 2000, ..ProptestConfig::default() })]

@@ -334,7 +334,8 @@ impl<'p> MoverSkip<'p> {
 
     fn leaves_out_from(&self, mover: &Mover<'_>, outline: &impl Outline) -> bool {
         let skip = mover_far_test(self.params, mover, self.rates, self.lever);
-        self.params.skip_far && provably_far(&skip, &self.centre, self.radius, outline)
+        let circle = (&self.centre, self.radius);
+        self.params.skip_far && provably_far(&skip, circle, outline, self.params.geometry)
     }
 }
 

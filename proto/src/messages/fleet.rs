@@ -167,7 +167,7 @@ mod tests {
             ..MapState::default()
         };
         let mut want = vec![1, b'm', 1, 0];
-        want.extend([0; 12]); // ParamsPatch: twelve absent options
+        want.extend([0; 13]); // ParamsPatch: thirteen absent options
         want.push(0); // no shapes
         for v in [5.0f64, 10.0, 15.0] {
             want.extend(v.to_le_bytes());

@@ -106,6 +106,9 @@ pub struct ParamsPatch {
     /// Whether, held by a peer or an obstacle ahead, its nominal input is turned to the
     /// right before it is filtered again (default [`DEFAULT_KEEP_RIGHT`]). Since version 6.
     pub keep_right: Option<bool>,
+    /// The shapes its barriers are computed on: the exact polygons, or every body's
+    /// bounding circle (default [`Geometry::Polygons`]). Since version 7.
+    pub geometry: Option<Geometry>,
 }
 
 /// `keep_right` when neither the request nor the map sets it.
@@ -117,8 +120,11 @@ pub const MAX_PRIORITY: i32 = 1_000_000;
 
 /// How two peers split their pair's constraint: `"half"` each, or by `"priority"`: the
 /// robot that goes first takes nine tenths of the rate at which the pair may close in,
-/// the robot that gives way one tenth, so it is the one that slows or stands aside. A
-/// pair splits by priority only when both of its robots ask for it; otherwise half each.
+/// the robot that gives way one tenth, so it is the one that slows or stands aside; or
+/// `"joint"`: two robots of one batch are solved together, one QP over the inputs of all
+/// the batch's robots linked by such pairs, each pair held to its whole condition rather
+/// than two shares. A pair splits by priority, or is solved jointly, only when both of its
+/// robots ask for it; otherwise half each (a single robot's request is always half).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Share {
@@ -127,17 +133,45 @@ pub enum Share {
     Half,
     /// The robot of higher priority (then lesser id) goes first.
     Priority,
+    /// In a batch, one QP over the linked robots' inputs. Since version 7.
+    Joint,
 }
 
 impl Share {
     /// Every rule.
-    pub const ALL: [Share; 2] = [Share::Half, Share::Priority];
+    pub const ALL: [Share; 3] = [Share::Half, Share::Priority, Share::Joint];
 
     /// The wire name.
     pub fn as_str(self) -> &'static str {
         match self {
             Share::Half => "half",
             Share::Priority => "priority",
+            Share::Joint => "joint",
+        }
+    }
+}
+
+/// The shapes barriers are computed on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Geometry {
+    /// The exact convex polygons (the paper's method).
+    #[default]
+    Polygons,
+    /// Every robot, obstacle part, peer and agent as its bounding circle: the common
+    /// disc CBF, for comparison; never less conservative than the polygons.
+    Circles,
+}
+
+impl Geometry {
+    /// Every geometry.
+    pub const ALL: [Geometry; 2] = [Geometry::Polygons, Geometry::Circles];
+
+    /// The wire name.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Geometry::Polygons => "polygons",
+            Geometry::Circles => "circles",
         }
     }
 }
@@ -175,6 +209,7 @@ impl ParamsPatch {
             share: self.share.or(base.share),
             priority: self.priority.or(base.priority),
             keep_right: self.keep_right.or(base.keep_right),
+            geometry: self.geometry.or(base.geometry),
         }
     }
 }
@@ -292,7 +327,7 @@ mod tests {
             (Some(Share::Priority), Some(-3), Some(false))
         );
         let mut want = vec![0; 9];
-        want.extend([1, 1, 1, 5, 1, 0]); // priority 1, zigzag −3, false
+        want.extend([1, 1, 1, 5, 1, 0, 0]); // priority 1, zigzag −3, false, no geometry
         assert_eq!(postcard::to_stdvec(&patch).unwrap(), want);
         for format in [Format::Json, Format::Postcard] {
             assert_eq!(
@@ -323,6 +358,37 @@ mod tests {
         for share in Share::ALL {
             let json = serde_json::to_string(&share).unwrap();
             assert_eq!(json, format!("{:?}", share.as_str()));
+        }
+    }
+
+    /// Version 7's `joint` share (variant 2) and `geometry`, last in postcard.
+    #[test]
+    fn the_joint_share_and_the_geometry_travel_as_documented() {
+        let patch: ParamsPatch =
+            serde_json::from_str(r#"{"share": "joint", "geometry": "circles"}"#).unwrap();
+        assert_eq!(
+            (patch.share, patch.geometry),
+            (Some(Share::Joint), Some(Geometry::Circles))
+        );
+        let mut want = vec![0; 9];
+        want.extend([1, 2, 0, 0, 1, 1]); // joint, no priority or keep_right, circles
+        assert_eq!(postcard::to_stdvec(&patch).unwrap(), want);
+        let base = ParamsPatch {
+            geometry: Some(Geometry::Polygons),
+            ..ParamsPatch::default()
+        };
+        assert_eq!(ParamsPatch::default().or(&base).geometry, base.geometry);
+        assert_eq!(patch.or(&base).geometry, Some(Geometry::Circles));
+        let e = Format::Json
+            .decode::<ParamsPatch>(br#"{"geometry": "spheres"}"#)
+            .unwrap_err();
+        assert!(
+            e.message.contains("polygons") && e.message.contains("circles"),
+            "{e}"
+        );
+        for geometry in Geometry::ALL {
+            let json = serde_json::to_string(&geometry).unwrap();
+            assert_eq!(json, format!("{:?}", geometry.as_str()));
         }
     }
 }

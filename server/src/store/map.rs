@@ -15,7 +15,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use crate::refusal::Refusal;
-use polycbf_core::cbf::{CbfOrder, CbfParams, ParamError};
+use polycbf_core::cbf::{CbfOrder, CbfParams, Geometry, ParamError};
 use polycbf_core::grid::{Aabb, BoxGrid, CELL};
 use polycbf_core::model::Model;
 use polycbf_core::ConvexPolygon;
@@ -35,6 +35,9 @@ pub struct Map {
     pub obstacles: Vec<ConvexPolygon>,
     /// The obstacles' boxes on a grid, for the broad phase.
     pub grid: BoxGrid,
+    /// The boxes of the obstacles' bounding circles on a grid: the broad phase of a robot
+    /// whose barriers are on circles, which reach past a long obstacle's box.
+    pub circle_grid: BoxGrid,
     /// Named robot shapes.
     pub shapes: BTreeMap<String, Arc<ConvexPolygon>>,
 }
@@ -189,6 +192,10 @@ pub fn resolve_params(model: Model, patch: &ParamsPatch) -> CbfParams {
         epsilon: patch.epsilon.unwrap_or(DEFAULT_EPSILON),
         u_min: patch.u_min.clone(),
         u_max: patch.u_max.clone(),
+        geometry: match patch.geometry.unwrap_or_default() {
+            polycbf_proto::Geometry::Polygons => Geometry::Polygons,
+            polycbf_proto::Geometry::Circles => Geometry::Circles,
+        },
         ..CbfParams::default()
     }
 }
@@ -229,10 +236,19 @@ impl Map {
             })
             .collect::<Result<BTreeMap<_, _>, ErrorBody>>()?;
         let grid = BoxGrid::new(obstacles.iter().map(Aabb::of).collect(), CELL);
+        let circle_box = |o: &ConvexPolygon| {
+            let (centre, radius) = o.bounding_circle();
+            Aabb {
+                min: centre.coords.add_scalar(-radius),
+                max: centre.coords.add_scalar(radius),
+            }
+        };
+        let circle_grid = BoxGrid::new(obstacles.iter().map(circle_box).collect(), CELL);
         Ok(Self {
             state,
             obstacles,
             grid,
+            circle_grid,
             shapes,
         })
     }

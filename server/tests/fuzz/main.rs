@@ -13,7 +13,7 @@ use std::sync::OnceLock;
 use harness::{Harness, DEMO};
 use polycbf_proto::limits::{MAX_BATCH, MAX_OBSTACLES, MAX_PAYLOAD_BYTES, MAX_VERTICES};
 use polycbf_proto::{
-    AgentSample, BatchItem, BatchRequest, FilterRequest, Format, MapLimits, MapUpdate,
+    AgentSample, BatchItem, BatchRequest, FilterRequest, Format, Geometry, MapLimits, MapUpdate,
     ObstacleSpec, Order, ParamsPatch, ShapeRef, Share,
 };
 use proptest::prelude::*;
@@ -155,12 +155,13 @@ fn params() -> BoxedStrategy<Option<ParamsPatch>> {
         2 => (or_wild(0.1..5.0, 6), or_wild(0.1..5.0, 6))
             .prop_map(|(alpha1, alpha2)| Some(Order::High { alpha1, alpha2 })),
     ];
-    let share = prop::option::of(prop_oneof![Just(Share::Half), Just(Share::Priority)]);
+    let share = prop::option::of(prop::sample::select(Share::ALL.to_vec()));
+    let geometry = prop::option::of(prop::sample::select(Geometry::ALL.to_vec()));
     let priority = prop::option::of(prop_oneof![
         3 => -10i32..10,
         1 => any::<i32>(),
     ]);
-    let way = (share, priority, prop::option::of(any::<bool>()));
+    let way = (share, priority, prop::option::of(any::<bool>()), geometry);
     let patch = (
         (gain(), gain(), gain(), bounds(), bounds()),
         (order, gain(), prop::option::of(any::<bool>()), gain()),
@@ -170,7 +171,7 @@ fn params() -> BoxedStrategy<Option<ParamsPatch>> {
             |(
                 (gamma, d_safe, epsilon, u_min, u_max),
                 (order, robot_d_safe, peers, ttl),
-                (share, priority, keep_right),
+                (share, priority, keep_right, geometry),
             )| {
                 ParamsPatch {
                     gamma,
@@ -185,6 +186,7 @@ fn params() -> BoxedStrategy<Option<ParamsPatch>> {
                     share,
                     priority,
                     keep_right,
+                    geometry,
                 }
             },
         );
