@@ -37,6 +37,7 @@ pub mod cbf;
 pub mod controller;
 pub mod flow;
 pub mod grid;
+pub mod joint;
 pub mod model;
 pub mod nominal;
 pub mod qp;
