@@ -135,8 +135,10 @@ pub fn filter_jointly(members: &[Member<'_>]) -> Vec<Option<JointStep>> {
     filter_jointly_capped(members, MAX_JOINT_MEMBERS)
 }
 
-/// [`filter_jointly`] with components of at most `cap` members.
-pub(crate) fn filter_jointly_capped(members: &[Member<'_>], cap: usize) -> Vec<Option<JointStep>> {
+/// [`filter_jointly`] with components of at most `cap` members: a caller that bounds
+/// what one QP may cost (about `1.4 µs · m²` for `m` members of a single integrator
+/// each, release build) picks a smaller one.
+pub fn filter_jointly_capped(members: &[Member<'_>], cap: usize) -> Vec<Option<JointStep>> {
     let mut sets = Components::new(members.len());
     let joined: Vec<Joined> = joinable_pairs(members)
         .into_iter()

@@ -10,8 +10,8 @@ use polycbf_core::cbf::{
     obstacle_reach_at, Against, CbfOrder, CheckedParams, Geometry, Mover, MoverKind, MoverSkip,
     PairSd, Rank, Scene, ShareRule,
 };
-use polycbf_core::controller::{safety_filter_at, FilterStatus};
-use polycbf_core::flow::{filter_keeping_right, held};
+use polycbf_core::controller::{safety_filter_at, ControlStep, FilterStatus};
+use polycbf_core::flow::{filter_keeping_right, held, keep_right, Held};
 use polycbf_core::model::{Input, Model, State};
 use polycbf_core::{signed_distance, ConvexPolygon, Pose, SdOptions};
 use polycbf_proto::limits::MAX_SPEED;
@@ -321,6 +321,17 @@ impl Robot {
         now: Instant,
         reply: impl FnOnce(FilterReply<Borrowed<'_>>) -> R,
     ) -> Result<(R, RobotEntry), ErrorBody> {
+        let stepped = self.step(map, (neighbours, known))?;
+        Ok(self.answer(map, neighbours, &stepped, now, reply))
+    }
+
+    /// Its own filter's step among `neighbours` (see [`Self::filter`]): with `keep_right`,
+    /// the rule's.
+    fn step(
+        &self,
+        map: &Map,
+        (neighbours, known): (&[&Neighbour], &[Option<PairSd>]),
+    ) -> Result<Stepped, ErrorBody> {
         let near = &self.near;
         let movers: Vec<Mover<'_>> = neighbours.iter().map(|n| self.mover(n)).collect();
         let scene = Scene {
@@ -330,18 +341,56 @@ impl Robot {
             known,
         };
         let robot = std::slice::from_ref(&*self.shape);
-        let (step, held) = if self.fleet.keep_right {
+        if self.fleet.keep_right {
             let way =
                 filter_keeping_right(robot, &scene, &self.state, &self.u_nom, None, &self.params)
                     .map_err(|e| e.refusal(""))?;
-            (way.step, way.held)
+            Ok(Stepped {
+                step: way.step,
+                held: way.held,
+                turned: way.turned,
+            })
         } else {
             let step =
                 safety_filter_at(robot, &scene, &self.state, &self.u_nom, None, &self.params)
                     .map_err(|e| e.refusal(""))?;
             let held = held(self.model, self.state.as_slice(), &self.u_nom, &step);
-            (step, held)
-        };
+            Ok(Stepped {
+                step,
+                held,
+                turned: false,
+            })
+        }
+    }
+
+    /// The nominal input `stepped` was solved for: its own, or turned right.
+    fn solved_for(&self, stepped: &Stepped) -> Vec<f64> {
+        if stepped.turned {
+            let (u_min, u_max) = self.params.input_bounds();
+            keep_right(self.model, &self.u_nom, u_min, u_max)
+        } else {
+            self.u_nom.to_vec()
+        }
+    }
+
+    /// `stepped` given `u` from the joint QP of its batch: held, or not, anew.
+    fn jointly(&self, stepped: &mut Stepped, u: Vec<f64>) {
+        stepped.step.u = u;
+        stepped.step.status = FilterStatus::Optimal;
+        let x = self.state.as_slice();
+        stepped.held = held(self.model, x, &self.u_nom, &stepped.step);
+    }
+
+    /// The reply of `stepped` among `neighbours`, handed to `reply`, and the fleet entry
+    /// it leaves.
+    fn answer<R>(
+        &self,
+        map: &Map,
+        neighbours: &[&Neighbour],
+        Stepped { step, held, .. }: &Stepped,
+        now: Instant,
+        reply: impl FnOnce(FilterReply<Borrowed<'_>>) -> R,
+    ) -> (R, RobotEntry) {
         let (status, violation) = match step.status {
             FilterStatus::Optimal => (FilterOutcome::Optimal, 0.0),
             FilterStatus::Relaxed { violation } => (FilterOutcome::Relaxed, violation),
@@ -408,8 +457,17 @@ impl Robot {
             barriers,
             compute_us: step.total_us,
         };
-        Ok((reply(view), entry))
+        (reply(view), entry)
     }
+}
+
+/// A robot's own filter step, before it is answered.
+#[derive(Debug, Clone)]
+pub(crate) struct Stepped {
+    step: ControlStep,
+    held: Option<Held>,
+    /// Whether `keep_right` turned its nominal input.
+    turned: bool,
 }
 
 /// One robot's filtered control against `map` and the other robots and agents of `fleet`

@@ -109,8 +109,18 @@ mod tests {
         let wall = ConvexPolygon::rectangle(8.0, 0.6).unwrap();
         let centre = Vector2::new(0.0, 1.3);
         let skip = |lb: f64| lb > 0.5;
-        assert!(provably_far(&skip, (&centre, 0.2), &wall, Geometry::Polygons));
-        assert!(!provably_far(&skip, (&centre, 0.2), &wall, Geometry::Circles));
+        assert!(provably_far(
+            &skip,
+            (&centre, 0.2),
+            &wall,
+            Geometry::Polygons
+        ));
+        assert!(!provably_far(
+            &skip,
+            (&centre, 0.2),
+            &wall,
+            Geometry::Circles
+        ));
         let far = Vector2::new(0.0, 5.0);
         assert!(provably_far(&skip, (&far, 0.2), &wall, Geometry::Circles));
     }

@@ -1,7 +1,11 @@
 //! `batch/{map}`: many robots filtered at one snapshot, each against the map, the
 //! batch's other robots (found on a grid of the batch's own) and the fleet's entries,
 //! on the batch pool. A pair of the batch's own robots is evaluated once, by one of the
-//! two, and read off for the other ([`PairSd::swapped`]).
+//! two, and read off for the other ([`PairSd::swapped`]). Where two or more of its robots
+//! ask for the share `joint`, every robot is stepped first, and those robots' pairs with
+//! each other are solved as one QP a component of at most [`JOINT_MEMBERS`] robots
+//! ([`polycbf_core::joint`]): each pair held to its whole condition, every other barrier
+//! the robot's own; a component not solved to optimality keeps its robots' own steps.
 
 use std::collections::{HashMap, HashSet};
 use std::sync::Arc;
@@ -10,16 +14,19 @@ use std::time::{Duration, Instant};
 use nalgebra::Vector2;
 use polycbf_core::cbf::PairSd;
 use polycbf_core::grid::{Lattice, Search, SparseGrid, CELL};
+use polycbf_core::joint::{filter_jointly_capped, Member};
 use polycbf_core::PlacedRobot;
 use polycbf_proto::limits::MAX_ERROR_MESSAGE_BYTES;
 use polycbf_proto::{
     BatchItem, BatchRequest, BatchResult, Borrowed, ErrorBody, ErrorCode, FilterReply, Format,
-    Limits,
+    Limits, Share,
 };
 use rustc_hash::FxBuildHasher;
 
-use super::budget::{result_bound, within_budget, within_reply_limit, Work};
-use super::{resolve, unknown_map, Robot};
+use super::budget::{
+    result_bound, within_budget, within_reply_limit, Work, JOINT_MEMBERS, JOINT_MEMBER_WORK,
+};
+use super::{resolve, unknown_map, Robot, Stepped};
 use crate::fleet::{Fleet, MapFleet, Neighbour, RobotEntry, Tag};
 use crate::hedge;
 use crate::store::{Map, MapStore};
@@ -359,18 +366,98 @@ impl BatchSnapshot {
         known
     }
 
-    /// Robot `k`'s control among the map and `neighbours`, handed to `reply` borrowed.
-    fn filter<R>(
+    /// Robot `k`'s own filter step among the map and `neighbours`.
+    fn step(
         &self,
         k: usize,
         neighbours: &[Pick],
         pairs: &[Vec<(usize, PairSd)>],
+    ) -> Result<Stepped, ErrorBody> {
+        let r = self.robots[k].as_ref().map_err(Clone::clone)?;
+        let neighbours: Vec<&Neighbour> = neighbours.iter().map(|p| self.neighbour(p)).collect();
+        let known = self.known(k, &neighbours, pairs);
+        r.step(&self.map, (&neighbours, &known))
+    }
+
+    /// Robot `k`'s reply of `stepped` among `neighbours`, handed to `reply` borrowed, and
+    /// the entry it leaves.
+    fn answer<R>(
+        &self,
+        k: usize,
+        neighbours: &[Pick],
+        stepped: &Stepped,
         reply: impl FnOnce(FilterReply<Borrowed<'_>>) -> R,
     ) -> Result<(R, RobotEntry), ErrorBody> {
         let r = self.robots[k].as_ref().map_err(Clone::clone)?;
         let neighbours: Vec<&Neighbour> = neighbours.iter().map(|p| self.neighbour(p)).collect();
-        let known = self.known(k, &neighbours, pairs);
-        r.filter(&self.map, (&neighbours, &known), self.now, reply)
+        Ok(r.answer(&self.map, &neighbours, stepped, self.now, reply))
+    }
+
+    /// Every robot's step, those of the robots asking `joint` replaced by their joint
+    /// QP's where it is solved ([`polycbf_core::joint`]): the pairs of two such robots of
+    /// the batch are joined, every other barrier stays the robot's own.
+    fn joint_steps(
+        &self,
+        found: &[Result<Vec<Pick>, ErrorBody>],
+        mut stepped: Vec<Result<Stepped, ErrorBody>>,
+    ) -> Vec<Result<Stepped, ErrorBody>> {
+        let asks = |k: usize| {
+            (self.robots[k].as_ref()).is_ok_and(|r| r.fleet.share == Share::Joint)
+                && stepped[k].is_ok()
+        };
+        let members: Vec<usize> = (0..stepped.len()).filter(|&k| asks(k)).collect();
+        if members.len() < 2 {
+            return stepped;
+        }
+        let mut place = vec![None; stepped.len()];
+        for (m, &k) in members.iter().enumerate() {
+            place[k] = Some(m);
+        }
+        let peers: Vec<Vec<Option<usize>>> = (members.iter())
+            .map(|&k| {
+                let picks = found[k].as_deref().unwrap_or_default();
+                (picks.iter())
+                    .map(|p| self.neighbour(p).batch_index.and_then(|j| place[j]))
+                    .collect()
+            })
+            .collect();
+        let robot = |k: usize| self.robots[k].as_ref().ok();
+        let own = |k: usize| stepped[k].as_ref().ok();
+        let nominals: Vec<Vec<f64>> = (members.iter())
+            .map(|&k| {
+                robot(k)
+                    .zip(own(k))
+                    .map_or_else(Vec::new, |(r, s)| r.solved_for(s))
+            })
+            .collect();
+        let joint = {
+            let (Some(rs), Some(ss)): (Option<Vec<_>>, Option<Vec<_>>) = (
+                members.iter().map(|&k| robot(k)).collect(),
+                members.iter().map(|&k| own(k)).collect(),
+            ) else {
+                return stepped;
+            };
+            let of = (rs.iter().zip(&ss)).zip(nominals.iter().zip(&peers));
+            let all: Vec<Member<'_>> = of
+                .map(|((r, s), (u_nom, peers))| Member {
+                    u_nom,
+                    weights: None,
+                    params: &r.params,
+                    step: &s.step,
+                    peers,
+                })
+                .collect();
+            filter_jointly_capped(&all, JOINT_MEMBERS)
+        };
+        for (&k, joint) in members.iter().zip(joint) {
+            let (Some(joint), Ok(r)) = (joint, &self.robots[k]) else {
+                continue;
+            };
+            if let Ok(own) = &mut stepped[k] {
+                r.jointly(own, joint.u);
+            }
+        }
+        stepped
     }
 }
 
@@ -491,7 +578,18 @@ pub(super) fn batch(
                 .collect()
         })
     };
+    // Robots asking `joint` are stepped first, all of them, and solved together (when
+    // two or more ask); the rest are stepped as they are answered.
+    let joint = (snapshot.robots.iter())
+        .filter(|r| r.as_ref().is_ok_and(|r| r.fleet.share == Share::Joint))
+        .count();
+    let joint = if joint >= 2 { joint } else { 0 };
     let work = found.iter().fold(Work::default(), |sum, f| sum + f.work);
+    let work = work
+        + Work {
+            units: joint * JOINT_MEMBER_WORK,
+            pairs: 0,
+        };
     within_budget("the batch", work)?;
     let bound = found
         .iter()
@@ -511,6 +609,23 @@ pub(super) fn batch(
             range.map(|k| snapshot.pairs(k, &found)).collect()
         }))
     };
+    let stepped = (joint > 0).then(|| {
+        let own = hedge::map_chunks(pool, count, BATCH_CHUNK, {
+            let (snapshot, found, pairs) = (
+                Arc::clone(&snapshot),
+                Arc::clone(&found),
+                Arc::clone(&pairs),
+            );
+            move |range| {
+                (range.map(|k| match &found[k] {
+                    Ok(neighbours) => snapshot.step(k, neighbours, &pairs),
+                    Err(e) => Err(e.clone()),
+                }))
+                .collect()
+            }
+        });
+        Arc::new(snapshot.joint_steps(&found, own))
+    });
     // A fleet's tick is spread over the pool, hedged against a descheduled thread; the
     // clock is read once a chunk. A robot's entry is stored as soon as it is answered:
     // the batch's other robots skip the batch's names in the table, so none of them sees
@@ -543,9 +658,14 @@ pub(super) fn batch(
                     format!("not reached within the batch's deadline_ms of {b:?}"),
                 )),
                 (_, Err(e)) => Err(e.clone()),
-                (_, Ok(neighbours)) => {
-                    snapshot.filter(k, neighbours, &pairs, |reply| encode(&mut run, reply))
-                }
+                (_, Ok(neighbours)) => match &stepped {
+                    Some(all) => all[k].as_ref().map_err(Clone::clone).and_then(|s| {
+                        snapshot.answer(k, neighbours, s, |reply| encode(&mut run, reply))
+                    }),
+                    None => snapshot.step(k, neighbours, &pairs).and_then(|s| {
+                        snapshot.answer(k, neighbours, &s, |reply| encode(&mut run, reply))
+                    }),
+                },
             };
             match outcome {
                 Ok(((), entry)) => snapshot.table.put_robot(robot, entry, snapshot.tag),
@@ -652,5 +772,71 @@ mod tests {
         assert!(!table.holds_only(|id, _| id == "a" || id == "b"));
         let want = vec![vec!["b", "solo"], vec!["a", "solo"]];
         assert_eq!(peers_met(&store, &fleet, &batch), want);
+    }
+
+    /// Robot `a` with its back 0.01 m from a wall, asking to stand, and `b` 0.2 m ahead
+    /// driving at it at 1 m/s (γ 1, no margin, no rule of the road). Split, `b` closes at
+    /// half the pair's rate, 0.1 m/s. Asking `joint`, the pair is one QP:
+    /// `min u_a² + (u_b + 1)²` with `u_b − u_a >= −0.2` and `u_a >= −0.01` (the wall), so
+    /// `a` backs to the wall's limit and `b` closes at 0.21 m/s. A batch where only one
+    /// robot asks `joint` is split.
+    #[test]
+    fn a_joint_batch_gives_the_pair_whole_to_the_robot_that_can_move() {
+        let dir = tempfile::tempdir().unwrap();
+        let store = MapStore::open(dir.path()).unwrap();
+        let wall = MapUpdate {
+            obstacles: Some(vec![polycbf_proto::ObstacleSpec {
+                id: "wall".into(),
+                vertices: vec![[-1.21, -1.0], [-0.21, -1.0], [-0.21, 1.0], [-1.21, 1.0]],
+            }]),
+            ..MapUpdate::default()
+        };
+        store.apply("m", wall).unwrap();
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(2)
+            .build()
+            .unwrap();
+        let u_x = |shares: [Share; 2]| {
+            let robots = (["a", "b"]
+                .iter()
+                .zip([0.0, 0.6])
+                .zip([0.0, -1.0])
+                .zip(shares))
+            .map(|(((id, x), vx), share)| {
+                let mut item = item(id, x);
+                item.request.u_nom = vec![vx, 0.0];
+                item.request.params = Some(polycbf_proto::ParamsPatch {
+                    share: Some(share),
+                    keep_right: Some(false),
+                    robot_d_safe: Some(0.0),
+                    ..Default::default()
+                });
+                item
+            })
+            .collect();
+            let batch = BatchRequest {
+                robots,
+                deadline_ms: None,
+            };
+            let payload = Format::Json.encode(&batch);
+            let fleet = Fleet::default();
+            let (store, now) = (&store, Instant::now());
+            let reply = handle_batch(store, &fleet, &pool, "m", Format::Json, &payload, now);
+            let reply: BatchReply = Format::Json.decode_reply(&reply.unwrap()).unwrap();
+            let u = |k: usize| reply.results[k].ok().expect("answered").u.clone();
+            [u(0)[0], u(1)[0]]
+        };
+        let [a, b] = u_x([Share::Half, Share::Half]);
+        assert!(a.abs() < 1e-9 && (b + 0.1).abs() < 1e-9, "split: {a}, {b}");
+        let [a, b] = u_x([Share::Joint, Share::Half]);
+        assert!(
+            a.abs() < 1e-9 && (b + 0.1).abs() < 1e-9,
+            "one asks: {a}, {b}"
+        );
+        let [a, b] = u_x([Share::Joint, Share::Joint]);
+        assert!(
+            (a + 0.01).abs() < 1e-6 && (b + 0.21).abs() < 1e-6,
+            "joint: {a}, {b}"
+        );
     }
 }

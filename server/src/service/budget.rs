@@ -59,6 +59,14 @@ pub(crate) const CANDIDATE_WORK: usize = 100;
 /// the least-violation fallback's iterations, grow with the rows times the rows.
 pub(crate) const ROW_PAIR_WORK: usize = 3;
 
+/// The most robots of a batch one joint QP takes ([`polycbf_core::joint`]); a pair that
+/// would link more keeps its split.
+pub(crate) const JOINT_MEMBERS: usize = 16;
+/// A robot's share of its batch's joint QP, work units: a component of `m` members costs
+/// about `1,400 m²` (single integrators in a line, the exact method), so at most
+/// `1,500 · JOINT_MEMBERS` a member.
+pub(crate) const JOINT_MEMBER_WORK: usize = 1_500 * JOINT_MEMBERS;
+
 /// What a request asks for: its pairs, and their work.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub(crate) struct Work {
