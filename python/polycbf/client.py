@@ -33,7 +33,7 @@ from .types import (
 __all__ = ["Client", "PROTOCOL_ATTACHMENT", "DEFAULT_CONNECT"]
 
 #: The protocol version, sent as the attachment of every request.
-PROTOCOL_ATTACHMENT = b"polycbf/6"
+PROTOCOL_ATTACHMENT = b"polycbf/7"
 #: Where the server listens by default.
 DEFAULT_CONNECT = "tcp/127.0.0.1:7447"
 

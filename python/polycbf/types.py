@@ -25,6 +25,7 @@ __all__ = [
     "Obstacle",
     "Params",
     "SHARES",
+    "GEOMETRIES",
     "FilterRequest",
     "Barrier",
     "BarrierKind",
@@ -167,11 +168,18 @@ class Obstacle:
 ObstacleLike = Union[Obstacle, Mapping[str, Any], Tuple[str, VerticesLike]]
 
 
-#: How a robot splits a pair's constraint with a peer (``Params.share``): ``"half"`` each,
-#: or by ``"priority"``, the robot that goes first taking 0.9 of the rate at which the pair
-#: may close in and the other 0.1. A pair splits by priority only when both robots ask
-#: for it.
-SHARES = ("half", "priority")
+#: How a robot splits a pair's constraint with a peer (``Params.share``): ``"half"`` each;
+#: by ``"priority"``, the robot that goes first taking 0.9 of the rate at which the pair
+#: may close in and the other 0.1; or ``"joint"``: in a batch, the robots linked by such
+#: pairs are solved as one QP over all their inputs, each pair held to its whole
+#: condition. A pair splits by priority, or is solved jointly, only when both robots ask
+#: for it; otherwise half each (a single robot's request is always half).
+SHARES = ("half", "priority", "joint")
+
+#: The shapes a robot's barriers are computed on (``Params.geometry``): the exact convex
+#: ``"polygons"``, or ``"circles"``: every robot, obstacle part, peer and agent as its
+#: bounding circle (the common disc CBF, for comparison; never less conservative).
+GEOMETRIES = ("polygons", "circles")
 
 
 @dataclass(frozen=True)
@@ -179,7 +187,8 @@ class Params:
     """Barrier parameters; a field left ``None`` falls back to the map's defaults, then to
     the server's (gamma 1, d_safe 0, epsilon 0, the model's input bounds, first order
     except for ``unicycle``: high order with alpha1 1, alpha2 2; robot_d_safe 0.05, peers
-    true, fleet_ttl_s 0.5, share ``"half"``, priority 0, keep_right true).
+    true, fleet_ttl_s 0.5, share ``"half"``, priority 0, keep_right true, geometry
+    ``"polygons"``).
 
     - ``gamma``: class-K gain ``γ > 0`` of ``L_f h + L_g h u + γ h >= ε``;
     - ``d_safe``: safety margin ``>= 0``, metres (``h = sd − d_safe``);
@@ -194,13 +203,15 @@ class Params:
     - ``fleet_ttl_s``: how long another robot's or an agent's latest entry counts,
       seconds, ``> 0`` and at most 60;
     - ``share``: how the robot splits a pair's constraint with a peer, one of
-      :data:`SHARES`; by priority only when both robots ask for it, else half each;
+      :data:`SHARES`; by priority, or jointly within a batch, only when both robots ask
+      for it, else half each;
     - ``priority``: its place in the order of way under ``"priority"``, an integer from
       −1,000,000 to 1,000,000: higher goes first, equal priorities by id, the lesser
       first;
     - ``keep_right``: whether, held by a peer or an obstacle ahead, its nominal input is
       turned right (clockwise: a single integrator's direction by 1 rad, a unicycle's
-      turn rate by 1 rad/s) and filtered again over the same barriers.
+      turn rate by 1 rad/s) and filtered again over the same barriers;
+    - ``geometry``: the shapes its barriers are computed on, one of :data:`GEOMETRIES`.
     """
 
     gamma: Optional[float] = None
@@ -215,6 +226,7 @@ class Params:
     share: Optional[str] = None
     priority: Optional[int] = None
     keep_right: Optional[bool] = None
+    geometry: Optional[str] = None
 
     def __post_init__(self) -> None:
         if self.order is not None and self.order != "first":
@@ -235,6 +247,8 @@ class Params:
                 raise TypeError(f"params.{name} must be True or False, got {v!r}")
         if self.share is not None and not isinstance(self.share, str):
             raise TypeError(f"params.share must be one of {SHARES}, got {self.share!r}")
+        if self.geometry is not None and not isinstance(self.geometry, str):
+            raise TypeError(f"params.geometry must be one of {GEOMETRIES}, got {self.geometry!r}")
         if self.priority is not None:
             # JSON would carry a float as one (``3.0``), which the server does not take
             # for an integer.
@@ -278,6 +292,7 @@ class Params:
             share=d.get("share"),
             priority=d.get("priority"),
             keep_right=d.get("keep_right"),
+            geometry=d.get("geometry"),
         )
 
 

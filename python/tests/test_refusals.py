@@ -92,4 +92,4 @@ def test_a_write_the_disk_refuses_is_storage_and_changes_nothing(client, server,
     with pytest.raises(PolycbfError) as e:
         client.get_map(name)
     assert e.value.code == "unknown_map"
-    assert client.status().protocol == 6
+    assert client.status().protocol == 7

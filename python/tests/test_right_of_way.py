@@ -1,5 +1,6 @@
 """Right of way through the real server: what holds a robot (`blocked_by`), how long the
-fleet and the status say it has been held, `keep_right` and the priority share."""
+fleet and the status say it has been held, `keep_right`, the priority share, and that the
+joint share is taken."""
 
 from __future__ import annotations
 
@@ -171,3 +172,37 @@ def test_bad_right_of_way_parameters_are_refused(client, name):
     for priority in (1_000_000, -1_000_000):
         assert driving(client, name, params={"priority": priority}).status == "optimal"
 
+
+JOINT = {"share": "joint"}
+
+
+def within_bounds(reply):
+    """Whether ``u`` lies within ``BOUNDS``, to ``TOL``."""
+    pairs = zip(reply.u, BOUNDS["u_min"], BOUNDS["u_max"])
+    return len(reply.u) == 2 and all(lo - TOL <= u <= hi + TOL for u, lo, hi in pairs)
+
+
+def test_the_joint_share_is_taken_by_a_single_robot_and_as_a_map_default(client, name):
+    client.put_map(name, [], defaults=DEFAULTS)
+    for reply in (standing(client, name, JOINT), driving(client, name, params=JOINT)):
+        assert within_bounds(reply), reply
+    defaults = Params(fleet_ttl_s=5.0, share="joint")
+    client.put_map(name, [], defaults=defaults)
+    assert client.get_map(name).defaults == defaults
+    assert within_bounds(driving(client, name)), "the map's share joint"
+
+
+@pytest.mark.parametrize("theirs", [JOINT, {"share": "half"}], ids=["both-joint", "one-joint"])
+def test_the_joint_share_is_taken_in_a_batch(client, name, theirs):
+    client.put_map(name, [], defaults=DEFAULTS)
+    robot = dict(shape=BOX, model="single_integrator")
+    robots = [
+        ("r2", dict(robot, state=R2_AT, u_nom=[-1, 0], params=dict(BOUNDS, **theirs))),
+        ("r1", dict(robot, state=[0, 0], u_nom=[1, 0], params=dict(BOUNDS, **JOINT))),
+        # Far from both, on its own.
+        ("r3", dict(robot, state=[0, 5], u_nom=[1, 0], params=dict(BOUNDS, **JOINT))),
+    ]
+    results = client.filter_batch(name, robots)
+    assert [r.robot for r in results] == ["r2", "r1", "r3"]
+    for result in results:
+        assert within_bounds(result.unwrap()), result

@@ -15,6 +15,7 @@ from polycbf import (
     Fleet,
     FleetAgent,
     FleetRobot,
+    GEOMETRIES,
     Holder,
     Keys,
     LeastBarrier,
@@ -24,6 +25,7 @@ from polycbf import (
     Obstacle,
     Params,
     PolycbfError,
+    SHARES,
     Status,
     check_name,
 )
@@ -173,6 +175,20 @@ def test_right_of_way_params_are_typed_and_sent_only_when_set():
     ]:
         with pytest.raises(TypeError):
             Params(**bad)
+
+
+def test_version_7_params_are_typed_and_sent_only_when_set():
+    assert SHARES == ("half", "priority", "joint") and GEOMETRIES == ("polygons", "circles")
+    p = Params(share="joint", geometry="circles")
+    assert p.to_json() == {"share": "joint", "geometry": "circles"}
+    assert Params.from_json(p.to_json()) == p
+    assert Params.from_json({"geometry": None}) == Params()
+    # An unknown geometry is the server's to refuse.
+    assert Params(geometry="spheres").to_json() == {"geometry": "spheres"}
+    for bad in (1, True, ["circles"]):
+        with pytest.raises(TypeError) as e:
+            Params(geometry=bad)
+        assert "params.geometry" in str(e.value) and "circles" in str(e.value), e.value
 
 
 def test_a_numpy_priority_converts():
@@ -356,7 +372,7 @@ def test_a_closed_client_refuses_requests(server):
     from polycbf import Client
 
     c = Client(server.endpoint, timeout=2.0)
-    assert c.status().protocol == 6
+    assert c.status().protocol == 7
     c.close()
     c.close()  # idempotent
     with pytest.raises(RuntimeError):
