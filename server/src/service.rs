@@ -41,6 +41,24 @@ pub const MAX_NEIGHBOURS: usize = 12;
 /// body beyond that robot's margin, metres: room for two localisations that disagree.
 pub const MAX_ARRIVAL_OVERLAP_M: f64 = 0.05;
 
+/// The longest interval between a robot's requests that its agents' margins cover,
+/// seconds: a robot that asks more seldom is covered for this long.
+pub const MAX_INPUT_INTERVAL_S: f64 = 0.2;
+
+/// Widens the margin of each agent among `neighbours` by how far it may walk while the
+/// robot applies the input it is given now: `max_speed` times `interval`, the time since
+/// the robot's last request (at most [`MAX_INPUT_INTERVAL_S`]). Then where the agent may
+/// reach the robot before its next request, the pair is within its clearance and the
+/// agent's held-still barrier stops the robot's own motion towards it
+/// ([`polycbf_core::cbf::mover`]): a person who steps into a robot within a tick meets
+/// it at rest or moving away.
+fn widen_agents(neighbours: &mut [Neighbour], interval: f64) {
+    let interval = interval.clamp(0.0, MAX_INPUT_INTERVAL_S);
+    for n in neighbours.iter_mut().filter(|n| n.kind == EntryKind::Agent) {
+        n.margin += n.speed * interval;
+    }
+}
+
 /// A robot of one request, resolved against its map: what its filter needs and what its
 /// fleet entry keeps.
 struct Robot {
@@ -533,8 +551,8 @@ pub fn prepare<M: Deref<Target = Map>, F: Deref<Target = MapFleet>>(
     let now = Instant::now();
     let r = resolve(&map, robot, request, FilterRequest::DEFAULT_REPLY)?;
     clock.lap(Phase::Resolve);
-    fleet.check_plausible(robot, r.state.pose().position(), now)?;
-    let found = if r.fleet.peers {
+    let interval = fleet.check_plausible(robot, r.state.pose().position(), now)?;
+    let mut found = if r.fleet.peers {
         fleet.near(
             &r.centre,
             |speed| r.horizon(speed),
@@ -544,6 +562,7 @@ pub fn prepare<M: Deref<Target = Map>, F: Deref<Target = MapFleet>>(
     } else {
         Vec::new()
     };
+    widen_agents(&mut found, interval);
     r.check_arrival(&fleet, &found, now)?;
     // Only a crowd is cut to the nearest (in their order); the rest keep their own.
     let mut neighbours = found;
@@ -832,6 +851,33 @@ mod tests {
         let circles = least_h(Some(polycbf_proto::Geometry::Circles));
         let want = 1.7 - 1.25f64.sqrt() - 0.08f64.sqrt();
         assert!((circles - want).abs() < 1e-12, "{circles} against {want}");
+    }
+
+    /// An agent's margin grows by how far it may walk while the robot applies its input
+    /// (`max_speed` times the robot's interval, at most [`MAX_INPUT_INTERVAL_S`]); a
+    /// peer's does not.
+    #[test]
+    fn agents_are_widened_by_the_robots_interval_and_peers_are_not() {
+        let square = Arc::new(ConvexPolygon::rectangle(0.4, 0.4).unwrap());
+        let body = |kind, speed| Neighbour {
+            id: Arc::from("n"),
+            kind,
+            shape: square.clone(),
+            pose: Pose::default(),
+            circle: (Vector2::zeros(), 0.3),
+            world: None,
+            velocity: Vector2::zeros(),
+            margin: 0.01,
+            speed,
+            batch_index: None,
+            priority: None,
+        };
+        for (interval, widened) in [(0.0, 0.01), (0.02, 0.05), (1.0, 0.41), (-1.0, 0.01)] {
+            let mut n = vec![body(EntryKind::Agent, 2.0), body(EntryKind::Robot, 2.0)];
+            widen_agents(&mut n, interval);
+            assert!((n[0].margin - widened).abs() < 1e-12, "{interval}: {}", n[0].margin);
+            assert_eq!(n[1].margin, 0.01);
+        }
     }
 
     /// `keep_right` moves only the nominal input of a held robot: a robot that is not

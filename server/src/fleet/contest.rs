@@ -121,25 +121,29 @@ impl MapFleet {
     }
 
     /// Refuses robot `id`'s new position `p` at `now` if its live entry rules it out
-    /// (see the module's docs), recording the refusal.
+    /// (see the module's docs), recording the refusal. Otherwise the time since its live
+    /// entry, seconds (0 with none): how long its last input was applied, the best guess
+    /// of how long its next one will be.
     pub fn check_plausible(
         &self,
         id: &str,
         p: Vector2<f64>,
         now: Instant,
-    ) -> Result<(), ErrorBody> {
+    ) -> Result<f64, ErrorBody> {
+        let mut interval = 0.0;
         let far = self.robots.get(id).and_then(|e| {
             let e = &e.0;
             if expired(e.at, e.ttl, now) {
                 return None;
             }
             let age = now.saturating_duration_since(e.at).as_secs_f64();
+            interval = age;
             let allowed = e.rate * age + PLAUSIBILITY_MARGIN_M;
             let off = (p - position(e)).norm();
             (off > allowed).then_some((off, allowed, age))
         });
         let Some((off, allowed, age)) = far else {
-            return Ok(());
+            return Ok(interval);
         };
         Err(self.refuse(
             id,

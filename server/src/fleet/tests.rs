@@ -287,9 +287,9 @@ fn a_state_its_entry_rules_out_is_refused() {
     let t = t0 + Duration::from_millis(100);
     // Rate 1 m/s over 0.1 s, plus the margin.
     let edge = 0.1 + PLAUSIBILITY_MARGIN_M;
-    assert!(table
-        .check_plausible("y", Vector2::new(edge - 1e-9, 0.0), t)
-        .is_ok());
+    // Plausible, it is the time since its entry.
+    let interval = table.check_plausible("y", Vector2::new(edge - 1e-9, 0.0), t);
+    assert!((interval.unwrap() - 0.1).abs() < 1e-12);
     let e = table
         .check_plausible("y", Vector2::new(edge + 1e-3, 0.0), t)
         .unwrap_err();
@@ -315,9 +315,7 @@ fn a_state_its_entry_rules_out_is_refused() {
     assert_eq!((listed[0].refused, listed[0].flips), (2, 0));
     assert!(table.table("m", t).robots[0].contested);
     // Other ids are untouched; past the TTL anything goes; past the window it is clear.
-    assert!(table
-        .check_plausible("z", Vector2::new(50.0, 0.0), t)
-        .is_ok());
+    assert_eq!(table.check_plausible("z", Vector2::new(50.0, 0.0), t), Ok(0.0));
     let late = t0 + Duration::from_millis(600);
     assert!(table
         .check_plausible("y", Vector2::new(50.0, 0.0), late)

@@ -26,7 +26,7 @@ use rustc_hash::FxBuildHasher;
 use super::budget::{
     result_bound, within_budget, within_reply_limit, Work, JOINT_MEMBERS, JOINT_MEMBER_WORK,
 };
-use super::{resolve, unknown_map, Robot, Stepped};
+use super::{resolve, unknown_map, widen_agents, Robot, Stepped};
 use crate::fleet::{Fleet, MapFleet, Neighbour, RobotEntry, Tag};
 use crate::hedge;
 use crate::store::{Map, MapStore};
@@ -240,22 +240,25 @@ impl BatchSnapshot {
         let plausible = self
             .table
             .check_plausible(&r.id, r.state.pose().position(), self.now);
-        let (mut neighbours, table) = if r.fleet.peers && plausible.is_ok() {
-            let table = if !self.others {
-                Vec::new()
-            } else {
-                self.table.near(
-                    &r.centre,
-                    |speed| r.horizon(speed),
-                    self.now,
-                    |id, tag| tag == self.tag || self.names.contains(id),
-                )
-            };
-            (self.grid.near(&self.robots, k), table)
-        } else {
-            (Vec::new(), Vec::new())
+        let (mut neighbours, table) = match plausible {
+            Ok(interval) if r.fleet.peers => {
+                let mut table = if !self.others {
+                    Vec::new()
+                } else {
+                    self.table.near(
+                        &r.centre,
+                        |speed| r.horizon(speed),
+                        self.now,
+                        |id, tag| tag == self.tag || self.names.contains(id),
+                    )
+                };
+                widen_agents(&mut table, interval);
+                (self.grid.near(&self.robots, k), table)
+            }
+            _ => (Vec::new(), Vec::new()),
         };
-        if let Err(e) = plausible.and_then(|()| r.check_arrival(&self.table, &table, self.now)) {
+        let arrived = plausible.and_then(|_| r.check_arrival(&self.table, &table, self.now));
+        if let Err(e) = arrived {
             return Found {
                 bound: result_bound(format, robot, Err(&e)),
                 neighbours: Err(e),
