@@ -8,7 +8,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::Context;
-use clap::{Parser, Subcommand, ValueEnum};
+use clap::{CommandFactory, Parser, Subcommand, ValueEnum};
 use polycbf_cli::cli;
 use polycbf_cli::cli::demo::DemoArgs;
 use polycbf_cli::cli::loadgen::{LoadgenArgs, Outcome};
@@ -75,7 +75,16 @@ impl From<Method> for SdMethod {
 }
 
 fn main() -> ExitCode {
-    match run(Args::parse()) {
+    let args = Args::parse();
+    if let Command::Loadgen(loadgen) = &args.command {
+        if let Err(e) = loadgen.validate() {
+            let mut command = Args::command();
+            command.build();
+            let sub = command.find_subcommand_mut("loadgen");
+            e.format(sub.expect("loadgen is a subcommand")).exit();
+        }
+    }
+    match run(args) {
         Ok(code) => code,
         Err(e) => {
             eprintln!("polycbf: {e:#}");

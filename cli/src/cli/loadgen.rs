@@ -7,7 +7,7 @@ use std::time::Duration;
 use anyhow::Context;
 use clap::{Args, ValueEnum};
 use polycbf_core::model::Model;
-use polycbf_proto::{ConnectArgs, Format, Share, DEFAULT_ENDPOINT};
+use polycbf_proto::{ConnectArgs, Format, Geometry, Share, DEFAULT_ENDPOINT};
 
 use super::progress::progress;
 use crate::embedded::{Embedded, EmbeddedOptions};
@@ -64,6 +64,9 @@ pub enum Baseline {
     /// through each other.
     #[value(name = "peers-off")]
     PeersOff,
+    /// The same run on every body's bounding circle (`geometry: circles`): the goals the
+    /// common disc CBF reaches against the exact polygons. Not with `--geometry circles`.
+    Circles,
 }
 
 /// Who gets the robots past each other, on the command line.
@@ -84,6 +87,37 @@ pub enum ShareArg {
     Half,
     /// By priority: by default the lesser robot name goes first.
     Priority,
+    /// In a batch, one QP over the inputs of the robots linked by pairs that both ask for
+    /// it, each pair held to its whole condition rather than two shares.
+    Joint,
+}
+
+impl From<ShareArg> for Share {
+    fn from(s: ShareArg) -> Self {
+        match s {
+            ShareArg::Half => Share::Half,
+            ShareArg::Priority => Share::Priority,
+            ShareArg::Joint => Share::Joint,
+        }
+    }
+}
+
+/// The shapes the service computes the barriers on, on the command line.
+#[derive(Debug, Clone, Copy, ValueEnum, PartialEq, Eq)]
+pub enum GeometryArg {
+    /// The exact convex polygons (the protocol's default: nothing is sent).
+    Polygons,
+    /// Every robot, obstacle part, peer and agent as its bounding circle.
+    Circles,
+}
+
+impl From<GeometryArg> for Geometry {
+    fn from(g: GeometryArg) -> Self {
+        match g {
+            GeometryArg::Polygons => Geometry::Polygons,
+            GeometryArg::Circles => Geometry::Circles,
+        }
+    }
 }
 
 /// Whether the robots see each other, on the command line.
@@ -111,9 +145,14 @@ pub struct FleetArgs {
     /// Who gets the robots past each other.
     #[arg(long, value_enum, default_value_t = RightOfWayArg::Service)]
     pub right_of_way: RightOfWayArg,
-    /// How a pair of robots splits its constraint (default: the map's).
+    /// How a pair of robots splits its constraint (default: the map's). `joint` applies
+    /// to `--batch` runs; a per-robot request is always half.
     #[arg(long, value_enum)]
     pub share: Option<ShareArg>,
+    /// The shapes the service computes the barriers on; the load generator's own contact
+    /// check keeps the true polygons either way.
+    #[arg(long, value_enum, default_value_t = GeometryArg::Polygons)]
+    pub geometry: GeometryArg,
 }
 
 impl Default for FleetArgs {
@@ -124,6 +163,7 @@ impl Default for FleetArgs {
             tiles: 1,
             right_of_way: RightOfWayArg::Service,
             share: None,
+            geometry: GeometryArg::Polygons,
         }
     }
 }
@@ -168,7 +208,8 @@ pub struct LoadgenArgs {
     /// Encoding of the requests.
     #[arg(long, value_enum, default_value_t = FormatArg::Postcard)]
     pub format: FormatArg,
-    /// Also run the same load against a bare echo and report the ratio.
+    /// Then run the same load again (same seed, map and robots) as a baseline, and report
+    /// the ratio.
     #[arg(long, value_enum)]
     pub baseline: Option<Baseline>,
     /// Write the report as JSON here.
@@ -226,11 +267,22 @@ impl LoadgenArgs {
                 RightOfWayArg::Own => RightOfWay::Own,
                 RightOfWayArg::None => RightOfWay::None,
             },
-            share: self.fleet.share.map(|s| match s {
-                ShareArg::Half => Share::Half,
-                ShareArg::Priority => Share::Priority,
-            }),
+            share: self.fleet.share.map(Share::from),
+            geometry: self.fleet.geometry.into(),
         }
+    }
+
+    /// Refuses what clap's own rules cannot: `--baseline circles` on a run that is
+    /// already `--geometry circles` (it would run the same load twice).
+    pub fn validate(&self) -> Result<(), clap::Error> {
+        if self.baseline == Some(Baseline::Circles) && self.fleet.geometry == GeometryArg::Circles {
+            return Err(clap::Error::raw(
+                clap::error::ErrorKind::ArgumentConflict,
+                "the argument '--baseline circles' cannot be used with '--geometry circles': \
+                 the baseline is the same run on circles",
+            ));
+        }
+        Ok(())
     }
 
     fn format(&self) -> Format {
@@ -321,6 +373,27 @@ async fn echo_run(
     Ok(report)
 }
 
+/// A baseline against the service: `config` run again once the first run's fleet entries
+/// have expired, without traces.
+async fn rerun(
+    world: &Arc<World>,
+    client: &Client,
+    config: &LoadConfig,
+    quiet: bool,
+) -> anyhow::Result<loadgen::Report> {
+    // The same robot names start over: the first run's entries must have expired, or the
+    // service would take the new starts for another sender on their ids.
+    let ttl = Duration::from_secs_f64(world.fleet_ttl_s.min(60.0) + 0.2);
+    tokio::time::sleep(ttl).await;
+    let config = LoadConfig {
+        trace_hz: 0.0,
+        ..config.clone()
+    };
+    Ok(run_once(world, client, Target::Service, &config, quiet)
+        .await?
+        .0)
+}
+
 /// What a load run produced.
 #[derive(Debug)]
 pub struct Outcome {
@@ -337,6 +410,7 @@ pub struct Outcome {
 /// Runs `polycbf loadgen`: connects (or starts the embedded server), drives the fleet,
 /// runs the baseline if asked, writes the JSON and SVG if asked.
 pub async fn execute(args: &LoadgenArgs) -> anyhow::Result<Outcome> {
+    args.validate()?;
     let embedded = if args.embedded {
         let options = EmbeddedOptions {
             workers: args.workers,
@@ -376,37 +450,27 @@ pub async fn execute(args: &LoadgenArgs) -> anyhow::Result<Outcome> {
         }
         _ => None,
     };
-    let ratio = echo
-        .as_ref()
-        .map(|e| service.queries_per_s / e.queries_per_s.max(1e-9));
     let peers_off = match args.baseline {
         Some(Baseline::PeersOff) => {
             let off = LoadConfig {
                 peers: false,
-                trace_hz: 0.0,
                 ..config.clone()
             };
-            // The same robot names start over: the first run's entries must have expired,
-            // or the service would take the new starts for another sender on their ids.
-            let ttl = Duration::from_secs_f64(world.fleet_ttl_s.min(60.0) + 0.2);
-            tokio::time::sleep(ttl).await;
-            Some(
-                run_once(&world, &client, Target::Service, &off, args.quiet)
-                    .await?
-                    .0,
-            )
+            Some(rerun(&world, &client, &off, args.quiet).await?)
         }
         _ => None,
     };
-    let goals_ratio = (peers_off.as_ref())
-        .map(|off| service.goals_reached as f64 / off.goals_reached.max(1) as f64);
-    let report = LoadReport {
-        service,
-        echo,
-        ratio,
-        peers_off,
-        goals_ratio,
+    let circles = match args.baseline {
+        Some(Baseline::Circles) => {
+            let circles = LoadConfig {
+                geometry: Geometry::Circles,
+                ..config.clone()
+            };
+            Some(rerun(&world, &client, &circles, args.quiet).await?)
+        }
+        _ => None,
     };
+    let report = LoadReport::new(service, echo, peers_off, circles);
     let _ = client.session().close().await;
     if let Some(e) = embedded {
         e.stop().await?;
@@ -446,14 +510,18 @@ fn write_svg(
     shape: &polycbf_core::ConvexPolygon,
 ) -> anyhow::Result<()> {
     let r = &outcome.report.service;
-    let against = (outcome.report.peers_off.as_ref()).map_or(String::new(), |off| {
-        format!(" ({} with peers off)", off.goals_reached)
-    });
+    let report = &outcome.report;
+    let against = match (&report.peers_off, &report.circles) {
+        (Some(off), _) => format!(" ({} with peers off)", off.goals_reached),
+        (None, Some(circles)) => format!(" ({} on circles)", circles.goals_reached),
+        (None, None) => String::new(),
+    };
     let blocked = outcome.robots.iter().filter(|r| r.blocked).count();
     let title = format!(
-        "{} robots ({}) in {} for {:.0} s at {} Hz: {} goals{against}, {blocked} held at the end (edged), min h {}, collision ticks: {} robot, {} obstacle, {} driving into an agent",
+        "{} robots ({}{}) in {} for {:.0} s at {} Hz: {} goals{against}, {blocked} held at the end (edged), min h {}, collision ticks: {} robot, {} obstacle, {} driving into an agent",
         r.robots,
         r.model,
+        if r.geometry == "circles" { ", on circles" } else { "" },
         r.map,
         r.seconds,
         r.rate_hz,
@@ -524,6 +592,78 @@ mod tests {
                 clap::error::ErrorKind::ArgumentConflict,
                 "{command}: {e}"
             );
+        }
+    }
+
+    /// The run `words` configure, or clap's refusal (including [`LoadgenArgs::validate`]'s).
+    fn loadgen(words: &[&str]) -> Result<Box<LoadgenArgs>, clap::Error> {
+        let words = ["polycbf", "loadgen"]
+            .into_iter()
+            .chain(words.iter().copied());
+        match Cli::try_parse_from(words)? {
+            Cli::Loadgen(args) => args.validate().map(|()| args),
+            Cli::Demo(_) => unreachable!("parsed loadgen"),
+        }
+    }
+
+    /// `--share joint` and `--geometry circles` reach the run's configuration; by default
+    /// the share is the map's and the geometry the polygons.
+    #[test]
+    fn share_joint_and_geometry_circles_reach_the_config() {
+        let default = loadgen(&[]).unwrap().config();
+        assert_eq!(
+            (default.share, default.geometry),
+            (None, Geometry::Polygons)
+        );
+        let joint = loadgen(&["--batch", "--share", "joint"]).unwrap().config();
+        assert_eq!(joint.share, Some(Share::Joint));
+        for (word, share) in [("half", Share::Half), ("priority", Share::Priority)] {
+            let config = loadgen(&["--share", word]).unwrap().config();
+            assert_eq!(config.share, Some(share), "{word}");
+        }
+        let circles = loadgen(&["--geometry", "circles"]).unwrap().config();
+        assert_eq!(circles.geometry, Geometry::Circles);
+        let polygons = loadgen(&["--geometry", "polygons"]).unwrap().config();
+        assert_eq!(polygons.geometry, Geometry::Polygons);
+        let e = loadgen(&["--geometry", "spheres"]).unwrap_err();
+        assert_eq!(e.kind(), clap::error::ErrorKind::InvalidValue, "{e}");
+    }
+
+    /// `--baseline circles` is taken on the polygons, and refused as clap refuses two
+    /// conflicting arguments when the run itself is on circles.
+    #[test]
+    fn baseline_circles_is_refused_on_a_circles_run() {
+        let args = loadgen(&["--baseline", "circles"]).unwrap();
+        assert_eq!(args.baseline, Some(Baseline::Circles));
+        assert_eq!(args.config().geometry, Geometry::Polygons);
+        let explicit = loadgen(&["--geometry", "polygons", "--baseline", "circles"]).unwrap();
+        assert_eq!(explicit.baseline, Some(Baseline::Circles));
+        for words in [
+            ["--geometry", "circles", "--baseline", "circles"],
+            ["--baseline", "circles", "--geometry", "circles"],
+        ] {
+            let e = loadgen(&words).unwrap_err();
+            assert_eq!(e.kind(), clap::error::ErrorKind::ArgumentConflict, "{e}");
+            let message = e.to_string();
+            assert!(
+                message.contains("'--baseline circles'")
+                    && message.contains("'--geometry circles'"),
+                "{message}"
+            );
+        }
+        // A caller of the library meets the same refusal before anything starts.
+        let mut args = loadgen(&["--embedded", "--baseline", "circles"]).unwrap();
+        args.fleet.geometry = GeometryArg::Circles;
+        let runtime = tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .build()
+            .unwrap();
+        let e = runtime.block_on(execute(&args)).unwrap_err();
+        assert!(e.to_string().contains("'--geometry circles'"), "{e}");
+        // The other baselines are no conflict.
+        for baseline in ["echo", "peers-off"] {
+            let args = loadgen(&["--geometry", "circles", "--baseline", baseline]).unwrap();
+            assert_eq!(args.config().geometry, Geometry::Circles, "{baseline}");
         }
     }
 

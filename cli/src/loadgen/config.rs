@@ -3,7 +3,7 @@
 use std::time::Duration;
 
 use polycbf_core::model::Model;
-use polycbf_proto::Share;
+use polycbf_proto::{Geometry, Share};
 
 /// The map the load generator drives in when none is named: the demo warehouse.
 pub const DEFAULT_MAP: &str = "warehouse";
@@ -71,6 +71,10 @@ pub struct LoadConfig {
     /// How the robots split their pairs' constraints (the request's `share`; `None`
     /// leaves it to the map).
     pub share: Option<Share>,
+    /// The shapes the service computes the barriers on (the request's `geometry`;
+    /// [`Geometry::Polygons`], the protocol's default, sends nothing). The load
+    /// generator's own contact check keeps the true polygons whatever this is.
+    pub geometry: Geometry,
 }
 
 impl Default for LoadConfig {
@@ -91,6 +95,7 @@ impl Default for LoadConfig {
             agents: 0,
             right_of_way: RightOfWay::Service,
             share: None,
+            geometry: Geometry::Polygons,
         }
     }
 }

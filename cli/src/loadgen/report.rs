@@ -86,6 +86,9 @@ pub struct Report {
     pub peers: bool,
     /// Who gave the right of way: `service`, `own` or `none`.
     pub right_of_way: &'static str,
+    /// The shapes the service computed the barriers on: `polygons` or `circles` (the
+    /// independent check always uses the polygons).
+    pub geometry: &'static str,
     /// How many agents walked through the map.
     pub agents: usize,
     /// Agent samples put to the service.
@@ -199,6 +202,7 @@ impl Report {
                 RightOfWay::Own => "own",
                 RightOfWay::None => "none",
             },
+            geometry: config.geometry.as_str(),
             agents: config.agents,
             agent_samples: get(&live.agent_samples),
             rate_hz: config.rate_hz,
@@ -271,7 +275,7 @@ impl Report {
 }
 
 /// A run against the service, and optionally a baseline with the same load: the echo,
-/// or the service with peers off.
+/// the service with peers off, or the service on circles.
 #[derive(Debug, Clone, Serialize)]
 pub struct LoadReport {
     /// Against the service.
@@ -284,13 +288,43 @@ pub struct LoadReport {
     pub peers_off: Option<Report>,
     /// Goals reached over those of the peers-off run.
     pub goals_ratio: Option<f64>,
+    /// Against the service with `geometry: circles`: every body as its bounding circle.
+    pub circles: Option<Report>,
+    /// Goals reached over those of the circles run (`null` without one, or when it
+    /// reached none).
+    pub exact_over_circles: Option<f64>,
 }
 
 impl LoadReport {
+    /// The run against the service and the baselines run, with their ratios.
+    pub fn new(
+        service: Report,
+        echo: Option<Report>,
+        peers_off: Option<Report>,
+        circles: Option<Report>,
+    ) -> Self {
+        let ratio = (echo.as_ref()).map(|e| service.queries_per_s / e.queries_per_s.max(1e-9));
+        let goals_ratio = (peers_off.as_ref())
+            .map(|off| service.goals_reached as f64 / off.goals_reached.max(1) as f64);
+        let exact_over_circles = (circles.as_ref())
+            .filter(|c| c.goals_reached > 0)
+            .map(|c| service.goals_reached as f64 / c.goals_reached as f64);
+        Self {
+            service,
+            echo,
+            ratio,
+            peers_off,
+            goals_ratio,
+            circles,
+            exact_over_circles,
+        }
+    }
+
     /// The report as a table.
     pub fn table(&self) -> String {
         let reports: Vec<&Report> = (std::iter::once(&self.service).chain(&self.echo))
             .chain(&self.peers_off)
+            .chain(&self.circles)
             .collect();
         let mut rows: Vec<(&str, Vec<String>)> = Vec::new();
         let mut row = |name: &'static str, f: &dyn Fn(&Report) -> String| {
@@ -335,6 +369,7 @@ impl LoadReport {
             format!("{:.1}", r.blocked_robot_s)
         });
         row("right of way", &|r| r.right_of_way.to_string());
+        row("geometry", &|r| r.geometry.to_string());
         row("min h (replies)", &|r| {
             r.min_h.map_or("-".into(), |h| format!("{h:.4} m"))
         });
@@ -392,10 +427,10 @@ impl LoadReport {
         let mut out = String::new();
         let _ = write!(out, "{:width$}", "");
         for r in &reports {
-            let label = if r.target == "service" && !r.peers {
-                "peers off"
-            } else {
-                r.target
+            let label = match (r.target, r.peers, r.geometry) {
+                ("service", false, _) => "peers off",
+                ("service", true, "circles") => "circles",
+                (target, _, _) => target,
             };
             let _ = write!(out, "  {label:>col$}");
         }
@@ -416,6 +451,15 @@ impl LoadReport {
         }
         if let Some(ratio) = self.goals_ratio {
             let _ = writeln!(out, "goals reached over the peers-off run's: {ratio:.2}");
+        }
+        match (&self.circles, self.exact_over_circles) {
+            (Some(_), Some(ratio)) => {
+                let _ = writeln!(out, "goals reached over the circles run's: {ratio:.2}");
+            }
+            (Some(_), None) => {
+                let _ = writeln!(out, "circles reached no goal");
+            }
+            (None, _) => {}
         }
         if let Some(e) = &self.service.first_error {
             let _ = writeln!(out, "first error: {e}");
@@ -439,7 +483,105 @@ fn group(v: u64) -> String {
 
 #[cfg(test)]
 mod tests {
+    use polycbf_proto::Geometry;
+    use rand::rngs::StdRng;
+    use rand::SeedableRng;
+
     use super::*;
+    use crate::loadgen::live;
+    use crate::loadgen::world::warehouse;
+
+    /// A run of one robot in the warehouse on `geometry` that reached `reached` goals,
+    /// gave `abandoned` up and was `contacts` ticks in contact.
+    fn run(geometry: Geometry, reached: u64, abandoned: u64, contacts: u64) -> Report {
+        let config = LoadConfig {
+            geometry,
+            ..LoadConfig::default()
+        };
+        let mut robot = Robot::new(0, vec![1.0, 1.0, 0.0], [5.0, 1.0], StdRng::seed_from_u64(1));
+        robot.goals_reached = reached;
+        robot.goals_abandoned = abandoned;
+        robot.collisions = contacts;
+        robot.robot_collisions = contacts;
+        Report::new(
+            &config,
+            Target::Service,
+            &warehouse(),
+            &[robot],
+            &live(),
+            1.0,
+        )
+    }
+
+    /// The row `name` of `table`, its values split on runs of two spaces.
+    fn row(table: &str, name: &str) -> Vec<String> {
+        let line = (table.lines())
+            .find(|l| l.starts_with(name))
+            .unwrap_or_else(|| panic!("no row {name:?} in\n{table}"));
+        (line[name.len()..].split("  "))
+            .map(str::trim)
+            .filter(|v| !v.is_empty())
+            .map(String::from)
+            .collect()
+    }
+
+    /// A circles baseline is in the JSON as `circles`, with the goals ratio as
+    /// `exact_over_circles`, each run saying its `geometry`; without one, both are null.
+    #[test]
+    fn the_circles_baseline_is_in_the_json() {
+        let exact = run(Geometry::Polygons, 6, 1, 0);
+        let circles = run(Geometry::Circles, 4, 3, 2);
+        let report = LoadReport::new(exact.clone(), None, None, Some(circles));
+        // 6 / 4 is exact in binary.
+        assert_eq!(report.exact_over_circles, Some(1.5));
+        let json = serde_json::to_value(&report).unwrap();
+        assert_eq!(json["service"]["geometry"], "polygons");
+        assert_eq!(json["circles"]["geometry"], "circles");
+        assert_eq!(json["circles"]["goals_reached"], 4);
+        assert_eq!(json["circles"]["goals_abandoned"], 3);
+        assert_eq!(json["circles"]["robot_collisions"], 2);
+        assert_eq!(json["exact_over_circles"], 1.5);
+        assert!(json["peers_off"].is_null() && json["goals_ratio"].is_null());
+        let alone = serde_json::to_value(LoadReport::new(exact, None, None, None)).unwrap();
+        assert!(alone["circles"].is_null(), "{}", alone["circles"]);
+        assert!(alone["exact_over_circles"].is_null());
+    }
+
+    /// A circles run that reached no goal has no ratio, and the JSON says null.
+    #[test]
+    fn no_goal_on_circles_has_no_ratio() {
+        let exact = run(Geometry::Polygons, 6, 1, 0);
+        let report = LoadReport::new(exact, None, None, Some(run(Geometry::Circles, 0, 5, 0)));
+        assert_eq!(report.exact_over_circles, None);
+        let json = serde_json::to_value(&report).unwrap();
+        assert!(json["exact_over_circles"].is_null());
+        assert_eq!(json["circles"]["goals_reached"], 0);
+        assert!(report.table().contains("circles reached no goal\n"));
+    }
+
+    /// The table puts the circles run in a column of its own beside the service's, with
+    /// its goals, give-ups and contact ticks, and the ratio under the table.
+    #[test]
+    fn the_table_shows_the_circles_run_beside_the_service() {
+        let exact = run(Geometry::Polygons, 6, 1, 0);
+        let circles = run(Geometry::Circles, 4, 3, 2);
+        let table = LoadReport::new(exact, None, None, Some(circles)).table();
+        let header: Vec<&str> = table.lines().next().unwrap().split_whitespace().collect();
+        assert_eq!(header, ["service", "circles"], "{table}");
+        assert_eq!(row(&table, "geometry"), ["polygons", "circles"]);
+        assert_eq!(row(&table, "goals reached / given up"), ["6 / 1", "4 / 3"]);
+        assert_eq!(
+            row(&table, "collisions (own check)"),
+            ["0 ticks, 0 robots", "2 ticks, 1 robots"]
+        );
+        assert_eq!(row(&table, "  obstacle / robot ticks"), ["0 / 0", "0 / 2"]);
+        assert!(
+            table.contains("goals reached over the circles run's: 1.50\n"),
+            "{table}"
+        );
+        assert!(!table.contains("circles reached no goal"), "{table}");
+        assert!(!table.contains("peers-off"), "{table}");
+    }
 
     #[test]
     fn groups_thousands() {

@@ -4,7 +4,7 @@
 use polycbf_core::controller::wrap_angle;
 use polycbf_core::model::Model;
 use polycbf_core::sim::step;
-use polycbf_proto::{FilterOutcome, FilterReply, FilterRequest, ParamsPatch, ReplyParts};
+use polycbf_proto::{FilterOutcome, FilterReply, FilterRequest, Geometry, ParamsPatch, ReplyParts};
 use rand::rngs::StdRng;
 
 use super::config::{LoadConfig, RightOfWay};
@@ -279,17 +279,18 @@ impl Robot {
     }
 }
 
-/// A request's parameters: the margin `epsilon` when positive, and `peers: false` when
-/// the robots are not to see each other; none when neither.
-/// The parameters a robot's request carries: the margin when there is one, `peers:
-/// false` when peers are off, the run's share, and `keep_right: false` unless the
-/// service gives the right of way; `None` when that is nothing.
+/// The parameters a robot's request carries: the margin `epsilon` when positive, `peers:
+/// false` when peers are off, the run's share, `keep_right: false` unless the service
+/// gives the right of way, and `geometry: circles` when the run asks for circles (the
+/// polygons are the protocol's default, so a default run sends what it did before
+/// version 7); `None` when that is nothing.
 fn params(epsilon: f64, config: &LoadConfig) -> Option<ParamsPatch> {
     let patch = ParamsPatch {
         epsilon: (epsilon > 0.0).then_some(epsilon),
         peers: (!config.peers).then_some(false),
         share: config.share,
         keep_right: (config.right_of_way != RightOfWay::Service).then_some(false),
+        geometry: (config.geometry != Geometry::Polygons).then_some(config.geometry),
         ..ParamsPatch::default()
     };
     (patch != ParamsPatch::default()).then_some(patch)
@@ -331,10 +332,10 @@ mod tests {
     use polycbf_proto::Share;
 
     /// The request's parameters: the margin, `peers: false` when asked, the run's share,
-    /// and `keep_right: false` unless the service gives the right of way; nothing when
-    /// all are the map's.
+    /// `keep_right: false` unless the service gives the right of way, and `geometry` only
+    /// for circles; nothing when all are the map's.
     #[test]
-    fn params_carry_the_margin_peers_off_and_the_right_of_way() {
+    fn params_carry_the_margin_peers_off_the_right_of_way_and_the_geometry() {
         let run = |peers: bool, right_of_way: RightOfWay, share: Option<Share>| LoadConfig {
             peers,
             right_of_way,
@@ -342,6 +343,7 @@ mod tests {
             ..LoadConfig::default()
         };
         let service = run(true, RightOfWay::Service, None);
+        assert_eq!(service.geometry, Geometry::Polygons);
         assert_eq!(params(0.0, &service), None);
         let patch = |epsilon, peers, share, keep_right| {
             Some(ParamsPatch {
@@ -364,6 +366,27 @@ mod tests {
             let want = patch(None, None, Some(Share::Priority), Some(false));
             assert_eq!(params(0.0, &own), want, "{way:?}");
         }
+        let joint = run(true, RightOfWay::Service, Some(Share::Joint));
+        assert_eq!(
+            params(0.0, &joint),
+            patch(None, None, Some(Share::Joint), None)
+        );
+        // Circles travel beside the other parameters, or alone.
+        let circles = |config: &LoadConfig| LoadConfig {
+            geometry: Geometry::Circles,
+            ..config.clone()
+        };
+        let with_circles = |patch: Option<ParamsPatch>| {
+            Some(ParamsPatch {
+                geometry: Some(Geometry::Circles),
+                ..patch.unwrap_or_default()
+            })
+        };
+        assert_eq!(
+            params(0.02, &circles(&off)),
+            with_circles(patch(Some(0.02), Some(false), None, None))
+        );
+        assert_eq!(params(0.0, &circles(&service)), with_circles(None));
     }
 
     #[test]
