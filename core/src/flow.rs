@@ -19,27 +19,31 @@
 //!
 //! # Keep right
 //!
-//! A robot held by a peer or an obstacle *ahead* (a binding barrier whose body lies on the
-//! side the nominal motion heads to: `−∂sd/∂p · m_nom > 0`) turns its nominal input to the
-//! right by a bounded amount and is filtered again, over the same barriers
-//! ([`keep_right`]). Every robot follows the same rule, so two robots face to face both
-//! turn right and pass each other on their left sides, as traffic does, and a ring of
-//! robots meeting at a pillar goes round it one way. An agent ahead does not turn a robot:
-//! it is given way to by stopping, not by swerving. Only the nominal input moves: the
-//! barriers, and with them every safety guarantee of the filter, are those of the first
-//! solve.
+//! A robot slowed by a peer or an obstacle *ahead* (a binding barrier whose body lies on
+//! the side the nominal motion heads to, `−∂sd/∂p · m_nom > 0`, leaving it less than
+//! [`KEEP_RIGHT_PROGRESS`] of its nominal motion) turns its nominal input to the right by
+//! a bounded amount and is filtered again, over the same barriers ([`keep_right`]). The
+//! threshold is above [`HELD_PROGRESS`]: a robot that its turn lets go keeps turning while
+//! what is ahead still slows it, rather than steering back into it the tick after. Every
+//! robot follows the same rule, so two robots face to face both turn right and pass each
+//! other on their left sides, as traffic does, and a ring of robots meeting at a pillar
+//! goes round it one way. An agent ahead does not turn a robot: it is given way to by
+//! stopping, not by swerving. Only the nominal input moves: the barriers, and with them
+//! every safety guarantee of the filter, are those of the first solve.
 //!
-//! The rule gets single integrators through (the tests swap eight robots round a pillar
-//! and pass two head on in an aisle). A unicycle, whose go-to-goal nominal turns it back
-//! towards the peer the next tick, still stalls safely face to face: a turn that lasts
-//! while the robot is held needs the robot's history, which a request does not carry.
+//! A single integrator's direction turns by [`KEEP_RIGHT_TURN`]. A kinematic unicycle,
+//! whose go-to-goal steering would undo a fixed turn rate, steers for the tangent on the
+//! right of what holds it, backing off while it faces across it. The tests swap eight
+//! robots round a pillar (both models), and sixteen robots and two head on in an aisle
+//! (single integrators). Kinematic unicycles still stall safely in those two: with a
+//! request's state alone, a turn cannot outlast the tick that frees the robot.
 
 use std::time::Instant;
 
 use nalgebra::Vector2;
 
 use crate::cbf::{Against, Barrier, BarrierError, CheckedParams, Scene};
-use crate::controller::{filter_among_barriers, safety_filter_at, ControlStep};
+use crate::controller::{filter_among_barriers, safety_filter_at, wrap_angle, ControlStep};
 use crate::model::{Input, Model, State};
 use crate::polygon::ConvexPolygon;
 
@@ -93,13 +97,24 @@ pub struct Held {
 /// Whether the robot at `x`, asking for `u_nom` and given `step`, is held, and by what
 /// (see the [module](self)).
 pub fn held(model: Model, x: &[f64], u_nom: &[f64], step: &ControlStep) -> Option<Held> {
+    held_below(model, x, u_nom, step, HELD_PROGRESS)
+}
+
+/// [`held`] with the progress below `threshold` in place of [`HELD_PROGRESS`].
+fn held_below(
+    model: Model,
+    x: &[f64],
+    u_nom: &[f64],
+    step: &ControlStep,
+    threshold: f64,
+) -> Option<Held> {
     let wanted = motion(model, x, u_nom);
     let speed = wanted.norm();
     if speed < MIN_NOMINAL_SPEED {
         return None;
     }
     let progress = motion(model, x, &step.u).dot(&wanted) / (speed * speed);
-    if progress >= HELD_PROGRESS {
+    if progress >= threshold {
         return None;
     }
     let u = Vector2::new(step.u[0], step.u[1]);
@@ -126,12 +141,40 @@ pub fn held(model: Model, x: &[f64], u_nom: &[f64], step: &ControlStep) -> Optio
     })
 }
 
-/// `u_nom` turned right by [`KEEP_RIGHT_TURN`], within the bounds `u_min..=u_max`.
-pub fn keep_right(model: Model, u_nom: &[f64], u_min: &[f64], u_max: &[f64]) -> Vec<f64> {
+/// The share of its nominal motion below which a robot whose barriers ahead bind is
+/// turned right ([`filter_keeping_right`]): higher than [`HELD_PROGRESS`], so that a
+/// robot let go by its turn keeps turning until it moves freely, rather than steering
+/// back into what held it on the next tick.
+pub const KEEP_RIGHT_PROGRESS: f64 = 0.9;
+
+/// `u_nom` turned right, within the bounds `u_min..=u_max`, for a robot at `x` held by
+/// barriers ahead whose normals (`∂h/∂p`, from the body towards the robot) sum to
+/// `away`. A single integrator's direction turns by [`KEEP_RIGHT_TURN`]; a unicycle's
+/// turn rate by [`KEEP_RIGHT_TURN`] a second, clockwise. A kinematic unicycle steers for
+/// the tangent on the right of what holds it, `t = (−away_y, away_x)` (`−away` turned a
+/// quarter clockwise), at its nominal speed, slowed by the cosine of its heading's error
+/// and with the turn rate [`KEEP_RIGHT_GAIN`] times that error: a turn by a fixed rate
+/// would be undone by its go-to-goal steering the next tick, and a robot that faces
+/// what holds it can get past only by facing along it.
+pub fn keep_right(
+    model: Model,
+    x: &[f64],
+    u_nom: &[f64],
+    away: Vector2<f64>,
+    (u_min, u_max): (&[f64], &[f64]),
+) -> Vec<f64> {
     let turned = match model {
         Model::SingleIntegrator => {
             let (s, c) = (-KEEP_RIGHT_TURN).sin_cos();
             vec![c * u_nom[0] - s * u_nom[1], s * u_nom[0] + c * u_nom[1]]
+        }
+        Model::KinematicUnicycle if away.norm() > 0.0 => {
+            let error = wrap_angle(away.x.atan2(-away.y) - x[2]);
+            let (s, c) = error.sin_cos();
+            vec![
+                u_nom[0].abs() * (c - KEEP_RIGHT_BACK * s * s),
+                KEEP_RIGHT_GAIN * error,
+            ]
         }
         Model::KinematicUnicycle => vec![u_nom[0], u_nom[1] - KEEP_RIGHT_TURN],
         Model::Unicycle => vec![u_nom[0] - KEEP_RIGHT_TURN, u_nom[1]],
@@ -139,6 +182,33 @@ pub fn keep_right(model: Model, u_nom: &[f64], u_min: &[f64], u_max: &[f64]) -> 
     (turned.iter().zip(u_min.iter().zip(u_max)))
         .map(|(&v, (&lo, &hi))| v.clamp(lo, hi))
         .collect()
+}
+
+/// How much of its nominal speed a held kinematic unicycle backs off at while it turns
+/// across the tangent ([`keep_right`]): its speed is `|v_nom| (cos e − KEEP_RIGHT_BACK
+/// sin² e)` for a heading error `e`. Face to face, a square's corners swing into its
+/// peer whichever way it turns, so it may turn only as fast as it opens the gap.
+pub const KEEP_RIGHT_BACK: f64 = 0.3;
+
+/// The turn rate per radian of heading error with which a held kinematic unicycle
+/// steers for the tangent ([`keep_right`]), 1/s: the go-to-goal's heading gain.
+pub const KEEP_RIGHT_GAIN: f64 = 3.0;
+
+/// The sum of the normals `∂h/∂p` of the barriers that hold a robot ahead (see
+/// [`Held::ahead`]): what [`keep_right`] turns from.
+pub fn ahead_normal(
+    model: Model,
+    x: &[f64],
+    u_nom: &[f64],
+    step: &ControlStep,
+    by: &[usize],
+) -> Vector2<f64> {
+    let wanted = motion(model, x, u_nom);
+    (by.iter().map(|&k| &step.barriers[k]))
+        .filter(|b| !matches!(b.against, Against::Agent(_)))
+        .map(|b| Vector2::new(b.grad[0], b.grad[1]))
+        .filter(|n| -n.dot(&wanted) > 0.0)
+        .sum()
 }
 
 /// What [`filter_keeping_right`] did.
@@ -149,6 +219,8 @@ pub struct RightOfWay {
     pub step: ControlStep,
     /// Whether the robot is held, against its own nominal input, after that step.
     pub held: Option<Held>,
+    /// The nominal input the step was solved for: `u_nom`, or turned right.
+    pub nominal: Vec<f64>,
     /// Whether the nominal input was turned.
     pub turned: bool,
 }
@@ -167,20 +239,23 @@ pub fn filter_keeping_right(
     let model = state.model();
     let x = state.as_slice();
     let step = safety_filter_at(robot, scene, state, u_nom, weights, params)?;
-    let held = held(model, x, u_nom, &step);
-    if !held.as_ref().is_some_and(|h| h.ahead) {
+    let slowed = held_below(model, x, u_nom, &step, KEEP_RIGHT_PROGRESS);
+    let Some(by) = slowed.as_ref().filter(|h| h.ahead).map(|h| &h.by) else {
         return Ok(RightOfWay {
+            held: slowed.filter(|h| h.progress < HELD_PROGRESS),
             step,
-            held,
+            nominal: u_nom.to_vec(),
             turned: false,
         });
-    }
-    let (u_min, u_max) = params.input_bounds();
-    let turned = model.input("u_nom", &keep_right(model, u_nom, u_min, u_max))?;
+    };
+    let away = ahead_normal(model, x, u_nom, &step, by);
+    let nominal = keep_right(model, x, u_nom, away, params.input_bounds());
+    let turned = model.input("u_nom", &nominal)?;
     let step = filter_among_barriers(model, x, step.barriers, &turned, weights, params, start);
     Ok(RightOfWay {
         held: self::held(model, x, u_nom, &step),
         step,
+        nominal,
         turned: true,
     })
 }

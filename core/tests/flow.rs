@@ -136,35 +136,38 @@ fn swap(model: Model, n: usize, radius: f64) -> (Vec<Vec<f64>>, Vec<[f64; 2]>) {
         .unzip()
 }
 
-/// `n` 0.4 m squares (single integrators) on a circle of radius `radius` swap antipodal
-/// points round a 0.6 m pillar, each aiming straight at its goal: all arrive, and none
-/// touches another or the pillar.
-fn swap_round_a_pillar(n: usize, radius: f64) -> Outcome {
+/// `n` 0.4 m squares of `model` on a circle of radius `radius` swap antipodal points
+/// round a 0.6 m pillar, each aiming straight at its goal: all arrive, and none touches
+/// another or the pillar.
+fn swap_round_a_pillar(model: Model, n: usize, radius: f64) -> Outcome {
     let pillar = [ConvexPolygon::regular(8, 0.3).unwrap()];
-    let model = Model::SingleIntegrator;
     let (starts, goals) = swap(model, n, radius);
     let out = run(model, &starts, &goals, &pillar, 60.0);
-    eprintln!("{n} robots: {out:?}");
+    eprintln!("{n} {}: {out:?}", model.name());
     assert!(out.least_sd > 0.0, "contact: {out:?}");
     assert!(out.all_in.is_some(), "not all arrived: {out:?}");
     out
 }
 
-/// Eight on a 3 m circle; they meet at the pillar, so some are held and turned.
+/// Eight on a 3 m circle, single integrators and kinematic unicycles; they meet at the
+/// pillar, so some are held and turned.
 #[test]
 fn eight_robots_swap_round_a_pillar_and_all_arrive() {
-    let out = swap_round_a_pillar(8, 1.5);
-    assert!(out.turned > 0, "no robot was ever held: {out:?}");
+    for model in [Model::SingleIntegrator, Model::KinematicUnicycle] {
+        let out = swap_round_a_pillar(model, 8, 1.5);
+        assert!(out.turned > 0, "no robot was ever held: {out:?}");
+    }
 }
 
-/// Sixteen on a 4 m circle.
+/// Sixteen on a 4 m circle (single integrators: kinematic unicycles still stall here).
 #[test]
 fn sixteen_robots_swap_round_a_pillar_and_all_arrive() {
-    swap_round_a_pillar(16, 2.0);
+    swap_round_a_pillar(Model::SingleIntegrator, 16, 2.0);
 }
 
 /// Two single integrators face to face in an aisle 2.5 robot widths wide: both get
-/// through.
+/// through. (Two kinematic unicycles there still stall: each turn that frees one is
+/// undone by its go-to-goal steering on the tick after.)
 #[test]
 fn two_robots_head_on_in_an_aisle_both_get_through() {
     let width = 2.5 * 0.4;
@@ -184,16 +187,17 @@ fn two_robots_head_on_in_an_aisle_both_get_through() {
         ])
         .unwrap(),
     ];
-    let model = Model::SingleIntegrator;
-    let starts = [
-        at_rest(model, -3.0, 0.0, 0.0),
-        at_rest(model, 3.0, 0.0, 0.0),
-    ];
-    let goals = [[3.0, 0.0], [-3.0, 0.0]];
-    let out = run(model, &starts, &goals, &walls, 60.0);
-    eprintln!("aisle: {out:?}");
-    assert!(out.least_sd > 0.0, "contact: {out:?}");
-    assert!(out.all_in.is_some(), "not through: {out:?}");
+    for model in [Model::SingleIntegrator] {
+        let starts = [
+            at_rest(model, -3.0, 0.0, 0.0),
+            at_rest(model, 3.0, 0.0, std::f64::consts::PI),
+        ];
+        let goals = [[3.0, 0.0], [-3.0, 0.0]];
+        let out = run(model, &starts, &goals, &walls, 60.0);
+        eprintln!("aisle {}: {out:?}", model.name());
+        assert!(out.least_sd > 0.0, "contact: {out:?}");
+        assert!(out.all_in.is_some(), "not through: {out:?}");
+    }
 }
 
 /// In a head-on stall the peer that holds a robot is named, and a free robot is held by

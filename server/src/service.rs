@@ -11,7 +11,7 @@ use polycbf_core::cbf::{
     PairSd, Rank, Scene, ShareRule,
 };
 use polycbf_core::controller::{safety_filter_at, ControlStep, FilterStatus};
-use polycbf_core::flow::{filter_keeping_right, held, keep_right, Held};
+use polycbf_core::flow::{filter_keeping_right, held, Held};
 use polycbf_core::model::{Input, Model, State};
 use polycbf_core::{signed_distance, ConvexPolygon, Pose, SdOptions};
 use polycbf_proto::limits::MAX_SPEED;
@@ -366,7 +366,7 @@ impl Robot {
             Ok(Stepped {
                 step: way.step,
                 held: way.held,
-                turned: way.turned,
+                nominal: way.nominal,
             })
         } else {
             let step =
@@ -376,18 +376,8 @@ impl Robot {
             Ok(Stepped {
                 step,
                 held,
-                turned: false,
+                nominal: self.u_nom.to_vec(),
             })
-        }
-    }
-
-    /// The nominal input `stepped` was solved for: its own, or turned right.
-    fn solved_for(&self, stepped: &Stepped) -> Vec<f64> {
-        if stepped.turned {
-            let (u_min, u_max) = self.params.input_bounds();
-            keep_right(self.model, &self.u_nom, u_min, u_max)
-        } else {
-            self.u_nom.to_vec()
         }
     }
 
@@ -484,8 +474,8 @@ impl Robot {
 pub(crate) struct Stepped {
     step: ControlStep,
     held: Option<Held>,
-    /// Whether `keep_right` turned its nominal input.
-    turned: bool,
+    /// The nominal input it was solved for: its own, or turned right by `keep_right`.
+    pub(crate) nominal: Vec<f64>,
 }
 
 /// One robot's filtered control against `map` and the other robots and agents of `fleet`
@@ -875,7 +865,11 @@ mod tests {
         for (interval, widened) in [(0.0, 0.01), (0.02, 0.05), (1.0, 0.41), (-1.0, 0.01)] {
             let mut n = vec![body(EntryKind::Agent, 2.0), body(EntryKind::Robot, 2.0)];
             widen_agents(&mut n, interval);
-            assert!((n[0].margin - widened).abs() < 1e-12, "{interval}: {}", n[0].margin);
+            assert!(
+                (n[0].margin - widened).abs() < 1e-12,
+                "{interval}: {}",
+                n[0].margin
+            );
             assert_eq!(n[1].margin, 0.01);
         }
     }

@@ -98,12 +98,23 @@ fn least_gap(model: Model, states: &[Vec<f64>], fixed: &[ParryPolygon]) -> f64 {
 }
 
 fn request(model: Model, x: &[f64], goal: [f64; 2]) -> FilterRequest {
-    nominal_request(model, x, goal, true)
+    nominal_request(model, x, goal, Way::Bias)
 }
 
-/// A request heading for `goal` from `x`: go-to-goal, with a small right-hand bias of
-/// the client's own when `bias` says so (else the service's `keep_right` alone).
-fn nominal_request(model: Model, x: &[f64], goal: [f64; 2], bias: bool) -> FilterRequest {
+/// The rule of the road a test's robots drive by.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Way {
+    /// A small right-hand bias of the client's own, as fleets drive.
+    Bias,
+    /// Plain go-to-goal: the service's `keep_right` alone, each pair split half.
+    Service,
+    /// Plain go-to-goal, the service's `keep_right`, and `share: joint`.
+    Joint,
+}
+
+/// A request heading for `goal` from `x`: go-to-goal, by the rule of the road `way`.
+fn nominal_request(model: Model, x: &[f64], goal: [f64; 2], way: Way) -> FilterRequest {
+    let bias = way == Way::Bias;
     let (lo, hi) = model.default_bounds();
     // A small right-hand bias, as fleets drive: two robots meeting head on pass left to left.
     let mut u_nom = go_to_goal(model, x, goal, &GoToGoal::default(), &lo, &hi);
@@ -121,6 +132,7 @@ fn nominal_request(model: Model, x: &[f64], goal: [f64; 2], bias: bool) -> Filte
         u_nom,
         params: Some(ParamsPatch {
             epsilon: Some(epsilon),
+            share: (way == Way::Joint).then_some(Share::Joint),
             ..ParamsPatch::default()
         }),
         reply: None,
@@ -138,7 +150,16 @@ async fn drive(
     batch: bool,
     fixed: &[ParryPolygon],
 ) -> (f64, Vec<f64>) {
-    let run = drive_with(client, model, (starts, goals), seconds, batch, fixed, true).await;
+    let run = drive_with(
+        client,
+        model,
+        (starts, goals),
+        seconds,
+        batch,
+        fixed,
+        Way::Bias,
+    )
+    .await;
     (run.least, run.left)
 }
 
@@ -156,8 +177,7 @@ struct Run {
 /// A robot within this of its goal has arrived, m.
 const ARRIVED: f64 = 0.15;
 
-/// [`drive`], with the client's own right-hand bias or not (`bias`), stopping once
-/// every robot has arrived.
+/// [`drive`], by the rule of the road `way`, stopping once every robot has arrived.
 async fn drive_with(
     client: &Client,
     model: Model,
@@ -165,7 +185,7 @@ async fn drive_with(
     seconds: f64,
     batch: bool,
     fixed: &[ParryPolygon],
-    bias: bool,
+    way: Way,
 ) -> Run {
     // The last run's entries expire first (the maps' TTL is at most 0.5 s): its robots
     // are elsewhere, and a robot's state far from its live entry is refused.
@@ -184,7 +204,7 @@ async fn drive_with(
         let requests: Vec<FilterRequest> = x
             .iter()
             .zip(goals)
-            .map(|(x, g)| nominal_request(model, x, *g, bias))
+            .map(|(x, g)| nominal_request(model, x, *g, way))
             .collect();
         let controls: Vec<Vec<f64>> = if batch {
             let batch = BatchRequest {
@@ -320,42 +340,60 @@ async fn eight_robots_swap_round_a_pillar_without_contact() {
     server.stop().await;
 }
 
+/// `n` robots of `model` swapping antipodal points of a circle of radius `radius` round a
+/// 0.6 m pillar, sending plain go-to-goal inputs (no rule of the road of their own) by
+/// `way`, per robot or batched (`batch`), for at most `seconds`.
+async fn swap(
+    client: &Client,
+    (model, n, radius): (Model, usize, f64),
+    batch: bool,
+    way: Way,
+    seconds: f64,
+) -> Run {
+    let at = |k: usize| {
+        let a = k as f64 * std::f64::consts::TAU / n as f64;
+        [radius * a.cos(), radius * a.sin()]
+    };
+    let heading = |k: usize| (k as f64 / n as f64 + 0.5) * std::f64::consts::TAU;
+    let starts: Vec<Vec<f64>> = (0..n).map(|k| state(model, at(k), heading(k))).collect();
+    let goals: Vec<[f64; 2]> = (0..n).map(|k| at(k + n / 2)).collect();
+    let fixed = [parry_shape(&pillar())];
+    drive_with(
+        client,
+        model,
+        (&starts, &goals),
+        seconds,
+        batch,
+        &fixed,
+        way,
+    )
+    .await
+}
+
+/// The 0.6 m pillar the swaps go round, an octagon.
+fn pillar() -> Vec<[f64; 2]> {
+    (0..8)
+        .map(|k| {
+            let a = k as f64 * std::f64::consts::TAU / 8.0;
+            [0.3 * a.cos(), 0.3 * a.sin()]
+        })
+        .collect()
+}
+
 /// Eight single integrators swapping antipodal points of a 3 m circle round a 0.6 m
 /// pillar, sending plain go-to-goal inputs (no rule of the road of their own), per robot
 /// and batched: the service's `keep_right` gets every one of them to its goal, and none
 /// touches another or the pillar.
 #[tokio::test(flavor = "multi_thread")]
 async fn eight_robots_swap_round_a_pillar_on_the_service_right_of_way() {
-    let pillar: Vec<[f64; 2]> = (0..8)
-        .map(|k| {
-            let a = k as f64 * std::f64::consts::TAU / 8.0;
-            [0.3 * a.cos(), 0.3 * a.sin()]
-        })
-        .collect();
     let obstacle = ObstacleSpec {
         id: "pillar".into(),
-        vertices: pillar.clone(),
+        vertices: pillar(),
     };
     let (server, client) = serve(vec![obstacle], 0.5).await;
-    let model = Model::SingleIntegrator;
-    let at = |k: usize| {
-        let a = k as f64 * std::f64::consts::TAU / 8.0;
-        [1.5 * a.cos(), 1.5 * a.sin()]
-    };
-    let starts: Vec<Vec<f64>> = (0..8).map(|k| state(model, at(k), 0.0)).collect();
-    let goals: Vec<[f64; 2]> = (0..8).map(|k| at(k + 4)).collect();
-    let fixed = [parry_shape(&pillar)];
     for batch in [false, true] {
-        let run = drive_with(
-            &client,
-            model,
-            (&starts, &goals),
-            30.0,
-            batch,
-            &fixed,
-            false,
-        )
-        .await;
+        let eight = (Model::SingleIntegrator, 8, 1.5);
+        let run = swap(&client, eight, batch, Way::Service, 30.0).await;
         assert!(run.least > 0.0, "batch {batch}: {run:?}");
         assert!(
             run.arrived.is_some(),
@@ -365,6 +403,37 @@ async fn eight_robots_swap_round_a_pillar_on_the_service_right_of_way() {
             "batch {batch}: all arrived in {:?} s, least gap {:.3} m",
             run.arrived, run.least
         );
+    }
+    server.stop().await;
+}
+
+/// Every swap, model and rule, printed: the figures of `docs/benchmarks.md`.
+#[tokio::test(flavor = "multi_thread")]
+#[ignore = "a measurement: run with --ignored --nocapture"]
+async fn swaps_measured() {
+    let obstacle = ObstacleSpec {
+        id: "pillar".into(),
+        vertices: pillar(),
+    };
+    let (server, client) = serve(vec![obstacle], 0.5).await;
+    for (n, radius) in [(8, 1.5), (16, 2.0)] {
+        for model in [Model::SingleIntegrator, Model::KinematicUnicycle] {
+            for (batch, way) in [
+                (false, Way::Service),
+                (true, Way::Service),
+                (true, Way::Joint),
+            ] {
+                let run = swap(&client, (model, n, radius), batch, way, 40.0).await;
+                let arrived = run.left.iter().filter(|d| **d < ARRIVED).count();
+                eprintln!(
+                    "{n} {} batch {batch} {way:?}: {arrived}/{n} arrived, all by {:?} s, \
+                     least gap {:.3} m",
+                    model.name(),
+                    run.arrived,
+                    run.least
+                );
+            }
+        }
     }
     server.stop().await;
 }

@@ -315,7 +315,10 @@ fn a_state_its_entry_rules_out_is_refused() {
     assert_eq!((listed[0].refused, listed[0].flips), (2, 0));
     assert!(table.table("m", t).robots[0].contested);
     // Other ids are untouched; past the TTL anything goes; past the window it is clear.
-    assert_eq!(table.check_plausible("z", Vector2::new(50.0, 0.0), t), Ok(0.0));
+    assert_eq!(
+        table.check_plausible("z", Vector2::new(50.0, 0.0), t),
+        Ok(0.0)
+    );
     let late = t0 + Duration::from_millis(600);
     assert!(table
         .check_plausible("y", Vector2::new(50.0, 0.0), late)

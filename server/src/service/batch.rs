@@ -426,13 +426,6 @@ impl BatchSnapshot {
             .collect();
         let robot = |k: usize| self.robots[k].as_ref().ok();
         let own = |k: usize| stepped[k].as_ref().ok();
-        let nominals: Vec<Vec<f64>> = (members.iter())
-            .map(|&k| {
-                robot(k)
-                    .zip(own(k))
-                    .map_or_else(Vec::new, |(r, s)| r.solved_for(s))
-            })
-            .collect();
         let joint = {
             let (Some(rs), Some(ss)): (Option<Vec<_>>, Option<Vec<_>>) = (
                 members.iter().map(|&k| robot(k)).collect(),
@@ -440,10 +433,10 @@ impl BatchSnapshot {
             ) else {
                 return stepped;
             };
-            let of = (rs.iter().zip(&ss)).zip(nominals.iter().zip(&peers));
+            let of = (rs.iter().zip(&ss)).zip(&peers);
             let all: Vec<Member<'_>> = of
-                .map(|((r, s), (u_nom, peers))| Member {
-                    u_nom,
+                .map(|((r, s), peers)| Member {
+                    u_nom: &s.nominal,
                     weights: None,
                     params: &r.params,
                     step: &s.step,
