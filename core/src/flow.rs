@@ -147,11 +147,12 @@ fn held_below(
 /// back into what held it on the next tick.
 pub const KEEP_RIGHT_PROGRESS: f64 = 0.9;
 
-/// `u_nom` turned right, within the bounds `u_min..=u_max`, for a robot at `x` held by
+/// `u_nom` turned right, within the bounds `u_min..=u_max`, for a robot at `x` slowed by
 /// barriers ahead whose normals (`∂h/∂p`, from the body towards the robot) sum to
-/// `away`. A single integrator's direction turns by [`KEEP_RIGHT_TURN`]; a unicycle's
-/// turn rate by [`KEEP_RIGHT_TURN`] a second, clockwise. A kinematic unicycle steers for
-/// the tangent on the right of what holds it, `t = (−away_y, away_x)` (`−away` turned a
+/// `away`, and `held` by them or not. A single integrator's direction turns by
+/// [`KEEP_RIGHT_TURN`]; a unicycle's turn rate by [`KEEP_RIGHT_TURN`] a second,
+/// clockwise, as does a kinematic unicycle's that is not held. A held kinematic unicycle
+/// steers for the tangent on the right of what holds it, `t = (−away_y, away_x)` (`−away` turned a
 /// quarter clockwise), at its nominal speed, slowed by the cosine of its heading's error
 /// and with the turn rate [`KEEP_RIGHT_GAIN`] times that error: a turn by a fixed rate
 /// would be undone by its go-to-goal steering the next tick, and a robot that faces
@@ -160,7 +161,7 @@ pub fn keep_right(
     model: Model,
     x: &[f64],
     u_nom: &[f64],
-    away: Vector2<f64>,
+    (away, held): (Vector2<f64>, bool),
     (u_min, u_max): (&[f64], &[f64]),
 ) -> Vec<f64> {
     let turned = match model {
@@ -168,7 +169,7 @@ pub fn keep_right(
             let (s, c) = (-KEEP_RIGHT_TURN).sin_cos();
             vec![c * u_nom[0] - s * u_nom[1], s * u_nom[0] + c * u_nom[1]]
         }
-        Model::KinematicUnicycle if away.norm() > 0.0 => {
+        Model::KinematicUnicycle if held && away.norm() > 0.0 => {
             let error = wrap_angle(away.x.atan2(-away.y) - x[2]);
             let (s, c) = error.sin_cos();
             vec![
@@ -249,7 +250,8 @@ pub fn filter_keeping_right(
         });
     };
     let away = ahead_normal(model, x, u_nom, &step, by);
-    let nominal = keep_right(model, x, u_nom, away, params.input_bounds());
+    let held_now = slowed.as_ref().is_some_and(|h| h.progress < HELD_PROGRESS);
+    let nominal = keep_right(model, x, u_nom, (away, held_now), params.input_bounds());
     let turned = model.input("u_nom", &nominal)?;
     let step = filter_among_barriers(model, x, step.barriers, &turned, weights, params, start);
     Ok(RightOfWay {
