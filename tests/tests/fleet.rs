@@ -407,6 +407,27 @@ async fn eight_robots_swap_round_a_pillar_on_the_service_right_of_way() {
     server.stop().await;
 }
 
+/// Sixteen single integrators swapping on a 4 m circle round the pillar, batched and
+/// asking `joint`: each batch's linked robots solved as one QP, every one arrives, and
+/// none touches another or the pillar.
+#[tokio::test(flavor = "multi_thread")]
+async fn sixteen_robots_swap_jointly_round_a_pillar() {
+    let obstacle = ObstacleSpec {
+        id: "pillar".into(),
+        vertices: pillar(),
+    };
+    let (server, client) = serve(vec![obstacle], 0.5).await;
+    let sixteen = (Model::SingleIntegrator, 16, 2.0);
+    let run = swap(&client, sixteen, true, Way::Joint, 30.0).await;
+    assert!(run.least > 0.0, "{run:?}");
+    assert!(run.arrived.is_some(), "not all arrived: {run:?}");
+    eprintln!(
+        "all arrived in {:?} s, least gap {:.3} m",
+        run.arrived, run.least
+    );
+    server.stop().await;
+}
+
 /// Every swap, model and rule, printed: the figures of `docs/benchmarks.md`.
 #[tokio::test(flavor = "multi_thread")]
 #[ignore = "a measurement: run with --ignored --nocapture"]
