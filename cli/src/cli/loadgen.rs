@@ -11,6 +11,7 @@ use polycbf_proto::{ConnectArgs, Format, Geometry, Share, DEFAULT_ENDPOINT};
 
 use super::progress::progress;
 use crate::embedded::{Embedded, EmbeddedOptions};
+use crate::loadgen::discs;
 use crate::loadgen::echo::{self, Echo};
 use crate::loadgen::report::LoadReport;
 use crate::loadgen::world::World;
@@ -65,7 +66,8 @@ pub enum Baseline {
     #[value(name = "peers-off")]
     PeersOff,
     /// The same run on every body's bounding circle (`geometry: circles`): the goals the
-    /// common disc CBF reaches against the exact polygons. Not with `--geometry circles`.
+    /// common disc CBF reaches against the exact polygons, on the map's disc-cut copy
+    /// `{map}-discs` (long parts as chains of short pieces). Not with `--geometry circles`.
     Circles,
 }
 
@@ -107,7 +109,8 @@ impl From<ShareArg> for Share {
 pub enum GeometryArg {
     /// The exact convex polygons (the protocol's default: nothing is sent).
     Polygons,
-    /// Every robot, obstacle part, peer and agent as its bounding circle.
+    /// Every robot, obstacle part (of the disc-cut map), peer and agent as its bounding
+    /// circle.
     Circles,
 }
 
@@ -150,7 +153,10 @@ pub struct FleetArgs {
     #[arg(long, value_enum)]
     pub share: Option<ShareArg>,
     /// The shapes the service computes the barriers on; the load generator's own contact
-    /// check keeps the true polygons either way.
+    /// check keeps the true polygons either way. On circles the robots are sent to the
+    /// map's disc-cut copy, stored as `{map}-discs` before the run: each obstacle part cut
+    /// across its long axis into pieces no longer than it is wide, so that a long wall is
+    /// a chain of small discs rather than one disc as long as the wall.
     #[arg(long, value_enum, default_value_t = GeometryArg::Polygons)]
     pub geometry: GeometryArg,
 }
@@ -431,6 +437,10 @@ pub async fn execute(args: &LoadgenArgs) -> anyhow::Result<Outcome> {
         config.map = tile(&client, &args.map, args.fleet.tiles.into()).await?;
     }
     let world = Arc::new(World::read(&client, &config).await?);
+    if config.geometry == Geometry::Circles {
+        // The world stays the map's own: the contact check holds the true polygons.
+        config.map = discs::store_disc_map(&client, &config.map).await?;
+    }
     let (service, robots) = run_once(&world, &client, Target::Service, &config, args.quiet).await?;
     let phases = embedded.as_ref().and_then(Embedded::phases);
     let echo = match args.baseline {
@@ -463,6 +473,7 @@ pub async fn execute(args: &LoadgenArgs) -> anyhow::Result<Outcome> {
     let circles = match args.baseline {
         Some(Baseline::Circles) => {
             let circles = LoadConfig {
+                map: discs::store_disc_map(&client, &config.map).await?,
                 geometry: Geometry::Circles,
                 ..config.clone()
             };
@@ -665,6 +676,38 @@ mod tests {
             let args = loadgen(&["--geometry", "circles", "--baseline", baseline]).unwrap();
             assert_eq!(args.config().geometry, Geometry::Circles, "{baseline}");
         }
+    }
+
+    /// A circles run, as the main run or as the baseline, drives on the map's disc-cut
+    /// copy and is checked in the map itself; the exact run keeps the map.
+    #[cfg(feature = "embedded")]
+    #[test]
+    fn circles_runs_are_sent_to_the_disc_cut_map() {
+        let runtime = tokio::runtime::Builder::new_multi_thread()
+            .enable_all()
+            .build()
+            .unwrap();
+        let short = ["--embedded", "--quiet", "--batch", "--robots", "2"];
+        let run = |more: &[&str]| {
+            let words: Vec<&str> = short.iter().chain(more).copied().collect();
+            let args = loadgen(&[&words[..], &["--seconds", "0.3"]].concat()).unwrap();
+            runtime.block_on(execute(&args)).unwrap().report
+        };
+        let baseline = run(&["--baseline", "circles"]);
+        assert_eq!(
+            (&*baseline.service.map, &*baseline.service.service_map),
+            ("warehouse", "warehouse")
+        );
+        let circles = baseline.circles.unwrap();
+        assert_eq!(
+            (&*circles.map, &*circles.service_map, circles.geometry),
+            ("warehouse", "warehouse-discs", "circles")
+        );
+        let main = run(&["--geometry", "circles"]).service;
+        assert_eq!(
+            (&*main.map, &*main.service_map),
+            ("warehouse", "warehouse-discs")
+        );
     }
 
     /// Each command's help says which of the two is its default.

@@ -9,13 +9,15 @@
 //! through the map and are put to the service every tick ([`agents`]). Every pose is
 //! checked by the load generator itself, with parry's contact query: against the map
 //! ([`world::World::clearance`]) and against the other robots and the agents
-//! ([`contacts`], over a grid of the latest poses).
+//! ([`contacts`], over a grid of the latest poses). A circles run drives on the map's
+//! disc-cut copy ([`discs`]), and is checked against the map itself.
 
 pub mod agents;
 pub mod batch;
 mod clock;
 pub mod config;
 pub mod contacts;
+pub mod discs;
 pub mod echo;
 pub mod keep_right;
 mod link;

@@ -74,10 +74,13 @@ pub struct Report {
     pub target: &'static str,
     /// `per_robot` or `batch`.
     pub mode: &'static str,
-    /// The map and its version.
+    /// The map driven in, which the load generator's own check holds the robots to.
     pub map: String,
     /// Its version.
     pub map_version: u64,
+    /// The map the requests named: `map` itself, or for a circles run its disc-cut copy
+    /// `{map}-discs` (see [`super::discs`]).
+    pub service_map: String,
     /// The robots' model.
     pub model: &'static str,
     /// How many robots.
@@ -194,6 +197,7 @@ impl Report {
             mode: if config.batch { "batch" } else { "per_robot" },
             map: world.map.clone(),
             map_version: world.version,
+            service_map: config.map.clone(),
             model: config.model.name(),
             robots: robots.len(),
             peers: config.peers,
@@ -370,6 +374,7 @@ impl LoadReport {
         });
         row("right of way", &|r| r.right_of_way.to_string());
         row("geometry", &|r| r.geometry.to_string());
+        row("service map", &|r| r.service_map.clone());
         row("min h (replies)", &|r| {
             r.min_h.map_or("-".into(), |h| format!("{h:.4} m"))
         });
@@ -491,10 +496,16 @@ mod tests {
     use crate::loadgen::live;
     use crate::loadgen::world::warehouse;
 
-    /// A run of one robot in the warehouse on `geometry` that reached `reached` goals,
-    /// gave `abandoned` up and was `contacts` ticks in contact.
+    /// A run of one robot in the warehouse on `geometry` (on circles, sent to the disc-cut
+    /// copy as `execute` sends it) that reached `reached` goals, gave `abandoned` up and
+    /// was `contacts` ticks in contact.
     fn run(geometry: Geometry, reached: u64, abandoned: u64, contacts: u64) -> Report {
+        let map = match geometry {
+            Geometry::Polygons => "warehouse".to_string(),
+            Geometry::Circles => crate::loadgen::discs::disc_map_name("warehouse"),
+        };
         let config = LoadConfig {
+            map,
             geometry,
             ..LoadConfig::default()
         };
@@ -541,6 +552,11 @@ mod tests {
         assert_eq!(json["circles"]["goals_abandoned"], 3);
         assert_eq!(json["circles"]["robot_collisions"], 2);
         assert_eq!(json["exact_over_circles"], 1.5);
+        // The circles run names the map its requests went to, beside the one it was
+        // checked in.
+        assert_eq!(json["service"]["service_map"], "warehouse");
+        assert_eq!(json["circles"]["service_map"], "warehouse-discs");
+        assert_eq!(json["circles"]["map"], "warehouse");
         assert!(json["peers_off"].is_null() && json["goals_ratio"].is_null());
         let alone = serde_json::to_value(LoadReport::new(exact, None, None, None)).unwrap();
         assert!(alone["circles"].is_null(), "{}", alone["circles"]);
@@ -569,6 +585,7 @@ mod tests {
         let header: Vec<&str> = table.lines().next().unwrap().split_whitespace().collect();
         assert_eq!(header, ["service", "circles"], "{table}");
         assert_eq!(row(&table, "geometry"), ["polygons", "circles"]);
+        assert_eq!(row(&table, "service map"), ["warehouse", "warehouse-discs"]);
         assert_eq!(row(&table, "goals reached / given up"), ["6 / 1", "4 / 3"]);
         assert_eq!(
             row(&table, "collisions (own check)"),
