@@ -19,12 +19,13 @@
 //!
 //! # Keep right
 //!
-//! A robot slowed by a peer or an obstacle *ahead* (a binding barrier whose body lies on
-//! the side the nominal motion heads to, `−∂sd/∂p · m_nom > 0`, leaving it less than
-//! [`KEEP_RIGHT_PROGRESS`] of its nominal motion) turns its nominal input to the right by
-//! a bounded amount and is filtered again, over the same barriers ([`keep_right`]). The
-//! threshold is above [`HELD_PROGRESS`]: a robot that its turn lets go keeps turning while
-//! what is ahead still slows it, rather than steering back into it the tick after. Every
+//! A robot held by a peer or an obstacle *ahead* (a binding barrier whose body lies on
+//! the side the nominal motion heads to, `−∂sd/∂p · m_nom > 0`) turns its nominal input
+//! to the right by a bounded amount and is filtered again, over the same barriers
+//! ([`keep_right`]). A kinematic unicycle turns while it is slowed below
+//! [`KEEP_RIGHT_PROGRESS`], above [`HELD_PROGRESS`]: one that its turn lets go keeps
+//! turning while what is ahead still slows it, rather than steering back into it the
+//! tick after. A robot within [`KEEP_RIGHT_AGENT_GAP`] of an agent is not turned. Every
 //! robot follows the same rule, so two robots face to face both turn right and pass each
 //! other on their left sides, as traffic does, and a ring of robots meeting at a pillar
 //! goes round it one way. An agent ahead does not turn a robot: it is given way to by
@@ -141,11 +142,16 @@ fn held_below(
     })
 }
 
-/// The share of its nominal motion below which a robot whose barriers ahead bind is
-/// turned right ([`filter_keeping_right`]): higher than [`HELD_PROGRESS`], so that a
-/// robot let go by its turn keeps turning until it moves freely, rather than steering
-/// back into what held it on the next tick.
+/// The share of its nominal motion below which a kinematic unicycle whose barriers ahead
+/// bind is turned right ([`filter_keeping_right`]; other models: [`HELD_PROGRESS`]):
+/// higher than [`HELD_PROGRESS`], so that a unicycle let go by its turn keeps turning
+/// until it moves freely, rather than steering back into what held it on the next tick.
 pub const KEEP_RIGHT_PROGRESS: f64 = 0.9;
+
+/// A robot whose barrier against an agent has `h` below this, metres, is not turned
+/// right ([`filter_keeping_right`]): a turn sweeps its corners faster than its barriers
+/// see to first order over a tick, and near a person it gives way by stopping.
+pub const KEEP_RIGHT_AGENT_GAP: f64 = 0.5;
 
 /// `u_nom` turned right, within the bounds `u_min..=u_max`, for a robot at `x` slowed by
 /// barriers ahead whose normals (`∂h/∂p`, from the body towards the robot) sum to
@@ -240,8 +246,16 @@ pub fn filter_keeping_right(
     let model = state.model();
     let x = state.as_slice();
     let step = safety_filter_at(robot, scene, state, u_nom, weights, params)?;
-    let slowed = held_below(model, x, u_nom, &step, KEEP_RIGHT_PROGRESS);
-    let Some(by) = slowed.as_ref().filter(|h| h.ahead).map(|h| &h.by) else {
+    let threshold = match model {
+        Model::KinematicUnicycle => KEEP_RIGHT_PROGRESS,
+        Model::SingleIntegrator | Model::Unicycle => HELD_PROGRESS,
+    };
+    let slowed = held_below(model, x, u_nom, &step, threshold);
+    // Near a person the robot gives way by stopping, not by swerving.
+    let near_agent = (step.barriers.iter())
+        .any(|b| matches!(b.against, Against::Agent(_)) && b.h < KEEP_RIGHT_AGENT_GAP);
+    let turn = slowed.as_ref().filter(|h| h.ahead && !near_agent);
+    let Some(by) = turn.map(|h| &h.by) else {
         return Ok(RightOfWay {
             held: slowed.filter(|h| h.progress < HELD_PROGRESS),
             step,
