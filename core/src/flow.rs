@@ -130,11 +130,7 @@ fn held_below(
     if by.is_empty() {
         return None;
     }
-    let ahead = by.iter().any(|&k| {
-        let b = &step.barriers[k];
-        let n = Vector2::new(b.grad[0], b.grad[1]);
-        !matches!(b.against, Against::Agent(_)) && -n.dot(&wanted) > 0.0
-    });
+    let ahead = (by.iter()).any(|&k| ahead_of(&step.barriers[k], &wanted).is_some());
     Some(Held {
         by,
         progress,
@@ -158,8 +154,8 @@ pub const KEEP_RIGHT_AGENT_GAP: f64 = 0.5;
 /// `away`, and `held` by them or not. A single integrator's direction turns by
 /// [`KEEP_RIGHT_TURN`]; a unicycle's turn rate by [`KEEP_RIGHT_TURN`] a second,
 /// clockwise, as does a kinematic unicycle's that is not held. A held kinematic unicycle
-/// steers for the tangent on the right of what holds it, `t = (−away_y, away_x)` (`−away` turned a
-/// quarter clockwise), at its nominal speed, slowed by the cosine of its heading's error
+/// steers for the tangent on the right of what holds it, `t = (−away_y, away_x)`
+/// (`−away` turned a quarter clockwise), at its nominal speed, slowed by the cosine of its heading's error
 /// and with the turn rate [`KEEP_RIGHT_GAIN`] times that error: a turn by a fixed rate
 /// would be undone by its go-to-goal steering the next tick, and a robot that faces
 /// what holds it can get past only by facing along it.
@@ -211,11 +207,16 @@ pub fn ahead_normal(
     by: &[usize],
 ) -> Vector2<f64> {
     let wanted = motion(model, x, u_nom);
-    (by.iter().map(|&k| &step.barriers[k]))
-        .filter(|b| !matches!(b.against, Against::Agent(_)))
-        .map(|b| Vector2::new(b.grad[0], b.grad[1]))
-        .filter(|n| -n.dot(&wanted) > 0.0)
+    (by.iter())
+        .filter_map(|&k| ahead_of(&step.barriers[k], &wanted))
         .sum()
+}
+
+/// `b`'s normal `∂h/∂p` where `b` is a peer's or an obstacle's on the side the motion
+/// `wanted` heads to.
+fn ahead_of(b: &Barrier, wanted: &Vector2<f64>) -> Option<Vector2<f64>> {
+    let n = Vector2::new(b.grad[0], b.grad[1]);
+    (!matches!(b.against, Against::Agent(_)) && -n.dot(wanted) > 0.0).then_some(n)
 }
 
 /// What [`filter_keeping_right`] did.

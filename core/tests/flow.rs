@@ -187,17 +187,16 @@ fn two_robots_head_on_in_an_aisle_both_get_through() {
         ])
         .unwrap(),
     ];
-    for model in [Model::SingleIntegrator] {
-        let starts = [
-            at_rest(model, -3.0, 0.0, 0.0),
-            at_rest(model, 3.0, 0.0, std::f64::consts::PI),
-        ];
-        let goals = [[3.0, 0.0], [-3.0, 0.0]];
-        let out = run(model, &starts, &goals, &walls, 60.0);
-        eprintln!("aisle {}: {out:?}", model.name());
-        assert!(out.least_sd > 0.0, "contact: {out:?}");
-        assert!(out.all_in.is_some(), "not through: {out:?}");
-    }
+    let model = Model::SingleIntegrator;
+    let starts = [
+        at_rest(model, -3.0, 0.0, 0.0),
+        at_rest(model, 3.0, 0.0, 0.0),
+    ];
+    let goals = [[3.0, 0.0], [-3.0, 0.0]];
+    let out = run(model, &starts, &goals, &walls, 60.0);
+    eprintln!("aisle: {out:?}");
+    assert!(out.least_sd > 0.0, "contact: {out:?}");
+    assert!(out.all_in.is_some(), "not through: {out:?}");
 }
 
 /// In a head-on stall the peer that holds a robot is named, and a free robot is held by
