@@ -155,10 +155,10 @@ pub const KEEP_RIGHT_AGENT_GAP: f64 = 0.5;
 /// [`KEEP_RIGHT_TURN`]; a unicycle's turn rate by [`KEEP_RIGHT_TURN`] a second,
 /// clockwise, as does a kinematic unicycle's that is not held. A held kinematic unicycle
 /// steers for the tangent on the right of what holds it, `t = (−away_y, away_x)`
-/// (`−away` turned a quarter clockwise), at its nominal speed, slowed by the cosine of its heading's error
-/// and with the turn rate [`KEEP_RIGHT_GAIN`] times that error: a turn by a fixed rate
-/// would be undone by its go-to-goal steering the next tick, and a robot that faces
-/// what holds it can get past only by facing along it.
+/// (`−away` turned a quarter clockwise), with the turn rate [`KEEP_RIGHT_GAIN`] times its
+/// heading's error and the speed [`KEEP_RIGHT_BACK`] gives: a turn by a fixed rate would
+/// be undone by its go-to-goal steering the next tick, and a robot that faces what holds
+/// it can get past only by facing along it.
 pub fn keep_right(
     model: Model,
     x: &[f64],
