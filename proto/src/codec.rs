@@ -23,16 +23,18 @@ use crate::messages::Limits;
 /// blocked robots `status` and `fleet/{map}` report, so that the postcard layouts of
 /// parameters (a request's and a map's) and of a reply changed. Version 7 added the
 /// share `joint` and the parameter `geometry`, so that the postcard layout of
-/// parameters changed.
+/// parameters changed. Version 8 added replicas and shards: `status` names the server
+/// that answered (`replica`), the maps it serves (`serves`), the other live servers
+/// (`replicas`, for `other_servers`) and what it exchanged with them (`replication`).
 ///
 /// Only this version is answered. Any other request is refused with `version_mismatch`,
 /// whose message names the version this server speaks; a map write on the old key
 /// `maps/{map}` is refused with `bad_request`, whose message names the new key, whatever
 /// the version.
-pub const PROTOCOL_VERSION: u16 = 7;
+pub const PROTOCOL_VERSION: u16 = 8;
 
 /// The oldest version still answered (see [`PROTOCOL_VERSION`]).
-pub const OLDEST_PROTOCOL_VERSION: u16 = 7;
+pub const OLDEST_PROTOCOL_VERSION: u16 = 8;
 
 /// The attachment that carries [`PROTOCOL_VERSION`].
 pub fn version_attachment() -> Vec<u8> {
@@ -59,7 +61,7 @@ pub fn check_version(attachment: Option<&[u8]>) -> Result<u16, ErrorBody> {
             ErrorCode::VersionMismatch,
             format!(
                 "the request speaks {:?}, this server speaks polycbf/{PROTOCOL_VERSION} \
-                 (version 7 adds the share `joint` and the parameter `geometry`; upgrade the client)",
+                 (version 8 adds replicas and shards to `status`; upgrade the client)",
                 String::from_utf8_lossy(bytes)
             ),
         )),
@@ -525,7 +527,7 @@ mod tests {
     #[test]
     fn version_is_checked() {
         assert_eq!(check_version(None), Ok(PROTOCOL_VERSION));
-        assert_eq!(check_version(Some(&version_attachment())), Ok(7));
+        assert_eq!(check_version(Some(&version_attachment())), Ok(8));
         for old in [
             &b"polycbf/1"[..],
             b"polycbf/2",
@@ -533,7 +535,8 @@ mod tests {
             b"polycbf/4",
             b"polycbf/5",
             b"polycbf/6",
-            b"polycbf/8",
+            b"polycbf/7",
+            b"polycbf/9",
             b"polycbf/0",
             b"polycbf/",
             b"x",
@@ -542,7 +545,7 @@ mod tests {
             let e = check_version(Some(old)).unwrap_err();
             assert_eq!(e.code, ErrorCode::VersionMismatch);
             assert!(
-                e.message.contains("this server speaks polycbf/7 "),
+                e.message.contains("this server speaks polycbf/8 "),
                 "{}",
                 e.message
             );

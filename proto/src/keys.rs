@@ -9,7 +9,9 @@
 //! | `{prefix}/fleet/{map}` | the robots and agents the service sees on a map |
 //! | `{prefix}/agents/{map}/{agent}` | put: a moving agent's latest sample |
 //! | `{prefix}/status` | server health |
-//! | `{prefix}/servers/{zid}` | liveliness token: a server is up (see `status.other_servers`) |
+//! | `{prefix}/servers/{zid}` | liveliness token: a server is up (see `status.replicas`) |
+//! | `{prefix}/replica/maps/{map}` | server to server: put, a map record after a write; get, every record (catch-up) |
+//! | `{prefix}/replica/fleet/{map}` | server to server: put, the fleet entries a replica made |
 //!
 //! Reads and writes of a map have keys of their own so that Zenoh's access control can
 //! let robots read maps and only operators write them: a rule on `{prefix}/admin/**`.
@@ -67,6 +69,30 @@ pub enum KeyError {
     /// A key that is not one of the service's.
     #[error("key {0:?} is not a polycbf key")]
     Unknown(String),
+}
+
+/// Checks the maps a server serves, `--maps`: one key chunk of a map name's characters
+/// and Zenoh's wildcards, `*` alone (every map) or `$*` within a chunk (`site-a-$*`).
+pub fn check_maps(expr: &str) -> Result<(), KeyError> {
+    let bad = || KeyError::BadName {
+        what: "maps expression",
+        name: expr.to_string(),
+    };
+    if expr == "*" {
+        return Ok(());
+    }
+    // Every `$` opens a `$*`; what is left between them is a name's characters.
+    let literal = expr.replace("$*", "");
+    if expr.is_empty()
+        || expr.len() > MAX_NAME_LEN
+        || expr.contains("$*$*")
+        || !literal
+            .bytes()
+            .all(|b| b.is_ascii_alphanumeric() || matches!(b, b'_' | b'-' | b'.'))
+    {
+        return Err(bad());
+    }
+    Ok(())
 }
 
 /// Checks a map or robot name: one key chunk of safe characters.
@@ -163,14 +189,47 @@ impl Keys {
 
     /// The key expressions a server declares queryables on.
     pub fn queryables(&self) -> [String; 6] {
+        let [maps, write, filter, batch, fleet] = self.queryables_for("*");
+        [maps, write, filter, batch, fleet, self.status()]
+    }
+
+    /// The key expressions a server declares queryables on for the maps `maps` matches
+    /// (checked by [`check_maps`]), `status` aside.
+    pub fn queryables_for(&self, maps: &str) -> [String; 5] {
+        let p = &self.prefix;
         [
-            format!("{}/maps/*", self.prefix),
-            format!("{}/admin/maps/*", self.prefix),
-            format!("{}/filter/*/*", self.prefix),
-            format!("{}/batch/*", self.prefix),
-            format!("{}/fleet/*", self.prefix),
-            self.status(),
+            format!("{p}/maps/{maps}"),
+            format!("{p}/admin/maps/{maps}"),
+            format!("{p}/filter/{maps}/*"),
+            format!("{p}/batch/{maps}"),
+            format!("{p}/fleet/{maps}"),
         ]
+    }
+
+    /// The agents' samples on the maps `maps` matches.
+    pub fn agents_for(&self, maps: &str) -> String {
+        format!("{}/agents/{maps}/*", self.prefix)
+    }
+
+    /// `{prefix}/replica/maps/{map}`: where replicas put a map's record, and answer it.
+    pub fn replica_map(&self, map: &str) -> String {
+        format!("{}/replica/maps/{map}", self.prefix)
+    }
+
+    /// `{prefix}/replica/fleet/{map}`: where replicas put the fleet entries they make.
+    pub fn replica_fleet(&self, map: &str) -> String {
+        format!("{}/replica/fleet/{map}", self.prefix)
+    }
+
+    /// The map name of a `replica/maps/{map}` or `replica/fleet/{map}` key.
+    pub fn parse_replica<'k>(&self, key: &'k str) -> Result<&'k str, KeyError> {
+        let rest = key
+            .strip_prefix(self.prefix.as_str())
+            .and_then(|r| r.strip_prefix("/replica/"))
+            .and_then(|r| r.strip_prefix("maps/").or_else(|| r.strip_prefix("fleet/")))
+            .ok_or_else(|| KeyError::Unknown(key.to_string()))?;
+        check_name("map", rest)?;
+        Ok(rest)
     }
 
     /// Parses an agent sample's key into `(map, agent)`.
@@ -346,6 +405,23 @@ mod tests {
             assert!(keys.parse_agent(bad).is_err(), "{bad}");
         }
         assert_eq!(keys.agents(), "site/agents/*/*");
+    }
+
+    #[test]
+    fn maps_expressions_are_one_chunk() {
+        for ok in ["*", "warehouse", "site-a-$*", "$*-east", "a.$*.b"] {
+            assert_eq!(check_maps(ok), Ok(()), "{ok}");
+        }
+        for bad in ["", "**", "a/b", "site-a/**", "a*", "$*$*", "a b", "$x"] {
+            assert!(check_maps(bad).is_err(), "{bad}");
+        }
+        let keys = Keys::new("site");
+        assert_eq!(keys.queryables_for("a-$*")[2], "site/filter/a-$*/*");
+        assert_eq!(keys.agents_for("a-$*"), "site/agents/a-$*/*");
+        assert_eq!(keys.parse_replica(&keys.replica_map("m")), Ok("m"));
+        assert_eq!(keys.parse_replica(&keys.replica_fleet("m")), Ok("m"));
+        assert!(keys.parse_replica("site/replica/other/m").is_err());
+        assert!(keys.parse_replica("site/replica/maps/a/b").is_err());
     }
 
     #[test]

@@ -30,6 +30,6 @@ pub use codec::{
     PROTOCOL_VERSION,
 };
 pub use error::{ErrorBody, ErrorCode, ErrorReply};
-pub use keys::{check_name, KeyError, Keys, Route, DEFAULT_PREFIX};
+pub use keys::{check_maps, check_name, KeyError, Keys, Route, DEFAULT_PREFIX};
 pub use messages::*;
 pub use net::{check_supported, ConfigError, ConnectArgs, DEFAULT_ENDPOINT};

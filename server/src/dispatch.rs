@@ -269,6 +269,15 @@ fn serve(job: QueuedQuery, shared: &ServerState, keys: &Keys) {
                         if shared.store.get(map).is_none() {
                             shared.fleet.drop_map(map);
                         }
+                        if reply.is_ok() {
+                            // Sent before the acknowledgement is.
+                            (shared.replication).publish_map(
+                                &shared.session,
+                                keys,
+                                &shared.store,
+                                map,
+                            );
+                        }
                         reply
                     }
                     Route::Batch { map } => service::handle_batch(
@@ -378,7 +387,10 @@ fn status(shared: &ServerState) -> StatusReply {
         refused: s.refused.load(Ordering::Relaxed),
         bad_agent_samples: shared.fleet.bad_agent_samples.load(Ordering::Relaxed),
         latency_us: s.summary(),
-        other_servers: shared.presence.others(),
+        replica: shared.presence.me().to_string(),
+        serves: shared.serves.exprs().to_vec(),
+        replicas: shared.presence.others(),
+        replication: shared.replication.counts(),
         quarantined_files: shared.store.quarantined().len() as u64,
         implausible_states: shared.fleet.implausible_states.load(Ordering::Relaxed),
         contested_robots: shared.fleet.contested(now),

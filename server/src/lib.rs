@@ -29,7 +29,9 @@ pub mod hedge;
 pub mod phases;
 pub mod presence;
 pub mod refusal;
+pub mod replica;
 pub mod service;
+pub mod shard;
 pub mod store;
 
 use std::future::Future;
@@ -91,6 +93,8 @@ pub struct ServerConfig {
     /// Time every filter's phases ([`phases`]), read with [`RunningServer::phases`]
     /// (default off).
     pub time_phases: bool,
+    /// The maps served (default every map; see [`shard`]).
+    pub serves: shard::Serves,
 }
 
 /// An allowance for [`ServerConfig::inline_work`], in the budget's units (about a
@@ -121,6 +125,7 @@ impl ServerConfig {
             batch_threads: 2 * cores(),
             inline_work: 0,
             time_phases: false,
+            serves: shard::Serves::default(),
         }
     }
 }
@@ -210,6 +215,15 @@ struct ServerState {
     batch_pool: rayon::ThreadPool,
     /// Other servers seen on the prefix.
     presence: Arc<presence::Presence>,
+    /// What replicas exchange ([`replica`]).
+    replication: replica::Replication,
+    /// The maps served.
+    serves: shard::Serves,
+    /// The keys, and the session that publishes to the other replicas.
+    keys: Keys,
+    session: zenoh::Session,
+    /// Set once the server caught up with the others and answers.
+    serving: std::sync::atomic::AtomicBool,
 }
 
 impl ServerState {
@@ -255,7 +269,8 @@ pub struct FiltersServed {
 pub struct RunningServer {
     session: zenoh::Session,
     queryables: Vec<Queryable<()>>,
-    agents: Option<Subscriber<()>>,
+    agents: Vec<Subscriber<()>>,
+    links: Option<replica::Links>,
     announcement: Option<presence::Announcement>,
     sender: Option<Sender<QueuedQuery>>,
     workers: Vec<JoinHandle<()>>,
@@ -297,8 +312,18 @@ impl RunningServer {
         for q in self.queryables.drain(..) {
             q.undeclare().await.map_err(|e| anyhow::anyhow!("{e}"))?;
         }
-        if let Some(s) = self.agents.take() {
+        for s in self.agents.drain(..) {
             s.undeclare().await.map_err(|e| anyhow::anyhow!("{e}"))?;
+        }
+        if let Some(links) = self.links.take() {
+            for s in links.subscribers {
+                s.undeclare().await.map_err(|e| anyhow::anyhow!("{e}"))?;
+            }
+            links
+                .sync
+                .undeclare()
+                .await
+                .map_err(|e| anyhow::anyhow!("{e}"))?;
         }
         if let Some(a) = self.announcement.take() {
             a.token
@@ -376,12 +401,13 @@ pub fn bound_messages(config: &mut zenoh::Config) -> anyhow::Result<()> {
     }
 }
 
-/// Opens the session (its messages bounded by [`bound_messages`]), loads the maps and
-/// declares the queryables.
+/// Opens the session (its messages bounded by [`bound_messages`]), loads the maps, links
+/// to the other replicas on the prefix and catches up with them ([`replica`]), then
+/// declares the queryables of the maps it serves ([`shard`]).
 pub async fn start(mut config: ServerConfig) -> anyhow::Result<RunningServer> {
     let store = MapStore::open(&config.data_dir)
         .with_context(|| format!("opening data directory {}", config.data_dir.display()))?;
-    if config.seed_demo && store.is_empty() {
+    if config.seed_demo && store.is_empty() && config.serves.accepts(DEMO_MAP_NAME) {
         seed_demo(&store)?;
     }
     bound_messages(&mut config.zenoh)?;
@@ -389,9 +415,13 @@ pub async fn start(mut config: ServerConfig) -> anyhow::Result<RunningServer> {
         .await
         .map_err(|e| anyhow::anyhow!("opening Zenoh: {e}"))?;
     let keys = Keys::new(&config.prefix);
-    let (presence, announcement) = presence::Presence::announce(&session, &keys).await?;
     let shared = Arc::new(ServerState {
-        presence,
+        presence: presence::Presence::new(session.zid().to_string()),
+        replication: replica::Replication::default(),
+        serves: config.serves,
+        keys: keys.clone(),
+        session: session.clone(),
+        serving: std::sync::atomic::AtomicBool::new(false),
         store,
         fleet: fleet::Fleet::default(),
         stats: Stats::new(),
@@ -409,6 +439,28 @@ pub async fn start(mut config: ServerConfig) -> anyhow::Result<RunningServer> {
             .build()
             .context("starting the batch threads")?,
     });
+    let links = replica::link(&session, &shared).await?;
+    let announcement = {
+        let (weak, runtime) = (Arc::downgrade(&shared), tokio::runtime::Handle::current());
+        shared
+            .presence
+            .announce(&session, &keys, move |zid| {
+                // Before it serves, the server catches up with every replica itself.
+                let Some(shared) = weak.upgrade().filter(|s| s.serving.load(Ordering::Acquire))
+                else {
+                    return;
+                };
+                let zid = zid.to_string();
+                runtime.spawn(async move {
+                    let session = shared.session.clone();
+                    replica::catch_up(&session, &shared, &zid).await;
+                });
+            })
+            .await?
+    };
+    let caught_up = replica::catch_up_all(&session, &shared).await;
+    shared.serving.store(true, Ordering::Release);
+    replica::flush_fleet(session.clone(), Arc::downgrade(&shared));
     sweep_fleet(Arc::downgrade(&shared));
     let (sender, receiver) = bounded::<QueuedQuery>(config.queue_capacity.max(1));
     let workers = (0..config.workers.max(1))
@@ -422,8 +474,9 @@ pub async fn start(mut config: ServerConfig) -> anyhow::Result<RunningServer> {
                 .expect("spawning a worker")
         })
         .collect();
+    let served = shared.serves.exprs().iter();
     let mut queryables = Vec::new();
-    for key in keys.queryables() {
+    for key in (served.clone().flat_map(|e| keys.queryables_for(e))).chain([keys.status()]) {
         let sender = sender.clone();
         let shared = Arc::clone(&shared);
         let keys = keys.clone();
@@ -435,11 +488,11 @@ pub async fn start(mut config: ServerConfig) -> anyhow::Result<RunningServer> {
             .map_err(|e| anyhow::anyhow!("declaring {key}: {e}"))?;
         queryables.push(q);
     }
-    let agents = {
+    let mut agents = Vec::new();
+    for key in served.map(|e| keys.agents_for(e)) {
         let shared = Arc::clone(&shared);
-        let key = keys.agents();
         let keys = keys.clone();
-        session
+        let subscriber = session
             .declare_subscriber(key.as_str())
             .callback(move |sample| {
                 let payload = sample.payload().to_bytes();
@@ -454,18 +507,22 @@ pub async fn start(mut config: ServerConfig) -> anyhow::Result<RunningServer> {
                 );
             })
             .await
-            .map_err(|e| anyhow::anyhow!("subscribing to {key}: {e}"))?
-    };
+            .map_err(|e| anyhow::anyhow!("subscribing to {key}: {e}"))?;
+        agents.push(subscriber);
+    }
     tracing::info!(
         prefix = keys.prefix(),
+        serves = ?shared.serves.exprs(),
         maps = shared.store.summaries().len(),
+        replicas = caught_up,
         quarantined = shared.store.quarantined().len(),
         "serving"
     );
     Ok(RunningServer {
         session,
         queryables,
-        agents: Some(agents),
+        agents,
+        links: Some(links),
         announcement: Some(announcement),
         sender: Some(sender),
         workers,

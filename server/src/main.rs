@@ -35,6 +35,11 @@ struct Args {
     /// `INLINE_WORK`; see docs/protocol.md, "The server behind the keys").
     #[arg(long, default_value_t = 0)]
     inline_work: usize,
+    /// Serve only the maps this matches: a map name, or a pattern with Zenoh's `$*`
+    /// (`site-a-$*`); repeatable. Default: every map. Servers with the same maps on one
+    /// prefix are replicas; with different ones, shards.
+    #[arg(long = "maps", value_name = "KEYEXPR")]
+    maps: Vec<String>,
 }
 
 fn main() -> std::process::ExitCode {
@@ -74,6 +79,7 @@ async fn serve() -> anyhow::Result<()> {
     config.queue_capacity = args.queue;
     config.deadline = Duration::from_millis(args.deadline_ms);
     config.inline_work = args.inline_work;
+    config.serves = polycbf_server::shard::Serves::new(&args.maps)?;
     if let Some(w) = args.workers {
         config.workers = w;
     }

@@ -1,8 +1,8 @@
-//! Other servers on the same prefix. Every server holds a Zenoh liveliness token at
-//! `{prefix}/servers/{zid}` and watches the others' tokens: two servers on one prefix
-//! declare the same keys, so each query reaches one of them and a map write lands on one
-//! only, and their maps drift apart. Nothing replicates maps yet, so a second server is an
-//! error: logged when its token appears, and listed in `status` while it lives.
+//! Other servers on the same prefix: replicas of this one's maps, or shards serving
+//! others. Every server holds a Zenoh liveliness token at `{prefix}/servers/{zid}` and
+//! watches the others' tokens; `status` lists them while they live. A token that appears
+//! (a server started, or came back after its link was lost) has this server catch up
+//! with it ([`crate::replica`]).
 
 use std::collections::BTreeSet;
 use std::sync::{Arc, Mutex};
@@ -13,8 +13,9 @@ use zenoh::pubsub::Subscriber;
 use zenoh::sample::SampleKind;
 
 /// The other servers seen alive on this server's prefix.
-#[derive(Debug, Default)]
+#[derive(Debug)]
 pub struct Presence {
+    me: String,
     others: Mutex<BTreeSet<String>>,
 }
 
@@ -28,19 +29,30 @@ pub struct Announcement {
 }
 
 impl Presence {
-    /// Announces `session` as a server under `keys` and starts watching for others.
+    /// The presence of the server whose Zenoh id is `me`, before it announces itself.
+    pub fn new(me: String) -> Arc<Self> {
+        Arc::new(Self {
+            me,
+            others: Mutex::default(),
+        })
+    }
+
+    /// Announces this server under `keys` on `session` and starts watching for others;
+    /// `joined` is called, on Zenoh's thread, with the id of every other server whose
+    /// token appears.
     pub async fn announce(
+        self: &Arc<Self>,
         session: &zenoh::Session,
         keys: &Keys,
-    ) -> anyhow::Result<(Arc<Self>, Announcement)> {
-        let me = session.zid().to_string();
+        joined: impl Fn(&str) + Send + Sync + 'static,
+    ) -> anyhow::Result<Announcement> {
+        let me = self.me.clone();
         let token = session
             .liveliness()
             .declare_token(keys.server(&me))
             .await
             .map_err(|e| anyhow::anyhow!("declaring the server's liveliness token: {e}"))?;
-        let presence = Arc::new(Self::default());
-        let seen = Arc::clone(&presence);
+        let seen = Arc::clone(self);
         let prefix = keys.prefix().to_string();
         let watch = session
             .liveliness()
@@ -57,25 +69,39 @@ impl Presence {
                 match sample.kind() {
                     SampleKind::Put => {
                         if others.insert(zid.to_string()) {
-                            tracing::error!(
+                            tracing::info!(
                                 other = zid,
                                 prefix = prefix.as_str(),
-                                "another server answers on this prefix: each query goes to \
-                                 one of the two and a map write lands on one only, so their \
-                                 maps diverge; run one server per prefix"
+                                "another server is up on this prefix"
                             );
+                            drop(others);
+                            joined(zid);
                         }
                     }
                     SampleKind::Delete => {
                         if others.remove(zid) {
-                            tracing::warn!(other = zid, "the other server on this prefix is gone");
+                            tracing::warn!(other = zid, "a server on this prefix is gone");
                         }
                     }
                 }
             })
             .await
             .map_err(|e| anyhow::anyhow!("watching for other servers: {e}"))?;
-        Ok((presence, Announcement { token, watch }))
+        Ok(Announcement { token, watch })
+    }
+
+    /// This server's Zenoh id.
+    pub fn me(&self) -> &str {
+        &self.me
+    }
+
+    /// Whether another server is alive on this prefix.
+    pub fn has_others(&self) -> bool {
+        !self
+            .others
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .is_empty()
     }
 
     /// The Zenoh ids of the other servers alive on this prefix, sorted.

@@ -454,6 +454,7 @@ impl Robot {
             ttl: self.fleet.ttl,
             priority: self.priority(),
             held_since: held.is_some().then_some(now),
+            remote: false,
         };
         let view = FilterReply {
             u: step.u.as_slice(),

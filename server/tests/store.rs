@@ -6,8 +6,8 @@ use std::path::Path;
 use std::sync::mpsc;
 use std::time::Duration;
 
-use polycbf_proto::{MapState, MapUpdate};
-use polycbf_server::store::{MapStore, QUARANTINE_DIR};
+use polycbf_proto::{MapRecord, MapState, MapUpdate};
+use polycbf_server::store::{precedence, MapStore, QUARANTINE_DIR};
 
 /// A replace-all write whose one obstacle is named `tag`.
 fn write(store: &MapStore, map: &str, tag: &str) -> u64 {
@@ -245,17 +245,100 @@ fn an_invalid_map_is_set_aside() {
     assert!(store.quarantined()[0].reason.starts_with("not a valid map"));
 }
 
-/// A deleted map is gone with its record: written again, it starts at 1 as before.
+/// A deleted map's version record stays: written again, it goes on above every version
+/// it had, so no replica mistakes an old state of it for the new one. The deletion is
+/// held as a record one past the last version.
 #[test]
-fn a_deleted_map_starts_again_at_version_1() {
+fn a_deleted_map_goes_on_above_its_versions() {
     let dir = tempfile::tempdir().unwrap();
     let store = MapStore::open(dir.path()).unwrap();
     write(&store, "a", "w1");
     write(&store, "a", "w2");
     let delete: MapUpdate = serde_json::from_str(r#"{"delete": true}"#).unwrap();
     store.apply("a", delete).unwrap();
-    assert!(!dir.path().join("a.version").exists());
-    assert_eq!(write(&store, "a", "new"), 1);
+    assert!(dir.path().join("a.version").exists());
+    assert_eq!(
+        store.record("a"),
+        Some(MapRecord::Deleted {
+            map: "a".into(),
+            version: 3
+        })
+    );
+    assert!(write(&store, "a", "new") > 3);
+    drop(store);
+    let store = MapStore::open(dir.path()).unwrap();
+    assert!(write(&store, "a", "again") > 3);
+}
+
+/// Records from another replica: a newer state is taken, checked and put on disk; an
+/// older or equal one is not; two states of one version end the same whichever arrives
+/// first; a deletion beats a state of its version; an invalid state is refused whole.
+#[test]
+fn replicas_records_are_taken_by_precedence() {
+    let (one, other) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    let (a, b) = (
+        MapStore::open(one.path()).unwrap(),
+        MapStore::open(other.path()).unwrap(),
+    );
+    write(&a, "m", "base");
+    assert!(b.install(a.record("m").unwrap()).unwrap());
+    assert!(
+        !b.install(a.record("m").unwrap()).unwrap(),
+        "equal: not taken"
+    );
+    // Both write version 2 from version 1, concurrently.
+    write(&a, "m", "from-a");
+    write(&b, "m", "from-b");
+    let (ra, rb) = (a.record("m").unwrap(), b.record("m").unwrap());
+    assert_eq!((ra.version(), rb.version()), (2, 2));
+    a.install(rb.clone()).unwrap();
+    b.install(ra.clone()).unwrap();
+    assert_eq!(a.record("m"), b.record("m"), "both end the same");
+    let winner = if precedence(&ra) > precedence(&rb) {
+        ra
+    } else {
+        rb
+    };
+    assert_eq!(a.record("m"), Some(winner));
+    // Survives a restart of the one that took it.
+    drop(b);
+    let b = MapStore::open(other.path()).unwrap();
+    assert_eq!(a.record("m"), b.record("m"));
+    // An older state never replaces a newer one.
+    write(&a, "m", "v3");
+    let v3 = a.record("m").unwrap();
+    assert!(!a
+        .install(MapRecord::Written(Box::new(MapState {
+            version: 1,
+            ..state_of(&v3)
+        })))
+        .unwrap());
+    // A deletion of version 4 beats a state of version 4.
+    let mut v4 = state_of(&v3);
+    v4.version = 4;
+    let deletion = MapRecord::Deleted {
+        map: "m".into(),
+        version: 4,
+    };
+    assert!(b.install(deletion.clone()).unwrap());
+    assert!(b.get("m").is_none());
+    assert!(!b.install(MapRecord::Written(Box::new(v4.clone()))).unwrap());
+    assert!(a.install(MapRecord::Written(Box::new(v4))).unwrap());
+    assert!(a.install(deletion).unwrap());
+    assert_eq!(a.record("m"), b.record("m"));
+    // An invalid state is refused and changes nothing.
+    let mut bad = state_of(&v3);
+    bad.version = 9;
+    bad.obstacles[0].vertices = vec![[0.0, 0.0], [1.0, 0.0]];
+    assert!(a.install(MapRecord::Written(Box::new(bad))).is_err());
+    assert!(a.get("m").is_none());
+}
+
+fn state_of(record: &MapRecord) -> MapState {
+    match record {
+        MapRecord::Written(s) => (**s).clone(),
+        MapRecord::Deleted { .. } => panic!("not a state"),
+    }
 }
 
 /// Updates the store refuses whole, each with the code and the field its error names:

@@ -548,9 +548,9 @@ async fn a_get_on_a_key_nobody_serves_gets_no_reply() {
 }
 
 /// Two servers on one prefix see each other's liveliness token: each lists the other in
-/// `status.other_servers` while it lives, and the survivor forgets it once it stops.
+/// `status.replicas` while it lives, and the survivor forgets it once it stops.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_second_server_on_the_prefix_is_reported() {
+async fn a_second_server_on_the_prefix_is_listed_as_a_replica() {
     let (dir_a, dir_b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
     let port = free_port();
     let a = start_server(dir_a.path(), port).await;
@@ -563,7 +563,7 @@ async fn a_second_server_on_the_prefix_is_reported() {
     config.seed_demo = false;
     let b = polycbf_server::start(config).await.unwrap();
     let s = client(port).await;
-    let others = |status: &StatusReply| status.other_servers.clone();
+    let others = |status: &StatusReply| status.replicas.clone();
     let deadline = tokio::time::Instant::now() + TIMEOUT;
     loop {
         let status: StatusReply = get::<(), _>(&s, "polycbf/status", None, Format::Json)

@@ -3,8 +3,8 @@
 use std::collections::BTreeMap;
 
 use super::{
-    AgentSample, BatchItem, BatchRequest, FilterRequest, MapState, MapUpdate, ObstacleSpec,
-    ParamsPatch, ReplyParts, ShapeRef,
+    AgentSample, BatchItem, BatchRequest, FilterRequest, FleetEntries, MapRecord, MapState,
+    MapUpdate, ObstacleSpec, ParamsPatch, ReplyParts, ShapeRef,
 };
 use crate::error::{ErrorBody, ErrorCode};
 use crate::limits::*;
@@ -102,6 +102,30 @@ impl Limits for MapState {
         obstacles_limit("obstacles", &self.obstacles)?;
         shapes_limit(&self.shapes)?;
         vectors_limit("defaults", &self.defaults)
+    }
+}
+
+impl Limits for MapRecord {
+    fn check_limits(&self) -> Result<(), ErrorBody> {
+        match self {
+            MapRecord::Written(state) => state.check_limits(),
+            MapRecord::Deleted { map, .. } => crate::check_name("map", map)
+                .map_err(|e| ErrorBody::new(ErrorCode::BadKey, e.to_string())),
+        }
+    }
+}
+
+/// Each entry's fields within the limits of a filter request; what they hold is checked
+/// by the replica that takes them.
+impl Limits for FleetEntries {
+    fn check_limits(&self) -> Result<(), ErrorBody> {
+        for (k, e) in self.entries.iter().enumerate() {
+            label_check(&format!("entries[{k}].id"), &e.id)?;
+            limit(&format!("entries[{k}].shape"), e.shape.len(), MAX_VERTICES)?;
+            limit(&format!("entries[{k}].state"), e.state.len(), MAX_VECTOR)?;
+            limit(&format!("entries[{k}].u"), e.u.len(), MAX_VECTOR)?;
+        }
+        Ok(())
     }
 }
 

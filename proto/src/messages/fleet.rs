@@ -123,9 +123,14 @@ pub struct StatusReply {
     pub bad_agent_samples: u64,
     /// Latency from arrival to reply.
     pub latency_us: LatencySummary,
-    /// Zenoh ids of other servers alive on the same prefix (since version 3). Any is an
-    /// error: queries reach one server or the other, and their maps diverge.
-    pub other_servers: Vec<String>,
+    /// The Zenoh id of the server that answered (since version 8).
+    pub replica: String,
+    /// The map names it serves, as key-expression chunks: `["*"]` for every map, or
+    /// its `--maps` (since version 8).
+    pub serves: Vec<String>,
+    /// Zenoh ids of the other servers alive on the same prefix, replicas and shards
+    /// alike (since version 8; `other_servers` before).
+    pub replicas: Vec<String>,
     /// Files the map store set aside into its quarantine folder at start-up (since version
     /// 3): copies under another name, bad checksums, leftovers; the log says which.
     pub quarantined_files: u64,
@@ -134,6 +139,25 @@ pub struct StatusReply {
     /// Robots whose ids look shared right now (since version 4): see
     /// [`ContestedRobot`].
     pub contested_robots: Vec<ContestedRobot>,
+    /// What this server exchanged with the other replicas since start (since version 8).
+    pub replication: ReplicationCounts,
+}
+
+/// What a server exchanged with the other replicas on its prefix.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct ReplicationCounts {
+    /// Fleet entries it published.
+    pub entries_sent: u64,
+    /// Bytes of the fleet messages it published.
+    pub entry_bytes_sent: u64,
+    /// Fleet entries of other replicas it took into its table.
+    pub entries_taken: u64,
+    /// Map states and deletions it published.
+    pub maps_sent: u64,
+    /// Map states and deletions of other replicas it applied (newer than its own).
+    pub maps_taken: u64,
+    /// Map records of other replicas it refused: older than its own, or not a valid map.
+    pub maps_refused: u64,
 }
 
 /// A robot whose id two senders seem to use: some of its recent states were refused as

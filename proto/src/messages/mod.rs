@@ -7,6 +7,7 @@ mod filter;
 mod fleet;
 mod map;
 mod parts;
+mod replica;
 mod storage;
 
 pub use batch::*;
@@ -15,4 +16,5 @@ pub use filter::*;
 pub use fleet::*;
 pub use map::*;
 pub use parts::*;
+pub use replica::*;
 pub use storage::*;

@@ -40,6 +40,11 @@ pub struct RobotEntry {
     ///
     /// [`MapFleet::put_robot`]: super::MapFleet::put_robot
     pub held_since: Option<Instant>,
+    /// Whether another replica made it ([`MapFleet::put_remote`]): this server does not
+    /// publish it again.
+    ///
+    /// [`MapFleet::put_remote`]: super::MapFleet::put_remote
+    pub remote: bool,
 }
 
 /// An agent's latest sample.

@@ -110,6 +110,26 @@ impl MapFleet {
         self.move_member(&id, EntryKind::Robot, tag, from, cell);
     }
 
+    /// Stores robot `id`'s entry as another replica made it, unless the table holds a
+    /// later one of it (made here or there): a robot that moved to this replica is not
+    /// set back by its old one's last entries.
+    pub fn put_remote(&self, id: &str, entry: RobotEntry) -> bool {
+        if (self.robots.get(id)).is_some_and(|held| held.0.at >= entry.at) {
+            return false;
+        }
+        self.put_robot(id, entry, NO_TAG);
+        true
+    }
+
+    /// The robots' entries this server made after `since` and that count at `now`, for
+    /// the other replicas.
+    pub fn made_since(&self, since: Instant, now: Instant) -> Vec<(Arc<str>, RobotEntry)> {
+        (self.robots.iter())
+            .filter(|e| !e.0.remote && e.0.at > since && !expired(e.0.at, e.0.ttl, now))
+            .map(|e| (e.key().clone(), e.0.clone()))
+            .collect()
+    }
+
     /// Stores agent `id`'s latest sample.
     pub fn put_agent(&self, id: &str, entry: AgentEntry) {
         let (centre, _) = entry.pose.bounding_circle_of(&entry.shape);
@@ -194,6 +214,13 @@ impl Fleet {
         for m in maps {
             m.sweep(now);
         }
+    }
+
+    /// Every map's fleet, with its name.
+    pub fn maps(&self) -> Vec<(String, Arc<MapFleet>)> {
+        (self.maps.iter())
+            .map(|m| (m.key().clone(), m.value().clone()))
+            .collect()
     }
 
     /// Forgets a map's fleet (the map was deleted).

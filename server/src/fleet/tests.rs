@@ -25,6 +25,7 @@ fn robot(x: f64, y: f64, vx: f64, at: Instant) -> RobotEntry {
         ttl: Duration::from_millis(500),
         priority: None,
         held_since: None,
+        remote: false,
     }
 }
 
@@ -146,6 +147,7 @@ fn entries_left_unpredicted_are_all_out_of_reach() {
                     ttl: Duration::from_secs(1),
                     priority: None,
                     held_since: None,
+                    remote: false,
                 };
                 fleet.put_robot(&format!("r{k}"), e.clone(), NO_TAG);
                 entries.push(predict_robot(&Arc::from(format!("r{k}")), &e, now));
@@ -376,6 +378,7 @@ fn a_hold_runs_from_its_first_entry_until_a_free_one_or_a_gap() {
     let at = |ms: u64| t0 + Duration::from_millis(ms);
     let held = |ms: u64| RobotEntry {
         held_since: Some(at(ms)),
+        remote: false,
         ..robot(0.0, 0.0, 0.0, at(ms))
     };
     let blocked = |ms: u64| {

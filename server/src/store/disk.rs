@@ -262,13 +262,9 @@ impl DataDir {
         self.commit(self.stage_sealed(map, RECORD_SUFFIX, "record", &body)?)
     }
 
-    /// Removes `map`'s file, then its record.
+    /// Removes `map`'s file; its version record stays (see `MapStore`'s deletion).
     pub fn remove(&self, map: &str) -> io::Result<()> {
         fs::remove_file(self.path(map, MAP_SUFFIX))?;
-        match fs::remove_file(self.path(map, RECORD_SUFFIX)) {
-            Err(e) if e.kind() != io::ErrorKind::NotFound => return Err(e),
-            _ => {}
-        }
         sync_dir(&self.dir)
     }
 

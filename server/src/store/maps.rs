@@ -28,7 +28,7 @@ use std::sync::{Arc, Mutex, MutexGuard, PoisonError, RwLock, RwLockReadGuard, Rw
 use std::time::{Duration, Instant};
 
 use polycbf_proto::{
-    check_name, ErrorBody, ErrorCode, Limits, MapAck, MapState, MapSummary, MapUpdate,
+    check_name, ErrorBody, ErrorCode, Limits, MapAck, MapRecord, MapState, MapSummary, MapUpdate,
 };
 
 use super::disk::{DataDir, Quarantined, Staged};
@@ -60,6 +60,9 @@ pub struct MapStore {
     /// Held by every write to check its snapshot and put it on disk: writes land one at a
     /// time. Each map's version ceiling.
     writes: Mutex<BTreeMap<String, u64>>,
+    /// Maps deleted since the store was opened, with the version of their deletion
+    /// (one past their last state's); locked under `writes`.
+    deleted: Mutex<BTreeMap<String, u64>>,
     quarantined: Vec<Quarantined>,
 }
 
@@ -184,9 +187,9 @@ impl MapStore {
         }
         for (name, ceiling) in &ceilings {
             if !maps.contains_key(name) {
-                tracing::warn!(
+                tracing::info!(
                     map = %name,
-                    "map has a version record but no file; if written again it starts at version {}",
+                    "map has a version record but no file (deleted, or its file lost); if written again it starts at version {}",
                     ceiling + 1
                 );
             }
@@ -196,6 +199,7 @@ impl MapStore {
             disk,
             maps: RwLock::new(maps),
             writes: Mutex::new(ceilings),
+            deleted: Mutex::new(BTreeMap::new()),
             quarantined,
         })
     }
@@ -370,6 +374,7 @@ impl MapStore {
         }
         let replaced = write(&self.maps).insert(name.to_string(), Arc::new(map));
         drop(replaced);
+        lock(&self.deleted).remove(name);
         tracing::info!(
             map = name,
             version = ack.version,
@@ -381,25 +386,126 @@ impl MapStore {
         Ok(ack)
     }
 
-    /// Deletes map `name`, its file and its record, under `writes`.
+    /// Deletes map `name`'s file, under `writes`. Its version record stays, so that a map
+    /// written again under the name goes on above every version it had: a replica that
+    /// still holds an old state can tell it from the new one. The deletion is held as a
+    /// record one version past the last state's ([`MapStore::record`]).
     fn delete(&self, name: &str) -> Result<MapAck, ErrorBody> {
-        let mut ceilings = lock(&self.writes);
-        if self.get(name).is_none() {
+        let _ceilings = lock(&self.writes);
+        let Some(held) = self.get(name) else {
             return Err(unknown_map(name));
-        }
-        let path = self.disk.map_path(name);
-        self.disk
-            .remove(name)
-            .map_err(storage(format!("deleting {}", path.display())))?;
-        ceilings.remove(name);
-        let removed = write(&self.maps).remove(name);
-        drop(removed);
+        };
+        self.remove(name)?;
+        lock(&self.deleted).insert(name.to_string(), held.state.version + 1);
         tracing::info!(map = name, "deleted map");
         Ok(MapAck {
             map: name.to_string(),
             version: 0,
             obstacles: 0,
         })
+    }
+
+    /// Removes map `name`'s file and the map; `writes` is held.
+    fn remove(&self, name: &str) -> Result<(), ErrorBody> {
+        let path = self.disk.map_path(name);
+        self.disk
+            .remove(name)
+            .map_err(storage(format!("deleting {}", path.display())))?;
+        let removed = write(&self.maps).remove(name);
+        drop(removed);
+        Ok(())
+    }
+
+    /// Map `name` as replicas exchange it: its state, or its deletion while this store
+    /// remembers it (since it was opened).
+    pub fn record(&self, name: &str) -> Option<MapRecord> {
+        let _ceilings = lock(&self.writes);
+        match self.get(name) {
+            Some(map) => Some(MapRecord::Written(Box::new(map.state.clone()))),
+            None => (lock(&self.deleted).get(name)).map(|&version| MapRecord::Deleted {
+                map: name.to_string(),
+                version,
+            }),
+        }
+    }
+
+    /// Every map's record ([`MapStore::record`]) whose name `serves` accepts.
+    pub fn records(&self, serves: impl Fn(&str) -> bool) -> Vec<MapRecord> {
+        let names: BTreeSet<String> = (read(&self.maps).keys())
+            .chain(lock(&self.deleted).keys())
+            .filter(|name| serves(name))
+            .cloned()
+            .collect();
+        names.iter().filter_map(|name| self.record(name)).collect()
+    }
+
+    /// Takes another replica's record of a map if it is ahead of this store's: a higher
+    /// version, or at an equal version a deletion over a state and, between two states,
+    /// the one whose encoding has the larger CRC-32 ([`precedence`]). So two writes that
+    /// raced on two replicas end the same on both, and no map goes back in time. A state
+    /// is held to the checks of a write ([`Map::build`]) and put on disk before it is
+    /// served. `Ok(false)`: this store is as far or further.
+    pub fn install(&self, record: MapRecord) -> Result<bool, ErrorBody> {
+        let name = record.map().to_string();
+        check_name("map", &name).map_err(|e| e.refusal(""))?;
+        let mut ceilings = lock(&self.writes);
+        let mine = match self.get(&name) {
+            Some(map) => Some(precedence(&MapRecord::Written(Box::new(map.state.clone())))),
+            None => (lock(&self.deleted).get(&name)).map(|&version| (version, 1, 0)),
+        };
+        if mine.is_some_and(|mine| mine >= precedence(&record)) {
+            return Ok(false);
+        }
+        match record {
+            MapRecord::Written(state) => {
+                if state.obstacles.len() > polycbf_proto::limits::MAX_OBSTACLES {
+                    return Err(ErrorBody::new(
+                        ErrorCode::LimitExceeded,
+                        format!(
+                            "map {name:?} holds {} obstacles, over the limit",
+                            state.obstacles.len()
+                        ),
+                    ));
+                }
+                let map = Map::build(*state)?;
+                let staged = (self.disk.stage(&map.state))
+                    .map_err(storage(format!("writing map {name:?}")))?;
+                self.commit(
+                    &name,
+                    &mut ceilings,
+                    map,
+                    staged,
+                    (Duration::ZERO, Instant::now()),
+                )?;
+            }
+            MapRecord::Deleted { version, .. } => {
+                if self.get(&name).is_some() {
+                    self.remove(&name)?;
+                }
+                if version > ceilings.get(&name).copied().unwrap_or(0) {
+                    self.disk
+                        .write_record(&name, lease(version))
+                        .map_err(storage(format!("writing map {name:?}'s version record")))?;
+                    ceilings.insert(name.clone(), lease(version));
+                }
+                lock(&self.deleted).insert(name.clone(), version);
+                tracing::info!(map = name, version, "deleted map, as another replica did");
+            }
+        }
+        Ok(true)
+    }
+}
+
+/// The order in which replicas take map records: by version, then a deletion over a
+/// state, then by the CRC-32 of the state's postcard encoding (deterministic: the
+/// encoding of equal states is equal bytes).
+pub fn precedence(record: &MapRecord) -> (u64, u8, u32) {
+    match record {
+        MapRecord::Written(state) => {
+            let bytes = polycbf_proto::Format::Postcard.encode(state);
+            (state.version, 0, crc32fast::hash(&bytes))
+        }
+        MapRecord::Deleted { version, .. } => (*version, 1, 0),
     }
 }
 

@@ -34,4 +34,4 @@ pub mod seal;
 
 pub use disk::{Quarantined, QUARANTINE_DIR, QUARANTINE_MAX_BYTES, QUARANTINE_MAX_FILES};
 pub use map::{resolve_params, FleetParams, Map};
-pub use maps::{MapStore, OPTIMISTIC_ATTEMPTS, VERSION_LEASE};
+pub use maps::{precedence, MapStore, OPTIMISTIC_ATTEMPTS, VERSION_LEASE};
