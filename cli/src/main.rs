@@ -12,6 +12,7 @@ use clap::{CommandFactory, Parser, Subcommand, ValueEnum};
 use polycbf_cli::cli;
 use polycbf_cli::cli::demo::DemoArgs;
 use polycbf_cli::cli::loadgen::{LoadgenArgs, Outcome};
+use polycbf_cli::cli::router::RouterArgs;
 use polycbf_core::SdMethod;
 
 /// Safe navigation for polygonal robots: exact signed-distance control barrier functions.
@@ -55,6 +56,15 @@ enum Command {
     /// The one-command demo: an embedded server with the warehouse map (laid out 2 × 2),
     /// a few hundred robots for 15 s, the report, and an SVG of every trajectory.
     Demo(DemoArgs),
+    /// A Zenoh router for servers and robots to meet at, until Ctrl-C or SIGTERM.
+    ///
+    /// Robots connect as clients (config/robot-client.json5), servers as peers linked to
+    /// each other too (config/replica-a.json5, replica-b.json5); behind
+    /// config/router-mtls-acl.json5 everyone is a client and the router enforces access
+    /// control. Listens on tcp/127.0.0.1:7447 unless --listen or --config says otherwise,
+    /// and prints its Zenoh id and endpoints to stderr. --prefix is not used: a router
+    /// routes every key.
+    Router(RouterArgs),
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -147,6 +157,13 @@ fn run(args: Args) -> anyhow::Result<ExitCode> {
                 out.join("report.json").display()
             );
             Ok(verdict(&outcome))
+        }
+        Command::Router(router) => {
+            runtime()?.block_on(cli::router::run(
+                &router.net,
+                cli::router::shutdown_signal(),
+            ))?;
+            Ok(ExitCode::SUCCESS)
         }
     }
 }

@@ -2,6 +2,8 @@
 //! and a `get` that treats "no reply" as the failure it is. Every await has a timeout.
 #![allow(missing_docs)]
 
+pub mod deploy;
+
 use std::net::TcpListener;
 use std::path::Path;
 use std::time::Duration;

@@ -46,6 +46,7 @@ fn args(robots: usize, rate: f64, seconds: f64) -> LoadgenArgs {
         inline_work: None,
         phases: false,
         quiet: true,
+        sides: Vec::new(),
         fleet: FleetArgs::default(),
         net: ConnectArgs::default(),
     }

@@ -61,6 +61,7 @@ impl DemoArgs {
             inline_work: None,
             phases: false,
             quiet: false,
+            sides: Vec::new(),
             fleet: FleetArgs {
                 tiles: self.tiles,
                 ..FleetArgs::default()

@@ -15,7 +15,7 @@ use crate::loadgen::discs;
 use crate::loadgen::echo::{self, Echo};
 use crate::loadgen::report::LoadReport;
 use crate::loadgen::world::World;
-use crate::loadgen::{self, LoadConfig, RightOfWay, Robot, Target};
+use crate::loadgen::{self, LoadConfig, RightOfWay, Robot, Sides, Target};
 use crate::plot;
 use polycbf_client::{Client, ClientError};
 
@@ -132,6 +132,22 @@ pub enum PeersArg {
     Off,
 }
 
+/// One side of a fleet split across sessions (`--side`): its Zenoh endpoints.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct SideArg(pub Vec<String>);
+
+/// `tcp/10.0.0.1:7447,tcp/10.0.0.2:7447` as a side; an empty endpoint is refused.
+fn parse_side(text: &str) -> Result<SideArg, String> {
+    let endpoints: Vec<String> = text.split(',').map(|e| e.trim().to_string()).collect();
+    if endpoints.iter().any(String::is_empty) {
+        return Err(format!(
+            "{text:?} has an empty endpoint: a side is a comma-separated list of Zenoh \
+             endpoints, e.g. tcp/127.0.0.1:7451,tcp/127.0.0.1:7447"
+        ));
+    }
+    Ok(SideArg(endpoints))
+}
+
 /// The fleet's options beyond the robots themselves.
 #[derive(Debug, Clone, Args)]
 pub struct FleetArgs {
@@ -241,6 +257,17 @@ pub struct LoadgenArgs {
     /// No progress display.
     #[arg(long)]
     pub quiet: bool,
+    /// Split the robots across Zenoh sessions, one per `--side`, robot k on side
+    /// k % sides: ENDPOINTS (comma-separated) are that session's connect endpoints, the
+    /// rest of its settings --config's as usual; it listens nowhere and gossip scouting is
+    /// off. Repeatable; per-robot requests only.
+    #[arg(
+        long = "side",
+        value_name = "ENDPOINTS",
+        value_parser = parse_side,
+        conflicts_with_all = ["batch", "embedded", "connect", "listen"]
+    )]
+    pub sides: Vec<SideArg>,
     /// Peers and agents.
     #[command(flatten)]
     pub fleet: FleetArgs,
@@ -279,8 +306,27 @@ impl LoadgenArgs {
     }
 
     /// Refuses what clap's own rules cannot: `--baseline circles` on a run that is
-    /// already `--geometry circles` (it would run the same load twice).
+    /// already `--geometry circles` (it would run the same load twice); and, for callers
+    /// that build the arguments themselves, `--side` with what clap refuses beside it.
     pub fn validate(&self) -> Result<(), clap::Error> {
+        if !self.sides.is_empty() {
+            let net = &self.net;
+            let beside = [
+                ("--batch", self.batch),
+                ("--embedded", self.embedded),
+                ("--connect", !net.connect.is_empty()),
+                ("--listen", !net.listen.is_empty()),
+            ];
+            if let Some((flag, _)) = beside.iter().find(|(_, set)| *set) {
+                return Err(clap::Error::raw(
+                    clap::error::ErrorKind::ArgumentConflict,
+                    format!(
+                        "the argument '--side <ENDPOINTS>' cannot be used with '{flag}': \
+                         each side is a session of its own sending per-robot requests\n"
+                    ),
+                ));
+            }
+        }
         if self.baseline == Some(Baseline::Circles) && self.fleet.geometry == GeometryArg::Circles {
             return Err(clap::Error::raw(
                 clap::error::ErrorKind::ArgumentConflict,
@@ -306,8 +352,38 @@ pub async fn connect(net: &ConnectArgs) -> anyhow::Result<Client> {
     if net.is_unset() {
         net.connect.push(DEFAULT_ENDPOINT.to_string());
     }
-    let prefix = &net.prefix;
     let client = Client::connect(&net).await?;
+    ready(client, &net).await
+}
+
+/// A client for one side of the run: `net`'s settings with `endpoints` as its connect
+/// endpoints, listening nowhere (several such sessions share the process) and with gossip
+/// scouting off (it must not find its way to another side's server), once its server
+/// answers `status`.
+pub async fn connect_side(net: &ConnectArgs, endpoints: &[String]) -> anyhow::Result<Client> {
+    let side = ConnectArgs {
+        listen: Vec::new(),
+        connect: endpoints.to_vec(),
+        ..net.clone()
+    };
+    let mut config = side.to_config()?;
+    for (key, value) in [
+        ("listen/endpoints", "[]"),
+        ("scouting/gossip/enabled", "false"),
+    ] {
+        config
+            .insert_json5(key, value)
+            .map_err(|e| anyhow::anyhow!("Zenoh config {key} = {value}: {e}"))?;
+    }
+    let session = zenoh::open(config)
+        .await
+        .map_err(|e| anyhow::anyhow!("opening the session of side {}: {e}", endpoints.join(",")))?;
+    ready(Client::new(session).with_prefix(&side.prefix), &side).await
+}
+
+/// `client`, once a server answers its `status` within [`CONNECT_TIMEOUT`].
+async fn ready(client: Client, net: &ConnectArgs) -> anyhow::Result<Client> {
+    let prefix = &net.prefix;
     match client.wait_ready(CONNECT_TIMEOUT).await {
         Ok(_) => Ok(client),
         Err(ClientError::NoReply { .. }) => anyhow::bail!(
@@ -322,7 +398,7 @@ pub async fn connect(net: &ConnectArgs) -> anyhow::Result<Client> {
 /// One run in `world` with its progress display.
 async fn run_once(
     world: &Arc<World>,
-    client: &Client,
+    sides: &Sides,
     target: Target,
     config: &LoadConfig,
     quiet: bool,
@@ -333,7 +409,7 @@ async fn run_once(
         Target::Echo => "echo",
     };
     let bar = progress(live.clone(), config.seconds, label, quiet);
-    let result = loadgen::run_in(world.clone(), client, target, config, live).await;
+    let result = loadgen::run_in(world.clone(), sides, target, config, live).await;
     bar.finish_and_clear();
     result
 }
@@ -372,7 +448,8 @@ async fn echo_run(
             "the echo did not answer"
         );
     }
-    let (report, _) = run_once(world, &client, Target::Echo, config, args.quiet).await?;
+    let sides = Sides::one(client.clone());
+    let (report, _) = run_once(world, &sides, Target::Echo, config, args.quiet).await?;
     drop(echo);
     let _ = client.session().close().await;
     let _ = host.close().await;
@@ -383,7 +460,7 @@ async fn echo_run(
 /// have expired, without traces.
 async fn rerun(
     world: &Arc<World>,
-    client: &Client,
+    sides: &Sides,
     config: &LoadConfig,
     quiet: bool,
 ) -> anyhow::Result<loadgen::Report> {
@@ -395,7 +472,7 @@ async fn rerun(
         trace_hz: 0.0,
         ..config.clone()
     };
-    Ok(run_once(world, client, Target::Service, &config, quiet)
+    Ok(run_once(world, sides, Target::Service, &config, quiet)
         .await?
         .0)
 }
@@ -431,17 +508,32 @@ pub async fn execute(args: &LoadgenArgs) -> anyhow::Result<Outcome> {
         Some(e) => e.connect_args(&args.net.prefix),
         None => args.net.clone(),
     };
-    let client = connect(&net).await?.with_format(args.format());
+    let sides = if args.sides.is_empty() {
+        Sides::one(connect(&net).await?.with_format(args.format()))
+    } else {
+        let mut clients = Vec::with_capacity(args.sides.len());
+        for side in &args.sides {
+            clients.push(
+                connect_side(&net, &side.0)
+                    .await?
+                    .with_format(args.format()),
+            );
+        }
+        Sides::new(clients).expect("at least one side")
+    };
+    let client = sides.first();
     let mut config = args.config();
     if args.fleet.tiles > 1 {
-        config.map = tile(&client, &args.map, args.fleet.tiles.into()).await?;
+        for side in sides.all() {
+            config.map = tile(side, &args.map, args.fleet.tiles.into()).await?;
+        }
     }
-    let world = Arc::new(World::read(&client, &config).await?);
+    let world = Arc::new(World::read(client, &config).await?);
     if config.geometry == Geometry::Circles {
         // The world stays the map's own: the contact check holds the true polygons.
-        config.map = discs::store_disc_map(&client, &config.map).await?;
+        config.map = store_disc_maps(&sides, &config.map).await?;
     }
-    let (service, robots) = run_once(&world, &client, Target::Service, &config, args.quiet).await?;
+    let (service, robots) = run_once(&world, &sides, Target::Service, &config, args.quiet).await?;
     let phases = embedded.as_ref().and_then(Embedded::phases);
     let echo = match args.baseline {
         Some(Baseline::Echo) => {
@@ -453,7 +545,7 @@ pub async fn execute(args: &LoadgenArgs) -> anyhow::Result<Outcome> {
                     &world,
                     &echo_config,
                     service.reply_bytes.round() as usize,
-                    &client,
+                    client,
                 )
                 .await?,
             )
@@ -466,23 +558,25 @@ pub async fn execute(args: &LoadgenArgs) -> anyhow::Result<Outcome> {
                 peers: false,
                 ..config.clone()
             };
-            Some(rerun(&world, &client, &off, args.quiet).await?)
+            Some(rerun(&world, &sides, &off, args.quiet).await?)
         }
         _ => None,
     };
     let circles = match args.baseline {
         Some(Baseline::Circles) => {
             let circles = LoadConfig {
-                map: discs::store_disc_map(&client, &config.map).await?,
+                map: store_disc_maps(&sides, &config.map).await?,
                 geometry: Geometry::Circles,
                 ..config.clone()
             };
-            Some(rerun(&world, &client, &circles, args.quiet).await?)
+            Some(rerun(&world, &sides, &circles, args.quiet).await?)
         }
         _ => None,
     };
     let report = LoadReport::new(service, echo, peers_off, circles);
-    let _ = client.session().close().await;
+    for side in sides.all() {
+        let _ = side.session().close().await;
+    }
     if let Some(e) = embedded {
         e.stop().await?;
     }
@@ -499,6 +593,15 @@ pub async fn execute(args: &LoadgenArgs) -> anyhow::Result<Outcome> {
         write_svg(path, &outcome, &world.robot)?;
     }
     Ok(outcome)
+}
+
+/// Stores the disc-cut copy of `map` on every side's server; its name.
+async fn store_disc_maps(sides: &Sides, map: &str) -> anyhow::Result<String> {
+    let mut name = String::new();
+    for side in sides.all() {
+        name = discs::store_disc_map(side, map).await?;
+    }
+    Ok(name)
 }
 
 /// Stores `map` laid out `tiles × tiles` times as `{map}-{tiles}x{tiles}`; its name.
@@ -708,6 +811,68 @@ mod tests {
             (&*main.map, &*main.service_map),
             ("warehouse", "warehouse-discs")
         );
+    }
+
+    /// `--side` is repeatable, each a comma-separated list of endpoints; without it the
+    /// run has no sides.
+    #[test]
+    fn sides_are_lists_of_endpoints() {
+        assert!(loadgen(&[]).unwrap().sides.is_empty());
+        let args = loadgen(&[
+            "--side",
+            "tcp/127.0.0.1:7451,tcp/127.0.0.1:7447",
+            "--side",
+            "tcp/127.0.0.1:7452",
+        ])
+        .unwrap();
+        let sides: Vec<&[String]> = args.sides.iter().map(|s| &s.0[..]).collect();
+        assert_eq!(
+            sides,
+            [
+                &["tcp/127.0.0.1:7451", "tcp/127.0.0.1:7447"][..],
+                &["tcp/127.0.0.1:7452"][..]
+            ]
+        );
+        for bad in ["", "tcp/127.0.0.1:7451,", ",tcp/127.0.0.1:7451"] {
+            let e = loadgen(&["--side", bad]).unwrap_err();
+            assert_eq!(
+                e.kind(),
+                clap::error::ErrorKind::ValueValidation,
+                "{bad:?}: {e}"
+            );
+            assert!(e.to_string().contains("empty endpoint"), "{e}");
+        }
+    }
+
+    /// A side is a session sending per-robot requests: `--side` with `--batch`,
+    /// `--embedded`, `--connect` or `--listen` is refused when the arguments are parsed,
+    /// and by [`LoadgenArgs::validate`] for a caller that builds them.
+    #[test]
+    fn sides_are_refused_beside_batch_embedded_connect_and_listen() {
+        let side = ["--side", "tcp/127.0.0.1:7451"];
+        for (other, flag) in [
+            (&["--batch"][..], "--batch"),
+            (&["--embedded"][..], "--embedded"),
+            (&["--connect", "tcp/127.0.0.1:7447"][..], "--connect"),
+            (&["--listen", "tcp/127.0.0.1:0"][..], "--listen"),
+        ] {
+            for words in [[&side[..], other].concat(), [other, &side[..]].concat()] {
+                let e = loadgen(&words).unwrap_err();
+                assert_eq!(e.kind(), clap::error::ErrorKind::ArgumentConflict, "{e}");
+                let message = e.to_string();
+                assert!(
+                    message.contains("--side") && message.contains(flag),
+                    "{message}"
+                );
+            }
+            let mut args = loadgen(other).unwrap();
+            args.sides.push(SideArg(vec!["tcp/127.0.0.1:7451".into()]));
+            let e = args.validate().unwrap_err();
+            assert_eq!(e.kind(), clap::error::ErrorKind::ArgumentConflict, "{e}");
+            assert!(e.to_string().contains(flag), "{e}");
+        }
+        // Per robot, said or not, is no conflict.
+        assert!(loadgen(&[&side[..], &["--per-robot"]].concat()).is_ok());
     }
 
     /// Each command's help says which of the two is its default.

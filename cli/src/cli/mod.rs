@@ -3,5 +3,6 @@
 pub mod demo;
 pub mod loadgen;
 mod progress;
+pub mod router;
 pub mod sdf;
 pub mod sim;

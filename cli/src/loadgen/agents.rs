@@ -5,7 +5,8 @@
 //! up to [`MAX_SPEED`], drawn afresh every one to two seconds, reflected off the
 //! obstacles and the map's bounds. Agents walk anywhere free and do not avoid robots. The
 //! load generator integrates them every tick and puts each one's [`AgentSample`] on
-//! `agents/{map}/{agent}`, the run's encoding, with the protocol version attached.
+//! `agents/{map}/{agent}`, the run's encoding, with the protocol version attached, on every
+//! side of the run.
 
 use parry2d_f64::math::{Pose, Vector};
 use parry2d_f64::shape::ConvexPolygon as ParryPolygon;
@@ -14,6 +15,7 @@ use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use zenoh::bytes::Encoding;
 
+use super::sides::Sides;
 use super::world::World;
 
 /// The fastest an agent walks, m/s (sent as every sample's `max_speed`).
@@ -202,39 +204,39 @@ fn step_one(a: &mut Agent, world: &World, shape: &ParryPolygon, radius: f64, dt:
     }
 }
 
-/// One declared publisher per agent, on the run's encoding.
+/// One declared publisher per agent and side, on the run's encoding: every side's
+/// server is told where the agents are.
 pub(super) struct Publishers {
-    publishers: Vec<zenoh::pubsub::Publisher<'static>>,
+    /// Agent index and its publisher, side by side.
+    publishers: Vec<(usize, zenoh::pubsub::Publisher<'static>)>,
     format: Format,
 }
 
 impl Publishers {
-    /// Declares a publisher on `keys.agent(map, name)` for every agent.
-    pub(super) async fn declare(
-        client: &polycbf_client::Client,
-        map: &str,
-        agents: &Agents,
-    ) -> anyhow::Result<Self> {
-        let format = client.format();
-        let mut publishers = Vec::with_capacity(agents.len());
-        for a in &agents.list {
-            let key = client.keys().agent(map, &a.name);
-            let publisher = client
-                .session()
-                .declare_publisher(key.clone())
-                .encoding(Encoding::from(format.encoding()))
-                .await
-                .map_err(|e| anyhow::anyhow!("declaring a publisher on {key}: {e}"))?;
-            publishers.push(publisher);
+    /// Declares a publisher on `keys.agent(map, name)` for every agent on every side.
+    pub(super) async fn declare(sides: &Sides, map: &str, agents: &Agents) -> anyhow::Result<Self> {
+        let format = sides.first().format();
+        let mut publishers = Vec::with_capacity(agents.len() * sides.count());
+        for client in sides.all() {
+            for (k, a) in agents.list.iter().enumerate() {
+                let key = client.keys().agent(map, &a.name);
+                let publisher = client
+                    .session()
+                    .declare_publisher(key.clone())
+                    .encoding(Encoding::from(format.encoding()))
+                    .await
+                    .map_err(|e| anyhow::anyhow!("declaring a publisher on {key}: {e}"))?;
+                publishers.push((k, publisher));
+            }
         }
         Ok(Self { publishers, format })
     }
 
-    /// Puts every agent's sample; returns how many went out.
+    /// Puts every agent's sample on every side; returns how many puts went out.
     pub(super) async fn publish(&self, agents: &Agents) -> u64 {
         let mut sent = 0;
-        for (k, publisher) in self.publishers.iter().enumerate() {
-            let payload = self.format.encode(&agents.sample(k));
+        for (k, publisher) in &self.publishers {
+            let payload = self.format.encode(&agents.sample(*k));
             if publisher
                 .put(payload)
                 .attachment(version_attachment())

@@ -129,6 +129,11 @@ pub(super) async fn batch_loop(
                 missing()
             }
         };
+        let sent = (answered - latency) - start;
+        for (robot, answer) in robots.iter_mut().zip(&answers) {
+            let arrived = answer.answered().then(|| answered - start);
+            robot.gaps.record(sent, arrived);
+        }
         ticks += 1;
         let t = ticks as f64 * config.dt();
         let missed: u64 = robots
@@ -161,6 +166,9 @@ pub(super) async fn batch_loop(
         if config.rate_hz <= 0.0 {
             tokio::task::yield_now().await;
         }
+    }
+    for robot in &mut robots {
+        robot.gaps.close(end - start);
     }
     robots
 }

@@ -103,6 +103,8 @@ pub(super) async fn robot_loop(
                 Answer::Missing
             }
         };
+        let arrived = answer.answered().then(|| answered - start);
+        robot.gaps.record((answered - latency) - start, arrived);
         ticks += 1;
         let missed = robot.drive(answer, &world, &config, &live, ticks as f64 * config.dt());
         if missed {
@@ -123,6 +125,7 @@ pub(super) async fn robot_loop(
             tokio::task::yield_now().await;
         }
     }
+    robot.gaps.close(end - start);
     robot
 }
 

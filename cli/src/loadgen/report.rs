@@ -2,6 +2,7 @@
 
 use std::fmt::Write as _;
 use std::sync::atomic::Ordering;
+use std::time::Duration;
 
 use hdrhistogram::Histogram;
 use polycbf_proto::FilterOutcome;
@@ -9,6 +10,7 @@ use serde::Serialize;
 
 use super::config::{LoadConfig, RightOfWay, Target};
 use super::contacts::ROBOT_PREDICTION;
+use super::gaps::{self, GAP_LIMIT};
 use super::live::Live;
 use super::robot::Robot;
 use super::timeline::Timeline;
@@ -85,6 +87,9 @@ pub struct Report {
     pub model: &'static str,
     /// How many robots.
     pub robots: usize,
+    /// Robots per Zenoh session, in `--side` order (robot k on side k % sides); one entry
+    /// for a run on one session.
+    pub sides: Vec<usize>,
     /// Whether the service was asked to keep the robots off each other and the agents.
     pub peers: bool,
     /// Who gave the right of way: `service`, `own` or `none`.
@@ -94,7 +99,7 @@ pub struct Report {
     pub geometry: &'static str,
     /// How many agents walked through the map.
     pub agents: usize,
-    /// Agent samples put to the service.
+    /// Agent samples put to the service (each agent's once a tick on every side).
     pub agent_samples: u64,
     /// Loop rate, Hz (0: back to back).
     pub rate_hz: f64,
@@ -118,6 +123,14 @@ pub struct Report {
     pub deadline_misses: u64,
     /// Robot ticks skipped because the load generator's own loop fell behind its rate.
     pub ticks_skipped: u64,
+    /// The longest any robot went between two answered replies, ms: from the send time of
+    /// its last answered request to the arrival of its next answered reply, or to the
+    /// run's end when none came ([`super::gaps`]).
+    pub worst_gap_ms: f64,
+    /// The 99th percentile over robots of each robot's worst gap, ms.
+    pub gap_p99_ms: f64,
+    /// Robots whose worst gap was longer than [`GAP_LIMIT`] (100 ms).
+    pub robots_gap_over_100ms: usize,
     /// Goals reached.
     pub goals_reached: u64,
     /// Goals given up after no progress for 5 s (the filter is not a planner).
@@ -178,6 +191,7 @@ impl Report {
         robots: &[Robot],
         live: &Live,
         seconds: f64,
+        sides: Vec<usize>,
     ) -> Self {
         let get = |a: &std::sync::atomic::AtomicU64| a.load(Ordering::Relaxed);
         let ok = get(&live.ok);
@@ -189,6 +203,8 @@ impl Report {
             1.0
         };
         let min_h = live.min_h();
+        let worst_gaps: Vec<Duration> = robots.iter().map(|r| r.gaps.worst()).collect();
+        let ms = |d: Duration| d.as_secs_f64() * 1000.0;
         Self {
             target: match target {
                 Target::Service => "service",
@@ -200,6 +216,7 @@ impl Report {
             service_map: config.map.clone(),
             model: config.model.name(),
             robots: robots.len(),
+            sides,
             peers: config.peers,
             right_of_way: match config.right_of_way {
                 RightOfWay::Service => "service",
@@ -224,6 +241,9 @@ impl Report {
             own_work_ms: Latency::of(&own),
             deadline_misses: get(&live.deadline_misses),
             ticks_skipped: get(&live.skipped),
+            worst_gap_ms: ms(worst_gaps.iter().copied().max().unwrap_or_default()),
+            robots_gap_over_100ms: worst_gaps.iter().filter(|&&g| g > GAP_LIMIT).count(),
+            gap_p99_ms: ms(gaps::quantile(worst_gaps, 0.99)),
             goals_reached: robots.iter().map(|r| r.goals_reached).sum(),
             goals_abandoned: robots.iter().map(|r| r.goals_abandoned).sum(),
             min_h: (target == Target::Service && min_h.is_finite()).then_some(min_h),
@@ -337,6 +357,11 @@ impl LoadReport {
         let n = |v: u64| group(v);
         row("robots", &|r| format!("{} × {} Hz", r.robots, r.rate_hz));
         row("mode", &|r| r.mode.to_string());
+        row("sides (robots each)", &|r| {
+            (r.sides.iter().map(|n| n.to_string()))
+                .collect::<Vec<_>>()
+                .join(" / ")
+        });
         row("queries sent", &|r| n(r.queries.sent));
         row("  ok / error / timeout", &|r| {
             format!(
@@ -366,6 +391,12 @@ impl LoadReport {
             )
         });
         row("ticks skipped (loop behind)", &|r| n(r.ticks_skipped));
+        row("reply gap worst / p99 of robots ms", &|r| {
+            format!("{:.1} / {:.1}", r.worst_gap_ms, r.gap_p99_ms)
+        });
+        row("robots with a gap over 100 ms", &|r| {
+            format!("{} of {}", r.robots_gap_over_100ms, r.robots)
+        });
         row("goals reached / given up", &|r| {
             format!("{} / {}", n(r.goals_reached), n(r.goals_abandoned))
         });
@@ -521,6 +552,7 @@ mod tests {
             &[robot],
             &live(),
             1.0,
+            vec![1],
         )
     }
 
@@ -598,6 +630,52 @@ mod tests {
         );
         assert!(!table.contains("circles reached no goal"), "{table}");
         assert!(!table.contains("peers-off"), "{table}");
+    }
+
+    /// The sides and the gaps are in the JSON and the table: the worst robot's gap, the
+    /// p99 over robots, and the robots past 100 ms.
+    #[test]
+    fn the_report_has_the_sides_and_the_gaps() {
+        let config = LoadConfig {
+            robots: 3,
+            ..LoadConfig::default()
+        };
+        let robots: Vec<Robot> = [20, 150, 101]
+            .into_iter()
+            .enumerate()
+            .map(|(k, gap)| {
+                let mut robot =
+                    Robot::new(k, vec![1.0, 1.0, 0.0], [5.0, 1.0], StdRng::seed_from_u64(1));
+                robot.gaps.record(Duration::ZERO, None);
+                robot.gaps.close(Duration::from_millis(gap));
+                robot
+            })
+            .collect();
+        let report = Report::new(
+            &config,
+            Target::Service,
+            &warehouse(),
+            &robots,
+            &live(),
+            1.0,
+            vec![2, 1],
+        );
+        // Whole milliseconds: exact in f64.
+        assert_eq!((report.worst_gap_ms, report.gap_p99_ms), (150.0, 150.0));
+        assert_eq!(report.robots_gap_over_100ms, 2);
+        let json = serde_json::to_value(LoadReport::new(report.clone(), None, None, None)).unwrap();
+        let service = &json["service"];
+        assert_eq!(service["sides"], serde_json::json!([2, 1]));
+        assert_eq!(service["worst_gap_ms"], 150.0);
+        assert_eq!(service["gap_p99_ms"], 150.0);
+        assert_eq!(service["robots_gap_over_100ms"], 2);
+        let table = LoadReport::new(report, None, None, None).table();
+        assert_eq!(row(&table, "sides (robots each)"), ["2 / 1"]);
+        assert_eq!(
+            row(&table, "reply gap worst / p99 of robots ms"),
+            ["150.0 / 150.0"]
+        );
+        assert_eq!(row(&table, "robots with a gap over 100 ms"), ["2 of 3"]);
     }
 
     #[test]

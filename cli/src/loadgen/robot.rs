@@ -9,6 +9,7 @@ use rand::rngs::StdRng;
 
 use super::config::{LoadConfig, RightOfWay};
 use super::contacts::{Encounter, ROBOT_PREDICTION};
+use super::gaps::Gaps;
 use super::keep_right;
 use super::live::{Contacts, Live};
 use super::world::{World, COLLISION_TOLERANCE, SPAWN_CLEARANCE};
@@ -65,6 +66,8 @@ pub struct Robot {
     /// Smallest clearance to another robot seen by the independent check, m (capped at
     /// the look-ahead, [`ROBOT_PREDICTION`]).
     pub min_robot_clearance: f64,
+    /// How long it went between answered replies ([`super::gaps`]).
+    pub gaps: Gaps,
     /// The gap to the closest robot ahead when last checked, for the keep-right rule.
     pub(super) ahead: Option<f64>,
     /// Whether this tick's pose touches an obstacle.
@@ -88,6 +91,13 @@ pub(super) enum Answer {
     Echoed(Vec<f64>),
     /// No control: no reply in time, an error, or an undecodable reply (already counted).
     Missing,
+}
+
+impl Answer {
+    /// Whether a usable reply came: the end of a gap ([`super::gaps`]).
+    pub(super) fn answered(&self) -> bool {
+        !matches!(self, Answer::Missing)
+    }
 }
 
 impl Robot {
@@ -115,6 +125,7 @@ impl Robot {
             turn_rate: 0.0,
             min_clearance: f64::INFINITY,
             min_robot_clearance: ROBOT_PREDICTION,
+            gaps: Gaps::default(),
             ahead: None,
             on_obstacle: false,
             at_rest: false,
