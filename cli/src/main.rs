@@ -58,13 +58,16 @@ enum Command {
     Demo(DemoArgs),
     /// A Zenoh router for servers and robots to meet at, until Ctrl-C or SIGTERM.
     ///
-    /// Robots connect as clients (config/robot-client.json5), servers as peers linked to
-    /// each other too (config/replica-a.json5, replica-b.json5); behind
-    /// config/router-mtls-acl.json5 everyone is a client and the router enforces access
-    /// control. Listens on tcp/127.0.0.1:7447 unless --listen or --config says otherwise,
+    /// Robots connect as clients (config/robot-client.json5), servers as routers linked to
+    /// it (config/replica-a.json5, replica-b.json5); behind config/router-mtls-acl.json5
+    /// everyone is a client and the router enforces access control. Listens on tcp/127.0.0.1:7447 unless --listen or --config says otherwise,
     /// and prints its Zenoh id and endpoints to stderr. --prefix is not used: a router
     /// routes every key.
     Router(RouterArgs),
+    /// The status of every live server on the prefix, replicas and shards: its Zenoh id,
+    /// the maps it serves and holds (with their versions), the other servers it sees, and
+    /// what it exchanged with them. Exit status 1 if no server answered.
+    Status(cli::status::StatusArgs),
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -158,6 +161,7 @@ fn run(args: Args) -> anyhow::Result<ExitCode> {
             );
             Ok(verdict(&outcome))
         }
+        Command::Status(status) => runtime()?.block_on(cli::status::run(&status)),
         Command::Router(router) => {
             runtime()?.block_on(cli::router::run(
                 &router.net,

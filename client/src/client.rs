@@ -252,6 +252,39 @@ impl Client {
             .await
     }
 
+    /// The `status` of every live server on the prefix (replicas and shards), each its
+    /// own reply, sorted by server id: a query to every queryable, held until all have
+    /// answered or the client's timeout passed. Empty when none answered.
+    pub async fn statuses(&self) -> Result<Vec<StatusReply>, ClientError> {
+        let key = self.keys.status();
+        let replies = self
+            .session
+            .get(&key)
+            .target(zenoh::query::QueryTarget::All)
+            .consolidation(zenoh::query::ConsolidationMode::None)
+            .encoding(Encoding::from(self.format.encoding()))
+            .attachment(version_attachment())
+            .timeout(self.timeout)
+            .await
+            .map_err(|e| ClientError::Zenoh(e.to_string()))?;
+        let mut out: Vec<StatusReply> = Vec::new();
+        while let Ok(reply) = replies.recv_async().await {
+            match reply.result() {
+                Ok(sample) => out.push(
+                    self.format
+                        .decode_reply(&sample.payload().to_bytes())
+                        .map_err(|e| ClientError::Decode {
+                            key: key.clone(),
+                            message: e.message,
+                        })?,
+                ),
+                Err(err) => return Err(self.server_error(&key, &err.payload().to_bytes())),
+            }
+        }
+        out.sort_by(|a, b| a.replica.cmp(&b.replica));
+        Ok(out)
+    }
+
     /// Asks `status` until it answers or `within` has passed (a fresh peer session needs
     /// a moment to find its server).
     pub async fn wait_ready(&self, within: Duration) -> Result<StatusReply, ClientError> {

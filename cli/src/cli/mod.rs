@@ -6,3 +6,4 @@ mod progress;
 pub mod router;
 pub mod sdf;
 pub mod sim;
+pub mod status;

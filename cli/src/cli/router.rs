@@ -1,12 +1,11 @@
 //! `polycbf router`: a Zenoh router for a deployment of several servers.
 //!
-//! Servers and robots connect to the router, which routes a client's messages to anyone
-//! but (Zenoh 1.10) not one peer's to another: robots are clients, and servers are either
-//! peers linked to each other as well (`config/replica-a.json5`, `replica-b.json5`) or
+//! Servers and robots connect to the router, which routes between routers and for its
+//! clients but (Zenoh 1.10) not from one peer south of it to another: robots are clients,
+//! and servers are routers linked to it (`config/replica-a.json5`, `replica-b.json5`) or
 //! clients (`config/replica-mtls.json5`). With `config/router-mtls-acl.json5` everyone is
 //! a client, every message passes the router, and the router enforces access control: a
-//! server behind it sees only the router's link. Gossip scouting is off, so the router
-//! tells no peer where the others listen.
+//! server behind it sees only the router's link. Gossip scouting is off.
 
 use std::net::TcpListener;
 
