@@ -546,6 +546,28 @@ fn sweep_fleet(shared: std::sync::Weak<ServerState>) {
         .expect("spawning the fleet's sweep");
 }
 
+/// Resolves on Ctrl-C or, on Unix, SIGTERM: what the binaries stop on.
+pub async fn shutdown_signal() {
+    let ctrl_c = async {
+        let _ = tokio::signal::ctrl_c().await;
+    };
+    #[cfg(unix)]
+    let term = async {
+        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+            Ok(mut s) => {
+                s.recv().await;
+            }
+            Err(_) => std::future::pending::<()>().await,
+        }
+    };
+    #[cfg(not(unix))]
+    let term = std::future::pending::<()>();
+    tokio::select! {
+        () = ctrl_c => {},
+        () = term => {},
+    }
+}
+
 /// Runs until `shutdown` resolves, then stops gracefully.
 pub async fn run(config: ServerConfig, shutdown: impl Future<Output = ()>) -> anyhow::Result<()> {
     let server = start(config).await?;

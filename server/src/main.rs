@@ -7,7 +7,7 @@ use std::time::Duration;
 
 use clap::Parser;
 use polycbf_proto::{ConnectArgs, DEFAULT_ENDPOINT};
-use polycbf_server::{run, ServerConfig};
+use polycbf_server::{run, shutdown_signal, ServerConfig};
 
 /// The polycbf safety service: obstacle maps in, safety-filtered controls out, over Zenoh.
 #[derive(Debug, Parser)]
@@ -84,25 +84,4 @@ async fn serve() -> anyhow::Result<()> {
         config.workers = w;
     }
     run(config, shutdown_signal()).await
-}
-
-async fn shutdown_signal() {
-    let ctrl_c = async {
-        let _ = tokio::signal::ctrl_c().await;
-    };
-    #[cfg(unix)]
-    let term = async {
-        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
-            Ok(mut s) => {
-                s.recv().await;
-            }
-            Err(_) => std::future::pending::<()>().await,
-        }
-    };
-    #[cfg(not(unix))]
-    let term = std::future::pending::<()>();
-    tokio::select! {
-        () = ctrl_c => {},
-        () = term => {},
-    }
 }

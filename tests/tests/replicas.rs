@@ -103,36 +103,18 @@ async fn write(session: &zenoh::Session, map: &str, update: MapUpdate) -> Option
     }
 }
 
+/// A read of `key`: its reply, `None` for no reply or an error reply.
+async fn read<T: serde::de::DeserializeOwned>(session: &zenoh::Session, key: &str) -> Option<T> {
+    let reply = raw_get(session, key, None, Format::Json, Some(version_attachment())).await?;
+    Some(Format::Json.decode_reply(&reply.ok()?).unwrap())
+}
+
 async fn version(session: &zenoh::Session, map: &str) -> Option<MapState> {
-    let key = Keys::default().map(map);
-    match raw_get(
-        session,
-        &key,
-        None,
-        Format::Json,
-        Some(version_attachment()),
-    )
-    .await?
-    {
-        Ok(bytes) => Some(Format::Json.decode_reply(&bytes).unwrap()),
-        Err(_) => None,
-    }
+    read(session, &Keys::default().map(map)).await
 }
 
 async fn status(session: &zenoh::Session) -> Option<StatusReply> {
-    let key = Keys::default().status();
-    match raw_get(
-        session,
-        &key,
-        None,
-        Format::Json,
-        Some(version_attachment()),
-    )
-    .await?
-    {
-        Ok(bytes) => Some(Format::Json.decode_reply(&bytes).unwrap()),
-        Err(_) => None,
-    }
+    read(session, &Keys::default().status()).await
 }
 
 /// Every server's `status` (a get to all of them).

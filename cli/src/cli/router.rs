@@ -100,7 +100,8 @@ pub async fn run(
     router.close().await
 }
 
-/// Resolves on Ctrl-C or SIGTERM.
+/// Resolves on Ctrl-C or SIGTERM, as `polycbf_server::shutdown_signal` does: the command
+/// line builds without the server (feature `embedded` off), so it has its own.
 pub async fn shutdown_signal() {
     let ctrl_c = async {
         let _ = tokio::signal::ctrl_c().await;
