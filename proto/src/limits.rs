@@ -33,6 +33,9 @@ pub const MAX_OBSTACLES: usize = 4096;
 pub const MAX_SHAPES: usize = 64;
 /// Robots per batch request.
 pub const MAX_BATCH: usize = 4096;
+/// Fleet entries in one message between replicas (`replica/fleet/{map}`), so that taking
+/// one on Zenoh's thread stays short.
+pub const MAX_FLEET_ENTRIES: usize = 512;
 /// Characters in a map, robot, obstacle or shape name.
 pub const MAX_NAME_LEN: usize = 128;
 /// Entries in a state or input vector.

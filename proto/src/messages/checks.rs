@@ -119,6 +119,7 @@ impl Limits for MapRecord {
 /// by the replica that takes them.
 impl Limits for FleetEntries {
     fn check_limits(&self) -> Result<(), ErrorBody> {
+        limit("entries", self.entries.len(), MAX_FLEET_ENTRIES)?;
         for (k, e) in self.entries.iter().enumerate() {
             label_check(&format!("entries[{k}].id"), &e.id)?;
             limit(&format!("entries[{k}].shape"), e.shape.len(), MAX_VERTICES)?;
