@@ -254,7 +254,8 @@ impl Client {
 
     /// The `status` of every live server on the prefix (replicas and shards), each its
     /// own reply, sorted by server id: a query to every queryable, held until all have
-    /// answered or the client's timeout passed. Empty when none answered.
+    /// answered or the client's timeout passed. A server that did not answer in time is
+    /// left out; empty when none answered.
     pub async fn statuses(&self) -> Result<Vec<StatusReply>, ClientError> {
         let key = self.keys.status();
         let replies = self
@@ -278,7 +279,16 @@ impl Client {
                             message: e.message,
                         })?,
                 ),
-                Err(err) => return Err(self.server_error(&key, &err.payload().to_bytes())),
+                Err(err) => {
+                    let encoding = err.encoding().to_string();
+                    let ours = encoding.starts_with(Format::Json.encoding())
+                        || encoding.starts_with(Format::Postcard.encoding());
+                    // Zenoh's own "Timeout" after the replies that came: a server that did
+                    // not answer in time is left out.
+                    if ours {
+                        return Err(self.server_error(&key, &err.payload().to_bytes()));
+                    }
+                }
             }
         }
         out.sort_by(|a, b| a.replica.cmp(&b.replica));

@@ -20,7 +20,7 @@ Requests the server refuses raise :class:`PolycbfError` with its code
 :class:`NoReplyError` (code ``"no_reply"``).
 """
 
-from .client import DEFAULT_CONNECT, PROTOCOL_ATTACHMENT, Client
+from .client import DEFAULT_CONNECT, MODES, PROTOCOL_ATTACHMENT, PROTOCOL_VERSION, Client
 from .errors import NoReplyError, PolycbfError
 from .keys import DEFAULT_PREFIX, Keys, check_name
 from .types import (
@@ -44,6 +44,7 @@ from .types import (
     Obstacle,
     Params,
     REPLY_PARTS,
+    Replication,
     SHARES,
     Status,
 )
@@ -54,7 +55,9 @@ __all__ = [
     "Client",
     "DEFAULT_CONNECT",
     "DEFAULT_PREFIX",
+    "MODES",
     "PROTOCOL_ATTACHMENT",
+    "PROTOCOL_VERSION",
     "Keys",
     "check_name",
     "PolycbfError",
@@ -79,6 +82,7 @@ __all__ = [
     "Obstacle",
     "Params",
     "REPLY_PARTS",
+    "Replication",
     "SHARES",
     "Status",
 ]

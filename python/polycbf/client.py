@@ -1,4 +1,4 @@
-"""The client: one Zenoh peer session and a method per request of the service."""
+"""The client: one Zenoh session and a method per request of the service."""
 
 from __future__ import annotations
 
@@ -30,10 +30,12 @@ from .types import (
     _shapes,
 )
 
-__all__ = ["Client", "PROTOCOL_ATTACHMENT", "DEFAULT_CONNECT"]
+__all__ = ["Client", "PROTOCOL_VERSION", "PROTOCOL_ATTACHMENT", "DEFAULT_CONNECT", "MODES"]
 
-#: The protocol version, sent as the attachment of every request.
-PROTOCOL_ATTACHMENT = b"polycbf/7"
+#: The protocol version this client speaks (the server answers this version only).
+PROTOCOL_VERSION = 8
+#: The attachment of every request: ``polycbf/{PROTOCOL_VERSION}``.
+PROTOCOL_ATTACHMENT = b"polycbf/%d" % PROTOCOL_VERSION
 #: Where the server listens by default.
 DEFAULT_CONNECT = "tcp/127.0.0.1:7447"
 
@@ -41,13 +43,23 @@ RequestLike = Union[FilterRequest, Mapping[str, Any]]
 T = TypeVar("T")
 
 
-def session_config(endpoints: Sequence[str], base: Optional[zenoh.Config] = None) -> zenoh.Config:
-    """A Zenoh peer config that connects to ``endpoints`` and nothing else: no listening
-    socket, multicast scouting and gossip off; on top of ``base`` when given (where TLS
-    and login are set, with Zenoh's own keys)."""
+#: The Zenoh modes a client's session may take: ``"peer"`` (connected to a server or a
+#: router) or ``"client"`` (connected to a router, or a server whose session is one, which
+#: routes everything for it; it fails at once when none of its endpoints answers).
+MODES = ("peer", "client")
+
+
+def session_config(
+    endpoints: Sequence[str], base: Optional[zenoh.Config] = None, mode: str = "peer"
+) -> zenoh.Config:
+    """A Zenoh config of ``mode`` (one of :data:`MODES`) that connects to ``endpoints`` and
+    nothing else: no listening socket, multicast scouting and gossip off; on top of
+    ``base`` when given (where TLS and login are set, with Zenoh's own keys)."""
+    if mode not in MODES:
+        raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
     conf = base if base is not None else zenoh.Config()
     settings = [
-        ("mode", '"peer"'),
+        ("mode", json.dumps(mode)),
         ("connect/endpoints", json.dumps(list(endpoints))),
         ("listen/endpoints", "[]"),
         ("scouting/multicast/enabled", "false"),
@@ -66,16 +78,20 @@ class Client:
 
     ``connect`` is the server's Zenoh endpoint (or a list of them), ``timeout`` the
     longest any request waits for its reply, in seconds, and ``prefix`` the server's key
-    prefix. The session is a Zenoh peer that only connects out (it opens no listening
-    socket, and multicast scouting is off). ``config``, a ``zenoh.Config``, is where TLS
-    and login go, with Zenoh's keys, e.g. ``transport/link/tls/root_ca_certificate`` for
-    a ``tls/`` endpoint; the settings above are applied on top of it.
+    prefix. The session only connects out (it opens no listening socket, and multicast
+    scouting is off); ``mode`` is its Zenoh mode, ``"peer"`` or ``"client"`` (behind a
+    router, as robots of a deployment with several servers are: see :data:`MODES`).
+    ``config``, a ``zenoh.Config``, is where TLS and login go, with Zenoh's keys, e.g.
+    ``transport/link/tls/root_ca_certificate`` for a ``tls/`` endpoint; the settings above
+    are applied on top of it.
 
     The constructor waits, at most ``timeout``, until the service's queryables are
     visible; when they do not appear it still returns, and every request then raises
-    :class:`NoReplyError`. Every request raises :class:`PolycbfError` with the server's
-    code when the server refuses it. Use it as a context manager, or call
-    :meth:`close`::
+    :class:`NoReplyError` (in client mode the constructor raises it at once when no
+    endpoint answers). When several servers share the prefix (replicas), each request
+    goes to one of them, the nearest, and to another once that one is gone. Every request
+    raises :class:`PolycbfError` with the server's code when the server refuses it. Use it
+    as a context manager, or call :meth:`close`::
 
         with Client("tcp/127.0.0.1:7447") as c:
             c.put_map("hall", [("box", [[1, 1], [2, 1], [2, 2], [1, 2]])])
@@ -89,15 +105,24 @@ class Client:
         timeout: float = 5.0,
         prefix: str = DEFAULT_PREFIX,
         config: Optional[zenoh.Config] = None,
+        mode: str = "peer",
     ) -> None:
         self.endpoints: Tuple[str, ...] = (connect,) if isinstance(connect, str) else tuple(connect)
         self.timeout = float(timeout)
         if not self.timeout > 0:
             raise ValueError(f"timeout must be > 0 seconds, got {timeout!r}")
         self.keys = Keys(prefix)
-        self._session: Optional[zenoh.Session] = zenoh.open(
-            session_config(self.endpoints, config)
-        )
+        conf = session_config(self.endpoints, config, mode)
+        try:
+            self._session: Optional[zenoh.Session] = zenoh.open(conf)
+        except zenoh.ZError as e:
+            # A client-mode session does not open without a router to attach to.
+            if "Unable to connect" not in str(e):
+                raise
+            raise NoReplyError(
+                f"no Zenoh router answers at {', '.join(self.endpoints)} "
+                f"(a {mode}-mode session needs one): {e}"
+            ) from None
         self._wait_for_service()
 
     # --- lifecycle ---------------------------------------------------------------------
@@ -183,7 +208,8 @@ class Client:
         return self._call(self.keys.map_write(name), message, MapAck.from_json)
 
     def delete_map(self, name: str) -> MapAck:
-        """Deletes map ``name`` (its ack has version 0); ``unknown_map`` if there is none."""
+        """Deletes map ``name`` (its ack has version 0); ``unknown_map`` if there is none.
+        A map written again under the name goes on above every version it had."""
         return self._call(self.keys.map_write(name), {"delete": True}, MapAck.from_json)
 
     def get_map(self, name: str) -> MapState:
@@ -300,9 +326,40 @@ class Client:
     # --- status ------------------------------------------------------------------------
 
     def status(self) -> Status:
-        """The server's health: protocol, uptime, maps, request counts, refused agent
-        samples, latency."""
+        """The health of the server that answers (:attr:`Status.replica`): protocol,
+        uptime, maps, request counts, refused agent samples, latency, the other servers it
+        sees and what it exchanged with them."""
         return self._call(self.keys.status(), None, Status.from_json)
+
+    def statuses(self, timeout: Optional[float] = None) -> List[Status]:
+        """The status of every live server on the prefix, replicas and shards, sorted by
+        :attr:`Status.replica`: one query to all of them, waiting until each has answered
+        or ``timeout`` (default the client's) has passed.
+
+        Servers that did not answer in time are left out, and an empty list means none
+        answered (unlike the other requests, this does not raise :class:`NoReplyError`).
+        A server's error reply raises its :class:`PolycbfError`.
+        """
+        wait = self.timeout if timeout is None else float(timeout)
+        if not wait > 0:
+            raise ValueError(f"timeout must be > 0 seconds, got {timeout!r}")
+        key = self.keys.status()
+        replies = self._live().get(
+            key,
+            target=zenoh.QueryTarget.ALL,
+            consolidation=zenoh.ConsolidationMode.NONE,
+            encoding=zenoh.Encoding.APPLICATION_JSON,
+            attachment=PROTOCOL_ATTACHMENT,
+            timeout=wait,
+        )
+        out: List[Status] = []
+        for reply in replies:
+            try:
+                data = _decode(key, reply, wait)
+            except NoReplyError:
+                break  # the timeout: the servers that answered are all there is
+            out.append(_parse(key, data, Status.from_json))
+        return sorted(out, key=lambda s: s.replica)
 
     # --- one query ---------------------------------------------------------------------
 
@@ -317,11 +374,7 @@ class Client:
         if message is not None:
             options["payload"] = json.dumps(message, allow_nan=False, separators=(",", ":"))
         for reply in self._live().get(key, **options):
-            data = _decode(key, reply, self.timeout)
-            try:
-                return parse(data)
-            except (KeyError, TypeError, ValueError) as e:
-                raise PolycbfError("bad_reply", f"reply to {key}: {e!r} in {data!r:.200}") from None
+            return _parse(key, _decode(key, reply, self.timeout), parse)
         raise NoReplyError(
             f"no reply to {key}: no polycbf server with prefix {self.keys.prefix!r} "
             f"is reachable at {', '.join(self.endpoints)}"
@@ -336,6 +389,14 @@ def _batch_results(expected: int) -> Callable[[Any], List[BatchResult]]:
         return results
 
     return parse
+
+
+def _parse(key: str, data: Any, parse: Callable[[Any], T]) -> T:
+    """``parse(data)``, a reply's JSON; ``bad_reply`` when it is not the message."""
+    try:
+        return parse(data)
+    except (KeyError, TypeError, ValueError) as e:
+        raise PolycbfError("bad_reply", f"reply to {key}: {e!r} in {data!r:.200}") from None
 
 
 def _decode(key: str, reply: zenoh.Reply, timeout: float) -> Any:

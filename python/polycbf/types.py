@@ -38,6 +38,7 @@ __all__ = [
     "MapState",
     "MapSummary",
     "Latency",
+    "Replication",
     "Status",
     "AgentSample",
     "FleetRobot",
@@ -630,11 +631,37 @@ class Latency:
 
 
 @dataclass(frozen=True)
+class Replication:
+    """What a server exchanged with the other replicas on its prefix since it started:
+    fleet entries it published (``entries_sent``, in ``entry_bytes_sent`` bytes) and took
+    from them (``entries_taken``); map records (a map's state after a write, or its
+    deletion) it published (``maps_sent``), applied because they were newer than its own
+    (``maps_taken``), and refused as older than its own or invalid (``maps_refused``)."""
+
+    entries_sent: int = 0
+    entry_bytes_sent: int = 0
+    entries_taken: int = 0
+    maps_sent: int = 0
+    maps_taken: int = 0
+    maps_refused: int = 0
+
+    @classmethod
+    def from_json(cls, d: Mapping[str, Any]) -> "Replication":
+        """Parses the JSON form, as received."""
+        return cls(**{f.name: int(d[f.name]) for f in fields(cls)})
+
+
+@dataclass(frozen=True)
 class Status:
-    """Server health: protocol version, uptime, maps held, requests answered (``errors``
-    of them with an error), ``refused`` (queue full or deadline passed),
+    """One server's health: protocol version, uptime, maps held, requests answered
+    (``errors`` of them with an error), ``refused`` (queue full or deadline passed),
     ``bad_agent_samples`` (agent samples put but refused: a put has no reply, so this
-    count is where a refusal shows), latency."""
+    count is where a refusal shows), latency.
+
+    Several servers may share a prefix: replicas (the same maps; a query goes to one of
+    them, and they exchange map records and fleet entries) or shards (each serving the maps
+    its ``serves`` match). ``replica`` says which one answered; :meth:`Client.statuses`
+    asks them all."""
 
     protocol: int
     uptime_s: float
@@ -644,15 +671,21 @@ class Status:
     refused: int
     bad_agent_samples: int
     latency_us: Latency
-    #: Zenoh ids of other servers alive on the same prefix: any is an error (queries
-    #: reach one or the other, and their maps diverge).
-    other_servers: Tuple[str, ...] = ()
+    #: The Zenoh id of the server that answered.
+    replica: str = ""
+    #: The map names it serves, as key-expression chunks: ``("*",)`` for every map, or
+    #: its ``--maps`` (``"site-a-$*"``).
+    serves: Tuple[str, ...] = ("*",)
+    #: Zenoh ids of the other servers alive on the same prefix, replicas and shards alike.
+    replicas: Tuple[str, ...] = ()
     #: Files the server's map store set aside at start-up (its log says which and why).
     quarantined_files: int = 0
     #: Robot states refused as ``implausible_state`` since start.
     implausible_states: int = 0
     #: Robots whose ids look shared right now: ``{"map", "robot", "refused", "flips"}``.
     contested_robots: Tuple[Dict[str, Any], ...] = ()
+    #: What it exchanged with the other replicas since start.
+    replication: Replication = field(default_factory=Replication)
 
     @classmethod
     def from_json(cls, d: Mapping[str, Any]) -> "Status":
@@ -666,10 +699,13 @@ class Status:
             refused=int(d["refused"]),
             bad_agent_samples=int(d["bad_agent_samples"]),
             latency_us=Latency.from_json(d["latency_us"]),
-            other_servers=tuple(str(z) for z in d.get("other_servers", ())),
+            replica=str(d["replica"]),
+            serves=tuple(str(e) for e in d["serves"]),
+            replicas=tuple(str(z) for z in d["replicas"]),
             quarantined_files=int(d.get("quarantined_files", 0)),
             implausible_states=int(d.get("implausible_states", 0)),
             contested_robots=tuple(dict(c) for c in d.get("contested_robots", ())),
+            replication=Replication.from_json(d["replication"]),
         )
 
 

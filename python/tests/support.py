@@ -1,4 +1,5 @@
-"""Helpers for the tests: the real server binary on a free loopback port, raw gets.
+"""Helpers for the tests: the real server binary on a free loopback port, a Zenoh router
+(``polycbf router``) for several servers, raw gets.
 
 ``POLYCBF_SERVER_BIN`` names the server binary and ``POLYCBF_BIN`` the ``polycbf`` CLI
 (``scripts/test-python`` sets both).
@@ -8,7 +9,9 @@ from __future__ import annotations
 
 import ctypes
 import itertools
+import json
 import os
+import re
 import signal
 import socket
 import subprocess
@@ -65,20 +68,29 @@ class Server:
 
     def stop(self) -> Optional[int]:
         """SIGTERM, wait at most ``STOP_S``, then SIGKILL; the exit status."""
-        if self.proc.poll() is None:
-            self.proc.terminate()
-            try:
-                self.proc.wait(STOP_S)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait(STOP_S)
-        return self.proc.returncode
+        return stop_process(self.proc)
 
     def log_tail(self, chars: int = 2000) -> str:
+        return _tail(self.log, chars)
+
+
+def stop_process(proc: subprocess.Popen) -> Optional[int]:
+    """SIGTERM, wait at most ``STOP_S``, then SIGKILL and wait; the exit status."""
+    if proc.poll() is None:
+        proc.terminate()
         try:
-            return self.log.read_text(errors="replace")[-chars:]
-        except OSError:
-            return ""
+            proc.wait(STOP_S)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(STOP_S)
+    return proc.returncode
+
+
+def _tail(log: Path, chars: int) -> str:
+    try:
+        return log.read_text(errors="replace")[-chars:]
+    except OSError:
+        return ""
 
 
 def _wait_until_serving(server: Server) -> None:
@@ -156,6 +168,66 @@ def start_server(data_dir: Path, extra: Sequence[str] = ()) -> Server:
                 continue
             raise
     raise AssertionError("unreachable")
+
+
+@dataclass
+class Router:
+    """A running ``polycbf router`` process and the endpoint it listens on."""
+
+    proc: subprocess.Popen
+    endpoint: str
+    log: Path
+
+    def stop(self) -> Optional[int]:
+        return stop_process(self.proc)
+
+
+def start_router(log: Path) -> Router:
+    """Starts ``$POLYCBF_BIN router`` on ``tcp/127.0.0.1:0`` (it picks a free port) and
+    reads the endpoint back from its banner on stderr, within ``STARTUP_S``."""
+    exe = binary("POLYCBF_BIN")
+    with open(log, "wb") as out:
+        proc = subprocess.Popen(
+            [exe, "router", "--listen", "tcp/127.0.0.1:0"],
+            stdin=subprocess.DEVNULL,
+            stdout=out,
+            stderr=subprocess.STDOUT,
+            preexec_fn=_die_with_parent if sys.platform.startswith("linux") else None,
+        )
+    deadline = time.monotonic() + STARTUP_S
+    try:
+        while True:
+            banner = re.search(r"listening on (tcp/127\.0\.0\.1:\d+)", _tail(log, 4000))
+            if banner:
+                return Router(proc, banner.group(1), log)
+            if proc.poll() is not None:
+                raise RuntimeError(
+                    f"polycbf router exited with {proc.returncode}:\n{_tail(log, 2000)}"
+                )
+            if time.monotonic() > deadline:
+                raise RuntimeError(f"polycbf router named no endpoint within {STARTUP_S} s")
+            time.sleep(0.02)
+    except BaseException:
+        stop_process(proc)
+        raise
+
+
+def replica_config(path: Path, router: str) -> Path:
+    """Writes a server's Zenoh config to ``path``: a router itself, connected to the
+    site's ``router`` (as config/replica-a.json5 has it: a Zenoh router routes between
+    routers, not between two peers south of it), scouting off. :func:`start_server` adds
+    the listening endpoint."""
+    path.write_text(
+        json.dumps(
+            {
+                "mode": "router",
+                "connect": {"endpoints": [router]},
+                "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}},
+            },
+            indent=2,
+        )
+    )
+    return path
 
 
 def raw_get(

@@ -9,7 +9,7 @@ import struct
 
 import pytest
 
-from polycbf import PolycbfError
+from polycbf import PROTOCOL_ATTACHMENT, PolycbfError
 from support import TRIANGLE, raw_get, square
 
 MAP = "errors-hall"
@@ -176,7 +176,7 @@ RAW = [
         "filter/errors-hall/r1",
         b'{"shape": ',
         "application/json",
-        b"polycbf/7",
+        PROTOCOL_ATTACHMENT,
         "bad_request",
     ),
     (
@@ -184,7 +184,7 @@ RAW = [
         "filter/errors-hall/r1",
         json.dumps(dict(GOOD, speed=1)).encode(),
         "application/json",
-        b"polycbf/7",
+        PROTOCOL_ATTACHMENT,
         "bad_request",
     ),
     (
@@ -192,7 +192,7 @@ RAW = [
         "filter/errors-hall/r1",
         b'{"shape":"tri","model":"unicycle","state":[0,NaN,0,0],"u_nom":[0,0]}',
         "application/json",
-        b"polycbf/7",
+        PROTOCOL_ATTACHMENT,
         "bad_request",
     ),
     (
@@ -200,7 +200,7 @@ RAW = [
         "filter/errors-hall/r1",
         b'{"shape":"tri","model":"unicycle","state":[0,1e400,0,0],"u_nom":[0,0]}',
         "application/json",
-        b"polycbf/7",
+        PROTOCOL_ATTACHMENT,
         "bad_request",
     ),
     (
@@ -208,7 +208,7 @@ RAW = [
         "filter/errors-hall/r1",
         b"\xff\xff\xff",
         "application/postcard",
-        b"polycbf/7",
+        PROTOCOL_ATTACHMENT,
         "bad_request",
     ),
     # Within the 64 KiB the server's Zenoh takes beyond 4 MiB, so the decoder refuses it
@@ -218,7 +218,7 @@ RAW = [
         "admin/maps/errors-hall",
         b" " * (4 * 1024 * 1024 + 1),
         "application/json",
-        b"polycbf/7",
+        PROTOCOL_ATTACHMENT,
         "limit_exceeded",
     ),
     (
@@ -234,13 +234,14 @@ RAW = [
     ("version 4 on a status", "status", None, "application/json", b"polycbf/4", "version_mismatch"),
     ("version 5 on a status", "status", None, "application/json", b"polycbf/5", "version_mismatch"),
     ("version 6 on a status", "status", None, "application/json", b"polycbf/6", "version_mismatch"),
-    ("version 8 on a status", "status", None, "application/json", b"polycbf/8", "version_mismatch"),
+    ("version 7 on a status", "status", None, "application/json", b"polycbf/7", "version_mismatch"),
+    ("version 9 on a status", "status", None, "application/json", b"polycbf/9", "version_mismatch"),
     (
         "a map write on the read key",
         "maps/errors-hall",
         b'{"delete": true}',
         "application/json",
-        b"polycbf/7",
+        PROTOCOL_ATTACHMENT,
         "bad_request",
     ),
     (
@@ -251,23 +252,23 @@ RAW = [
         b"polycbf/3",
         "version_mismatch",
     ),
-    ("a write key without an update", "admin/maps/errors-hall", None, "application/json", b"polycbf/7", "bad_request"),
-    ("a space in a map name", "maps/bad name", None, "application/json", b"polycbf/7", "bad_key"),
+    ("a write key without an update", "admin/maps/errors-hall", None, "application/json", PROTOCOL_ATTACHMENT, "bad_request"),
+    ("a space in a map name", "maps/bad name", None, "application/json", PROTOCOL_ATTACHMENT, "bad_key"),
     (
         "map name of 129 characters",
         "maps/" + "m" * 129,
         None,
         "application/json",
-        b"polycbf/7",
+        PROTOCOL_ATTACHMENT,
         "bad_key",
     ),
-    ("wildcard map", "maps/*", None, "application/json", b"polycbf/7", "bad_key"),
+    ("wildcard map", "maps/*", None, "application/json", PROTOCOL_ATTACHMENT, "bad_key"),
     (
         "wildcard robot",
         "filter/errors-hall/*",
         json.dumps(GOOD).encode(),
         "application/json",
-        b"polycbf/7",
+        PROTOCOL_ATTACHMENT,
         "bad_key",
     ),
 ]
@@ -288,11 +289,11 @@ def test_raw_requests_get_their_code(
     assert client.filter(MAP, "r1", **GOOD).status == "optimal"
 
 
-def test_a_version_6_client_is_told_what_version_7_adds(client, hall, raw_session):
+def test_a_version_7_client_is_told_what_version_8_adds(client, hall, raw_session):
     key, request = "polycbf/filter/errors-hall/r1", json.dumps(GOOD).encode()
-    error = error_of(raw_get(raw_session, key, request, attachment=b"polycbf/6"))
+    error = error_of(raw_get(raw_session, key, request, attachment=b"polycbf/7"))
     assert error["code"] == "version_mismatch", error
-    for named in ('"polycbf/6"', "this server speaks polycbf/7", "joint", "geometry"):
+    for named in ('"polycbf/7"', "this server speaks polycbf/8", "replicas and shards"):
         assert named in error["message"], error
 
 

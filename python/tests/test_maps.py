@@ -74,8 +74,10 @@ def test_delete_then_get_is_unknown_map(client, name):
     assert code_of(lambda: client.delete_map(name)) == "unknown_map"
     assert code_of(lambda: client.update_map(name, remove=["ell"])) == "unknown_map"
     assert name not in {m.map for m in client.status().maps}
-    # A new map of the same name starts over.
-    assert client.put_map(name, L_PARTS).version == 1
+    # Written again, it goes on above every version it had, so that no replica mistakes
+    # an old state of it for the new one.
+    assert client.put_map(name, L_PARTS).version > 1
+    assert client.get_map(name).obstacles[0].id == "ell"
 
 
 def test_a_restart_keeps_every_map_and_version_and_sigterm_exits_0(tmp_path):

@@ -8,7 +8,7 @@ import json
 import pytest
 import zenoh
 
-from polycbf import Client, PolycbfError
+from polycbf import PROTOCOL_VERSION, Client, PolycbfError
 from polycbf.client import PROTOCOL_ATTACHMENT, session_config
 from support import REQUEST_S, TRIANGLE, square, start_server
 
@@ -92,4 +92,4 @@ def test_a_write_the_disk_refuses_is_storage_and_changes_nothing(client, server,
     with pytest.raises(PolycbfError) as e:
         client.get_map(name)
     assert e.value.code == "unknown_map"
-    assert client.status().protocol == 7
+    assert client.status().protocol == PROTOCOL_VERSION

@@ -22,7 +22,7 @@ from cryptography.hazmat.primitives import hashes, serialization
 from cryptography.hazmat.primitives.asymmetric import ec
 from cryptography.x509.oid import NameOID
 
-from polycbf import Client, NoReplyError
+from polycbf import PROTOCOL_VERSION, Client, NoReplyError
 from support import STARTUP_S, _die_with_parent, binary, free_port
 
 
@@ -138,7 +138,7 @@ def _served_status(endpoint: str, certs: Path):
 def test_the_client_reaches_a_tls_server(tls_server):
     port, certs = tls_server
     endpoint = f"tls/127.0.0.1:{port}"
-    assert _served_status(endpoint, certs).protocol == 7
+    assert _served_status(endpoint, certs).protocol == PROTOCOL_VERSION
     # The demo map is there, read through TLS.
     with Client(endpoint, timeout=5.0, config=_trusting(certs / "ca.pem")) as client:
         assert client.get_map("warehouse").version >= 1

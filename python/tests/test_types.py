@@ -23,8 +23,11 @@ from polycbf import (
     MapSummary,
     NoReplyError,
     Obstacle,
+    PROTOCOL_ATTACHMENT,
+    PROTOCOL_VERSION,
     Params,
     PolycbfError,
+    Replication,
     SHARES,
     Status,
     check_name,
@@ -345,10 +348,52 @@ def test_fleet_and_status_replies_parse():
             "refused": 0,
             "bad_agent_samples": 3,
             "latency_us": {"count": 4, "p50": 1, "p90": 2, "p99": 3, "max": 4},
+            "replica": "a1",
+            "serves": ["site-a-$*", "dock"],
+            "replicas": ["b2", "c3"],
+            "quarantined_files": 0,
+            "implausible_states": 0,
+            "contested_robots": [],
+            "replication": {
+                "entries_sent": 5,
+                "entry_bytes_sent": 800,
+                "entries_taken": 4,
+                "maps_sent": 1,
+                "maps_taken": 2,
+                "maps_refused": 0,
+            },
         }
     )
     assert (status.protocol, status.bad_agent_samples) == (2, 3)
     assert status.maps == (MapSummary("a", 2, 3), MapSummary("b", 1, 0, 2, 0.75))
+    assert (status.replica, status.serves, status.replicas) == (
+        "a1",
+        ("site-a-$*", "dock"),
+        ("b2", "c3"),
+    )
+    assert status.replication == Replication(5, 800, 4, 1, 2, 0)
+
+
+def test_a_status_without_the_version_8_fields_does_not_parse():
+    """``other_servers`` is gone: a status without ``replica`` is not a version-8 one (the
+    client reports the KeyError as ``bad_reply``, naming the field)."""
+    old = {
+        "protocol": 7,
+        "uptime_s": 1.0,
+        "maps": [],
+        "requests": 0,
+        "errors": 0,
+        "refused": 0,
+        "bad_agent_samples": 0,
+        "latency_us": {"count": 0, "p50": 0, "p90": 0, "p99": 0, "max": 0},
+        "other_servers": [],
+    }
+    with pytest.raises(KeyError, match="replica"):
+        Status.from_json(old)
+
+
+def test_the_protocol_attachment_names_version_8():
+    assert (PROTOCOL_VERSION, PROTOCOL_ATTACHMENT) == (8, b"polycbf/8")
 
 
 def test_a_batch_result_is_one_of_reply_and_error():
@@ -372,7 +417,7 @@ def test_a_closed_client_refuses_requests(server):
     from polycbf import Client
 
     c = Client(server.endpoint, timeout=2.0)
-    assert c.status().protocol == 7
+    assert c.status().protocol == PROTOCOL_VERSION
     c.close()
     c.close()  # idempotent
     with pytest.raises(RuntimeError):
