@@ -2,13 +2,24 @@
 //! (`kinematic_unicycle`) at random free poses in the demo warehouse, decoded, filtered
 //! on every core and encoded.
 //!
-//! `cargo run --release -p polycbf-server --example batch_cost -- [ROBOTS] [THREADS] [peers|no-peers|no-keep-right] [TILES] [flood]`
+//! `cargo run --release -p polycbf-server --example batch_cost -- [ROBOTS] [THREADS] [peers|no-peers|no-keep-right] [TILES] [flood|remote]`
 //! (defaults 150 robots a tile, the server's twice the cores, peers on (`no-keep-right`:
 //! peers on, the rule of the road off), 1: the demo warehouse; TILES
 //! = 2 or 4 lays out TILES × TILES copies of it side by side, with TILES² times the
 //! robots at the same density). `flood` measures the batch and one robot's request
 //! before, during and after 10,000 agents far off and one agent at the map's top speed
 //! with a TTL of 5 s (and shows that one at 1,000 m/s is refused).
+//!
+//! `remote` splits the same robots between two replicas as `polycbf loadgen --side` does
+//! (robot k on replica k % 2): the batch measured is replica A's, its even robots, and
+//! the odd ones are replica B's, their entries in A's table as B's flush brings them
+//! ([`replica::fleet_messages`] on B, [`replica::take_message`] on A: decoded, checked and
+//! stored through `MapFleet::put_remote`, [`REMOTE_AGE`] old, `REMOTE_AGE_MS` to
+//! change it). Every round takes B's
+//! message again, then runs A's batch; the per-robot figures divide by A's robots. The
+//! mode then times the replica's own work per entry: the flush (`made_since` and the
+//! encoding) of A's entries, the take of B's, and the bytes an entry costs on the wire
+//! (not under `ROUNDS`, whose counts they would only slow down).
 //!
 //! `ROUNDS=N` in the environment measures N rounds (after ten to warm up) instead of
 //! about 500,000 robots' worth: a few rounds under `valgrind --tool=callgrind` count a
@@ -23,7 +34,7 @@
 static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
 use std::collections::HashMap;
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use polycbf_core::model::Model;
 use polycbf_core::nominal::{go_to_goal, GoToGoal};
@@ -33,9 +44,28 @@ use polycbf_proto::{
     BatchItem, BatchRequest, FilterRequest, Format, MapUpdate, ParamsPatch, ReplyParts, ShapeRef,
 };
 use polycbf_server::agents::take;
+use polycbf_server::replica;
 use polycbf_server::service::{filter, handle_batch};
 use polycbf_server::store::{Map, MapStore};
 use rand::{rngs::StdRng, Rng, SeedableRng};
+
+/// How old another replica's entries are when this replica's batch reads them, in
+/// `remote` mode: on average half a robot's 10 ms tick (the two replicas' robots tick
+/// independently), half the 5 ms flush period and a loopback hop, about 8 ms.
+const REMOTE_AGE: Duration = Duration::from_millis(8);
+
+/// [`REMOTE_AGE`], or `REMOTE_AGE_MS` from the environment.
+///
+/// The table ages entries by the clock, and callgrind slows a round thirtyfold and
+/// unevenly, so an age of milliseconds is not met exactly under it; `REMOTE_AGE_MS=0`
+/// reads them at age 0 whatever the clock does (stamped a second ahead), for counts that
+/// repeat.
+fn remote_age() -> anyhow::Result<Duration> {
+    match std::env::var("REMOTE_AGE_MS") {
+        Ok(ms) => Ok(Duration::from_secs_f64(ms.parse::<f64>()?.max(0.0) / 1e3)),
+        Err(_) => Ok(REMOTE_AGE),
+    }
+}
 
 /// A uniformly random point of the map's bounding box where `shape`, at any heading, is
 /// at least `clearance` from every obstacle (its bounding circle about the body origin
@@ -82,10 +112,13 @@ fn main() -> anyhow::Result<()> {
         }
     };
     let tiles: usize = arg(4).map_or(Ok(1), |a| a.parse())?;
-    let flood = match arg(5).as_deref() {
-        None => false,
-        Some("flood") => true,
-        Some(other) => anyhow::bail!("the fifth argument is flood or nothing, not {other:?}"),
+    let (flood, remote) = match arg(5).as_deref() {
+        None => (false, false),
+        Some("flood") => (true, false),
+        Some("remote") => (false, true),
+        Some(other) => {
+            anyhow::bail!("the fifth argument is flood, remote or nothing, not {other:?}")
+        }
     };
     anyhow::ensure!((1..=8).contains(&tiles), "TILES is 1 to 8");
     let robots = per_tile * tiles * tiles;
@@ -163,20 +196,56 @@ fn main() -> anyhow::Result<()> {
             .collect::<anyhow::Result<_>>()?,
         deadline_ms: None,
     };
-    let payload = Format::Postcard.encode(&batch);
     // The batch's robots see each other (peers on, the default); the fleet table holds
     // their entries between rounds, as a server's does between ticks.
     let fleet = polycbf_server::fleet::Fleet::default();
+    // `remote`: this replica's robots, and the other replica's fleet message.
+    let age = remote_age()?;
+    let (batch, other) = if remote {
+        let (mine, theirs) = split(&batch);
+        let message = other_replica(&store, &fleet, &pool, (&mine, &theirs), age)?;
+        (mine, Some(message))
+    } else {
+        (batch, None)
+    };
+    let payload = Format::Postcard.encode(&batch);
+    let served = batch.robots.len();
     let rounds = match std::env::var("ROUNDS") {
         Ok(r) => r.parse::<usize>()?.max(1),
         Err(_) => (500_000 / robots).clamp(20, 500),
+    };
+    // How long the batch's decoding takes, before its snapshot's instant.
+    let decode = {
+        let mut ns: Vec<Duration> = (0..5)
+            .map(|_| {
+                let t = Instant::now();
+                let batch: BatchRequest = Format::Postcard.decode(&payload).expect("it decodes");
+                std::hint::black_box(batch);
+                t.elapsed()
+            })
+            .collect();
+        ns.sort();
+        ns[2]
     };
     let tick = |label: &str| -> anyhow::Result<f64> {
         // Ten rounds to warm up (allocator, caches, the thread pool), then the measured ones.
         let mut times = Vec::with_capacity(rounds);
         let mut reply = 0;
+        // The other replica's entries are `age` old at the batch's snapshot however slow
+        // the take and the decoding run: they are taken as of when the snapshot will be,
+        // the last round's take and the decoding ahead (age 0: a second ahead).
+        let (mut lead, mut taken_at) = (Duration::ZERO, None);
         for round in 0..rounds + 10 {
             let start = Instant::now();
+            if let Some(message) = &other {
+                if age.is_zero() {
+                    lead = Duration::from_secs(1);
+                }
+                replica::take_message(&fleet, "warehouse", message, start + lead)
+                    .map_err(|e| anyhow::anyhow!("{}", e.message))?;
+                taken_at = Some(start + lead);
+                lead = start.elapsed() + decode;
+            }
             let bytes = handle_batch(
                 &store,
                 &fleet,
@@ -194,8 +263,13 @@ fn main() -> anyhow::Result<()> {
         }
         times.sort_by(f64::total_cmp);
         let at = |q: f64| times[((rounds as f64 * q) as usize).min(rounds - 1)];
+        let split = if remote {
+            format!(", this replica's {served} of them, the other's as remote entries")
+        } else {
+            String::new()
+        };
         println!(
-            "{label}{robots} robots ({tiles}x{tiles} tiles, peers {}) on {threads} threads: request {} B, reply {reply} B; per batch p50 {:.2} ms, p90 {:.2} ms, p95 {:.2} ms, p99 {:.2} ms, max {:.2} ms; per robot p50 {:.2} µs",
+            "{label}{robots} robots ({tiles}x{tiles} tiles, peers {}{split}) on {threads} threads: request {} B, reply {reply} B; per batch p50 {:.2} ms, p90 {:.2} ms, p95 {:.2} ms, p99 {:.2} ms, max {:.2} ms; per robot p50 {:.2} µs",
             if peers { "on" } else { "off" },
             payload.len(),
             at(0.5),
@@ -203,10 +277,30 @@ fn main() -> anyhow::Result<()> {
             at(0.95),
             at(0.99),
             times[rounds - 1],
-            at(0.5) * 1e3 / robots as f64
+            at(0.5) * 1e3 / served as f64
         );
+        if let Some(taken_at) = taken_at {
+            // The last round's snapshot: when its robots' entries were made.
+            let table = fleet.map("warehouse");
+            let snapshot = (table.made_since(taken_at - age, taken_at - age).iter())
+                .map(|(_, e)| e.at)
+                .max()
+                .unwrap_or(taken_at);
+            let read = snapshot.saturating_duration_since(taken_at - age);
+            println!(
+                "  the other replica's entries at the last batch's snapshot: {:.2} ms old",
+                read.as_secs_f64() * 1e3
+            );
+        }
         Ok(at(0.5))
     };
+    if let Some(message) = &other {
+        tick("remote: ")?;
+        if std::env::var_os("ROUNDS").is_some() {
+            return Ok(());
+        }
+        return replica_costs(&store, &fleet, &pool, (&payload, message));
+    }
     if !flood {
         tick("")?;
         let full = BatchRequest {
@@ -230,7 +324,7 @@ fn main() -> anyhow::Result<()> {
                 Instant::now(),
             )
             .map_err(|e| anyhow::anyhow!("{}", e.message))?;
-            Ok(reply.len() as f64 / robots as f64)
+            Ok(reply.len() as f64 / served as f64)
         };
         for format in [Format::Postcard, Format::Json] {
             println!(
@@ -302,6 +396,157 @@ fn main() -> anyhow::Result<()> {
         after.0 / base.0,
         during.1 / base.1,
         after.1 / base.1
+    );
+    Ok(())
+}
+
+/// `batch` split as two replicas serve it: robot k on replica k % 2 (`polycbf loadgen
+/// --side`), this replica's first.
+fn split(batch: &BatchRequest) -> (BatchRequest, BatchRequest) {
+    let (mine, theirs): (Vec<_>, Vec<_>) =
+        (batch.robots.iter().cloned().enumerate()).partition(|(k, _)| k % 2 == 0);
+    let of = |items: Vec<(usize, BatchItem)>| BatchRequest {
+        robots: items.into_iter().map(|(_, item)| item).collect(),
+        deadline_ms: None,
+    };
+    (of(mine), of(theirs))
+}
+
+/// The other replica's fleet message, `age` old, after one tick of both: this
+/// replica's `mine` filtered into `fleet` and its entries taken by the other, whose
+/// `theirs` are filtered among them.
+fn other_replica(
+    store: &MapStore,
+    fleet: &polycbf_server::fleet::Fleet,
+    pool: &rayon::ThreadPool,
+    (mine, theirs): (&BatchRequest, &BatchRequest),
+    age: Duration,
+) -> anyhow::Result<Vec<u8>> {
+    let err = |e: polycbf_proto::ErrorBody| anyhow::anyhow!("{}", e.message);
+    let other = polycbf_server::fleet::Fleet::default();
+    let run = |fleet: &polycbf_server::fleet::Fleet, batch: &BatchRequest| {
+        let payload = Format::Postcard.encode(batch);
+        let now = Instant::now();
+        handle_batch(
+            store,
+            fleet,
+            pool,
+            "warehouse",
+            Format::Postcard,
+            &payload,
+            now,
+        )
+        .map(|_| now)
+        .map_err(err)
+    };
+    // A flush `age` after the entries made since `since`, however long their batch took.
+    let flush = |fleet: &polycbf_server::fleet::Fleet, since: Instant, age: Duration| {
+        let table = fleet.map("warehouse");
+        let made = (table.made_since(since, since).iter())
+            .map(|(_, e)| e.at)
+            .max()
+            .unwrap_or(since);
+        replica::fleet_messages("warehouse", &table, since, made + age)
+    };
+    let since = run(fleet, mine)?;
+    for (_, bytes) in flush(fleet, since, Duration::ZERO) {
+        replica::take_message(&other, "warehouse", &bytes, Instant::now()).map_err(err)?;
+    }
+    let since = run(&other, theirs)?;
+    let messages = flush(&other, since, age);
+    anyhow::ensure!(
+        messages.len() == 1 && messages[0].0 == theirs.robots.len(),
+        "the other replica's {} robots fit one fleet message",
+        theirs.robots.len()
+    );
+    Ok(messages.into_iter().next().expect("one message").1)
+}
+
+/// What this replica's own part of replication costs per entry, timed (median of 200
+/// repetitions each): the flush of the entries its batch `payload` made (`made_since`
+/// and the encoding, [`replica::fleet_messages`]), the take of the other's `message`
+/// ([`replica::take_message`]), and the bytes an entry costs in a fleet message of 200.
+fn replica_costs(
+    store: &MapStore,
+    fleet: &polycbf_server::fleet::Fleet,
+    pool: &rayon::ThreadPool,
+    (payload, message): (&[u8], &[u8]),
+) -> anyhow::Result<()> {
+    let err = |e: polycbf_proto::ErrorBody| anyhow::anyhow!("{}", e.message);
+    let table = fleet.map("warehouse");
+    let median = |mut ns: Vec<f64>| {
+        ns.sort_by(f64::total_cmp);
+        ns[ns.len() / 2]
+    };
+    let (mut flush, mut take) = (Vec::new(), Vec::new());
+    let mut made = 0;
+    for _ in 0..200 {
+        let start = Instant::now();
+        handle_batch(
+            store,
+            fleet,
+            pool,
+            "warehouse",
+            Format::Postcard,
+            payload,
+            start,
+        )
+        .map_err(err)?;
+        let since = start - Duration::from_micros(1);
+        let t = Instant::now();
+        let messages = replica::fleet_messages("warehouse", &table, since, Instant::now());
+        let elapsed = t.elapsed().as_secs_f64() * 1e9;
+        made = messages.iter().map(|(n, _)| n).sum::<usize>();
+        flush.push(elapsed / made.max(1) as f64);
+        std::hint::black_box(messages);
+        let t = Instant::now();
+        let taken =
+            replica::take_message(fleet, "warehouse", message, Instant::now()).map_err(err)?;
+        take.push(t.elapsed().as_secs_f64() * 1e9 / taken.max(1) as f64);
+    }
+    let taken = polycbf_proto::Format::Postcard
+        .decode::<polycbf_proto::FleetEntries>(message)
+        .map_err(err)?
+        .entries
+        .len();
+    println!(
+        "flush (made_since + encoding) of this replica's {made} entries: {:.0} ns an entry; take (decode, check, put_remote) of the other's {taken}: {:.0} ns an entry",
+        median(flush),
+        median(take)
+    );
+    // An entry's bytes on the wire: a fleet message of 200 of this replica's entries.
+    let since = Instant::now();
+    let start = Instant::now();
+    handle_batch(
+        store,
+        fleet,
+        pool,
+        "warehouse",
+        Format::Postcard,
+        payload,
+        start,
+    )
+    .map_err(err)?;
+    let mut entries = polycbf_proto::Format::Postcard
+        .decode::<polycbf_proto::FleetEntries>(
+            &replica::fleet_messages(
+                "warehouse",
+                &table,
+                since - Duration::from_micros(1),
+                Instant::now(),
+            )[0]
+            .1,
+        )
+        .map_err(err)?;
+    entries.entries.truncate(200);
+    let n = entries.entries.len();
+    anyhow::ensure!(n > 0, "entries to encode");
+    let bytes = polycbf_proto::Format::Postcard.encode(&entries).len();
+    println!(
+        "a fleet message of {n} entries ({} model, {}-vertex shape): {bytes} B, {:.1} B an entry",
+        entries.entries[0].model,
+        entries.entries[0].shape.len(),
+        bytes as f64 / n as f64
     );
     Ok(())
 }

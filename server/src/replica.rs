@@ -60,7 +60,7 @@ use crate::ServerState;
 pub const FLUSH_PERIOD: Duration = Duration::from_millis(5);
 
 /// The most entries in one fleet message (about 160 bytes each).
-pub const ENTRIES_PER_MESSAGE: usize = 512;
+pub const ENTRIES_PER_MESSAGE: usize = polycbf_proto::limits::MAX_FLEET_ENTRIES;
 
 /// How long a replica waits for another's records when it catches up.
 pub const SYNC_TIMEOUT: Duration = Duration::from_secs(2);
@@ -327,22 +327,35 @@ pub(crate) async fn catch_up(session: &zenoh::Session, shared: &ServerState, zid
 
 /// Takes another replica's fleet entries of map `map` into the table.
 fn take_entries(shared: &ServerState, map: &str, bytes: &[u8]) {
-    let message: FleetEntries = match Format::Postcard.decode(bytes) {
-        Ok(m) => m,
-        Err(e) => {
-            tracing::warn!(
-                map,
-                "a replica's fleet entries do not decode: {}",
-                e.message
-            );
-            return;
+    match take_message(&shared.fleet, map, bytes, Instant::now()) {
+        Ok(taken) => {
+            shared
+                .replication
+                .entries_taken
+                .fetch_add(taken, Ordering::Relaxed);
         }
-    };
-    if message.map != map {
-        return;
+        Err(e) => tracing::warn!(
+            map,
+            "a replica's fleet entries do not decode: {}",
+            e.message
+        ),
     }
-    let table = shared.fleet.map(map);
-    let now = Instant::now();
+}
+
+/// Takes a fleet message of map `map` (one [`fleet_messages`] made) into `fleet`'s table,
+/// aged from `now`: how many entries it took. A message of another map takes none; an
+/// entry no replica could have made is dropped.
+pub fn take_message(
+    fleet: &Fleet,
+    map: &str,
+    bytes: &[u8],
+    now: Instant,
+) -> Result<u64, ErrorBody> {
+    let message: FleetEntries = Format::Postcard.decode(bytes)?;
+    if message.map != map {
+        return Ok(0);
+    }
+    let table = fleet.map(map);
     let mut taken = 0;
     for e in message.entries {
         let id = e.id.clone();
@@ -351,10 +364,7 @@ fn take_entries(shared: &ServerState, map: &str, bytes: &[u8]) {
             None => tracing::debug!(map, robot = id, "a replica's fleet entry is not valid"),
         }
     }
-    shared
-        .replication
-        .entries_taken
-        .fetch_add(taken, Ordering::Relaxed);
+    Ok(taken)
 }
 
 /// A fleet entry as the table holds it, if it is one a replica could have made.
@@ -409,6 +419,27 @@ fn wire_entry(id: &str, e: &RobotEntry, now: Instant) -> FleetEntry {
     }
 }
 
+/// The fleet messages of map `map`'s entries in `table` made here after `since` and
+/// live at `now`, as published then: at most [`ENTRIES_PER_MESSAGE`] entries each, with
+/// how many each holds.
+pub fn fleet_messages(
+    map: &str,
+    table: &MapFleet,
+    since: Instant,
+    now: Instant,
+) -> Vec<(usize, Vec<u8>)> {
+    let made = table.made_since(since, now);
+    (made.chunks(ENTRIES_PER_MESSAGE))
+        .map(|chunk| {
+            let message = FleetEntries {
+                map: map.to_string(),
+                entries: chunk.iter().map(|(id, e)| wire_entry(id, e, now)).collect(),
+            };
+            (chunk.len(), Format::Postcard.encode(&message))
+        })
+        .collect()
+}
+
 /// Publishes one map's entries made since `since`; returns how many.
 fn flush_map(
     session: &zenoh::Session,
@@ -416,13 +447,9 @@ fn flush_map(
     (map, table): (&str, &MapFleet),
     (since, now): (Instant, Instant),
 ) -> usize {
-    let made = table.made_since(since, now);
-    for chunk in made.chunks(ENTRIES_PER_MESSAGE) {
-        let message = FleetEntries {
-            map: map.to_string(),
-            entries: chunk.iter().map(|(id, e)| wire_entry(id, e, now)).collect(),
-        };
-        let bytes = Format::Postcard.encode(&message);
+    let mut made = 0;
+    for (entries, bytes) in fleet_messages(map, table, since, now) {
+        made += entries;
         let len = bytes.len() as u64;
         match session
             .put(shared.keys.replica_fleet(map), ZBytes::from(bytes))
@@ -431,14 +458,13 @@ fn flush_map(
         {
             Ok(()) => {
                 let r = &shared.replication;
-                r.entries_sent
-                    .fetch_add(chunk.len() as u64, Ordering::Relaxed);
+                r.entries_sent.fetch_add(entries as u64, Ordering::Relaxed);
                 r.entry_bytes_sent.fetch_add(len, Ordering::Relaxed);
             }
             Err(e) => tracing::debug!(map, "publishing fleet entries: {e}"),
         }
     }
-    made.len()
+    made
 }
 
 /// Publishes the entries this replica makes every [`FLUSH_PERIOD`] while `others` says
