@@ -22,12 +22,10 @@
 //! It also counts the writes each replica applied itself (its `maps_sent`): with a
 //! session attached to a replica that is a Zenoh router, a `BestMatching` get reaches one
 //! complete queryable in each of that router's regions (Zenoh 1.10's routing), so both
-//! replicas apply the write and the lag measured is not replication's. Attach the
-//! writer to the site router (`--a tcp/127.0.0.1:7447`) to time replication itself.
+//! replicas would apply the write and the lag measured would not be replication's.
 //!
 //! The sessions listen nowhere, scouting (multicast and gossip) is off; the endpoints
-//! default to the two-replica deployment of `config/replica-a.json5` and
-//! `config/replica-b.json5`, each replica's listener first and the site router second.
+//! default to the site router of the two-replica deployment (`config/router.json5`).
 
 use std::collections::BTreeMap;
 use std::sync::{Arc, Mutex};
@@ -45,7 +43,7 @@ use zenoh::query::{ConsolidationMode, QueryTarget};
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
 enum Mode {
-    /// A client of the first endpoint that answers (`config/robot-side-a.json5`).
+    /// A client of the first endpoint that answers (`config/robot-client.json5`).
     Client,
     /// A peer connected to every endpoint.
     Peer,
@@ -73,10 +71,10 @@ struct Args {
     #[arg(long, default_value_t = 10.0)]
     settle_s: f64,
     /// The writing session's connect endpoints (comma-separated): replica a's side.
-    #[arg(long, default_value = "tcp/127.0.0.1:7451,tcp/127.0.0.1:7447")]
+    #[arg(long, default_value = "tcp/127.0.0.1:7447")]
     a: String,
     /// The polling session's connect endpoints: replica b's side.
-    #[arg(long, default_value = "tcp/127.0.0.1:7452,tcp/127.0.0.1:7447")]
+    #[arg(long, default_value = "tcp/127.0.0.1:7447")]
     b: String,
     /// The sessions' Zenoh mode.
     #[arg(long, value_enum, default_value_t = Mode::Client)]

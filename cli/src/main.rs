@@ -58,9 +58,9 @@ enum Command {
     Demo(DemoArgs),
     /// A Zenoh router for servers and robots to meet at, until Ctrl-C or SIGTERM.
     ///
-    /// Robots connect as clients (config/robot-client.json5), servers as routers linked to
-    /// it (config/replica-a.json5, replica-b.json5); behind config/router-mtls-acl.json5
-    /// everyone is a client and the router enforces access control. Listens on tcp/127.0.0.1:7447 unless --listen or --config says otherwise,
+    /// Robots and servers connect as clients (config/robot-client.json5,
+    /// config/replica-a.json5, replica-b.json5); behind config/router-mtls-acl.json5 the
+    /// router enforces access control. Listens on tcp/127.0.0.1:7447 unless --listen or --config says otherwise,
     /// and prints its Zenoh id and endpoints to stderr. --prefix is not used: a router
     /// routes every key.
     Router(RouterArgs),

@@ -124,6 +124,20 @@ def _wait_until_serving(server: Server) -> None:
                 return  # a refusal (e.g. deadline_exceeded) is an answer too
 
 
+def _wait_until_behind(server: Server, router: str, count: int) -> None:
+    """Until ``count`` servers answer ``status`` through ``router``."""
+    deadline = time.monotonic() + STARTUP_S
+    with Client(router, timeout=0.5, mode="client") as client:
+        while len(client.statuses(timeout=0.5)) < count:
+            if server.proc.poll() is not None:
+                raise RuntimeError(
+                    f"polycbf-server exited with {server.proc.returncode}:\n{server.log_tail()}"
+                )
+            if time.monotonic() > deadline:
+                raise RuntimeError(f"polycbf-server did not answer within {STARTUP_S} s")
+            time.sleep(0.05)
+
+
 def _die_with_parent() -> None:
     """In the child before exec (Linux): SIGTERM when the test process dies, so that a
     killed test run leaves no server behind even without its teardown."""
@@ -133,21 +147,25 @@ def _die_with_parent() -> None:
         pass
 
 
-def start_server(data_dir: Path, extra: Sequence[str] = ()) -> Server:
+def start_server(
+    data_dir: Path, extra: Sequence[str] = (), behind: Optional[Tuple[str, int]] = None
+) -> Server:
     """Starts ``$POLYCBF_SERVER_BIN`` on a free port with maps under ``data_dir`` and no
     demo map, and waits until ``status`` answers. Retries on another port when the one
-    picked was taken in between."""
+    picked was taken in between. ``behind=(router, n)``: a server that listens nowhere
+    (its ``extra`` config connects it to ``router``), ready once ``n`` servers answer
+    there."""
     exe = binary("POLYCBF_SERVER_BIN")
     data_dir.mkdir(parents=True, exist_ok=True)
     for attempt in itertools.count(1):
         port = free_port()
         log = data_dir.parent / f"{data_dir.name}-server-{port}.log"
+        listen = [] if behind else ["--listen", f"tcp/127.0.0.1:{port}"]
         with open(log, "wb") as out:
             proc = subprocess.Popen(
                 [
                     exe,
-                    "--listen",
-                    f"tcp/127.0.0.1:{port}",
+                    *listen,
                     "--data",
                     str(data_dir),
                     "--no-demo",
@@ -160,7 +178,10 @@ def start_server(data_dir: Path, extra: Sequence[str] = ()) -> Server:
             )
         server = Server(proc, port, data_dir, log)
         try:
-            _wait_until_serving(server)
+            if behind:
+                _wait_until_behind(server, *behind)
+            else:
+                _wait_until_serving(server)
             return server
         except BaseException:
             server.stop()
@@ -213,14 +234,13 @@ def start_router(log: Path) -> Router:
 
 
 def replica_config(path: Path, router: str) -> Path:
-    """Writes a server's Zenoh config to ``path``: a router itself, connected to the
-    site's ``router`` (as config/replica-a.json5 has it: a Zenoh router routes between
-    routers, not between two peers south of it), scouting off. :func:`start_server` adds
-    the listening endpoint."""
+    """Writes a server's Zenoh config to ``path``: a client of the site's ``router`` (as
+    config/replica-a.json5 has it: the router sends each query to one of the servers
+    south of it), scouting off."""
     path.write_text(
         json.dumps(
             {
-                "mode": "router",
+                "mode": "client",
                 "connect": {"endpoints": [router]},
                 "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}},
             },

@@ -62,7 +62,10 @@ class Site:
 
     def replica(self, data_dir: Path) -> Server:
         """Starts a replica on ``data_dir``, once it answers (itself or through the router)."""
-        server = start_server(data_dir, ["--config", str(self.config)])
+        live = sum(r.proc.poll() is None for r in self.replicas)
+        server = start_server(
+            data_dir, ["--config", str(self.config)], behind=(self.router.endpoint, live + 1)
+        )
         self.replicas.append(server)
         return server
 

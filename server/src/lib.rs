@@ -460,6 +460,16 @@ pub async fn start(mut config: ServerConfig) -> anyhow::Result<RunningServer> {
     };
     let caught_up = replica::catch_up_all(&session, &shared).await;
     shared.serving.store(true, Ordering::Release);
+    // A replica whose token appeared while this one caught up, and was not read then.
+    for zid in shared.presence.others() {
+        if !caught_up.contains(&zid) {
+            let shared = Arc::clone(&shared);
+            tokio::spawn(async move {
+                let session = shared.session.clone();
+                replica::catch_up(&session, &shared, &zid).await;
+            });
+        }
+    }
     replica::flush_fleet(session.clone(), Arc::downgrade(&shared));
     sweep_fleet(Arc::downgrade(&shared));
     let (sender, receiver) = bounded::<QueuedQuery>(config.queue_capacity.max(1));
@@ -511,10 +521,11 @@ pub async fn start(mut config: ServerConfig) -> anyhow::Result<RunningServer> {
         agents.push(subscriber);
     }
     tracing::info!(
+        zid = %session.zid(),
         prefix = keys.prefix(),
         serves = ?shared.serves.exprs(),
         maps = shared.store.summaries().len(),
-        replicas = caught_up,
+        replicas = caught_up.len(),
         quarantined = shared.store.quarantined().len(),
         "serving"
     );

@@ -3,9 +3,12 @@
 //!
 //! - **Queries.** Every replica declares the service's queryables `complete`, so a
 //!   robot's query (`BestMatching`, Zenoh's default target) goes to one replica, the
-//!   nearest on the route; when that one dies, Zenoh drops its queryables and the next
-//!   query goes to another. There is no load balancing: spread load by shards
-//!   ([`crate::shard`]) or by where robots attach.
+//!   first complete queryable on its route, as long as the replicas are all south of one
+//!   router (its clients): Zenoh 1.10 picks one best match per routing region, so a
+//!   replica that is itself a router with robots attached gets their queries and so does
+//!   one more past it. When the replica that answers dies, Zenoh drops its queryables
+//!   and the next query goes to another. There is no load balancing: spread load by
+//!   shards ([`crate::shard`]).
 //! - **Maps.** After every acknowledged write, and before its acknowledgement is sent, the
 //!   replica puts the map's record ([`MapRecord`]: its whole state, or its deletion) on
 //!   `replica/maps/{map}`; every other replica takes it if it is ahead of its own
@@ -33,6 +36,7 @@
 //! keep a write that raced with another one decidable on every replica, which the
 //! versioned records do in a few hundred lines with no plugin to load.
 
+use std::collections::BTreeSet;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -239,20 +243,23 @@ fn sync_key(keys: &Keys, zid: &str) -> String {
 }
 
 /// Catches up with every other live replica: reads their records and takes those ahead
-/// of this store's. Returns the replicas it read in full.
-pub(crate) async fn catch_up_all(session: &zenoh::Session, shared: &ServerState) -> usize {
-    let others: Vec<String> = match session
+/// of this store's. Returns the ids of the replicas it read in full.
+pub(crate) async fn catch_up_all(
+    session: &zenoh::Session,
+    shared: &ServerState,
+) -> BTreeSet<String> {
+    let mut others: BTreeSet<String> = match session
         .liveliness()
         .get(shared.keys.servers())
         .timeout(SYNC_TIMEOUT)
         .await
     {
         Ok(replies) => {
-            let mut zids = Vec::new();
+            let mut zids = BTreeSet::new();
             while let Ok(reply) = replies.recv_async().await {
                 if let Ok(sample) = reply.result() {
                     if let Some(zid) = sample.key_expr().as_str().rsplit('/').next() {
-                        zids.push(zid.to_string());
+                        zids.insert(zid.to_string());
                     }
                 }
             }
@@ -260,14 +267,17 @@ pub(crate) async fn catch_up_all(session: &zenoh::Session, shared: &ServerState)
         }
         Err(e) => {
             tracing::warn!("listing the other replicas: {e}");
-            Vec::new()
+            BTreeSet::new()
         }
     };
-    let me = session.zid().to_string();
-    let mut read = 0;
-    for zid in others.iter().filter(|z| **z != me) {
-        if catch_up(session, shared, zid).await {
-            read += 1;
+    // The tokens the presence watch has seen meanwhile, which a fresh session's
+    // liveliness get may not have had routed yet.
+    others.extend(shared.presence.others());
+    others.remove(&session.zid().to_string());
+    let mut read = BTreeSet::new();
+    for zid in others {
+        if catch_up(session, shared, &zid).await {
+            read.insert(zid);
         }
     }
     read

@@ -12,6 +12,7 @@ use polycbf_proto::*;
 use polycbf_server::shard::Serves;
 use polycbf_server::{start, RunningServer, ServerConfig};
 use polycbf_tests::*;
+use zenoh::sample::Locality;
 
 /// A Zenoh router listening on a free port: the session, and its endpoint.
 async fn router() -> (zenoh::Session, String) {
@@ -32,18 +33,11 @@ fn no_gossip(config: &mut zenoh::Config) {
         .unwrap();
 }
 
-/// A server's config: a Zenoh router itself (as `config/replica-a.json5` has it),
-/// listening on `listen` and connected to the site's router. Two peers south of one
-/// router are not routed to each other by it (they are expected to mesh), two routers
-/// are.
-fn replica_config(dir: &Path, listen: &str, router: &str, maps: &[&str]) -> ServerConfig {
-    let net = ConnectArgs {
-        listen: vec![listen.to_string()],
-        connect: vec![router.to_string()],
-        ..ConnectArgs::default()
-    };
-    let mut zenoh = net.to_config().unwrap();
-    zenoh.insert_json5("mode", "\"router\"").unwrap();
+/// A server's config: a Zenoh client of the site's router, as `config/replica-a.json5`
+/// has it (the router sends each query to one of the servers south of it).
+fn replica_config(dir: &Path, router: &str, maps: &[&str]) -> ServerConfig {
+    let mut zenoh = ConnectArgs::connect_to(router).to_config().unwrap();
+    zenoh.insert_json5("mode", "\"client\"").unwrap();
     no_gossip(&mut zenoh);
     let mut config = ServerConfig::new(zenoh, dir.to_path_buf());
     config.seed_demo = false;
@@ -51,25 +45,70 @@ fn replica_config(dir: &Path, listen: &str, router: &str, maps: &[&str]) -> Serv
     config
 }
 
-async fn replica(dir: &Path, router: &str, maps: &[&str]) -> (RunningServer, String) {
-    let listen = format!("tcp/127.0.0.1:{}", free_port());
-    let config = replica_config(dir, &listen, router, maps);
-    let server = tokio::time::timeout(TIMEOUT, start(config))
+async fn replica(dir: &Path, router: &str, maps: &[&str]) -> RunningServer {
+    tokio::time::timeout(TIMEOUT, start(replica_config(dir, router, maps)))
         .await
         .expect("server start timed out")
-        .unwrap();
-    (server, listen)
+        .unwrap()
 }
 
-/// A session of `mode` connected to `endpoint` only, gossip off.
-async fn session(mode: &str, endpoint: &str) -> zenoh::Session {
-    let mut config = ConnectArgs::connect_to(endpoint).to_config().unwrap();
-    config.insert_json5("mode", &format!("\"{mode}\"")).unwrap();
+/// A session in client mode on the router, gossip off: a robot's.
+async fn robot_session(router: &str) -> zenoh::Session {
+    let mut config = ConnectArgs::connect_to(router).to_config().unwrap();
+    config.insert_json5("mode", "\"client\"").unwrap();
     no_gossip(&mut config);
     tokio::time::timeout(TIMEOUT, zenoh::open(config))
         .await
         .expect("open timed out")
         .unwrap()
+}
+
+/// Where a test's queries go: through a robot's session wherever Zenoh routes them, or
+/// through a server's own session to that server alone (`SessionLocal`), so that Zenoh's
+/// choice of replica cannot make a test of two replicas a test of one.
+#[derive(Clone)]
+struct Via {
+    session: zenoh::Session,
+    to: Locality,
+}
+
+impl Via {
+    fn robot(session: &zenoh::Session) -> Self {
+        Self {
+            session: session.clone(),
+            to: Locality::Any,
+        }
+    }
+
+    fn only(server: &RunningServer) -> Self {
+        Self {
+            session: server.session().clone(),
+            to: Locality::SessionLocal,
+        }
+    }
+
+    /// One get: the reply, `Err` holding an error reply's payload, `None` for no reply.
+    async fn ask(&self, key: &str, payload: Option<Vec<u8>>, format: Format) -> Option<Outcome> {
+        let mut get = self
+            .session
+            .get(key)
+            .encoding(format.encoding())
+            .attachment(version_attachment())
+            .allowed_destination(self.to)
+            .timeout(Duration::from_secs(2));
+        if let Some(p) = payload {
+            get = get.payload(p);
+        }
+        let replies = tokio::time::timeout(TIMEOUT, get).await.unwrap().unwrap();
+        let reply = tokio::time::timeout(TIMEOUT, replies.recv_async())
+            .await
+            .unwrap()
+            .ok()?;
+        Some(match reply.result() {
+            Ok(sample) => Ok(sample.payload().to_bytes().into_owned()),
+            Err(err) => Err(err.payload().to_bytes().into_owned()),
+        })
+    }
 }
 
 /// Retries `probe` every 50 ms until it gives `Some`, for at most `within`.
@@ -88,15 +127,11 @@ async fn until<T, F: std::future::Future<Output = Option<T>>>(
     }
 }
 
-async fn write(session: &zenoh::Session, map: &str, update: MapUpdate) -> Option<MapAck> {
-    match raw_get(
-        session,
-        &Keys::default().map_write(map),
-        Some(Format::Json.encode(&update)),
-        Format::Json,
-        Some(version_attachment()),
-    )
-    .await?
+async fn write(via: &Via, map: &str, update: MapUpdate) -> Option<MapAck> {
+    let key = Keys::default().map_write(map);
+    match via
+        .ask(&key, Some(Format::Json.encode(&update)), Format::Json)
+        .await?
     {
         Ok(bytes) => Some(Format::Json.decode_reply(&bytes).unwrap()),
         Err(bytes) => panic!("write refused: {}", String::from_utf8_lossy(&bytes)),
@@ -104,17 +139,17 @@ async fn write(session: &zenoh::Session, map: &str, update: MapUpdate) -> Option
 }
 
 /// A read of `key`: its reply, `None` for no reply or an error reply.
-async fn read<T: serde::de::DeserializeOwned>(session: &zenoh::Session, key: &str) -> Option<T> {
-    let reply = raw_get(session, key, None, Format::Json, Some(version_attachment())).await?;
+async fn read<T: serde::de::DeserializeOwned>(via: &Via, key: &str) -> Option<T> {
+    let reply = via.ask(key, None, Format::Json).await?;
     Some(Format::Json.decode_reply(&reply.ok()?).unwrap())
 }
 
-async fn version(session: &zenoh::Session, map: &str) -> Option<MapState> {
-    read(session, &Keys::default().map(map)).await
+async fn version(via: &Via, map: &str) -> Option<MapState> {
+    read(via, &Keys::default().map(map)).await
 }
 
-async fn status(session: &zenoh::Session) -> Option<StatusReply> {
-    read(session, &Keys::default().status()).await
+async fn status(via: &Via) -> Option<StatusReply> {
+    read(via, &Keys::default().status()).await
 }
 
 /// Every server's `status` (a get to all of them).
@@ -165,39 +200,19 @@ fn robot_at(x: f64, u_nom: f64) -> FilterRequest {
     }
 }
 
-async fn filter(session: &zenoh::Session, robot: &str, req: FilterRequest) -> Option<Vec<f64>> {
-    ask_filter(session, robot, req, zenoh::sample::Locality::Any).await
-}
-
-/// A filter asked on `session` with its destination limited to `to`: a server's own
-/// session with `SessionLocal` reaches that server and no other.
-async fn ask_filter(
-    session: &zenoh::Session,
-    robot: &str,
-    req: FilterRequest,
-    to: zenoh::sample::Locality,
-) -> Option<Vec<f64>> {
-    let replies = session
-        .get(Keys::default().filter("floor", robot))
-        .payload(Format::Postcard.encode(&req))
-        .encoding(Format::Postcard.encoding())
-        .attachment(version_attachment())
-        .allowed_destination(to)
-        .timeout(Duration::from_secs(2))
-        .await
-        .unwrap();
-    let reply = replies.recv_async().await.ok()?;
-    match reply.result() {
-        Ok(sample) => {
-            let reply: FilterReply = Format::Postcard
-                .decode_reply(&sample.payload().to_bytes())
-                .unwrap();
-            Some(reply.u)
-        }
-        Err(e) => panic!(
-            "filter refused: {}",
-            String::from_utf8_lossy(&e.payload().to_bytes())
+async fn filter(via: &Via, robot: &str, req: FilterRequest) -> Option<Vec<f64>> {
+    let key = Keys::default().filter("floor", robot);
+    match via
+        .ask(&key, Some(Format::Postcard.encode(&req)), Format::Postcard)
+        .await?
+    {
+        Ok(bytes) => Some(
+            Format::Postcard
+                .decode_reply::<FilterReply>(&bytes)
+                .unwrap()
+                .u,
         ),
+        Err(bytes) => panic!("filter refused: {}", String::from_utf8_lossy(&bytes)),
     }
 }
 
@@ -221,12 +236,9 @@ fn gap(a: f64, b: f64) -> f64 {
 async fn robots_on_two_replicas_see_each_other() {
     let (_router, at) = router().await;
     let (da, db) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
-    let (a, a_listen) = replica(da.path(), &at, &[]).await;
-    let (b, b_listen) = replica(db.path(), &at, &[]).await;
-    let (on_a, on_b) = (
-        session("peer", &a_listen).await,
-        session("peer", &b_listen).await,
-    );
+    let a = replica(da.path(), &at, &[]).await;
+    let b = replica(db.path(), &at, &[]).await;
+    let (on_a, on_b) = (Via::only(&a), Via::only(&b));
     let ack = until(TIMEOUT, "a write on a", || {
         write(&on_a, "floor", open_floor())
     })
@@ -250,10 +262,9 @@ async fn robots_on_two_replicas_see_each_other() {
     let dt = 0.05;
     let mut least = f64::INFINITY;
     for _ in 0..60 {
-        let local = zenoh::sample::Locality::SessionLocal;
         let (ua, ub) = tokio::join!(
-            ask_filter(a.session(), "ra", robot_at(xa, 1.0), local),
-            ask_filter(b.session(), "rb", robot_at(xb, -1.0), local),
+            filter(&on_a, "ra", robot_at(xa, 1.0)),
+            filter(&on_b, "rb", robot_at(xb, -1.0)),
         );
         let (ua, ub) = (ua.expect("a answered"), ub.expect("b answered"));
         xa += ua[0] * dt;
@@ -277,12 +288,9 @@ async fn robots_on_two_replicas_see_each_other() {
 async fn concurrent_writes_end_the_same_on_both_replicas() {
     let (_router, at) = router().await;
     let (da, db) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
-    let (a, a_listen) = replica(da.path(), &at, &[]).await;
-    let (b, b_listen) = replica(db.path(), &at, &[]).await;
-    let (on_a, on_b) = (
-        session("peer", &a_listen).await,
-        session("peer", &b_listen).await,
-    );
+    let a = replica(da.path(), &at, &[]).await;
+    let b = replica(db.path(), &at, &[]).await;
+    let (on_a, on_b) = (Via::only(&a), Via::only(&b));
     let first = until(TIMEOUT, "a write", || write(&on_a, "floor", open_floor())).await;
     until(TIMEOUT, "version 1 on b", || async {
         version(&on_b, "floor")
@@ -321,14 +329,15 @@ async fn concurrent_writes_end_the_same_on_both_replicas() {
 async fn shards_serve_their_own_maps() {
     let (_router, at) = router().await;
     let (da, db) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
-    let (a, _) = replica(da.path(), &at, &["site-a-$*"]).await;
-    let (b, _) = replica(db.path(), &at, &["site-b-$*", "dock"]).await;
-    let robot = session("client", &at).await;
+    let a = replica(da.path(), &at, &["site-a-$*"]).await;
+    let b = replica(db.path(), &at, &["site-b-$*", "dock"]).await;
+    let robot_link = robot_session(&at).await;
+    let robot = Via::robot(&robot_link);
     for map in ["site-a-1", "site-b-1", "dock"] {
         until(TIMEOUT, "a write", || write(&robot, map, open_floor())).await;
     }
     let all = until(TIMEOUT, "both statuses", || async {
-        let s = statuses(&robot).await;
+        let s = statuses(&robot_link).await;
         (s.len() == 2).then_some(s)
     })
     .await;
@@ -355,7 +364,7 @@ async fn shards_serve_their_own_maps() {
 const CHILD_ENV: &str = "POLYCBF_CHILD_REPLICA";
 
 /// Not a test: a replica in a process of its own, for the parent to kill. Runs only when
-/// [`CHILD_ENV`] says `data-dir listen router`, prints `READY {zid}`, and serves for at
+/// [`CHILD_ENV`] says `data-dir router`, prints `READY {zid}`, and serves for at
 /// most a minute.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 #[ignore = "a child process of the failover tests"]
@@ -363,8 +372,8 @@ async fn child_replica() {
     let Ok(spec) = std::env::var(CHILD_ENV) else {
         return;
     };
-    let [dir, listen, router]: [&str; 3] = spec.split(' ').collect::<Vec<_>>().try_into().unwrap();
-    let server = start(replica_config(Path::new(dir), listen, router, &[]))
+    let [dir, router]: [&str; 2] = spec.split(' ').collect::<Vec<_>>().try_into().unwrap();
+    let server = start(replica_config(Path::new(dir), router, &[]))
         .await
         .unwrap();
     println!("READY {}", server.session().zid());
@@ -374,7 +383,6 @@ async fn child_replica() {
 /// A replica in a child process, and its Zenoh id once it serves.
 fn spawn_replica(dir: &Path, router: &str) -> (Child, String) {
     use std::io::BufRead;
-    let listen = format!("tcp/127.0.0.1:{}", free_port());
     let mut child = Command::new(std::env::current_exe().unwrap())
         .args([
             "child_replica",
@@ -383,7 +391,7 @@ fn spawn_replica(dir: &Path, router: &str) -> (Child, String) {
             "--nocapture",
             "--test-threads=1",
         ])
-        .env(CHILD_ENV, format!("{} {listen} {router}", dir.display()))
+        .env(CHILD_ENV, format!("{} {router}", dir.display()))
         .env("RUST_LOG", "warn")
         .stdout(Stdio::piped())
         .stderr(Stdio::null())
@@ -412,7 +420,8 @@ async fn a_killed_replica_fails_over_and_catches_up() {
     let (da, db) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
     let (mut one, zid_one) = spawn_replica(da.path(), &at);
     let (mut two, zid_two) = spawn_replica(db.path(), &at);
-    let robot = session("client", &at).await;
+    let robot_link = robot_session(&at).await;
+    let robot = Via::robot(&robot_link);
     let first = until(TIMEOUT, "a write", || write(&robot, "floor", open_floor())).await;
     let serving = until(TIMEOUT, "both replicas listed", || async {
         status(&robot).await.filter(|s| s.replicas.len() == 1)
@@ -421,7 +430,7 @@ async fn a_killed_replica_fails_over_and_catches_up() {
     .replica;
     // Both hold the map before one is killed.
     until(TIMEOUT, "the map on both", || async {
-        let all = statuses(&robot).await;
+        let all = statuses(&robot_link).await;
         let both = all.len() == 2
             && all
                 .iter()
@@ -461,7 +470,7 @@ async fn a_killed_replica_fails_over_and_catches_up() {
     assert!(second.version > first.version);
     let (mut back, _) = spawn_replica(victim_dir, &at);
     until(TIMEOUT, "the same version on both", || async {
-        let all = statuses(&robot).await;
+        let all = statuses(&robot_link).await;
         let both = all.len() == 2
             && all.iter().all(|s| {
                 s.maps

@@ -2,8 +2,8 @@
 //!
 //! Servers and robots connect to the router, which routes between routers and for its
 //! clients but (Zenoh 1.10) not from one peer south of it to another: robots are clients,
-//! and servers are routers linked to it (`config/replica-a.json5`, `replica-b.json5`) or
-//! clients (`config/replica-mtls.json5`). With `config/router-mtls-acl.json5` everyone is
+//! and so are servers (`config/replica-a.json5`, `replica-b.json5`,
+//! `config/replica-mtls.json5`). With `config/router-mtls-acl.json5` everyone is
 //! a client, every message passes the router, and the router enforces access control: a
 //! server behind it sees only the router's link. Gossip scouting is off.
 
