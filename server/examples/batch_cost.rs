@@ -2,7 +2,7 @@
 //! (`kinematic_unicycle`) at random free poses in the demo warehouse, decoded, filtered
 //! on every core and encoded.
 //!
-//! `cargo run --release -p polycbf-server --example batch_cost -- [ROBOTS] [THREADS] [peers|no-peers|no-keep-right] [TILES] [flood|remote]`
+//! `cargo run --release -p polycbf-server --example batch_cost -- [ROBOTS] [THREADS] [peers|no-peers|no-keep-right] [TILES] [flood|remote|split]`
 //! (defaults 150 robots a tile, the server's twice the cores, peers on (`no-keep-right`:
 //! peers on, the rule of the road off), 1: the demo warehouse; TILES
 //! = 2 or 4 lays out TILES × TILES copies of it side by side, with TILES² times the
@@ -21,6 +21,17 @@
 //! encoding) of A's entries, the take of B's, and the bytes an entry costs on the wire
 //! (not under `ROUNDS`, whose counts they would only slow down).
 //!
+//! `split` is `remote` with the other half served by this same server: B's robots are a
+//! second batch (their own tag), so A's batch meets them as local entries, as it would a
+//! second fleet manager's. Every round runs B's batch, then A's, the one measured. B's
+//! batch runs on a thread and a pool of its own (the same size as A's), so that its
+//! instructions are counted apart (`valgrind --tool=callgrind --separate-threads=yes`:
+//! they are the second pool's thread(s) and the thread that starts with
+//! `second_batch_thread`). Its entries are then stamped as the take stamps B's message
+//! in `remote` (the last made `age` before A's batch's snapshot, the others as much
+//! earlier as they were made; at age 0 a second ahead), so that A reads them exactly as
+//! old as it reads the remote ones; that stamp is B's work too.
+//!
 //! `ROUNDS=N` in the environment measures N rounds (after ten to warm up) instead of
 //! about 500,000 robots' worth: a few rounds under `valgrind --tool=callgrind` count a
 //! tick's instructions, which vary far less than its time.
@@ -34,6 +45,7 @@
 static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
 use std::collections::HashMap;
+use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 use polycbf_core::model::Model;
@@ -112,12 +124,14 @@ fn main() -> anyhow::Result<()> {
         }
     };
     let tiles: usize = arg(4).map_or(Ok(1), |a| a.parse())?;
-    let (flood, remote) = match arg(5).as_deref() {
-        None => (false, false),
-        Some("flood") => (true, false),
-        Some("remote") => (false, true),
+    // `split`: the halves of `remote`, both on this server (`local`).
+    let (flood, remote, local) = match arg(5).as_deref() {
+        None => (false, false, false),
+        Some("flood") => (true, false, false),
+        Some("remote") => (false, true, false),
+        Some("split") => (false, false, true),
         Some(other) => {
-            anyhow::bail!("the fifth argument is flood, remote or nothing, not {other:?}")
+            anyhow::bail!("the fifth argument is flood, remote, split or nothing, not {other:?}")
         }
     };
     anyhow::ensure!((1..=8).contains(&tiles), "TILES is 1 to 8");
@@ -201,12 +215,16 @@ fn main() -> anyhow::Result<()> {
     let fleet = polycbf_server::fleet::Fleet::default();
     // `remote`: this replica's robots, and the other replica's fleet message.
     let age = remote_age()?;
-    let (batch, other) = if remote {
+    // `split`: this replica's robots, and the other half as a second batch here.
+    let (batch, other, theirs) = if remote {
         let (mine, theirs) = split(&batch);
         let message = other_replica(&store, &fleet, &pool, (&mine, &theirs), age)?;
-        (mine, Some(message))
+        (mine, Some(message), None)
+    } else if local {
+        let (mine, theirs) = split(&batch);
+        (mine, None, Some(theirs))
     } else {
-        (batch, None)
+        (batch, None, None)
     };
     let payload = Format::Postcard.encode(&batch);
     let served = batch.robots.len();
@@ -227,7 +245,8 @@ fn main() -> anyhow::Result<()> {
         ns.sort();
         ns[2]
     };
-    let tick = |label: &str| -> anyhow::Result<f64> {
+    // `second`: the `split` mode's second batch, run before this one every round.
+    let tick = |label: &str, second: Option<&SecondBatch>| -> anyhow::Result<f64> {
         // Ten rounds to warm up (allocator, caches, the thread pool), then the measured ones.
         let mut times = Vec::with_capacity(rounds);
         let mut reply = 0;
@@ -236,7 +255,7 @@ fn main() -> anyhow::Result<()> {
         // the last round's take and the decoding ahead (age 0: a second ahead).
         let (mut lead, mut taken_at) = (Duration::ZERO, None);
         for round in 0..rounds + 10 {
-            let start = Instant::now();
+            let mut start = Instant::now();
             if let Some(message) = &other {
                 if age.is_zero() {
                     lead = Duration::from_secs(1);
@@ -245,6 +264,12 @@ fn main() -> anyhow::Result<()> {
                     .map_err(|e| anyhow::anyhow!("{}", e.message))?;
                 taken_at = Some(start + lead);
                 lead = start.elapsed() + decode;
+            }
+            if let Some(second) = second {
+                // Its last entry's stamp, `age` before this batch's snapshot.
+                taken_at = Some(second.round()? + age);
+                // The batch timed is this one alone (`remote`'s includes the take).
+                start = Instant::now();
             }
             let bytes = handle_batch(
                 &store,
@@ -265,6 +290,8 @@ fn main() -> anyhow::Result<()> {
         let at = |q: f64| times[((rounds as f64 * q) as usize).min(rounds - 1)];
         let split = if remote {
             format!(", this replica's {served} of them, the other's as remote entries")
+        } else if second.is_some() {
+            format!(", this batch's {served} of them, the others a second batch's local entries")
         } else {
             String::new()
         };
@@ -280,7 +307,8 @@ fn main() -> anyhow::Result<()> {
             at(0.5) * 1e3 / served as f64
         );
         if let Some(taken_at) = taken_at {
-            // The last round's snapshot: when its robots' entries were made.
+            // The last round's snapshot: when its robots' entries were made (the other
+            // half's, stamped at most `taken_at - age`, are not among them).
             let table = fleet.map("warehouse");
             let snapshot = (table.made_since(taken_at - age, taken_at - age).iter())
                 .map(|(_, e)| e.at)
@@ -294,15 +322,22 @@ fn main() -> anyhow::Result<()> {
         }
         Ok(at(0.5))
     };
+    if let Some(theirs) = &theirs {
+        let threads = pool.current_num_threads();
+        return std::thread::scope(|s| {
+            let second = SecondBatch::spawn(s, (&store, &fleet), theirs, threads, (age, decode))?;
+            tick("split: ", Some(&second)).map(|_| ())
+        });
+    }
     if let Some(message) = &other {
-        tick("remote: ")?;
+        tick("remote: ", None)?;
         if std::env::var_os("ROUNDS").is_some() {
             return Ok(());
         }
         return replica_costs(&store, &fleet, &pool, (&payload, message));
     }
     if !flood {
-        tick("")?;
+        tick("", None)?;
         let full = BatchRequest {
             robots: (batch.robots.iter())
                 .map(|item| BatchItem {
@@ -364,7 +399,7 @@ fn main() -> anyhow::Result<()> {
         )
     };
     let outline = vec![[0.2, 0.15], [-0.2, 0.15], [-0.2, -0.15], [0.2, -0.15]];
-    let base = (tick("before: ")?, single("before: ")?);
+    let base = (tick("before: ", None)?, single("before: ")?);
     for k in 0..10_000 {
         let far = AgentSample {
             shape: outline.clone(),
@@ -386,10 +421,10 @@ fn main() -> anyhow::Result<()> {
     println!("an agent of max_speed 1000: {refused}");
     let top = map.state.limits.max_agent_speed;
     put("fast", &fast(top)).map_err(|e| anyhow::anyhow!("{}", e.message))?;
-    let during = (tick("during: ")?, single("during: ")?);
+    let during = (tick("during: ", None)?, single("during: ")?);
     std::thread::sleep(std::time::Duration::from_secs_f64(5.1));
     fleet.sweep(Instant::now());
-    let after = (tick("after: ")?, single("after: ")?);
+    let after = (tick("after: ", None)?, single("after: ")?);
     println!(
         "batch during/before {:.2}, after/before {:.2}; request during/before {:.2}, after/before {:.2}",
         during.0 / base.0,
@@ -398,6 +433,111 @@ fn main() -> anyhow::Result<()> {
         after.1 / base.1
     );
     Ok(())
+}
+
+/// The `split` mode's second batch: the other half's robots served by this same server,
+/// on a thread and a pool of their own so that a profile counts their work apart.
+struct SecondBatch {
+    go: mpsc::Sender<()>,
+    done: mpsc::Receiver<anyhow::Result<Instant>>,
+}
+
+impl SecondBatch {
+    /// The thread serving batch `theirs` of the map's `fleet` in `store` on a pool of
+    /// `threads`, each time [`SecondBatch::round`] asks; its entries are stamped `age`
+    /// before the next batch's snapshot, `decode` (the next batch's decoding) after the
+    /// stamp (age 0: a second ahead, as the take in `remote` stamps them).
+    fn spawn<'scope>(
+        s: &'scope std::thread::Scope<'scope, '_>,
+        (store, fleet): (&'scope MapStore, &'scope polycbf_server::fleet::Fleet),
+        theirs: &BatchRequest,
+        threads: usize,
+        (age, decode): (Duration, Duration),
+    ) -> anyhow::Result<Self> {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()?;
+        let payload = Format::Postcard.encode(theirs);
+        let names: Vec<String> = theirs.robots.iter().map(|i| i.robot.clone()).collect();
+        let (go, rounds) = mpsc::channel::<()>();
+        let (report, done) = mpsc::channel();
+        s.spawn(move || {
+            second_batch_thread(
+                store,
+                fleet,
+                &pool,
+                (&payload, &names),
+                (age, decode),
+                rounds,
+                report,
+            )
+        });
+        Ok(Self { go, done })
+    }
+
+    /// One round's second batch; returns its last entry's stamp.
+    fn round(&self) -> anyhow::Result<Instant> {
+        self.go.send(())?;
+        self.done.recv()?
+    }
+}
+
+/// [`SecondBatch`]'s thread: for each round, batch `payload` (robots `names`),
+/// then its entries stamped (see [`SecondBatch::spawn`]) and stored again with the
+/// batch's tag. Not inlined: a profile's thread that starts here is the second batch's.
+#[inline(never)]
+fn second_batch_thread(
+    store: &MapStore,
+    fleet: &polycbf_server::fleet::Fleet,
+    pool: &rayon::ThreadPool,
+    (payload, names): (&[u8], &[String]),
+    (age, decode): (Duration, Duration),
+    rounds: mpsc::Receiver<()>,
+    report: mpsc::Sender<anyhow::Result<Instant>>,
+) {
+    let table = fleet.map("warehouse");
+    let tag = fleet.batch_tag(names.iter().map(String::as_str));
+    for () in rounds {
+        let round = || -> anyhow::Result<Instant> {
+            let received = Instant::now();
+            handle_batch(
+                store,
+                fleet,
+                pool,
+                "warehouse",
+                Format::Postcard,
+                payload,
+                received,
+            )
+            .map_err(|e| anyhow::anyhow!("{}", e.message))?;
+            // Only this batch stored entries since it was received (live then: however
+            // slow the batch, e.g. under callgrind, none has expired).
+            let made = table.made_since(received, received);
+            anyhow::ensure!(
+                made.len() == names.len(),
+                "the second batch stored {} of its {} robots' entries",
+                made.len(),
+                names.len()
+            );
+            let last = made.iter().map(|(_, e)| e.at).max().expect("entries");
+            // After the stamp, the other batch has only its decoding to do before its
+            // snapshot (age 0: a second ahead, whatever the clock does).
+            let stamp = if age.is_zero() {
+                Instant::now() + Duration::from_secs(1)
+            } else {
+                Instant::now() + decode - age
+            };
+            for (id, mut entry) in made {
+                entry.at = stamp - (last - entry.at);
+                entry.held_since = entry.held_since.map(|since| stamp - (last - since));
+                table.put_robot(&id, entry, tag);
+            }
+            Ok(stamp)
+        };
+        if report.send(round()).is_err() {
+            return;
+        }
+    }
 }
 
 /// `batch` split as two replicas serve it: robot k on replica k % 2 (`polycbf loadgen
