@@ -586,7 +586,8 @@ fn other_replica(
             .map(|(_, e)| e.at)
             .max()
             .unwrap_or(since);
-        replica::fleet_messages("warehouse", &table, since, made + age)
+        let now = made + age;
+        replica::fleet_messages("warehouse", &table.made_since(since, now), now)
     };
     let since = run(fleet, mine)?;
     for (_, bytes) in flush(fleet, since, Duration::ZERO) {
@@ -634,7 +635,8 @@ fn replica_costs(
         .map_err(err)?;
         let since = start - Duration::from_micros(1);
         let t = Instant::now();
-        let messages = replica::fleet_messages("warehouse", &table, since, Instant::now());
+        let now = Instant::now();
+        let messages = replica::fleet_messages("warehouse", &table.made_since(since, now), now);
         let elapsed = t.elapsed().as_secs_f64() * 1e9;
         made = messages.iter().map(|(n, _)| n).sum::<usize>();
         flush.push(elapsed / made.max(1) as f64);
@@ -671,8 +673,7 @@ fn replica_costs(
         .decode::<polycbf_proto::FleetEntries>(
             &replica::fleet_messages(
                 "warehouse",
-                &table,
-                since - Duration::from_micros(1),
+                &table.made_since(since - Duration::from_micros(1), Instant::now()),
                 Instant::now(),
             )[0]
             .1,

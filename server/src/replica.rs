@@ -429,16 +429,14 @@ fn wire_entry(id: &str, e: &RobotEntry, now: Instant) -> FleetEntry {
     }
 }
 
-/// The fleet messages of map `map`'s entries in `table` made here after `since` and
-/// live at `now`, as published then: at most [`ENTRIES_PER_MESSAGE`] entries each, with
-/// how many each holds.
+/// The fleet messages of map `map`'s entries `made` (as [`MapFleet::made_between`] gives
+/// them), as published at `now`: at most [`ENTRIES_PER_MESSAGE`] entries each, with how
+/// many each holds.
 pub fn fleet_messages(
     map: &str,
-    table: &MapFleet,
-    since: Instant,
+    made: &[(Arc<str>, RobotEntry)],
     now: Instant,
 ) -> Vec<(usize, Vec<u8>)> {
-    let made = table.made_since(since, now);
     (made.chunks(ENTRIES_PER_MESSAGE))
         .map(|chunk| {
             let message = FleetEntries {
@@ -450,16 +448,19 @@ pub fn fleet_messages(
         .collect()
 }
 
-/// Publishes one map's entries made since `since`; returns how many.
+/// Publishes one map's entries stored after number `after` and up to `upto`; returns
+/// how many.
 fn flush_map(
     session: &zenoh::Session,
     shared: &ServerState,
     (map, table): (&str, &MapFleet),
-    (since, now): (Instant, Instant),
+    stored: (u64, u64),
 ) -> usize {
-    let mut made = 0;
-    for (entries, bytes) in fleet_messages(map, table, since, now) {
-        made += entries;
+    let now = Instant::now();
+    let made = table.made_between(stored, now);
+    let mut sent = 0;
+    for (entries, bytes) in fleet_messages(map, &made, now) {
+        sent += entries;
         let len = bytes.len() as u64;
         match session
             .put(shared.keys.replica_fleet(map), ZBytes::from(bytes))
@@ -474,22 +475,25 @@ fn flush_map(
             Err(e) => tracing::debug!(map, "publishing fleet entries: {e}"),
         }
     }
-    made
+    sent
 }
 
 /// Publishes the entries this replica makes every [`FLUSH_PERIOD`] while `others` says
 /// another replica is alive, on a thread of its own, until `shared` is gone.
 pub(crate) fn flush_fleet(session: zenoh::Session, shared: std::sync::Weak<ServerState>) {
     let run = move || {
-        let mut since = Instant::now();
+        // Per map, the number of the last entry published (or passed over while no other
+        // replica was alive).
+        let mut published: std::collections::HashMap<String, u64> = Default::default();
         while let Some(shared) = shared.upgrade() {
-            let now = Instant::now();
-            if shared.presence.has_others() {
-                for (map, table) in shared.fleet.maps() {
-                    flush_map(&session, &shared, (&map, &table), (since, now));
+            let others = shared.presence.has_others();
+            for (map, table) in shared.fleet.maps() {
+                let upto = table.stored();
+                let after = published.insert(map.clone(), upto).unwrap_or(0);
+                if others && upto > after {
+                    flush_map(&session, &shared, (&map, &table), (after, upto));
                 }
             }
-            since = now;
             drop(shared);
             std::thread::sleep(FLUSH_PERIOD);
         }

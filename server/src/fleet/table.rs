@@ -1,7 +1,7 @@
 //! Every map's table of entries, and how an entry is stored: by name, and listed in the
 //! cell of where it was stored.
 
-use std::sync::atomic::AtomicU64;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::Instant;
 
@@ -33,9 +33,10 @@ pub(super) struct Member {
     pub(super) tag: Tag,
 }
 
-/// A robot as the table holds it: its entry, the cell and tag it is listed with, and
-/// the position of the entry before it (for [`is_flip`]).
-pub(super) type StoredRobot = (RobotEntry, Cell, Tag, Option<Vector2<f64>>);
+/// A robot as the table holds it: its entry, the cell and tag it is listed with, the
+/// position of the entry before it (for [`is_flip`]), and its place in the order the
+/// table stored entries ([`MapFleet::stored`]).
+pub(super) type StoredRobot = (RobotEntry, Cell, Tag, Option<Vector2<f64>>, u64);
 
 /// One map's robots and agents.
 /// Keys are hashed with FxHash: names and cells come from the service's own checks, and
@@ -51,6 +52,8 @@ pub struct MapFleet {
     pub(super) contests: DashMap<Arc<str>, Contest, FxBuildHasher>,
     /// States refused as implausible, counted with every map's ([`Fleet`]'s).
     pub(super) implausible: Arc<AtomicU64>,
+    /// Robot entries stored so far: each takes the next number while its shard is held.
+    pub(super) stored: AtomicU64,
 }
 
 impl MapFleet {
@@ -84,7 +87,7 @@ impl MapFleet {
         // The extents change while the entry's shard is held: each entry counted once.
         let (from, flip) = match self.robots.entry(id.clone()) {
             Entry::Occupied(mut o) => {
-                let (last, c, was, before) = o.get();
+                let (last, c, was, before, _) = o.get();
                 let flip = is_flip(last, *before, here, at);
                 // A hold goes on from the last entry while that entry still counted.
                 if let (Some(since), Some(then)) = (&mut entry.held_since, last.held_since) {
@@ -95,12 +98,14 @@ impl MapFleet {
                 self.extents
                     .replace(Some(Extent::of_robot(last)), Some(extent));
                 let (from, earlier) = ((*c, *was), position(last));
-                o.insert((entry, cell, tag, Some(earlier)));
+                let seq = self.stored.fetch_add(1, Ordering::SeqCst) + 1;
+                o.insert((entry, cell, tag, Some(earlier), seq));
                 (Some(from), flip)
             }
             Entry::Vacant(v) => {
                 self.extents.replace(None, Some(extent));
-                v.insert((entry, cell, tag, None));
+                let seq = self.stored.fetch_add(1, Ordering::SeqCst) + 1;
+                v.insert((entry, cell, tag, None, seq));
                 (None, false)
             }
         };
@@ -121,8 +126,30 @@ impl MapFleet {
         true
     }
 
-    /// The robots' entries this server made after `since` and that count at `now`, for
-    /// the other replicas.
+    /// How many robot entries the table has stored: the number of the latest. An entry
+    /// takes its number while its shard is held, so a scan that starts after this reads
+    /// every entry numbered up to it.
+    pub fn stored(&self) -> u64 {
+        self.stored.load(Ordering::SeqCst)
+    }
+
+    /// The robots' entries this server made, stored after number `after` and up to
+    /// `upto` ([`MapFleet::stored`]), that count at `now`: what a replica publishes. By
+    /// the store's order, not the entries' times, since a request's entry is stamped when
+    /// it arrives and stored once it is answered.
+    pub fn made_between(
+        &self,
+        (after, upto): (u64, u64),
+        now: Instant,
+    ) -> Vec<(Arc<str>, RobotEntry)> {
+        (self.robots.iter())
+            .filter(|e| !e.0.remote && e.4 > after && e.4 <= upto)
+            .filter(|e| !expired(e.0.at, e.0.ttl, now))
+            .map(|e| (e.key().clone(), e.0.clone()))
+            .collect()
+    }
+
+    /// The robots' entries this server made after `since` and that count at `now`.
     pub fn made_since(&self, since: Instant, now: Instant) -> Vec<(Arc<str>, RobotEntry)> {
         (self.robots.iter())
             .filter(|e| !e.0.remote && e.0.at > since && !expired(e.0.at, e.0.ttl, now))

@@ -400,3 +400,34 @@ fn a_hold_runs_from_its_first_entry_until_a_free_one_or_a_gap() {
     // An expired entry is not counted.
     assert_eq!(fleet.blocked(at(2_000)), (0, 0.0));
 }
+
+/// What a replica publishes is chosen by the order entries were stored, not by their
+/// times: an entry stamped before the last flush but stored after it is still published
+/// once; another replica's entries never are; a later entry of a robot that is older
+/// than the one held does not replace it.
+#[test]
+fn entries_are_published_in_the_order_they_were_stored() {
+    let fleet = MapFleet::default();
+    let t0 = Instant::now();
+    fleet.put_robot("a", robot(0.0, 0.0, 0.0, t0), NO_TAG);
+    let first = fleet.stored();
+    assert_eq!(first, 1);
+    // Stamped at t0 (when its request arrived), stored after the flush that read `first`.
+    fleet.put_robot("b", robot(2.0, 0.0, 0.0, t0), NO_TAG);
+    let remote = RobotEntry {
+        remote: true,
+        ..robot(4.0, 0.0, 0.0, t0 + Duration::from_millis(1))
+    };
+    assert!(fleet.put_remote("c", remote.clone()));
+    assert!(!fleet.put_remote("c", RobotEntry { at: t0, ..remote }));
+    let upto = fleet.stored();
+    let now = t0 + Duration::from_millis(2);
+    let ids = |got: Vec<(Arc<str>, RobotEntry)>| {
+        let mut ids: Vec<String> = got.into_iter().map(|(id, _)| id.to_string()).collect();
+        ids.sort();
+        ids
+    };
+    assert_eq!(ids(fleet.made_between((0, first), now)), ["a"]);
+    assert_eq!(ids(fleet.made_between((first, upto), now)), ["b"]);
+    assert!(fleet.made_between((upto, upto), now).is_empty());
+}
