@@ -104,14 +104,13 @@ fn polycbf(args: &[String], scratch: &Path) {
             args.extend([flag.to_string(), most.to_string()]);
         }
     };
+    let embedded = args.contains(&"--embedded".to_string());
     match sub.as_str() {
+        // A router runs until stopped, `status` and a load run without --embedded need a
+        // deployment: their flags are checked as clap reads them, before the help.
+        "router" | "status" => args.push("--help".into()),
+        "loadgen" if !embedded => args.push("--help".into()),
         "demo" | "loadgen" => {
-            if sub == "loadgen" {
-                assert!(
-                    args.contains(&"--embedded".to_string()),
-                    "a documented loadgen command without --embedded needs a server: {args:?}"
-                );
-            }
             cap(&mut args, "--seconds", 0.5);
             cap(&mut args, "--robots", 20.0);
             if sub == "demo" {
@@ -204,6 +203,13 @@ fn every_readme_command_runs_as_written() {
             ["polycbf", rest @ ..] => {
                 let args: Vec<String> = rest.iter().map(|w| w.to_string()).collect();
                 polycbf(&args, scratch.path());
+            }
+            // `ROBOTS=50 scripts/replicas-run`: the environment before the script.
+            [first, .., script] if first.contains('=') && script.starts_with("scripts/") => {
+                assert!(workspace().join(script).is_file(), "{script} is not there");
+            }
+            [dir] if dir.ends_with('/') => {
+                assert!(workspace().join(dir).is_dir(), "{dir} is not there");
             }
             [script, ..] if script.starts_with("scripts/") => {
                 assert!(workspace().join(script).is_file(), "{script} is not there");
