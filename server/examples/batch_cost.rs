@@ -614,15 +614,8 @@ fn replica_costs(
     (payload, message): (&[u8], &[u8]),
 ) -> anyhow::Result<()> {
     let err = |e: polycbf_proto::ErrorBody| anyhow::anyhow!("{}", e.message);
-    let table = fleet.map("warehouse");
-    let median = |mut ns: Vec<f64>| {
-        ns.sort_by(f64::total_cmp);
-        ns[ns.len() / 2]
-    };
-    let (mut flush, mut take) = (Vec::new(), Vec::new());
-    let mut made = 0;
-    for _ in 0..200 {
-        let start = Instant::now();
+    // This replica's batch, received at `start`.
+    let batch = |start: Instant| {
         handle_batch(
             store,
             fleet,
@@ -632,7 +625,19 @@ fn replica_costs(
             payload,
             start,
         )
-        .map_err(err)?;
+        .map(drop)
+        .map_err(err)
+    };
+    let table = fleet.map("warehouse");
+    let median = |mut ns: Vec<f64>| {
+        ns.sort_by(f64::total_cmp);
+        ns[ns.len() / 2]
+    };
+    let (mut flush, mut take) = (Vec::new(), Vec::new());
+    let mut made = 0;
+    for _ in 0..200 {
+        let start = Instant::now();
+        batch(start)?;
         let since = start - Duration::from_micros(1);
         let t = Instant::now();
         let now = Instant::now();
@@ -658,17 +663,7 @@ fn replica_costs(
     );
     // An entry's bytes on the wire: a fleet message of 200 of this replica's entries.
     let since = Instant::now();
-    let start = Instant::now();
-    handle_batch(
-        store,
-        fleet,
-        pool,
-        "warehouse",
-        Format::Postcard,
-        payload,
-        start,
-    )
-    .map_err(err)?;
+    batch(Instant::now())?;
     let mut entries = polycbf_proto::Format::Postcard
         .decode::<polycbf_proto::FleetEntries>(
             &replica::fleet_messages(
