@@ -42,3 +42,4 @@ pub mod model;
 pub mod nominal;
 pub mod qp;
 pub mod sim;
+pub mod space;

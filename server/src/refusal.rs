@@ -13,7 +13,7 @@
 //! | `ParamError::OutOfRange` with a NaN or infinite value (the fleet's `robot_d_safe`,
 //!   `fleet_ttl_s` and an agent's `ttl_s` included) | `non_finite` |
 //! | any other `ParamError` | `bad_params` (its `Model` case: the model error's code) |
-//! | `SdError::NonFinitePose` | `non_finite` |
+//! | `SdError::NonFinitePose`, `NonFiniteSpatialPose` | `non_finite` |
 //! | `SdError::Solver` | `internal` |
 //! | `BarrierError::Mover`, `BarrierError::UnknownObstacle` (built by the server) | `internal` |
 //!
@@ -89,7 +89,9 @@ impl Refusal for ParamError {
 impl Refusal for SdError {
     fn code(&self) -> ErrorCode {
         match self {
-            SdError::NonFinitePose { .. } => ErrorCode::NonFinite,
+            SdError::NonFinitePose { .. } | SdError::NonFiniteSpatialPose(_) => {
+                ErrorCode::NonFinite
+            }
             SdError::Solver { .. } => ErrorCode::Internal,
         }
     }

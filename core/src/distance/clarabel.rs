@@ -27,7 +27,7 @@ fn settings(equilibrate: bool) -> DefaultSettings<f64> {
         .expect("fixed settings are valid")
 }
 
-fn solved(status: SolverStatus) -> bool {
+pub(crate) fn solved(status: SolverStatus) -> bool {
     matches!(status, SolverStatus::Solved | SolverStatus::AlmostSolved)
 }
 
@@ -47,7 +47,7 @@ fn unfinished(status: SolverStatus) -> bool {
 /// ends unfinished, without. Each way Clarabel has cycled short of even a 1e-8 gap on a
 /// plain one-facet projection, never both ways on one (the saved cases of
 /// `clarabel_matches_exact`).
-fn solve(
+pub(crate) fn solve(
     problem: &'static str,
     p: &CscMatrix<f64>,
     q: &[f64],

@@ -6,7 +6,7 @@
 //! the penetration depth of overlapping ones, `sd = 0` touching. The gradient `∂sd/∂q`
 //! is over `q = (x, y, θ)`; its first two entries are the unit [`SignedDistance::normal`].
 
-mod clarabel;
+pub(crate) mod clarabel;
 mod exact;
 mod inside;
 mod jacobian;
@@ -81,6 +81,9 @@ pub enum SdError {
         /// theta.
         theta: f64,
     },
+    /// A pose in space has a NaN or infinite coordinate, `(x, y, z, qw, qx, qy, qz)`.
+    #[error("the pose {0:?} is not finite")]
+    NonFiniteSpatialPose([f64; 7]),
     /// Clarabel did not solve QP (10) or LP (12).
     #[error("the {problem} solver stopped with status {status}")]
     Solver {

@@ -1,0 +1,457 @@
+//! The signed distance of two convex polyhedra in M_D-space, and its pose gradient by
+//! implicit differentiation of the KKT conditions (eq. 15–17).
+//!
+//! Outside, `z*` is QP (10)'s projection of the origin on the CO, with one to three active
+//! facets (a facet, an edge or a corner of the CO). Inside, it is eq. (13)'s projection on
+//! the facet of least offset, LP (12)'s answer. Either way it is the projection on the
+//! active facets' planes, `min ½ |z|² s.t. A_act z = b_act`, whose KKT conditions
+//! `z + A_actᵀ λ = 0`, `A_act z = b_act` differentiate, per pose coordinate, to
+//!
+//! ```text
+//! [ I      A_actᵀ ] [∂z]     [ (∂A_act)ᵀ λ          ]
+//! [ A_act  0      ] [∂λ] = − [ (∂A_act) z − ∂b_act  ]
+//! ```
+//!
+//! solved by eliminating `∂z`: `(A Aᵀ) ∂λ = −A (∂A)ᵀ λ − (∂b − (∂A) z)`, then
+//! `∂z = −(∂A)ᵀ λ − Aᵀ ∂λ`. With `n` the CO's outward unit normal at `z*` (`−z*/|z*|`
+//! outside, the active facet's normal inside), `∂sd/∂q = −nᵀ ∂z*/∂q`.
+
+use nalgebra::{Matrix3, Matrix3x6, Point3, Vector3, Vector6};
+
+use super::configuration_obstacle::{
+    facet_derivative, facets_into, plane, Facet, FacetDerivative, Feature,
+};
+use super::polyhedron::ConvexPolyhedron;
+use super::pose::{PlacedRobot, Pose};
+use super::projection::{project_origin, Projection};
+use crate::distance::{JacobianMethod, SdError, SdMethod, SdOptions};
+
+/// The facets active at `z*`: one to three, named by the features that make them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ActiveSet {
+    features: [Feature; 3],
+    len: usize,
+}
+
+impl ActiveSet {
+    /// The active facets' features.
+    pub fn features(&self) -> &[Feature] {
+        &self.features[..self.len]
+    }
+
+    /// How many facets are active: 1 (`z*` inside a CO facet, or inside the CO), 2 (on a
+    /// CO edge) or 3 (a CO corner).
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// Never true: some facet is always active.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+}
+
+/// The answer to a signed-distance query between a robot and a polyhedron in space.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SignedDistance {
+    /// `sd(R(q), O)`: distance if disjoint (> 0), minus penetration depth if overlapping.
+    pub sd: f64,
+    /// Critical point `z*` in M_D-space (eq. 10 outside, eq. 13 inside); `|z*| = |sd|`.
+    pub z_star: Vector3<f64>,
+    /// The active constraints at `z*`.
+    pub active: ActiveSet,
+    /// Unit vector, world frame, from the obstacle towards the robot: `∂sd/∂p`, and the
+    /// CO's outward normal at `z*`.
+    pub normal: Vector3<f64>,
+    /// The robot's point (world frame) closest to the obstacle, or deepest inside it.
+    pub witness_robot: Point3<f64>,
+    /// The obstacle's point closest to the robot, or deepest inside it;
+    /// `witness_obstacle − witness_robot = z*`.
+    pub witness_obstacle: Point3<f64>,
+    /// `∂sd/∂q`: `∂sd/∂p` then `∂sd/∂ω` for a world rotation vector `ω`
+    /// (see [`Pose`]).
+    pub grad: Vector6<f64>,
+    /// `∂z*/∂q` (eq. 16).
+    pub dz_dq: Matrix3x6<f64>,
+    /// `∂n/∂q` of [`normal`](Self::normal): the position rows of the Hessian of `sd`.
+    pub normal_dq: Matrix3x6<f64>,
+}
+
+/// The signed distance between two robots, with the gradient for each one's pose.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PosedSignedDistance {
+    /// `sd(R(q), R'(q'))`, the same either way round.
+    pub sd: f64,
+    /// `∂sd/∂q` for the first robot.
+    pub grad: Vector6<f64>,
+    /// `∂sd/∂q'` for the other.
+    pub grad_other: Vector6<f64>,
+}
+
+/// Signed distance between `robot` (body frame) at `pose` and `obstacle` (world frame),
+/// with its pose gradient.
+///
+/// ```
+/// use polycbf_core::space::{signed_distance, ConvexPolyhedron, Pose};
+/// use polycbf_core::SdOptions;
+/// let drone = ConvexPolyhedron::cuboid(0.3, 0.3, 0.1).unwrap();
+/// let wall = ConvexPolyhedron::cuboid(0.1, 2.0, 2.0).unwrap();
+/// let sd = signed_distance(&drone, &Pose::from_yaw([-1.0, 0.0, 0.0], 0.0), &wall, &SdOptions::default()).unwrap();
+/// assert!((sd.sd - 0.6).abs() < 1e-12);
+/// assert!((sd.grad[0] + 1.0).abs() < 1e-12); // moving towards the wall closes the gap
+/// ```
+pub fn signed_distance(
+    robot: &ConvexPolyhedron,
+    pose: &Pose,
+    obstacle: &ConvexPolyhedron,
+    options: &SdOptions,
+) -> Result<SignedDistance, SdError> {
+    let placed = PlacedRobot::new(robot, *pose);
+    let mut facets = Vec::new();
+    signed_distance_placed(&placed, obstacle, options, &mut facets)
+}
+
+/// [`signed_distance`] for a robot already placed, with a facet buffer the caller keeps
+/// across queries.
+pub fn signed_distance_placed(
+    robot: &PlacedRobot<'_>,
+    obstacle: &ConvexPolyhedron,
+    options: &SdOptions,
+    facets: &mut Vec<Facet>,
+) -> Result<SignedDistance, SdError> {
+    let q = robot.pose.to_array();
+    if q.iter().any(|c| !c.is_finite()) {
+        return Err(SdError::NonFiniteSpatialPose(q));
+    }
+    facets_into(robot, obstacle, facets);
+    let critical = match options.method {
+        SdMethod::Exact => exact(facets)?,
+        SdMethod::Clarabel => super::clarabel::critical_point(facets)?,
+    };
+    Ok(answer(robot, obstacle, facets, &critical, options.jacobian))
+}
+
+/// Signed distance between two robots, each at its pose, with both gradients. Each side's
+/// gradient is the other taken as the obstacle, placed in the world.
+pub fn signed_distance_posed(
+    robot: &ConvexPolyhedron,
+    pose: &Pose,
+    other: &ConvexPolyhedron,
+    other_pose: &Pose,
+    options: &SdOptions,
+) -> Result<PosedSignedDistance, SdError> {
+    let first = signed_distance(robot, pose, &other.transformed(other_pose), options)?;
+    let second = signed_distance(other, other_pose, &robot.transformed(pose), options)?;
+    Ok(PosedSignedDistance {
+        sd: first.sd,
+        grad: first.grad,
+        grad_other: second.grad,
+    })
+}
+
+/// `z*`, the active facets and their multipliers (eq. 10 outside, eq. 12–13 inside).
+pub(crate) struct Critical {
+    pub z: Vector3<f64>,
+    pub active: [usize; 3],
+    pub lambda: [f64; 3],
+    pub len: usize,
+    pub inside: bool,
+}
+
+impl Critical {
+    /// Inside: eq. (13), the projection on facet `k`, the one of least offset.
+    pub(crate) fn depth(facets: &[Facet], k: usize) -> Self {
+        let f = &facets[k];
+        Self {
+            z: f.a * f.b,
+            active: [k, 0, 0],
+            // z + λ a = 0 with z = b a.
+            lambda: [-f.b, 0.0, 0.0],
+            len: 1,
+            inside: true,
+        }
+    }
+}
+
+fn exact(facets: &[Facet]) -> Result<Critical, SdError> {
+    let (least, b) = facets
+        .iter()
+        .enumerate()
+        .map(|(k, f)| (k, f.b))
+        .min_by(|x, y| x.1.total_cmp(&y.1))
+        .expect("a CO has facets");
+    if b >= 0.0 {
+        return Ok(Critical::depth(facets, least));
+    }
+    let Projection {
+        z,
+        active,
+        lambda,
+        len,
+    } = project_origin(facets).ok_or(SdError::Solver {
+        problem: "QP (10)",
+        status: "the active-set method stalled".to_owned(),
+    })?;
+    Ok(Critical {
+        z,
+        active,
+        lambda,
+        len,
+        inside: false,
+    })
+}
+
+fn answer(
+    robot: &PlacedRobot<'_>,
+    obstacle: &ConvexPolyhedron,
+    facets: &[Facet],
+    c: &Critical,
+    method: JacobianMethod,
+) -> SignedDistance {
+    let active: Vec<&Facet> = c.active[..c.len].iter().map(|&k| &facets[k]).collect();
+    let distance = c.z.norm();
+    let normal = if c.inside || c.len == 1 || distance == 0.0 {
+        active[0].a
+    } else {
+        -c.z / distance
+    };
+    let sd = if c.inside { -distance } else { distance };
+    let derivatives: Vec<FacetDerivative> = active
+        .iter()
+        .map(|f| match method {
+            JacobianMethod::Analytic => facet_derivative(robot, obstacle, f),
+            JacobianMethod::CentralDifference { step } => {
+                numeric_derivative(robot, obstacle, f, step)
+            }
+        })
+        .collect();
+    let dz = critical_point_jacobian(&active, &derivatives, &c.lambda[..c.len], &c.z);
+    let grad = (-normal.transpose() * dz).transpose();
+    let normal_dq = if c.inside || c.len == 1 || distance == 0.0 {
+        derivatives[0].0
+    } else {
+        -(Matrix3::identity() - normal * normal.transpose()) * dz / distance
+    };
+    let (witness_robot, witness_obstacle) = witnesses(robot, obstacle, &active, &c.z);
+    let mut features = [active[0].feature; 3];
+    for (slot, f) in features.iter_mut().zip(&active) {
+        *slot = f.feature;
+    }
+    SignedDistance {
+        sd,
+        z_star: c.z,
+        active: ActiveSet {
+            features,
+            len: c.len,
+        },
+        normal,
+        witness_robot,
+        witness_obstacle,
+        grad,
+        dz_dq: dz,
+        normal_dq,
+    }
+}
+
+/// `∂z*/∂q` from the KKT system of the module's documentation.
+fn critical_point_jacobian(
+    active: &[&Facet],
+    derivatives: &[FacetDerivative],
+    lambda: &[f64],
+    z: &Vector3<f64>,
+) -> Matrix3x6<f64> {
+    let k = active.len();
+    let mut dz = Matrix3x6::zeros();
+    // A Aᵀ, k × k, and its inverse (the active normals are independent: the active-set
+    // method keeps them so, and inside there is one).
+    let mut gram = [[0.0; 3]; 3];
+    for i in 0..k {
+        for j in 0..k {
+            gram[i][j] = active[i].a.dot(&active[j].a);
+        }
+    }
+    let inverse = invert(&gram, k);
+    for col in 0..6 {
+        let da_lambda: Vector3<f64> = (0..k)
+            .map(|i| derivatives[i].0.column(col) * lambda[i])
+            .sum();
+        // rhs_i = −a_i · (∂A)ᵀλ − (∂b_i − ∂a_i · z)
+        let mut rhs = [0.0; 3];
+        for i in 0..k {
+            let s = derivatives[i].1[col] - derivatives[i].0.column(col).dot(z);
+            rhs[i] = -active[i].a.dot(&da_lambda) - s;
+        }
+        let mut column = -da_lambda;
+        for i in 0..k {
+            let dlambda: f64 = (0..k).map(|j| inverse[i][j] * rhs[j]).sum();
+            column -= active[i].a * dlambda;
+        }
+        dz.set_column(col, &column);
+    }
+    dz
+}
+
+/// The inverse of the leading `k × k` block of a symmetric positive definite Gram matrix.
+fn invert(g: &[[f64; 3]; 3], k: usize) -> [[f64; 3]; 3] {
+    let mut out = [[0.0; 3]; 3];
+    match k {
+        1 => out[0][0] = 1.0 / g[0][0],
+        2 => {
+            let det = g[0][0] * g[1][1] - g[0][1] * g[1][0];
+            out[0][0] = g[1][1] / det;
+            out[1][1] = g[0][0] / det;
+            out[0][1] = -g[0][1] / det;
+            out[1][0] = -g[1][0] / det;
+        }
+        _ => {
+            let m = Matrix3::from_fn(|i, j| g[i][j]);
+            let inv = m.try_inverse().unwrap_or_else(Matrix3::zeros);
+            for (i, row) in out.iter_mut().enumerate() {
+                for (j, v) in row.iter_mut().enumerate() {
+                    *v = inv[(i, j)];
+                }
+            }
+        }
+    }
+    out
+}
+
+/// `(robot's point, obstacle's point)` with `obstacle − robot = z*`: from an active facet
+/// that names a corner of one body, else from the closest points of an edge pair's lines.
+fn witnesses(
+    robot: &PlacedRobot<'_>,
+    obstacle: &ConvexPolyhedron,
+    active: &[&Facet],
+    z: &Vector3<f64>,
+) -> (Point3<f64>, Point3<f64>) {
+    let w = robot.vertices();
+    let o = obstacle.vertices();
+    for f in active {
+        if let Feature::ObstacleFace { robot_vertex, .. } = f.feature {
+            return (w[robot_vertex], w[robot_vertex] + z);
+        }
+    }
+    for f in active {
+        if let Feature::RobotFace {
+            obstacle_vertex, ..
+        } = f.feature
+        {
+            return (o[obstacle_vertex] - z, o[obstacle_vertex]);
+        }
+    }
+    let Feature::Edges {
+        obstacle_edge,
+        robot_edge,
+        ..
+    } = active[0].feature
+    else {
+        unreachable!("the other kinds returned above");
+    };
+    let e = obstacle.edges()[obstacle_edge];
+    let g = robot.shape.edges()[robot_edge];
+    let u = o[e.end] - o[e.start];
+    let v = w[g.end] - w[g.start];
+    // z = (o_e + s u) − (w_g + t v): solve s u − t v = z − (o_e − w_g) in least squares.
+    let d = z - (o[e.start] - w[g.start]);
+    let (uu, uv, vv) = (u.dot(&u), u.dot(&v), v.dot(&v));
+    let (du, dv) = (d.dot(&u), d.dot(&v));
+    let det = uu * vv - uv * uv;
+    let s = if det > 0.0 {
+        (du * vv - dv * uv) / det
+    } else {
+        0.0
+    };
+    let point = o[e.start] + u * s;
+    (point - z, point)
+}
+
+/// `(∂a/∂q, ∂b/∂q)` of one facet by central differences of its plane, the features held.
+fn numeric_derivative(
+    robot: &PlacedRobot<'_>,
+    obstacle: &ConvexPolyhedron,
+    facet: &Facet,
+    step: f64,
+) -> FacetDerivative {
+    let mut da = Matrix3x6::zeros();
+    let mut db = Vector6::zeros();
+    for c in 0..6 {
+        let mut delta = Vector6::zeros();
+        delta[c] = step;
+        let plus = PlacedRobot::new(robot.shape, robot.pose.perturbed(&delta));
+        let minus = PlacedRobot::new(robot.shape, robot.pose.perturbed(&-delta));
+        let (ap, bp) = plane(&plus, obstacle, facet.feature);
+        let (am, bm) = plane(&minus, obstacle, facet.feature);
+        da.set_column(c, &((ap - am) / (2.0 * step)));
+        db[c] = (bp - bm) / (2.0 * step);
+    }
+    (da, db)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn box_pair(robot_at: [f64; 3], quaternion: [f64; 4]) -> SignedDistance {
+        let robot = ConvexPolyhedron::cuboid(0.5, 0.5, 0.5).unwrap();
+        let obstacle = ConvexPolyhedron::cuboid(1.0, 1.0, 1.0).unwrap();
+        let pose = Pose::new(robot_at, quaternion).unwrap();
+        signed_distance(&robot, &pose, &obstacle, &SdOptions::default()).unwrap()
+    }
+
+    #[test]
+    fn boxes_face_to_face_edge_to_edge_and_corner_to_corner() {
+        let face = box_pair([2.5, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0]);
+        assert!((face.sd - 1.0).abs() < 1e-12);
+        // Face to face, sd is not differentiable under rotation (either way round brings a
+        // corner nearer): only the translation part is fixed.
+        assert!((face.grad.fixed_rows::<3>(0) - Vector3::x()).amax() < 1e-12);
+        let corner = box_pair([2.5, 2.5, 2.5], [1.0, 0.0, 0.0, 0.0]);
+        assert!((corner.sd - 3f64.sqrt()).abs() < 1e-12);
+        assert_eq!(corner.active.len(), 3);
+        let edge = box_pair([2.5, 2.5, 0.0], [1.0, 0.0, 0.0, 0.0]);
+        assert!((edge.sd - 2f64.sqrt()).abs() < 1e-12);
+        let inside = box_pair([1.25, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0]);
+        assert!((inside.sd + 0.25).abs() < 1e-12);
+        assert!((inside.grad[0] - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_gradient_matches_central_differences_of_sd() {
+        let robot = ConvexPolyhedron::cuboid(0.5, 0.3, 0.2).unwrap();
+        let obstacle = ConvexPolyhedron::new(&[
+            [1.0, 0.1, -0.3],
+            [2.2, 0.0, 0.1],
+            [1.5, 1.1, 0.0],
+            [1.6, 0.4, 1.2],
+            [1.4, -0.6, 0.7],
+        ])
+        .unwrap();
+        for (at, q) in [
+            ([0.1, 0.2, -0.1], [0.9, 0.2, -0.3, 0.25]),
+            ([0.6, 0.3, 0.3], [0.7, 0.1, 0.5, -0.2]),
+            ([1.4, 0.3, 0.3], [0.3, 0.8, -0.1, 0.2]),
+            ([-0.5, 0.8, 0.9], [0.5, 0.5, 0.5, 0.5]),
+        ] {
+            let pose = Pose::normalized(at, q);
+            let sd = signed_distance(&robot, &pose, &obstacle, &SdOptions::default()).unwrap();
+            let h = 1e-6;
+            for c in 0..6 {
+                let mut d = Vector6::zeros();
+                d[c] = h;
+                let f = |p: Pose| {
+                    signed_distance(&robot, &p, &obstacle, &SdOptions::default())
+                        .unwrap()
+                        .sd
+                };
+                let fd = (f(pose.perturbed(&d)) - f(pose.perturbed(&-d))) / (2.0 * h);
+                assert!(
+                    (fd - sd.grad[c]).abs() < 1e-6,
+                    "sd {} coordinate {c}: {} vs fd {fd}",
+                    sd.sd,
+                    sd.grad[c]
+                );
+            }
+            assert!((sd.witness_obstacle - sd.witness_robot - sd.z_star).norm() < 1e-12);
+        }
+    }
+}
