@@ -1,9 +1,11 @@
 //! `polycbf sdf`: signed distance and pose gradient for JSON-lines cases, a robot against
-//! an obstacle in the world or against another posed polygon.
+//! an obstacle in the world or against another posed body, in the plane (polygons, poses
+//! `[x, y, theta]`) or in space (polyhedra, poses `[x, y, z, qw, qx, qy, qz]`).
 
 use std::io::{BufRead, Write};
 
 use anyhow::{anyhow, bail, Context};
+use polycbf_core::space;
 use polycbf_core::{
     signed_distance, signed_distance_posed, ConvexPolygon, Pose, PosedSignedDistance, SdMethod,
     SdOptions, SignedDistance,
@@ -15,35 +17,43 @@ use serde::Serialize;
 /// vertices in the world or another polygon's vertices in its body frame and its pose.
 #[derive(Debug)]
 enum Case {
-    Obstacle(ObstacleCase),
-    Posed(PosedCase),
+    Obstacle(ObstacleCase<[f64; 2], [f64; 3]>),
+    Posed(PosedCase<[f64; 2], [f64; 3]>),
+    SpaceObstacle(ObstacleCase<[f64; 3], [f64; 7]>),
+    SpacePosed(PosedCase<[f64; 3], [f64; 7]>),
 }
 
-/// A robot against an obstacle in the world.
+/// A robot against an obstacle in the world, points `P` and poses `Q`.
 #[derive(Debug)]
-struct ObstacleCase {
-    robot: Vec<[f64; 2]>,
-    pose: [f64; 3],
-    obstacle: Vec<[f64; 2]>,
+struct ObstacleCase<P, Q> {
+    robot: Vec<P>,
+    pose: Q,
+    obstacle: Vec<P>,
 }
 
-/// A robot against another posed polygon (both in their body frames).
+/// A robot against another posed body (both in their body frames).
 #[derive(Debug)]
-struct PosedCase {
-    robot: Vec<[f64; 2]>,
-    pose: [f64; 3],
-    other: Vec<[f64; 2]>,
-    other_pose: [f64; 3],
+struct PosedCase<P, Q> {
+    robot: Vec<P>,
+    pose: Q,
+    other: Vec<P>,
+    other_pose: Q,
 }
 
 /// The fields of a case against an obstacle in the world.
 const OBSTACLE_FIELDS: [&str; 3] = ["robot", "pose", "obstacle"];
 /// The fields of a case against another posed polygon.
 const POSED_FIELDS: [&str; 4] = ["robot", "pose", "other", "other_pose"];
-/// What a field of vertices holds.
+/// What a field of vertices holds, in the plane.
 const POINTS: &str = "a list of [x, y]";
-/// What a field of a pose holds.
+/// What a field of a pose holds, in the plane.
 const POSE: &str = "[x, y, theta]";
+/// What a field of vertices holds, in space.
+const SPACE_POINTS: &str = "a list of [x, y, z]";
+/// What a field of a pose holds, in space.
+const SPACE_POSE: &str = "[x, y, z, qw, qx, qy, qz]";
+/// What a pose holds, either way.
+const ANY_POSE: &str = "[x, y, theta] (in the plane) or [x, y, z, qw, qx, qy, qz] (in space)";
 
 impl Case {
     /// Reads one line. An error says what the line lacks or has wrong: it is not JSON or
@@ -72,21 +82,43 @@ impl Case {
                 listed(&POSED_FIELDS),
             );
         }
-        let robot = field(&fields, "robot", POINTS)?;
-        let pose = field(&fields, "pose", POSE)?;
-        Ok(if posed {
-            Case::Posed(PosedCase {
-                robot,
-                pose,
-                other: field(&fields, "other", POINTS)?,
-                other_pose: field(&fields, "other_pose", POSE)?,
-            })
-        } else {
-            Case::Obstacle(ObstacleCase {
-                robot,
-                pose,
-                obstacle: field(&fields, "obstacle", POINTS)?,
-            })
+        // The pose's length says the dimension: 3 numbers in the plane, 7 in space.
+        let in_space = match fields.get("pose") {
+            Some(serde_json::Value::Array(q)) if q.len() == 7 => true,
+            Some(serde_json::Value::Array(q)) if q.len() == 3 => false,
+            Some(_) => bail!("`pose` is not {ANY_POSE}"),
+            None => bail!("missing field `pose` ({ANY_POSE})"),
+        };
+        Ok(match (in_space, posed) {
+            (false, true) => Case::Posed(PosedCase::read(&fields, POINTS, POSE)?),
+            (false, false) => Case::Obstacle(ObstacleCase::read(&fields, POINTS, POSE)?),
+            (true, true) => Case::SpacePosed(PosedCase::read(&fields, SPACE_POINTS, SPACE_POSE)?),
+            (true, false) => {
+                Case::SpaceObstacle(ObstacleCase::read(&fields, SPACE_POINTS, SPACE_POSE)?)
+            }
+        })
+    }
+}
+
+type Fields = serde_json::Map<String, serde_json::Value>;
+
+impl<P: DeserializeOwned, Q: DeserializeOwned> ObstacleCase<P, Q> {
+    fn read(fields: &Fields, points: &str, pose: &str) -> anyhow::Result<Self> {
+        Ok(Self {
+            robot: field(fields, "robot", points)?,
+            pose: field(fields, "pose", pose)?,
+            obstacle: field(fields, "obstacle", points)?,
+        })
+    }
+}
+
+impl<P: DeserializeOwned, Q: DeserializeOwned> PosedCase<P, Q> {
+    fn read(fields: &Fields, points: &str, pose: &str) -> anyhow::Result<Self> {
+        Ok(Self {
+            robot: field(fields, "robot", points)?,
+            pose: field(fields, "pose", pose)?,
+            other: field(fields, "other", points)?,
+            other_pose: field(fields, "other_pose", pose)?,
         })
     }
 }
@@ -155,23 +187,86 @@ impl From<&PosedSignedDistance> for Answer {
     }
 }
 
-fn answer(line: &str, options: &SdOptions) -> anyhow::Result<Answer> {
+/// One output line in space: `grad` is `∂sd/∂p` then `∂sd/∂ω` for a world rotation vector
+/// `ω` (`R ← exp([ω]×) R`), six numbers.
+#[derive(Debug, Serialize)]
+struct SpaceAnswer {
+    sd: f64,
+    z: [f64; 3],
+    grad: [f64; 6],
+    #[serde(skip_serializing_if = "Option::is_none")]
+    grad_other: Option<[f64; 6]>,
+    normal: [f64; 3],
+    witness_robot: [f64; 3],
+    witness_obstacle: [f64; 3],
+}
+
+impl From<&space::SignedDistance> for SpaceAnswer {
+    fn from(s: &space::SignedDistance) -> Self {
+        Self {
+            sd: s.sd,
+            z: s.z_star.into(),
+            grad: s.grad.into(),
+            grad_other: None,
+            normal: s.normal.into(),
+            witness_robot: s.witness_robot.coords.into(),
+            witness_obstacle: s.witness_obstacle.coords.into(),
+        }
+    }
+}
+
+impl From<&space::PosedSignedDistance> for SpaceAnswer {
+    fn from(s: &space::PosedSignedDistance) -> Self {
+        Self {
+            sd: s.sd,
+            z: s.z_star.into(),
+            grad: s.grad.into(),
+            grad_other: Some(s.grad_other.into()),
+            normal: s.normal.into(),
+            witness_robot: s.witness_robot.coords.into(),
+            witness_obstacle: s.witness_other.coords.into(),
+        }
+    }
+}
+
+fn space_pose(name: &str, [x, y, z, qw, qx, qy, qz]: [f64; 7]) -> anyhow::Result<space::Pose> {
+    space::Pose::new([x, y, z], [qw, qx, qy, qz]).with_context(|| format!("`{name}`"))
+}
+
+/// The answer to one line, as its JSON.
+fn answer(line: &str, options: &SdOptions) -> anyhow::Result<String> {
     let pose = |[x, y, theta]: [f64; 3]| Pose::new(x, y, theta);
-    match Case::read(line)? {
+    let json = match Case::read(line)? {
         Case::Obstacle(case) => {
             let robot = ConvexPolygon::new(&case.robot).context("robot")?;
             let obstacle = ConvexPolygon::new(&case.obstacle).context("obstacle")?;
             let sd = signed_distance(&robot, pose(case.pose), &obstacle, options)?;
-            Ok(Answer::from(&sd))
+            serde_json::to_string(&Answer::from(&sd))?
         }
         Case::Posed(case) => {
             let robot = ConvexPolygon::new(&case.robot).context("robot")?;
             let other = ConvexPolygon::new(&case.other).context("other")?;
             let (q, q_other) = (pose(case.pose), pose(case.other_pose));
             let sd = signed_distance_posed(&robot, q, &other, q_other, options)?;
-            Ok(Answer::from(&sd))
+            serde_json::to_string(&Answer::from(&sd))?
         }
-    }
+        Case::SpaceObstacle(case) => {
+            let robot = space::ConvexPolyhedron::new(&case.robot).context("robot")?;
+            let obstacle = space::ConvexPolyhedron::new(&case.obstacle).context("obstacle")?;
+            let pose = space_pose("pose", case.pose)?;
+            let sd = space::signed_distance(&robot, &pose, &obstacle, options)?;
+            serde_json::to_string(&SpaceAnswer::from(&sd))?
+        }
+        Case::SpacePosed(case) => {
+            let robot = space::ConvexPolyhedron::new(&case.robot).context("robot")?;
+            let other = space::ConvexPolyhedron::new(&case.other).context("other")?;
+            let pose = space_pose("pose", case.pose)?;
+            let other_pose = space_pose("other_pose", case.other_pose)?;
+            let sd = space::signed_distance_posed(&robot, &pose, &other, &other_pose, options)?;
+            serde_json::to_string(&SpaceAnswer::from(&sd))?
+        }
+    };
+    Ok(json)
 }
 
 /// Answers every non-blank line of `input` on `output`; returns how many lines failed.
@@ -187,7 +282,7 @@ pub fn run(input: impl BufRead, mut output: impl Write, method: SdMethod) -> any
             continue;
         }
         let out = match answer(&line, &options) {
-            Ok(a) => serde_json::to_string(&a)?,
+            Ok(a) => a,
             Err(e) => {
                 failed += 1;
                 serde_json::json!({"line": index + 1, "error": format!("{e:#}")}).to_string()
@@ -278,6 +373,69 @@ mod tests {
             assert_eq!(answer["line"], k + 1);
             let error = answer["error"].as_str().unwrap();
             assert!(error.contains(says), "line {}: {error}", k + 1);
+        }
+    }
+
+    /// Lines in space: a drone box 1 m from a wall, by both methods; a turn towards the wall
+    /// brings its corner nearer; a posed other box; bad space lines name what is wrong.
+    #[test]
+    fn space_lines_answer_six_numbers() {
+        let cube = |h: f64| -> String {
+            let mut c = Vec::new();
+            for x in [-h, h] {
+                for y in [-h, h] {
+                    for z in [-h, h] {
+                        c.push(format!("[{x},{y},{z}]"));
+                    }
+                }
+            }
+            format!("[{}]", c.join(","))
+        };
+        let (small, big) = (cube(0.5), cube(1.0));
+        let lines = [
+            format!(r#"{{"robot": {small}, "pose": [2.5,0,0,1,0,0,0], "obstacle": {big}}}"#),
+            format!(
+                r#"{{"robot": {small}, "pose": [0,0,0,1,0,0,0], "other": {big}, "other_pose": [2.5,0,0,1,0,0,0]}}"#
+            ),
+            format!(r#"{{"robot": {small}, "pose": [2.5,0,0,2,0,0,0], "obstacle": {big}}}"#),
+            format!(
+                r#"{{"robot": [[0,0,0],[1,0,0],[0,1,0],[1,1,0]], "pose": [2.5,0,0,1,0,0,0], "obstacle": {big}}}"#
+            ),
+            format!(r#"{{"robot": {small}, "pose": [2.5,0,0,1,0,0], "obstacle": {big}}}"#),
+            format!(
+                r#"{{"robot": [[0,0],[1,0],[0,1]], "pose": [2.5,0,0,1,0,0,0], "obstacle": {big}}}"#
+            ),
+        ];
+        let input: String = lines.iter().map(|l| format!("{l}\n")).collect();
+        for method in [SdMethod::Exact, SdMethod::Clarabel] {
+            let mut out = Vec::new();
+            assert_eq!(run(input.as_bytes(), &mut out, method).unwrap(), 4);
+            let out: Vec<serde_json::Value> = String::from_utf8(out)
+                .unwrap()
+                .lines()
+                .map(|l| serde_json::from_str(l).unwrap())
+                .collect();
+            let g = |v: &serde_json::Value, k: usize| v.as_array().unwrap()[k].as_f64().unwrap();
+            // Clarabel's gap tolerance: 1e-7 on sd, 1e-6 on the gradient.
+            assert!((out[0]["sd"].as_f64().unwrap() - 1.0).abs() < 1e-7);
+            assert_eq!(out[0]["grad"].as_array().unwrap().len(), 6);
+            assert!((g(&out[0]["grad"], 0) - 1.0).abs() < 1e-6);
+            assert!((out[1]["sd"].as_f64().unwrap() + 0.0 - 1.0).abs() < 1e-7);
+            assert!((g(&out[1]["grad_other"], 0) - 1.0).abs() < 1e-6);
+            assert!((g(&out[1]["grad"], 0) + 1.0).abs() < 1e-6);
+            let error = |k: usize| out[k]["error"].as_str().unwrap().to_string();
+            assert!(error(2).contains("norm"), "{}", error(2));
+            assert!(
+                error(3).contains("robot") && error(3).contains("flat"),
+                "{}",
+                error(3)
+            );
+            assert!(
+                error(4).contains("[x, y, z, qw, qx, qy, qz]"),
+                "{}",
+                error(4)
+            );
+            assert!(error(5).contains("a list of [x, y, z]"), "{}", error(5));
         }
     }
 

@@ -82,6 +82,14 @@ pub struct SignedDistance {
 pub struct PosedSignedDistance {
     /// `sd(R(q), R'(q'))`, the same either way round.
     pub sd: f64,
+    /// Critical point `z*` with the other robot as the obstacle.
+    pub z_star: Vector3<f64>,
+    /// Unit vector from the other robot towards this one.
+    pub normal: Vector3<f64>,
+    /// This robot's point closest to (or deepest in) the other.
+    pub witness_robot: Point3<f64>,
+    /// The other's point closest to (or deepest in) this robot.
+    pub witness_other: Point3<f64>,
     /// `∂sd/∂q` for the first robot.
     pub grad: Vector6<f64>,
     /// `∂sd/∂q'` for the other.
@@ -144,6 +152,10 @@ pub fn signed_distance_posed(
     let second = signed_distance(other, other_pose, &robot.transformed(pose), options)?;
     Ok(PosedSignedDistance {
         sd: first.sd,
+        z_star: first.z_star,
+        normal: first.normal,
+        witness_robot: first.witness_robot,
+        witness_other: first.witness_obstacle,
         grad: first.grad,
         grad_other: second.grad,
     })
