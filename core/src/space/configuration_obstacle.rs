@@ -18,8 +18,12 @@
 //!
 //! Each facet's offset is the sum of the two supports, so this is exact: it lists every
 //! facet of the CO, and only those (a facet whose plane equals one already listed, as for
-//! parallel faces, is listed once). It costs `O(F_o V_r + F_r V_o + E_o E_r)` for `F`
-//! faces, `V` corners and `E` edges: for two boxes 48 + 48 support dots and 144 arc tests.
+//! parallel faces, is listed once). It costs `O(F_o V_r + F_r V_o + E_o (F_r + E_r))` for
+//! `F` faces, `V` corners and `E` edges: for two boxes 48 + 48 support dots, then per
+//! obstacle edge one dot per robot face, after which a robot edge's arc is rejected by one
+//! product unless its faces' dots differ in sign (144 products, 12 · 6 dots). The facets of
+//! chosen faces only (those through the closest points, see [`super::distance`]) cost the
+//! same per chosen face and edge.
 //!
 //! # Facet derivatives
 //!
@@ -104,10 +108,42 @@ pub fn facets(robot: &PlacedRobot<'_>, obstacle: &ConvexPolyhedron) -> Vec<Facet
 
 /// [`facets`] into a buffer the caller keeps, cleared first.
 pub fn facets_into(robot: &PlacedRobot<'_>, obstacle: &ConvexPolyhedron, out: &mut Vec<Facet>) {
+    facets_of_faces_into(robot, obstacle, ALL_FACES, ALL_FACES, out);
+}
+
+/// A set of a polyhedron's faces by index, bit `k` for face `k`: a hull of at most
+/// [`MAX_POLYHEDRON_VERTICES`](super::MAX_POLYHEDRON_VERTICES) = 64 corners has at most
+/// 2 · 64 − 4 = 124 faces.
+pub(crate) type FaceSet = u128;
+
+/// Every face.
+pub(crate) const ALL_FACES: FaceSet = FaceSet::MAX;
+
+/// Whether face `k` is in `set`.
+#[inline]
+pub(crate) fn has_face(set: FaceSet, k: usize) -> bool {
+    set >> k & 1 == 1
+}
+
+/// The facets of the CO made by the features on the chosen faces only: obstacle faces in
+/// `obstacle_faces` (each with the robot's support corner), robot faces in `robot_faces`
+/// (each with the obstacle's), and the edge pairs whose two faces on each side are chosen.
+/// With [`ALL_FACES`] on both sides, every facet (see the module's documentation); with
+/// fewer, a subset of them in the same order, so a polytope that holds the CO.
+pub(crate) fn facets_of_faces_into(
+    robot: &PlacedRobot<'_>,
+    obstacle: &ConvexPolyhedron,
+    obstacle_faces: FaceSet,
+    robot_faces: FaceSet,
+    out: &mut Vec<Facet>,
+) {
     out.clear();
     let w = robot.vertices();
     let o = obstacle.vertices();
     for (face, f) in obstacle.faces().iter().enumerate() {
+        if !has_face(obstacle_faces, face) {
+            continue;
+        }
         let (robot_vertex, reach) = support(w, &-f.normal);
         out.push(Facet {
             a: f.normal,
@@ -115,13 +151,16 @@ pub fn facets_into(robot: &PlacedRobot<'_>, obstacle: &ConvexPolyhedron, out: &m
             feature: Feature::ObstacleFace { face, robot_vertex },
         });
     }
-    let obstacle_faces = out.len();
+    let listed = out.len();
     for face in 0..robot.shape.faces().len() {
+        if !has_face(robot_faces, face) {
+            continue;
+        }
         let m = robot.normal(face);
         let (obstacle_vertex, reach) = support(o, &-m);
         let a = -m;
         let b = robot.offset(face) + reach;
-        let repeated = out[..obstacle_faces]
+        let repeated = out[..listed]
             .iter()
             .any(|g| 1.0 - g.a.dot(&a) <= SAME_PLANE_EPS);
         if !repeated {
@@ -135,28 +174,40 @@ pub fn facets_into(robot: &PlacedRobot<'_>, obstacle: &ConvexPolyhedron, out: &m
             });
         }
     }
+    let robot_normals = &robot.normals;
     let robot_edges = robot.shape.edges();
-    // Per robot edge: its mirrored arc's ends C = −m_left, D = −m_right, and D × C.
-    let arcs: Vec<(Vector3<f64>, Vector3<f64>, Vector3<f64>)> = robot_edges
-        .iter()
-        .map(|g| {
-            let c = -robot.normal(g.left);
-            let d = -robot.normal(g.right);
-            (c, d, d.cross(&c))
-        })
-        .collect();
-    let obstacle_faces = obstacle.faces();
+    let obstacle_face_list = obstacle.faces();
+    // Per obstacle edge, `m_k · (B × A)` for every robot face `k`: the mirrored arc of a
+    // robot edge meets the great circle of the obstacle edge's arc exactly when its two
+    // faces' values differ in sign, so most pairs are rejected by one product.
+    let mut across = [0.0; 2 * super::MAX_POLYHEDRON_VERTICES];
     for (obstacle_edge, e) in obstacle.edges().iter().enumerate() {
-        let a_end = obstacle_faces[e.left].normal;
-        let b_end = obstacle_faces[e.right].normal;
+        if !(has_face(obstacle_faces, e.left) && has_face(obstacle_faces, e.right)) {
+            continue;
+        }
+        let a_end = obstacle_face_list[e.left].normal;
+        let b_end = obstacle_face_list[e.right].normal;
         let bxa = b_end.cross(&a_end);
         let u = o[e.end] - o[e.start];
-        for (robot_edge, (g, (c_end, d_end, dxc))) in robot_edges.iter().zip(&arcs).enumerate() {
-            let cba = c_end.dot(&bxa);
-            let dba = d_end.dot(&bxa);
-            let adc = a_end.dot(dxc);
-            let bdc = b_end.dot(dxc);
-            if !(cba * dba < 0.0 && adc * bdc < 0.0 && cba * bdc > 0.0) {
+        for (k, m) in robot_normals.iter().enumerate() {
+            across[k] = m.dot(&bxa);
+        }
+        for (robot_edge, g) in robot_edges.iter().enumerate() {
+            // The mirrored arc's ends C = −m_left, D = −m_right.
+            let (cba, dba) = (-across[g.left], -across[g.right]);
+            let crosses_circle = cba * dba < 0.0;
+            if !crosses_circle {
+                continue;
+            }
+            if !(has_face(robot_faces, g.left) && has_face(robot_faces, g.right)) {
+                continue;
+            }
+            let c_end = -robot_normals[g.left];
+            let d_end = -robot_normals[g.right];
+            let dxc = d_end.cross(&c_end);
+            let adc = a_end.dot(&dxc);
+            let bdc = b_end.dot(&dxc);
+            if !(adc * bdc < 0.0 && cba * bdc > 0.0) {
                 continue;
             }
             let wg = w[g.end] - w[g.start];

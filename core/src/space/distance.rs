@@ -15,15 +15,31 @@
 //! solved by eliminating `∂z`: `(A Aᵀ) ∂λ = −A (∂A)ᵀ λ − (∂b − (∂A) z)`, then
 //! `∂z = −(∂A)ᵀ λ − Aᵀ ∂λ`. With `n` the CO's outward unit normal at `z*` (`−z*/|z*|`
 //! outside, the active facet's normal inside), `∂sd/∂q = −nᵀ ∂z*/∂q`.
+//!
+//! # Outside, from the closest points
+//!
+//! The facets active at `z*` are made by features that hold the closest points: write
+//! `z* = o* − r*` with `o* ∈ O`, `r* ∈ R`; a facet `a · z <= b` through `z*` has
+//! `a · o* − a · r* = b = max_O a · o + max_R (−a · r)`, so `o*` is on its obstacle
+//! feature and `r*` on its robot feature, whichever pair `(o*, r*)` is taken. An obstacle
+//! face facet needs `o*` on that face, a robot face facet `r*` on that face, and an edge
+//! pair `o*` on both faces of the obstacle's edge and `r*` on both of the robot's. So when
+//! GJK on the corners finds the bodies apart, QP (10) is solved on the facets of the faces
+//! through GJK's closest points only (within `1e-9` of the bodies' size): a subset of the
+//! facets that holds every active one, whose projection is therefore `z*` itself, and the
+//! same active set. The answer is checked: its witnesses must lie in their bodies (within
+//! `1e-10` of the size), which puts `z*` in the CO; else, and when GJK finds the bodies
+//! touching, overlapping or does not settle, every facet is built.
 
 use nalgebra::{Matrix3, Matrix3x6, Point3, Vector3, Vector6};
 
 use super::configuration_obstacle::{
-    facet_derivative, facets_into, plane, Facet, FacetDerivative, Feature,
+    facet_derivative, facets_into, facets_of_faces_into, plane, FaceSet, Facet, FacetDerivative,
+    Feature,
 };
 use super::polyhedron::ConvexPolyhedron;
 use super::pose::{PlacedRobot, Pose};
-use super::projection::{project_origin, Projection};
+use super::projection::{closest_points, project_origin, Projection};
 use crate::distance::{JacobianMethod, SdError, SdMethod, SdOptions};
 
 /// The facets active at `z*`: one to three, named by the features that make them.
@@ -115,12 +131,13 @@ pub fn signed_distance(
     options: &SdOptions,
 ) -> Result<SignedDistance, SdError> {
     let placed = PlacedRobot::new(robot, *pose);
-    let mut facets = Vec::new();
+    let mut facets = Vec::with_capacity(32);
     signed_distance_placed(&placed, obstacle, options, &mut facets)
 }
 
 /// [`signed_distance`] for a robot already placed, with a facet buffer the caller keeps
-/// across queries.
+/// across queries (left holding the facets the query used: all of the CO's, or, outside,
+/// those of the features at the closest points).
 pub fn signed_distance_placed(
     robot: &PlacedRobot<'_>,
     obstacle: &ConvexPolyhedron,
@@ -131,6 +148,21 @@ pub fn signed_distance_placed(
     if q.iter().any(|c| !c.is_finite()) {
         return Err(SdError::NonFiniteSpatialPose(q));
     }
+    if options.method == SdMethod::Exact {
+        if let Some(out) = outside_near(robot, obstacle, options.jacobian, facets) {
+            return Ok(out);
+        }
+    }
+    from_every_facet(robot, obstacle, options, facets)
+}
+
+/// The answer from the full construction of the CO: QP (10) or LP (12–13) on every facet.
+fn from_every_facet(
+    robot: &PlacedRobot<'_>,
+    obstacle: &ConvexPolyhedron,
+    options: &SdOptions,
+    facets: &mut Vec<Facet>,
+) -> Result<SignedDistance, SdError> {
     facets_into(robot, obstacle, facets);
     let critical = match options.method {
         SdMethod::Exact => exact(facets)?,
@@ -159,6 +191,61 @@ pub fn signed_distance_posed(
         grad: first.grad,
         grad_other: second.grad,
     })
+}
+
+/// How near GJK's closest points a face must pass to be taken, and how far apart the
+/// bodies must be for GJK's answer to be used, as a fraction of the scene's size.
+const NEAR_EPS: f64 = 1e-9;
+
+/// How far outside its body a witness may be for the answer from the closest points'
+/// facets to stand, as a fraction of the scene's size.
+const WITNESS_EPS: f64 = 1e-10;
+
+/// The answer when the bodies are apart, from the facets of the features at GJK's closest
+/// points (see the module's documentation); `None` when the full construction must decide.
+fn outside_near(
+    robot: &PlacedRobot<'_>,
+    obstacle: &ConvexPolyhedron,
+    jacobian: JacobianMethod,
+    facets: &mut Vec<Facet>,
+) -> Option<SignedDistance> {
+    let scale = 1.0 + obstacle.radius() + robot.shape.radius() + robot.pose.position.norm();
+    let near = NEAR_EPS * scale;
+    let points = closest_points(obstacle.vertices(), robot.vertices(), near)?;
+    let mut obstacle_faces: FaceSet = 0;
+    for (k, f) in obstacle.faces().iter().enumerate() {
+        if f.normal.dot(&points.obstacle) >= f.offset - near {
+            obstacle_faces |= 1 << k;
+        }
+    }
+    let robot_face_count = robot.shape.faces().len();
+    let mut robot_faces: FaceSet = 0;
+    for k in 0..robot_face_count {
+        if robot.normal(k).dot(&points.robot) >= robot.offset(k) - near {
+            robot_faces |= 1 << k;
+        }
+    }
+    facets_of_faces_into(robot, obstacle, obstacle_faces, robot_faces, facets);
+    let Projection {
+        z,
+        active,
+        lambda,
+        len,
+    } = project_origin(facets)?;
+    let critical = Critical {
+        z,
+        active,
+        lambda,
+        len,
+        inside: false,
+    };
+    let out = answer(robot, obstacle, facets, &critical, jacobian);
+    let slack = WITNESS_EPS * scale;
+    let in_obstacle = (obstacle.faces().iter())
+        .all(|f| f.normal.dot(&out.witness_obstacle.coords) - f.offset <= slack);
+    let in_robot = (0..robot_face_count)
+        .all(|k| robot.normal(k).dot(&out.witness_robot.coords) - robot.offset(k) <= slack);
+    (in_obstacle && in_robot).then_some(out)
 }
 
 /// `z*`, the active facets and their multipliers (eq. 10 outside, eq. 12–13 inside).
@@ -220,7 +307,11 @@ fn answer(
     c: &Critical,
     method: JacobianMethod,
 ) -> SignedDistance {
-    let active: Vec<&Facet> = c.active[..c.len].iter().map(|&k| &facets[k]).collect();
+    let mut chosen = [&facets[c.active[0]]; 3];
+    for (slot, &k) in chosen.iter_mut().zip(&c.active[..c.len]) {
+        *slot = &facets[k];
+    }
+    let active = &chosen[..c.len];
     let distance = c.z.norm();
     let normal = if c.inside || c.len == 1 || distance == 0.0 {
         active[0].a
@@ -228,25 +319,26 @@ fn answer(
         -c.z / distance
     };
     let sd = if c.inside { -distance } else { distance };
-    let derivatives: Vec<FacetDerivative> = active
-        .iter()
-        .map(|f| match method {
+    let mut derivatives: [FacetDerivative; 3] = [(Matrix3x6::zeros(), Vector6::zeros()); 3];
+    for (slot, f) in derivatives.iter_mut().zip(active) {
+        *slot = match method {
             JacobianMethod::Analytic => facet_derivative(robot, obstacle, f),
             JacobianMethod::CentralDifference { step } => {
                 numeric_derivative(robot, obstacle, f, step)
             }
-        })
-        .collect();
-    let dz = critical_point_jacobian(&active, &derivatives, &c.lambda[..c.len], &c.z);
+        };
+    }
+    let derivatives = &derivatives[..c.len];
+    let dz = critical_point_jacobian(active, derivatives, &c.lambda[..c.len], &c.z);
     let grad = (-normal.transpose() * dz).transpose();
     let normal_dq = if c.inside || c.len == 1 || distance == 0.0 {
         derivatives[0].0
     } else {
         -(Matrix3::identity() - normal * normal.transpose()) * dz / distance
     };
-    let (witness_robot, witness_obstacle) = witnesses(robot, obstacle, &active, &c.z);
+    let (witness_robot, witness_obstacle) = witnesses(robot, obstacle, active, &c.z);
     let mut features = [active[0].feature; 3];
-    for (slot, f) in features.iter_mut().zip(&active) {
+    for (slot, f) in features.iter_mut().zip(active) {
         *slot = f.feature;
     }
     SignedDistance {
@@ -465,5 +557,108 @@ mod tests {
             }
             assert!((sd.witness_obstacle - sd.witness_robot - sd.z_star).norm() < 1e-12);
         }
+    }
+
+    /// A seeded stream of uniforms in [0, 1) (splitmix64).
+    struct Rng(u64);
+
+    impl Rng {
+        fn next(&mut self) -> f64 {
+            self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+            let mut z = self.0;
+            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+        }
+
+        fn unit(&mut self) -> Vector3<f64> {
+            loop {
+                let v = Vector3::new(self.next(), self.next(), self.next()) * 2.0
+                    - Vector3::repeat(1.0);
+                let n = v.norm();
+                if n > 0.1 && n <= 1.0 {
+                    return v / n;
+                }
+            }
+        }
+    }
+
+    /// A box of random extents, or `n` random corners on a sphere (all of them corners).
+    fn random_shape(rng: &mut Rng, n: usize) -> ConvexPolyhedron {
+        if n == 8 {
+            let e = [(); 3].map(|_| 0.1 + 0.9 * rng.next());
+            return ConvexPolyhedron::cuboid(e[0], e[1], e[2]).unwrap();
+        }
+        let r = 0.3 + rng.next();
+        let points: Vec<[f64; 3]> = (0..n)
+            .map(|_| {
+                let u = rng.unit() * r;
+                [u.x, u.y, u.z]
+            })
+            .collect();
+        ConvexPolyhedron::new(&points).unwrap()
+    }
+
+    /// The answer from the closest points' facets is the full construction's: the same
+    /// active features, and `sd`, `z*` and every derivative to 1e-12 (both are exact
+    /// projections on the same facets; the active-set method's path differs, and with it
+    /// the rounding, near 1e-15 of the size). Boxes and random polyhedra of 4 to 20
+    /// corners, 400 pairs at random poses, most apart, some overlapping.
+    #[test]
+    fn the_closest_points_facets_give_the_full_constructions_answer() {
+        let mut rng = Rng(0x0c0f_fee5);
+        let options = SdOptions::default();
+        let (mut near, mut apart) = (0, 0);
+        for case in 0..400 {
+            let n = [8, 4, 6, 12, 20][case % 5];
+            let robot = random_shape(&mut rng, n);
+            let obstacle = random_shape(&mut rng, [8, 20, 5, 8, 10][case % 5]);
+            let d = 3.0 * rng.next();
+            let axis = rng.unit() * std::f64::consts::PI * rng.next();
+            let pose =
+                Pose::identity().perturbed(&Vector6::new(0.0, 0.0, 0.0, axis.x, axis.y, axis.z));
+            let pose = Pose {
+                position: rng.unit() * d,
+                ..pose
+            };
+            let placed = PlacedRobot::new(&robot, pose);
+            let mut buffer = Vec::new();
+            let full = from_every_facet(&placed, &obstacle, &options, &mut buffer).unwrap();
+            let fast = signed_distance(&robot, &pose, &obstacle, &options).unwrap();
+            if full.sd > 0.0 {
+                apart += 1;
+                near += usize::from(
+                    outside_near(&placed, &obstacle, options.jacobian, &mut buffer).is_some(),
+                );
+            }
+            let mut features = fast.active.features().to_vec();
+            let mut expected = full.active.features().to_vec();
+            let key = |f: &Feature| format!("{f:?}");
+            features.sort_by_key(key);
+            expected.sort_by_key(key);
+            assert_eq!(features, expected, "case {case}: sd {}", full.sd);
+            let close = |a: f64, b: f64| (a - b).abs() <= 1e-12 * (1.0 + b.abs());
+            assert!(
+                close(fast.sd, full.sd),
+                "case {case}: {} vs {}",
+                fast.sd,
+                full.sd
+            );
+            for (x, y) in (fast.z_star.iter().chain(&fast.grad).chain(&fast.dz_dq))
+                .chain(&fast.normal_dq)
+                .zip(
+                    (full.z_star.iter().chain(&full.grad).chain(&full.dz_dq))
+                        .chain(&full.normal_dq),
+                )
+            {
+                assert!(close(*x, *y), "case {case}: {x} vs {y}");
+            }
+        }
+        // The closest points' facets answer nearly every pair that is apart.
+        assert!(apart >= 200, "{apart} pairs apart");
+        assert!(
+            near * 100 >= apart * 95,
+            "{near} of {apart} from the closest points"
+        );
     }
 }

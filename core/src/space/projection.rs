@@ -1,14 +1,21 @@
-//! QP (10) in three variables: the projection of the origin on `{ z : a_k · z <= b_k }`,
-//! `min ½ |z|² s.t. A z <= b`, by the dual active-set method of Goldfarb and Idnani with
-//! the Hessian the identity. It starts from the unconstrained minimum `z = 0` and adds the
-//! most violated constraint at a time, dropping one whose multiplier would turn negative,
-//! so it ends, in finitely many steps, with the exact active set and its multipliers.
+//! Projections of the origin on a polytope in three variables.
+//!
+//! QP (10) on the H-representation, `min ½ |z|² s.t. A z <= b`, is solved by the dual
+//! active-set method of Goldfarb and Idnani with the Hessian the identity. It starts from
+//! the unconstrained minimum `z = 0` and adds the most violated constraint at a time,
+//! dropping one whose multiplier would turn negative, so it ends, in finitely many steps,
+//! with the exact active set and its multipliers.
 //!
 //! With `N` the active normals (as columns, in the method's `c · z >= d` form, `c = −a`),
 //! adding constraint `c_p` moves `z` along `H c_p`, `H = I − N (NᵀN)⁻¹ Nᵀ`, and the
 //! multipliers along `−(NᵀN)⁻¹ Nᵀ c_p`.
+//!
+//! [`closest_points`] finds the same point from the corners alone (GJK, with the closest
+//! point of a simplex by Voronoi regions as in Ericson, "Real-Time Collision Detection"
+//! §5.1): not the facets, but a pair of points of the two bodies whose difference it is,
+//! which names the few features whose facets can be active.
 
-use nalgebra::{Matrix3, Vector3};
+use nalgebra::{Matrix3, Point3, Vector3};
 
 use super::configuration_obstacle::Facet;
 
@@ -159,6 +166,198 @@ fn directions(
             Some((Vector3::zeros(), r))
         }
     }
+}
+
+/// The closest points of an obstacle and a robot, both given by their world corners.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct ClosestPoints {
+    /// The obstacle's point `o*`.
+    pub obstacle: Vector3<f64>,
+    /// The robot's point `r*`; `o* − r*` is the CO's point nearest the origin.
+    pub robot: Vector3<f64>,
+}
+
+/// One corner of a GJK simplex: `o_i − r_j` and where it came from.
+#[derive(Debug, Clone, Copy)]
+struct Corner {
+    y: Vector3<f64>,
+    i: usize,
+    j: usize,
+}
+
+/// GJK's steps at most; a polytope pair converges in a handful.
+const GJK_MAX_STEPS: usize = 64;
+
+/// The closest points of `obstacle` and `robot` (their corners), when the two are apart by
+/// more than `apart`; `None` when they are closer, overlap, or GJK does not settle (the
+/// caller then builds every facet). The points are exact to rounding when GJK settles on
+/// the final simplex, which for polytopes it does in finitely many steps.
+pub(crate) fn closest_points(
+    obstacle: &[Point3<f64>],
+    robot: &[Point3<f64>],
+    apart: f64,
+) -> Option<ClosestPoints> {
+    let corner = |i: usize, j: usize| Corner {
+        y: obstacle[i].coords - robot[j].coords,
+        i,
+        j,
+    };
+    let mut simplex = [corner(0, 0); 4];
+    let mut weights = [1.0, 0.0, 0.0, 0.0];
+    let mut len = 1;
+    let mut v = simplex[0].y;
+    for _ in 0..GJK_MAX_STEPS {
+        let vv = v.norm_squared();
+        // The CO's corner least along v: the obstacle's least, minus the robot's most.
+        let (i, _) = super::polyhedron::support(obstacle, &-v);
+        let (j, _) = super::polyhedron::support(robot, &v);
+        let w = corner(i, j);
+        // v · w / |v| bounds the distance from below; v itself from above.
+        let gap = vv - v.dot(&w.y);
+        let known = simplex[..len].iter().any(|c| c.i == i && c.j == j);
+        if gap <= 1e-14 * vv || known {
+            if v.dot(&w.y) <= apart * vv.sqrt() {
+                return None;
+            }
+            let mut point = ClosestPoints {
+                obstacle: Vector3::zeros(),
+                robot: Vector3::zeros(),
+            };
+            for (c, &l) in simplex[..len].iter().zip(&weights) {
+                point.obstacle += obstacle[c.i].coords * l;
+                point.robot += robot[c.j].coords * l;
+            }
+            return Some(point);
+        }
+        simplex[len] = w;
+        len += 1;
+        let (next, next_weights, next_len) = closest_on_simplex(&simplex[..len])?;
+        let progress = next.norm_squared() < vv;
+        if !progress {
+            // No progress (rounding at the floor), or a flat simplex.
+            return None;
+        }
+        v = next;
+        let old = simplex;
+        for k in 0..next_len {
+            simplex[k] = old[next_weights[k].0];
+            weights[k] = next_weights[k].1;
+        }
+        len = next_len;
+    }
+    None
+}
+
+/// The point of the simplex nearest the origin, with the corners that span it (index into
+/// `s`, weight); `None` when the origin is inside a tetrahedron or the simplex is flat.
+#[allow(clippy::type_complexity)]
+fn closest_on_simplex(s: &[Corner]) -> Option<(Vector3<f64>, [(usize, f64); 4], usize)> {
+    let mut out = [(0, 0.0); 4];
+    match s.len() {
+        2 => {
+            let (a, b) = (s[0].y, s[1].y);
+            let ab = b - a;
+            let t = -a.dot(&ab) / ab.norm_squared();
+            Some(if t <= 0.0 {
+                out[0] = (0, 1.0);
+                (a, out, 1)
+            } else if t >= 1.0 {
+                out[0] = (1, 1.0);
+                (b, out, 1)
+            } else {
+                out[0] = (0, 1.0 - t);
+                out[1] = (1, t);
+                (a + ab * t, out, 2)
+            })
+        }
+        3 => {
+            let (z, w, n) = closest_on_triangle(s[0].y, s[1].y, s[2].y);
+            for k in 0..n {
+                out[k] = ([0, 1, 2][w[k].0], w[k].1);
+            }
+            Some((z, out, n))
+        }
+        4 => {
+            let mut best: Option<(Vector3<f64>, [(usize, f64); 4], usize)> = None;
+            for (face, opposite) in [
+                ([0, 1, 2], 3),
+                ([0, 2, 3], 1),
+                ([0, 3, 1], 2),
+                ([1, 3, 2], 0),
+            ] {
+                let [a, b, c] = face.map(|k| s[k].y);
+                let n = (b - a).cross(&(c - a));
+                let origin_side = -a.dot(&n);
+                let opposite_side = (s[opposite].y - a).dot(&n);
+                if origin_side * opposite_side >= 0.0 {
+                    continue;
+                }
+                let (z, w, len) = closest_on_triangle(a, b, c);
+                if best.is_none_or(|(bz, _, _)| z.norm_squared() < bz.norm_squared()) {
+                    let mut mapped = [(0, 0.0); 4];
+                    for k in 0..len {
+                        mapped[k] = (face[w[k].0], w[k].1);
+                    }
+                    best = Some((z, mapped, len));
+                }
+            }
+            best
+        }
+        _ => None,
+    }
+}
+
+/// The point of triangle `abc` nearest the origin, with its corners (0, 1, 2 for a, b, c)
+/// and weights.
+fn closest_on_triangle(
+    a: Vector3<f64>,
+    b: Vector3<f64>,
+    c: Vector3<f64>,
+) -> (Vector3<f64>, [(usize, f64); 3], usize) {
+    let mut w = [(0, 0.0); 3];
+    let (ab, ac) = (b - a, c - a);
+    let (d1, d2) = (-ab.dot(&a), -ac.dot(&a));
+    if d1 <= 0.0 && d2 <= 0.0 {
+        w[0] = (0, 1.0);
+        return (a, w, 1);
+    }
+    let (d3, d4) = (-ab.dot(&b), -ac.dot(&b));
+    if d3 >= 0.0 && d4 <= d3 {
+        w[0] = (1, 1.0);
+        return (b, w, 1);
+    }
+    let vc = d1 * d4 - d3 * d2;
+    if vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0 {
+        let t = d1 / (d1 - d3);
+        w[0] = (0, 1.0 - t);
+        w[1] = (1, t);
+        return (a + ab * t, w, 2);
+    }
+    let (d5, d6) = (-ab.dot(&c), -ac.dot(&c));
+    if d6 >= 0.0 && d5 <= d6 {
+        w[0] = (2, 1.0);
+        return (c, w, 1);
+    }
+    let vb = d5 * d2 - d1 * d6;
+    if vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0 {
+        let t = d2 / (d2 - d6);
+        w[0] = (0, 1.0 - t);
+        w[1] = (2, t);
+        return (a + ac * t, w, 2);
+    }
+    let va = d3 * d6 - d5 * d4;
+    if va <= 0.0 && d4 - d3 >= 0.0 && d5 - d6 >= 0.0 {
+        let t = (d4 - d3) / ((d4 - d3) + (d5 - d6));
+        w[0] = (1, 1.0 - t);
+        w[1] = (2, t);
+        return (b + (c - b) * t, w, 2);
+    }
+    let denom = 1.0 / (va + vb + vc);
+    let (tb, tc) = (vb * denom, vc * denom);
+    w[0] = (0, 1.0 - tb - tc);
+    w[1] = (1, tb);
+    w[2] = (2, tc);
+    (a + ab * tb + ac * tc, w, 3)
 }
 
 #[cfg(test)]
