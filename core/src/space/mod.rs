@@ -31,3 +31,19 @@ pub use distance::{
 };
 pub use polyhedron::{ConvexPolyhedron, Edge, Face, PolyhedronError, MAX_POLYHEDRON_VERTICES};
 pub use pose::{PlacedRobot, Pose, PoseError, QUATERNION_NORM_TOLERANCE};
+
+pub mod filter;
+pub mod model;
+pub mod scenarios;
+pub mod sim;
+
+pub use filter::{
+    clf_cbf_qp, clf_cbf_qp_among, filter, filter_among, space_barriers, HighOrder, SpaceBarrier,
+    SpaceClf, SpaceError, SpaceGeometry, SpaceParams, SpacePeer, SpaceRow, SpaceStep,
+};
+pub use model::SpaceModel;
+pub use scenarios::{flat_drone, recovery, swap8, window};
+pub use sim::{
+    proportional, simulate, SpaceController, SpaceRobot, SpaceRun, SpaceSample, SpaceScenario,
+    DEFAULT_DT,
+};

@@ -51,7 +51,11 @@ pub(crate) fn project_origin(facets: &[Facet]) -> Option<Projection> {
                 continue;
             }
             let s = f.b - f.a.dot(&z);
-            if s < -feas_tol && worst.is_none_or(|(_, w)| s < w) {
+            // Nothing active yet, the origin is outside by less than the tolerance (it
+            // touches): the first constraint is taken at any violation, so the projection
+            // is never empty.
+            let tol = if len == 0 { 0.0 } else { feas_tol };
+            if s < -tol && worst.is_none_or(|(_, w)| s < w) {
                 worst = Some((k, s));
             }
         }
