@@ -44,7 +44,7 @@ pub fn window(geometry: SpaceGeometry) -> SpaceScenario {
         block([x0, -0.5, 1.65], [x1, 0.5, 3.0]),
     ];
     SpaceScenario {
-        name: "window",
+        name: "window".into(),
         robots: vec![SpaceRobot {
             model: SpaceModel::MultirotorVelocity,
             shape: flat_drone(),
@@ -74,7 +74,7 @@ pub fn window(geometry: SpaceGeometry) -> SpaceScenario {
 /// model, `γ = 1`, 40 s at most.
 pub fn recovery() -> SpaceScenario {
     SpaceScenario {
-        name: "recovery",
+        name: "recovery".into(),
         robots: vec![SpaceRobot {
             model: SpaceModel::MultirotorVelocity,
             shape: flat_drone(),
@@ -128,7 +128,7 @@ pub fn swap8() -> SpaceScenario {
         });
     }
     SpaceScenario {
-        name: "swap8",
+        name: "swap8".into(),
         robots,
         obstacles: Vec::new(),
         params: SpaceParams {

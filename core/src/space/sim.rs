@@ -55,7 +55,7 @@ pub struct SpaceRobot {
 #[derive(Debug, Clone, PartialEq)]
 pub struct SpaceScenario {
     /// A name for listings.
-    pub name: &'static str,
+    pub name: String,
     /// The robots.
     pub robots: Vec<SpaceRobot>,
     /// The obstacles, world frame.
