@@ -18,12 +18,14 @@
 //!
 //! Each facet's offset is the sum of the two supports, so this is exact: it lists every
 //! facet of the CO, and only those (a facet whose plane equals one already listed, as for
-//! parallel faces, is listed once). It costs `O(F_o V_r + F_r V_o + E_o (F_r + E_r))` for
-//! `F` faces, `V` corners and `E` edges: for two boxes 48 + 48 support dots, then per
-//! obstacle edge one dot per robot face, after which a robot edge's arc is rejected by one
-//! product unless its faces' dots differ in sign (144 products, 12 · 6 dots). The facets of
-//! chosen faces only (those through the closest points, see [`super::distance`]) cost the
-//! same per chosen face and edge.
+//! parallel faces, is listed once). It costs `O(F_o V_r + F_r V_o + E_o E_r)` for `F`
+//! faces, `V` corners and `E` edges: for two boxes 48 + 48 support dots, then 144 edge
+//! pairs, most rejected by two dots and a product (a robot edge's mirrored arc must cross
+//! the great circle of the obstacle edge's). The facets of chosen faces only (those through
+//! the closest points, see [`super::distance`]) cost one support per chosen face and the
+//! pairs of chosen edges (those whose two faces are chosen) only. For the depth (LP 12),
+//! `least_facets_into` bounds each edge's facets' offsets from below by four dots and
+//! pairs only the edges whose bound is not above the least face facet's offset.
 //!
 //! # Facet derivatives
 //!
@@ -125,6 +127,20 @@ pub(crate) fn has_face(set: FaceSet, k: usize) -> bool {
     set >> k & 1 == 1
 }
 
+/// The faces in `set` below `count`, in increasing order.
+#[inline]
+fn faces_in(set: FaceSet, count: usize) -> impl Iterator<Item = usize> {
+    // count <= 124 < 128, so the shift is in range.
+    let mut bits = set & ((1 << count) - 1);
+    std::iter::from_fn(move || {
+        (bits != 0).then(|| {
+            let k = bits.trailing_zeros() as usize;
+            bits &= bits - 1;
+            k
+        })
+    })
+}
+
 /// The facets of the CO made by the features on the chosen faces only: obstacle faces in
 /// `obstacle_faces` (each with the robot's support corner), robot faces in `robot_faces`
 /// (each with the obstacle's), and the edge pairs whose two faces on each side are chosen.
@@ -137,13 +153,182 @@ pub(crate) fn facets_of_faces_into(
     robot_faces: FaceSet,
     out: &mut Vec<Facet>,
 ) {
+    let mut supports = [0; MAX_FACES];
+    face_facets(
+        robot,
+        obstacle,
+        obstacle_faces,
+        robot_faces,
+        out,
+        &mut supports,
+    );
+    // The edges whose two faces are chosen: through the chosen faces' edges when they are
+    // a few of many, else by a look at every edge.
+    let on = |shape: &ConvexPolyhedron, faces: FaceSet| {
+        let mut set = EdgeSet::default();
+        let both = |k: usize| {
+            let e = shape.edges()[k];
+            has_face(faces, e.left) && has_face(faces, e.right)
+        };
+        let count = shape.faces().len();
+        if 4 * faces_in(faces, count).count() < count {
+            for f in faces_in(faces, count) {
+                for &k in shape.face_edges(f) {
+                    if both(k) {
+                        set.insert(k);
+                    }
+                }
+            }
+        } else {
+            for k in (0..shape.edges().len()).filter(|&k| both(k)) {
+                set.insert(k);
+            }
+        }
+        set
+    };
+    let obstacle_edges = on(obstacle, obstacle_faces);
+    let robot_edges = on(robot.shape, robot_faces);
+    edge_facets(robot, obstacle, &obstacle_edges, &robot_edges, out);
+}
+
+/// The CO's facets but the edge pairs whose offset is provably above the least face facet's,
+/// when that least offset `B*` is `>= 0` (the origin on the inner side of every face
+/// facet): then the least of these facets is the least of the CO's, the same one, at the
+/// same place in the list as in [`facets_into`]'s (LP 12's answer, eq. 13), and `true`.
+/// When `B* < 0` the origin is outside the CO: every facet, for QP (10), and `false`.
+///
+/// # The bound
+///
+/// An edge pair's facet has a unit normal `a` on the Gauss arc of its obstacle edge `e`
+/// (from `n_l` to `n_r`, its faces' normals) and offset `b = h_O(a) + h_(−R)(a)`, the
+/// supports of `O` and `−R`. On that arc `h_O(a) = a · o_e` for any point `o_e` of `e`,
+/// and `h_(−R)(a) >= −a · w_j` for any robot corner `w_j`, so `b >= a · (o_e − w_j)`. Take
+/// `j` the robot's support corner at `n_l` or at `n_r` (the one the face facet of `l` or `r`
+/// found). A unit `a` on the arc is `(α n_l + β n_r) / |α n_l + β n_r|`, `α, β >= 0`, where
+/// `(α + β) cos(θ/2) <= |α n_l + β n_r| <= α + β` for the arc's angle `θ < π`, and the
+/// numerator `α x + β y` (`x = n_l · d`, `y = n_r · d`, `d = o_e − w_j`) is at least
+/// `(α + β) min(x, y)`. So `a · d >= min(x, y)` when that is `>= 0`, else
+/// `>= min(x, y) / cos(θ/2)`, with `cos(θ/2) = √((1 + n_l · n_r) / 2)`: a lower bound for
+/// every facet of `e` whatever the robot edge. The same holds for a robot edge `g`, its
+/// mirrored arc from `−m_l` to `−m_r`, and the obstacle's support corners there:
+/// `b >= a · (o_i − w_g)`. An edge whose bound exceeds `B*` (by a margin for rounding, far
+/// above it) makes no facet below `B*`, so none that can be least, and is left out.
+pub(crate) fn least_facets_into(
+    robot: &PlacedRobot<'_>,
+    obstacle: &ConvexPolyhedron,
+    out: &mut Vec<Facet>,
+) -> bool {
+    let mut supports = [0; MAX_FACES];
+    face_facets(robot, obstacle, ALL_FACES, ALL_FACES, out, &mut supports);
+    let least = out.iter().map(|f| f.b).fold(f64::INFINITY, f64::min);
+    let w = robot.vertices();
+    let o = obstacle.vertices();
+    let every = |n: usize| {
+        let mut set = EdgeSet::default();
+        (0..n).for_each(|k| set.insert(k));
+        set
+    };
+    if least < 0.0 {
+        let obstacle_edges = every(obstacle.edges().len());
+        let robot_edges = every(robot.shape.edges().len());
+        edge_facets(robot, obstacle, &obstacle_edges, &robot_edges, out);
+        return false;
+    }
+    let scale = 1.0 + obstacle.radius() + robot.shape.radius() + robot.pose.position.norm();
+    let cut = least + PRUNE_EPS * scale;
+    // The least of a · d over the arc from n1 to n2 is at least this (see above).
+    let arc_min = |n1: &Vector3<f64>, n2: &Vector3<f64>, d: Vector3<f64>| {
+        let m = n1.dot(&d).min(n2.dot(&d));
+        if m >= 0.0 {
+            m
+        } else {
+            m / (0.5 * (1.0 + n1.dot(n2))).max(0.0).sqrt()
+        }
+    };
+    let faces = obstacle.faces();
+    let mut obstacle_edges = EdgeSet::default();
+    for (k, e) in obstacle.edges().iter().enumerate() {
+        let (n_l, n_r) = (&faces[e.left].normal, &faces[e.right].normal);
+        // Every obstacle face made a facet, at its own index.
+        let corner = |face: usize| match out[face].feature {
+            Feature::ObstacleFace { robot_vertex, .. } => w[robot_vertex],
+            _ => unreachable!("the obstacle's face facets come first, one per face"),
+        };
+        let at = o[e.start];
+        let bound =
+            arc_min(n_l, n_r, at - corner(e.left)).max(arc_min(n_l, n_r, at - corner(e.right)));
+        if bound <= cut {
+            obstacle_edges.insert(k);
+        }
+    }
+    let normals = robot.normals();
+    let mut robot_edges = EdgeSet::default();
+    for (k, g) in robot.shape.edges().iter().enumerate() {
+        let (c_end, d_end) = (-normals[g.left], -normals[g.right]);
+        let at = w[g.start];
+        let corner = |face: usize| o[usize::from(supports[face])];
+        let bound = arc_min(&c_end, &d_end, corner(g.left) - at).max(arc_min(
+            &c_end,
+            &d_end,
+            corner(g.right) - at,
+        ));
+        if bound <= cut {
+            robot_edges.insert(k);
+        }
+    }
+    edge_facets(robot, obstacle, &obstacle_edges, &robot_edges, out);
+    true
+}
+
+/// How far above the least face facet's offset an edge's bound must be, as a fraction of
+/// the scene's size, for its facets to be left out: far above the rounding of either.
+const PRUNE_EPS: f64 = 1e-9;
+
+/// The most faces of a polyhedron: 2 · 64 − 4 = 124.
+const MAX_FACES: usize = 2 * super::MAX_POLYHEDRON_VERTICES - 4;
+
+/// A set of a polyhedron's edges by index, bit `k` for edge `k`: a hull of at most 64
+/// corners has at most 3 · 64 − 6 = 186 edges.
+#[derive(Debug, Clone, Copy, Default)]
+struct EdgeSet([u64; 3]);
+
+impl EdgeSet {
+    fn insert(&mut self, k: usize) {
+        self.0[k >> 6] |= 1 << (k & 63);
+    }
+
+    /// The members, in increasing order.
+    fn iter(&self) -> impl Iterator<Item = usize> + '_ {
+        self.0.iter().enumerate().flat_map(|(word, &bits)| {
+            let mut bits = bits;
+            std::iter::from_fn(move || {
+                (bits != 0).then(|| {
+                    let k = bits.trailing_zeros() as usize;
+                    bits &= bits - 1;
+                    64 * word + k
+                })
+            })
+        })
+    }
+}
+
+/// Into `out`, cleared first: the obstacle faces' facets in `obstacle_faces`, then the robot
+/// faces' in `robot_faces` but those on a plane already listed; `supports[k]` is set to the
+/// obstacle's support corner of each chosen robot face `k`.
+fn face_facets(
+    robot: &PlacedRobot<'_>,
+    obstacle: &ConvexPolyhedron,
+    obstacle_faces: FaceSet,
+    robot_faces: FaceSet,
+    out: &mut Vec<Facet>,
+    supports: &mut [u8; MAX_FACES],
+) {
     out.clear();
     let w = robot.vertices();
     let o = obstacle.vertices();
-    for (face, f) in obstacle.faces().iter().enumerate() {
-        if !has_face(obstacle_faces, face) {
-            continue;
-        }
+    let obstacle_face_list = obstacle.faces();
+    for face in faces_in(obstacle_faces, obstacle_face_list.len()) {
+        let f = &obstacle_face_list[face];
         let (robot_vertex, reach) = support(w, &-f.normal);
         out.push(Facet {
             a: f.normal,
@@ -152,12 +337,11 @@ pub(crate) fn facets_of_faces_into(
         });
     }
     let listed = out.len();
-    for face in 0..robot.shape.faces().len() {
-        if !has_face(robot_faces, face) {
-            continue;
-        }
+    for face in faces_in(robot_faces, robot.shape.faces().len()) {
         let m = robot.normal(face);
         let (obstacle_vertex, reach) = support(o, &-m);
+        // A corner index is below MAX_POLYHEDRON_VERTICES = 64.
+        supports[face] = obstacle_vertex as u8;
         let a = -m;
         let b = robot.offset(face) + reach;
         let repeated = out[..listed]
@@ -174,36 +358,40 @@ pub(crate) fn facets_of_faces_into(
             });
         }
     }
-    let robot_normals = &robot.normals;
-    let robot_edges = robot.shape.edges();
+}
+
+/// Appends the facets of the pairs of an obstacle edge in `obstacle_edges` and a robot edge
+/// in `robot_edges` whose Gauss arcs cross, in order of obstacle edge then robot edge.
+fn edge_facets(
+    robot: &PlacedRobot<'_>,
+    obstacle: &ConvexPolyhedron,
+    obstacle_edges: &EdgeSet,
+    robot_edges: &EdgeSet,
+    out: &mut Vec<Facet>,
+) {
+    let w = robot.vertices();
+    let o = obstacle.vertices();
+    let robot_normals = robot.normals();
+    let robot_edge_list = robot.shape.edges();
     let obstacle_face_list = obstacle.faces();
-    // Per obstacle edge, `m_k · (B × A)` for every robot face `k`: the mirrored arc of a
-    // robot edge meets the great circle of the obstacle edge's arc exactly when its two
-    // faces' values differ in sign, so most pairs are rejected by one product.
-    let mut across = [0.0; 2 * super::MAX_POLYHEDRON_VERTICES];
-    for (obstacle_edge, e) in obstacle.edges().iter().enumerate() {
-        if !(has_face(obstacle_faces, e.left) && has_face(obstacle_faces, e.right)) {
-            continue;
-        }
+    for obstacle_edge in obstacle_edges.iter() {
+        let e = obstacle.edges()[obstacle_edge];
         let a_end = obstacle_face_list[e.left].normal;
         let b_end = obstacle_face_list[e.right].normal;
         let bxa = b_end.cross(&a_end);
         let u = o[e.end] - o[e.start];
-        for (k, m) in robot_normals.iter().enumerate() {
-            across[k] = m.dot(&bxa);
-        }
-        for (robot_edge, g) in robot_edges.iter().enumerate() {
-            // The mirrored arc's ends C = −m_left, D = −m_right.
-            let (cba, dba) = (-across[g.left], -across[g.right]);
+        for robot_edge in robot_edges.iter() {
+            let g = robot_edge_list[robot_edge];
+            // The mirrored arc's ends C = −m_left, D = −m_right: it meets the great circle
+            // of the obstacle edge's arc exactly when their sides of it differ, so most
+            // pairs are rejected by two dots and a product.
+            let c_end = -robot_normals[g.left];
+            let d_end = -robot_normals[g.right];
+            let (cba, dba) = (c_end.dot(&bxa), d_end.dot(&bxa));
             let crosses_circle = cba * dba < 0.0;
             if !crosses_circle {
                 continue;
             }
-            if !(has_face(robot_faces, g.left) && has_face(robot_faces, g.right)) {
-                continue;
-            }
-            let c_end = -robot_normals[g.left];
-            let d_end = -robot_normals[g.right];
             let dxc = d_end.cross(&c_end);
             let adc = a_end.dot(&dxc);
             let bdc = b_end.dot(&dxc);

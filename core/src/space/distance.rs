@@ -34,8 +34,8 @@
 use nalgebra::{Matrix3, Matrix3x6, Point3, Vector3, Vector6};
 
 use super::configuration_obstacle::{
-    facet_derivative, facets_into, facets_of_faces_into, plane, FaceSet, Facet, FacetDerivative,
-    Feature,
+    facet_derivative, facets_into, facets_of_faces_into, least_facets_into, plane, FaceSet, Facet,
+    FacetDerivative, Feature,
 };
 use super::polyhedron::ConvexPolyhedron;
 use super::pose::{PlacedRobot, Pose};
@@ -131,13 +131,21 @@ pub fn signed_distance(
     options: &SdOptions,
 ) -> Result<SignedDistance, SdError> {
     let placed = PlacedRobot::new(robot, *pose);
-    let mut facets = Vec::with_capacity(32);
-    signed_distance_placed(&placed, obstacle, options, &mut facets)
+    let mut facets = FACETS.take();
+    let out = signed_distance_placed(&placed, obstacle, options, &mut facets);
+    FACETS.set(facets);
+    out
+}
+
+thread_local! {
+    /// [`signed_distance`]'s facet buffer, kept across calls so a query allocates nothing.
+    static FACETS: std::cell::Cell<Vec<Facet>> = const { std::cell::Cell::new(Vec::new()) };
 }
 
 /// [`signed_distance`] for a robot already placed, with a facet buffer the caller keeps
-/// across queries (left holding the facets the query used: all of the CO's, or, outside,
-/// those of the features at the closest points).
+/// across queries (left holding the facets the query used: outside, those of the features
+/// at the closest points, or all of the CO's; inside, all but the edge pairs that cannot
+/// be the least).
 pub fn signed_distance_placed(
     robot: &PlacedRobot<'_>,
     obstacle: &ConvexPolyhedron,
@@ -156,17 +164,32 @@ pub fn signed_distance_placed(
     from_every_facet(robot, obstacle, options, facets)
 }
 
-/// The answer from the full construction of the CO: QP (10) or LP (12–13) on every facet.
+/// The answer from the full construction of the CO: QP (10) or LP (12–13) on every facet
+/// (LP 12 on every facet that can be least, see [`least_facets_into`]).
 fn from_every_facet(
     robot: &PlacedRobot<'_>,
     obstacle: &ConvexPolyhedron,
     options: &SdOptions,
     facets: &mut Vec<Facet>,
 ) -> Result<SignedDistance, SdError> {
-    facets_into(robot, obstacle, facets);
     let critical = match options.method {
-        SdMethod::Exact => exact(facets)?,
-        SdMethod::Clarabel => super::clarabel::critical_point(facets)?,
+        SdMethod::Exact => {
+            let pruned = least_facets_into(robot, obstacle, facets);
+            match inside(facets) {
+                Some(depth) => depth,
+                None => {
+                    if pruned {
+                        // An edge pair's facet has the origin outside: QP (10) needs all.
+                        facets_into(robot, obstacle, facets);
+                    }
+                    projection(facets)?
+                }
+            }
+        }
+        SdMethod::Clarabel => {
+            facets_into(robot, obstacle, facets);
+            super::clarabel::critical_point(facets)?
+        }
     };
     Ok(answer(robot, obstacle, facets, &critical, options.jacobian))
 }
@@ -211,7 +234,8 @@ fn outside_near(
 ) -> Option<SignedDistance> {
     let scale = 1.0 + obstacle.radius() + robot.shape.radius() + robot.pose.position.norm();
     let near = NEAR_EPS * scale;
-    let points = closest_points(obstacle.vertices(), robot.vertices(), near)?;
+    let towards = obstacle.centroid().coords - robot.pose.position;
+    let points = closest_points(obstacle.vertices(), robot.vertices(), near, &towards)?;
     let mut obstacle_faces: FaceSet = 0;
     for (k, f) in obstacle.faces().iter().enumerate() {
         if f.normal.dot(&points.obstacle) >= f.offset - near {
@@ -272,16 +296,20 @@ impl Critical {
     }
 }
 
-fn exact(facets: &[Facet]) -> Result<Critical, SdError> {
+/// Eq. (13) when the origin is inside every facet: the projection on the one of least
+/// offset (the first of equals).
+fn inside(facets: &[Facet]) -> Option<Critical> {
     let (least, b) = facets
         .iter()
         .enumerate()
         .map(|(k, f)| (k, f.b))
         .min_by(|x, y| x.1.total_cmp(&y.1))
         .expect("a CO has facets");
-    if b >= 0.0 {
-        return Ok(Critical::depth(facets, least));
-    }
+    (b >= 0.0).then(|| Critical::depth(facets, least))
+}
+
+/// QP (10) on the facets, the origin outside them.
+fn projection(facets: &[Facet]) -> Result<Critical, SdError> {
     let Projection {
         z,
         active,
@@ -659,6 +687,49 @@ mod tests {
         assert!(
             near * 100 >= apart * 95,
             "{near} of {apart} from the closest points"
+        );
+    }
+
+    /// Inside, leaving out the edge pairs whose offset is bounded above the least face
+    /// facet's (see [`least_facets_into`]) gives the full construction's answer exactly:
+    /// the same least facet, so every number equal, not merely close. Boxes and random
+    /// polyhedra of 4 to 20 corners, 400 overlapping pairs, some barely, at random poses.
+    #[test]
+    fn leaving_out_edge_pairs_that_cannot_be_least_keeps_the_depth() {
+        let mut rng = Rng(0xdee9_0ff5);
+        let options = SdOptions::default();
+        let (mut inside_count, mut left_out) = (0, 0);
+        for case in 0..400 {
+            let robot = random_shape(&mut rng, [8, 4, 6, 12, 20][case % 5]);
+            let obstacle = random_shape(&mut rng, [8, 20, 5, 8, 10][case % 5]);
+            let axis = rng.unit() * std::f64::consts::PI * rng.next();
+            let pose =
+                Pose::identity().perturbed(&Vector6::new(0.0, 0.0, 0.0, axis.x, axis.y, axis.z));
+            let pose = Pose {
+                position: rng.unit() * (1.2 * rng.next()),
+                ..pose
+            };
+            let placed = PlacedRobot::new(&robot, pose);
+            let mut all = Vec::new();
+            facets_into(&placed, &obstacle, &mut all);
+            let full = match inside(&all) {
+                Some(depth) => depth,
+                None => projection(&all).unwrap(),
+            };
+            let full = answer(&placed, &obstacle, &all, &full, options.jacobian);
+            let mut some = Vec::new();
+            let pruned = from_every_facet(&placed, &obstacle, &options, &mut some).unwrap();
+            assert_eq!(pruned, full, "case {case}");
+            if full.sd < 0.0 {
+                inside_count += 1;
+                left_out += usize::from(some.len() < all.len());
+            }
+        }
+        assert!(inside_count >= 300, "{inside_count} pairs overlapping");
+        // The bound leaves some edge pairs out of nearly every overlapping pair.
+        assert!(
+            left_out * 100 >= inside_count * 90,
+            "{left_out} of {inside_count} pruned"
         );
     }
 }

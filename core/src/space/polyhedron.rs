@@ -108,6 +108,8 @@ pub struct ConvexPolyhedron {
     vertices: Vec<Point3<f64>>,
     faces: Vec<Face>,
     edges: Vec<Edge>,
+    /// The edges of each face, by index into `edges`.
+    face_edges: Vec<Vec<usize>>,
     /// Largest distance of a vertex from the frame's origin.
     radius: f64,
 }
@@ -203,11 +205,17 @@ impl ConvexPolyhedron {
             return Err(PolyhedronError::NotAVertex { vertex });
         }
         let edges = edges_of(&faces);
+        let mut face_edges = vec![Vec::new(); faces.len()];
+        for (k, e) in edges.iter().enumerate() {
+            face_edges[e.left].push(k);
+            face_edges[e.right].push(k);
+        }
         let radius = points.iter().map(|p| p.coords.norm()).fold(0.0, f64::max);
         Ok(Self {
             vertices: points,
             faces,
             edges,
+            face_edges,
             radius,
         })
     }
@@ -238,6 +246,12 @@ impl ConvexPolyhedron {
     /// The edges, each with the faces that meet at it.
     pub fn edges(&self) -> &[Edge] {
         &self.edges
+    }
+
+    /// The edges of face `k`, by index into [`edges`](Self::edges).
+    #[inline]
+    pub(crate) fn face_edges(&self, k: usize) -> &[usize] {
+        &self.face_edges[k]
     }
 
     /// Largest distance of a corner from the frame's origin: the radius of the bounding
@@ -279,6 +293,7 @@ impl ConvexPolyhedron {
             vertices,
             faces,
             edges: self.edges.clone(),
+            face_edges: self.face_edges.clone(),
             radius,
         }
     }

@@ -131,21 +131,53 @@ pub struct PlacedRobot<'a> {
     /// Where it is.
     pub pose: Pose,
     /// Corners in the world: `w_j = p + R v_j`.
-    pub(crate) vertices: Vec<Point3<f64>>,
+    vertices: Inline<Point3<f64>, INLINE_CORNERS>,
     /// Face normals in the world: `m_k = R m_k^b`.
-    pub(crate) normals: Vec<Vector3<f64>>,
+    normals: Inline<Vector3<f64>, INLINE_FACES>,
+}
+
+/// Corners and faces a [`PlacedRobot`] holds in place; a larger shape's go on the heap.
+/// Twelve corners have at most 2 · 12 − 4 = 20 faces; a box has 8 and 6.
+const INLINE_CORNERS: usize = 12;
+const INLINE_FACES: usize = 2 * INLINE_CORNERS - 4;
+
+/// Up to `N` items in place, more on the heap: a query on a small shape allocates nothing.
+#[derive(Debug, Clone)]
+enum Inline<T, const N: usize> {
+    Here { items: [T; N], len: usize },
+    Heap(Vec<T>),
+}
+
+impl<T: Copy, const N: usize> Inline<T, N> {
+    /// `place` of each of `from`; `blank` fills the unused places.
+    #[inline]
+    fn new<S>(from: &[S], blank: T, place: impl Fn(&S) -> T) -> Self {
+        if from.len() > N {
+            return Self::Heap(from.iter().map(place).collect());
+        }
+        Self::Here {
+            items: std::array::from_fn(|k| from.get(k).map_or(blank, &place)),
+            len: from.len(),
+        }
+    }
+
+    #[inline]
+    fn as_slice(&self) -> &[T] {
+        match self {
+            Self::Here { items, len } => &items[..*len],
+            Self::Heap(items) => items,
+        }
+    }
 }
 
 impl<'a> PlacedRobot<'a> {
     /// `shape` at `pose`.
     pub fn new(shape: &'a ConvexPolyhedron, pose: Pose) -> Self {
         let r = pose.rotation.to_rotation_matrix();
-        let vertices = shape
-            .vertices()
-            .iter()
-            .map(|v| Point3::from(r * v.coords + pose.position))
-            .collect();
-        let normals = shape.faces().iter().map(|f| r * f.normal).collect();
+        let vertices = Inline::new(shape.vertices(), Point3::origin(), |v| {
+            Point3::from(r * v.coords + pose.position)
+        });
+        let normals = Inline::new(shape.faces(), Vector3::zeros(), |f| r * f.normal);
         Self {
             shape,
             pose,
@@ -155,23 +187,32 @@ impl<'a> PlacedRobot<'a> {
     }
 
     /// The world corners.
+    #[inline]
     pub fn vertices(&self) -> &[Point3<f64>] {
-        &self.vertices
+        self.vertices.as_slice()
+    }
+
+    /// The world normals of the faces, in the shape's order.
+    #[inline]
+    pub(crate) fn normals(&self) -> &[Vector3<f64>] {
+        self.normals.as_slice()
     }
 
     /// The world normal of face `k`.
+    #[inline]
     pub fn normal(&self, k: usize) -> Vector3<f64> {
-        self.normals[k]
+        self.normals()[k]
     }
 
     /// The world offset of face `k`: `m_k · w` for its corners `w`.
+    #[inline]
     pub fn offset(&self, k: usize) -> f64 {
-        self.shape.faces()[k].offset + self.normals[k].dot(&self.pose.position)
+        self.shape.faces()[k].offset + self.normals()[k].dot(&self.pose.position)
     }
 
     /// Arm of corner `j` about the body origin, world frame: `w_j − p`.
     pub fn arm(&self, j: usize) -> Vector3<f64> {
-        self.vertices[j].coords - self.pose.position
+        self.vertices()[j].coords - self.pose.position
     }
 }
 

@@ -195,18 +195,23 @@ const GJK_MAX_STEPS: usize = 64;
 /// The closest points of `obstacle` and `robot` (their corners), when the two are apart by
 /// more than `apart`; `None` when they are closer, overlap, or GJK does not settle (the
 /// caller then builds every facet). The points are exact to rounding when GJK settles on
-/// the final simplex, which for polytopes it does in finitely many steps.
+/// the final simplex, which for polytopes it does in finitely many steps. GJK starts from
+/// the CO's corner least along `towards`, a guess at the direction from the robot to the
+/// obstacle (any direction is correct; a good one saves steps).
 pub(crate) fn closest_points(
     obstacle: &[Point3<f64>],
     robot: &[Point3<f64>],
     apart: f64,
+    towards: &Vector3<f64>,
 ) -> Option<ClosestPoints> {
     let corner = |i: usize, j: usize| Corner {
         y: obstacle[i].coords - robot[j].coords,
         i,
         j,
     };
-    let mut simplex = [corner(0, 0); 4];
+    let (i0, _) = super::polyhedron::support(obstacle, &-towards);
+    let (j0, _) = super::polyhedron::support(robot, towards);
+    let mut simplex = [corner(i0, j0); 4];
     let mut weights = [1.0, 0.0, 0.0, 0.0];
     let mut len = 1;
     let mut v = simplex[0].y;
