@@ -50,8 +50,14 @@ const GRAD_TOL: f64 = 1e-5;
 /// `1 + |∂|`: `n = −z*/|z*|` has derivatives of order `1/|sd|` and a central difference's
 /// error grows with them, so the bound is looser than [`GRAD_TOL`] and relative.
 const JACOBIAN_TOL: f64 = 1e-4;
-/// How many of the poses in a central-difference test may be kinks and skipped.
+/// How many of the poses in a central-difference test may be kinks and skipped, turned
+/// about random axes.
 const MAX_SKIPPED_FRACTION: f64 = 0.1;
+/// The same, every body turned about a coordinate axis: two boxes so turned keep a pair of
+/// faces parallel, and two parallel faces facing each other across the gap make sd a kink
+/// under the other two rotations (either way round brings a corner nearer), so about one
+/// pose in five is one.
+const MAX_SKIPPED_FRACTION_ABOUT_AXES: f64 = 0.3;
 
 // ---------------------------------------------------------------------------------------
 // Scenes
@@ -195,6 +201,16 @@ enum Turns {
     Both,
 }
 
+impl Turns {
+    /// How many poses of a central-difference test so turned may be kinks.
+    fn max_skipped(self) -> f64 {
+        match self {
+            Turns::RandomAxis => MAX_SKIPPED_FRACTION,
+            Turns::CoordinateAxes | Turns::Both => MAX_SKIPPED_FRACTION_ABOUT_AXES,
+        }
+    }
+}
+
 fn rotation(turns: Turns) -> BoxedStrategy<UnitQuaternion<f64>> {
     let random_axis = (prop::array::uniform3(-1.0..1.0f64), -PI..PI).prop_filter_map(
         "a unit axis",
@@ -270,9 +286,10 @@ fn runner(cases: u32, name: &'static str) -> TestRunner {
 }
 
 /// Runs `test` on `cases` cases of `strategy`; `test` answers whether it skipped the case
-/// as a kink, and at most [`MAX_SKIPPED_FRACTION`] may be.
+/// as a kink, and at most the fraction [`Turns::max_skipped`] says may be.
 fn run_counting_skips<S: Strategy>(
     name: &'static str,
+    turns: Turns,
     cases: u32,
     strategy: S,
     test: impl Fn(S::Value) -> Result<bool, TestCaseError>,
@@ -290,7 +307,7 @@ fn run_counting_skips<S: Strategy>(
     let (ran, skipped) = (ran.get(), skipped.get());
     eprintln!("{name}: {skipped} of {ran} poses skipped as kinks");
     assert!(
-        f64::from(skipped) <= MAX_SKIPPED_FRACTION * f64::from(ran),
+        f64::from(skipped) <= turns.max_skipped() * f64::from(ran),
         "{name}: {skipped} of {ran} poses skipped as kinks"
     );
 }
@@ -512,6 +529,7 @@ proptest! {
 fn gradient_cases(name: &'static str, turns: Turns) {
     run_counting_skips(
         name,
+        turns,
         128,
         prop_oneof![
             scene_turned(random_shape(), random_shape(), turns),
@@ -534,9 +552,6 @@ fn the_gradient_matches_central_differences() {
 
 /// The same, every body turned about the x, y or z axis: parallel faces.
 #[test]
-#[ignore = "core bug: a CO facet from a face parallel to another takes corner 0 of the tied \
-            corners, so ∂sd/∂ω is wrong where sd is smooth (see the_gradient_of_a_yawed_cube_\
-            above_and_beside_a_cube)"]
 fn the_gradient_matches_central_differences_about_coordinate_axes() {
     gradient_cases(
         "the_gradient_matches_central_differences_about_coordinate_axes",
@@ -552,8 +567,6 @@ fn the_gradient_matches_central_differences_about_coordinate_axes() {
 /// −0.800329 for 0.200768 and `∂sd/∂ωy` +0.264035 for −0.264035, and `witness_robot` is
 /// corner 0, the corner furthest from the obstacle.
 #[test]
-#[ignore = "core bug: a CO facet from a face parallel to another takes corner 0 of the tied \
-            corners"]
 fn the_gradient_of_a_yawed_cube_above_and_beside_a_cube() {
     let s = Scene {
         robot: cube(0.5),
@@ -571,6 +584,7 @@ fn the_gradient_of_a_yawed_cube_above_and_beside_a_cube() {
 fn the_critical_point_and_normal_jacobians_match_central_differences() {
     run_counting_skips(
         "the_critical_point_and_normal_jacobians_match_central_differences",
+        Turns::RandomAxis,
         128,
         scene_turned(random_shape(), random_shape(), Turns::RandomAxis),
         |s| {
@@ -711,9 +725,6 @@ fn posed_pairs_match_the_oracle_and_central_differences() {
 
 /// The same, every body turned about the x, y or z axis: parallel faces.
 #[test]
-#[ignore = "core bug: a CO facet from a face parallel to another takes corner 0 of the tied \
-            corners, so ∂sd/∂ω is wrong where sd is smooth (see the_gradient_of_a_yawed_cube_\
-            above_and_beside_a_cube)"]
 fn posed_pairs_about_coordinate_axes_match_the_oracle_and_central_differences() {
     posed_cases(
         "posed_pairs_about_coordinate_axes_match_the_oracle_and_central_differences",
@@ -722,7 +733,7 @@ fn posed_pairs_about_coordinate_axes_match_the_oracle_and_central_differences() 
 }
 
 fn posed_cases(name: &'static str, turns: Turns) {
-    run_counting_skips(name, 96, pair(turns), |p| {
+    run_counting_skips(name, turns, 96, pair(turns), |p| {
         let options = SdOptions::default();
         let posed = |pose: &Pose, other_pose: &Pose| {
             signed_distance_posed(&p.robot, pose, &p.other, other_pose, &options).unwrap()
@@ -942,8 +953,6 @@ fn degenerate_poses_answer() {
 /// from (1.5, 1.5, 0.3), turned by 1e-6 rad about z, is 5.0e-7 apart (the oracle, parry),
 /// and sd is −5.0e-7; at 1.42e-6 rad it is right.
 #[test]
-#[ignore = "core bug: a robot face within 1.414e-6 rad of parallel to an obstacle face loses \
-            its CO facet (SAME_PLANE_EPS), sd too small by ~angle × half width"]
 fn degenerate_poses_turned_by_1e_6_match_the_oracle() {
     let failures = degenerate_failures(&[1e-6], &[]);
     assert!(
@@ -1059,7 +1068,6 @@ fn check_witnesses_in_bodies(scene: &Scene) -> Result<(), TestCaseError> {
 /// `witness_obstacle` is the robot's corner 0 plus `z*`, outside the obstacle when that
 /// corner is not over the obstacle's face.
 #[test]
-#[ignore = "core bug: face to face, witness_obstacle = corner 0 + z* lies outside the obstacle"]
 fn witnesses_of_overhanging_parallel_faces_lie_in_their_bodies() {
     let s = Scene {
         robot: cube(0.5),
@@ -1074,7 +1082,6 @@ proptest! {
 
     /// Random boxes and polytopes, at random poses and near contact.
     #[test]
-    #[ignore = "core bug: face to face, witness_obstacle = corner 0 + z* lies outside the obstacle"]
     fn witnesses_lie_in_their_bodies(
         s in prop_oneof![
             scene(random_shape(), random_shape()),

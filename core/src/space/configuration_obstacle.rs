@@ -55,9 +55,12 @@ use nalgebra::{Matrix3, Matrix3x6, Vector3, Vector6};
 use super::polyhedron::{support, ConvexPolyhedron};
 use super::pose::PlacedRobot;
 
-/// Two facet normals closer than this (as `1 − a · a'`) with offsets within it (relative)
-/// are one plane.
-const SAME_PLANE_EPS: f64 = 1e-12;
+/// A robot face's facet is the plane of an obstacle face's facet, and is listed once, when
+/// their normals agree to this (as `1 − a · a'`) and their offsets to this relative to the
+/// offset: parallel faces, which make the same facet twice. Nearly parallel faces with
+/// offsets apart make two facets; QP (10) leaves out one that is dependent to rounding
+/// (see `projection`).
+const SAME_PLANE_EPS: f64 = 1e-13;
 
 /// Which pair of features made a facet of the CO.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -344,18 +347,20 @@ fn face_facets(
         supports[face] = obstacle_vertex as u8;
         let a = -m;
         let b = robot.offset(face) + reach;
-        let repeated = out[..listed]
-            .iter()
-            .any(|g| 1.0 - g.a.dot(&a) <= SAME_PLANE_EPS);
+        let facet = Facet {
+            a,
+            b,
+            feature: Feature::RobotFace {
+                face,
+                obstacle_vertex,
+            },
+        };
+        let repeated = out[..listed].iter().any(|g| {
+            1.0 - g.a.dot(&a) <= SAME_PLANE_EPS
+                && (g.b - b).abs() <= SAME_PLANE_EPS * (1.0 + b.abs())
+        });
         if !repeated {
-            out.push(Facet {
-                a,
-                b,
-                feature: Feature::RobotFace {
-                    face,
-                    obstacle_vertex,
-                },
-            });
+            out.push(facet);
         }
     }
 }
@@ -458,11 +463,18 @@ pub(crate) fn plane(
     }
 }
 
-/// `(∂a/∂q, ∂b/∂q)` of a facet in closed form (see the module's documentation).
-pub(crate) fn facet_derivative(
+/// `(∂a/∂q, ∂b/∂q)` of a facet in closed form (see the module's documentation); a face
+/// facet's plane taken through `point` of the other body (world frame), if given, rather
+/// than through its named corner: a robot point for an
+/// obstacle face, an obstacle point for a robot face. Where a face or an edge of the other
+/// body is parallel to the face, every point of it is on the facet's plane; under rotation
+/// the plane follows the one at the critical point, so its derivative is taken there (the
+/// formulas of the module's documentation with `w_j` or `o_i` that point).
+pub(crate) fn facet_derivative_through(
     robot: &PlacedRobot<'_>,
     obstacle: &ConvexPolyhedron,
     facet: &Facet,
+    point: Option<Vector3<f64>>,
 ) -> FacetDerivative {
     let w = robot.vertices();
     let o = obstacle.vertices();
@@ -472,18 +484,18 @@ pub(crate) fn facet_derivative(
     let a = facet.a;
     match facet.feature {
         Feature::ObstacleFace { robot_vertex, .. } => {
+            let arm = point.map_or_else(|| robot.arm(robot_vertex), |r| r - p);
             db.fixed_rows_mut::<3>(0).copy_from(&-a);
-            db.fixed_rows_mut::<3>(3)
-                .copy_from(&a.cross(&robot.arm(robot_vertex)));
+            db.fixed_rows_mut::<3>(3).copy_from(&a.cross(&arm));
         }
         Feature::RobotFace {
             obstacle_vertex, ..
         } => {
             let m = -a;
+            let at = point.unwrap_or(o[obstacle_vertex].coords);
             da.fixed_columns_mut::<3>(3).copy_from(&-a.cross_matrix());
             db.fixed_rows_mut::<3>(0).copy_from(&m);
-            db.fixed_rows_mut::<3>(3)
-                .copy_from(&m.cross(&(p - o[obstacle_vertex].coords)));
+            db.fixed_rows_mut::<3>(3).copy_from(&m.cross(&(p - at)));
         }
         Feature::Edges {
             obstacle_edge,
@@ -556,7 +568,7 @@ mod tests {
                 Feature::RobotFace { .. } => 1,
                 Feature::Edges { .. } => 2,
             }] += 1;
-            let (da, db) = facet_derivative(&placed, &obstacle, f);
+            let (da, db) = facet_derivative_through(&placed, &obstacle, f, None);
             let (na, nb) = numeric(&robot, pose, &obstacle, f.feature);
             assert!((da - na).amax() < 1e-7, "{:?}: ∂a {da} vs {na}", f.feature);
             assert!((db - nb).amax() < 1e-7, "{:?}: ∂b {db} vs {nb}", f.feature);

@@ -34,8 +34,8 @@
 use nalgebra::{Matrix3, Matrix3x6, Point3, Vector3, Vector6};
 
 use super::configuration_obstacle::{
-    facet_derivative, facets_into, facets_of_faces_into, least_facets_into, plane, FaceSet, Facet,
-    FacetDerivative, Feature,
+    facet_derivative_through, facets_into, facets_of_faces_into, least_facets_into, plane, FaceSet,
+    Facet, FacetDerivative, Feature,
 };
 use super::polyhedron::ConvexPolyhedron;
 use super::pose::{PlacedRobot, Pose};
@@ -335,11 +335,14 @@ fn answer(
     c: &Critical,
     method: JacobianMethod,
 ) -> SignedDistance {
-    let mut chosen = [&facets[c.active[0]]; 3];
-    for (slot, &k) in chosen.iter_mut().zip(&c.active[..c.len]) {
-        *slot = &facets[k];
+    let mut owned = [facets[c.active[0]]; 3];
+    let mut tied = [false; 3];
+    for ((slot, tie), &k) in owned.iter_mut().zip(&mut tied).zip(&c.active[..c.len]) {
+        (*slot, *tie) = at_critical_point(robot, obstacle, facets[k], &c.z);
     }
+    let chosen = [&owned[0], &owned[1], &owned[2]];
     let active = &chosen[..c.len];
+    let (witness_robot, witness_obstacle) = witnesses(robot, obstacle, active, &c.z);
     let distance = c.z.norm();
     let normal = if c.inside || c.len == 1 || distance == 0.0 {
         active[0].a
@@ -348,11 +351,17 @@ fn answer(
     };
     let sd = if c.inside { -distance } else { distance };
     let mut derivatives: [FacetDerivative; 3] = [(Matrix3x6::zeros(), Vector6::zeros()); 3];
-    for (slot, f) in derivatives.iter_mut().zip(active) {
+    for ((slot, f), &tie) in derivatives.iter_mut().zip(active).zip(&tied) {
+        // A face facet whose corner ties with others turns with the point at `z*`.
+        let through = match f.feature {
+            Feature::ObstacleFace { .. } if tie => Some(witness_robot.coords),
+            Feature::RobotFace { .. } if tie => Some(witness_obstacle.coords),
+            _ => None,
+        };
         *slot = match method {
-            JacobianMethod::Analytic => facet_derivative(robot, obstacle, f),
+            JacobianMethod::Analytic => facet_derivative_through(robot, obstacle, f, through),
             JacobianMethod::CentralDifference { step } => {
-                numeric_derivative(robot, obstacle, f, step)
+                numeric_derivative(robot, obstacle, f, through, step)
             }
         };
     }
@@ -364,7 +373,6 @@ fn answer(
     } else {
         -(Matrix3::identity() - normal * normal.transpose()) * dz / distance
     };
-    let (witness_robot, witness_obstacle) = witnesses(robot, obstacle, active, &c.z);
     let mut features = [active[0].feature; 3];
     for (slot, f) in features.iter_mut().zip(active) {
         *slot = f.feature;
@@ -384,6 +392,113 @@ fn answer(
         normal_dq,
     }
 }
+
+/// `facet` with its corner the one at `z*`, and whether other corners tie with it. A face
+/// facet names the other body's corner
+/// least along the face's normal; where several tie (a face or an edge of that body parallel
+/// to the face), the facet is the same plane whichever is named, but its derivative under
+/// rotation, and the witness, are those of the corner at the critical point: the one `c`
+/// with `c + z*` (or `c − z*`) in the face's body. Taken as the tied corner that puts that
+/// point least outside the body (they all lie in the face's plane).
+fn at_critical_point(
+    robot: &PlacedRobot<'_>,
+    obstacle: &ConvexPolyhedron,
+    mut facet: Facet,
+    z: &Vector3<f64>,
+) -> (Facet, bool) {
+    let scale = 1.0 + obstacle.radius() + robot.shape.radius() + robot.pose.position.norm();
+    let tie = TIE_EPS * scale;
+    let w = robot.vertices();
+    let o = obstacle.vertices();
+    let mut tied = false;
+    let outside_obstacle = |p: Vector3<f64>| {
+        (obstacle.faces().iter())
+            .map(|f| f.normal.dot(&p) - f.offset)
+            .fold(0.0, f64::max)
+    };
+    let outside_robot = |p: Vector3<f64>| {
+        (0..robot.shape.faces().len())
+            .map(|k| robot.normal(k).dot(&p) - robot.offset(k))
+            .fold(0.0, f64::max)
+    };
+    match &mut facet.feature {
+        Feature::ObstacleFace { face, robot_vertex } => {
+            let n = obstacle.faces()[*face].normal;
+            let least = n.dot(&w[*robot_vertex].coords);
+            let mut best = (outside_obstacle(w[*robot_vertex].coords + z), *robot_vertex);
+            for (j, v) in w.iter().enumerate() {
+                if j != *robot_vertex && n.dot(&v.coords) - least <= tie {
+                    tied = true;
+                    let out = outside_obstacle(v.coords + z);
+                    if out < best.0 {
+                        best = (out, j);
+                    }
+                }
+            }
+            *robot_vertex = best.1;
+        }
+        Feature::RobotFace {
+            face,
+            obstacle_vertex,
+        } => {
+            let m = robot.normal(*face);
+            let least = m.dot(&o[*obstacle_vertex].coords);
+            let mut best = (
+                outside_robot(o[*obstacle_vertex].coords - z),
+                *obstacle_vertex,
+            );
+            for (i, v) in o.iter().enumerate() {
+                if i != *obstacle_vertex && m.dot(&v.coords) - least <= tie {
+                    tied = true;
+                    let out = outside_robot(v.coords - z);
+                    if out < best.0 {
+                        best = (out, i);
+                    }
+                }
+            }
+            *obstacle_vertex = best.1;
+        }
+        Feature::Edges { .. } => {}
+    }
+    (facet, tied)
+}
+
+/// `(r, r + z*)` for the point `r` of `R ∩ (O − z*)` nearest `guess`, by QP (10)'s method
+/// on the two bodies' faces shifted to `guess` (`guess` itself if that fails: the set is
+/// empty but for rounding).
+fn common_point(
+    robot: &PlacedRobot<'_>,
+    obstacle: &ConvexPolyhedron,
+    z: &Vector3<f64>,
+    guess: Point3<f64>,
+) -> (Point3<f64>, Point3<f64>) {
+    let any = Feature::ObstacleFace {
+        face: 0,
+        robot_vertex: 0,
+    };
+    let robot_faces = (0..robot.shape.faces().len()).map(|k| (robot.normal(k), robot.offset(k)));
+    let obstacle_faces = (obstacle.faces().iter()).map(|f| (f.normal, f.offset - f.normal.dot(z)));
+    let faces: Vec<Facet> = robot_faces
+        .chain(obstacle_faces)
+        .map(|(a, b)| Facet {
+            a,
+            b: b - a.dot(&guess.coords),
+            feature: any,
+        })
+        .collect();
+    let shift = project_origin(&faces).map_or(Vector3::zeros(), |p| p.z);
+    let r = guess + shift;
+    (r, r + z)
+}
+
+/// Candidate witnesses from the corners of one body or the other.
+enum OnFace<A, B> {
+    Obstacle(A),
+    Robot(B),
+}
+
+/// Two corners tie along a face's normal within this fraction of the scene's size.
+const TIE_EPS: f64 = 1e-12;
 
 /// `∂z*/∂q` from the KKT system of the module's documentation.
 fn critical_point_jacobian(
@@ -458,26 +573,82 @@ fn witnesses(
 ) -> (Point3<f64>, Point3<f64>) {
     let w = robot.vertices();
     let o = obstacle.vertices();
+    let scale = 1.0 + obstacle.radius() + robot.shape.radius() + robot.pose.position.norm();
+    let slack = TIE_EPS * 1e3 * scale;
+    let in_both = |(r, p): &(Point3<f64>, Point3<f64>)| {
+        obstacle
+            .faces()
+            .iter()
+            .all(|f| f.normal.dot(&p.coords) - f.offset <= slack)
+            && (0..robot.shape.faces().len())
+                .all(|k| robot.normal(k).dot(&r.coords) - robot.offset(k) <= slack)
+    };
+    // A face facet's corner, then, for two faces parallel (whose facet names one body's
+    // corner, though the critical point may be at one of the other's), the other body's
+    // corners on the face.
+    let mut first = None;
     for f in active {
-        if let Feature::ObstacleFace { robot_vertex, .. } = f.feature {
-            return (w[robot_vertex], w[robot_vertex] + z);
+        let (corner, others) = match f.feature {
+            Feature::ObstacleFace { face, robot_vertex } => {
+                let n = obstacle.faces()[face].normal;
+                let top = obstacle.faces()[face].offset;
+                let on_face = (o.iter())
+                    .filter(move |v| n.dot(&v.coords) >= top - slack)
+                    .map(|v| (v - z, *v));
+                (
+                    (w[robot_vertex], w[robot_vertex] + z),
+                    OnFace::Obstacle(on_face),
+                )
+            }
+            Feature::RobotFace {
+                face,
+                obstacle_vertex,
+            } => {
+                let m = robot.normal(face);
+                let top = robot.offset(face);
+                let on_face = (w.iter())
+                    .filter(move |v| m.dot(&v.coords) >= top - slack)
+                    .map(|v| (*v, v + z));
+                (
+                    (o[obstacle_vertex] - z, o[obstacle_vertex]),
+                    OnFace::Robot(on_face),
+                )
+            }
+            Feature::Edges { .. } => continue,
+        };
+        if in_both(&corner) {
+            return corner;
+        }
+        first.get_or_insert(corner);
+        let found = match others {
+            OnFace::Obstacle(mut it) => it.find(in_both),
+            OnFace::Robot(mut it) => it.find(in_both),
+        };
+        if let Some(pair) = found {
+            return pair;
         }
     }
-    for f in active {
-        if let Feature::RobotFace {
-            obstacle_vertex, ..
-        } = f.feature
-        {
-            return (o[obstacle_vertex] - z, o[obstacle_vertex]);
-        }
+    if active
+        .iter()
+        .all(|f| !matches!(f.feature, Feature::Edges { .. }))
+    {
+        let first = first.expect("some facet is active");
+        // Two faces parallel and overlapping, no corner of either in the other (they
+        // cross): a point of their overlap, as the projection of the named corner on
+        // `R ∩ (O − z*)`.
+        return common_point(robot, obstacle, z, first.0);
     }
+    let edges = active
+        .iter()
+        .find(|f| matches!(f.feature, Feature::Edges { .. }))
+        .expect("an edge pair is active");
     let Feature::Edges {
         obstacle_edge,
         robot_edge,
         ..
-    } = active[0].feature
+    } = edges.feature
     else {
-        unreachable!("the other kinds returned above");
+        unreachable!("`edges` was found as an edge pair");
     };
     let e = obstacle.edges()[obstacle_edge];
     let g = robot.shape.edges()[robot_edge];
@@ -502,17 +673,34 @@ fn numeric_derivative(
     robot: &PlacedRobot<'_>,
     obstacle: &ConvexPolyhedron,
     facet: &Facet,
+    through: Option<Vector3<f64>>,
     step: f64,
 ) -> FacetDerivative {
+    // A face facet taken through a point: a robot point moves with the robot (held in its
+    // body frame), an obstacle point stays.
+    let base = robot.pose;
+    let body = through.map(|r| base.rotation.inverse() * (r - base.position));
+    let plane_at = |placed: &PlacedRobot<'_>| match (facet.feature, through, body) {
+        (Feature::ObstacleFace { face, .. }, Some(_), Some(body)) => {
+            let f = &obstacle.faces()[face];
+            let r = placed.pose.position + placed.pose.rotation * body;
+            (f.normal, f.offset - f.normal.dot(&r))
+        }
+        (Feature::RobotFace { face, .. }, Some(o), _) => {
+            let m = placed.normal(face);
+            (-m, placed.offset(face) - m.dot(&o))
+        }
+        _ => plane(placed, obstacle, facet.feature),
+    };
     let mut da = Matrix3x6::zeros();
     let mut db = Vector6::zeros();
     for c in 0..6 {
         let mut delta = Vector6::zeros();
         delta[c] = step;
-        let plus = PlacedRobot::new(robot.shape, robot.pose.perturbed(&delta));
-        let minus = PlacedRobot::new(robot.shape, robot.pose.perturbed(&-delta));
-        let (ap, bp) = plane(&plus, obstacle, facet.feature);
-        let (am, bm) = plane(&minus, obstacle, facet.feature);
+        let plus = PlacedRobot::new(robot.shape, base.perturbed(&delta));
+        let minus = PlacedRobot::new(robot.shape, base.perturbed(&-delta));
+        let (ap, bp) = plane_at(&plus);
+        let (am, bm) = plane_at(&minus);
         da.set_column(c, &((ap - am) / (2.0 * step)));
         db[c] = (bp - bm) / (2.0 * step);
     }

@@ -32,6 +32,20 @@ pub(crate) struct Projection {
     pub len: usize,
 }
 
+/// A constraint whose step along its normal, left by the active ones, is below this
+/// fraction of its normal's square is in their span: two facets at an angle `θ` leave
+/// `θ²`, so this tells facets apart down to `θ = 1e-7` rad.
+const DEPENDENT_REL: f64 = 1e-14;
+
+/// The largest violation, relative to the facets' scale, of a dependent constraint that is
+/// left out as redundant. Two supporting planes of the CO at an angle `θ < 1e-7` have
+/// offsets within `θ` times its size of each other, so this covers them; leaving one out
+/// grows the polytope, so the distance found is at most this much short (conservative).
+const REDUNDANT_REL: f64 = 1e-6;
+
+/// The most constraints left out as redundant in one projection.
+const MAX_REDUNDANT: usize = 8;
+
 /// The projection of the origin on the facets' polytope, or `None` when the method stalls
 /// (the step cap; not seen on a CO, whose facets are few and bounded).
 pub(crate) fn project_origin(facets: &[Facet]) -> Option<Projection> {
@@ -41,13 +55,17 @@ pub(crate) fn project_origin(facets: &[Facet]) -> Option<Projection> {
     let mut active = [0usize; 3];
     let mut u = [0.0; 3];
     let mut len = 0;
+    // Constraints left out as redundant: violated by at most `REDUNDANT_REL · scale` and
+    // parallel to the active ones to rounding (see below).
+    let mut redundant = [usize::MAX; MAX_REDUNDANT];
+    let mut redundant_len = 0;
     let max_steps = 10 * facets.len() + 30;
     let mut steps = 0;
     loop {
         // Most violated: s = b − a · z < 0.
         let mut worst: Option<(usize, f64)> = None;
         for (k, f) in facets.iter().enumerate() {
-            if active[..len].contains(&k) {
+            if active[..len].contains(&k) || redundant[..redundant_len].contains(&k) {
                 continue;
             }
             let s = f.b - f.a.dot(&z);
@@ -86,8 +104,22 @@ pub(crate) fn project_origin(facets: &[Facet]) -> Option<Projection> {
                 }
             }
             let along = step.dot(&c_p);
-            let t2 = (len < 3 && along > 1e-10 * c_p.norm_squared()).then(|| -s_p / along);
+            let t2 = (len < 3 && along > DEPENDENT_REL * c_p.norm_squared()).then(|| -s_p / along);
             match (t1, t2) {
+                // `c_p` is in the span of the active normals to rounding, and no active
+                // constraint can make room: a plane parallel to the active ones within
+                // rounding (two facets of the CO that are one plane but for rounding, as
+                // an edge pair whose arc ends on a face normal). Violated by a hair, it is
+                // redundant and left out; else the method has failed.
+                (None, None)
+                    if u_p == 0.0
+                        && s_p >= -REDUNDANT_REL * scale
+                        && redundant_len < MAX_REDUNDANT =>
+                {
+                    redundant[redundant_len] = p;
+                    redundant_len += 1;
+                    break;
+                }
                 (None, None) => return None,
                 (Some((t, k)), None) => {
                     for i in 0..len {
