@@ -7,7 +7,7 @@ use crate::error::{ErrorBody, ErrorCode};
 use crate::limits::MAX_PAYLOAD_BYTES;
 use crate::messages::Limits;
 
-/// The protocol version. It travels as the attachment `polycbf/5` on every request and
+/// The protocol version. It travels as the attachment `polycbf/9` on every request and
 /// reply; a request without an attachment is taken to speak this version.
 ///
 /// Version 2 added robots that see each other: barriers say what they guard against
@@ -26,15 +26,20 @@ use crate::messages::Limits;
 /// parameters changed. Version 8 added replicas and shards: `status` names the server
 /// that answered (`replica`), the maps it serves (`serves`), the other live servers
 /// (`replicas`, for `other_servers`) and what it exchanged with them (`replication`).
+/// Version 9 added maps in 3D: a map's `dimension` (2 or 3, last in a map's state and
+/// update), obstacles and shapes of `[x, y, z]` vertices (in postcard every vertex list
+/// of a map or a request shape is tagged plane or space), and a barrier's `z` as a list
+/// of 2 or 3 numbers, so that the postcard layouts of maps, requests and replies
+/// changed.
 ///
 /// Only this version is answered. Any other request is refused with `version_mismatch`,
 /// whose message names the version this server speaks; a map write on the old key
 /// `maps/{map}` is refused with `bad_request`, whose message names the new key, whatever
 /// the version.
-pub const PROTOCOL_VERSION: u16 = 8;
+pub const PROTOCOL_VERSION: u16 = 9;
 
 /// The oldest version still answered (see [`PROTOCOL_VERSION`]).
-pub const OLDEST_PROTOCOL_VERSION: u16 = 8;
+pub const OLDEST_PROTOCOL_VERSION: u16 = 9;
 
 /// The attachment that carries [`PROTOCOL_VERSION`].
 pub fn version_attachment() -> Vec<u8> {
@@ -61,7 +66,8 @@ pub fn check_version(attachment: Option<&[u8]>) -> Result<u16, ErrorBody> {
             ErrorCode::VersionMismatch,
             format!(
                 "the request speaks {:?}, this server speaks polycbf/{PROTOCOL_VERSION} \
-                 (version 8 adds replicas and shards to `status`; upgrade the client)",
+                 (version 9 adds maps in 3D and changes the postcard layouts of maps, requests and \
+                 replies; upgrade the client)",
                 String::from_utf8_lossy(bytes)
             ),
         )),
@@ -228,7 +234,7 @@ mod tests {
 
     fn request() -> FilterRequest {
         FilterRequest {
-            shape: ShapeRef::Vertices(vec![[0.5, 0.0], [-0.3, 0.3], [-0.3, -0.3]]),
+            shape: ShapeRef::Vertices(vec![[0.5, 0.0], [-0.3, 0.3], [-0.3, -0.3]].into()),
             model: "unicycle".into(),
             state: vec![0.0, 1.0, 0.5, 0.2],
             u_nom: vec![0.1, 0.0],
@@ -287,14 +293,166 @@ mod tests {
         let one = MapUpdate {
             obstacles: Some(vec![ObstacleSpec {
                 id: "s".into(),
-                vertices: vec![[0.0, 0.0], [2.0, 0.0], [2.0, 1.0]],
+                vertices: vec![[0.0, 0.0], [2.0, 0.0], [2.0, 1.0]].into(),
             }]),
             ..MapUpdate::default()
         };
         let four = one.tiled(2).obstacles.unwrap();
         let ids: Vec<&str> = four.iter().map(|o| o.id.as_str()).collect();
         assert_eq!(ids, ["s@0.0", "s@1.0", "s@0.1", "s@1.1"]);
-        assert_eq!(four[3].vertices[1], [5.0, 2.0]);
+        assert_eq!(four[3].vertices.plane().unwrap()[1], [5.0, 2.0]);
+    }
+
+    /// A 3D map tiles in x and y; z, the dimension and the shapes are kept.
+    #[test]
+    fn a_tiled_3d_map_keeps_z() {
+        let one = MapUpdate {
+            obstacles: Some(vec![ObstacleSpec {
+                id: "s".into(),
+                vertices: vec![
+                    [0.0, 0.0, 1.0],
+                    [2.0, 0.0, 1.0],
+                    [0.0, 1.0, 1.0],
+                    [0.0, 0.0, 4.0],
+                ]
+                .into(),
+            }]),
+            dimension: Some(3),
+            ..MapUpdate::default()
+        };
+        let four = one.tiled(2);
+        assert_eq!(four.dimension, Some(3));
+        let four = four.obstacles.unwrap();
+        assert_eq!(four.len(), 4);
+        let v = four[3].vertices.space().unwrap();
+        assert_eq!((v[1], v[3]), ([5.0, 2.0, 1.0], [3.0, 2.0, 4.0]));
+    }
+
+    /// Version 9's 3D obstacle and map pinned in both encodings: in postcard a vertex list
+    /// is its variant (0 plane, 1 space), its varint length and eight little-endian bytes
+    /// a number; a map's `dimension` is its last byte. In JSON vertices are plain lists and
+    /// `dimension` a number, 2 when a map written before version 9 leaves it out.
+    #[test]
+    fn the_version_9_fields_travel_as_documented() {
+        let obstacle = ObstacleSpec {
+            id: "w".into(),
+            vertices: vec![
+                [0.0, 0.0, 0.0],
+                [1.0, 0.0, 0.0],
+                [0.0, 1.0, 0.0],
+                [0.0, 0.0, 1.0],
+            ]
+            .into(),
+        };
+        let mut want = vec![1, b'w', 1, 4]; // "w", Space, four vertices
+        for v in [
+            [0.0f64, 0.0, 0.0],
+            [1.0, 0.0, 0.0],
+            [0.0, 1.0, 0.0],
+            [0.0, 0.0, 1.0],
+        ] {
+            v.iter().for_each(|c| want.extend(c.to_le_bytes()));
+        }
+        assert_eq!(postcard::to_stdvec(&obstacle).unwrap(), want);
+        let json =
+            r#"{"id":"w","vertices":[[0.0,0.0,0.0],[1.0,0.0,0.0],[0.0,1.0,0.0],[0.0,0.0,1.0]]}"#;
+        assert_eq!(serde_json::to_string(&obstacle).unwrap(), json);
+        let map = MapState {
+            map: "m".into(),
+            version: 1,
+            obstacles: vec![obstacle.clone()],
+            dimension: 3,
+            ..MapState::default()
+        };
+        let mut map_bytes = vec![1, b'm', 1, 1]; // "m", version 1, one obstacle
+        map_bytes.extend(&want);
+        map_bytes.extend([0; 13]); // defaults: thirteen absent options
+        map_bytes.push(0); // no shapes
+        for v in [5.0f64, 10.0, 15.0] {
+            map_bytes.extend(v.to_le_bytes()); // limits
+        }
+        map_bytes.push(3); // dimension
+        assert_eq!(postcard::to_stdvec(&map).unwrap(), map_bytes);
+        let json = String::from_utf8(Format::Json.encode(&map)).unwrap();
+        assert!(json.ends_with(r#","dimension":3}"#), "{json}");
+        for format in [Format::Json, Format::Postcard] {
+            assert_eq!(
+                format.decode::<MapState>(&format.encode(&map)),
+                Ok(map.clone())
+            );
+        }
+        let before: MapState = Format::Json
+            .decode(br#"{"map": "m", "version": 1, "obstacles": [], "defaults": {}, "shapes": {}}"#)
+            .unwrap();
+        assert_eq!(before.dimension, 2);
+        // A 2D obstacle: variant 0.
+        let flat = ObstacleSpec {
+            id: "w".into(),
+            vertices: vec![[1.0, 2.0]].into(),
+        };
+        let mut want = vec![1, b'w', 0, 1];
+        [1.0f64, 2.0]
+            .iter()
+            .for_each(|c| want.extend(c.to_le_bytes()));
+        assert_eq!(postcard::to_stdvec(&flat).unwrap(), want);
+        // An update's dimension is its last field, an option.
+        let update = MapUpdate {
+            dimension: Some(3),
+            ..MapUpdate::default()
+        };
+        assert_eq!(
+            postcard::to_stdvec(&update).unwrap(),
+            [0, 0, 0, 0, 0, 0, 0, 1, 3]
+        );
+        let update: MapUpdate = Format::Json
+            .decode(br#"{"obstacles": [{"id": "w", "vertices": [[0,0,0],[1,0,0],[0,1,0],[0,0,1]]}], "dimension": 3}"#)
+            .unwrap();
+        assert_eq!(
+            (
+                update.dimension,
+                update.obstacles.unwrap()[0].vertices.dimension()
+            ),
+            (Some(3), 3)
+        );
+        // A request's shape in space: ShapeRef variant 0, then the vertex list's tag.
+        let r = FilterRequest {
+            shape: ShapeRef::Vertices(vec![[0.0, 0.0, 1.0]].into()),
+            ..request()
+        };
+        let bytes = postcard::to_stdvec(&r).unwrap();
+        assert_eq!(bytes[..3], [0, 1, 1]);
+        for format in [Format::Json, Format::Postcard] {
+            assert_eq!(
+                format.decode::<FilterRequest>(&format.encode(&r)),
+                Ok(r.clone())
+            );
+        }
+        let e = Format::Json
+            .decode::<FilterRequest>(br#"{"shape": [[0, 0], [1, 0, 0]], "model": "unicycle", "state": [0,0,0,0], "u_nom": [0,0]}"#)
+            .unwrap_err();
+        assert!(
+            e.message.contains("a list of [x, y] or [x, y, z] vertices"),
+            "{e}"
+        );
+        // A barrier's z is a list: its varint length, then its numbers.
+        let barrier: BarrierReply = BarrierReply {
+            kind: BarrierKind::Obstacle,
+            id: "w".to_string(),
+            h: 0.0,
+            sd: 0.0,
+            grad: vec![],
+            lf_h: 0.0,
+            lg_h: vec![],
+            z: vec![1.0, 2.0, 3.0],
+        };
+        let bytes = postcard::to_stdvec(&barrier).unwrap();
+        let mut tail = vec![3];
+        [1.0f64, 2.0, 3.0]
+            .iter()
+            .for_each(|c| tail.extend(c.to_le_bytes()));
+        assert!(bytes.ends_with(&tail), "{bytes:?}");
+        let json = serde_json::to_string(&barrier).unwrap();
+        assert!(json.ends_with(r#""z":[1.0,2.0,3.0]}"#), "{json}");
     }
 
     /// A valid postcard message followed by anything more is not that message.
@@ -426,6 +584,7 @@ mod tests {
     fn views_encode_as_the_owned_messages() {
         let grad = [0.5, -0.25, 0.125];
         let lg_h = [1.0, -2.0];
+        let z = [0.1, -0.2];
         let barriers: Vec<BarrierReply<Borrowed<'_>>> = [
             ("wall \"é\"", BarrierKind::Obstacle),
             ("r7", BarrierKind::Peer),
@@ -439,7 +598,7 @@ mod tests {
             grad: &grad[..],
             lf_h: -0.5,
             lg_h: &lg_h[..],
-            z: [0.1, -0.2],
+            z: &z[..],
         })
         .collect();
         let u = [0.5, -0.25];
@@ -527,7 +686,7 @@ mod tests {
     #[test]
     fn version_is_checked() {
         assert_eq!(check_version(None), Ok(PROTOCOL_VERSION));
-        assert_eq!(check_version(Some(&version_attachment())), Ok(8));
+        assert_eq!(check_version(Some(&version_attachment())), Ok(9));
         for old in [
             &b"polycbf/1"[..],
             b"polycbf/2",
@@ -536,7 +695,8 @@ mod tests {
             b"polycbf/5",
             b"polycbf/6",
             b"polycbf/7",
-            b"polycbf/9",
+            b"polycbf/8",
+            b"polycbf/10",
             b"polycbf/0",
             b"polycbf/",
             b"x",
@@ -545,7 +705,7 @@ mod tests {
             let e = check_version(Some(old)).unwrap_err();
             assert_eq!(e.code, ErrorCode::VersionMismatch);
             assert!(
-                e.message.contains("this server speaks polycbf/8 "),
+                e.message.contains("this server speaks polycbf/9 "),
                 "{}",
                 e.message
             );

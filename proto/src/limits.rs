@@ -20,6 +20,13 @@ pub const MAX_REPLY_BYTES: usize = 4 << 20;
 /// below the core's own cap (`polycbf_core::MAX_POLYGON_VERTICES`, 256, which bounds any
 /// caller of the library), so a polygon that decodes is never refused there for its size.
 pub const MAX_VERTICES: usize = 64;
+/// Vertices per polyhedron on the wire (a 3D map's obstacle or shape, a 3D request's
+/// shape), checked on decode and on a map file's load. A polyhedron's hull is found when
+/// its map is built by testing every triple of vertices as a supporting plane against the
+/// rest, O(n⁴) in the worst case: at 32 a few hundred thousand plane tests per part, so
+/// that a map of [`MAX_OBSTACLES`] parts still builds in seconds. Below the core's own cap
+/// (`polycbf_core::space::MAX_POLYHEDRON_VERTICES`, 64). Since version 9.
+pub const MAX_SOLID_VERTICES: usize = 32;
 /// The largest coordinate magnitude of a map's obstacle vertex, metres (100 km), checked
 /// on every map write and load (`limit_exceeded`). Far beyond any site a fleet shares
 /// (a port or an airport is about 10 km across), and 10,000 times inside the core's own

@@ -32,8 +32,11 @@ fn varint_len(n: usize) -> usize {
 /// The encoded lengths of the largest messages of each shape, with empty ids and names.
 #[derive(Debug)]
 struct Largest {
-    /// A barrier, by `state_dim * (MAX_VECTOR + 1) + input_dim`.
+    /// A barrier whose critical point is in the plane, by
+    /// `state_dim * (MAX_VECTOR + 1) + input_dim`.
     barrier: Vec<usize>,
+    /// What a critical point in space adds to a barrier over one in the plane.
+    space_point: usize,
     /// A reply without barriers or least barrier, by `input_dim`.
     reply: Vec<usize>,
     /// What a least barrier with an empty id adds to a reply without one.
@@ -54,9 +57,15 @@ fn longest_name<T: Copy>(all: &[T], name: impl Fn(T) -> &'static str) -> T {
         .expect("a non-empty list")
 }
 
-/// The largest barrier with `state_dim` entries of `grad` and `input_dim` of `lg_h`, its
-/// numbers taken from `numbers` (all [`LONGEST_F64`], at least as many as either).
-fn barrier(numbers: &[f64], state_dim: usize, input_dim: usize) -> BarrierReply<Borrowed<'_>> {
+/// The largest barrier with `point_dim` entries of `z`, `state_dim` of `grad` and
+/// `input_dim` of `lg_h`, its numbers taken from `numbers` (all [`LONGEST_F64`], at least
+/// as many as any).
+fn barrier(
+    numbers: &[f64],
+    point_dim: usize,
+    state_dim: usize,
+    input_dim: usize,
+) -> BarrierReply<Borrowed<'_>> {
     BarrierReply {
         kind: longest_name(&BarrierKind::ALL, BarrierKind::as_str),
         id: "",
@@ -65,7 +74,7 @@ fn barrier(numbers: &[f64], state_dim: usize, input_dim: usize) -> BarrierReply<
         grad: &numbers[..state_dim],
         lf_h: LONGEST_F64,
         lg_h: &numbers[..input_dim],
-        z: [LONGEST_F64; 2],
+        z: &numbers[..point_dim],
     }
 }
 
@@ -88,10 +97,12 @@ impl Largest {
     fn of(format: Format) -> Self {
         let numbers = [LONGEST_F64; MAX_VECTOR];
         let dims = 0..=MAX_VECTOR;
+        let space_point = format.encode(&barrier(&numbers, 3, 0, 0)).len()
+            - format.encode(&barrier(&numbers, 2, 0, 0)).len();
         let barrier = dims
             .clone()
             .flat_map(|s| dims.clone().map(move |i| (s, i)))
-            .map(|(s, i)| format.encode(&barrier(&numbers, s, i)).len())
+            .map(|(s, i)| format.encode(&barrier(&numbers, 2, s, i)).len())
             .collect();
         let reply: Vec<usize> = dims
             .map(|i| format.encode(&self::reply(&numbers, i)).len())
@@ -140,6 +151,7 @@ impl Largest {
             .len();
         Self {
             barrier,
+            space_point,
             ok_frame: ok - reply[0],
             reply,
             least,
@@ -206,15 +218,32 @@ impl Format {
         Largest::get(self).holder + self.str_len(id) - self.str_len("")
     }
 
-    /// An upper bound, bytes, on what one barrier adds to a reply: id `id`, `state_dim`
-    /// entries of `grad` and `input_dim` of `lg_h`, its separator included.
-    pub fn barrier_bound(self, state_dim: usize, input_dim: usize, id: &str) -> usize {
+    /// An upper bound, bytes, on what one barrier adds to a reply: id `id`, `point_dim`
+    /// entries of `z` (the map's dimension, 2 or 3), `state_dim` of `grad` and `input_dim`
+    /// of `lg_h`, its separator included.
+    pub fn barrier_bound(
+        self,
+        point_dim: usize,
+        state_dim: usize,
+        input_dim: usize,
+        id: &str,
+    ) -> usize {
         let largest = Largest::get(self);
-        let empty = if state_dim <= MAX_VECTOR && input_dim <= MAX_VECTOR {
-            largest.barrier[state_dim * (MAX_VECTOR + 1) + input_dim]
-        } else {
-            let numbers = vec![LONGEST_F64; state_dim.max(input_dim)];
-            self.encode(&barrier(&numbers, state_dim, input_dim)).len()
+        let tabled = state_dim <= MAX_VECTOR && input_dim <= MAX_VECTOR;
+        let empty = match point_dim {
+            2 | 3 if tabled => {
+                let plane = largest.barrier[state_dim * (MAX_VECTOR + 1) + input_dim];
+                plane
+                    + if point_dim == 3 {
+                        largest.space_point
+                    } else {
+                        0
+                    }
+            }
+            _ => {
+                let numbers = vec![LONGEST_F64; state_dim.max(input_dim).max(point_dim)];
+                (self.encode(&barrier(&numbers, point_dim, state_dim, input_dim))).len()
+            }
         };
         let separator = usize::from(self == Format::Json);
         empty + self.str_len(id) - self.str_len("") + separator
@@ -385,6 +414,7 @@ mod tests {
     fn the_bounds_bound_what_is_encoded() {
         let mut rng = Rng(0x2545_f491_4f6c_dd1d);
         for round in 0..300 {
+            let point_dim = 2 + rng.below(2);
             let state_dim = 1 + rng.below(MAX_VECTOR);
             let input_dim = 1 + rng.below(MAX_VECTOR);
             let plans: Vec<(String, Planned)> = (0..rng.below(12))
@@ -404,7 +434,7 @@ mod tests {
                             grad: (0..state_dim).map(|_| rng.number()).collect(),
                             lf_h: rng.number(),
                             lg_h: (0..input_dim).map(|_| rng.number()).collect(),
-                            z: [rng.number(), rng.number()],
+                            z: (0..point_dim).map(|_| rng.number()).collect(),
                         })
                         .collect();
                     // Every selection of parts: the least barrier (one of the list's, or
@@ -455,7 +485,7 @@ mod tests {
                                         .map(|h| format.holder_bound(&h.id))
                                         .sum::<usize>();
                             let own = reply.barriers.iter().fold(frame, |sum, b| {
-                                sum + format.barrier_bound(state_dim, input_dim, &b.id)
+                                sum + format.barrier_bound(point_dim, state_dim, input_dim, &b.id)
                             });
                             let encoded = format.encode(reply).len();
                             assert!(

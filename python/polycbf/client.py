@@ -33,7 +33,7 @@ from .types import (
 __all__ = ["Client", "PROTOCOL_VERSION", "PROTOCOL_ATTACHMENT", "DEFAULT_CONNECT", "MODES"]
 
 #: The protocol version this client speaks (the server answers this version only).
-PROTOCOL_VERSION = 8
+PROTOCOL_VERSION = 9
 #: The attachment of every request: ``polycbf/{PROTOCOL_VERSION}``.
 PROTOCOL_ATTACHMENT = b"polycbf/%d" % PROTOCOL_VERSION
 #: Where the server listens by default.
@@ -170,6 +170,7 @@ class Client:
         defaults: Union[Params, Mapping[str, Any], None] = None,
         shapes: Optional[Mapping[str, VerticesLike]] = None,
         limits: Optional[MapLimits] = None,
+        dimension: Optional[int] = None,
     ) -> MapAck:
         """Creates map ``name`` or replaces all of it.
 
@@ -180,6 +181,9 @@ class Client:
         polygon each in the body frame. ``limits``: :class:`MapLimits` on its bodies and
         speeds. ``defaults``, ``shapes`` and ``limits`` left ``None`` are reset on an
         existing map too (``limits`` to the defaults): this is a replace-all.
+        ``dimension``: 2 (polygons, ``(x, y)`` vertices) or 3 (polyhedra, ``(x, y, z)``);
+        ``None`` keeps the map's (2 for a new map). Obstacles and shapes of the other
+        dimension than the map's are refused ``bad_request``.
 
         Returns the :class:`MapAck` once the server has the map on disk; the whole write
         is refused (and nothing changes) if any part of it is invalid.
@@ -188,6 +192,8 @@ class Client:
         message["defaults"] = (Params.of(defaults) or Params()).to_json()
         message["shapes"] = _shapes(shapes or {})
         message["limits"] = (limits or MapLimits()).to_json()
+        if dimension is not None:
+            message["dimension"] = int(dimension)
         return self._call(self.keys.map_write(name), message, MapAck.from_json)
 
     def update_map(

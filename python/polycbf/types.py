@@ -46,11 +46,11 @@ __all__ = [
     "Fleet",
 ]
 
-#: A point ``(x, y)``.
-Vertex = Tuple[float, float]
-#: Anything that converts to one: ``(x, y)``, ``[x, y]``, a numpy row.
+#: A point: ``(x, y)`` on a 2D map, ``(x, y, z)`` on a 3D map (since protocol version 9).
+Vertex = Tuple[float, ...]
+#: Anything that converts to one: ``(x, y)``, ``[x, y, z]``, a numpy row.
 VertexLike = Sequence[float]
-#: A vertex list, e.g. a list of pairs or an ``(n, 2)`` numpy array.
+#: A vertex list, e.g. a list of pairs or triples or an ``(n, 2)`` or ``(n, 3)`` numpy array.
 VerticesLike = Iterable[VertexLike]
 
 
@@ -77,8 +77,9 @@ def _vector(what: str, v: Iterable[Any]) -> Tuple[float, ...]:
 
 
 def _vertices(what: str, vertices: VerticesLike) -> Tuple[Tuple[float, ...], ...]:
-    """Vertices as tuples of floats. A vertex of the wrong length is passed on for the
-    server to refuse (``bad_request``)."""
+    """Vertices as tuples of floats, 2 or 3 each as the map's dimension says. A vertex
+    of another length, or a list of mixed lengths, is passed on for the server to refuse
+    (``bad_request``), as is a vertex of the other dimension than the map's."""
     _not_text(what, vertices)
     out = []
     for k, vertex in enumerate(vertices):
@@ -127,8 +128,9 @@ def _floats(v: Iterable[Any]) -> Tuple[float, ...]:
     return tuple(_float(x) for x in v)
 
 
-def _polygon(v: Iterable[Any]) -> Tuple[Vertex, ...]:
-    return tuple((_float(x), _float(y)) for x, y in v)
+def _points(v: Iterable[Any]) -> Tuple[Vertex, ...]:
+    """A vertex list as received: ``[x, y]`` or ``[x, y, z]`` each."""
+    return tuple(_floats(p) for p in v)
 
 
 # --- messages ----------------------------------------------------------------------------
@@ -136,8 +138,10 @@ def _polygon(v: Iterable[Any]) -> Tuple[Vertex, ...]:
 
 @dataclass(frozen=True)
 class Obstacle:
-    """One convex obstacle part, world frame, either winding. A non-convex obstacle is
-    several parts with the same ``id``; the id is what barriers report."""
+    """One convex obstacle part, world frame: a polygon of ``(x, y)`` vertices (either
+    winding) on a 2D map, a polyhedron of ``(x, y, z)`` vertices (any order, each a
+    corner) on a 3D map. A non-convex obstacle is several parts with the same ``id``; the
+    id is what barriers report."""
 
     id: str
     vertices: Tuple[Vertex, ...]
@@ -163,7 +167,7 @@ class Obstacle:
     @classmethod
     def from_json(cls, d: Mapping[str, Any]) -> "Obstacle":
         """Parses the JSON form, as received."""
-        return cls(d["id"], _polygon(d["vertices"]))
+        return cls(d["id"], _points(d["vertices"]))
 
 
 ObstacleLike = Union[Obstacle, Mapping[str, Any], Tuple[str, VerticesLike]]
@@ -381,12 +385,11 @@ class Barrier:
     grad: Tuple[float, ...]
     lf_h: float
     lg_h: Tuple[float, ...]
-    z: Tuple[float, float]
+    z: Tuple[float, ...]
 
     @classmethod
     def from_json(cls, d: Mapping[str, Any]) -> "Barrier":
         """Parses the JSON form, as received."""
-        zx, zy = d["z"]
         return cls(
             kind=d["kind"],
             id=d["id"],
@@ -395,7 +398,7 @@ class Barrier:
             grad=_floats(d["grad"]),
             lf_h=_float(d["lf_h"]),
             lg_h=_floats(d["lg_h"]),
-            z=(_float(zx), _float(zy)),
+            z=_floats(d["z"]),
         )
 
 
@@ -561,7 +564,8 @@ class MapLimits:
 class MapState:
     """A map as stored: ``version`` is bumped by every acknowledged write, starting at 1;
     ``shapes`` are named robot shapes (body frame); ``limits`` bound its bodies and
-    speeds."""
+    speeds; ``dimension`` is 2 (polygons, ``(x, y)`` vertices) or 3 (polyhedra,
+    ``(x, y, z)``; since protocol version 9)."""
 
     map: str
     version: int
@@ -569,6 +573,7 @@ class MapState:
     defaults: Params = field(default_factory=Params)
     shapes: Dict[str, Tuple[Vertex, ...]] = field(default_factory=dict)
     limits: MapLimits = field(default_factory=MapLimits)
+    dimension: int = 2
 
     @classmethod
     def from_json(cls, d: Mapping[str, Any]) -> "MapState":
@@ -578,8 +583,9 @@ class MapState:
             version=int(d["version"]),
             obstacles=tuple(Obstacle.from_json(o) for o in d["obstacles"]),
             defaults=Params.from_json(d.get("defaults") or {}),
-            shapes={name: _polygon(v) for name, v in (d.get("shapes") or {}).items()},
+            shapes={name: _points(v) for name, v in (d.get("shapes") or {}).items()},
             limits=MapLimits.from_json(d.get("limits") or {}),
+            dimension=int(d.get("dimension", 2)),
         )
 
 

@@ -36,10 +36,22 @@ CASES = [
         "an update is one of",
     ),
     (
-        "vertex with 3 coordinates",
-        filt(shape=[[0, 0, 0], [1, 0, 0], [0, 1, 0]]),
+        "vertex with 4 coordinates",
+        filt(shape=[[0, 0, 0, 0], [1, 0, 0, 0], [0, 1, 0, 0]]),
         "bad_request",
         "invalid JSON",
+    ),
+    (
+        "vertices of mixed lengths",
+        filt(shape=[[0, 0], [1, 0, 0], [0, 1]]),
+        "bad_request",
+        "invalid JSON",
+    ),
+    (
+        "a 3D shape on a 2D map",
+        filt(shape=[[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]]),
+        "bad_request",
+        "shape: ",
     ),
     (
         "filter on a missing map",
@@ -235,7 +247,8 @@ RAW = [
     ("version 5 on a status", "status", None, "application/json", b"polycbf/5", "version_mismatch"),
     ("version 6 on a status", "status", None, "application/json", b"polycbf/6", "version_mismatch"),
     ("version 7 on a status", "status", None, "application/json", b"polycbf/7", "version_mismatch"),
-    ("version 9 on a status", "status", None, "application/json", b"polycbf/9", "version_mismatch"),
+    ("version 8 on a status", "status", None, "application/json", b"polycbf/8", "version_mismatch"),
+    ("version 10 on a status", "status", None, "application/json", b"polycbf/10", "version_mismatch"),
     (
         "a map write on the read key",
         "maps/errors-hall",
@@ -289,11 +302,11 @@ def test_raw_requests_get_their_code(
     assert client.filter(MAP, "r1", **GOOD).status == "optimal"
 
 
-def test_a_version_7_client_is_told_what_version_8_adds(client, hall, raw_session):
+def test_a_version_8_client_is_told_what_version_9_adds(client, hall, raw_session):
     key, request = "polycbf/filter/errors-hall/r1", json.dumps(GOOD).encode()
-    error = error_of(raw_get(raw_session, key, request, attachment=b"polycbf/7"))
+    error = error_of(raw_get(raw_session, key, request, attachment=b"polycbf/8"))
     assert error["code"] == "version_mismatch", error
-    for named in ('"polycbf/7"', "this server speaks polycbf/8", "replicas and shards"):
+    for named in ('"polycbf/8"', "this server speaks polycbf/9", "maps in 3D"):
         assert named in error["message"], error
 
 

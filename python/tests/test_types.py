@@ -392,8 +392,8 @@ def test_a_status_without_the_version_8_fields_does_not_parse():
         Status.from_json(old)
 
 
-def test_the_protocol_attachment_names_version_8():
-    assert (PROTOCOL_VERSION, PROTOCOL_ATTACHMENT) == (8, b"polycbf/8")
+def test_the_protocol_attachment_names_version_9():
+    assert (PROTOCOL_VERSION, PROTOCOL_ATTACHMENT) == (9, b"polycbf/9")
 
 
 def test_a_batch_result_is_one_of_reply_and_error():

@@ -34,7 +34,7 @@ fn squares() -> Vec<ObstacleSpec> {
     (0..MAX_OBSTACLES)
         .map(|k| ObstacleSpec {
             id: format!("sq{k}"),
-            vertices: vec![[-c, -c], [c, -c], [c, c], [-c, c]],
+            vertices: vec![[-c, -c], [c, -c], [c, c], [-c, c]].into(),
         })
         .collect()
 }
@@ -128,7 +128,7 @@ fn main() {
     .unwrap();
     store.apply("hall", hall).unwrap();
     let request = Format::Json.encode(&FilterRequest {
-        shape: ShapeRef::Vertices(vec![[0.2, 0.0], [-0.1, 0.1], [-0.1, -0.1]]),
+        shape: ShapeRef::Vertices(vec![[0.2, 0.0], [-0.1, 0.1], [-0.1, -0.1]].into()),
         model: "single_integrator".into(),
         state: vec![0.0, 0.0],
         u_nom: vec![1.0, 0.0],

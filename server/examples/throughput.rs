@@ -153,10 +153,10 @@ async fn main() -> anyhow::Result<()> {
         .obstacles
         .iter()
         .flatten()
-        .map(|o| ConvexPolygon::new(&o.vertices))
+        .map(|o| ConvexPolygon::new(o.vertices.plane().unwrap_or_default()))
         .collect::<Result<_, _>>()?;
     let shapes = map.shapes.unwrap_or_default();
-    let tri = ConvexPolygon::new(&shapes["tri"])?;
+    let tri = ConvexPolygon::new(shapes["tri"].plane().unwrap_or_default())?;
     let free = |x: f64, y: f64, theta: f64| {
         obstacles.iter().all(|o| {
             signed_distance(&tri, Pose::new(x, y, theta), o, &SdOptions::default())

@@ -242,7 +242,7 @@ fn kinds() -> anyhow::Result<Vec<Kind>> {
             (0..4096)
                 .map(|k| ObstacleSpec {
                     id: format!("part-{k}"),
-                    vertices: gon(64, 0.3, ((k % 64) as f64, (k / 64) as f64)),
+                    vertices: gon(64, 0.3, ((k % 64) as f64, (k / 64) as f64)).into(),
                 })
                 .collect(),
         ),
@@ -283,7 +283,7 @@ fn kinds() -> anyhow::Result<Vec<Kind>> {
             robot: |k, n| {
                 let (x, y) = spread(k, n);
                 FilterRequest {
-                    shape: ShapeRef::Vertices(gon(64, 0.5, (0.0, 0.0))),
+                    shape: ShapeRef::Vertices(gon(64, 0.5, (0.0, 0.0)).into()),
                     model: "unicycle".into(),
                     state: vec![x + 0.5, y + 0.5, 0.1 * k as f64, 0.0],
                     u_nom: vec![0.5, 1.0],
@@ -298,7 +298,7 @@ fn kinds() -> anyhow::Result<Vec<Kind>> {
             robot: |k, n| {
                 let (x, y) = spread(k, n);
                 FilterRequest {
-                    shape: ShapeRef::Vertices(gon(64, 1.5, (0.0, 0.0))),
+                    shape: ShapeRef::Vertices(gon(64, 1.5, (0.0, 0.0)).into()),
                     model: "kinematic_unicycle".into(),
                     state: vec![x, y, 0.1 * k as f64],
                     u_nom: vec![0.8, 0.3],
@@ -316,7 +316,7 @@ fn kinds() -> anyhow::Result<Vec<Kind>> {
             robot: |k, n| {
                 let (x, y) = spread(k, n);
                 FilterRequest {
-                    shape: ShapeRef::Vertices(gon(4, 0.2, (0.0, 0.0))),
+                    shape: ShapeRef::Vertices(gon(4, 0.2, (0.0, 0.0)).into()),
                     model: "single_integrator".into(),
                     state: vec![x + 0.5, y + 0.5],
                     u_nom: vec![1.0, 0.5],

@@ -17,7 +17,8 @@ use crate::fleet::{AgentEntry, Fleet};
 use crate::refusal::Refusal;
 use crate::store::{FleetParams, MapStore};
 
-/// Takes the sample put on `key`: an agent on a map the store holds, with a convex shape
+/// Takes the sample put on `key`: an agent on a 2D map the store holds (a 3D map's
+/// agents are refused `bad_request` until its filter is served), with a convex shape
 /// within the map's `max_body_radius` and finite numbers, `|velocity| <= max_speed <=`
 /// the map's `max_agent_speed` (`max_speed` defaults to `|velocity|`) and a TTL within
 /// the fleet's limits (default the map's `fleet_ttl_s`).
@@ -33,6 +34,12 @@ pub fn take(
     let m = store
         .get(&map)
         .ok_or_else(|| ErrorBody::new(ErrorCode::UnknownMap, format!("no map {map:?}")))?;
+    if m.is_3d() {
+        return Err(ErrorBody::new(
+            ErrorCode::BadRequest,
+            format!("map {map:?} is 3D: agents in 3D are not served yet"),
+        ));
+    }
     let sample: AgentSample = format.decode(payload)?;
     let shape = ConvexPolygon::new(&sample.shape).map_err(|e| e.refusal("shape"))?;
     finite("pose", &sample.pose)?;

@@ -265,8 +265,11 @@ fn serve(job: QueuedQuery, shared: &ServerState, keys: &Keys) {
                         service::handle_map_read(&shared.store, keys, map, format, payload)
                     }
                     Route::MapWrite { map } => {
+                        let before = shared.store.get(map).map(|m| m.state.dimension);
                         let reply = service::handle_map_write(&shared.store, map, format, payload);
-                        if shared.store.get(map).is_none() {
+                        // Gone, or of another dimension: its robots and agents are not of it.
+                        let after = shared.store.get(map).map(|m| m.state.dimension);
+                        if after.is_none() || after != before {
                             shared.fleet.drop_map(map);
                         }
                         if reply.is_ok() {

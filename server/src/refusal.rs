@@ -8,6 +8,10 @@
 //! | `PolygonError::NonFinite` | `non_finite` |
 //! | `PolygonError::TooManyVertices` | `limit_exceeded` |
 //! | any other `PolygonError` | `bad_polygon` |
+//! | `PolyhedronError::NonFinite` | `non_finite` |
+//! | `PolyhedronError::TooManyVertices` | `limit_exceeded` |
+//! | any other `PolyhedronError` (too few vertices, coinciding, flat, not convex, out of
+//!   the core's range) | `bad_polygon` |
 //! | `ModelError::Dimension` | `bad_dimension` |
 //! | `ModelError::NonFinite` | `non_finite` |
 //! | `ParamError::OutOfRange` with a NaN or infinite value (the fleet's `robot_d_safe`,
@@ -24,6 +28,7 @@ use std::fmt::Display;
 
 use polycbf_core::cbf::{BarrierError, ParamError};
 use polycbf_core::model::ModelError;
+use polycbf_core::space::PolyhedronError;
 use polycbf_core::{PolygonError, SdError};
 use polycbf_proto::{ErrorBody, ErrorCode, KeyError};
 
@@ -54,6 +59,16 @@ impl Refusal for PolygonError {
         match self {
             PolygonError::NonFinite { .. } => ErrorCode::NonFinite,
             PolygonError::TooManyVertices { .. } => ErrorCode::LimitExceeded,
+            _ => ErrorCode::BadPolygon,
+        }
+    }
+}
+
+impl Refusal for PolyhedronError {
+    fn code(&self) -> ErrorCode {
+        match self {
+            PolyhedronError::NonFinite { .. } => ErrorCode::NonFinite,
+            PolyhedronError::TooManyVertices { .. } => ErrorCode::LimitExceeded,
             _ => ErrorCode::BadPolygon,
         }
     }
@@ -125,6 +140,10 @@ impl Refusal for BarrierError {
 // A polygon within the protocol's limit is never refused by the core for its size: the
 // service's vertex limit is the protocol's alone.
 const _: () = assert!(polycbf_proto::limits::MAX_VERTICES <= polycbf_core::MAX_POLYGON_VERTICES);
+// Nor a polyhedron.
+const _: () = assert!(
+    polycbf_proto::limits::MAX_SOLID_VERTICES <= polycbf_core::space::MAX_POLYHEDRON_VERTICES
+);
 
 #[cfg(test)]
 mod tests {
@@ -153,6 +172,34 @@ mod tests {
             got: 300,
             max: polycbf_core::MAX_POLYGON_VERTICES,
         };
+        assert_eq!(many.refusal("shape").code, ErrorCode::LimitExceeded);
+    }
+
+    /// A polyhedron's errors take the polygon's codes, and name the field.
+    #[test]
+    fn polyhedron_errors_take_the_polygon_codes() {
+        use polycbf_core::space::ConvexPolyhedron;
+        let flat = [
+            [0.0, 0.0, 0.0],
+            [1.0, 0.0, 0.0],
+            [0.0, 1.0, 0.0],
+            [1.0, 1.0, 0.0],
+        ];
+        let e = ConvexPolyhedron::new(&flat)
+            .unwrap_err()
+            .refusal("shapes.drone");
+        assert_eq!(e.code, ErrorCode::BadPolygon);
+        assert!(
+            e.message
+                .starts_with("shapes.drone: the polyhedron is flat"),
+            "{}",
+            e.message
+        );
+        let mut nan = flat;
+        nan[3] = [0.0, 0.0, f64::NAN];
+        let e = ConvexPolyhedron::new(&nan).unwrap_err().refusal("shape");
+        assert_eq!(e.code, ErrorCode::NonFinite);
+        let many = PolyhedronError::TooManyVertices { got: 65, max: 64 };
         assert_eq!(many.refusal("shape").code, ErrorCode::LimitExceeded);
     }
 }

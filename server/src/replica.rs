@@ -127,10 +127,13 @@ impl Replication {
             return false;
         }
         let version = record.version();
+        let before = store.get(&map).map(|m| m.state.dimension);
         match store.install(record) {
             Ok(true) => {
                 self.maps_taken.fetch_add(1, Ordering::Relaxed);
-                if store.get(&map).is_none() {
+                // Gone, or of another dimension: its robots and agents are not of it.
+                let after = store.get(&map).map(|m| m.state.dimension);
+                if after.is_none() || after != before {
                     fleet.drop_map(&map);
                 }
                 tracing::info!(map, version, "took another replica's map");
@@ -207,7 +210,8 @@ pub(crate) async fn link(
                 let Ok(map) = s.keys.parse_replica(sample.key_expr().as_str()) else {
                     return;
                 };
-                if s.store.get(map).is_none() {
+                // A 3D map's robots are not filtered here yet: none are taken.
+                if s.store.get(map).is_none_or(|m| m.is_3d()) {
                     return;
                 }
                 let bytes = sample.payload().to_bytes();

@@ -23,7 +23,7 @@ use polycbf_proto::{
 use crate::fleet::{EntryKind, Fleet, MapFleet, Neighbour, RobotEntry, NO_TAG};
 use crate::phases::{Clock, Phase};
 use crate::refusal::Refusal;
-use crate::store::{resolve_params, FleetParams, Map, MapStore};
+use crate::store::{resolve_params, same_dimension, FleetParams, Map, MapStore};
 use budget::{within_budget, Work};
 
 mod batch;
@@ -82,6 +82,21 @@ struct Robot {
     reply: ReplyParts,
 }
 
+/// Refuses a filter or batch on a 3D map, `bad_request`: its maps are stored and served,
+/// filtering in space is not yet. The one place the 3D filter takes over from.
+pub(crate) fn served_in_the_plane(map: &Map) -> Result<(), ErrorBody> {
+    if !map.is_3d() {
+        return Ok(());
+    }
+    Err(ErrorBody::new(
+        ErrorCode::BadRequest,
+        format!(
+            "map {:?} is 3D: filtering in 3D is not served yet",
+            map.state.map
+        ),
+    ))
+}
+
 /// Parses `request` against `map`: every number, vector, shape and parameter is checked
 /// here, once, into the core's checked types, and every error names its field. Its reply
 /// carries the parts it names, `default_reply` if it names none.
@@ -91,6 +106,7 @@ fn resolve(
     request: &FilterRequest,
     default_reply: ReplyParts,
 ) -> Result<Robot, ErrorBody> {
+    served_in_the_plane(map)?;
     let model = Model::from_name(&request.model).ok_or_else(|| {
         ErrorBody::new(
             ErrorCode::UnknownModel,
@@ -101,7 +117,11 @@ fn resolve(
         )
     })?;
     let shape = match &request.shape {
-        ShapeRef::Vertices(v) => Arc::new(ConvexPolygon::new(v).map_err(|e| e.refusal("shape"))?),
+        ShapeRef::Vertices(v) => {
+            same_dimension("shape", &map.state.map, map.state.dimension, v)?;
+            let v = v.plane().unwrap_or_default();
+            Arc::new(ConvexPolygon::new(v).map_err(|e| e.refusal("shape"))?)
+        }
         ShapeRef::Named(name) => map.shapes.get(name).cloned().ok_or_else(|| {
             ErrorBody::new(
                 ErrorCode::UnknownShape,
@@ -440,7 +460,7 @@ impl Robot {
                     grad: b.grad.as_slice(),
                     lf_h: b.lf_h,
                     lg_h: b.lg_h.as_slice(),
-                    z: [b.z_star.x, b.z_star.y],
+                    z: b.z_star.as_slice(),
                 }
             })
             .collect();
@@ -695,7 +715,7 @@ mod tests {
 
     fn request() -> FilterRequest {
         FilterRequest {
-            shape: ShapeRef::Vertices(vec![[0.3, 0.0], [-0.2, 0.2], [-0.2, -0.2]]),
+            shape: ShapeRef::Vertices(vec![[0.3, 0.0], [-0.2, 0.2], [-0.2, -0.2]].into()),
             model: "unicycle".into(),
             state: vec![0.0, 0.0, 0.0, 0.5],
             u_nom: vec![0.0, 0.0],
@@ -716,7 +736,7 @@ mod tests {
             ("state[1]", |r, v| r.state[1] = v),
             ("u_nom[0]", |r, v| r.u_nom[0] = v),
             ("vertex 2", |r, v| {
-                r.shape = ShapeRef::Vertices(vec![[0.3, 0.0], [-0.2, 0.2], [v, -0.2]])
+                r.shape = ShapeRef::Vertices(vec![[0.3, 0.0], [-0.2, 0.2], [v, -0.2]].into())
             }),
             ("params.gamma", |r, v| patch(r).gamma = Some(v)),
             ("params.d_safe", |r, v| patch(r).d_safe = Some(v)),
@@ -760,7 +780,9 @@ mod tests {
     /// with `params`.
     fn driving(x: f64, vx: f64, params: ParamsPatch) -> FilterRequest {
         FilterRequest {
-            shape: ShapeRef::Vertices(vec![[0.2, 0.2], [-0.2, 0.2], [-0.2, -0.2], [0.2, -0.2]]),
+            shape: ShapeRef::Vertices(
+                vec![[0.2, 0.2], [-0.2, 0.2], [-0.2, -0.2], [0.2, -0.2]].into(),
+            ),
             model: "single_integrator".into(),
             state: vec![x, 0.0],
             u_nom: vec![vx, 0.0],
@@ -822,7 +844,7 @@ mod tests {
             version: 1,
             obstacles: vec![polycbf_proto::ObstacleSpec {
                 id: "shelf".into(),
-                vertices: vec![[1.2, -1.0], [2.2, -1.0], [2.2, 1.0], [1.2, 1.0]],
+                vertices: vec![[1.2, -1.0], [2.2, -1.0], [2.2, 1.0], [1.2, 1.0]].into(),
             }],
             ..MapState::default()
         })

@@ -22,7 +22,7 @@ fn hall() -> (tempfile::TempDir, MapStore) {
             let x = 1.5 * k as f64;
             ObstacleSpec {
                 id: format!("box-{k}"),
-                vertices: vec![[x, 1.0], [x + 1.0, 1.0], [x + 1.0, 2.0], [x, 2.0]],
+                vertices: vec![[x, 1.0], [x + 1.0, 1.0], [x + 1.0, 2.0], [x, 2.0]].into(),
             }
         })
         .collect();
@@ -44,7 +44,7 @@ fn request(k: usize) -> FilterRequest {
         ("unicycle", vec![x, 0.3, 1.2, 0.5], vec![0.1, 0.5])
     };
     FilterRequest {
-        shape: ShapeRef::Vertices(vec![[0.15, 0.0], [-0.1, 0.1], [-0.1, -0.1]]),
+        shape: ShapeRef::Vertices(vec![[0.15, 0.0], [-0.1, 0.1], [-0.1, -0.1]].into()),
         model: model.into(),
         state,
         u_nom,

@@ -329,7 +329,7 @@ fn replicas_records_are_taken_by_precedence() {
     // An invalid state is refused and changes nothing.
     let mut bad = state_of(&v3);
     bad.version = 9;
-    bad.obstacles[0].vertices = vec![[0.0, 0.0], [1.0, 0.0]];
+    bad.obstacles[0].vertices = vec![[0.0, 0.0], [1.0, 0.0]].into();
     assert!(a.install(MapRecord::Written(Box::new(bad))).is_err());
     assert!(a.get("m").is_none());
 }
@@ -442,6 +442,7 @@ fn bad_defaults_limits_and_coordinates_are_refused_on_write_and_on_load() {
             defaults: update.defaults.unwrap_or_default(),
             shapes: update.shapes.unwrap_or_default(),
             limits: update.limits.unwrap_or_default(),
+            dimension: 2,
         };
         fs::write(
             dir.path().join("m.json"),
@@ -465,7 +466,7 @@ fn obstacles_stay_within_the_map_bound_and_shapes_within_the_body_radius() {
     let update = |vertices: Vec<[f64; 2]>, upsert: bool| {
         let o = vec![polycbf_proto::ObstacleSpec {
             id: "edge".into(),
-            vertices,
+            vertices: vertices.into(),
         }];
         if upsert {
             MapUpdate {
@@ -510,7 +511,7 @@ fn hostile_names_are_refused_on_write_and_on_load() {
         let triangle = vec![[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]];
         let obstacle = |id: &str| polycbf_proto::ObstacleSpec {
             id: id.into(),
-            vertices: triangle.clone(),
+            vertices: triangle.clone().into(),
         };
         let named = MapUpdate {
             obstacles: Some(vec![obstacle(name)]),
@@ -518,7 +519,7 @@ fn hostile_names_are_refused_on_write_and_on_load() {
         };
         let shaped = MapUpdate {
             obstacles: Some(vec![obstacle("wall")]),
-            shapes: Some([(name.to_string(), triangle.clone())].into()),
+            shapes: Some([(name.to_string(), triangle.clone().into())].into()),
             ..MapUpdate::default()
         };
         for update in [named.clone(), shaped.clone()] {

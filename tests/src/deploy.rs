@@ -152,12 +152,12 @@ fn hall() -> MapUpdate {
     MapUpdate {
         obstacles: Some(vec![ObstacleSpec {
             id: "box".into(),
-            vertices: vec![[2.0, -0.5], [3.0, -0.5], [3.0, 0.5], [2.0, 0.5]],
+            vertices: vec![[2.0, -0.5], [3.0, -0.5], [3.0, 0.5], [2.0, 0.5]].into(),
         }]),
         shapes: Some(
             [(
                 "tri".to_string(),
-                vec![[0.45, 0.0], [-0.3, 0.3], [-0.3, -0.3]],
+                vec![[0.45, 0.0], [-0.3, 0.3], [-0.3, -0.3]].into(),
             )]
             .into(),
         ),

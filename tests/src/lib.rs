@@ -25,7 +25,8 @@ pub fn square(id: &str, cx: f64, cy: f64, r: f64) -> ObstacleSpec {
             [cx + r, cy - r],
             [cx + r, cy + r],
             [cx - r, cy + r],
-        ],
+        ]
+        .into(),
     }
 }
 
@@ -47,7 +48,7 @@ pub fn hall_with(more: impl IntoIterator<Item = ObstacleSpec>) -> MapUpdate {
         shapes: Some(
             [(
                 "tri".to_string(),
-                vec![[0.45, 0.0], [-0.3, 0.3], [-0.3, -0.3]],
+                vec![[0.45, 0.0], [-0.3, 0.3], [-0.3, -0.3]].into(),
             )]
             .into(),
         ),

@@ -29,7 +29,7 @@ async fn serve(obstacles: Vec<ObstacleSpec>, ttl_s: f64) -> (RunningServerGuard,
     client.wait_ready(TIMEOUT).await.unwrap();
     let map = MapUpdate {
         obstacles: Some(obstacles),
-        shapes: Some([("box".to_string(), ROBOT.to_vec())].into()),
+        shapes: Some([("box".to_string(), ROBOT.to_vec().into())].into()),
         defaults: Some(ParamsPatch {
             gamma: Some(2.0),
             fleet_ttl_s: Some(ttl_s),
@@ -267,7 +267,7 @@ async fn two_robots_head_on_never_touch() {
                     "hall",
                     &MapUpdate {
                         obstacles: Some(Vec::new()),
-                        shapes: Some([("box".to_string(), ROBOT.to_vec())].into()),
+                        shapes: Some([("box".to_string(), ROBOT.to_vec().into())].into()),
                         defaults: Some(ParamsPatch {
                             gamma: Some(2.0),
                             ..ParamsPatch::default()
@@ -307,7 +307,7 @@ async fn eight_robots_swap_round_a_pillar_without_contact() {
     let (server, client) = serve(
         vec![ObstacleSpec {
             id: "pillar".into(),
-            vertices: pillar.clone(),
+            vertices: pillar.clone().into(),
         }],
         0.5,
     )
@@ -388,7 +388,7 @@ fn pillar() -> Vec<[f64; 2]> {
 async fn eight_robots_swap_round_a_pillar_on_the_service_right_of_way() {
     let obstacle = ObstacleSpec {
         id: "pillar".into(),
-        vertices: pillar(),
+        vertices: pillar().into(),
     };
     let (server, client) = serve(vec![obstacle], 0.5).await;
     for batch in [false, true] {
@@ -414,7 +414,7 @@ async fn eight_robots_swap_round_a_pillar_on_the_service_right_of_way() {
 async fn sixteen_robots_swap_jointly_round_a_pillar() {
     let obstacle = ObstacleSpec {
         id: "pillar".into(),
-        vertices: pillar(),
+        vertices: pillar().into(),
     };
     let (server, client) = serve(vec![obstacle], 0.5).await;
     let sixteen = (Model::SingleIntegrator, 16, 2.0);
@@ -434,7 +434,7 @@ async fn sixteen_robots_swap_jointly_round_a_pillar() {
 async fn swaps_measured() {
     let obstacle = ObstacleSpec {
         id: "pillar".into(),
-        vertices: pillar(),
+        vertices: pillar().into(),
     };
     let (server, client) = serve(vec![obstacle], 0.5).await;
     for (n, radius) in [(8, 1.5), (16, 2.0)] {
@@ -732,13 +732,13 @@ async fn names_with_wildcards_separators_controls_or_bidi_are_refused() {
         let obstacle = MapUpdate {
             obstacles: Some(vec![ObstacleSpec {
                 id: name.into(),
-                vertices: vec![[2.0, 0.0], [3.0, 0.0], [3.0, 1.0]],
+                vertices: vec![[2.0, 0.0], [3.0, 0.0], [3.0, 1.0]].into(),
             }]),
             ..MapUpdate::default()
         };
         let shape = MapUpdate {
             obstacles: Some(Vec::new()),
-            shapes: Some([(name.to_string(), ROBOT.to_vec())].into()),
+            shapes: Some([(name.to_string(), ROBOT.to_vec().into())].into()),
             ..MapUpdate::default()
         };
         for update in [obstacle, shape] {
@@ -758,7 +758,7 @@ async fn bodies_and_speeds_over_the_map_limits_are_refused() {
     let model = Model::SingleIntegrator;
     let big = vec![[6.0, 1.0], [-6.0, 1.0], [-6.0, -1.0], [6.0, -1.0]];
     let mut large = request(model, &[0.0, 0.0], [1.0, 0.0]);
-    large.shape = ShapeRef::Vertices(big.clone());
+    large.shape = ShapeRef::Vertices(big.clone().into());
     let e = client.filter("hall", "large", &large).await.unwrap_err();
     assert_eq!(e.code(), Some(ErrorCode::LimitExceeded), "{e}");
     assert!(e.to_string().contains("max_body_radius"), "{e}");

@@ -191,7 +191,7 @@ fn open_floor() -> MapUpdate {
 
 fn robot_at(x: f64, u_nom: f64) -> FilterRequest {
     FilterRequest {
-        shape: ShapeRef::Vertices(SQUARE.to_vec()),
+        shape: ShapeRef::Vertices(SQUARE.to_vec().into()),
         model: "single_integrator".into(),
         state: vec![x, 0.0],
         u_nom: vec![u_nom, 0.0],

@@ -144,13 +144,13 @@ async fn maps_put_get_and_versioning() {
         .unwrap();
     let ids: Vec<&str> = state.obstacles.iter().map(|o| o.id.as_str()).collect();
     assert_eq!(ids, ["box-a", "box-c"]);
-    assert_eq!(state.obstacles[0].vertices[0], [2.0, -0.5]);
+    assert_eq!(state.obstacles[0].vertices.plane().unwrap()[0], [2.0, -0.5]);
 
     // A bad write is refused whole and changes nothing.
     let bad = MapUpdate {
         upsert: Some(vec![ObstacleSpec {
             id: "dart".into(),
-            vertices: vec![[0.0, 0.0], [2.0, 0.0], [1.0, 0.5], [2.0, 2.0], [0.0, 2.0]],
+            vertices: vec![[0.0, 0.0], [2.0, 0.0], [1.0, 0.5], [2.0, 2.0], [0.0, 2.0]].into(),
         }]),
         ..MapUpdate::default()
     };
@@ -199,7 +199,7 @@ async fn filter_equals_the_core_and_both_encodings_agree() {
         .obstacles
         .unwrap()
         .iter()
-        .map(|o| ConvexPolygon::new(&o.vertices).unwrap())
+        .map(|o| ConvexPolygon::new(o.vertices.plane().unwrap()).unwrap())
         .collect();
     for (r, order) in [
         (request(), CbfOrder::safe_default(Model::Unicycle)),
@@ -617,7 +617,7 @@ async fn heavy_batches_are_refused_and_status_stays_answered() {
     let obstacles = (0..1024)
         .map(|k| ObstacleSpec {
             id: format!("o{k}"),
-            vertices: gon((k % 32) as f64, (k / 32) as f64),
+            vertices: gon((k % 32) as f64, (k / 32) as f64).into(),
         })
         .collect();
     let mut update = replace_all();
@@ -716,7 +716,7 @@ async fn a_batch_of_huge_bodies_is_refused_before_it_is_filtered() {
             .map(|k| BatchItem {
                 robot: format!("r{k}"),
                 request: FilterRequest {
-                    shape: ShapeRef::Vertices(body.clone()),
+                    shape: ShapeRef::Vertices(body.clone().into()),
                     model: "kinematic_unicycle".into(),
                     state: vec![32.0 + 0.1 * k as f64, 32.0, 0.0],
                     u_nom: vec![0.5, 0.0],

@@ -4,7 +4,7 @@ use std::collections::BTreeMap;
 
 use super::{
     AgentSample, BatchItem, BatchRequest, FilterRequest, FleetEntries, MapRecord, MapState,
-    MapUpdate, ObstacleSpec, ParamsPatch, ReplyParts, ShapeRef,
+    MapUpdate, ObstacleSpec, ParamsPatch, ReplyParts, ShapeRef, Vertices,
 };
 use crate::error::{ErrorBody, ErrorCode};
 use crate::limits::*;
@@ -42,24 +42,30 @@ fn label_check(what: &str, name: &str) -> Result<(), ErrorBody> {
     }
 }
 
+/// A vertex list's count, `what` naming it: at most [`MAX_VERTICES`] for a polygon,
+/// [`MAX_SOLID_VERTICES`] for a polyhedron.
+fn vertices_limit(what: &str, vertices: &Vertices) -> Result<(), ErrorBody> {
+    let max = match vertices {
+        Vertices::Plane(_) => MAX_VERTICES,
+        Vertices::Space(_) => MAX_SOLID_VERTICES,
+    };
+    limit(what, vertices.len(), max)
+}
+
 fn obstacles_limit(what: &str, obstacles: &[ObstacleSpec]) -> Result<(), ErrorBody> {
     limit(what, obstacles.len(), MAX_OBSTACLES)?;
     for (k, o) in obstacles.iter().enumerate() {
         label_check(&format!("{what}[{k}].id"), &o.id)?;
-        limit(
-            &format!("{what}[{k}].vertices"),
-            o.vertices.len(),
-            MAX_VERTICES,
-        )?;
+        vertices_limit(&format!("{what}[{k}].vertices"), &o.vertices)?;
     }
     Ok(())
 }
 
-fn shapes_limit(shapes: &BTreeMap<String, Vec<[f64; 2]>>) -> Result<(), ErrorBody> {
+fn shapes_limit(shapes: &BTreeMap<String, Vertices>) -> Result<(), ErrorBody> {
     limit("shapes", shapes.len(), MAX_SHAPES)?;
     for (name, v) in shapes {
         label_check("shapes", name)?;
-        limit(&format!("shapes.{name}"), v.len(), MAX_VERTICES)?;
+        vertices_limit(&format!("shapes.{name}"), v)?;
     }
     Ok(())
 }
@@ -155,7 +161,7 @@ impl Limits for ParamsPatch {
 impl Limits for FilterRequest {
     fn check_limits(&self) -> Result<(), ErrorBody> {
         match &self.shape {
-            ShapeRef::Vertices(v) => limit("shape", v.len(), MAX_VERTICES)?,
+            ShapeRef::Vertices(v) => vertices_limit("shape", v)?,
             ShapeRef::Named(n) => label_check("shape", n)?,
         }
         limit("state", self.state.len(), MAX_VECTOR)?;
@@ -215,11 +221,11 @@ mod tests {
     fn obstacle(id: &str) -> ObstacleSpec {
         ObstacleSpec {
             id: id.to_string(),
-            vertices: vec![[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]],
+            vertices: vec![[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]].into(),
         }
     }
 
-    fn shapes(name: &str) -> BTreeMap<String, Vec<[f64; 2]>> {
+    fn shapes(name: &str) -> BTreeMap<String, Vertices> {
         BTreeMap::from([(name.to_string(), obstacle("x").vertices)])
     }
 
@@ -277,5 +283,65 @@ mod tests {
             let e = state("wall", name).check_limits().unwrap_err();
             assert!(e.message.starts_with("shapes"), "{name:?}: {e}");
         }
+    }
+
+    /// A polyhedron over [`MAX_SOLID_VERTICES`] is refused wherever it stands (obstacle,
+    /// upsert, shape, request shape), naming the field; a polygon of as many is not.
+    #[test]
+    fn a_polyhedron_over_its_vertex_limit_is_refused_naming_the_field() {
+        let solid = |n: usize| Vertices::Space((0..n).map(|k| [k as f64, 0.0, 0.0]).collect());
+        let plane = |n: usize| Vertices::Plane((0..n).map(|k| [k as f64, 0.0]).collect());
+        let obstacle = |v: Vertices| ObstacleSpec {
+            id: "wall".into(),
+            vertices: v,
+        };
+        let n = MAX_SOLID_VERTICES + 1;
+        let cases: [(&str, MapUpdate); 3] = [
+            (
+                "obstacles[0].vertices",
+                MapUpdate {
+                    obstacles: Some(vec![obstacle(solid(n))]),
+                    ..MapUpdate::default()
+                },
+            ),
+            (
+                "upsert[0].vertices",
+                MapUpdate {
+                    upsert: Some(vec![obstacle(solid(n))]),
+                    ..MapUpdate::default()
+                },
+            ),
+            (
+                "shapes.drone",
+                MapUpdate {
+                    shapes: Some([("drone".to_string(), solid(n))].into()),
+                    ..MapUpdate::default()
+                },
+            ),
+        ];
+        for (field, update) in cases {
+            let e = update.check_limits().unwrap_err();
+            assert_eq!(e.code, ErrorCode::LimitExceeded, "{field}: {e}");
+            assert!(e.message.starts_with(field), "{field}: {e}");
+            assert!(e.message.contains("limit of 32"), "{field}: {e}");
+        }
+        let within = MapUpdate {
+            obstacles: Some(vec![
+                obstacle(solid(MAX_SOLID_VERTICES)),
+                obstacle(plane(n)),
+            ]),
+            ..MapUpdate::default()
+        };
+        assert_eq!(within.check_limits(), Ok(()));
+        let request = FilterRequest {
+            shape: ShapeRef::Vertices(solid(n)),
+            model: "single_integrator".into(),
+            state: vec![0.0; 3],
+            u_nom: vec![0.0; 3],
+            params: None,
+            reply: None,
+        };
+        let e = request.check_limits().unwrap_err();
+        assert!(e.message.starts_with("shape:"), "{e}");
     }
 }

@@ -5,27 +5,32 @@ use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
 use super::map::ParamsPatch;
 use super::storage::{Borrowed, Owned, Storage};
+use super::Vertices;
 
 /// The robot's shape: vertices in its body frame, or the name of a shape in the map.
-/// JSON: `[[x, y], ...]` or `"name"`.
+/// JSON: `[[x, y], ...]`, `[[x, y, z], ...]` (since version 9) or `"name"`.
 #[derive(Debug, Clone, PartialEq)]
 pub enum ShapeRef {
-    /// Vertices `[x, y]`, body frame.
-    Vertices(Vec<[f64; 2]>),
+    /// Vertices, body frame: `[x, y]` on a 2D map, `[x, y, z]` on a 3D one.
+    Vertices(Vertices),
     /// A shape stored in the map.
     Named(String),
 }
 
+/// The binary form, borrowed (`&Vertices`, `&str`) to encode and owned to decode.
 #[derive(Serialize, Deserialize)]
-enum ShapeTagged {
-    Vertices(Vec<[f64; 2]>),
-    Named(String),
+enum ShapeTagged<V, N> {
+    Vertices(V),
+    Named(N),
 }
 
 #[derive(Deserialize)]
-#[serde(untagged, expecting = "a shape name, or a list of [x, y] vertices")]
+#[serde(
+    untagged,
+    expecting = "a shape name, or a list of [x, y] or [x, y, z] vertices"
+)]
 enum ShapeUntagged {
-    Vertices(Vec<[f64; 2]>),
+    Vertices(Vertices),
     Named(String),
 }
 
@@ -34,8 +39,8 @@ impl Serialize for ShapeRef {
         match (self, s.is_human_readable()) {
             (ShapeRef::Vertices(v), true) => v.serialize(s),
             (ShapeRef::Named(n), true) => n.serialize(s),
-            (ShapeRef::Vertices(v), false) => ShapeTagged::Vertices(v.clone()).serialize(s),
-            (ShapeRef::Named(n), false) => ShapeTagged::Named(n.clone()).serialize(s),
+            (ShapeRef::Vertices(v), false) => ShapeTagged::<_, &str>::Vertices(v).serialize(s),
+            (ShapeRef::Named(n), false) => ShapeTagged::<&Vertices, _>::Named(n).serialize(s),
         }
     }
 }
@@ -48,7 +53,7 @@ impl<'de> Deserialize<'de> for ShapeRef {
                 ShapeUntagged::Named(n) => ShapeRef::Named(n),
             })
         } else {
-            Ok(match ShapeTagged::deserialize(d)? {
+            Ok(match ShapeTagged::<Vertices, String>::deserialize(d)? {
                 ShapeTagged::Vertices(v) => ShapeRef::Vertices(v),
                 ShapeTagged::Named(n) => ShapeRef::Named(n),
             })
@@ -172,8 +177,10 @@ pub struct BarrierReply<S: Storage = Owned> {
     pub lf_h: f64,
     /// `L_g h`, one entry per input.
     pub lg_h: S::Row,
-    /// Critical point `z*`.
-    pub z: [f64; 2],
+    /// Critical point `z*` of QP (10), world frame: `[x, y]` on a 2D map, `[x, y, z]` on
+    /// a 3D one (a list of 2 or 3 numbers in both encodings since version 9; before, a
+    /// pair).
+    pub z: S::Row,
 }
 
 /// The barrier of least `h` in a reply, its id held as `I` (a `&str` to encode it
@@ -296,7 +303,7 @@ impl From<&BarrierReply<Borrowed<'_>>> for BarrierReply {
             grad: b.grad.to_vec(),
             lf_h: b.lf_h,
             lg_h: b.lg_h.to_vec(),
-            z: b.z,
+            z: b.z.to_vec(),
         }
     }
 }

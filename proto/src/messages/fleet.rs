@@ -196,6 +196,7 @@ mod tests {
         for v in [5.0f64, 10.0, 15.0] {
             want.extend(v.to_le_bytes());
         }
+        want.push(2); // dimension, last since version 9
         assert_eq!(postcard::to_stdvec(&map).unwrap(), want);
         assert_eq!(map.defaults, ParamsPatch::default());
         assert_eq!(

@@ -5,14 +5,28 @@ use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
 
-/// An obstacle: one convex polygon, world frame, either winding. A non-convex obstacle is
-/// several entries with the same `id`.
+use super::Vertices;
+
+/// An obstacle: one convex polygon (`[x, y]` vertices, either winding) on a 2D map, one
+/// convex polyhedron (`[x, y, z]` vertices, any order, every one a corner) on a 3D map;
+/// world frame. A non-convex obstacle is several entries with the same `id`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ObstacleSpec {
     /// Name, reported with each barrier.
     pub id: String,
-    /// Vertices `[x, y]`.
-    pub vertices: Vec<[f64; 2]>,
+    /// Vertices, `[x, y]` or `[x, y, z]` as the map's `dimension` says. `[x, y, z]` since
+    /// version 9.
+    pub vertices: Vertices,
+}
+
+/// The dimension of a map that does not say: the plane.
+pub const DEFAULT_DIMENSION: u8 = 2;
+
+/// The dimensions a map may have: 2 (the plane, polygons) and 3 (space, polyhedra).
+pub const DIMENSIONS: [u8; 2] = [2, 3];
+
+fn default_dimension() -> u8 {
+    DEFAULT_DIMENSION
 }
 
 /// `gamma` when neither the request nor the map sets it.
@@ -215,7 +229,8 @@ impl ParamsPatch {
 }
 
 /// A write to `maps/{map}`. Exactly one kind per message:
-/// - replace all: `obstacles` (optionally with `defaults` and `shapes`);
+/// - replace all: `obstacles` (optionally with `defaults`, `shapes`, `limits` and
+///   `dimension`);
 /// - edit: `upsert` (obstacles replacing every part with the same id) and/or `remove` (ids);
 /// - `delete: true` removes the map.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
@@ -225,8 +240,9 @@ pub struct MapUpdate {
     pub obstacles: Option<Vec<ObstacleSpec>>,
     /// Replace the default parameters.
     pub defaults: Option<ParamsPatch>,
-    /// Replace the named robot shapes (one convex polygon each, body frame).
-    pub shapes: Option<BTreeMap<String, Vec<[f64; 2]>>>,
+    /// Replace the named robot shapes (one convex polygon or polyhedron each, as the map's
+    /// dimension says, body frame).
+    pub shapes: Option<BTreeMap<String, Vertices>>,
     /// Replace the map's limits on bodies and speeds.
     pub limits: Option<MapLimits>,
     /// Insert or replace obstacles by id.
@@ -235,15 +251,26 @@ pub struct MapUpdate {
     pub remove: Option<Vec<String>>,
     /// Delete the map.
     pub delete: bool,
+    /// Set the map's dimension, 2 or 3, in a replace-all write (unset: the map's own, 2
+    /// for a new map). A write that changes it replaces all of the map's obstacles and
+    /// shapes (those of a map that has none may be left out). Since version 9.
+    pub dimension: Option<u8>,
 }
 
 impl MapUpdate {
     /// A replace-all update laying this one's obstacles out `tiles × tiles` times side by
-    /// side, one metre apart, each copy's ids suffixed `@x.y` (the tiled warehouses the
-    /// load generator and `batch_cost` drive in). Defaults and shapes are kept.
+    /// side in x and y, one metre apart, each copy's ids suffixed `@x.y` (the tiled
+    /// warehouses the load generator and `batch_cost` drive in); a 3D obstacle's z is
+    /// kept. Defaults, shapes and dimension are kept.
     pub fn tiled(mut self, tiles: usize) -> MapUpdate {
         let one = self.obstacles.take().unwrap_or_default();
-        let (lo, hi) = one.iter().flat_map(|o| &o.vertices).fold(
+        let xy = |o: &ObstacleSpec| -> Vec<[f64; 2]> {
+            match &o.vertices {
+                Vertices::Plane(v) => v.clone(),
+                Vertices::Space(v) => v.iter().map(|&[x, y, _]| [x, y]).collect(),
+            }
+        };
+        let (lo, hi) = one.iter().flat_map(xy).fold(
             ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]),
             |(lo, hi), v| {
                 (
@@ -257,9 +284,22 @@ impl MapUpdate {
         for ty in 0..tiles {
             for tx in 0..tiles {
                 let (dx, dy) = (tx as f64 * (w + 1.0), ty as f64 * (h + 1.0));
-                obstacles.extend(one.iter().map(|o| ObstacleSpec {
-                    id: format!("{}@{tx}.{ty}", o.id),
-                    vertices: o.vertices.iter().map(|v| [v[0] + dx, v[1] + dy]).collect(),
+                obstacles.extend(one.iter().map(|o| {
+                    ObstacleSpec {
+                        id: format!("{}@{tx}.{ty}", o.id),
+                        vertices: match &o.vertices {
+                            Vertices::Plane(v) => v
+                                .iter()
+                                .map(|v| [v[0] + dx, v[1] + dy])
+                                .collect::<Vec<_>>()
+                                .into(),
+                            Vertices::Space(v) => v
+                                .iter()
+                                .map(|v| [v[0] + dx, v[1] + dy, v[2]])
+                                .collect::<Vec<_>>()
+                                .into(),
+                        },
+                    }
                 }));
             }
         }
@@ -276,13 +316,14 @@ impl From<MapState> for MapUpdate {
             defaults: Some(state.defaults),
             shapes: Some(state.shapes),
             limits: Some(state.limits),
+            dimension: Some(state.dimension),
             ..MapUpdate::default()
         }
     }
 }
 
 /// A map as stored, returned by a get on `maps/{map}` without payload.
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct MapState {
     /// Map name.
     pub map: String,
@@ -292,11 +333,31 @@ pub struct MapState {
     pub obstacles: Vec<ObstacleSpec>,
     /// Default parameters.
     pub defaults: ParamsPatch,
-    /// Named robot shapes.
-    pub shapes: BTreeMap<String, Vec<[f64; 2]>>,
+    /// Named robot shapes, body frame.
+    pub shapes: BTreeMap<String, Vertices>,
     /// How large and fast its robots and agents may be.
     #[serde(default)]
     pub limits: MapLimits,
+    /// 2 (obstacles and shapes are polygons, `[x, y]`) or 3 (polyhedra, `[x, y, z]`);
+    /// 2 in a JSON map that does not say (a map file written before version 9). Since
+    /// version 9.
+    #[serde(default = "default_dimension")]
+    pub dimension: u8,
+}
+
+impl Default for MapState {
+    /// An empty 2D map at version 0, named `""`.
+    fn default() -> Self {
+        Self {
+            map: String::new(),
+            version: 0,
+            obstacles: Vec::new(),
+            defaults: ParamsPatch::default(),
+            shapes: BTreeMap::new(),
+            limits: MapLimits::default(),
+            dimension: DEFAULT_DIMENSION,
+        }
+    }
 }
 
 /// The reply to a map write: the write is on disk.

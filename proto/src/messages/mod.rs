@@ -9,6 +9,7 @@ mod map;
 mod parts;
 mod replica;
 mod storage;
+mod vertices;
 
 pub use batch::*;
 pub use checks::*;
@@ -18,3 +19,4 @@ pub use map::*;
 pub use parts::*;
 pub use replica::*;
 pub use storage::*;
+pub use vertices::*;

@@ -26,7 +26,7 @@ use rustc_hash::FxBuildHasher;
 use super::budget::{
     result_bound, within_budget, within_reply_limit, Work, JOINT_MEMBERS, JOINT_MEMBER_WORK,
 };
-use super::{resolve, unknown_map, widen_agents, Robot, Stepped};
+use super::{resolve, served_in_the_plane, unknown_map, widen_agents, Robot, Stepped};
 use crate::fleet::{Fleet, MapFleet, Neighbour, RobotEntry, Tag};
 use crate::hedge;
 use crate::store::{Map, MapStore};
@@ -521,6 +521,7 @@ pub(super) fn batch(
 ) -> Result<(Vec<u8>, usize), ErrorBody> {
     let request: BatchRequest = format.decode(payload)?;
     let m = store.get(map).ok_or_else(|| unknown_map(map))?;
+    served_in_the_plane(&m)?;
     // Validated on decode: finite, positive and at most a minute.
     let budget = request
         .deadline_ms
@@ -699,7 +700,7 @@ mod tests {
         BatchItem {
             robot: robot.into(),
             request: FilterRequest {
-                shape: ShapeRef::Vertices(square),
+                shape: ShapeRef::Vertices(square.into()),
                 model: "single_integrator".into(),
                 state: vec![x, 0.0],
                 u_nom: vec![0.5, 0.0],
@@ -783,7 +784,7 @@ mod tests {
         let wall = MapUpdate {
             obstacles: Some(vec![polycbf_proto::ObstacleSpec {
                 id: "wall".into(),
-                vertices: vec![[-1.21, -1.0], [-0.21, -1.0], [-0.21, 1.0], [-1.21, 1.0]],
+                vertices: vec![[-1.21, -1.0], [-0.21, -1.0], [-0.21, 1.0], [-1.21, 1.0]].into(),
             }]),
             ..MapUpdate::default()
         };

@@ -162,6 +162,7 @@ impl Robot {
         format: Format,
     ) -> usize {
         let (state, input) = (self.model.state_dim(), self.model.input_dim());
+        let point = usize::from(map.state.dimension);
         let count = self.near.len() + neighbours.len();
         let (mut least, mut barriers, mut holders) = (0, 0, 0);
         let mut add = |id: &str| {
@@ -170,7 +171,7 @@ impl Robot {
                 least = least.max(format.least_bound(id));
             }
             if self.reply.barriers {
-                barriers += format.barrier_bound(state, input, id);
+                barriers += format.barrier_bound(point, state, input, id);
             }
         };
         (self.near.iter()).for_each(|&k| add(&map.state.obstacles[k].id));
@@ -277,13 +278,14 @@ mod tests {
                     rng.gen_range(0.1..1.5),
                     (rng.gen_range(0.0..24.0), rng.gen_range(0.0..24.0)),
                     rng.gen_range(0.0..6.0),
-                ),
+                )
+                .into(),
             })
             .collect();
         let shape = gon(rng.gen_range(3..=MAX_VERTICES), 0.4, (0.0, 0.0), 0.0);
         MapUpdate {
             obstacles: Some(obstacles),
-            shapes: Some([("s".to_string(), shape)].into()),
+            shapes: Some([("s".to_string(), shape.into())].into()),
             limits: Some(MapLimits::default()),
             ..MapUpdate::default()
         }
@@ -305,12 +307,15 @@ mod tests {
                 let shape = match rng.gen_range(0..5) {
                     0 => ShapeRef::Named("s".into()),
                     1 => ShapeRef::Named(name(rng, 100)),
-                    _ => ShapeRef::Vertices(gon(
-                        rng.gen_range(3..=MAX_VERTICES),
-                        rng.gen_range(0.2..3.0),
-                        (0.0, 0.0),
-                        0.0,
-                    )),
+                    _ => ShapeRef::Vertices(
+                        gon(
+                            rng.gen_range(3..=MAX_VERTICES),
+                            rng.gen_range(0.2..3.0),
+                            (0.0, 0.0),
+                            0.0,
+                        )
+                        .into(),
+                    ),
                 };
                 if rng.gen_range(0..20) == 0 {
                     state.push(0.0);
@@ -392,7 +397,7 @@ mod tests {
         let obstacles = (0..36)
             .map(|k| ObstacleSpec {
                 id: format!("shelf-{k}"),
-                vertices: gon(6, 0.4, ((k % 6) as f64 * 2.0, (k / 6) as f64 * 2.0), 0.3),
+                vertices: gon(6, 0.4, ((k % 6) as f64 * 2.0, (k / 6) as f64 * 2.0), 0.3).into(),
             })
             .collect();
         let update = MapUpdate {
@@ -409,7 +414,7 @@ mod tests {
                 .map(|k| BatchItem {
                     robot: format!("r{k}"),
                     request: FilterRequest {
-                        shape: ShapeRef::Vertices(gon(3, 0.2, (0.0, 0.0), 0.0)),
+                        shape: ShapeRef::Vertices(gon(3, 0.2, (0.0, 0.0), 0.0).into()),
                         model: "single_integrator".into(),
                         state: vec![1.0 + 0.25 * k as f64, 1.0 + 0.2 * k as f64],
                         u_nom: vec![0.5, 0.5],
@@ -458,7 +463,7 @@ mod tests {
         let largest =
             Format::Json.reply_bound(input, MAX_BARRIERS_PER_ROBOT, MAX_BARRIERS_PER_ROBOT)
                 + MAX_BARRIERS_PER_ROBOT
-                    * (Format::Json.barrier_bound(state, input, &id)
+                    * (Format::Json.barrier_bound(3, state, input, &id)
                         + Format::Json.holder_bound(&id));
         assert!(largest * 8 < MAX_REPLY_BYTES, "{largest}");
     }

@@ -29,10 +29,11 @@ use std::time::{Duration, Instant};
 
 use polycbf_proto::{
     check_name, ErrorBody, ErrorCode, Limits, MapAck, MapRecord, MapState, MapSummary, MapUpdate,
+    DEFAULT_DIMENSION,
 };
 
 use super::disk::{DataDir, Quarantined, Staged};
-use super::map::{obstacle, Map};
+use super::map::{check_dimension, obstacle, Map};
 use crate::refusal::Refusal;
 
 /// Versions a version record covers ahead of the map: a write records a new ceiling only
@@ -89,7 +90,8 @@ impl Snapshot {
 /// The one kind of write an update is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Kind {
-    /// `obstacles`, `defaults`, `shapes`, `limits`: each given replaces the map's.
+    /// `obstacles`, `defaults`, `shapes`, `limits`, `dimension`: each given replaces the
+    /// map's.
     Replace,
     /// `upsert` and/or `remove`.
     Edit,
@@ -101,7 +103,8 @@ impl Kind {
         let replace = update.obstacles.is_some()
             || update.defaults.is_some()
             || update.shapes.is_some()
-            || update.limits.is_some();
+            || update.limits.is_some()
+            || update.dimension.is_some();
         let edit = update.upsert.is_some() || update.remove.is_some();
         match (replace, edit, update.delete) {
             (true, false, false) => Ok(Kind::Replace),
@@ -109,8 +112,8 @@ impl Kind {
             (false, false, true) => Ok(Kind::Delete),
             _ => Err(ErrorBody::new(
                 ErrorCode::BadRequest,
-                "an update is one of: {\"obstacles\": [...]} (with optional defaults, shapes \
-                 and limits), {\"upsert\": [...]} and/or {\"remove\": [...]}, or \
+                "an update is one of: {\"obstacles\": [...]} (with optional defaults, shapes, \
+                 limits and dimension), {\"upsert\": [...]} and/or {\"remove\": [...]}, or \
                  {\"delete\": true}",
             )),
         }
@@ -294,12 +297,14 @@ impl MapStore {
                 state.defaults = given_or_held(&update.defaults, held.map(|h| &h.defaults));
                 state.shapes = given_or_held(&update.shapes, held.map(|h| &h.shapes));
                 state.limits = given_or_held(&update.limits, held.map(|h| &h.limits));
+                state.dimension = dimension_of(name, update, held)?;
             }
             (Kind::Edit, Some(held)) => {
                 let upsert = update.upsert.as_deref().unwrap_or_default();
                 // Named as the writer wrote them, before they join the map.
                 for (k, o) in upsert.iter().enumerate() {
-                    obstacle(&format!("upsert[{k}] ({})", o.id), &o.vertices)?;
+                    let what = format!("upsert[{k}] ({})", o.id);
+                    obstacle(&what, name, held.dimension, &o.vertices)?;
                 }
                 let replaced: BTreeSet<&str> = (update.remove.iter().flatten())
                     .chain(upsert.iter().map(|o| &o.id))
@@ -315,6 +320,7 @@ impl MapStore {
                 state.defaults = held.defaults.clone();
                 state.shapes = held.shapes.clone();
                 state.limits = held.limits;
+                state.dimension = held.dimension;
             }
             (Kind::Edit, None) => {
                 return Err(ErrorBody::new(
@@ -496,6 +502,39 @@ impl MapStore {
     }
 }
 
+/// The dimension a replace-all `update` of map `name` gives it: its own `dimension`, else
+/// the map `held`'s, else 2. One that changes the held map's must replace its obstacles
+/// and shapes (either may be left out where the map has none), else `bad_request`.
+fn dimension_of(name: &str, update: &MapUpdate, held: Option<&MapState>) -> Result<u8, ErrorBody> {
+    let Some(dimension) = update.dimension else {
+        return Ok(held.map_or(DEFAULT_DIMENSION, |h| h.dimension));
+    };
+    check_dimension("dimension", dimension)?;
+    let Some(held) = held.filter(|h| h.dimension != dimension) else {
+        return Ok(dimension);
+    };
+    let kept_obstacles = update.obstacles.is_none() && !held.obstacles.is_empty();
+    let kept_shapes = update.shapes.is_none() && !held.shapes.is_empty();
+    if kept_obstacles || kept_shapes {
+        let missing = match (kept_obstacles, kept_shapes) {
+            (true, true) => "\"obstacles\" and \"shapes\"",
+            (true, false) => "\"obstacles\"",
+            _ => "\"shapes\"",
+        };
+        return Err(ErrorBody::new(
+            ErrorCode::BadRequest,
+            format!(
+                "dimension: map {name:?} is {}D; a write that makes it {dimension}D replaces all \
+                 of its obstacles and shapes, and this one leaves out {missing}: give them \
+                 with {} vertices (an empty list or map is fine)",
+                held.dimension,
+                polycbf_proto::Vertices::vertex_form(dimension),
+            ),
+        ));
+    }
+    Ok(dimension)
+}
+
 /// The order in which replicas take map records: by version, then a deletion over a
 /// state, then by the CRC-32 of the state's postcard encoding (deterministic: the
 /// encoding of equal states is equal bytes).
@@ -568,7 +607,7 @@ mod tests {
         MapUpdate {
             obstacles: Some(vec![ObstacleSpec {
                 id: id.to_string(),
-                vertices: vec![[x, 0.0], [x + 1.0, 0.0], [x + 1.0, 1.0], [x, 1.0]],
+                vertices: vec![[x, 0.0], [x + 1.0, 0.0], [x + 1.0, 1.0], [x, 1.0]].into(),
             }]),
             ..MapUpdate::default()
         }
@@ -622,7 +661,7 @@ mod tests {
                 (0..MAX_OBSTACLES)
                     .map(|k| ObstacleSpec {
                         id: format!("sq{k}"),
-                        vertices: vec![[-c, -c], [c, -c], [c, c], [-c, c]],
+                        vertices: vec![[-c, -c], [c, -c], [c, c], [-c, c]].into(),
                     })
                     .collect(),
             ),
@@ -674,7 +713,7 @@ mod tests {
         assert!(store.writes.try_lock().is_err(), "the write holds the lock");
 
         let request = FilterRequest {
-            shape: ShapeRef::Vertices(vec![[0.2, 0.0], [-0.1, 0.1], [-0.1, -0.1]]),
+            shape: ShapeRef::Vertices(vec![[0.2, 0.0], [-0.1, 0.1], [-0.1, -0.1]].into()),
             model: "single_integrator".into(),
             state: vec![0.0, 0.5],
             u_nom: vec![1.0, 0.0],

@@ -33,5 +33,5 @@ mod maps;
 pub mod seal;
 
 pub use disk::{Quarantined, QUARANTINE_DIR, QUARANTINE_MAX_BYTES, QUARANTINE_MAX_FILES};
-pub use map::{resolve_params, FleetParams, Map};
+pub use map::{resolve_params, same_dimension, FleetParams, Map, SolidBox};
 pub use maps::{precedence, MapStore, OPTIMISTIC_ATTEMPTS, VERSION_LEASE};

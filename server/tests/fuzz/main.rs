@@ -14,7 +14,7 @@ use harness::{Harness, DEMO};
 use polycbf_proto::limits::{MAX_BATCH, MAX_OBSTACLES, MAX_PAYLOAD_BYTES, MAX_VERTICES};
 use polycbf_proto::{
     AgentSample, BatchItem, BatchRequest, FilterRequest, Format, Geometry, MapLimits, MapUpdate,
-    ObstacleSpec, Order, ParamsPatch, ShapeRef, Share,
+    ObstacleSpec, Order, ParamsPatch, ShapeRef, Share, Vertices,
 };
 use proptest::prelude::*;
 use proptest::test_runner::Config;
@@ -120,7 +120,7 @@ fn shape() -> BoxedStrategy<ShapeRef> {
     prop_oneof![
         4 => prop::sample::select(vec!["amr", "tri"]).prop_map(|n| ShapeRef::Named(n.into())),
         1 => name().prop_map(ShapeRef::Named),
-        4 => vertices([0.0, 0.0], 0.1..0.6).prop_map(ShapeRef::Vertices),
+        4 => vertices([0.0, 0.0], 0.1..0.6).prop_map(|v| ShapeRef::Vertices(v.into())),
     ]
     .boxed()
 }
@@ -442,14 +442,17 @@ fn obstacle() -> BoxedStrategy<ObstacleSpec> {
     let centre = (0.0..10.0f64, 0.0..10.0f64);
     (prop_oneof![4 => "o[0-9]", 1 => name()], centre)
         .prop_flat_map(|(id, (x, y))| (Just(id), vertices([x, y], 0.2..2.0)))
-        .prop_map(|(id, vertices)| ObstacleSpec { id, vertices })
+        .prop_map(|(id, vertices)| ObstacleSpec {
+            id,
+            vertices: vertices.into(),
+        })
         .boxed()
 }
 
 fn map_update() -> BoxedStrategy<MapUpdate> {
     let shapes = prop::collection::btree_map(
         prop_oneof![4 => prop::sample::select(vec!["amr", "tri"]).prop_map(String::from), 1 => name()],
-        vertices([0.0, 0.0], 0.1..0.6),
+        vertices([0.0, 0.0], 0.1..0.6).prop_map(Vertices::from),
         0..3,
     );
     let obstacles = prop::collection::vec(obstacle(), 0..6);
@@ -486,6 +489,7 @@ fn map_update() -> BoxedStrategy<MapUpdate> {
                 upsert,
                 remove,
                 delete,
+                dimension: None,
             },
         )
         .boxed()
@@ -705,7 +709,7 @@ fn write_seed_corpus() {
         reply: None,
     };
     let unicycle = FilterRequest {
-        shape: ShapeRef::Vertices(vec![[0.3, 0.0], [-0.2, 0.2], [-0.2, -0.2]]),
+        shape: ShapeRef::Vertices(vec![[0.3, 0.0], [-0.2, 0.2], [-0.2, -0.2]].into()),
         model: "unicycle".into(),
         state: vec![3.0, 1.6, 0.5, 0.4],
         u_nom: vec![1.0, 0.5],
@@ -743,7 +747,7 @@ fn write_seed_corpus() {
     let update = MapUpdate {
         obstacles: Some(vec![ObstacleSpec {
             id: "box".into(),
-            vertices: vec![[4.0, 0.0], [5.0, 0.0], [5.0, 1.0], [4.0, 1.0]],
+            vertices: vec![[4.0, 0.0], [5.0, 0.0], [5.0, 1.0], [4.0, 1.0]].into(),
         }]),
         ..MapUpdate::default()
     };
