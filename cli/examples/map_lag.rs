@@ -368,7 +368,7 @@ fn square(i: usize) -> ObstacleSpec {
     let (x, y) = ((i % 10) as f64 * 0.1, ((i / 10) % 10) as f64 * 0.1);
     ObstacleSpec {
         id: "lag".into(),
-        vertices: vec![[x, y], [x + 0.1, y], [x + 0.1, y + 0.1], [x, y + 0.1]],
+        vertices: vec![[x, y], [x + 0.1, y], [x + 0.1, y + 0.1], [x, y + 0.1]].into(),
     }
 }
 

@@ -8,3 +8,4 @@ pub mod loadgen;
 mod loopback;
 pub mod plot;
 pub mod scenario;
+pub mod space_scenario;

@@ -21,8 +21,12 @@ fn scenario_files() -> Vec<PathBuf> {
         for entry in std::fs::read_dir(&dir).unwrap() {
             let path = entry.unwrap().path();
             if path.is_dir() {
-                // scenarios/maps/ holds obstacle maps for the service, not simulations.
-                if path.file_name().is_some_and(|n| n != "maps") {
+                // scenarios/maps/ holds obstacle maps for the service, not simulations;
+                // scenarios/space/ runs in space (tests/space_scenarios.rs).
+                if path
+                    .file_name()
+                    .is_some_and(|n| n != "maps" && n != "space")
+                {
                     dirs.push(path);
                 }
             } else if path.extension().is_some_and(|e| e == "json")

@@ -6,10 +6,12 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 use polycbf_core::controller::FilterStatus;
 use polycbf_core::sim::{simulate, SimConfig, SimResult, Summary};
+use polycbf_core::space::{self, SpaceRun, SpaceScenario};
 use serde::Serialize;
 
-use crate::plot::plot_run;
+use crate::plot::{plot_run, SpaceFigure, SpaceTrack};
 use crate::scenario::Scenario;
+use crate::space_scenario::{is_space, SpaceScenarioFile};
 
 /// `summary.json`: the scenario's name, then the core's [`Summary`] of the run, field by
 /// field.
@@ -100,8 +102,13 @@ pub fn summary_text(scenario: &str, s: &Summary) -> String {
     )
 }
 
-/// `polycbf sim FILE --out DIR`.
+/// `polycbf sim FILE --out DIR`: a scenario in the plane, or in space (`"dimension": 3`).
 pub fn run(path: &Path, out: &Path) -> anyhow::Result<Vec<PathBuf>> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    if is_space(&text) {
+        return run_space(path, out);
+    }
     let run = run_file(path)?;
     let summary = SummaryFile {
         scenario: &run.scenario.name,
@@ -127,6 +134,209 @@ pub fn run(path: &Path, out: &Path) -> anyhow::Result<Vec<PathBuf>> {
         &run.result,
         out,
     )?);
+    for f in &files {
+        stdout.say(&format!("  wrote {}\n", f.display()))?;
+    }
+    Ok(files)
+}
+
+/// A scenario in space loaded and run.
+#[derive(Debug)]
+pub struct SpaceSimRun {
+    /// The file's contents.
+    pub file: SpaceScenarioFile,
+    /// The simulation it described.
+    pub scenario: SpaceScenario,
+    /// The result.
+    pub result: SpaceRun,
+}
+
+/// Loads and simulates a scenario in space.
+pub fn run_space_file(path: &Path) -> anyhow::Result<SpaceSimRun> {
+    let file = SpaceScenarioFile::load(path)?;
+    let scenario = file
+        .to_scenario()
+        .with_context(|| format!("scenario {}", path.display()))?;
+    let result = space::simulate(&scenario).context("simulation")?;
+    Ok(SpaceSimRun {
+        file,
+        scenario,
+        result,
+    })
+}
+
+/// `summary.json` of a run in space.
+#[derive(Debug, Serialize)]
+pub struct SpaceSummary<'a> {
+    /// Scenario name.
+    pub scenario: &'a str,
+    /// Per robot, by id: whether it reached its goal, when, and its least h.
+    pub robots: Vec<SpaceRobotSummary<'a>>,
+    /// The least h over every robot and tick, metres.
+    pub min_h: f64,
+    /// Ticks run.
+    pub ticks: usize,
+    /// Median control step (barriers and QP) over every robot and tick, microseconds.
+    pub control_p50_us: f64,
+}
+
+/// One robot's line of [`SpaceSummary`].
+#[derive(Debug, Serialize)]
+pub struct SpaceRobotSummary<'a> {
+    /// Its id in the file.
+    pub id: &'a str,
+    /// Whether it reached its goal.
+    pub reached_goal: bool,
+    /// When, seconds.
+    pub time_to_goal: Option<f64>,
+    /// Its least h, metres.
+    pub min_h: f64,
+}
+
+impl SpaceSimRun {
+    /// The summary of the run.
+    pub fn summary(&self) -> SpaceSummary<'_> {
+        let dt = self.scenario.dt;
+        let robots = (self.file.robots.iter().enumerate())
+            .map(|(k, r)| SpaceRobotSummary {
+                id: &r.id,
+                reached_goal: self.result.reached[k],
+                time_to_goal: self.result.steps_to_goal[k].map(|s| (s + 1) as f64 * dt),
+                min_h: (self.result.traces[k].iter())
+                    .map(|s| s.least_h)
+                    .fold(f64::INFINITY, f64::min),
+            })
+            .collect();
+        SpaceSummary {
+            scenario: &self.file.name,
+            robots,
+            min_h: self.result.least_h,
+            ticks: self.result.steps,
+            control_p50_us: self.result.control_p50_us,
+        }
+    }
+
+    /// The trace as CSV, one row per robot and tick: `t, robot, x_1.., u_1.., least_h,
+    /// status, control_us` (padded to the widest model's state and input).
+    pub fn trace_csv(&self) -> String {
+        let robots = &self.scenario.robots;
+        let n = robots
+            .iter()
+            .map(|r| r.model.state_dim())
+            .max()
+            .unwrap_or(0);
+        let m = robots
+            .iter()
+            .map(|r| r.model.input_dim())
+            .max()
+            .unwrap_or(0);
+        let mut out = String::from("t,robot");
+        for k in 0..n {
+            let _ = write!(out, ",x{}", k + 1);
+        }
+        for k in 0..m {
+            let _ = write!(out, ",u{}", k + 1);
+        }
+        out.push_str(",least_h,status,control_us\n");
+        for (r, trace) in self.file.robots.iter().zip(&self.result.traces) {
+            for sample in trace {
+                let _ = write!(out, "{},{}", sample.t, r.id);
+                for k in 0..n {
+                    let _ = write!(
+                        out,
+                        ",{}",
+                        sample.x.get(k).map_or(String::new(), f64::to_string)
+                    );
+                }
+                for k in 0..m {
+                    let _ = write!(
+                        out,
+                        ",{}",
+                        sample.u.get(k).map_or(String::new(), f64::to_string)
+                    );
+                }
+                let _ = writeln!(
+                    out,
+                    ",{},{},{:.2}",
+                    sample.least_h,
+                    sample.status.name(),
+                    sample.control_us
+                );
+            }
+        }
+        out
+    }
+
+    /// The figure of the run.
+    pub fn figure(&self) -> SpaceFigure<'_> {
+        let tracks = (self.scenario.robots.iter().enumerate())
+            .map(|(k, r)| {
+                let trace = &self.result.traces[k];
+                SpaceTrack {
+                    name: self.file.robots[k].id.clone(),
+                    shape: &r.shape,
+                    poses: trace.iter().map(|s| (s.t, r.model.pose(&s.x))).collect(),
+                    least_h: (trace.iter())
+                        .filter(|s| s.least_h.is_finite())
+                        .map(|s| (s.t, s.least_h))
+                        .collect(),
+                    goal: [r.goal[0], r.goal[1], r.goal[2]],
+                }
+            })
+            .collect();
+        SpaceFigure {
+            title: format!(
+                "{}: {} in space",
+                self.file.name,
+                plural(self.file.robots.len())
+            ),
+            obstacles: &self.scenario.obstacles,
+            tracks,
+        }
+    }
+}
+
+fn plural(robots: usize) -> String {
+    if robots == 1 {
+        "one robot".to_string()
+    } else {
+        format!("{robots} robots")
+    }
+}
+
+/// Human-readable summary lines of a run in space.
+pub fn space_summary_text(s: &SpaceSummary<'_>) -> String {
+    let mut out = format!("{}\n", s.scenario);
+    for r in &s.robots {
+        let when = r
+            .time_to_goal
+            .map_or("never".to_string(), |t| format!("{t:.2} s"));
+        let _ = writeln!(
+            out,
+            "  {:<12} reached goal {} ({when}), min h {:.6} m",
+            r.id, r.reached_goal, r.min_h
+        );
+    }
+    let _ = writeln!(
+        out,
+        "  min h {:.6} m over {} ticks, control step p50 {:.1} µs",
+        s.min_h, s.ticks, s.control_p50_us
+    );
+    out
+}
+
+/// `polycbf sim FILE --out DIR` for a scenario in space: `trace.csv`, `summary.json`,
+/// `space.svg` and `space.png`.
+fn run_space(path: &Path, out: &Path) -> anyhow::Result<Vec<PathBuf>> {
+    let run = run_space_file(path)?;
+    let summary = run.summary();
+    let mut stdout = Stdout::default();
+    stdout.say(&space_summary_text(&summary))?;
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let mut files = vec![out.join("trace.csv"), out.join("summary.json")];
+    std::fs::write(&files[0], run.trace_csv())?;
+    std::fs::write(&files[1], serde_json::to_string_pretty(&summary)? + "\n")?;
+    files.extend(run.figure().write(out)?);
     for f in &files {
         stdout.say(&format!("  wrote {}\n", f.display()))?;
     }

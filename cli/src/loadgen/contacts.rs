@@ -273,7 +273,7 @@ mod tests {
             defaults: ParamsPatch::default(),
             shapes: [(
                 "amr".to_string(),
-                vec![[0.35, 0.25], [-0.35, 0.25], [-0.35, -0.25], [0.35, -0.25]],
+                vec![[0.35, 0.25], [-0.35, 0.25], [-0.35, -0.25], [0.35, -0.25]].into(),
             )]
             .into(),
             ..MapState::default()

@@ -144,16 +144,17 @@ fn clip(vertices: &[[f64; 2]], f: impl Fn(&[f64; 2]) -> f64) -> Vec<[f64; 2]> {
 
 /// `state` with every obstacle part cut by [`cut_for_discs`] (each piece keeping its
 /// part's id), and its defaults, shapes and limits: the replace-all update of its
-/// disc-cut copy.
+/// disc-cut copy. A polyhedron (a 3D map's part) is kept whole: the cut is the plane's.
 pub fn disc_map(state: MapState) -> MapUpdate {
     let obstacles: Vec<ObstacleSpec> = (state.obstacles.iter())
-        .flat_map(|o| {
-            cut_for_discs(&o.vertices)
-                .into_iter()
+        .flat_map(|o| match o.vertices.plane() {
+            Some(plane) => (cut_for_discs(plane).into_iter())
                 .map(|vertices| ObstacleSpec {
                     id: o.id.clone(),
-                    vertices,
+                    vertices: vertices.into(),
                 })
+                .collect(),
+            None => vec![o.clone()],
         })
         .collect();
     MapUpdate {
@@ -320,6 +321,7 @@ mod tests {
             defaults: update.defaults.unwrap_or_default(),
             shapes: update.shapes.unwrap_or_default(),
             limits: update.limits.unwrap_or_default(),
+            dimension: 2,
         };
         let cut = disc_map(state.clone());
         assert_eq!(cut.defaults.as_ref(), Some(&state.defaults));
@@ -330,6 +332,7 @@ mod tests {
         for o in &state.obstacles {
             let parts: Vec<_> = obstacles.iter().filter(|p| p.id == o.id).collect();
             assert!(!parts.is_empty(), "{}", o.id);
+            let area = |v: &polycbf_proto::Vertices| area(v.plane().unwrap());
             let sum: f64 = parts.iter().map(|p| area(&p.vertices)).sum();
             assert!(((sum - area(&o.vertices)) / sum).abs() < 1e-9, "{}", o.id);
         }

@@ -86,6 +86,14 @@ impl World {
     /// The map's obstacles and the robot `shape` (a shape named in the map; `None` takes
     /// the map's first shape, or a 0.4 m triangle if it has none).
     pub fn new(map: &MapState, shape: Option<&str>) -> anyhow::Result<Self> {
+        anyhow::ensure!(
+            map.dimension == 2,
+            "map {:?} is {}D: the load generator drives robots on 2D maps only",
+            map.map,
+            map.dimension
+        );
+        // A 2D map holds [x, y] vertices only (the server refuses any other).
+        let plane = |v: &polycbf_proto::Vertices| v.plane().unwrap_or_default().to_vec();
         let (shape_ref, vertices) = match shape {
             Some(name) => {
                 let v = map.shapes.get(name).ok_or_else(|| {
@@ -95,13 +103,13 @@ impl World {
                         map.shapes.keys().cloned().collect::<Vec<_>>().join(", ")
                     )
                 })?;
-                (ShapeRef::Named(name.to_string()), v.clone())
+                (ShapeRef::Named(name.to_string()), plane(v))
             }
             None => match map.shapes.iter().next() {
-                Some((name, v)) => (ShapeRef::Named(name.clone()), v.clone()),
+                Some((name, v)) => (ShapeRef::Named(name.clone()), plane(v)),
                 None => {
                     let v = vec![[0.25, 0.0], [-0.15, 0.15], [-0.15, -0.15]];
-                    (ShapeRef::Vertices(v.clone()), v)
+                    (ShapeRef::Vertices(v.clone().into()), v)
                 }
             },
         };
@@ -114,14 +122,15 @@ impl World {
         let mut outlines = Vec::new();
         let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
         for o in &map.obstacles {
-            let polygon = ConvexPolygon::new(&o.vertices)
+            let vertices = plane(&o.vertices);
+            let polygon = ConvexPolygon::new(&vertices)
                 .map_err(|e| anyhow::anyhow!("obstacle {}: {e}", o.id))?;
             let (center, radius) = polygon.bounding_circle();
             boxes.push(Aabb::of(&polygon));
-            let shape = parry_polygon(&o.vertices)
+            let shape = parry_polygon(&vertices)
                 .ok_or_else(|| anyhow::anyhow!("obstacle {}: degenerate", o.id))?;
             let mut aabb = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
-            for v in &o.vertices {
+            for v in &vertices {
                 for k in 0..2 {
                     aabb.0[k] = aabb.0[k].min(v[k]);
                     aabb.1[k] = aabb.1[k].max(v[k]);
@@ -137,7 +146,7 @@ impl World {
                 radius,
                 aabb,
             });
-            outlines.push((o.id.clone(), o.vertices.clone()));
+            outlines.push((o.id.clone(), vertices));
         }
         if obstacles.is_empty() {
             lo = [-10.0, -10.0];
@@ -339,6 +348,7 @@ pub(super) fn warehouse() -> World {
         defaults: update.defaults.unwrap_or_default(),
         shapes: update.shapes.unwrap_or_default(),
         limits: update.limits.unwrap_or_default(),
+        dimension: 2,
     };
     World::new(&map, None).unwrap()
 }
@@ -354,7 +364,7 @@ mod tests {
             version: 1,
             obstacles: vec![ObstacleSpec {
                 id: "box".into(),
-                vertices: vec![[2.0, 0.0], [3.0, 0.0], [3.0, 1.0], [2.0, 1.0]],
+                vertices: vec![[2.0, 0.0], [3.0, 0.0], [3.0, 1.0], [2.0, 1.0]].into(),
             }],
             defaults,
             ..MapState::default()
@@ -392,11 +402,11 @@ mod tests {
             .map(|[x, y]| [c * x - s * y - 1.0, s * x + c * y + 1.5]);
         state.obstacles.push(ObstacleSpec {
             id: "shelf".into(),
-            vertices: shelf.to_vec(),
+            vertices: shelf.to_vec().into(),
         });
         state.obstacles.push(ObstacleSpec {
             id: "small".into(),
-            vertices: vec![[0.0, -2.0], [0.2, -2.0], [0.2, -1.8]],
+            vertices: vec![[0.0, -2.0], [0.2, -2.0], [0.2, -1.8]].into(),
         });
         let world = World::new(&state, None).unwrap();
         let model = Model::KinematicUnicycle;
