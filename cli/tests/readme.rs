@@ -191,7 +191,7 @@ fn every_readme_command_runs_as_written() {
         let words: Vec<&str> = command.split_whitespace().collect();
         match words.as_slice() {
             ["cargo", "run", ..] => cargo_run(&words, scratch.path()),
-            ["cargo", "bench", "-p", package, "--bench", name] => {
+            ["cargo", "bench", "-p", package, "--bench", name, ..] => {
                 let dir = package.trim_start_matches("polycbf-");
                 let manifest =
                     std::fs::read_to_string(workspace().join(dir).join("Cargo.toml")).unwrap();
