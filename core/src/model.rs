@@ -199,18 +199,7 @@ impl Model {
 
     /// Checks that `v` has `want` finite entries.
     pub fn check(self, what: &'static str, v: &[f64], want: usize) -> Result<(), ModelError> {
-        if v.len() != want {
-            return Err(ModelError::Dimension {
-                what,
-                model: self.name(),
-                got: v.len(),
-                want,
-            });
-        }
-        match v.iter().position(|x| !x.is_finite()) {
-            Some(index) => Err(ModelError::NonFinite { what, index }),
-            None => Ok(()),
-        }
+        check_entries(self.name(), what, v, want)
     }
 
     /// Checks a state vector.
@@ -344,6 +333,27 @@ impl Model {
             Model::Unicycle => (x[3].abs(), m(0)),
             Model::KinematicUnicycle => (m(0), m(1)),
         }
+    }
+}
+
+/// Checks that `v`, the `what` of a `model` robot, has `want` finite entries.
+pub(crate) fn check_entries(
+    model: &'static str,
+    what: &'static str,
+    v: &[f64],
+    want: usize,
+) -> Result<(), ModelError> {
+    if v.len() != want {
+        return Err(ModelError::Dimension {
+            what,
+            model,
+            got: v.len(),
+            want,
+        });
+    }
+    match v.iter().position(|x| !x.is_finite()) {
+        Some(index) => Err(ModelError::NonFinite { what, index }),
+        None => Ok(()),
     }
 }
 

@@ -99,18 +99,7 @@ impl SpaceModel {
         v: &[f64],
         want: usize,
     ) -> Result<(), ModelError> {
-        if v.len() != want {
-            return Err(ModelError::Dimension {
-                what,
-                model: self.name(),
-                got: v.len(),
-                want,
-            });
-        }
-        match v.iter().position(|c| !c.is_finite()) {
-            Some(index) => Err(ModelError::NonFinite { what, index }),
-            None => Ok(()),
-        }
+        crate::model::check_entries(self.name(), what, v, want)
     }
 
     /// The body's pose at state `x` (checked by the caller).
