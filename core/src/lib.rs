@@ -18,6 +18,10 @@
 //! assert!((out.sd - 0.5).abs() < 1e-12); // the nose at x = -1.0 is 0.5 from the box
 //! assert!(out.grad.x < 0.0);             // moving right closes the gap
 //! ```
+//!
+//! [`space`] is the same method in ℝ³: convex polyhedra at poses in SE(3), the CO's facets
+//! from face–corner and edge–edge pairs, and the six-number pose gradient, with drone
+//! models and their filters.
 #![warn(missing_docs)]
 
 pub mod configuration_obstacle;

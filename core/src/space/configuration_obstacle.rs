@@ -174,7 +174,10 @@ pub(crate) fn facets_of_faces_into(
             has_face(faces, e.left) && has_face(faces, e.right)
         };
         let count = shape.faces().len();
-        if 4 * faces_in(faces, count).count() < count {
+        let chosen = faces_in(faces, count).count();
+        if chosen < 2 {
+            // An edge needs two faces chosen.
+        } else if 4 * chosen < count {
             for f in faces_in(faces, count) {
                 for &k in shape.face_edges(f) {
                     if both(k) {
@@ -470,6 +473,7 @@ pub(crate) fn plane(
 /// body is parallel to the face, every point of it is on the facet's plane; under rotation
 /// the plane follows the one at the critical point, so its derivative is taken there (the
 /// formulas of the module's documentation with `w_j` or `o_i` that point).
+#[inline]
 pub(crate) fn facet_derivative_through(
     robot: &PlacedRobot<'_>,
     obstacle: &ConvexPolyhedron,

@@ -242,10 +242,11 @@ fn outside_near(
             obstacle_faces |= 1 << k;
         }
     }
-    let robot_face_count = robot.shape.faces().len();
+    // The robot's faces in its body frame: one dot each.
+    let robot_point = robot.to_body(&points.robot);
     let mut robot_faces: FaceSet = 0;
-    for k in 0..robot_face_count {
-        if robot.normal(k).dot(&points.robot) >= robot.offset(k) - near {
+    for (k, f) in robot.shape.faces().iter().enumerate() {
+        if f.normal.dot(&robot_point) >= f.offset - near {
             robot_faces |= 1 << k;
         }
     }
@@ -263,13 +264,19 @@ fn outside_near(
         len,
         inside: false,
     };
-    let out = answer(robot, obstacle, facets, &critical, jacobian);
+    let at = witnessed(robot, obstacle, facets, &critical);
     let slack = WITNESS_EPS * scale;
-    let in_obstacle = (obstacle.faces().iter())
-        .all(|f| f.normal.dot(&out.witness_obstacle.coords) - f.offset <= slack);
-    let in_robot = (0..robot_face_count)
-        .all(|k| robot.normal(k).dot(&out.witness_robot.coords) - robot.offset(k) <= slack);
-    (in_obstacle && in_robot).then_some(out)
+    let inside = match at.outside {
+        Some(outside) => outside <= slack,
+        None => {
+            let robot_point = robot.to_body(&at.witness_robot.coords);
+            (obstacle.faces().iter())
+                .all(|f| f.normal.dot(&at.witness_obstacle.coords) - f.offset <= slack)
+                && (robot.shape.faces().iter())
+                    .all(|f| f.normal.dot(&robot_point) - f.offset <= slack)
+        }
+    };
+    inside.then(|| finish(robot, obstacle, &critical, &at, jacobian))
 }
 
 /// `z*`, the active facets and their multipliers (eq. 10 outside, eq. 12–13 inside).
@@ -328,6 +335,7 @@ fn projection(facets: &[Facet]) -> Result<Critical, SdError> {
     })
 }
 
+/// The answer at the critical point `c` of `facets`.
 fn answer(
     robot: &PlacedRobot<'_>,
     obstacle: &ConvexPolyhedron,
@@ -335,14 +343,54 @@ fn answer(
     c: &Critical,
     method: JacobianMethod,
 ) -> SignedDistance {
-    let mut owned = [facets[c.active[0]]; 3];
+    let at = witnessed(robot, obstacle, facets, c);
+    finish(robot, obstacle, c, &at, method)
+}
+
+/// The active facets with their corners those at the critical point (see
+/// [`at_critical_point`]), whether others tied, and the witnesses.
+struct Witnessed {
+    active: [Facet; 3],
+    tied: [bool; 3],
+    witness_robot: Point3<f64>,
+    witness_obstacle: Point3<f64>,
+    /// How far outside its body the further witness is, when [`witnesses`] measured it.
+    outside: Option<f64>,
+}
+
+fn witnessed(
+    robot: &PlacedRobot<'_>,
+    obstacle: &ConvexPolyhedron,
+    facets: &[Facet],
+    c: &Critical,
+) -> Witnessed {
+    let mut active = [facets[c.active[0]]; 3];
     let mut tied = [false; 3];
-    for ((slot, tie), &k) in owned.iter_mut().zip(&mut tied).zip(&c.active[..c.len]) {
+    for ((slot, tie), &k) in active.iter_mut().zip(&mut tied).zip(&c.active[..c.len]) {
         (*slot, *tie) = at_critical_point(robot, obstacle, facets[k], &c.z);
     }
-    let chosen = [&owned[0], &owned[1], &owned[2]];
-    let active = &chosen[..c.len];
-    let (witness_robot, witness_obstacle) = witnesses(robot, obstacle, active, &c.z);
+    let (witness_robot, witness_obstacle, outside) =
+        witnesses(robot, obstacle, &active[..c.len], &c.z);
+    Witnessed {
+        active,
+        tied,
+        witness_robot,
+        witness_obstacle,
+        outside,
+    }
+}
+
+/// The answer from the witnessed active facets: `sd`, the normal and the derivatives.
+#[inline]
+fn finish(
+    robot: &PlacedRobot<'_>,
+    obstacle: &ConvexPolyhedron,
+    c: &Critical,
+    at: &Witnessed,
+    method: JacobianMethod,
+) -> SignedDistance {
+    let active = &at.active[..c.len];
+    let (witness_robot, witness_obstacle) = (at.witness_robot, at.witness_obstacle);
     let distance = c.z.norm();
     let normal = if c.inside || c.len == 1 || distance == 0.0 {
         active[0].a
@@ -350,26 +398,36 @@ fn answer(
         -c.z / distance
     };
     let sd = if c.inside { -distance } else { distance };
-    let mut derivatives: [FacetDerivative; 3] = [(Matrix3x6::zeros(), Vector6::zeros()); 3];
-    for ((slot, f), &tie) in derivatives.iter_mut().zip(active).zip(&tied) {
+    let derivative = |f: &Facet, tie: bool| {
         // A face facet whose corner ties with others turns with the point at `z*`.
         let through = match f.feature {
             Feature::ObstacleFace { .. } if tie => Some(witness_robot.coords),
             Feature::RobotFace { .. } if tie => Some(witness_obstacle.coords),
             _ => None,
         };
-        *slot = match method {
+        match method {
             JacobianMethod::Analytic => facet_derivative_through(robot, obstacle, f, through),
             JacobianMethod::CentralDifference { step } => {
                 numeric_derivative(robot, obstacle, f, through, step)
             }
-        };
-    }
-    let derivatives = &derivatives[..c.len];
-    let dz = critical_point_jacobian(active, derivatives, &c.lambda[..c.len], &c.z);
+        }
+    };
+    let first = derivative(&active[0], at.tied[0]);
+    let dz = match c.len {
+        1 => critical_point_jacobian(active, &[first], &c.lambda[..1], &c.z),
+        2 => {
+            let second = derivative(&active[1], at.tied[1]);
+            critical_point_jacobian(active, &[first, second], &c.lambda[..2], &c.z)
+        }
+        _ => {
+            let second = derivative(&active[1], at.tied[1]);
+            let third = derivative(&active[2], at.tied[2]);
+            critical_point_jacobian(active, &[first, second, third], &c.lambda[..3], &c.z)
+        }
+    };
     let grad = (-normal.transpose() * dz).transpose();
     let normal_dq = if c.inside || c.len == 1 || distance == 0.0 {
-        derivatives[0].0
+        first.0
     } else {
         -(Matrix3::identity() - normal * normal.transpose()) * dz / distance
     };
@@ -424,39 +482,46 @@ fn at_critical_point(
     match &mut facet.feature {
         Feature::ObstacleFace { face, robot_vertex } => {
             let n = obstacle.faces()[*face].normal;
-            let least = n.dot(&w[*robot_vertex].coords);
-            let mut best = (outside_obstacle(w[*robot_vertex].coords + z), *robot_vertex);
+            let named = *robot_vertex;
+            let least = n.dot(&w[named].coords);
+            let mut best = None;
             for (j, v) in w.iter().enumerate() {
-                if j != *robot_vertex && n.dot(&v.coords) - least <= tie {
+                if j != named && n.dot(&v.coords) - least <= tie {
                     tied = true;
+                    let (at_best, _) =
+                        *best.get_or_insert_with(|| (outside_obstacle(w[named].coords + z), named));
                     let out = outside_obstacle(v.coords + z);
-                    if out < best.0 {
-                        best = (out, j);
+                    if out < at_best {
+                        best = Some((out, j));
                     }
                 }
             }
-            *robot_vertex = best.1;
+            if let Some((_, j)) = best {
+                *robot_vertex = j;
+            }
         }
         Feature::RobotFace {
             face,
             obstacle_vertex,
         } => {
             let m = robot.normal(*face);
-            let least = m.dot(&o[*obstacle_vertex].coords);
-            let mut best = (
-                outside_robot(o[*obstacle_vertex].coords - z),
-                *obstacle_vertex,
-            );
+            let named = *obstacle_vertex;
+            let least = m.dot(&o[named].coords);
+            let mut best = None;
             for (i, v) in o.iter().enumerate() {
-                if i != *obstacle_vertex && m.dot(&v.coords) - least <= tie {
+                if i != named && m.dot(&v.coords) - least <= tie {
                     tied = true;
+                    let (at_best, _) =
+                        *best.get_or_insert_with(|| (outside_robot(o[named].coords - z), named));
                     let out = outside_robot(v.coords - z);
-                    if out < best.0 {
-                        best = (out, i);
+                    if out < at_best {
+                        best = Some((out, i));
                     }
                 }
             }
-            *obstacle_vertex = best.1;
+            if let Some((_, i)) = best {
+                *obstacle_vertex = i;
+            }
         }
         Feature::Edges { .. } => {}
     }
@@ -500,38 +565,43 @@ enum OnFace<A, B> {
 /// Two corners tie along a face's normal within this fraction of the scene's size.
 const TIE_EPS: f64 = 1e-12;
 
-/// `∂z*/∂q` from the KKT system of the module's documentation.
-fn critical_point_jacobian(
-    active: &[&Facet],
-    derivatives: &[FacetDerivative],
+/// `∂z*/∂q` from the KKT system of the module's documentation, for `K` active facets.
+fn critical_point_jacobian<const K: usize>(
+    active: &[Facet],
+    derivatives: &[FacetDerivative; K],
     lambda: &[f64],
     z: &Vector3<f64>,
 ) -> Matrix3x6<f64> {
-    let k = active.len();
+    let a: [Vector3<f64>; K] = std::array::from_fn(|i| active[i].a);
+    let lambda: [f64; K] = std::array::from_fn(|i| lambda[i]);
     let mut dz = Matrix3x6::zeros();
-    // A Aᵀ, k × k, and its inverse (the active normals are independent: the active-set
+    // A Aᵀ, K × K, and its inverse (the active normals are independent: the active-set
     // method keeps them so, and inside there is one).
     let mut gram = [[0.0; 3]; 3];
-    for i in 0..k {
-        for j in 0..k {
-            gram[i][j] = active[i].a.dot(&active[j].a);
+    for i in 0..K {
+        for j in 0..K {
+            gram[i][j] = a[i].dot(&a[j]);
         }
     }
-    let inverse = invert(&gram, k);
+    let inverse = invert(&gram, K);
     for col in 0..6 {
-        let da_lambda: Vector3<f64> = (0..k)
-            .map(|i| derivatives[i].0.column(col) * lambda[i])
-            .sum();
+        let mut da_lambda = Vector3::zeros();
+        for i in 0..K {
+            da_lambda += derivatives[i].0.column(col) * lambda[i];
+        }
         // rhs_i = −a_i · (∂A)ᵀλ − (∂b_i − ∂a_i · z)
-        let mut rhs = [0.0; 3];
-        for i in 0..k {
+        let mut rhs = [0.0; K];
+        for i in 0..K {
             let s = derivatives[i].1[col] - derivatives[i].0.column(col).dot(z);
-            rhs[i] = -active[i].a.dot(&da_lambda) - s;
+            rhs[i] = -a[i].dot(&da_lambda) - s;
         }
         let mut column = -da_lambda;
-        for i in 0..k {
-            let dlambda: f64 = (0..k).map(|j| inverse[i][j] * rhs[j]).sum();
-            column -= active[i].a * dlambda;
+        for i in 0..K {
+            let mut dlambda = 0.0;
+            for j in 0..K {
+                dlambda += inverse[i][j] * rhs[j];
+            }
+            column -= a[i] * dlambda;
         }
         dz.set_column(col, &column);
     }
@@ -565,23 +635,30 @@ fn invert(g: &[[f64; 3]; 3], k: usize) -> [[f64; 3]; 3] {
 
 /// `(robot's point, obstacle's point)` with `obstacle − robot = z*`: from an active facet
 /// that names a corner of one body, else from the closest points of an edge pair's lines.
+/// Third, for a pair checked against both bodies' faces, how far outside its body the
+/// further of the two is (the most of `a · x − b` over both bodies' faces).
 fn witnesses(
     robot: &PlacedRobot<'_>,
     obstacle: &ConvexPolyhedron,
-    active: &[&Facet],
+    active: &[Facet],
     z: &Vector3<f64>,
-) -> (Point3<f64>, Point3<f64>) {
+) -> (Point3<f64>, Point3<f64>, Option<f64>) {
     let w = robot.vertices();
     let o = obstacle.vertices();
     let scale = 1.0 + obstacle.radius() + robot.shape.radius() + robot.pose.position.norm();
     let slack = TIE_EPS * 1e3 * scale;
-    let in_both = |(r, p): &(Point3<f64>, Point3<f64>)| {
-        obstacle
-            .faces()
-            .iter()
-            .all(|f| f.normal.dot(&p.coords) - f.offset <= slack)
-            && (0..robot.shape.faces().len())
-                .all(|k| robot.normal(k).dot(&r.coords) - robot.offset(k) <= slack)
+    let outside = |(r, p): &(Point3<f64>, Point3<f64>)| {
+        let of_obstacle = (obstacle.faces().iter())
+            .map(|f| f.normal.dot(&p.coords) - f.offset)
+            .fold(f64::NEG_INFINITY, f64::max);
+        let r = robot.to_body(&r.coords);
+        (robot.shape.faces().iter())
+            .map(|f| f.normal.dot(&r) - f.offset)
+            .fold(of_obstacle, f64::max)
+    };
+    let in_both = |pair: (Point3<f64>, Point3<f64>)| {
+        let out = outside(&pair);
+        (out <= slack).then_some((pair.0, pair.1, Some(out)))
     };
     // A face facet's corner, then, for two faces parallel (whose facet names one body's
     // corner, though the critical point may be at one of the other's), the other body's
@@ -616,16 +693,16 @@ fn witnesses(
             }
             Feature::Edges { .. } => continue,
         };
-        if in_both(&corner) {
-            return corner;
+        if let Some(found) = in_both(corner) {
+            return found;
         }
         first.get_or_insert(corner);
         let found = match others {
-            OnFace::Obstacle(mut it) => it.find(in_both),
-            OnFace::Robot(mut it) => it.find(in_both),
+            OnFace::Obstacle(mut it) => it.find_map(in_both),
+            OnFace::Robot(mut it) => it.find_map(in_both),
         };
-        if let Some(pair) = found {
-            return pair;
+        if let Some(found) = found {
+            return found;
         }
     }
     if active
@@ -636,7 +713,8 @@ fn witnesses(
         // Two faces parallel and overlapping, no corner of either in the other (they
         // cross): a point of their overlap, as the projection of the named corner on
         // `R ∩ (O − z*)`.
-        return common_point(robot, obstacle, z, first.0);
+        let (r, p) = common_point(robot, obstacle, z, first.0);
+        return (r, p, None);
     }
     let edges = active
         .iter()
@@ -665,7 +743,7 @@ fn witnesses(
         0.0
     };
     let point = o[e.start] + u * s;
-    (point - z, point)
+    (point - z, point, None)
 }
 
 /// `(∂a/∂q, ∂b/∂q)` of one facet by central differences of its plane, the features held.

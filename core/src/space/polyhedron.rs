@@ -112,6 +112,8 @@ pub struct ConvexPolyhedron {
     face_edges: Vec<Vec<usize>>,
     /// Largest distance of a vertex from the frame's origin.
     radius: f64,
+    /// Mean of the corners, kept: every query against the shape starts from it.
+    centroid: Point3<f64>,
 }
 
 impl ConvexPolyhedron {
@@ -211,12 +213,14 @@ impl ConvexPolyhedron {
             face_edges[e.right].push(k);
         }
         let radius = points.iter().map(|p| p.coords.norm()).fold(0.0, f64::max);
+        let centroid = mean(&points);
         Ok(Self {
             vertices: points,
             faces,
             edges,
             face_edges,
             radius,
+            centroid,
         })
     }
 
@@ -262,8 +266,7 @@ impl ConvexPolyhedron {
 
     /// Mean of the corners: a point inside.
     pub fn centroid(&self) -> Point3<f64> {
-        let sum: Vector3<f64> = self.vertices.iter().map(|p| p.coords).sum();
-        Point3::from(sum / self.vertices.len() as f64)
+        self.centroid
     }
 
     /// The same polyhedron moved by `pose` (a body-frame shape placed in the world). The
@@ -289,12 +292,14 @@ impl ConvexPolyhedron {
             .map(|v| Point3::from(rotation * v.coords + position))
             .collect();
         let radius = vertices.iter().map(|p| p.coords.norm()).fold(0.0, f64::max);
+        let centroid = mean(&vertices);
         Self {
             vertices,
             faces,
             edges: self.edges.clone(),
             face_edges: self.face_edges.clone(),
             radius,
+            centroid,
         }
     }
 
@@ -303,6 +308,12 @@ impl ConvexPolyhedron {
     pub fn support(&self, direction: &Vector3<f64>) -> (usize, f64) {
         support(&self.vertices, direction)
     }
+}
+
+/// Mean of `points` (not empty).
+fn mean(points: &[Point3<f64>]) -> Point3<f64> {
+    let sum: Vector3<f64> = points.iter().map(|p| p.coords).sum();
+    Point3::from(sum / points.len() as f64)
 }
 
 /// The point of `points` furthest along `direction` (the first of equals), and its reach.

@@ -210,6 +210,15 @@ impl<'a> PlacedRobot<'a> {
         self.shape.faces()[k].offset + self.normals()[k].dot(&self.pose.position)
     }
 
+    /// A world point in the body frame, `Rᵀ (x − p)`: to test it against the shape's faces
+    /// with one dot each.
+    #[inline]
+    pub(crate) fn to_body(&self, x: &Vector3<f64>) -> Vector3<f64> {
+        self.pose
+            .rotation
+            .inverse_transform_vector(&(x - self.pose.position))
+    }
+
     /// Arm of corner `j` about the body origin, world frame: `w_j − p`.
     pub fn arm(&self, j: usize) -> Vector3<f64> {
         self.vertices()[j].coords - self.pose.position

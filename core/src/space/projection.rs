@@ -64,16 +64,19 @@ pub(crate) fn project_origin(facets: &[Facet]) -> Option<Projection> {
     loop {
         // Most violated: s = b − a · z < 0.
         let mut worst: Option<(usize, f64)> = None;
+        // Nothing active yet, the origin is outside by less than the tolerance (it
+        // touches): the first constraint is taken at any violation, so the projection is
+        // never empty.
+        let tol = if len == 0 { 0.0 } else { feas_tol };
         for (k, f) in facets.iter().enumerate() {
-            if active[..len].contains(&k) || redundant[..redundant_len].contains(&k) {
-                continue;
-            }
             let s = f.b - f.a.dot(&z);
-            // Nothing active yet, the origin is outside by less than the tolerance (it
-            // touches): the first constraint is taken at any violation, so the projection
-            // is never empty.
-            let tol = if len == 0 { 0.0 } else { feas_tol };
-            if s < -tol && worst.is_none_or(|(_, w)| s < w) {
+            // The active and redundant constraints are passed over; asked only of the few
+            // violated ones.
+            if s < -tol
+                && worst.is_none_or(|(_, w)| s < w)
+                && !active[..len].contains(&k)
+                && !redundant[..redundant_len].contains(&k)
+            {
                 worst = Some((k, s));
             }
         }
