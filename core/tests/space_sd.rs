@@ -281,7 +281,7 @@ fn near_contact(
 /// The seed of every case stream here: the same cases on every run, so that a failure is
 /// one every run sees (`PROPTEST_RNG_SEED` overrides it). A known failing case
 /// is kept, ignored, in `a_near_contact_box_pair_about_coordinate_axes`.
-const SEED: u64 = 0x5eed_3d;
+const SEED: u64 = 0x005e_ed3d;
 
 /// `cases` cases from [`SEED`].
 fn fixed(cases: u32) -> ProptestConfig {
