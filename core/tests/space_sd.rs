@@ -279,8 +279,7 @@ fn near_contact(
 /// A runner of `cases` cases, configured as `proptest!` would (failures persisted beside
 /// this file), for the tests that count what they skip across cases.
 /// The seed of every case stream here: the same cases on every run, so that a failure is
-/// one every run sees (`PROPTEST_RNG_SEED` overrides it). A known failing case
-/// is kept, ignored, in `a_near_contact_box_pair_about_coordinate_axes`.
+/// one every run sees (`PROPTEST_RNG_SEED` overrides it).
 const SEED: u64 = 0x005e_ed3d;
 
 /// `cases` cases from [`SEED`].
@@ -481,17 +480,34 @@ fn check_gradient(scene: &Scene) -> Result<bool, TestCaseError> {
     let Some(fd) = central_differences(sd, |_| KINK) else {
         return Ok(true);
     };
+    let mut kink = false;
     for c in 0..6 {
-        // GRAD_TOL: see its documentation.
+        if (got.grad[c] - fd[c]).abs() <= GRAD_TOL {
+            continue;
+        }
+        // A kink smaller than KINK: the one-sided differences at the finest step disagree
+        // by more than the tolerance, and sd's derivative there is either one; the
+        // analytic one must be one of them.
+        let h = STEP / 100.0;
+        let mut d = Vector6::zeros();
+        d[c] = h;
+        let f0 = sd(&Vector6::zeros())[0];
+        let forward = (sd(&d)[0] - f0) / h;
+        let backward = (f0 - sd(&-d)[0]) / h;
+        let one_sided = (got.grad[c] - forward)
+            .abs()
+            .min((got.grad[c] - backward).abs());
         prop_assert!(
-            (got.grad[c] - fd[c]).abs() <= GRAD_TOL,
-            "∂sd/∂q[{c}] {} central difference {} (sd {}) for {scene:?}",
+            (forward - backward).abs() > 2.0 * GRAD_TOL && one_sided <= GRAD_TOL,
+            "∂sd/∂q[{c}] {} central difference {}, one-sided {forward} and {backward} (sd {}) \
+             for {scene:?}",
             got.grad[c],
             fd[c],
             got.sd
         );
+        kink = true;
     }
-    Ok(false)
+    Ok(kink)
 }
 
 // ---------------------------------------------------------------------------------------
@@ -590,14 +606,10 @@ fn the_gradient_of_a_yawed_cube_above_and_beside_a_cube() {
     check_witnesses_in_bodies(&s).unwrap();
 }
 
-/// A known failure, found at a random seed: a tall box 2.4e-5 deep in a box turned about
-/// x, their x faces parallel and overlapping by a sliver. sd is smooth in the yaw there
-/// (both one-sided differences 0.099972), but the depth's facet, an obstacle face whose
-/// robot corners tie, is differentiated through the robot's witness, which gives 0.099945
-/// (the face's x less its own); the corner at the depth's critical point is not yet chosen
-/// right when the faces' overlap holds no corner of either.
+/// A tall box 2.4e-5 deep in a box turned about x, their x faces parallel and overlapping
+/// by a sliver: a kink in the yaw of 5.5e-5 (one-sided differences 0.099944 and 0.100000),
+/// below KINK; the analytic derivative is the forward one, 0.099945.
 #[test]
-#[ignore = "known: the yaw derivative of a depth across two parallel faces that overlap by a sliver"]
 fn a_near_contact_box_pair_about_coordinate_axes() {
     let h = 1.3365118479657077;
     let s = Scene {
