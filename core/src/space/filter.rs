@@ -369,7 +369,7 @@ pub fn filter_among(
     qp.hi.copy_from_slice(&hi);
     let (u, status) = solve_or_relax(&qp, m, &barriers, &lo, &hi, u_nom);
     Ok(SpaceStep {
-        u,
+        u: within(u, &lo, &hi),
         status,
         barriers,
         skipped,
@@ -431,7 +431,7 @@ pub fn clf_cbf_qp_among(
         least_violation(m, &barriers, &lo, &hi, &zero)
     };
     Ok(SpaceStep {
-        u,
+        u: within(u, &lo, &hi),
         status,
         barriers,
         skipped,
@@ -835,4 +835,13 @@ fn first_order_rows(lhs: &[f64], rhs: f64, slopes: &[f64]) -> Vec<SpaceRow> {
             SpaceRow { lhs, rhs }
         })
         .collect()
+}
+
+/// `u` held to its bounds exactly: a solver meets them to its tolerance (Clarabel's is
+/// about 1e-8), an actuator cannot go past them.
+fn within(mut u: Vec<f64>, lo: &[f64], hi: &[f64]) -> Vec<f64> {
+    for ((v, &l), &h) in u.iter_mut().zip(lo).zip(hi) {
+        *v = v.clamp(l, h);
+    }
+    u
 }
